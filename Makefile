@@ -1,0 +1,33 @@
+# The two commands: `make demo` and `make test`. Each creates .venv from PyPI when needed.
+VENV    ?= .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.kinectnet-installed
+OUT     ?= out/demo
+# First Python >= 3.11 on PATH.
+PYTHON  ?= $(shell for p in python3.13 python3.12 python3.11 python3; do \
+             command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null \
+             && { echo $$p; break; }; done)
+
+.PHONY: setup demo test bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@test -n "$(PYTHON)" || { echo "make setup: no Python >= 3.11 found on PATH" >&2; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m kinectnet doctor
+	touch $(STAMP)
+
+demo: setup
+	$(PY) -m kinectnet demo --out $(OUT)
+
+test: setup
+	$(PY) -m pytest
+
+bench: setup
+	$(PY) bench/bench_render.py
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

@@ -1,0 +1,193 @@
+"""The Kinect v1 model: IR camera, RGB camera, their extrinsics, and the PS1080 depth model.
+
+The sensor frame of a Kinect is its IR camera's optical frame. The projector sits
+``baseline_m`` along the IR camera's +x axis, with the IR camera's orientation (the PS1080
+matches along image rows). The RGB camera is ≈ 2.5 cm along +x as well (between the IR camera
+and the projector, as on the device).
+
+Depth (PS1080): the chip measures the disparity ``d`` (px) of the dot pattern against a stored
+reference and reports an 11-bit value ``raw = doff − 8·d``; 2047 means no data. Then
+
+    z = b · f / d,   d = (doff − raw) / 8,
+
+with b the baseline (m), f the focal length the chip assumes (px). ``z`` is along the optical
+axis, not along the ray.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from calib.camera import CameraModel
+from calib.errors import ModelError
+from calib.transforms import check_T, invert_T, make_T
+
+RAW_INVALID = 2047
+RAW_MAX_VALID = 2046
+
+
+@dataclass(frozen=True, eq=False)
+class DepthModel:
+    """Disparity ↔ raw ↔ depth of one Kinect, plus its working range and its depth offset.
+
+    Parameters
+    ----------
+    focal_px : float
+        Focal length the depth computation uses (px); the IR camera's fx on a calibrated unit.
+    baseline_m : float
+        Projector–IR-camera distance along the IR x axis (m), ≈ 0.075.
+    doff : float
+        Disparity offset of the raw encoding, raw = doff − 8·d (≈ 1090, ROS).
+    reference_distance_m : float
+        Distance of the plane on which the chip's reference pattern was recorded (m).
+    min_range_m, max_range_m : float
+        Working range: depth outside it is reported as no data (m).
+    offset_px : (float, float)
+        Shift (dx, dy) of the IR image relative to the depth image, paper Eq. 2:
+        depth(x, y) = depth_o(x − dx, y − dy). (5, 4) on the Kinect v1.
+    """
+
+    focal_px: float = 580.0
+    baseline_m: float = 0.075
+    doff: float = 1090.0
+    reference_distance_m: float = 1.2
+    min_range_m: float = 0.5
+    max_range_m: float = 4.0
+    offset_px: tuple[float, float] = (5.0, 4.0)
+
+    def __post_init__(self):
+        if not (self.focal_px > 0 and self.baseline_m > 0):
+            raise ModelError(f"depth model needs focal_px > 0 and baseline_m > 0, found "
+                             f"{self.focal_px}, {self.baseline_m}")
+        if not (0 < self.min_range_m < self.max_range_m):
+            raise ModelError(f"depth range must satisfy 0 < min < max, found "
+                             f"[{self.min_range_m}, {self.max_range_m}] m")
+        if self.disparity_from_z(self.min_range_m) * 8 > self.doff:
+            raise ModelError(f"min_range_m {self.min_range_m} m needs raw < 0 with doff {self.doff}")
+        object.__setattr__(self, "offset_px", tuple(float(v) for v in self.offset_px))
+
+    @property
+    def fb(self) -> float:
+        """focal × baseline (px·m): disparity d = fb / z."""
+        return self.focal_px * self.baseline_m
+
+    def disparity_from_z(self, z_m):
+        """Disparity (px) of a point at depth ``z_m`` (metres, along the optical axis)."""
+        with np.errstate(divide="ignore"):
+            return self.fb / np.asarray(z_m, dtype=np.float64)
+
+    def z_from_disparity(self, d_px):
+        """Depth z (m) from disparity (px); NaN where d ≤ 0."""
+        d = np.asarray(d_px, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(d > 0, self.fb / d, np.nan)
+
+    def raw_from_disparity(self, d_px) -> np.ndarray:
+        """11-bit raw values (uint16) from disparity (px), rounded to 1/8 px as the chip does;
+        2047 where the result is out of range or the input is NaN."""
+        d = np.asarray(d_px, dtype=np.float64)
+        raw = np.rint(self.doff - 8.0 * d)
+        with np.errstate(invalid="ignore"):
+            z = self.z_from_raw_float(raw)
+            ok = np.isfinite(raw) & (raw >= 0) & (raw <= RAW_MAX_VALID) & (z >= self.min_range_m) & (z <= self.max_range_m)
+        return np.where(ok, raw, RAW_INVALID).astype(np.uint16)
+
+    def raw_from_z(self, z_m) -> np.ndarray:
+        """11-bit raw values (uint16) of depths in metres (2047 outside the working range)."""
+        return self.raw_from_disparity(self.disparity_from_z(z_m))
+
+    def disparity_from_raw(self, raw) -> np.ndarray:
+        """Disparity (px) of raw values; NaN for 2047."""
+        r = np.asarray(raw, dtype=np.float64)
+        return np.where(r < RAW_INVALID, (self.doff - r) / 8.0, np.nan)
+
+    def z_from_raw_float(self, raw) -> np.ndarray:
+        r = np.asarray(raw, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = (self.doff - r) / 8.0
+            return np.where(d > 0, self.fb / d, np.nan)
+
+    def z_from_raw(self, raw) -> np.ndarray:
+        """Depth z (m, float64) of raw values; NaN for 2047 (no data)."""
+        r = np.asarray(raw)
+        return np.where(r < RAW_INVALID, self.z_from_raw_float(r), np.nan)
+
+    def quantization_step_m(self, z_m):
+        """Distance (m) between neighbouring raw levels at depth z: ≈ z² / (8·f·b)."""
+        z = np.asarray(z_m, dtype=np.float64)
+        d = self.disparity_from_z(z)
+        return self.fb / (d - 0.0625) - self.fb / (d + 0.0625)
+
+    @staticmethod
+    def sigma_z_m(z_m):
+        """Random depth error (1σ, m) at depth z: Khoshelham & Elberink 2012, 1.425e-3·z²."""
+        z = np.asarray(z_m, dtype=np.float64)
+        return 1.425e-3 * z * z
+
+    def raw_range(self) -> tuple[int, int]:
+        """Smallest and largest valid raw value within the working range."""
+        return int(np.ceil(self.doff - 8 * self.disparity_from_z(self.min_range_m))), \
+            int(np.floor(self.doff - 8 * self.disparity_from_z(self.max_range_m)))
+
+
+def shift_image(image: np.ndarray, dx: int, dy: int, fill) -> np.ndarray:
+    """out(x, y) = image(x − dx, y − dy); pixels shifted in from outside get ``fill``."""
+    out = np.full_like(image, fill)
+    h, w = image.shape[:2]
+    xs_out = slice(max(dx, 0), w + min(dx, 0))
+    xs_in = slice(max(-dx, 0), w + min(-dx, 0))
+    ys_out = slice(max(dy, 0), h + min(dy, 0))
+    ys_in = slice(max(-dy, 0), h + min(-dy, 0))
+    out[ys_out, xs_out] = image[ys_in, xs_in]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class KinectModel:
+    """One Kinect v1: IR camera (the sensor frame), RGB camera, T_rgb_ir and depth model.
+
+    Parameters
+    ----------
+    ir, rgb : CameraModel
+        Intrinsics of the IR and the colour camera (640×480 each).
+    T_rgb_ir : ndarray, shape (4, 4)
+        Maps points in the IR camera frame to the RGB camera frame (metres).
+    depth : DepthModel
+        The PS1080 depth model, with the (5, 4) px offset of paper Eq. 2.
+    """
+
+    ir: CameraModel
+    rgb: CameraModel
+    T_rgb_ir: np.ndarray = field(default_factory=lambda: make_T(np.eye(3), [-0.025, 0, 0]))
+    depth: DepthModel = field(default_factory=DepthModel)
+
+    def __post_init__(self):
+        object.__setattr__(self, "T_rgb_ir", check_T(self.T_rgb_ir, "T_rgb_ir"))
+
+    @property
+    def T_ir_rgb(self) -> np.ndarray:
+        return invert_T(self.T_rgb_ir)
+
+    @property
+    def baseline_m(self) -> float:
+        return self.depth.baseline_m
+
+    @property
+    def T_ir_projector(self) -> np.ndarray:
+        """The projector's frame: the IR camera's orientation, ``baseline_m`` along its +x."""
+        return make_T(np.eye(3), [self.depth.baseline_m, 0.0, 0.0])
+
+    def with_(self, **changes) -> "KinectModel":
+        return replace(self, **changes)
+
+    def undo_depth_offset(self, raw_o: np.ndarray) -> np.ndarray:
+        """Paper Eq. 2: the raw depth image (H, W) aligned with the IR image,
+        depth(x, y) = depth_o(x − 5, y − 4); pixels with no source get 2047."""
+        dx, dy = (int(round(v)) for v in self.depth.offset_px)
+        return shift_image(raw_o, dx, dy, RAW_INVALID)
+
+    def apply_depth_offset(self, raw: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`undo_depth_offset`: what the sensor outputs from IR-aligned raw."""
+        dx, dy = (int(round(v)) for v in self.depth.offset_px)
+        return shift_image(raw, -dx, -dy, RAW_INVALID)

@@ -1,0 +1,1 @@
+"""Images + calibration → one model (later issues)."""

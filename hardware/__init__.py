@@ -1,0 +1,1 @@
+"""Where frames come from: devices, the PyUSB driver, recordings (later issues)."""

@@ -1,0 +1,109 @@
+"""Scene objects: a shape, a material (optionally textured) and a pose in the world.
+
+Shapes are described in their own frame; ``T_world_obj`` places them. The renderer turns them
+into Mitsuba shapes. A texture maps points in the object frame to albedos, so a printed target
+is exact at any resolution (no bitmap).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Union
+
+import numpy as np
+
+from calib.errors import ModelError
+from calib.transforms import check_T, make_T
+from scenes.materials import Material
+
+# texture(points_obj (N, 3)) -> (nir_albedo (N,), rgb_albedo (N, 3))
+Texture = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class Rectangle:
+    """A flat rectangle in the object's x–y plane, centred on the origin, seen from both sides.
+
+    width_m along x, height_m along y.
+    """
+
+    width_m: float
+    height_m: float
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box centred on the object origin, sizes (x, y, z) in metres."""
+
+    size_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class TriangleMesh:
+    """Vertices (V, 3) in metres and faces (F, 3) int indices, in the object frame."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def __post_init__(self):
+        v = np.asarray(self.vertices, dtype=np.float64)
+        f = np.asarray(self.faces, dtype=np.int64)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+            raise ModelError(f"triangle mesh needs vertices (V, 3) and faces (F, 3), found "
+                             f"{v.shape} and {f.shape}")
+        if len(f) and (f.min() < 0 or f.max() >= len(v)):
+            raise ModelError(f"triangle mesh faces index vertices 0..{len(v) - 1}, found {f.min()}..{f.max()}")
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f)
+
+
+Shape = Union[Rectangle, Box, TriangleMesh]
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """One thing in the scene.
+
+    Parameters
+    ----------
+    name : str
+        Unique within a scene (reports and masks refer to it).
+    shape : Rectangle | Box | TriangleMesh
+    material : Material
+        Its reflectance; a ``texture`` overrides the albedos point by point.
+    T_world_obj : ndarray (4, 4)
+        Maps object-frame points to the world.
+    texture : callable or None
+        ``texture(points_obj (N, 3)) -> (nir (N,), rgb (N, 3))``.
+    """
+
+    name: str
+    shape: Shape
+    material: Material
+    T_world_obj: np.ndarray = field(default_factory=lambda: np.eye(4))
+    texture: Texture | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "T_world_obj", check_T(self.T_world_obj, f"object '{self.name}': T_world_obj"))
+
+    def moved(self, T_world_obj: np.ndarray) -> "SceneObject":
+        return SceneObject(self.name, self.shape, self.material, T_world_obj, self.texture)
+
+
+def floor(size_m: float = 20.0, material: Material | None = None, name: str = "floor") -> SceneObject:
+    """The floor: the plane z = 0 of the world, ``size_m`` square."""
+    from scenes.materials import CONCRETE
+    return SceneObject(name, Rectangle(size_m, size_m), material or CONCRETE, np.eye(4))
+
+
+def wall(center, normal, width_m: float, height_m: float, material: Material | None = None,
+         name: str = "wall") -> SceneObject:
+    """A vertical or arbitrary flat wall centred at ``center`` facing along ``normal``."""
+    from scenes.materials import WALL_PAINT
+    n = np.asarray(normal, dtype=np.float64)
+    n /= np.linalg.norm(n)
+    up = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(up, n)
+    x /= np.linalg.norm(x)
+    y = np.cross(n, x)
+    return SceneObject(name, Rectangle(width_m, height_m), material or WALL_PAINT,
+                       make_T(np.stack([x, y, n], 1), center))

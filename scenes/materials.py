@@ -1,0 +1,78 @@
+"""Materials with separate near-IR (830 nm) and visible reflectance.
+
+A Kinect sees a surface twice: its IR camera at the projector's 830 nm, its RGB camera in the
+visible. The two reflectances differ (carbon toner is black in both; many dyes are black in the
+visible and pale at 830 nm), so every material carries both.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.errors import ModelError
+
+
+@dataclass(frozen=True)
+class Material:
+    """Reflectance of a surface.
+
+    Parameters
+    ----------
+    name : str
+    nir_albedo : float
+        Diffuse (Lambertian) reflectance at 830 nm, in [0, 1].
+    rgb_albedo : tuple of 3 floats
+        Diffuse reflectance in linear R, G, B, each in [0, 1].
+    specular : float
+        Weight of a glossy (Blinn–Phong) lobe, same in both bands; 0 for matte surfaces.
+    shininess : float
+        Blinn–Phong exponent of that lobe (higher = tighter highlight).
+    nir_transmission : float
+        Fraction of 830 nm light that passes through (glass: ≈ 1, tinted glass < 1). A camera
+        ray through a surface with transmission ≥ 0.5 does not stop there in the IR.
+    """
+
+    name: str
+    nir_albedo: float
+    rgb_albedo: tuple[float, float, float]
+    specular: float = 0.0
+    shininess: float = 40.0
+    nir_transmission: float = 0.0
+
+    def __post_init__(self):
+        vals = [self.nir_albedo, *self.rgb_albedo, self.specular, self.nir_transmission]
+        if len(self.rgb_albedo) != 3 or not all(0.0 <= float(v) <= 1.0 for v in vals):
+            raise ModelError(f"material '{self.name}': albedos, specular and transmission must be "
+                             f"in [0, 1] with 3 RGB values, found nir={self.nir_albedo}, "
+                             f"rgb={self.rgb_albedo}, specular={self.specular}, "
+                             f"transmission={self.nir_transmission}")
+
+
+# A3 laser-printer paper and carbon toner: toner absorbs at 830 nm as in the visible, so the
+# board is as clear in the lamp-lit IR image as in colour (paper §3.1.1, Fig. 1c–d).
+PAPER = Material("paper", nir_albedo=0.80, rgb_albedo=(0.82, 0.82, 0.80))
+TONER = Material("toner", nir_albedo=0.05, rgb_albedo=(0.04, 0.04, 0.04))
+MATTE_WHITE = Material("matte_white", nir_albedo=0.75, rgb_albedo=(0.75, 0.75, 0.75))
+FOAM_BOARD = Material("foam_board", nir_albedo=0.85, rgb_albedo=(0.85, 0.85, 0.83))
+CONCRETE = Material("concrete", nir_albedo=0.35, rgb_albedo=(0.30, 0.29, 0.27))
+WALL_PAINT = Material("wall_paint", nir_albedo=0.70, rgb_albedo=(0.72, 0.70, 0.65))
+GREY_CARD = Material("grey_card", nir_albedo=0.45, rgb_albedo=(0.18, 0.18, 0.18))
+
+
+def as_material(m: Material | str) -> Material:
+    """Look up a built-in material by name, or pass a Material through."""
+    if isinstance(m, Material):
+        return m
+    table = {x.name: x for x in (PAPER, TONER, MATTE_WHITE, FOAM_BOARD, CONCRETE, WALL_PAINT, GREY_CARD)}
+    if m not in table:
+        raise ModelError(f"unknown material '{m}'; built-in materials are {sorted(table)}")
+    return table[m]
+
+
+def mix(a: Material, b: Material, w_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point blend of two materials' (nir (N,), rgb (N, 3)) albedos; ``w_b`` (N,) in [0, 1]."""
+    w = np.asarray(w_b, dtype=np.float64)
+    nir = (1 - w) * a.nir_albedo + w * b.nir_albedo
+    rgb = (1 - w)[:, None] * np.asarray(a.rgb_albedo) + w[:, None] * np.asarray(b.rgb_albedo)
+    return nir, rgb

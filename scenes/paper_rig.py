@@ -1,0 +1,116 @@
+"""The paper's five-Kinect rig (Macknoja et al., §4.1, Fig. 5, Tables 1 and 2).
+
+Intrinsics and distortion are exactly Table 1 (IR and RGB); the RGB↔IR extrinsics are Table 2.
+
+How Table 2 is read. It lists T_x, T_y, T_z (cm) and R_x, R_y, R_z (degrees) "between RGB and
+IR". On the Kinect v1 the RGB camera sits between the IR camera and the projector, ≈ 2.5 cm along
+the IR camera's +x axis (the projector is 7.5 cm along +x; ROS openni tf puts the RGB frame 2.5 cm
+to the right of the depth frame). The positive T_x ≈ 2.5 cm therefore is the RGB camera's
+position in the IR frame: T_ir_rgb = [R | t] with t = (T_x, T_y, T_z) cm and
+R = Rz(R_z) · Ry(R_y) · Rx(R_x) (rotations about the IR axes x, then y, then z, in degrees).
+The model stores the inverse, T_rgb_ir = T_ir_rgb⁻¹. The rotations are below 0.02°, so the order
+of the three is immaterial at this precision.
+
+Layout (§4.1): five sensors 1.0 m above the floor with horizontal optical axes; K0, K1, K2 in a
+line along the vehicle's side, looking across it (+y); K3 and K4 beyond the ends, turned 65°
+towards the vehicle. K1 is the reference. World: z up, floor z = 0, the vehicle's length along x,
+centred on the origin, its near side at y ≈ −0.9 m (car) to −1.0 m (van). K0–K2 stand 2.2 m from
+the car's side (z from 0.1 to 1.9 m within view: each covers the full height), 1.75 m apart, so
+neighbours' views overlap by ≈ 0.65 m on the side; K3/K4 see the ends and the last ≈ 0.8 m of
+the side, within 3 m. Pairs calibrated in §4.3: (K1, K0), (K1, K2), (K2, K3), (K0, K4).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from calib.camera import CameraModel
+from calib.kinect import DepthModel, KinectModel
+from calib.rig import Rig, RigSensor
+from calib.transforms import R_from_euler_xyz_deg, invert_T, look_at, make_T
+
+SENSOR_NAMES = ("K0", "K1", "K2", "K3", "K4")
+REFERENCE = "K1"
+
+# Table 1: (fx, fy, Ox, Oy, reprojection error px)
+TABLE1_IR = {
+    "K0": (584.2, 582.6, 326.7, 233.5, 0.136),
+    "K1": (585.9, 583.8, 325.2, 242.3, 0.148),
+    "K2": (597.7, 595.7, 322.2, 232.1, 0.131),
+    "K3": (599.0, 597.1, 331.5, 240.3, 0.157),
+    "K4": (581.7, 579.5, 319.6, 246.3, 0.145),
+}
+TABLE1_RGB = {
+    "K0": (517.9, 516.7, 321.0, 245.6, 0.127),
+    "K1": (518.8, 517.0, 331.1, 261.4, 0.124),
+    "K2": (535.7, 537.3, 336.2, 252.8, 0.129),
+    "K3": (525.1, 523.0, 322.1, 255.1, 0.153),
+    "K4": (517.2, 515.2, 319.7, 254.8, 0.146),
+}
+# Table 1, distortion (k1, k2, p1, p2, k3). The paper's fourth block is headed "IR" by a typo;
+# its k_RGB symbols say it is the colour camera's.
+TABLE1_IR_DIST = {
+    "K0": (-0.1193, 0.5768, 0.0011, 0.0037, -0.8692),
+    "K1": (-0.1323, 0.6297, -0.0004, 0.0028, -0.9595),
+    "K2": (-0.1279, 0.7134, 0.0003, 0.0014, -1.2258),
+    "K3": (-0.1505, 0.6235, 0.0004, 0.0033, -0.9402),
+    "K4": (-0.1394, 0.7395, 0.0019, 0.0018, -1.2704),
+}
+TABLE1_RGB_DIST = {
+    "K0": (0.2663, -0.8656, 0.0015, -0.0053, 1.0156),
+    "K1": (0.2918, -1.0374, -0.0012, -0.0056, 1.4310),
+    "K2": (0.2914, -1.1027, -0.0002, -0.0009, 1.5614),
+    "K3": (0.2516, -0.9045, -0.0015, 0.0017, 1.1420),
+    "K4": (0.2380, -0.8270, -0.0010, 0.0020, 1.0251),
+}
+# Table 2: T_x, T_y, T_z (cm), R_x, R_y, R_z (degrees) — see the module docstring.
+TABLE2 = {
+    "K0": (2.50, 0.0231, 0.3423, 0.0017, 0.0018, -0.0082),
+    "K1": (2.46, -0.0168, -0.1426, 0.0049, 0.0032, 0.0112),
+    "K2": (2.41, -0.0426, -0.3729, 0.0027, 0.0065, -0.0075),
+    "K3": (2.49, 0.0153, 0.2572, -0.0046, 0.0074, 0.0035),
+    "K4": (2.47, 0.0374, 0.3120, 0.0052, 0.0035, 0.0045),
+}
+PAPER_PAIRS = (("K1", "K0"), ("K1", "K2"), ("K2", "K3"), ("K0", "K4"))
+
+# Layout (world frame), metres and degrees: position of each IR camera and its yaw, the angle
+# of its optical axis from +y towards −x (so K3, at the +x end, turns towards −x).
+MOUNT_HEIGHT_M = 1.0
+SIDE_STANDOFF_Y_M = -3.1          # K0–K2: 2.2 m from a car side at y = −0.9
+SPACING_M = 1.75
+END_TURN_DEG = 65.0
+LAYOUT = {
+    "K4": ((-4.2, -1.9), -END_TURN_DEG),
+    "K0": ((-SPACING_M, SIDE_STANDOFF_Y_M), 0.0),
+    "K1": ((0.0, SIDE_STANDOFF_Y_M), 0.0),
+    "K2": ((SPACING_M, SIDE_STANDOFF_Y_M), 0.0),
+    "K3": ((4.2, -1.9), END_TURN_DEG),
+}
+
+
+def paper_kinect(name: str) -> KinectModel:
+    """The Kinect model of sensor ``name`` (K0–K4) from the paper's Tables 1 and 2."""
+    fx, fy, cx, cy, _ = TABLE1_IR[name]
+    ir = CameraModel(640, 480, fx, fy, cx, cy, TABLE1_IR_DIST[name])
+    fx, fy, cx, cy, _ = TABLE1_RGB[name]
+    rgb = CameraModel(640, 480, fx, fy, cx, cy, TABLE1_RGB_DIST[name])
+    tx, ty, tz, rx, ry, rz = TABLE2[name]
+    T_ir_rgb = make_T(R_from_euler_xyz_deg(rx, ry, rz), np.array([tx, ty, tz]) / 100.0)
+    return KinectModel(ir=ir, rgb=rgb, T_rgb_ir=invert_T(T_ir_rgb),
+                       depth=DepthModel(focal_px=ir.fx))
+
+
+def T_world_sensor_layout(name: str) -> np.ndarray:
+    """World pose of sensor ``name``'s IR camera in the paper's layout."""
+    (x, y), yaw_deg = LAYOUT[name]
+    yaw = np.radians(yaw_deg)
+    eye = np.array([x, y, MOUNT_HEIGHT_M])
+    forward = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    return look_at(eye, eye + forward, up=(0.0, 0.0, 1.0))
+
+
+def paper_rig() -> Rig:
+    """The paper's rig: K0–K4 with Tables 1–2 models, K1 the reference, laid out as Fig. 5."""
+    T_world_ref = T_world_sensor_layout(REFERENCE)
+    T_ref_world = invert_T(T_world_ref)
+    sensors = [RigSensor(n, paper_kinect(n), T_ref_world @ T_world_sensor_layout(n)) for n in SENSOR_NAMES]
+    return Rig(tuple(sensors), REFERENCE, T_world_ref, name="paper")

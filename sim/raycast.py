@@ -1,0 +1,182 @@
+"""Scene → Mitsuba, and the ray queries the renderer is built on.
+
+Mitsuba (LLVM backend) does all the geometry: camera rays, and shadow rays toward the projector
+and the lamps. Shading is done by ``sim.shading`` on the hits. Each camera pixel's rays are made
+from the exact lens model (``CameraModel.rays``), so lens distortion is in the geometry itself and
+no image is ever warped.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.camera import CameraModel
+from calib.errors import KinectnetError
+from scenes.geometry import Box, Rectangle, TriangleMesh
+from scenes.scene import Scene
+from sim.mitsuba_backend import mitsuba
+
+BANDS = ("nir", "rgb")
+
+
+@dataclass
+class Hits:
+    """First hits of a bundle of rays (N rays).
+
+    Attributes
+    ----------
+    t : (N,) float64
+        Distance along the (unit) ray in metres; inf where nothing was hit.
+    p : (N, 3) float64
+        Hit points in the world (NaN where nothing was hit).
+    n : (N, 3) float64
+        Unit surface normals in the world, turned to face the ray's origin.
+    obj : (N,) int64
+        Index of the hit object in ``scene.objects``; −1 where nothing was hit.
+    """
+
+    t: np.ndarray
+    p: np.ndarray
+    n: np.ndarray
+    obj: np.ndarray
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.obj >= 0
+
+
+def _shape_dict(mi, obj, key):
+    T = obj.T_world_obj
+    shape = obj.shape
+    if isinstance(shape, Rectangle):
+        S = np.diag([shape.width_m / 2, shape.height_m / 2, 1.0, 1.0])
+        return {"type": "rectangle", "to_world": mi.ScalarTransform4f(T @ S)}
+    if isinstance(shape, Box):
+        sx, sy, sz = shape.size_m
+        S = np.diag([sx / 2, sy / 2, sz / 2, 1.0])
+        return {"type": "cube", "to_world": mi.ScalarTransform4f(T @ S)}
+    if isinstance(shape, TriangleMesh):
+        v = shape.vertices @ T[:3, :3].T + T[:3, 3]
+        mesh = mi.Mesh(key, vertex_count=len(v), face_count=len(shape.faces), has_vertex_normals=False)
+        params = mi.traverse(mesh)
+        params["vertex_positions"] = mi.Float(v.astype(np.float32).ravel())
+        params["faces"] = mi.UInt32(shape.faces.astype(np.uint32).ravel())
+        params.update()
+        return mesh
+    raise KinectnetError(f"object '{obj.name}': unsupported shape type {type(shape).__name__}")
+
+
+class MitsubaScene:
+    """A :class:`scenes.scene.Scene` loaded into Mitsuba for one band.
+
+    In the ``nir`` band, objects that pass most 830 nm light (``nir_transmission ≥ 0.5``: clear
+    glass) are left out, so IR rays go through them, as on the real sensor.
+    """
+
+    def __init__(self, scene: Scene, band: str = "nir"):
+        if band not in BANDS:
+            raise ValueError(f"band must be one of {BANDS}, found {band!r}")
+        mi = mitsuba()
+        self.mi = mi
+        self.scene = scene
+        self.band = band
+        d = {"type": "scene"}
+        keys = {}
+        for i, obj in enumerate(scene.objects):
+            if band == "nir" and obj.material.nir_transmission >= 0.5:
+                continue
+            key = f"o{i}"
+            d[key] = _shape_dict(mi, obj, key)
+            keys[key] = i
+        self.empty = len(keys) == 0
+        self._mi_scene = mi.load_dict(d)
+        import drjit as dr
+        self._dr = dr
+        ids = {}
+        for sh in self._mi_scene.shapes():
+            ids[int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(sh)).numpy()[0])] = keys[sh.id()]
+        size = (max(ids) + 1) if ids else 1
+        self._id_to_obj = np.full(size + 1, -1, dtype=np.int64)
+        for k, v in ids.items():
+            self._id_to_obj[k] = v
+
+    def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
+        """First hits of rays from ``origin`` (3,) or (N, 3) along unit ``dirs`` (N, 3)."""
+        mi, dr = self.mi, self._dr
+        n = len(dirs)
+        if self.empty:
+            return Hits(np.full(n, np.inf), np.full((n, 3), np.nan), np.zeros((n, 3)), np.full(n, -1, np.int64))
+        o = np.broadcast_to(np.asarray(origin, dtype=np.float32), (n, 3)) if np.ndim(origin) == 2 else None
+        d32 = np.ascontiguousarray(dirs, dtype=np.float32)
+        if o is None:
+            org = mi.Point3f(*[float(v) for v in origin])
+        else:
+            org = mi.Point3f(o[:, 0], o[:, 1], o[:, 2])
+        ray = mi.Ray3f(org, mi.Vector3f(d32[:, 0], d32[:, 1], d32[:, 2]))
+        si = self._mi_scene.ray_intersect(ray, mi.RayFlags.Minimal | mi.RayFlags.ShadingFrame, True)
+        sid = dr.reinterpret_array(mi.UInt32, si.shape)
+        t = si.t.numpy().astype(np.float64)
+        nn = si.n.numpy().astype(np.float64)
+        if nn.shape[0] == 3 and nn.shape[1] == n and n != 3:
+            nn = nn.T
+        sid = sid.numpy()
+        valid = np.isfinite(t) & (t < 1e30)
+        obj = np.where(valid, self._id_to_obj[np.clip(sid, 0, len(self._id_to_obj) - 1)], -1)
+        valid &= obj >= 0
+        t = np.where(valid, t, np.inf)
+        o64 = np.asarray(origin, dtype=np.float64)
+        p = np.where(valid[:, None], o64 + dirs * np.where(valid, t, 0)[:, None], np.nan)
+        # face the normal toward the viewer (all our surfaces are seen from both sides)
+        flip = np.sum(nn * dirs, axis=1) > 0
+        nn[flip] *= -1
+        # Recompute the hit point from float64 distance: Mitsuba's float32 point is ~1e-7·range off.
+        return Hits(t, p, nn, obj.astype(np.int64))
+
+    def occluded(self, points: np.ndarray, normals: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """True where the segment from each point (N, 3) to ``target`` (3,) or (N, 3) is blocked.
+
+        Rays start a little off the surface along its normal, so a surface does not shadow itself.
+        """
+        mi = self.mi
+        n = len(points)
+        if self.empty or n == 0:
+            return np.zeros(n, dtype=bool)
+        eps = 1e-4 * (1.0 + np.abs(points).max(axis=1, keepdims=True))
+        start = points + normals * eps
+        to = np.asarray(target, dtype=np.float64) - start
+        dist = np.linalg.norm(to, axis=1)
+        d = to / dist[:, None]
+        s = np.ascontiguousarray(start, dtype=np.float32)
+        dd = np.ascontiguousarray(d, dtype=np.float32)
+        ray = mi.Ray3f(mi.Point3f(s[:, 0], s[:, 1], s[:, 2]), mi.Vector3f(dd[:, 0], dd[:, 1], dd[:, 2]),
+                       mi.Float((dist * (1 - 1e-5) - eps[:, 0]).astype(np.float32)), mi.Float(0.0), mi.Color0f())
+        return self._mi_scene.ray_test(ray).numpy().astype(bool)
+
+
+_RAY_CACHE: dict = {}
+
+
+def subpixel_offsets(samples_per_axis: int) -> np.ndarray:
+    """Stratified sample offsets (S², 2) within a pixel, in pixels, centred on 0."""
+    k = int(samples_per_axis)
+    g = (np.arange(k) + 0.5) / k - 0.5
+    gx, gy = np.meshgrid(g, g)
+    return np.stack([gx.ravel(), gy.ravel()], 1)
+
+
+def camera_rays(camera: CameraModel, samples_per_axis: int = 1) -> np.ndarray:
+    """Unit ray directions (S, H·W, 3) in the camera frame for every pixel, S = samples²,
+    through the exact (distorted) lens model. Cached per camera."""
+    key = (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, tuple(camera.dist), samples_per_axis)
+    hit = _RAY_CACHE.get(key)
+    if hit is not None:
+        return hit
+    grid = camera.pixel_grid().reshape(-1, 2)
+    offs = subpixel_offsets(samples_per_axis)
+    rays = np.stack([camera.rays(grid + o) for o in offs])
+    rays.setflags(write=False)
+    if len(_RAY_CACHE) > 32:
+        _RAY_CACHE.clear()
+    _RAY_CACHE[key] = rays
+    return rays

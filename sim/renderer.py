@@ -1,0 +1,308 @@
+"""The synthetic Kinect: one sensor's IR (projector on, or blocked with lamps lit), raw depth
+made by correlation, and Bayer RGB, each with the exact truth it was made from.
+
+Per frame: Mitsuba casts one ray bundle per camera through the exact lens model (distortion
+included), ``sim.shading`` lights the hits (shadow rays toward the projector and the lamps),
+optics blur, exposure, detector noise and quantisation follow; depth comes from
+``sim.matching`` on the noisy 10-bit projector-on image, and carries the (5, 4) px offset.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from calib.camera import CameraModel
+from calib.kinect import KinectModel
+from calib.transforms import make_T
+from scenes.geometry import Rectangle, SceneObject
+from scenes.materials import Material
+from scenes.scene import Scene
+from sim.bayer import demosaic_grbg, mosaic_grbg
+from sim.errors import NothingInViewError
+from sim.matching import MatcherSettings, PS1080Matcher
+from sim.noise import IR_NOISE, RGB_NOISE, DetectorNoise
+from sim.pattern import DotPattern, make_dot_pattern
+from sim.raycast import MitsubaScene, camera_rays
+from sim.shading import Projector, shade_nir, shade_rgb
+
+IR_MAX = 1023  # 10-bit IR stream
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How frames are made.
+
+    Parameters
+    ----------
+    projector_samples, lamp_samples, rgb_samples : int
+        Rays per pixel per axis (stratified): projector-on IR (the pattern is pre-filtered, so 1
+        is exact on smooth surfaces), lamp-lit IR and RGB (sharp printed edges need more).
+    blur_sigma_px : float
+        Gaussian optics blur of both cameras (px).
+    projector_power : float
+        10-bit counts a white surface facing the projector at 1 m returns on a unit dot.
+    lamp_exposure : float
+        Lamp-lit IR: the 99.5th percentile of the image is exposed to this many counts (the
+        operator sets lamps and gain so the board is bright but not clipped).
+    rgb_exposure : float
+        Colour: the 99.5th percentile of the brightest channel is exposed to this fraction of 255
+        (the Kinect's colour camera runs auto exposure).
+    ir_noise, rgb_noise : DetectorNoise
+    matcher : MatcherSettings
+    pattern_seed : int
+        Seed of the projector's dot pattern (a Kinect's pattern is fixed; all units share one).
+    """
+
+    projector_samples: int = 1
+    lamp_samples: int = 3
+    rgb_samples: int = 3
+    blur_sigma_px: float = 0.45
+    projector_power: float = 350.0
+    lamp_exposure: float = 800.0
+    rgb_exposure: float = 0.85
+    ir_noise: DetectorNoise = IR_NOISE
+    rgb_noise: DetectorNoise = RGB_NOISE
+    matcher: MatcherSettings = field(default_factory=MatcherSettings)
+    pattern_seed: int = 0
+
+
+@dataclass
+class KinectFrame:
+    """What one sensor delivered at one instant, and the truth it was made from.
+
+    Attributes
+    ----------
+    ir : (480, 640) uint16 or None
+        10-bit IR image.
+    ir_projector : bool
+        Whether the projector lit the IR image (False: projector blocked).
+    lamps : bool
+        Whether lamps were lit.
+    raw_depth : (480, 640) uint16 or None
+        11-bit raw depth as the sensor outputs it, with the (5, 4) px offset; 2047 no data.
+    bayer : (480, 640) uint8 or None
+        GRBG Bayer colour image.
+    rgb : (480, 640, 3) uint8 or None
+        The Bayer image demosaiced (R, G, B order).
+    z_true : (480, 640) float32
+        True z (m, along the IR optical axis) of the surface seen at each IR pixel centre;
+        NaN where the ray hits nothing.
+    T_world_ir, T_world_rgb : (4, 4)
+        Poses of the two cameras.
+    """
+
+    sensor: str
+    ir: np.ndarray | None = None
+    ir_projector: bool = True
+    lamps: bool = False
+    raw_depth: np.ndarray | None = None
+    bayer: np.ndarray | None = None
+    rgb: np.ndarray | None = None
+    z_true: np.ndarray | None = None
+    T_world_ir: np.ndarray = field(default_factory=lambda: np.eye(4))
+    T_world_rgb: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+
+@functools.lru_cache(maxsize=4)
+def dot_pattern(seed: int) -> DotPattern:
+    """The dot pattern of ``seed`` (cached: drawing it takes a second)."""
+    return make_dot_pattern(seed)
+
+
+def _world_rays(camera: CameraModel, T_world_cam: np.ndarray, samples: int):
+    rays_cam = camera_rays(camera, samples)  # (S, N, 3)
+    ok = np.all(np.isfinite(rays_cam), axis=-1)
+    rc = np.where(ok[..., None], rays_cam, [0.0, 0.0, 1.0])
+    rw = rc.reshape(-1, 3) @ T_world_cam[:3, :3].T
+    return rw, ok.reshape(-1), rays_cam
+
+
+def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    if sigma <= 0:
+        return img
+    return cv2.GaussianBlur(img, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
+
+
+class KinectRenderer:
+    """Renders what one Kinect sees.
+
+    Parameters
+    ----------
+    kinect : KinectModel
+        The sensor's true model (intrinsics, distortion, T_rgb_ir, depth model).
+    settings : RenderSettings
+    name : str
+        The sensor's name, for errors and frames.
+    """
+
+    def __init__(self, kinect: KinectModel, settings: RenderSettings = RenderSettings(), name: str = "kinect"):
+        self.kinect = kinect
+        self.settings = settings
+        self.name = name
+        self.pattern = dot_pattern(settings.pattern_seed)
+        self._matcher = None
+
+    # --- lights ---------------------------------------------------------------------------
+    def projector(self, T_world_ir: np.ndarray) -> Projector:
+        """This sensor's projector as a light in the world."""
+        return Projector(T_world_ir @ self.kinect.T_ir_projector, self.pattern,
+                         self.settings.projector_power, name=f"{self.name} projector")
+
+    # --- the chip's reference -------------------------------------------------------------
+    @property
+    def matcher(self) -> PS1080Matcher:
+        """The correlation stage with its reference image, rendered once on first use: the
+        pattern on a white plane at the depth model's reference distance, no noise."""
+        if self._matcher is None:
+            ms = self.settings.matcher
+            P = ms.pad_px
+            ir = self.kinect.ir
+            # the chip's reference lives in the rectified (pinhole) geometry when it rectifies
+            dist = np.zeros(5) if ms.rectify else ir.dist
+            wide = CameraModel(ir.width + 2 * P, ir.height, ir.fx, ir.fy, ir.cx + P, ir.cy, dist)
+            z_ref = self.kinect.depth.reference_distance_m
+            plane = SceneObject("reference_plane", Rectangle(40.0, 40.0), Material("reference", 1.0, (1.0, 1.0, 1.0)),
+                                make_T(np.eye(3), [0.0, 0.0, z_ref]))
+            scene = Scene((plane,), (), ambient_nir=0.0)
+            laser, other = self._shade_ir(scene, np.eye(4), wide, [self.projector(np.eye(4))], True,
+                                          self.settings.projector_samples)
+            ref = _blur(laser + other, self.settings.blur_sigma_px)
+            self._matcher = PS1080Matcher(ref.astype(np.float32), ir, self.kinect.depth, ms)
+        return self._matcher
+
+    # --- IR -------------------------------------------------------------------------------
+    def _shade_ir(self, scene: Scene, T_world_ir, camera: CameraModel, projectors, lamps: bool, samples: int,
+                  mscene: MitsubaScene | None = None):
+        mscene = mscene or MitsubaScene(scene, "nir")
+        rw, ok, _ = _world_rays(camera, T_world_ir, samples)
+        origin = T_world_ir[:3, 3]
+        hits = mscene.cast(origin, rw)
+        hits.obj[~ok] = -1
+        laser, other = shade_nir(mscene, hits, origin, projectors, lamps)
+        S = samples * samples
+        shape = (S, camera.height, camera.width)
+        return laser.reshape(shape).mean(0), other.reshape(shape).mean(0)
+
+    def render_ir(self, scene: Scene, T_world_ir: np.ndarray, projector_on: bool = True,
+                  other_projectors=(), rng: np.random.Generator | None = None,
+                  mscene: MitsubaScene | None = None) -> np.ndarray:
+        """10-bit IR image (480, 640) uint16.
+
+        With ``projector_on`` this sensor's pattern (and any ``other_projectors`` that are on at
+        the same time) lights the scene; otherwise the projector is blocked and only the lamps
+        and the room light reach the camera, exposed automatically.
+        """
+        rng = rng if rng is not None else np.random.default_rng(0)
+        s = self.settings
+        projectors = ([self.projector(T_world_ir)] + list(other_projectors)) if projector_on else list(other_projectors)
+        samples = s.projector_samples if projector_on else s.lamp_samples
+        laser, other = self._shade_ir(scene, T_world_ir, self.kinect.ir, projectors, True, samples, mscene)
+        laser = _blur(laser, s.blur_sigma_px)
+        other = _blur(other, s.blur_sigma_px)
+        if not projector_on:
+            peak = float(np.percentile(laser + other, 99.5))
+            gain = s.lamp_exposure / peak if peak > 0 else 1.0
+            laser, other = laser * gain, other * gain
+        img = s.ir_noise.apply(laser, other, rng)
+        return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16)
+
+    def render_depth(self, ir_projector: np.ndarray) -> np.ndarray:
+        """Raw depth (480, 640) uint16 from a projector-on IR image, as the sensor outputs it:
+        correlated against the reference, 11-bit, with the (5, 4) px offset of paper Eq. 2."""
+        return self.kinect.apply_depth_offset(self.matcher.raw(ir_projector))
+
+    # --- RGB ------------------------------------------------------------------------------
+    def render_rgb(self, scene: Scene, T_world_ir: np.ndarray, rng: np.random.Generator | None = None,
+                   mscene: MitsubaScene | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(Bayer GRBG (480, 640) uint8, demosaiced RGB (480, 640, 3) uint8)."""
+        rng = rng if rng is not None else np.random.default_rng(0)
+        s = self.settings
+        cam = self.kinect.rgb
+        T_world_rgb = T_world_ir @ self.kinect.T_ir_rgb
+        mscene = mscene or MitsubaScene(scene, "rgb")
+        rw, ok, _ = _world_rays(cam, T_world_rgb, s.rgb_samples)
+        origin = T_world_rgb[:3, 3]
+        hits = mscene.cast(origin, rw)
+        hits.obj[~ok] = -1
+        lin = shade_rgb(mscene, hits, origin)
+        S = s.rgb_samples ** 2
+        lin = lin.reshape(S, cam.height, cam.width, 3).mean(0).astype(np.float32)
+        lin = _blur(lin, s.blur_sigma_px)
+        peak = float(np.percentile(lin.max(axis=2), 99.5))
+        lin = lin * (s.rgb_exposure / peak if peak > 0 else 1.0)
+        # sRGB-like encoding of a linear sensor, then the Bayer mosaic and its noise in 8-bit units
+        enc = 255.0 * np.where(lin <= 0.0031308, 12.92 * lin, 1.055 * np.power(np.maximum(lin, 0), 1 / 2.4) - 0.055)
+        bayer_f = mosaic_grbg(enc)
+        bayer_f = s.rgb_noise.apply(np.zeros_like(bayer_f), bayer_f, rng)
+        bayer = np.clip(np.rint(bayer_f), 0, 255).astype(np.uint8)
+        return bayer, demosaic_grbg(bayer)
+
+    # --- truth ----------------------------------------------------------------------------
+    def true_z(self, scene: Scene, T_world_ir: np.ndarray, mscene: MitsubaScene | None = None) -> np.ndarray:
+        """True z (480, 640) float32 in metres of the surface seen at each IR pixel centre,
+        NaN where nothing is hit (glass is transparent to the IR, as on the sensor)."""
+        mscene = mscene or MitsubaScene(scene, "nir")
+        rw, ok, rays_cam = _world_rays(self.kinect.ir, T_world_ir, 1)
+        hits = mscene.cast(T_world_ir[:3, 3], rw)
+        z = hits.t * rays_cam.reshape(-1, 3)[:, 2]
+        z[~(ok & hits.valid)] = np.nan
+        return z.reshape(self.kinect.ir.height, self.kinect.ir.width).astype(np.float32)
+
+    # --- everything at once -------------------------------------------------------------
+    def render(self, scene: Scene, T_world_ir: np.ndarray, streams=("ir_projector", "depth", "rgb"),
+               seed: int = 0, other_projectors=()) -> KinectFrame:
+        """Render the requested streams of one frame.
+
+        Parameters
+        ----------
+        scene : Scene
+        T_world_ir : (4, 4)
+            Pose of this sensor's IR camera.
+        streams : iterable of str
+            Any of ``ir_projector`` (IR with the projector on), ``ir_lamps`` (projector blocked,
+            lamps lit), ``depth`` (needs the projector on; renders its IR if not asked for),
+            ``rgb``.
+        seed : int
+            Seeds all noise of this frame: the same seed gives the same arrays.
+        other_projectors : sequence of Projector
+            Other sensors' projectors that are on at the same time (interference).
+
+        Raises
+        ------
+        NothingInViewError
+            If the IR camera sees nothing of the scene.
+        ValueError
+            For an unknown stream name, or both IR modes at once.
+        """
+        streams = tuple(streams)
+        known = {"ir_projector", "ir_lamps", "depth", "rgb"}
+        unknown = [s for s in streams if s not in known]
+        if unknown:
+            raise ValueError(f"unknown stream(s) {unknown}; expected some of {sorted(known)}")
+        if "ir_projector" in streams and "ir_lamps" in streams:
+            raise ValueError("a frame has one IR image: ask for 'ir_projector' or 'ir_lamps', not both")
+        rng = np.random.default_rng(seed)
+        rng_ir, rng_rgb = rng.spawn(2)
+        nir = MitsubaScene(scene, "nir")
+        z = self.true_z(scene, T_world_ir, nir)
+        if not np.isfinite(z).any():
+            raise NothingInViewError(f"sensor {self.name} sees nothing: none of its IR camera's "
+                                     f"{z.size} rays hits an object of the scene "
+                                     f"({len(scene.objects)} objects); check its pose")
+        frame = KinectFrame(self.name, z_true=z, T_world_ir=np.asarray(T_world_ir, dtype=np.float64),
+                            T_world_rgb=T_world_ir @ self.kinect.T_ir_rgb, lamps=bool(scene.lamps))
+        if "ir_lamps" in streams:
+            frame.ir = self.render_ir(scene, T_world_ir, False, other_projectors, rng_ir, nir)
+            frame.ir_projector = False
+        if "ir_projector" in streams or "depth" in streams:
+            ir = self.render_ir(scene, T_world_ir, True, other_projectors, rng_ir, nir)
+            if "ir_projector" in streams:
+                frame.ir, frame.ir_projector = ir, True
+            if "depth" in streams:
+                frame.raw_depth = self.render_depth(ir)
+        if "rgb" in streams:
+            frame.bayer, frame.rgb = self.render_rgb(scene, T_world_ir, rng_rgb)
+        return frame
