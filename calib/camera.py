@@ -79,6 +79,21 @@ class CameraModel:
     def has_distortion(self) -> bool:
         return bool(np.any(self.dist != 0))
 
+    @property
+    def max_radius2(self) -> float:
+        """Largest squared normalised radius r² where the radial distortion is still one-to-one.
+
+        Beyond the first zero of d(r·radial(r))/dr the polynomial folds back, so points far
+        outside the field of view would land inside the image; :meth:`project` returns NaN for
+        them. ``inf`` when the model never folds.
+        """
+        k1, k2, _, _, k3 = self.dist
+        # d/dr [r (1 + k1 r² + k2 r⁴ + k3 r⁶)] = 1 + 3 k1 u + 5 k2 u² + 7 k3 u³, u = r²
+        roots = np.roots([7 * k3, 5 * k2, 3 * k1, 1.0]) if (k1 or k2 or k3) else np.array([])
+        real = roots[np.abs(roots.imag) < 1e-12].real
+        pos = real[real > 0]
+        return float(pos.min()) if pos.size else float("inf")
+
     def without_distortion(self) -> "CameraModel":
         return replace(self, dist=np.zeros(5))
 
@@ -153,14 +168,19 @@ class CameraModel:
     def project(self, points_cam: np.ndarray, distort: bool = True) -> np.ndarray:
         """Project points (..., 3) in the camera frame (metres) to pixels (..., 2).
 
-        Points at or behind the camera (z ≤ 0) give NaN.
+        Points at or behind the camera (z ≤ 0), and points so far outside the field of view
+        that the distortion polynomial folds back (see :attr:`max_radius2`), give NaN.
         """
         p = np.asarray(points_cam, dtype=np.float64)
         z = p[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             xy = np.where((z > 0)[..., None], p[..., :2] / z[..., None], np.nan)
         if distort and self.has_distortion:
+            r2 = np.sum(xy * xy, axis=-1)
+            with np.errstate(invalid="ignore"):
+                folded = ~(r2 <= self.max_radius2)
             xy = self.distort_normalized(xy)
+            xy[folded] = np.nan
         return self.pixels_from_normalized(xy)
 
     def pixels_from_normalized(self, xy: np.ndarray) -> np.ndarray:

@@ -15,9 +15,11 @@ Layout (§4.1): five sensors 1.0 m above the floor with horizontal optical axes;
 line along the vehicle's side, looking across it (+y); K3 and K4 beyond the ends, turned 65°
 towards the vehicle. K1 is the reference. World: z up, floor z = 0, the vehicle's length along x,
 centred on the origin, its near side at y ≈ −0.9 m (car) to −1.0 m (van). K0–K2 stand 2.2 m from
-the car's side (z from 0.1 to 1.9 m within view: each covers the full height), 1.75 m apart, so
-neighbours' views overlap by ≈ 0.65 m on the side; K3/K4 see the ends and the last ≈ 0.8 m of
-the side, within 3 m. Pairs calibrated in §4.3: (K1, K0), (K1, K2), (K2, K3), (K0, K4).
+the car's side (z from 0.1 to 1.9 m within view: each covers the full height), 1.7 m apart; K3
+and K4 stand 4.42 m from the middle along x and 1.95 m out, turned 65°, seeing an end and the
+last metre of the side. Within the paper's working range (0.8–3 m, ``WORKING_RANGE_M``)
+neighbours' views overlap on the side by 0.54–0.98 m for the car and van (tests pin it).
+Pairs calibrated in §4.3: (K1, K0), (K1, K2), (K2, K3), (K0, K4).
 """
 from __future__ import annotations
 
@@ -71,19 +73,21 @@ TABLE2 = {
     "K4": (2.47, 0.0374, 0.3120, 0.0052, 0.0035, 0.0045),
 }
 PAPER_PAIRS = (("K1", "K0"), ("K1", "K2"), ("K2", "K3"), ("K0", "K4"))
+# §4.1: the layout keeps depth readings within 0.8–3 m, where the Kinect performs properly.
+WORKING_RANGE_M = (0.8, 3.0)
 
 # Layout (world frame), metres and degrees: position of each IR camera and its yaw, the angle
 # of its optical axis from +y towards −x (so K3, at the +x end, turns towards −x).
 MOUNT_HEIGHT_M = 1.0
 SIDE_STANDOFF_Y_M = -3.1          # K0–K2: 2.2 m from a car side at y = −0.9
-SPACING_M = 1.75
+SPACING_M = 1.7
 END_TURN_DEG = 65.0
 LAYOUT = {
-    "K4": ((-4.2, -1.9), -END_TURN_DEG),
+    "K4": ((-4.42, -1.95), -END_TURN_DEG),
     "K0": ((-SPACING_M, SIDE_STANDOFF_Y_M), 0.0),
     "K1": ((0.0, SIDE_STANDOFF_Y_M), 0.0),
     "K2": ((SPACING_M, SIDE_STANDOFF_Y_M), 0.0),
-    "K3": ((4.2, -1.9), END_TURN_DEG),
+    "K3": ((4.42, -1.95), END_TURN_DEG),
 }
 
 

@@ -83,9 +83,10 @@ class Checkerboard:
         return inside & ((i + j) % 2 == 0)
 
     def texture(self, points_board: np.ndarray):
-        ink = self.is_ink(points_board).astype(np.float64)
-        nir = self.paper.nir_albedo + ink * (self.ink.nir_albedo - self.paper.nir_albedo)
-        rgb = np.asarray(self.paper.rgb_albedo) + ink[:, None] * (np.asarray(self.ink.rgb_albedo) - np.asarray(self.paper.rgb_albedo))
+        """(nir (N,), rgb (N, 3)) albedo at board-frame points (N, 3)."""
+        ink = self.is_ink(points_board)
+        nir = np.where(ink, self.ink.nir_albedo, self.paper.nir_albedo)
+        rgb = np.where(ink[:, None], np.asarray(self.ink.rgb_albedo), np.asarray(self.paper.rgb_albedo))
         return nir, rgb
 
     def scene_object(self, T_world_board: np.ndarray, name: str = "board") -> SceneObject:

@@ -107,6 +107,7 @@ class PS1080Matcher:
         k = s.window_px
         self.ref, self.ref_mu, self.ref_sd = _moments(reference, k, s.noise_floor)
         self.ref_u8 = _to_u8(self.ref, self.ref_mu, self.ref_sd)
+        self._ref_padded = np.pad(self.ref, k // 2)
         self.d_ref = float(depth.disparity_from_z(depth.reference_distance_m))
         # The search starts at the farthest depth of the working range.
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
@@ -137,22 +138,42 @@ class PS1080Matcher:
             self._rect_maps = self._back = None
         self._inside = cv2.erode(border, np.ones((k, k), np.uint8)).astype(bool)
 
-    def _zncc_at(self, live, mu, sd, shift_int: np.ndarray, offset: int) -> np.ndarray:
-        """Exact window ZNCC at integer shift ``shift_int + offset`` (per pixel)."""
+    # Shift values wanted by at least this many pixels are correlated with a box filter over the
+    # rows they occupy; rarer ones by gathering their windows (cheaper for a few pixels).
+    _BOX_MIN_PIXELS = 3000
+
+    def _zncc(self, live, mu, sd, shifts: np.ndarray, want: np.ndarray) -> np.ndarray:
+        """Exact window ZNCC (H, W) of the live image against the reference at an integer
+        shift per pixel (``shifts`` (H, W) int), computed where ``want`` is True (−1 elsewhere)."""
         h, w = live.shape
         P, k = self.pad, self.settings.window_px
-        target = shift_int + offset
+        m = k // 2
         out = np.full((h, w), -1.0, dtype=np.float32)
-        for s in np.unique(target):
-            sel = target == s
-            rows = np.nonzero(sel.any(axis=1))[0]
-            r0, r1 = max(rows[0] - k, 0), min(rows[-1] + k + 1, h)
-            c0 = P - int(s)
-            ref = self.ref[r0:r1, c0:c0 + w]
-            cross = _box(live[r0:r1] * ref, k)
+        ys, xs = np.nonzero(want)
+        if ys.size == 0:
+            return out
+        sv = shifts[ys, xs]
+        values, inverse, counts = np.unique(sv, return_inverse=True, return_counts=True)
+        rare = counts[inverse] < self._BOX_MIN_PIXELS
+        for v, c in zip(values, counts):
+            if c < self._BOX_MIN_PIXELS:
+                continue
+            sel = ~rare & (sv == v)
+            yy, xx = ys[sel], xs[sel]
+            r0, r1 = max(int(yy.min()) - k, 0), min(int(yy.max()) + k + 1, h)
+            c0 = P - int(v)
+            cross = _box(live[r0:r1] * self.ref[r0:r1, c0:c0 + w], k)
             z = (cross - mu[r0:r1] * self.ref_mu[r0:r1, c0:c0 + w]) / (sd[r0:r1] * self.ref_sd[r0:r1, c0:c0 + w])
-            part = sel[r0:r1]
-            out[r0:r1][part] = z[part]
+            out[yy, xx] = z[yy - r0, xx]
+        if rare.any():
+            yy, xx, vv = ys[rare], xs[rare], sv[rare]
+            win_live = np.lib.stride_tricks.sliding_window_view(np.pad(live, m), (k, k))
+            win_ref = np.lib.stride_tricks.sliding_window_view(self._ref_padded, (k, k))
+            for start in range(0, len(yy), 20000):  # bounded memory
+                sl = slice(start, start + 20000)
+                y, x, v = yy[sl], xx[sl], vv[sl]
+                cross = np.einsum("nij,nij->n", win_live[y, x], win_ref[y, x + P - v]) / (k * k)
+                out[y, x] = (cross - mu[y, x] * self.ref_mu[y, x + P - v]) / (sd[y, x] * self.ref_sd[y, x + P - v])
         return out
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -168,16 +189,17 @@ class PS1080Matcher:
         disp = self.bm.compute(u8, self.ref_u8)[:, P:P + img.shape[1]]
         searched = disp >= self.min_shift * 16
         k0 = np.where(searched, np.rint(disp / 16.0), 0).astype(np.int64)
-        c0 = self._zncc_at(live, mu, sd, k0, 0)
-        cm = self._zncc_at(live, mu, sd, k0, -1)
-        cp = self._zncc_at(live, mu, sd, k0, +1)
+        want = searched & self._inside
+        c0 = self._zncc(live, mu, sd, k0, want)
+        cm = self._zncc(live, mu, sd, k0 - 1, want)
+        cp = self._zncc(live, mu, sd, k0 + 1, want)
         # The block matcher's SAD optimum can sit one step off the ZNCC peak: climb once.
         up = (cp > c0) & (cp >= cm) & (k0 < self.max_shift)
         down = (cm > c0) & ~up & (k0 > self.min_shift)
         if up.any() or down.any():
             k0 = k0 + up - down
-            c_beyond_up = self._zncc_at(live, mu, sd, k0, +1)
-            c_beyond_down = self._zncc_at(live, mu, sd, k0, -1)
+            c_beyond_up = self._zncc(live, mu, sd, k0 + 1, up)
+            c_beyond_down = self._zncc(live, mu, sd, k0 - 1, down)
             cm, c0, cp = (np.where(up, c0, np.where(down, c_beyond_down, cm)),
                           np.where(up, cp, np.where(down, cm, c0)),
                           np.where(up, c_beyond_up, np.where(down, c0, cp)))
@@ -189,7 +211,7 @@ class PS1080Matcher:
             delta = np.where(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
         peak = (c0 >= cm) & (c0 >= cp)
         sh = k0 + np.clip(delta, -0.5, 0.5)
-        ok = searched & peak & (c0 >= s.min_zncc) & self._inside
+        ok = want & peak & (c0 >= s.min_zncc)
         sh = np.where(ok, sh, np.nan)
         if s.speckle_window_px > 0:
             # small islands that disagree with everything around them are mismatches: drop them

@@ -102,35 +102,30 @@ class MitsubaScene:
             self._id_to_obj[k] = v
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
-        """First hits of rays from ``origin`` (3,) or (N, 3) along unit ``dirs`` (N, 3)."""
+        """First hits of rays from ``origin`` (3,) along unit ``dirs`` (N, 3)."""
         mi, dr = self.mi, self._dr
         n = len(dirs)
         if self.empty:
             return Hits(np.full(n, np.inf), np.full((n, 3), np.nan), np.zeros((n, 3)), np.full(n, -1, np.int64))
-        o = np.broadcast_to(np.asarray(origin, dtype=np.float32), (n, 3)) if np.ndim(origin) == 2 else None
         d32 = np.ascontiguousarray(dirs, dtype=np.float32)
-        if o is None:
-            org = mi.Point3f(*[float(v) for v in origin])
-        else:
-            org = mi.Point3f(o[:, 0], o[:, 1], o[:, 2])
-        ray = mi.Ray3f(org, mi.Vector3f(d32[:, 0], d32[:, 1], d32[:, 2]))
-        si = self._mi_scene.ray_intersect(ray, mi.RayFlags.Minimal | mi.RayFlags.ShadingFrame, True)
-        sid = dr.reinterpret_array(mi.UInt32, si.shape)
-        t = si.t.numpy().astype(np.float64)
-        nn = si.n.numpy().astype(np.float64)
-        if nn.shape[0] == 3 and nn.shape[1] == n and n != 3:
+        o = np.asarray(origin, dtype=np.float64).reshape(3)
+        ray = mi.Ray3f(mi.Point3f(*[float(v) for v in o]), mi.Vector3f(d32[:, 0], d32[:, 1], d32[:, 2]))
+        si = self._mi_scene.ray_intersect(ray, mi.RayFlags.Minimal, True)
+        t32 = si.t.numpy()
+        sid = dr.reinterpret_array(mi.UInt32, si.shape).numpy()
+        nn = si.n.numpy()
+        if nn.shape == (3, n):
             nn = nn.T
-        sid = sid.numpy()
-        valid = np.isfinite(t) & (t < 1e30)
-        obj = np.where(valid, self._id_to_obj[np.clip(sid, 0, len(self._id_to_obj) - 1)], -1)
+        valid = t32 < 1e30
+        obj = np.where(valid, self._id_to_obj[np.minimum(sid, len(self._id_to_obj) - 1)], -1)
         valid &= obj >= 0
-        t = np.where(valid, t, np.inf)
-        o64 = np.asarray(origin, dtype=np.float64)
-        p = np.where(valid[:, None], o64 + dirs * np.where(valid, t, 0)[:, None], np.nan)
+        t = np.where(valid, t32.astype(np.float64), np.inf)
+        # float64 hit points from the float32 distance (Mitsuba's own point is float32 too)
+        p = o + d32.astype(np.float64) * np.where(valid, t, np.nan)[:, None]
+        nn = nn.astype(np.float64)
         # face the normal toward the viewer (all our surfaces are seen from both sides)
-        flip = np.sum(nn * dirs, axis=1) > 0
+        flip = np.einsum("ij,ij->i", nn, d32) > 0
         nn[flip] *= -1
-        # Recompute the hit point from float64 distance: Mitsuba's float32 point is ~1e-7·range off.
         return Hits(t, p, nn, obj.astype(np.int64))
 
     def occluded(self, points: np.ndarray, normals: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -165,9 +160,11 @@ def subpixel_offsets(samples_per_axis: int) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], 1)
 
 
-def camera_rays(camera: CameraModel, samples_per_axis: int = 1) -> np.ndarray:
-    """Unit ray directions (S, H·W, 3) in the camera frame for every pixel, S = samples²,
-    through the exact (distorted) lens model. Cached per camera."""
+def camera_rays(camera: CameraModel, samples_per_axis: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Unit ray directions (S, H·W, 3) float32 in the camera frame for every pixel, S =
+    samples², through the exact (distorted) lens model, and a mask (S, H·W) of the rays the
+    lens model defines (where it folds, far outside the image, the ray is (0, 0, 1) and False).
+    Cached per camera."""
     key = (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, tuple(camera.dist), samples_per_axis)
     hit = _RAY_CACHE.get(key)
     if hit is not None:
@@ -175,8 +172,11 @@ def camera_rays(camera: CameraModel, samples_per_axis: int = 1) -> np.ndarray:
     grid = camera.pixel_grid().reshape(-1, 2)
     offs = subpixel_offsets(samples_per_axis)
     rays = np.stack([camera.rays(grid + o) for o in offs])
+    ok = np.all(np.isfinite(rays), axis=-1)
+    rays = np.where(ok[..., None], rays, [0.0, 0.0, 1.0]).astype(np.float32)
     rays.setflags(write=False)
+    ok.setflags(write=False)
     if len(_RAY_CACHE) > 32:
         _RAY_CACHE.clear()
-    _RAY_CACHE[key] = rays
-    return rays
+    _RAY_CACHE[key] = (rays, ok)
+    return rays, ok

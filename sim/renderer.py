@@ -25,8 +25,8 @@ from sim.errors import NothingInViewError
 from sim.matching import MatcherSettings, PS1080Matcher
 from sim.noise import IR_NOISE, RGB_NOISE, DetectorNoise
 from sim.pattern import DotPattern, make_dot_pattern
-from sim.raycast import MitsubaScene, camera_rays
-from sim.shading import Projector, shade_nir, shade_rgb
+from sim.raycast import Hits, MitsubaScene, camera_rays
+from sim.shading import Projector, albedos, shade_nir, shade_rgb
 
 IR_MAX = 1023  # 10-bit IR stream
 
@@ -57,8 +57,8 @@ class RenderSettings:
     """
 
     projector_samples: int = 1
-    lamp_samples: int = 3
-    rgb_samples: int = 3
+    lamp_samples: int = 4
+    rgb_samples: int = 4
     blur_sigma_px: float = 0.45
     projector_power: float = 350.0
     lamp_exposure: float = 800.0
@@ -112,12 +112,66 @@ def dot_pattern(seed: int) -> DotPattern:
     return make_dot_pattern(seed)
 
 
-def _world_rays(camera: CameraModel, T_world_cam: np.ndarray, samples: int):
-    rays_cam = camera_rays(camera, samples)  # (S, N, 3)
-    ok = np.all(np.isfinite(rays_cam), axis=-1)
-    rc = np.where(ok[..., None], rays_cam, [0.0, 0.0, 1.0])
-    rw = rc.reshape(-1, 3) @ T_world_cam[:3, :3].T
-    return rw, ok.reshape(-1), rays_cam
+def _edges(obj: np.ndarray, t: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Pixels (H, W) bool next to an edge of the 1-ray image: another object, a depth step of
+    more than 2 %, or an albedo step (printed edges); dilated by one pixel."""
+    e = np.zeros(obj.shape, dtype=bool)
+    tt = np.where(np.isfinite(t), t, 1e9)
+    for axis in (0, 1):
+        d_obj = np.diff(obj, axis=axis) != 0
+        d_t = np.abs(np.diff(tt, axis=axis)) > 0.02 * np.minimum(tt[:-1] if axis == 0 else tt[:, :-1],
+                                                                  tt[1:] if axis == 0 else tt[:, 1:])
+        d_k = np.abs(np.diff(key, axis=axis)) > 0.02
+        d = d_obj | d_t | d_k
+        if axis == 0:
+            e[:-1] |= d
+            e[1:] |= d
+        else:
+            e[:, :-1] |= d
+            e[:, 1:] |= d
+    return cv2.dilate(e.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarray, samples: int, shade):
+    """Render one camera view with adaptive anti-aliasing.
+
+    One ray per pixel centre everywhere; then ``samples``² stratified rays per pixel, averaged,
+    wherever the one-ray image has an edge (object, depth or albedo step) — the only places
+    where a pixel's integral differs from its centre value for our scenes.
+
+    Parameters
+    ----------
+    shade : callable
+        ``shade(hits) -> (values (N, C), key (N,))``: shaded values and an albedo-like key whose
+        steps mark printed edges.
+
+    Returns
+    -------
+    values : (H, W, C) float64
+    hits : Hits
+        The centre rays' hits (N = H·W), whose distances give the true depth.
+    rays_cam : (H·W, 3) float32
+        The centre rays in the camera frame.
+    """
+    R = T_world_cam[:3, :3].astype(np.float32)
+    origin = T_world_cam[:3, 3]
+    rays1, ok1 = camera_rays(camera, 1)
+    hits = mscene.cast(origin, rays1[0] @ R.T)
+    hits.obj[~ok1[0]] = -1
+    vals, key = shade(hits)
+    vals = vals.reshape(len(hits.t), -1).copy()
+    h, w = camera.height, camera.width
+    if samples > 1:
+        edge = _edges(hits.obj.reshape(h, w), hits.t.reshape(h, w), key.reshape(h, w)).ravel()
+        idx = np.nonzero(edge)[0]
+        if idx.size:
+            raysS, okS = camera_rays(camera, samples)
+            sub = raysS[:, idx].reshape(-1, 3)
+            hs = mscene.cast(origin, sub @ R.T)
+            hs.obj[~okS[:, idx].ravel()] = -1
+            vs, _ = shade(hs)
+            vals[idx] = vs.reshape(samples * samples, idx.size, -1).mean(0)
+    return vals.reshape(h, w, -1), hits, rays1[0]
 
 
 def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
@@ -167,39 +221,42 @@ class KinectRenderer:
             plane = SceneObject("reference_plane", Rectangle(40.0, 40.0), Material("reference", 1.0, (1.0, 1.0, 1.0)),
                                 make_T(np.eye(3), [0.0, 0.0, z_ref]))
             scene = Scene((plane,), (), ambient_nir=0.0)
-            laser, other = self._shade_ir(scene, np.eye(4), wide, [self.projector(np.eye(4))], True,
-                                          self.settings.projector_samples)
+            laser, other, _ = self._shade_ir(scene, np.eye(4), wide, [self.projector(np.eye(4))],
+                                             self.settings.projector_samples)
             ref = _blur(laser + other, self.settings.blur_sigma_px)
             self._matcher = PS1080Matcher(ref.astype(np.float32), ir, self.kinect.depth, ms)
         return self._matcher
 
     # --- IR -------------------------------------------------------------------------------
-    def _shade_ir(self, scene: Scene, T_world_ir, camera: CameraModel, projectors, lamps: bool, samples: int,
+    def _shade_ir(self, scene: Scene, T_world_ir, camera: CameraModel, projectors, samples: int,
                   mscene: MitsubaScene | None = None):
+        """(laser part (H, W), other light (H, W), true z (H, W) float32) of an IR view."""
         mscene = mscene or MitsubaScene(scene, "nir")
-        rw, ok, _ = _world_rays(camera, T_world_ir, samples)
         origin = T_world_ir[:3, 3]
-        hits = mscene.cast(origin, rw)
-        hits.obj[~ok] = -1
-        laser, other = shade_nir(mscene, hits, origin, projectors, lamps)
-        S = samples * samples
-        shape = (S, camera.height, camera.width)
-        return laser.reshape(shape).mean(0), other.reshape(shape).mean(0)
+
+        def shade(hits):
+            laser, other = shade_nir(mscene, hits, origin, projectors, True)
+            return np.stack([laser, other], 1), albedos(scene, hits, "nir")
+
+        vals, hits, rays = render_view(mscene, camera, T_world_ir, samples, shade)
+        z = np.where(hits.valid, hits.t * rays[:, 2], np.nan).reshape(camera.height, camera.width)
+        return vals[..., 0], vals[..., 1], z.astype(np.float32)
 
     def render_ir(self, scene: Scene, T_world_ir: np.ndarray, projector_on: bool = True,
                   other_projectors=(), rng: np.random.Generator | None = None,
-                  mscene: MitsubaScene | None = None) -> np.ndarray:
-        """10-bit IR image (480, 640) uint16.
+                  mscene: MitsubaScene | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(10-bit IR image (480, 640) uint16, true z (480, 640) float32 m).
 
         With ``projector_on`` this sensor's pattern (and any ``other_projectors`` that are on at
         the same time) lights the scene; otherwise the projector is blocked and only the lamps
-        and the room light reach the camera, exposed automatically.
+        and the room light reach the camera, exposed automatically. True z is the depth along
+        the optical axis of the surface at each pixel centre, NaN where nothing is hit.
         """
         rng = rng if rng is not None else np.random.default_rng(0)
         s = self.settings
         projectors = ([self.projector(T_world_ir)] + list(other_projectors)) if projector_on else list(other_projectors)
         samples = s.projector_samples if projector_on else s.lamp_samples
-        laser, other = self._shade_ir(scene, T_world_ir, self.kinect.ir, projectors, True, samples, mscene)
+        laser, other, z = self._shade_ir(scene, T_world_ir, self.kinect.ir, projectors, samples, mscene)
         laser = _blur(laser, s.blur_sigma_px)
         other = _blur(other, s.blur_sigma_px)
         if not projector_on:
@@ -207,7 +264,7 @@ class KinectRenderer:
             gain = s.lamp_exposure / peak if peak > 0 else 1.0
             laser, other = laser * gain, other * gain
         img = s.ir_noise.apply(laser, other, rng)
-        return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16)
+        return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16), z
 
     def render_depth(self, ir_projector: np.ndarray) -> np.ndarray:
         """Raw depth (480, 640) uint16 from a projector-on IR image, as the sensor outputs it:
@@ -223,13 +280,13 @@ class KinectRenderer:
         cam = self.kinect.rgb
         T_world_rgb = T_world_ir @ self.kinect.T_ir_rgb
         mscene = mscene or MitsubaScene(scene, "rgb")
-        rw, ok, _ = _world_rays(cam, T_world_rgb, s.rgb_samples)
         origin = T_world_rgb[:3, 3]
-        hits = mscene.cast(origin, rw)
-        hits.obj[~ok] = -1
-        lin = shade_rgb(mscene, hits, origin)
-        S = s.rgb_samples ** 2
-        lin = lin.reshape(S, cam.height, cam.width, 3).mean(0).astype(np.float32)
+
+        def shade(hits):
+            return shade_rgb(mscene, hits, origin), albedos(scene, hits, "rgb").mean(axis=1)
+
+        lin, _, _ = render_view(mscene, cam, T_world_rgb, s.rgb_samples, shade)
+        lin = lin.astype(np.float32)
         lin = _blur(lin, s.blur_sigma_px)
         peak = float(np.percentile(lin.max(axis=2), 99.5))
         lin = lin * (s.rgb_exposure / peak if peak > 0 else 1.0)
@@ -245,10 +302,9 @@ class KinectRenderer:
         """True z (480, 640) float32 in metres of the surface seen at each IR pixel centre,
         NaN where nothing is hit (glass is transparent to the IR, as on the sensor)."""
         mscene = mscene or MitsubaScene(scene, "nir")
-        rw, ok, rays_cam = _world_rays(self.kinect.ir, T_world_ir, 1)
-        hits = mscene.cast(T_world_ir[:3, 3], rw)
-        z = hits.t * rays_cam.reshape(-1, 3)[:, 2]
-        z[~(ok & hits.valid)] = np.nan
+        _, hits, rays = render_view(mscene, self.kinect.ir, T_world_ir, 1,
+                                    lambda h: (np.zeros((len(h.t), 1)), np.zeros(len(h.t))))
+        z = np.where(hits.valid, hits.t * rays[:, 2], np.nan)
         return z.reshape(self.kinect.ir.height, self.kinect.ir.width).astype(np.float32)
 
     # --- everything at once -------------------------------------------------------------
@@ -287,22 +343,25 @@ class KinectRenderer:
         rng = np.random.default_rng(seed)
         rng_ir, rng_rgb = rng.spawn(2)
         nir = MitsubaScene(scene, "nir")
-        z = self.true_z(scene, T_world_ir, nir)
-        if not np.isfinite(z).any():
-            raise NothingInViewError(f"sensor {self.name} sees nothing: none of its IR camera's "
-                                     f"{z.size} rays hits an object of the scene "
-                                     f"({len(scene.objects)} objects); check its pose")
-        frame = KinectFrame(self.name, z_true=z, T_world_ir=np.asarray(T_world_ir, dtype=np.float64),
+        frame = KinectFrame(self.name, T_world_ir=np.asarray(T_world_ir, dtype=np.float64),
                             T_world_rgb=T_world_ir @ self.kinect.T_ir_rgb, lamps=bool(scene.lamps))
+        z = None
         if "ir_lamps" in streams:
-            frame.ir = self.render_ir(scene, T_world_ir, False, other_projectors, rng_ir, nir)
+            frame.ir, z = self.render_ir(scene, T_world_ir, False, other_projectors, rng_ir, nir)
             frame.ir_projector = False
         if "ir_projector" in streams or "depth" in streams:
-            ir = self.render_ir(scene, T_world_ir, True, other_projectors, rng_ir, nir)
+            ir, z = self.render_ir(scene, T_world_ir, True, other_projectors, rng_ir, nir)
             if "ir_projector" in streams:
                 frame.ir, frame.ir_projector = ir, True
             if "depth" in streams:
                 frame.raw_depth = self.render_depth(ir)
+        if z is None:
+            z = self.true_z(scene, T_world_ir, nir)
+        frame.z_true = z
+        if not np.isfinite(z).any():
+            raise NothingInViewError(f"sensor {self.name} sees nothing: none of its IR camera's "
+                                     f"{z.size} rays hits an object of the scene "
+                                     f"({len(scene.objects)} objects); check its pose")
         if "rgb" in streams:
             frame.bayer, frame.rgb = self.render_rgb(scene, T_world_ir, rng_rgb)
         return frame

@@ -1,0 +1,98 @@
+"""The built-in rig is the paper's: Tables 1 and 2 exactly, and the §4.1 / Fig. 5 layout."""
+import numpy as np
+import pytest
+
+from calib.transforms import euler_xyz_deg_from_R, invert_T
+from scenes.paper_rig import (PAPER_PAIRS, SENSOR_NAMES, TABLE1_IR, TABLE1_IR_DIST, TABLE1_RGB,
+                              TABLE1_RGB_DIST, TABLE2, WORKING_RANGE_M, paper_rig)
+from scenes.rigs import get_rig
+from sim.layout import box_surface_samples, overlap_extent_m, seen_by
+
+CAR_BOX = (4.300, 1.80, 1.460)   # length, width, height (m): Table 3 length and height
+VAN_BOX = (5.093, 2.00, 1.748)
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return paper_rig()
+
+
+def test_intrinsics_are_table1_exactly(rig):
+    for name in SENSOR_NAMES:
+        k = rig.kinect(name)
+        for cam, table, dist in ((k.ir, TABLE1_IR, TABLE1_IR_DIST), (k.rgb, TABLE1_RGB, TABLE1_RGB_DIST)):
+            assert (cam.fx, cam.fy, cam.cx, cam.cy) == table[name][:4], name
+            assert tuple(cam.dist) == dist[name], name
+            assert cam.size == (640, 480)
+    # spot values typed from the paper, so a mistyped table cannot pass by agreeing with itself
+    assert rig.kinect("K3").ir.fx == 599.0 and rig.kinect("K2").rgb.cy == 252.8
+    assert tuple(rig.kinect("K4").ir.dist) == (-0.1394, 0.7395, 0.0019, 0.0018, -1.2704)
+    assert tuple(rig.kinect("K1").rgb.dist) == (0.2918, -1.0374, -0.0012, -0.0056, 1.4310)
+
+
+def test_rgb_ir_extrinsics_are_table2(rig):
+    for name in SENSOR_NAMES:
+        tx, ty, tz, rx, ry, rz = TABLE2[name]
+        T_ir_rgb = rig.kinect(name).T_ir_rgb
+        # the RGB camera's centre in the IR frame, in cm: +2.5 cm along x, as on the device
+        np.testing.assert_allclose(T_ir_rgb[:3, 3] * 100, [tx, ty, tz], atol=1e-12)
+        np.testing.assert_allclose(euler_xyz_deg_from_R(T_ir_rgb[:3, :3]), [rx, ry, rz], atol=1e-9)
+    assert abs(rig.kinect("K0").T_ir_rgb[0, 3] - 0.0250) < 1e-12
+
+
+def test_depth_model_uses_each_ir_focal(rig):
+    for name in SENSOR_NAMES:
+        k = rig.kinect(name)
+        assert k.depth.focal_px == k.ir.fx
+        assert k.depth.baseline_m == pytest.approx(0.075)
+        assert k.depth.offset_px == (5.0, 4.0)
+
+
+def test_reference_and_mounting(rig):
+    assert rig.reference == "K1"
+    np.testing.assert_array_equal(rig.sensor("K1").T_ref_sensor, np.eye(4))
+    for name in SENSOR_NAMES:
+        T = rig.T_world_sensor(name)
+        assert T[2, 3] == pytest.approx(1.0, abs=1e-12), f"{name} is not 1.0 m above the floor"
+        # parallel to the floor: the optical axis (z) is horizontal, image x horizontal too
+        assert abs(T[2, 2]) < 1e-12 and abs(T[2, 0]) < 1e-12, name
+    axis = {n: rig.T_world_sensor(n)[:3, 2] for n in SENSOR_NAMES}
+    for n in ("K0", "K2"):
+        assert np.degrees(np.arccos(np.clip(axis[n] @ axis["K1"], -1, 1))) < 1e-9
+    for n in ("K3", "K4"):
+        ang = np.degrees(np.arccos(np.clip(axis[n] @ axis["K1"], -1, 1)))
+        assert ang == pytest.approx(65.0, abs=1e-9), f"{n} turned {ang:.2f}°, paper says ≈ 65°"
+    # K3 and K4 turn towards the vehicle's ends: K3 at +x looks toward −x, K4 the other way
+    assert axis["K3"][0] < 0 < axis["K4"][0]
+
+
+@pytest.mark.parametrize("box", [CAR_BOX, VAN_BOX], ids=["car", "van"])
+def test_layout_ranges_and_overlaps(rig, box):
+    """Vehicle surfaces within 0.8–3 m; neighbours overlap 0.5–1 m on the side (§4.1)."""
+    L, W, H = box
+    p, n = box_surface_samples(L, W, H, spacing_m=0.01)
+    side = n[:, 1] < 0  # the face toward the rig
+    lo, hi = WORKING_RANGE_M
+    seen = {}
+    for name in SENSOR_NAMES:
+        m, z = seen_by(rig, name, p, n, hi)
+        assert m.sum() > 1000, f"{name} sees almost nothing of the vehicle within {hi} m"
+        assert z[m].min() >= lo, f"{name} sees the vehicle nearer than {lo} m"
+        seen[name] = m
+    for name in ("K0", "K1", "K2"):
+        zs = p[seen[name] & side, 2]
+        assert zs.min() < 0.15 and zs.max() > H - 0.05, f"{name} does not cover the full height"
+    neighbours = [("K4", "K0"), ("K0", "K1"), ("K1", "K2"), ("K2", "K3")]
+    for a, b in neighbours:
+        ov = overlap_extent_m(p, seen[a] & side, seen[b] & side)
+        assert 0.5 <= ov <= 1.0, f"overlap {a}–{b} on the side is {ov:.2f} m, paper wants 0.5–1 m"
+    # the paper's calibration pairs are all neighbours
+    assert {frozenset(p) for p in PAPER_PAIRS} <= {frozenset(p) for p in neighbours}
+    assert np.any(np.stack(list(seen.values())), axis=0)[side].mean() > 0.95, "the side is not covered"
+
+
+def test_get_rig_by_name_and_unknown():
+    assert get_rig("paper").names == list(SENSOR_NAMES)
+    from calib.errors import RigFileError
+    with pytest.raises(RigFileError, match="unknown rig 'nosuch'.*paper"):
+        get_rig("nosuch")
