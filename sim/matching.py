@@ -49,6 +49,12 @@ class MatcherSettings:
         correlate on their noise alone.
     rectify : bool
         Match in the undistorted pinhole geometry (see the module docstring).
+    shiftable_px : int
+        Each pixel may take the match of a window centred up to this far away that contains it
+        (shiftable windows), which keeps depth edges sharp; 0 disables.
+    min_signal, signal_window_px : float, int
+        A pixel whose own ``signal_window_px``² neighbourhood varies by less than ``min_signal``
+        (std, image units) returns too little of the pattern to be measured: no data.
     speckle_window_px, speckle_range_px : int, float
         Connected regions smaller than ``speckle_window_px`` pixels whose shift differs from
         their surroundings by more than ``speckle_range_px`` are dropped as mismatches
@@ -57,10 +63,13 @@ class MatcherSettings:
 
     window_px: int = 9
     search_px: int = 80
-    min_zncc: float = 0.5
+    min_zncc: float = 0.3
     noise_floor: float = 2.0
     rectify: bool = True
     speckle_window_px: int = 60
+    shiftable_px: int = 1
+    min_signal: float = 2.0
+    signal_window_px: int = 5
     speckle_range_px: float = 1.0
 
     @property
@@ -211,7 +220,13 @@ class PS1080Matcher:
             delta = np.where(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
         peak = (c0 >= cm) & (c0 >= cp)
         sh = k0 + np.clip(delta, -0.5, 0.5)
-        ok = want & peak & (c0 >= s.min_zncc)
+        score = np.where(want & peak, c0, -1.0).astype(np.float32)
+        if s.shiftable_px > 0:
+            sh, score = self._shiftable(sh, score, s.shiftable_px)
+        # No data where the pixel itself returns too little of the pattern (shadow, dark or
+        # grazing surfaces), however well a window reaching into lit surroundings matches.
+        _, _, sd_local = _moments(img, s.signal_window_px, 0.0)
+        ok = (score >= s.min_zncc) & (sd_local >= s.min_signal)
         sh = np.where(ok, sh, np.nan)
         if s.speckle_window_px > 0:
             # small islands that disagree with everything around them are mismatches: drop them
@@ -223,6 +238,27 @@ class PS1080Matcher:
             sh, zncc = self._to_ir_grid(sh), cv2.remap(c0, *self._back, cv2.INTER_NEAREST,
                                                        borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         return sh, zncc
+
+    @staticmethod
+    def _shiftable(sh: np.ndarray, score: np.ndarray, r: int):
+        """Shiftable windows: each pixel takes the shift of the best-scoring window among those
+        centred within ±r px that still contain it. Near a depth edge the window that lies on
+        one surface wins, so edges stay where they are instead of dissolving into no data."""
+        h, w = sh.shape
+        best, best_sh = score.copy(), sh.copy()
+        for dy in range(-r, r + 1):
+            for dx in range(-r, r + 1):
+                if dx == 0 and dy == 0:
+                    continue
+                ys = slice(max(dy, 0), h + min(dy, 0))
+                yd = slice(max(-dy, 0), h + min(-dy, 0))
+                xs = slice(max(dx, 0), w + min(dx, 0))
+                xd = slice(max(-dx, 0), w + min(-dx, 0))
+                cand = score[ys, xs]
+                better = cand > best[yd, xd]
+                best[yd, xd] = np.where(better, cand, best[yd, xd])
+                best_sh[yd, xd] = np.where(better, sh[ys, xs], best_sh[yd, xd])
+        return best_sh, best
 
     def _to_ir_grid(self, sh: np.ndarray) -> np.ndarray:
         """Resample a pinhole-grid shift map at each IR pixel's pinhole position: bilinear where

@@ -61,6 +61,8 @@ class DotPattern:
             u = np.where(z > 1e-9, self.focal_px * p[:, 0] / z + cx, -1e6)
             v = np.where(z > 1e-9, self.focal_px * p[:, 1] / z + cy, -1e6)
         n = len(u)
+        if n == 0:
+            return np.zeros(0)
         cols = 1024  # cv2.remap wants both map sides < 32767
         m = -(-n // cols) * cols
         mu = np.full(m, -1e6, dtype=np.float32)

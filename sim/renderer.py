@@ -174,6 +174,14 @@ def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarr
     return vals.reshape(h, w, -1), hits, rays1[0]
 
 
+def _exposure_peak(values: np.ndarray) -> float:
+    """The level auto exposure maps near the top of the range: the 99.5th percentile of the
+    pixels that receive any light (so a small object alone in the dark is exposed, not the
+    black around it); 1 for a black image."""
+    lit = values[values > 0]
+    return float(np.percentile(lit, 99.5)) if lit.size else 1.0
+
+
 def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
     if sigma <= 0:
         return img
@@ -260,8 +268,7 @@ class KinectRenderer:
         laser = _blur(laser, s.blur_sigma_px)
         other = _blur(other, s.blur_sigma_px)
         if not projector_on:
-            peak = float(np.percentile(laser + other, 99.5))
-            gain = s.lamp_exposure / peak if peak > 0 else 1.0
+            gain = s.lamp_exposure / _exposure_peak(laser + other)
             laser, other = laser * gain, other * gain
         img = s.ir_noise.apply(laser, other, rng)
         return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16), z
@@ -288,8 +295,7 @@ class KinectRenderer:
         lin, _, _ = render_view(mscene, cam, T_world_rgb, s.rgb_samples, shade)
         lin = lin.astype(np.float32)
         lin = _blur(lin, s.blur_sigma_px)
-        peak = float(np.percentile(lin.max(axis=2), 99.5))
-        lin = lin * (s.rgb_exposure / peak if peak > 0 else 1.0)
+        lin = lin * (s.rgb_exposure / _exposure_peak(lin.max(axis=2)))
         # sRGB-like encoding of a linear sensor, then the Bayer mosaic and its noise in 8-bit units
         enc = 255.0 * np.where(lin <= 0.0031308, 12.92 * lin, 1.055 * np.power(np.maximum(lin, 0), 1 / 2.4) - 0.055)
         bayer_f = mosaic_grbg(enc)

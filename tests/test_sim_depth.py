@@ -1,0 +1,121 @@
+"""Raw depth behaves like a Kinect's: quantisation, noise, the (5, 4) px offset, shadows."""
+import numpy as np
+import pytest
+
+from calib.kinect import RAW_INVALID
+from calib.transforms import make_T
+from scenes.geometry import Box, SceneObject, wall
+from scenes.materials import MATTE_WHITE, WALL_PAINT, Material
+from scenes.scene import Scene, lamps_beside
+from sim.errors import NothingInViewError
+from tests.conftest import centroid
+
+DISTANCES_M = (0.6, 1.0, 1.5, 2.0, 2.5, 3.0)
+BORDER_PX = 40           # leave out the image border (no pattern at the left edge up close)
+DARK = Material("dark_wall", 0.25, (0.2, 0.2, 0.2))
+
+
+def plane_frame(renderer, z, seed=1):
+    scene = Scene((wall([0, 0, z], [0, 0, -1], 10, 10, material=WALL_PAINT),))
+    return renderer.render(scene, np.eye(4), streams=("ir_projector", "depth"), seed=seed)
+
+
+@pytest.mark.parametrize("z", DISTANCES_M)
+def test_fronto_parallel_plane(renderer_k1, k1, z):
+    f = plane_frame(renderer_k1, z)
+    dm = k1.depth
+    raw = k1.undo_depth_offset(f.raw_depth)
+    b = BORDER_PX
+    zz = dm.z_from_raw(raw)[b:-b, b:-b]
+    zt = f.z_true[b:-b, b:-b].astype(np.float64)
+    valid = np.isfinite(zz)
+    assert valid.mean() > 0.97, f"only {valid.mean():.1%} of the plane at {z} m has depth"
+    err = (zz - zt)[valid]
+    q = z * z / (8 * dm.focal_px * dm.baseline_m)     # quantisation step z²/(8·f·b), m
+    assert abs(np.median(err)) <= q, f"median error {np.median(err) * 1e3:.2f} mm > one step {q * 1e3:.2f} mm at {z} m"
+    # distinct depth levels: consecutive raw codes, each spaced by one 1/8-px disparity step
+    levels, counts = np.unique(raw[b:-b, b:-b][valid], return_counts=True)
+    levels = levels[counts > 0.005 * valid.sum()]
+    assert len(levels) >= 2, f"a single depth level at {z} m: no noise?"
+    spacing = np.median(np.diff(np.sort(dm.z_from_raw(levels))[::-1]) * -1)
+    assert abs(spacing / q - 1) <= 0.15, f"level spacing {spacing * 1e3:.2f} mm vs z²/(8fb) {q * 1e3:.2f} mm at {z} m"
+    # random error: within a factor 2 of Khoshelham & Elberink's 1.425e-3·z² (0.1 % tails trimmed)
+    lo, hi = np.percentile(err, [0.1, 99.9])
+    sigma = err[(err >= lo) & (err <= hi)].std()
+    expected = 1.425e-3 * z * z
+    assert 0.5 <= sigma / expected <= 2.0, f"σ {sigma * 1e3:.2f} mm vs {expected * 1e3:.2f} mm at {z} m"
+
+
+def box_scene(z_box, z_wall, lamps):
+    box = SceneObject("box", Box((0.30, 0.30, 0.20)), MATTE_WHITE, make_T(np.eye(3), [0.05, 0.02, z_box + 0.10]))
+    return Scene((box, wall([0, 0, z_wall], [0, 0, -1], 6, 6, material=DARK)),
+                 lamps_beside(np.eye(4)) if lamps else ())
+
+
+def test_depth_offset_is_5_4_px(renderer_k1, k1):
+    """Measured from the box's edges: where it is in the IR image vs in the raw depth image."""
+    z_box = 1.2
+    scene = box_scene(z_box, 2.0, lamps=True)
+    ir = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",), seed=3).ir.astype(float)
+    raw = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=3).raw_depth
+    in_ir = ir > (np.percentile(ir, 99) + np.median(ir)) / 2        # the white box under the lamps
+    in_depth = np.abs(k1.depth.z_from_raw(raw) - z_box) < 0.1
+    shift = centroid(in_ir) - centroid(in_depth)
+    np.testing.assert_allclose(shift, [5.0, 4.0], atol=0.5,
+                               err_msg=f"IR − depth shift {shift} px, expected (5, 4) ± 0.5")
+    # undoing it (paper Eq. 2) brings depth onto the IR image
+    aligned = np.abs(k1.depth.z_from_raw(k1.undo_depth_offset(raw)) - z_box) < 0.1
+    assert np.abs(centroid(in_ir) - centroid(aligned)).max() < 0.5
+
+
+@pytest.mark.parametrize("z_box,z_wall,lamps", [(1.2, 2.0, False), (1.2, 2.0, True), (0.9, 2.5, False), (1.5, 2.2, False)])
+def test_projector_shadow_band(renderer_k1, k1, z_box, z_wall, lamps):
+    """A box before a wall leaves 2047 on the side away from the projector (−x: the projector
+    is 7.5 cm along +x), f·b·(1/z_box − 1/z_wall) px wide, ± 2 px."""
+    f = renderer_k1.render(box_scene(z_box, z_wall, lamps), np.eye(4), streams=("depth",), seed=2)
+    raw = k1.undo_depth_offset(f.raw_depth)
+    z = k1.depth.z_from_raw(raw)
+    on_box = np.abs(f.z_true - z_box) < 0.05
+    rows = np.nonzero(on_box.any(axis=1))[0]
+    yc = int(rows.mean())
+    widths, right = [], []
+    for y in range(yc - 20, yc + 20):
+        xs = np.nonzero(np.abs(z[y] - z_box) < 0.1)[0]
+        run = 0
+        while raw[y, xs.min() - 1 - run] == RAW_INVALID:
+            run += 1
+        widths.append(run)
+        gap = 0
+        while raw[y, xs.max() + 1 + gap] == RAW_INVALID:
+            gap += 1
+        right.append(gap)
+    expected = k1.depth.fb * (1 / z_box - 1 / z_wall)
+    width = float(np.median(widths))
+    assert abs(width - expected) <= 2.0, f"shadow band {width} px, expected {expected:.1f} ± 2 px"
+    # the side toward the projector has no shadow, only the no-data strip of a depth edge, where
+    # the 9×9 window straddles both surfaces (at most half a window, 4 px, plus the shiftable 1)
+    assert np.median(right) <= 5, f"{np.median(right)} px of no data on the projector's side"
+
+
+def test_same_seed_same_frames(renderer_k1):
+    from scenes.targets import PAPER_BOARD
+    scene = Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [-0.15, -0.1, 1.0])),
+                   wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
+    a = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=11)
+    b = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=11)
+    c = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=12)
+    for name in ("ir", "raw_depth", "bayer", "rgb", "z_true"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert not np.array_equal(a.ir, c.ir) and not np.array_equal(a.bayer, c.bayer)
+    np.testing.assert_array_equal(a.z_true, c.z_true)  # the truth does not depend on noise
+
+
+def test_sensor_that_sees_nothing(renderer_k1):
+    scene = Scene((wall([0, 0, -3.0], [0, 0, 1], 4, 4),))  # behind the camera
+    with pytest.raises(NothingInViewError, match="K1 sees nothing"):
+        renderer_k1.render(scene, np.eye(4), streams=("depth",))
+
+
+def test_unknown_stream(renderer_k1):
+    with pytest.raises(ValueError, match="unknown stream"):
+        renderer_k1.render(Scene(), np.eye(4), streams=("thermal",))
