@@ -1,0 +1,43 @@
+"""The PS1080 correlation stage on its own: known shifts of the reference come back."""
+import cv2
+import numpy as np
+import pytest
+
+from calib.kinect import DepthModel
+from sim.matching import MatcherSettings, PS1080Matcher
+
+
+@pytest.fixture(scope="module")
+def ref_and_matcher(renderer_k1, k1):
+    m = renderer_k1.matcher
+    pin = k1.ir.without_distortion()
+    return m.ref, PS1080Matcher(m.ref, pin, k1.depth, m.settings), pin
+
+
+@pytest.mark.parametrize("shift", [-20.25, -3.6, 0.0, 7.125, 30.4])
+def test_recovers_a_uniform_shift(ref_and_matcher, shift):
+    """A live image that is the reference moved by s px matches at shift s (± 0.05 px)."""
+    ref, m, pin = ref_and_matcher
+    P = m.pad
+    xs, ys = np.meshgrid(np.arange(pin.width, dtype=np.float32) + P - shift, np.arange(pin.height, dtype=np.float32))
+    live = cv2.remap(ref.astype(np.float32), xs, ys, cv2.INTER_CUBIC)
+    sh, zncc = m.shift(live * 300.0 + 5.0)  # brightness and offset do not matter
+    c = sh[20:-20, 20:-20]
+    assert np.isfinite(c).mean() > 0.99
+    assert abs(np.nanmedian(c) - shift) < 0.05, f"median shift {np.nanmedian(c):.3f} px, expected {shift}"
+    assert np.nanpercentile(np.abs(c - shift), 95) < 0.15
+
+
+def test_no_pattern_no_data(ref_and_matcher):
+    _, m, pin = ref_and_matcher
+    flat = np.random.default_rng(0).normal(20, 1.5, (pin.height, pin.width))
+    sh, _ = m.shift(flat)
+    assert np.isfinite(sh).mean() < 0.01
+
+
+def test_raw_encoding_round_trip(ref_and_matcher, k1):
+    _, m, pin = ref_and_matcher
+    d = np.array([[m.d_ref, 40.0, np.nan]])
+    raw = k1.depth.raw_from_disparity(d)
+    assert raw[0, 2] == 2047
+    np.testing.assert_allclose(k1.depth.disparity_from_raw(raw)[0, :2], np.round(d[0, :2] * 8) / 8, atol=1e-9)

@@ -1,0 +1,65 @@
+"""Mitsuba ray queries: distances, object identity, normals, shadows, IR-transparent glass."""
+import numpy as np
+import pytest
+
+from calib.transforms import make_T
+from scenes.geometry import Box, Rectangle, SceneObject, TriangleMesh, wall
+from scenes.materials import MATTE_WHITE, Material
+from scenes.scene import Scene
+from sim.raycast import MitsubaScene, camera_rays, subpixel_offsets
+
+GLASS = Material("glass", 0.05, (0.1, 0.1, 0.1), nir_transmission=0.9)
+
+
+def scene():
+    tri = TriangleMesh(np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0, 0.5, 0]]), np.array([[0, 1, 2]]))
+    return Scene((
+        wall([0, 0, 3.0], [0, 0, -1], 4, 4, name="back"),
+        SceneObject("box", Box((0.2, 0.2, 0.2)), MATTE_WHITE, make_T(np.eye(3), [0.5, 0, 1.5])),
+        SceneObject("tri", tri, MATTE_WHITE, make_T(np.eye(3), [-0.5, 0, 2.0])),
+        SceneObject("pane", Rectangle(0.3, 0.3), GLASS, make_T(np.eye(3), [0, 0.5, 1.0])),
+    ))
+
+
+def test_distances_objects_and_normals():
+    sc = scene()
+    ms = MitsubaScene(sc, "rgb")
+    dirs = np.array([[0, 0, 1.0], [0.47, 0.03, 1.4], [-0.5, 0, 2.0], [0, 0.5, 1.0], [0, 0, -1.0]])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    h = ms.cast(np.zeros(3), dirs)
+    names = [sc.objects[i].name if i >= 0 else None for i in h.obj]
+    assert names == ["back", "box", "tri", "pane", None]
+    assert h.t[0] == pytest.approx(3.0, abs=1e-5)
+    assert h.p[1, 2] == pytest.approx(1.4, abs=1e-5)       # the box's front face
+    np.testing.assert_allclose(h.n[0], [0, 0, -1], atol=1e-6)  # turned toward the viewer
+    assert np.isinf(h.t[4]) and np.isnan(h.p[4]).all()
+
+
+def test_glass_is_transparent_in_the_ir_only():
+    sc = scene()
+    d = np.array([[0, 0.5, 1.0]]) / np.sqrt(1.25)
+    assert sc.objects[MitsubaScene(sc, "rgb").cast(np.zeros(3), d).obj[0]].name == "pane"
+    assert sc.objects[MitsubaScene(sc, "nir").cast(np.zeros(3), d).obj[0]].name == "back"
+
+
+def test_shadow_rays():
+    ms = MitsubaScene(scene(), "nir")
+    pts = np.array([[1.0, 0.05, 3.0], [0.0, -1.0, 3.0]])
+    n = np.array([[0, 0, -1.0], [0, 0, -1.0]])
+    occ = ms.occluded(pts, n, np.zeros(3))
+    assert occ.tolist() == [True, False]   # the box hides the first point from the origin
+
+
+def test_camera_rays(k1):
+    rays, ok = camera_rays(k1.ir, 2)
+    assert rays.shape == (4, 640 * 480, 3) and ok.all()
+    np.testing.assert_allclose(np.linalg.norm(rays, axis=-1), 1, atol=1e-6)
+    # the ray through pixel (cx, cy) is the optical axis
+    c = k1.ir.rays(np.array([k1.ir.cx, k1.ir.cy]))
+    np.testing.assert_allclose(c, [0, 0, 1], atol=1e-12)
+    assert subpixel_offsets(2).tolist() == [[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]]
+
+
+def test_empty_scene():
+    h = MitsubaScene(Scene(), "nir").cast(np.zeros(3), np.array([[0, 0, 1.0]]))
+    assert h.obj[0] == -1
