@@ -7,7 +7,7 @@ is exact at any resolution (no bitmap).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Union
+from typing import Union
 
 import numpy as np
 
@@ -15,8 +15,50 @@ from calib.errors import ModelError
 from calib.transforms import check_T, make_T
 from scenes.materials import Material
 
-# texture(points_obj (N, 3)) -> (nir_albedo (N,), rgb_albedo (N, 3))
-Texture = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class CheckerTexture:
+    """A printed checkerboard in an object's x–y plane (the renderer evaluates it exactly, at
+    any resolution, both here in numpy and inside its Dr.Jit kernels).
+
+    Square (i, j), i = 0..nx−1, j = 0..ny−1, covers x ∈ [(i−1)·s, i·s] + origin_x (same in y);
+    it is ink when i + j is even, so the square at the board origin's upper left is black.
+
+    Parameters
+    ----------
+    squares : (int, int)
+    square_size_m : float
+    origin_m : (float, float)
+        Position of the board origin (its first inner corner) in the object frame.
+    ink, paper : Material
+    """
+
+    squares: tuple[int, int]
+    square_size_m: float
+    origin_m: tuple[float, float]
+    ink: Material
+    paper: Material
+
+    def is_ink(self, points_obj: np.ndarray) -> np.ndarray:
+        s = self.square_size_m
+        x = points_obj[:, 0] - self.origin_m[0]
+        y = points_obj[:, 1] - self.origin_m[1]
+        i = np.floor(x / s) + 1
+        j = np.floor(y / s) + 1
+        nx, ny = self.squares
+        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
+        return inside & ((i + j) % 2 == 0)
+
+    def __call__(self, points_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nir (N,), rgb (N, 3)) albedo at object-frame points (N, 3)."""
+        ink = self.is_ink(points_obj)
+        nir = np.where(ink, self.ink.nir_albedo, self.paper.nir_albedo)
+        rgb = np.where(ink[:, None], np.asarray(self.ink.rgb_albedo), np.asarray(self.paper.rgb_albedo))
+        return nir, rgb
+
+
+Texture = CheckerTexture
 
 
 @dataclass(frozen=True)
@@ -72,8 +114,8 @@ class SceneObject:
         Its reflectance; a ``texture`` overrides the albedos point by point.
     T_world_obj : ndarray (4, 4)
         Maps object-frame points to the world.
-    texture : callable or None
-        ``texture(points_obj (N, 3)) -> (nir (N,), rgb (N, 3))``.
+    texture : CheckerTexture or None
+        Albedo that varies over the surface (object frame).
     """
 
     name: str

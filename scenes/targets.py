@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.transforms import make_T
-from scenes.geometry import Rectangle, SceneObject
+from scenes.geometry import CheckerTexture, Rectangle, SceneObject
 from scenes.materials import FOAM_BOARD, PAPER, TONER, Material
 
 A3_MM = (420.0, 297.0)
@@ -71,31 +71,22 @@ class Checkerboard:
         w, h = self.sheet_m
         return c + np.array([[-w / 2, -h / 2, 0], [w / 2, -h / 2, 0], [w / 2, h / 2, 0], [-w / 2, h / 2, 0]])
 
+    def texture(self) -> CheckerTexture:
+        """The print, in board coordinates."""
+        return CheckerTexture(self.squares, self.square_size_m, (0.0, 0.0), self.ink, self.paper)
+
     def is_ink(self, points_board: np.ndarray) -> np.ndarray:
         """True where a board-frame point (N, 3) lies on a black square. The square at the
         origin's upper-left (x < 0, y < 0) is black, so all four corner squares are."""
-        s = self.square_size_m
-        x, y = points_board[:, 0], points_board[:, 1]
-        i = np.floor(x / s) + 1
-        j = np.floor(y / s) + 1
-        nx, ny = self.squares
-        inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
-        return inside & ((i + j) % 2 == 0)
-
-    def texture(self, points_board: np.ndarray):
-        """(nir (N,), rgb (N, 3)) albedo at board-frame points (N, 3)."""
-        ink = self.is_ink(points_board)
-        nir = np.where(ink, self.ink.nir_albedo, self.paper.nir_albedo)
-        rgb = np.where(ink[:, None], np.asarray(self.ink.rgb_albedo), np.asarray(self.paper.rgb_albedo))
-        return nir, rgb
+        return self.texture().is_ink(points_board)
 
     def scene_object(self, T_world_board: np.ndarray, name: str = "board") -> SceneObject:
         """The sheet as a scene object (the object frame is the board frame)."""
         c = self.center_m
-        # The rectangle is centred on its own origin: shift it to the pattern centre, and let the
-        # texture work in board coordinates by undoing that shift.
+        # The rectangle is centred on its own origin, the pattern centre: the board origin sits
+        # at −c in the rectangle's frame.
         T_board_rect = make_T(np.eye(3), c)
-        tex = lambda p_rect: self.texture(p_rect + c)  # noqa: E731
+        tex = CheckerTexture(self.squares, self.square_size_m, (-c[0], -c[1]), self.ink, self.paper)
         return SceneObject(name, Rectangle(*self.sheet_m), self.paper, T_world_board @ T_board_rect, tex)
 
 

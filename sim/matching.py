@@ -29,6 +29,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
+from sim.mitsuba_backend import mitsuba
 
 
 @dataclass(frozen=True)
@@ -117,6 +118,8 @@ class PS1080Matcher:
         self.ref, self.ref_mu, self.ref_sd = _moments(reference, k, s.noise_floor)
         self.ref_u8 = _to_u8(self.ref, self.ref_mu, self.ref_sd)
         self._ref_padded = np.pad(self.ref, k // 2)
+        self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
+        self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))
         self.d_ref = float(depth.disparity_from_z(depth.reference_distance_m))
         # The search starts at the farthest depth of the working range.
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
@@ -147,43 +150,49 @@ class PS1080Matcher:
             self._rect_maps = self._back = None
         self._inside = cv2.erode(border, np.ones((k, k), np.uint8)).astype(bool)
 
-    # Shift values wanted by at least this many pixels are correlated with a box filter over the
-    # rows they occupy; rarer ones by gathering their windows (cheaper for a few pixels).
-    _BOX_MIN_PIXELS = 3000
-
-    def _zncc(self, live, mu, sd, shifts: np.ndarray, want: np.ndarray) -> np.ndarray:
-        """Exact window ZNCC (H, W) of the live image against the reference at an integer
-        shift per pixel (``shifts`` (H, W) int), computed where ``want`` is True (−1 elsewhere)."""
-        h, w = live.shape
-        P, k = self.pad, self.settings.window_px
-        m = k // 2
-        out = np.full((h, w), -1.0, dtype=np.float32)
-        ys, xs = np.nonzero(want)
-        if ys.size == 0:
-            return out
-        sv = shifts[ys, xs]
-        values, inverse, counts = np.unique(sv, return_inverse=True, return_counts=True)
-        rare = counts[inverse] < self._BOX_MIN_PIXELS
-        for v, c in zip(values, counts):
-            if c < self._BOX_MIN_PIXELS:
-                continue
-            sel = ~rare & (sv == v)
-            yy, xx = ys[sel], xs[sel]
-            r0, r1 = max(int(yy.min()) - k, 0), min(int(yy.max()) + k + 1, h)
-            c0 = P - int(v)
-            cross = _box(live[r0:r1] * self.ref[r0:r1, c0:c0 + w], k)
-            z = (cross - mu[r0:r1] * self.ref_mu[r0:r1, c0:c0 + w]) / (sd[r0:r1] * self.ref_sd[r0:r1, c0:c0 + w])
-            out[yy, xx] = z[yy - r0, xx]
-        if rare.any():
-            yy, xx, vv = ys[rare], xs[rare], sv[rare]
-            win_live = np.lib.stride_tricks.sliding_window_view(np.pad(live, m), (k, k))
-            win_ref = np.lib.stride_tricks.sliding_window_view(self._ref_padded, (k, k))
-            for start in range(0, len(yy), 20000):  # bounded memory
-                sl = slice(start, start + 20000)
-                y, x, v = yy[sl], xx[sl], vv[sl]
-                cross = np.einsum("nij,nij->n", win_live[y, x], win_ref[y, x + P - v]) / (k * k)
-                out[y, x] = (cross - mu[y, x] * self.ref_mu[y, x + P - v]) / (sd[y, x] * self.ref_sd[y, x + P - v])
-        return out
+    def _zncc(self, live_dev, pixels: np.ndarray, shifts: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
+        """Exact window ZNCC (len(offsets), M) of the live image against the reference for the
+        pixels (M,) (flat indices) at shifts ``shifts + offset`` (M,): one fused Dr.Jit kernel
+        that gathers each pixel's own window, so every window is compared at one shift."""
+        mi = mitsuba()
+        import drjit as dr
+        s = self.settings
+        k, P = s.window_px, self.pad
+        h, w = self.camera.height, self.camera.width
+        Wl, Wr = w + k - 1, self._ref_padded.shape[1]
+        idx = mi.Int32(np.ascontiguousarray(pixels, dtype=np.int32))
+        y = idx // w
+        x = idx - y * w
+        kk = mi.Int32(np.ascontiguousarray(shifts, dtype=np.int32))
+        no = len(offsets)
+        sl, sll = mi.Float(0.0), mi.Float(0.0)
+        sr = [mi.Float(0.0) for _ in range(no)]
+        srr = [mi.Float(0.0) for _ in range(no)]
+        slr = [mi.Float(0.0) for _ in range(no)]
+        base_l = y * Wl + x
+        # the padded reference's window for shift v starts at column x + P − v
+        base_r = [y * Wr + x + P - (kk + o) for o in offsets]
+        for dy in range(k):
+            for dx in range(k):
+                lv = dr.gather(mi.Float, live_dev, mi.UInt32(base_l + (dy * Wl + dx)))
+                sl += lv
+                sll += lv * lv
+                for j in range(no):
+                    rv = dr.gather(mi.Float, self._ref_dev, mi.UInt32(base_r[j] + (dy * Wr + dx)))
+                    sr[j] += rv
+                    srr[j] += rv * rv
+                    slr[j] += lv * rv
+        n = float(k * k)
+        floor2 = (s.noise_floor * self._scale) ** 2
+        ml = sl / n
+        vl = dr.maximum(sll / n - ml * ml, 0.0) + floor2
+        out = []
+        for j in range(no):
+            mr = sr[j] / n
+            vr = dr.maximum(srr[j] / n - mr * mr, 0.0) + floor2
+            out.append((slr[j] / n - ml * mr) * dr.rsqrt(vl * vr))
+        dr.eval(out)
+        return np.stack([o.numpy() for o in out])
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift s (H, W) float64 against the reference, NaN where no match, and the
@@ -193,25 +202,32 @@ class PS1080Matcher:
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        live, mu, sd = _moments(img, k, s.noise_floor)
-        u8 = cv2.copyMakeBorder(_to_u8(live, mu, sd), 0, 0, P, P, cv2.BORDER_CONSTANT, value=128)
+        _, mu, sd = _moments(img, k, s.noise_floor)
+        u8 = cv2.copyMakeBorder(_to_u8(img, mu, sd), 0, 0, P, P, cv2.BORDER_CONSTANT, value=128)
         disp = self.bm.compute(u8, self.ref_u8)[:, P:P + img.shape[1]]
         searched = disp >= self.min_shift * 16
         k0 = np.where(searched, np.rint(disp / 16.0), 0).astype(np.int64)
         want = searched & self._inside
-        c0 = self._zncc(live, mu, sd, k0, want)
-        cm = self._zncc(live, mu, sd, k0 - 1, want)
-        cp = self._zncc(live, mu, sd, k0 + 1, want)
+        mi = mitsuba()
+        # window sums in units of the reference's mean keep float32 exact enough
+        live_dev = mi.Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
+        flat_k0 = k0.ravel()
+        cm, c0, cp = (c.reshape(k0.shape) for c in self._zncc(live_dev, np.arange(k0.size), flat_k0, (-1, 0, 1)))
         # The block matcher's SAD optimum can sit one step off the ZNCC peak: climb once.
-        up = (cp > c0) & (cp >= cm) & (k0 < self.max_shift)
-        down = (cm > c0) & ~up & (k0 > self.min_shift)
-        if up.any() or down.any():
+        up = (cp > c0) & (cp >= cm) & (k0 < self.max_shift) & want
+        down = (cm > c0) & ~up & (k0 > self.min_shift) & want
+        moved = np.nonzero((up | down).ravel())[0]
+        if moved.size:
+            step = np.where(up.ravel()[moved], 1, -1)
+            beyond = self._zncc(live_dev, moved, flat_k0[moved] + 2 * step, (0,))[0]
+            cm, c0, cp = cm.ravel(), c0.ravel(), cp.ravel()
+            u = step > 0
+            new_m = np.where(u, c0[moved], beyond)
+            new_0 = np.where(u, cp[moved], cm[moved])
+            new_p = np.where(u, beyond, c0[moved])
+            cm[moved], c0[moved], cp[moved] = new_m, new_0, new_p
+            cm, c0, cp = cm.reshape(k0.shape), c0.reshape(k0.shape), cp.reshape(k0.shape)
             k0 = k0 + up - down
-            c_beyond_up = self._zncc(live, mu, sd, k0 + 1, up)
-            c_beyond_down = self._zncc(live, mu, sd, k0 - 1, down)
-            cm, c0, cp = (np.where(up, c0, np.where(down, c_beyond_down, cm)),
-                          np.where(up, cp, np.where(down, cm, c0)),
-                          np.where(up, c_beyond_up, np.where(down, c0, cp)))
         # three-point Gaussian fit on the (positive) correlation peak; parabola where it cannot
         eps = 1e-4
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -244,21 +260,18 @@ class PS1080Matcher:
         """Shiftable windows: each pixel takes the shift of the best-scoring window among those
         centred within ±r px that still contain it. Near a depth edge the window that lies on
         one surface wins, so edges stay where they are instead of dissolving into no data."""
-        h, w = sh.shape
-        best, best_sh = score.copy(), sh.copy()
-        for dy in range(-r, r + 1):
-            for dx in range(-r, r + 1):
-                if dx == 0 and dy == 0:
-                    continue
-                ys = slice(max(dy, 0), h + min(dy, 0))
-                yd = slice(max(-dy, 0), h + min(-dy, 0))
-                xs = slice(max(dx, 0), w + min(dx, 0))
-                xd = slice(max(-dx, 0), w + min(-dx, 0))
-                cand = score[ys, xs]
-                better = cand > best[yd, xd]
-                best[yd, xd] = np.where(better, cand, best[yd, xd])
-                best_sh[yd, xd] = np.where(better, sh[ys, xs], best_sh[yd, xd])
-        return best_sh, best
+        # One grey dilation on a key that orders by score and carries the shift in its low bits
+        # (float64 holds 53 bits: 20 for the score, 24 for the shift in 1/1024 px).
+        q_score = np.floor((np.clip(score, -1.0, 1.0) + 1.0) * (1 << 19)).astype(np.float64)
+        q_shift = np.where(np.isfinite(sh), np.rint((sh + 4096.0) * 1024.0), 0.0)
+        key = q_score * float(1 << 24) + q_shift
+        best = cv2.dilate(key, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
+        q_score_b = np.floor(best / float(1 << 24))
+        q_shift_b = best - q_score_b * float(1 << 24)
+        better = best > key
+        out_sh = np.where(better, q_shift_b / 1024.0 - 4096.0, sh)
+        out_score = np.where(better, q_score_b / (1 << 19) - 1.0, score)
+        return out_sh, out_score.astype(np.float32)
 
     def _to_ir_grid(self, sh: np.ndarray) -> np.ndarray:
         """Resample a pinhole-grid shift map at each IR pixel's pinhole position: bilinear where

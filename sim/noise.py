@@ -43,4 +43,4 @@ class DetectorNoise:
 
 
 IR_NOISE = DetectorNoise(speckle_shape=20.0, shot_gain=0.6, read_sigma=1.5)
-RGB_NOISE = DetectorNoise(speckle_shape=0.0, shot_gain=0.15, read_sigma=0.8)
+RGB_NOISE = DetectorNoise(speckle_shape=0.0, shot_gain=0.08, read_sigma=0.6)

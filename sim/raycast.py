@@ -1,7 +1,7 @@
 """Scene → Mitsuba, and the ray queries the renderer is built on.
 
 Mitsuba (LLVM backend) does all the geometry: camera rays, and shadow rays toward the projector
-and the lamps. Shading is done by ``sim.shading`` on the hits. Each camera pixel's rays are made
+and the lamps. Lighting is done by ``sim.kernels`` on the hits. Each camera pixel's rays are made
 from the exact lens model (``CameraModel.rays``), so lens distortion is in the geometry itself and
 no image is ever warped.
 """
@@ -100,6 +100,18 @@ class MitsubaScene:
         self._id_to_obj = np.full(size + 1, -1, dtype=np.int64)
         for k, v in ids.items():
             self._id_to_obj[k] = v
+        # the same table on the device, for the kernels in sim.kernels
+        self.id_table = mi.Int32(self._id_to_obj.astype(np.int32))
+        self.id_table_size = len(self._id_to_obj)
+        self._tables = None
+
+    @property
+    def tables(self):
+        """Per-object material parameters on the device (built on first use)."""
+        if self._tables is None:
+            from sim.kernels import MaterialTables
+            self._tables = MaterialTables(self.scene)
+        return self._tables
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
         """First hits of rays from ``origin`` (3,) along unit ``dirs`` (N, 3)."""
@@ -180,3 +192,24 @@ def camera_rays(camera: CameraModel, samples_per_axis: int = 1) -> tuple[np.ndar
         _RAY_CACHE.clear()
     _RAY_CACHE[key] = (rays, ok)
     return rays, ok
+
+
+_DEVICE_RAYS: dict = {}
+
+
+def camera_rays_device(camera: CameraModel, samples_per_axis: int = 1):
+    """:func:`camera_rays` as one Mitsuba ``Vector3f`` of S·H·W rays (sample-major), kept on
+    the device so a frame does not upload them again. Cached per camera."""
+    rays, ok = camera_rays(camera, samples_per_axis)
+    key = id(rays)
+    hit = _DEVICE_RAYS.get(key)
+    if hit is not None and hit[0] is rays:
+        return hit[1], ok
+    mi = mitsuba()
+    flat = rays.reshape(-1, 3)
+    vec = mi.Vector3f(np.ascontiguousarray(flat[:, 0]), np.ascontiguousarray(flat[:, 1]),
+                      np.ascontiguousarray(flat[:, 2]))
+    if len(_DEVICE_RAYS) > 32:
+        _DEVICE_RAYS.clear()
+    _DEVICE_RAYS[key] = (rays, vec)
+    return vec, ok

@@ -2,7 +2,7 @@
 made by correlation, and Bayer RGB, each with the exact truth it was made from.
 
 Per frame: Mitsuba casts one ray bundle per camera through the exact lens model (distortion
-included), ``sim.shading`` lights the hits (shadow rays toward the projector and the lamps),
+included), ``sim.kernels`` lights the hits (shadow rays toward the projector and the lamps),
 optics blur, exposure, detector noise and quantisation follow; depth comes from
 ``sim.matching`` on the noisy 10-bit projector-on image, and carries the (5, 4) px offset.
 """
@@ -25,8 +25,8 @@ from sim.errors import NothingInViewError
 from sim.matching import MatcherSettings, PS1080Matcher
 from sim.noise import IR_NOISE, RGB_NOISE, DetectorNoise
 from sim.pattern import DotPattern, make_dot_pattern
-from sim.raycast import Hits, MitsubaScene, camera_rays
-from sim.shading import Projector, albedos, shade_nir, shade_rgb
+from sim.raycast import MitsubaScene, camera_rays, camera_rays_device
+from sim.kernels import Projector, shade_rays
 
 IR_MAX = 1023  # 10-bit IR stream
 
@@ -132,46 +132,59 @@ def _edges(obj: np.ndarray, t: np.ndarray, key: np.ndarray) -> np.ndarray:
     return cv2.dilate(e.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
 
 
-def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarray, samples: int, shade):
+def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarray, samples: int, band: str,
+                projectors=(), lamps=(), ambient=0.0):
     """Render one camera view with adaptive anti-aliasing.
 
     One ray per pixel centre everywhere; then ``samples``² stratified rays per pixel, averaged,
     wherever the one-ray image has an edge (object, depth or albedo step) — the only places
-    where a pixel's integral differs from its centre value for our scenes.
-
-    Parameters
-    ----------
-    shade : callable
-        ``shade(hits) -> (values (N, C), key (N,))``: shaded values and an albedo-like key whose
-        steps mark printed edges.
+    where a pixel's integral differs from its centre value for our scenes (the dot pattern is
+    pre-filtered, see ``sim.pattern``).
 
     Returns
     -------
     values : (H, W, C) float64
-    hits : Hits
-        The centre rays' hits (N = H·W), whose distances give the true depth.
-    rays_cam : (H·W, 3) float32
-        The centre rays in the camera frame.
+        ``nir``: C = 2, (laser part, other light); ``rgb``: C = 3, linear R, G, B.
+    t : (H·W,) float64
+        Distance along each centre ray to its hit (inf for none).
+    obj : (H·W,) int64
+        Object index hit by each centre ray, −1 for none.
     """
-    R = T_world_cam[:3, :3].astype(np.float32)
-    origin = T_world_cam[:3, 3]
-    rays1, ok1 = camera_rays(camera, 1)
-    hits = mscene.cast(origin, rays1[0] @ R.T)
-    hits.obj[~ok1[0]] = -1
-    vals, key = shade(hits)
-    vals = vals.reshape(len(hits.t), -1).copy()
+    import drjit as dr
+    mi = mscene.mi
     h, w = camera.height, camera.width
+    N = h * w
+
+    def shade(dirs):
+        r = shade_rays(mscene, mscene.tables, dirs, T_world_cam, band, projectors, lamps, ambient)
+        vals = np.stack([r["laser"], r["other"]], 1) if band == "nir" else r["rgb"]
+        return vals, r
+
+    rays1, ok1 = camera_rays_device(camera, 1)
+    vals, r = shade(rays1)
+    obj = np.where(ok1[0], r["obj"], -1)
+    t = np.where(obj >= 0, r["t"], np.inf)
+    vals[obj < 0] = 0.0
     if samples > 1:
-        edge = _edges(hits.obj.reshape(h, w), hits.t.reshape(h, w), key.reshape(h, w)).ravel()
-        idx = np.nonzero(edge)[0]
+        edge = _edges(obj.reshape(h, w), t.reshape(h, w), r["key"].reshape(h, w)).ravel()
+        idx = np.nonzero(edge)[0].astype(np.uint32)
         if idx.size:
-            raysS, okS = camera_rays(camera, samples)
-            sub = raysS[:, idx].reshape(-1, 3)
-            hs = mscene.cast(origin, sub @ R.T)
-            hs.obj[~okS[:, idx].ravel()] = -1
-            vs, _ = shade(hs)
-            vals[idx] = vs.reshape(samples * samples, idx.size, -1).mean(0)
-    return vals.reshape(h, w, -1), hits, rays1[0]
+            S = samples * samples
+            raysS, okS = camera_rays_device(camera, samples)
+            index = (np.arange(S, dtype=np.uint32)[:, None] * np.uint32(N) + idx[None, :]).ravel()
+            sub = dr.gather(mi.Vector3f, raysS, mi.UInt32(index))
+            vs, rs = shade(sub)
+            vs[~okS[:, idx].ravel() | (rs["obj"] < 0)] = 0.0
+            vals[idx] = vs.reshape(S, idx.size, -1).mean(0)
+    return vals.reshape(h, w, -1), t, obj
+
+
+# linear value (8-bit units, 1/16 steps) → sRGB-encoded 8-bit value
+_LUT_STEPS_PER_UNIT = 16
+_lin = np.arange(256 * _LUT_STEPS_PER_UNIT) / (255.0 * _LUT_STEPS_PER_UNIT)
+_SRGB_LUT = np.clip(np.rint(255.0 * np.where(_lin <= 0.0031308, 12.92 * _lin,
+                                               1.055 * np.power(_lin, 1 / 2.4) - 0.055)), 0, 255).astype(np.uint8)
+del _lin
 
 
 def _exposure_peak(values: np.ndarray) -> float:
@@ -240,14 +253,10 @@ class KinectRenderer:
                   mscene: MitsubaScene | None = None):
         """(laser part (H, W), other light (H, W), true z (H, W) float32) of an IR view."""
         mscene = mscene or MitsubaScene(scene, "nir")
-        origin = T_world_ir[:3, 3]
-
-        def shade(hits):
-            laser, other = shade_nir(mscene, hits, origin, projectors, True)
-            return np.stack([laser, other], 1), albedos(scene, hits, "nir")
-
-        vals, hits, rays = render_view(mscene, camera, T_world_ir, samples, shade)
-        z = np.where(hits.valid, hits.t * rays[:, 2], np.nan).reshape(camera.height, camera.width)
+        vals, t, _ = render_view(mscene, camera, T_world_ir, samples, "nir", projectors, scene.lamps,
+                                 scene.ambient_nir)
+        rays, _ = camera_rays(camera, 1)
+        z = np.where(np.isfinite(t), t * rays[0][:, 2], np.nan).reshape(camera.height, camera.width)
         return vals[..., 0], vals[..., 1], z.astype(np.float32)
 
     def render_ir(self, scene: Scene, T_world_ir: np.ndarray, projector_on: bool = True,
@@ -287,20 +296,14 @@ class KinectRenderer:
         cam = self.kinect.rgb
         T_world_rgb = T_world_ir @ self.kinect.T_ir_rgb
         mscene = mscene or MitsubaScene(scene, "rgb")
-        origin = T_world_rgb[:3, 3]
-
-        def shade(hits):
-            return shade_rgb(mscene, hits, origin), albedos(scene, hits, "rgb").mean(axis=1)
-
-        lin, _, _ = render_view(mscene, cam, T_world_rgb, s.rgb_samples, shade)
-        lin = lin.astype(np.float32)
-        lin = _blur(lin, s.blur_sigma_px)
-        lin = lin * (s.rgb_exposure / _exposure_peak(lin.max(axis=2)))
-        # sRGB-like encoding of a linear sensor, then the Bayer mosaic and its noise in 8-bit units
-        enc = 255.0 * np.where(lin <= 0.0031308, 12.92 * lin, 1.055 * np.power(np.maximum(lin, 0), 1 / 2.4) - 0.055)
-        bayer_f = mosaic_grbg(enc)
-        bayer_f = s.rgb_noise.apply(np.zeros_like(bayer_f), bayer_f, rng)
-        bayer = np.clip(np.rint(bayer_f), 0, 255).astype(np.uint8)
+        lin, _, _ = render_view(mscene, cam, T_world_rgb, s.rgb_samples, "rgb", (), scene.lamps, scene.ambient_rgb)
+        lin = _blur(lin.astype(np.float32), s.blur_sigma_px)
+        # The sensor behind the Bayer filter is linear: mosaic, expose, add its noise (in units
+        # of the 8-bit range), then the camera's sRGB-like encoding to 8 bits.
+        mosaic = mosaic_grbg(lin)
+        mosaic *= 255.0 * s.rgb_exposure / _exposure_peak(mosaic)
+        noisy = s.rgb_noise.apply(np.zeros_like(mosaic), mosaic, rng)
+        bayer = _SRGB_LUT[np.clip(np.rint(noisy * _LUT_STEPS_PER_UNIT), 0, len(_SRGB_LUT) - 1).astype(np.int64)]
         return bayer, demosaic_grbg(bayer)
 
     # --- truth ----------------------------------------------------------------------------
@@ -308,10 +311,7 @@ class KinectRenderer:
         """True z (480, 640) float32 in metres of the surface seen at each IR pixel centre,
         NaN where nothing is hit (glass is transparent to the IR, as on the sensor)."""
         mscene = mscene or MitsubaScene(scene, "nir")
-        _, hits, rays = render_view(mscene, self.kinect.ir, T_world_ir, 1,
-                                    lambda h: (np.zeros((len(h.t), 1)), np.zeros(len(h.t))))
-        z = np.where(hits.valid, hits.t * rays[:, 2], np.nan)
-        return z.reshape(self.kinect.ir.height, self.kinect.ir.width).astype(np.float32)
+        return self._shade_ir(scene, T_world_ir, self.kinect.ir, (), 1, mscene)[2]
 
     # --- everything at once -------------------------------------------------------------
     def render(self, scene: Scene, T_world_ir: np.ndarray, streams=("ir_projector", "depth", "rgb"),

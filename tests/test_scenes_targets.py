@@ -34,7 +34,7 @@ def test_texture_pattern():
                     [-s * 1.5, 0.0, 0], [s / 2, -s * 1.2, 0]])
     ink = b.is_ink(pts)
     assert ink.tolist() == [True, True, True, True, False, True, False, False]
-    nir, rgb = b.texture(pts)
+    nir, rgb = b.texture()(pts)
     assert nir[0] == b.ink.nir_albedo and nir[4] == b.paper.nir_albedo
     assert rgb.shape == (8, 3)
 
