@@ -20,8 +20,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m kinectnet doctor
 	touch $(STAMP)
 
+# The demo's folder is its own: each run replaces the last one.
 demo: setup
-	$(PY) -m kinectnet demo --out $(OUT)
+	$(PY) -m kinectnet demo --out $(OUT) --overwrite
 
 test: setup
 	$(PY) -m pytest

@@ -1,0 +1,135 @@
+"""Benchmark (not a test): how fast one simulated Kinect renders, beside a bare ray cast.
+
+One sensor (K1 of the paper's rig) looks at the 9×7 board 1.5 m ahead, square to it, with the
+floor and a wall 3.5 m ahead (the scene of ``kinectnet render``), lamps lit. Timed, each after
+warm-up (Dr.Jit compiles its kernels on first use), as the median of several frames:
+
+* the frame: ``KinectRenderer.render`` of projector-on IR + raw depth + RGB at 640 × 480 with the
+  default ``RenderSettings``, and its stages called one by one (IR, depth from that IR, RGB);
+* a bare ray cast of the same camera rays (one per pixel centre, through the same lens model:
+  ``sim.raycast.camera_rays``), on the same geometry, with Mitsuba (what the renderer uses) and
+  with Open3D's ``RaycastingScene`` (Embree), and the ratio of the frame time to the latter.
+
+Run: ``make bench`` or ``python bench/bench_render.py [--frames N] [--warmup N]``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from calib.transforms import make_T
+from fusion.open3d_backend import open3d
+from kinectnet.scenarios import WALL_DISTANCE_M, board_scene_objects
+from scenes.paper_rig import paper_rig
+from scenes.scene import Scene, lamps_beside
+from scenes.targets import PAPER_BOARD
+from scenes.triangles import scene_triangles
+from sim.mitsuba_backend import variant
+from sim.raycast import MitsubaScene, camera_rays
+from sim.renderer import KinectRenderer, RenderSettings
+
+SENSOR = "K1"
+BOARD_DISTANCE_M = 1.5
+STREAMS = ("ir_projector", "depth", "rgb")
+
+
+def median_s(fn, n: int, warmup: int) -> float:
+    """Median wall time (s) of ``fn(i)`` over ``n`` calls after ``warmup`` calls."""
+    for i in range(warmup):
+        fn(i)
+    times = []
+    for i in range(n):
+        t0 = time.perf_counter()
+        fn(warmup + i)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=7, help="timed frames per row (median; default 7)")
+    ap.add_argument("--warmup", type=int, default=2, help="untimed frames first (default 2)")
+    args = ap.parse_args(argv)
+    n, w = max(args.frames, 1), max(args.warmup, 1)
+
+    rig = paper_rig()
+    kinect = rig.kinect(SENSOR)
+    T_world_ir = rig.T_world_sensor(SENSOR)
+    board = PAPER_BOARD
+    T_ir_board = make_T(np.eye(3), np.array([0.0, 0.0, BOARD_DISTANCE_M]) - board.center_m)
+    scene = Scene(board_scene_objects(T_world_ir, T_world_ir @ T_ir_board, board), lamps_beside(T_world_ir))
+    settings = RenderSettings()
+    renderer = KinectRenderer(kinect, settings, name=SENSOR)
+
+    t0 = time.perf_counter()
+    renderer.matcher  # noqa: B018 — the chip's reference image, rendered once per sensor
+    reference_s = time.perf_counter() - t0
+
+    frame_s = median_s(lambda i: renderer.render(scene, T_world_ir, STREAMS, seed=i), n, w)
+    ir_img = renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(0))[0]
+    ir_s = median_s(lambda i: renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(i)), n, w)
+    depth_s = median_s(lambda i: renderer.render_depth(ir_img), n, w)
+    rgb_s = median_s(lambda i: renderer.render_rgb(scene, T_world_ir, rng=np.random.default_rng(i)), n, w)
+
+    # The same rays for both bare casts: unit directions in the world from the IR camera centre.
+    rays_cam, ok = camera_rays(kinect.ir, 1)
+    dirs = (rays_cam[0] @ T_world_ir[:3, :3].T.astype(np.float32)).astype(np.float32)
+    origin = T_world_ir[:3, 3]
+    n_rays = len(dirs)
+
+    t0 = time.perf_counter()
+    mscene = MitsubaScene(scene, "nir")
+    mitsuba_build_s = time.perf_counter() - t0
+    hits_mi = mscene.cast(origin, dirs)
+    mitsuba_cast_s = median_s(lambda i: mscene.cast(origin, dirs), n, w)
+
+    o3d = open3d()
+    vertices, faces, _ = scene_triangles(scene)
+    rscene = o3d.t.geometry.RaycastingScene()
+    rscene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+    rays = o3d.core.Tensor(np.hstack([np.broadcast_to(origin.astype(np.float32), dirs.shape), dirs]))
+    t_o3d = rscene.cast_rays(rays)["t_hit"].numpy()
+    o3d_cast_s = median_s(lambda i: rscene.cast_rays(rays), n, w)
+
+    # Sanity: both casters see the same surfaces at the same distances.
+    both = np.isfinite(t_o3d) & np.isfinite(hits_mi.t) & ok[0]
+    agree = float(np.mean(np.abs(t_o3d[both] - hits_mi.t[both]) < 1e-4)) if both.any() else float("nan")
+    same_hit = float(np.mean(np.isfinite(t_o3d) == np.isfinite(hits_mi.t)))
+
+    rows = [
+        ("frame: IR (projector) + raw depth + RGB", frame_s),
+        ("  stage: IR, projector on", ir_s),
+        ("  stage: raw depth from that IR", depth_s),
+        ("  stage: RGB (Bayer + demosaic)", rgb_s),
+        (f"bare ray cast, Mitsuba ({n_rays} rays)", mitsuba_cast_s),
+        (f"bare ray cast, Open3D RaycastingScene ({n_rays} rays)", o3d_cast_s),
+    ]
+    width = max(len(r[0]) for r in rows)
+    print(f"kinectnet render benchmark: sensor {SENSOR} of the paper rig, {kinect.ir.width}×{kinect.ir.height}, "
+          f"default RenderSettings")
+    print(f"scene: board {BOARD_DISTANCE_M} m ahead, floor, wall at {WALL_DISTANCE_M} m, 2 lamps; "
+          f"median of {n} after {w} warm-up")
+    print(f"machine: {os.cpu_count()} CPU cores; Mitsuba {variant()}; Open3D {o3d.__version__}")
+    print()
+    print(f"{'what':<{width}}  {'median ms':>10}  {'per second':>10}")
+    print(f"{'-' * width}  {'-' * 10}  {'-' * 10}")
+    for name, s in rows:
+        print(f"{name:<{width}}  {1e3 * s:>10.1f}  {1 / s:>10.2f}")
+    print()
+    print(f"frames per second (projector IR + raw depth + RGB): {1 / frame_s:.2f}  (issue 2 goal: >= 10)")
+    print(f"ratio frame / Open3D bare ray cast: {frame_s / o3d_cast_s:.1f}x")
+    print(f"ratio frame / Mitsuba bare ray cast: {frame_s / mitsuba_cast_s:.1f}x")
+    print(f"one-off: depth chip reference image {1e3 * reference_s:.0f} ms; Mitsuba scene build "
+          f"{1e3 * mitsuba_build_s:.0f} ms")
+    print(f"check: rays hitting in both casters {100 * same_hit:.2f} %; of those, distances within 0.1 mm "
+          f"{100 * agree:.2f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

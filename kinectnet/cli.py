@@ -1,0 +1,181 @@
+"""The ``kinectnet`` command line.
+
+    kinectnet doctor
+    kinectnet render --rig paper --sensor K1 --views 4 --seed 0 --streams ir_lamps,depth --out DIR
+    kinectnet demo --out DIR [--quick]
+
+Errors of ours (``KinectnetError``: a bad rig file, an unknown sensor, an output folder that
+cannot be written, a sensor that sees nothing) are printed as one line, ``kinectnet: error: …``,
+on stderr, with exit status 2; so are usage errors (argparse). ``doctor`` exits 1 when a
+required check fails. Ctrl-C exits 130; the capture writer has then removed its partial folder.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from calib.errors import KinectnetError, ModelError
+
+__all__ = ["main", "build_parser"]
+
+EXIT_USAGE = 2
+EXIT_DOCTOR_FAILED = 1
+EXIT_INTERRUPTED = 130
+
+
+# --- argument types (argparse turns ArgumentTypeError into a usage error, exit 2) -----------------
+def _streams(text: str):
+    from kinectnet.scenarios import parse_streams
+    try:
+        return parse_streams(text)
+    except ModelError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("streams: ")) from None
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, found {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, found {text}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from kinectnet.scenarios import SCENARIOS, STREAMS, WALL_DISTANCE_M
+    p = argparse.ArgumentParser(prog="kinectnet", description="Simulated network of Kinect v1 sensors: "
+                                "render, check, calibrate.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    d = sub.add_parser("doctor", help="check that the dependencies load and run")
+    d.set_defaults(func=_cmd_doctor)
+
+    r = sub.add_parser("render", help="render frames of a rig into a capture folder",
+                       description="Render views of a scene for the chosen sensors of a rig and write them, "
+                                   "with their truth, as a capture folder (all at once or not at all).")
+    r.add_argument("--rig", default="paper", help="'paper' (the built-in rig) or a rig YAML file (default: paper)")
+    r.add_argument("--sensor", action="extend", nargs="+", metavar="NAME",
+                   help="sensor(s) to render (default: all of the rig's)")
+    r.add_argument("--views", type=_positive_int, default=4, help="views per sensor (default: 4)")
+    r.add_argument("--seed", type=int, default=0, help="seeds board poses and noise (default: 0)")
+    r.add_argument("--streams", type=_streams, default=STREAMS,
+                   help=f"comma-separated, of {','.join(STREAMS)} (default: all); ir_lamps and "
+                        f"ir_projector are rendered as two frames of the same view")
+    r.add_argument("--scene", choices=SCENARIOS, default="board",
+                   help=f"board: a 9×7 board held in front (0.6–2.5 m), the floor, a wall at "
+                        f"{WALL_DISTANCE_M} m; plane: a flat white wall at --distance; "
+                        f"floor: the bare floor (default: board)")
+    r.add_argument("--distance", type=_positive_float, default=1.5, metavar="M",
+                   help="distance of the plane for --scene plane, metres (default: 1.5)")
+    r.add_argument("--out", required=True, metavar="DIR", help="capture folder to write")
+    r.add_argument("--overwrite", action="store_true", help="replace DIR if it exists and is not empty")
+    r.set_defaults(func=_cmd_render)
+
+    m = sub.add_parser("demo", help="render the paper's rig looking at boards and summarise accuracy")
+    m.add_argument("--out", required=True, metavar="DIR", help="capture folder (with summary.md, summary.json)")
+    m.add_argument("--quick", action="store_true", help="one view per sensor instead of three")
+    m.add_argument("--seed", type=int, default=0, help="seeds board poses and noise (default: 0)")
+    m.add_argument("--overwrite", action="store_true", help="replace DIR if it exists and is not empty")
+    m.set_defaults(func=_cmd_demo)
+    return p
+
+
+# --- commands ------------------------------------------------------------------------------------
+def _cmd_doctor(args) -> int:
+    from kinectnet.doctor import run_checks
+    checks = run_checks()
+    width = max(len(c.name) for c in checks)
+    for c in checks:
+        status = "ok" if c.ok else ("FAIL" if c.required else "warn")
+        print(f"{status:<4}  {c.name:<{width}}  {c.detail}")
+    failed = [c.name for c in checks if c.required and not c.ok]
+    if failed:
+        print(f"kinectnet doctor: {len(failed)} required check(s) failed: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_DOCTOR_FAILED
+    return 0
+
+
+def _progress_bar(total: int, desc: str):
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, dynamic_ncols=True)
+
+
+def _cmd_render(args) -> int:
+    from hardware.capture_folder import CaptureWriter
+    from kinectnet.scenarios import ShotRenderer, make_scenario, plan_shots
+    from scenes.rigs import get_rig
+
+    t0 = time.perf_counter()
+    rig = get_rig(args.rig)
+    sensors = list(dict.fromkeys(args.sensor)) if args.sensor else rig.names
+    for s in sensors:
+        rig.sensor(s)  # an unknown name fails here, before anything is written
+    scenario = make_scenario(args.scene, args.distance)
+    shots = plan_shots(rig, sensors, args.views, args.seed, args.streams, scenario)
+    renderer = ShotRenderer(rig)
+    per_sensor = {s: 0 for s in sensors}
+    render_s = 0.0
+    with CaptureWriter(args.out, rig, overwrite=args.overwrite, scene=scenario.describe()) as writer, \
+            _progress_bar(len(shots), "render") as bar:
+        for shot in shots:
+            frame, seconds = renderer.render(shot)
+            writer.add_kinect_frame(frame, seed=shot.seed, view=shot.view, board=shot.board,
+                                    T_world_board=shot.T_world_board)
+            per_sensor[shot.sensor] += 1
+            render_s += seconds
+            bar.update(1)
+    counts = ", ".join(f"{s}: {n}" for s, n in per_sensor.items())
+    print(f"wrote {len(shots)} frames of {len(sensors)} sensor(s) ({counts}) of rig '{rig.name}', "
+          f"scene {args.scene}, to {args.out} in {time.perf_counter() - t0:.1f} s "
+          f"({render_s / max(len(shots), 1):.2f} s per frame rendering)")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from kinectnet.demo import format_table, run_demo
+
+    bar = None
+
+    def progress(done, total):
+        nonlocal bar
+        if bar is None:
+            bar = _progress_bar(total, "demo")
+        bar.update(1)
+
+    try:
+        result = run_demo(args.out, quick=args.quick, overwrite=args.overwrite, seed=args.seed, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(format_table(result))
+    print(f"wrote {args.out} (capture folder, summary.md, summary.json) in {result.total_s:.1f} s")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run the command line with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # argparse exits on usage errors and --help; return its status instead
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_USAGE)
+    try:
+        return args.func(args)
+    except KinectnetError as e:
+        print(f"kinectnet: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("kinectnet: interrupted; no output folder was written", file=sys.stderr)
+        return EXIT_INTERRUPTED

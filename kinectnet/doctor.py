@@ -1,0 +1,108 @@
+"""``kinectnet doctor``: does this environment have what kinectnet needs, working?
+
+Each check imports and exercises one dependency through the project's own loader (so the two
+set-up traps of DESIGN.md, libLLVM for Dr.Jit and libusb for Open3D, are what is tested) and
+reports one line. Nothing here prints; the command line does.
+"""
+from __future__ import annotations
+
+import sys
+import warnings
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["Check", "run_checks"]
+
+
+@dataclass(frozen=True)
+class Check:
+    """The outcome of one check."""
+
+    name: str
+    ok: bool
+    detail: str
+    required: bool = True
+
+
+def _python() -> str:
+    if sys.version_info < (3, 11):
+        raise RuntimeError(f"Python ≥ 3.11 needed, found {sys.version.split()[0]}")
+    return sys.version.split()[0]
+
+
+def _mitsuba() -> str:
+    from sim.mitsuba_backend import mitsuba, variant
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the fallback's warning: reported below
+        v = variant()
+    mi = mitsuba()
+    if v != "llvm_ad_rgb":
+        raise RuntimeError(f"Mitsuba runs on {v}, expected llvm_ad_rgb (Dr.Jit's LLVM backend needs "
+                           f"libLLVM ≥ 16: is karellen-llvm-core installed?)")
+    # One ray against a plane 2 m ahead proves the JIT compiles and runs, not just imports.
+    from calib.transforms import make_T
+    from scenes.geometry import Rectangle, SceneObject
+    from scenes.materials import MATTE_WHITE
+    from scenes.scene import Scene
+    from sim.raycast import MitsubaScene
+    plane = SceneObject("plane", Rectangle(1.0, 1.0), MATTE_WHITE, make_T(np.eye(3), [0.0, 0.0, 2.0]))
+    t = float(MitsubaScene(Scene((plane,)), "nir").cast(np.zeros(3), np.array([[0.0, 0.0, 1.0]])).t[0])
+    if abs(t - 2.0) > 1e-5:
+        raise RuntimeError(f"a test ray hit at {t} m, expected 2 m")
+    import os
+    llvm = os.environ.get("DRJIT_LIBLLVM_PATH", "system libLLVM")
+    return f"{v} (Mitsuba {mi.__version__}; {os.path.basename(llvm)}); test ray ok"
+
+
+def _open3d() -> str:
+    from fusion.open3d_backend import load_libusb, open3d
+    o3d = open3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.array([[0, 0, 2], [1, 0, 2], [0, 1, 2]], np.float32)),
+                        o3d.core.Tensor(np.array([[0, 1, 2]], np.uint32)))
+    t = float(scene.cast_rays(o3d.core.Tensor(np.array([[0.2, 0.2, 0, 0, 0, 1]], np.float32)))["t_hit"].numpy()[0])
+    if abs(t - 2.0) > 1e-5:
+        raise RuntimeError(f"a test ray hit at {t} m, expected 2 m")
+    lib = load_libusb()
+    return f"{o3d.__version__} (libusb from {'libusb-package' if lib else 'the system'}); test ray ok"
+
+
+def _opencv() -> str:
+    import cv2
+    return cv2.__version__
+
+
+def _pyusb() -> str:
+    import usb
+    import usb.backend.libusb1
+    try:
+        import libusb_package
+        backend = usb.backend.libusb1.get_backend(find_library=libusb_package.find_library)
+    except ImportError:
+        backend = usb.backend.libusb1.get_backend()
+    if backend is None:
+        raise RuntimeError("PyUSB imports but finds no libusb-1.0 backend (install libusb-package)")
+    return f"{usb.__version__} (libusb-1.0 backend found)"
+
+
+CHECKS: tuple[tuple[str, Callable[[], str], bool], ...] = (
+    ("python", _python, True),
+    ("mitsuba", _mitsuba, True),
+    ("open3d", _open3d, True),
+    ("opencv", _opencv, True),
+    ("pyusb", _pyusb, True),
+)
+
+
+def run_checks() -> list[Check]:
+    """Run every check; a failing one is reported, never raised."""
+    out = []
+    for name, fn, required in CHECKS:
+        try:
+            out.append(Check(name, True, fn(), required))
+        except Exception as e:  # report any failure of a dependency as that check's line
+            msg = " ".join(str(e).split()) or type(e).__name__
+            out.append(Check(name, False, f"{type(e).__name__}: {msg}", required))
+    return out

@@ -1,0 +1,164 @@
+"""kinectnet.cli: the command line, run in-process.
+
+Each bad input gives exit status 2, one ``kinectnet: error:`` line naming the bad thing, and no
+output folder (nor a hidden partial one) behind.
+"""
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from calib.rig import Rig, RigSensor
+from calib.rig_yaml import save_rig
+from calib.transforms import look_at
+from hardware.capture_folder import INDEX_NAME, RIG_NAME, read_capture_folder
+from kinectnet.cli import main
+from scenes.paper_rig import paper_kinect
+
+
+def error_line(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("kinectnet")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def nothing_written(tmp_path: Path, out: Path) -> bool:
+    return not out.exists() and not [p for p in tmp_path.rglob("*") if ".partial-" in p.name]
+
+
+def test_render_one_view(tmp_path, capsys):
+    out = tmp_path / "cap"
+    assert main(["render", "--sensor", "K1", "--views", "1", "--seed", "3", "--out", str(out)]) == 0
+    assert "wrote 2 frames" in capsys.readouterr().out
+    assert sorted(os.listdir(out)) == ["K1", INDEX_NAME, RIG_NAME]
+    index = yaml.safe_load((out / INDEX_NAME).read_text())
+    assert index["scene"]["kind"] == "board" and len(index["frames"]) == 2
+    lamp, proj = index["frames"]
+    assert (lamp["ir_projector"], lamp["lamps"], proj["ir_projector"], proj["lamps"]) == (False, True, True, False)
+    assert set(lamp["files"]) == {"ir", "rgb_bayer", "rgb", "z_true"}
+    assert set(proj["files"]) == {"ir", "depth_raw", "z_true"}
+    assert lamp["view"] == proj["view"] == 0 and lamp["seed"] != proj["seed"]
+    assert lamp["truth"]["board"]["T_world_board"] == proj["truth"]["board"]["T_world_board"]
+    c = read_capture_folder(out)  # every file there, with the right shapes
+    assert c.rig.name == "paper" and [f.sensor for f in c.frames] == ["K1", "K1"]
+    board = c.frames[0].truth.board
+    assert board.squares == (9, 7) and board.corners_ir_px.shape == (48, 2)
+    ir = c.load(c.frames[0], "ir")
+    # The lamp-lit board is in view where its truth says: bright paper around the corners.
+    u, v = np.round(board.corners_ir_px.mean(0)).astype(int)
+    assert ir[v - 40:v + 40, u - 40:u + 40].max() > 400
+    raw = c.load(c.frames[1], "depth_raw")
+    assert (raw < 2047).mean() > 0.3
+
+
+def write_rig(path: Path, T_world_ref) -> Path:
+    save_rig(Rig((RigSensor("UP", paper_kinect("K1")),), "UP", T_world_ref, name="sky"), path)
+    return path
+
+
+def test_sensor_that_sees_nothing(tmp_path, capsys):
+    # A sensor 1 m up looking straight at the sky: the floor is behind it.
+    rig = write_rig(tmp_path / "sky.yaml", look_at([0.0, 0.0, 1.0], [0.0, 0.0, 5.0], up=(0.0, 1.0, 0.0)))
+    out = tmp_path / "cap"
+    assert main(["render", "--rig", str(rig), "--scene", "floor", "--views", "1", "--streams", "rgb",
+                 "--out", str(out)]) == 2
+    line = error_line(capsys)
+    assert line.startswith("kinectnet: error: sensor UP sees nothing")
+    assert nothing_written(tmp_path, out)
+
+
+def malformed_rig(tmp_path: Path) -> Path:
+    good = write_rig(tmp_path / "good.yaml", np.eye(4))
+    text = good.read_text().replace("fx_px:", "fx:")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    return bad
+
+
+@pytest.mark.parametrize("args, names", [
+    (["--rig", "nosuchrig"], ["unknown rig 'nosuchrig'"]),
+    (["--rig", "{bad}"], ["bad.yaml", "sensors.UP.ir.fx", "fx_px"]),
+    (["--rig", "{missing}"], ["missing.yaml"]),
+    (["--sensor", "K1", "K9"], ["no sensor 'K9'", "K0"]),
+    (["--streams", "ir_lamps,bogus"], ["--streams", "'bogus'"]),
+    (["--views", "0"], ["--views", "positive integer"]),
+    (["--scene", "plane", "--distance", "-1"], ["--distance", "positive"]),
+    (["--scene", "forest"], ["--scene", "forest"]),
+])
+def test_bad_input_is_named_and_nothing_written(tmp_path, capsys, args, names):
+    args = [a.replace("{bad}", str(malformed_rig(tmp_path))).replace("{missing}", str(tmp_path / "missing.yaml"))
+            for a in args]
+    out = tmp_path / "cap"
+    assert main(["render", "--views", "1", "--out", str(out)] + args) == 2
+    line = error_line(capsys)
+    for n in names:
+        assert n in line, line
+    assert nothing_written(tmp_path, out)
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    out = blocker / "cap"
+    assert main(["render", "--sensor", "K1", "--views", "1", "--out", str(out)]) == 2
+    assert str(blocker) in error_line(capsys)
+    assert nothing_written(tmp_path, out) and os.listdir(tmp_path) == ["a_file"]
+    if Path("/proc/self").is_dir():  # not writable even for root
+        assert main(["render", "--sensor", "K1", "--views", "1", "--out", "/proc/kinectnet-test"]) == 2
+        assert "/proc" in error_line(capsys)
+
+
+def test_existing_output_needs_overwrite(tmp_path, capsys):
+    out = tmp_path / "cap"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["render", "--sensor", "K1", "--views", "1", "--out", str(out)]) == 2
+    line = error_line(capsys)
+    assert str(out) in line and "not empty" in line
+    assert os.listdir(out) == ["keep.txt"]
+
+
+def test_interrupt_leaves_nothing(tmp_path, capsys, monkeypatch):
+    from kinectnet import scenarios
+
+    def interrupted(self, shot):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(scenarios.ShotRenderer, "render", interrupted)
+    out = tmp_path / "new" / "cap"
+    assert main(["render", "--sensor", "K1", "--views", "1", "--out", str(out)]) == 130
+    assert "interrupted" in error_line(capsys)
+    assert nothing_written(tmp_path, out) and not (tmp_path / "new").exists()
+
+
+def test_usage(capsys):
+    assert main(["--help"]) == 0
+    assert "render" in capsys.readouterr().out
+    assert main([]) == 2
+    assert main(["render"]) == 2 and "--out" in capsys.readouterr().err
+
+
+def test_doctor(capsys):
+    assert main(["doctor"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "open3d", "opencv", "pyusb"]
+    assert all(ln.startswith("ok") for ln in lines)
+    assert "llvm_ad_rgb" in lines[1]
+
+
+@pytest.mark.slow
+def test_demo_quick(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert all(s in table for s in ("K0", "K1", "K2", "K3", "K4"))
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["sensors"]) == {"K0", "K1", "K2", "K3", "K4"} and summary["views_per_sensor"] == 1
+    assert (out / "summary.md").read_text().startswith("# kinectnet demo")
+    c = read_capture_folder(out)
+    assert len(c.frames) == 10
+    for s in summary["sensors"].values():
+        assert s["ir_found"] == 1 and s["rgb_found"] == 1 and s["depth_valid_fraction"] > 0.5
