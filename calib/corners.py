@@ -3,7 +3,8 @@
 ``cv2.findChessboardCorners`` misses boards whose squares are under ~10 px (a 36 mm square at
 2 m in the Kinect's RGB camera is 9 px). When it fails on the image itself we look again on the
 image upscaled 2× and map the corners back; either way ``cv2.cornerSubPix`` refines them on the
-original pixels.
+original pixels. It also, rarely, places one corner several pixels off (the grid then kinks);
+such a grid is rejected and the board is looked for again with ``findChessboardCornersSB``.
 """
 from __future__ import annotations
 
@@ -39,9 +40,33 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int], subpix_
     if not ok:
         up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
         ok, c = cv2.findChessboardCorners(up, pattern_size, _FIND_FLAGS)
-        if not ok:
-            return None
-        # resize maps pixel centre i to 2i + 0.5
-        c = ((c - 0.5) / 2.0).astype(np.float32)
-    c = cv2.cornerSubPix(g, c, (subpix_win, subpix_win), (-1, -1), _SUBPIX_CRITERIA)
-    return c.reshape(-1, 2).astype(np.float64)
+        if ok:
+            # resize maps pixel centre i to 2i + 0.5
+            c = ((c - 0.5) / 2.0).astype(np.float32)
+    if ok:
+        c = cv2.cornerSubPix(g, c, (subpix_win, subpix_win), (-1, -1), _SUBPIX_CRITERIA)
+        if grid_is_regular(c.reshape(-1, 2), pattern_size):
+            return c.reshape(-1, 2).astype(np.float64)
+    ok, c = cv2.findChessboardCornersSB(g, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
+    if not ok:
+        return None
+    c = cv2.cornerSubPix(g, c.astype(np.float32), (subpix_win, subpix_win), (-1, -1), _SUBPIX_CRITERIA)
+    return c.reshape(-1, 2).astype(np.float64) if grid_is_regular(c.reshape(-1, 2), pattern_size) else None
+
+
+def grid_is_regular(corners: np.ndarray, pattern_size: tuple[int, int], max_kink: float = 0.25) -> bool:
+    """Whether detected corners (N, 2) form a smooth grid: along every row and column the
+    second difference stays below ``max_kink`` × the local corner spacing. Perspective and
+    lens distortion bend a grid by a few percent of a square; a misplaced corner kinks it by
+    tens of percent."""
+    nx, ny = pattern_size
+    c = np.asarray(corners, dtype=np.float64).reshape(ny, nx, 2)
+    for grid in (c, c.transpose(1, 0, 2)):
+        if grid.shape[1] < 3:
+            continue
+        d2 = np.linalg.norm(grid[:, 2:] - 2 * grid[:, 1:-1] + grid[:, :-2], axis=-1)
+        spacing = 0.5 * (np.linalg.norm(grid[:, 2:] - grid[:, 1:-1], axis=-1)
+                         + np.linalg.norm(grid[:, 1:-1] - grid[:, :-2], axis=-1))
+        if np.any(d2 > max_kink * spacing):
+            return False
+    return True

@@ -4,3 +4,7 @@ from calib.errors import KinectnetError
 
 class NothingInViewError(KinectnetError):
     """A sensor's camera sees no object of the scene at all (wrong pose, empty scene)."""
+
+
+class RenderRequestError(KinectnetError, ValueError):
+    """A render was asked for streams that do not exist or cannot be made together."""

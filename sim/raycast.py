@@ -172,44 +172,122 @@ def subpixel_offsets(samples_per_axis: int) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], 1)
 
 
+def _camera_key(camera: CameraModel):
+    return (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, tuple(camera.dist))
+
+
+def _normalized_map(camera: CameraModel) -> np.ndarray:
+    """Undistorted normalised coordinates (H, W, 2) float64 of every pixel centre (exact lens
+    model, Newton); NaN where the model folds. Cached per camera."""
+    key = ("map",) + _camera_key(camera)
+    hit = _RAY_CACHE.get(key)
+    if hit is None:
+        hit = camera.normalized_from_pixels(camera.pixel_grid())
+        hit.setflags(write=False)
+        if len(_RAY_CACHE) > 64:
+            _RAY_CACHE.clear()
+        _RAY_CACHE[key] = hit
+    return hit
+
+
+def _unit(xy: np.ndarray) -> np.ndarray:
+    d = np.concatenate([xy, np.ones(xy.shape[:-1] + (1,))], axis=-1)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _interpolate_map(nm: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear interpolation (and linear extrapolation half a pixel past the border) of the
+    pixel-centre map (H, W, 2) at pixel positions (..., 2). The map is smooth: the rays it gives
+    are within 0.002 px of the exact lens model (at worst at the border, where it extrapolates;
+    tests/test_sim_raycast.py), far below anything a pixel can show."""
+    h, w = nm.shape[:2]
+    x0 = np.clip(np.floor(uv[..., 0]).astype(np.int64), 0, w - 2)
+    y0 = np.clip(np.floor(uv[..., 1]).astype(np.int64), 0, h - 2)
+    fx = (uv[..., 0] - x0)[..., None]
+    fy = (uv[..., 1] - y0)[..., None]
+    return ((nm[y0, x0] * (1 - fx) + nm[y0, x0 + 1] * fx) * (1 - fy)
+            + (nm[y0 + 1, x0] * (1 - fx) + nm[y0 + 1, x0 + 1] * fx) * fy)
+
+
 def camera_rays(camera: CameraModel, samples_per_axis: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Unit ray directions (S, H·W, 3) float32 in the camera frame for every pixel, S =
     samples², through the exact (distorted) lens model, and a mask (S, H·W) of the rays the
     lens model defines (where it folds, far outside the image, the ray is (0, 0, 1) and False).
-    Cached per camera."""
-    key = (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, tuple(camera.dist), samples_per_axis)
+    The centre rays are exact; sub-pixel rays are interpolated between them. Cached per camera."""
+    key = ("rays", samples_per_axis) + _camera_key(camera)
     hit = _RAY_CACHE.get(key)
     if hit is not None:
         return hit
-    grid = camera.pixel_grid().reshape(-1, 2)
-    offs = subpixel_offsets(samples_per_axis)
-    rays = np.stack([camera.rays(grid + o) for o in offs])
-    ok = np.all(np.isfinite(rays), axis=-1)
-    rays = np.where(ok[..., None], rays, [0.0, 0.0, 1.0]).astype(np.float32)
+    nm = _normalized_map(camera)
+    if samples_per_axis == 1:
+        xy = nm.reshape(1, -1, 2)
+    else:
+        grid = camera.pixel_grid().reshape(-1, 2)
+        xy = np.stack([_interpolate_map(nm, grid + o) for o in subpixel_offsets(samples_per_axis)])
+    ok = np.all(np.isfinite(xy), axis=-1)
+    rays = np.where(ok[..., None], _unit(np.nan_to_num(xy)), [0.0, 0.0, 1.0]).astype(np.float32)
     rays.setflags(write=False)
     ok.setflags(write=False)
-    if len(_RAY_CACHE) > 32:
+    if len(_RAY_CACHE) > 64:
         _RAY_CACHE.clear()
     _RAY_CACHE[key] = (rays, ok)
     return rays, ok
 
 
-_DEVICE_RAYS: dict = {}
+_DEVICE: dict = {}
 
 
-def camera_rays_device(camera: CameraModel, samples_per_axis: int = 1):
-    """:func:`camera_rays` as one Mitsuba ``Vector3f`` of S·H·W rays (sample-major), kept on
-    the device so a frame does not upload them again. Cached per camera."""
-    rays, ok = camera_rays(camera, samples_per_axis)
-    key = id(rays)
-    hit = _DEVICE_RAYS.get(key)
-    if hit is not None and hit[0] is rays:
-        return hit[1], ok
+def camera_rays_device(camera: CameraModel):
+    """The centre rays of :func:`camera_rays` as a Mitsuba ``Vector3f`` (H·W), kept on the
+    device so a frame does not upload them again, with their mask (H·W,). Cached per camera."""
+    rays, ok = camera_rays(camera, 1)
+    key = ("centre",) + _camera_key(camera)
+    hit = _DEVICE.get(key)
+    if hit is None:
+        mi = mitsuba()
+        flat = rays[0]
+        hit = mi.Vector3f(*(np.ascontiguousarray(flat[:, c]) for c in range(3)))
+        if len(_DEVICE) > 64:
+            _DEVICE.clear()
+        _DEVICE[key] = hit
+    return hit, ok[0]
+
+
+def subpixel_rays_device(camera: CameraModel, pixels: np.ndarray, samples_per_axis: int):
+    """Stratified sub-pixel rays for some pixels, on the device: a ``Vector3f`` of S·M rays
+    (sample-major) for flat pixel indices ``pixels`` (M,), interpolated between the exact
+    centre rays inside one Dr.Jit kernel, and their mask (S·M,)."""
     mi = mitsuba()
-    flat = rays.reshape(-1, 3)
-    vec = mi.Vector3f(np.ascontiguousarray(flat[:, 0]), np.ascontiguousarray(flat[:, 1]),
-                      np.ascontiguousarray(flat[:, 2]))
-    if len(_DEVICE_RAYS) > 32:
-        _DEVICE_RAYS.clear()
-    _DEVICE_RAYS[key] = (rays, vec)
-    return vec, ok
+    import drjit as dr
+    key = ("map_dev",) + _camera_key(camera)
+    hit = _DEVICE.get(key)
+    nm = _normalized_map(camera)
+    if hit is None:
+        ok_map = np.all(np.isfinite(nm), axis=-1).ravel()
+        clean = np.nan_to_num(nm).reshape(-1, 2)
+        hit = (mi.Float(np.ascontiguousarray(clean[:, 0])), mi.Float(np.ascontiguousarray(clean[:, 1])), ok_map)
+        _DEVICE[key] = hit
+    mx, my, ok_map = hit
+    h, w = camera.height, camera.width
+    offs = subpixel_offsets(samples_per_axis)
+    S = len(offs)
+    pix = np.asarray(pixels, dtype=np.int64)
+    px = np.tile(pix % w, S).astype(np.float64) + np.repeat(offs[:, 0], len(pix))
+    py = np.tile(pix // w, S).astype(np.float64) + np.repeat(offs[:, 1], len(pix))
+    u, v = mi.Float(px.astype(np.float32)), mi.Float(py.astype(np.float32))
+    x0 = dr.clip(mi.Int32(dr.floor(u)), 0, w - 2)
+    y0 = dr.clip(mi.Int32(dr.floor(v)), 0, h - 2)
+    fx, fy = u - mi.Float(x0), v - mi.Float(y0)
+    i00 = mi.UInt32(y0 * w + x0)
+
+    def bil(a):
+        g = lambda off: dr.gather(mi.Float, a, i00 + off)  # noqa: E731
+        return (g(0) * (1 - fx) + g(1) * fx) * (1 - fy) + (g(w) * (1 - fx) + g(w + 1) * fx) * fy
+
+    d = dr.normalize(mi.Vector3f(bil(mx), bil(my), 1.0))
+    # a sub-pixel ray is defined where the centre rays around it are
+    x0n = np.clip(np.floor(px).astype(np.int64), 0, w - 2)
+    y0n = np.clip(np.floor(py).astype(np.int64), 0, h - 2)
+    i = y0n * w + x0n
+    ok = ok_map[i] & ok_map[i + 1] & ok_map[i + w] & ok_map[i + w + 1]
+    return d, ok

@@ -21,11 +21,11 @@ from scenes.geometry import Rectangle, SceneObject
 from scenes.materials import Material
 from scenes.scene import Scene
 from sim.bayer import demosaic_grbg, mosaic_grbg
-from sim.errors import NothingInViewError
+from sim.errors import NothingInViewError, RenderRequestError
 from sim.matching import MatcherSettings, PS1080Matcher
 from sim.noise import IR_NOISE, RGB_NOISE, DetectorNoise
 from sim.pattern import DotPattern, make_dot_pattern
-from sim.raycast import MitsubaScene, camera_rays, camera_rays_device
+from sim.raycast import MitsubaScene, camera_rays, camera_rays_device, subpixel_rays_device
 from sim.kernels import Projector, shade_rays
 
 IR_MAX = 1023  # 10-bit IR stream
@@ -77,8 +77,9 @@ class KinectFrame:
     ----------
     ir : (480, 640) uint16 or None
         10-bit IR image.
-    ir_projector : bool
-        Whether the projector lit the IR image (False: projector blocked).
+    ir_projector : bool or None
+        Whether the projector lit the IR image (False: projector blocked); None without an IR
+        image.
     lamps : bool
         Whether lamps were lit.
     raw_depth : (480, 640) uint16 or None
@@ -96,7 +97,7 @@ class KinectFrame:
 
     sensor: str
     ir: np.ndarray | None = None
-    ir_projector: bool = True
+    ir_projector: bool | None = None
     lamps: bool = False
     raw_depth: np.ndarray | None = None
     bayer: np.ndarray | None = None
@@ -150,32 +151,26 @@ def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarr
     obj : (H·W,) int64
         Object index hit by each centre ray, −1 for none.
     """
-    import drjit as dr
-    mi = mscene.mi
     h, w = camera.height, camera.width
-    N = h * w
 
     def shade(dirs):
         r = shade_rays(mscene, mscene.tables, dirs, T_world_cam, band, projectors, lamps, ambient)
         vals = np.stack([r["laser"], r["other"]], 1) if band == "nir" else r["rgb"]
         return vals, r
 
-    rays1, ok1 = camera_rays_device(camera, 1)
+    rays1, ok1 = camera_rays_device(camera)
     vals, r = shade(rays1)
-    obj = np.where(ok1[0], r["obj"], -1)
+    obj = np.where(ok1, r["obj"], -1)
     t = np.where(obj >= 0, r["t"], np.inf)
     vals[obj < 0] = 0.0
     if samples > 1:
         edge = _edges(obj.reshape(h, w), t.reshape(h, w), r["key"].reshape(h, w)).ravel()
-        idx = np.nonzero(edge)[0].astype(np.uint32)
+        idx = np.nonzero(edge)[0]
         if idx.size:
-            S = samples * samples
-            raysS, okS = camera_rays_device(camera, samples)
-            index = (np.arange(S, dtype=np.uint32)[:, None] * np.uint32(N) + idx[None, :]).ravel()
-            sub = dr.gather(mi.Vector3f, raysS, mi.UInt32(index))
+            sub, ok_sub = subpixel_rays_device(camera, idx, samples)
             vs, rs = shade(sub)
-            vs[~okS[:, idx].ravel() | (rs["obj"] < 0)] = 0.0
-            vals[idx] = vs.reshape(S, idx.size, -1).mean(0)
+            vs[~ok_sub | (rs["obj"] < 0)] = 0.0
+            vals[idx] = vs.reshape(samples * samples, idx.size, -1).mean(0)
     return vals.reshape(h, w, -1), t, obj
 
 
@@ -336,16 +331,17 @@ class KinectRenderer:
         ------
         NothingInViewError
             If the IR camera sees nothing of the scene.
-        ValueError
+        RenderRequestError
             For an unknown stream name, or both IR modes at once.
         """
         streams = tuple(streams)
         known = {"ir_projector", "ir_lamps", "depth", "rgb"}
         unknown = [s for s in streams if s not in known]
         if unknown:
-            raise ValueError(f"unknown stream(s) {unknown}; expected some of {sorted(known)}")
+            raise RenderRequestError(f"sensor {self.name}: unknown stream(s) {unknown}; expected some of {sorted(known)}")
         if "ir_projector" in streams and "ir_lamps" in streams:
-            raise ValueError("a frame has one IR image: ask for 'ir_projector' or 'ir_lamps', not both")
+            raise RenderRequestError(f"sensor {self.name}: a frame has one IR image: ask for 'ir_projector' "
+                                     f"or 'ir_lamps', not both")
         rng = np.random.default_rng(seed)
         rng_ir, rng_rgb = rng.spawn(2)
         nir = MitsubaScene(scene, "nir")

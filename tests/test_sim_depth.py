@@ -117,5 +117,15 @@ def test_sensor_that_sees_nothing(renderer_k1):
 
 
 def test_unknown_stream(renderer_k1):
-    with pytest.raises(ValueError, match="unknown stream"):
+    from sim.errors import RenderRequestError
+    with pytest.raises(RenderRequestError, match="K1: unknown stream"):
         renderer_k1.render(Scene(), np.eye(4), streams=("thermal",))
+    with pytest.raises(RenderRequestError, match="one IR image"):
+        renderer_k1.render(Scene(), np.eye(4), streams=("ir_lamps", "ir_projector"))
+
+
+def test_frame_flags(renderer_k1):
+    scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 6, 6),))
+    assert renderer_k1.render(scene, np.eye(4), streams=("rgb",)).ir_projector is None
+    assert renderer_k1.render(scene, np.eye(4), streams=("ir_projector",)).ir_projector is True
+    assert renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",)).ir_projector is False

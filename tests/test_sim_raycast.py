@@ -6,7 +6,7 @@ from calib.transforms import make_T
 from scenes.geometry import Box, Rectangle, SceneObject, TriangleMesh, wall
 from scenes.materials import MATTE_WHITE, Material
 from scenes.scene import Scene
-from sim.raycast import MitsubaScene, camera_rays, subpixel_offsets
+from sim.raycast import MitsubaScene, camera_rays, subpixel_offsets, subpixel_rays_device
 
 GLASS = Material("glass", 0.05, (0.1, 0.1, 0.1), nir_transmission=0.9)
 
@@ -58,6 +58,22 @@ def test_camera_rays(k1):
     c = k1.ir.rays(np.array([k1.ir.cx, k1.ir.cy]))
     np.testing.assert_allclose(c, [0, 0, 1], atol=1e-12)
     assert subpixel_offsets(2).tolist() == [[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]]
+    # interpolated sub-pixel rays agree with the exact lens model to far below a pixel
+    grid = k1.ir.pixel_grid().reshape(-1, 2)
+    for s, o in enumerate(subpixel_offsets(2)):
+        exact = k1.ir.rays(grid + o)
+        err_px = np.linalg.norm(exact - rays[s], axis=1) * k1.ir.fx  # angle (rad) × focal
+        assert err_px.max() < 5e-3, f"sub-pixel rays {err_px.max():.2e} px off the lens model"
+
+
+def test_subpixel_rays_on_the_device(k1):
+    pixels = np.array([0, 1234, 640 * 480 - 1])
+    d, ok = subpixel_rays_device(k1.rgb, pixels, 3)
+    got = np.stack([d.x.numpy(), d.y.numpy(), d.z.numpy()], 1)
+    grid = k1.rgb.pixel_grid().reshape(-1, 2)[pixels]
+    exact = np.concatenate([k1.rgb.rays(grid + o) for o in subpixel_offsets(3)])
+    np.testing.assert_allclose(got, exact, atol=2e-6)
+    assert ok.shape == (9 * 3,) and ok.all()
 
 
 def test_empty_scene():
