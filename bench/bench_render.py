@@ -71,6 +71,10 @@ def main(argv=None) -> int:
     reference_s = time.perf_counter() - t0
 
     frame_s = median_s(lambda i: renderer.render(scene, T_world_ir, STREAMS, seed=i), n, w)
+    # A scene that moves is a new Scene object each frame: Mitsuba loads it (and builds its BVH)
+    # every time, where a static scene is loaded once and kept.
+    moving_s = median_s(lambda i: renderer.render(Scene(scene.objects, scene.lamps, scene.ambient_nir,
+                                                        scene.ambient_rgb), T_world_ir, STREAMS, seed=i), n, w)
     ir_img = renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(0))[0]
     ir_s = median_s(lambda i: renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(i)), n, w)
     depth_s = median_s(lambda i: renderer.render_depth(ir_img), n, w)
@@ -103,6 +107,7 @@ def main(argv=None) -> int:
 
     rows = [
         ("frame: IR (projector) + raw depth + RGB", frame_s),
+        ("frame, the scene new each frame (moving scene)", moving_s),
         ("  stage: IR, projector on", ir_s),
         ("  stage: raw depth from that IR", depth_s),
         ("  stage: RGB (Bayer + demosaic)", rgb_s),

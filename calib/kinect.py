@@ -88,9 +88,10 @@ class DepthModel:
         2047 where the result is out of range or the input is NaN."""
         d = np.asarray(d_px, dtype=np.float64)
         raw = np.rint(self.doff - 8.0 * d)
+        lo, hi = self.raw_range()
         with np.errstate(invalid="ignore"):
-            z = self.z_from_raw_float(raw)
-            ok = np.isfinite(raw) & (raw >= 0) & (raw <= RAW_MAX_VALID) & (z >= self.min_range_m) & (z <= self.max_range_m)
+            # z grows with raw, so the working range is a range of raw codes
+            ok = (raw >= max(lo, 0)) & (raw <= min(hi, RAW_MAX_VALID))
         return np.where(ok, raw, RAW_INVALID).astype(np.uint16)
 
     def raw_from_z(self, z_m) -> np.ndarray:

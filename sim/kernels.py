@@ -152,9 +152,9 @@ def shade_rays(mscene, tables: MaterialTables, dirs_cam, T_world_cam: np.ndarray
 
     Returns
     -------
-    dict of numpy arrays: ``laser`` (N,) and ``other`` (N,) for nir, ``rgb`` (N, 3) for rgb;
-    ``t`` (N,) distance along the ray (inf for no hit), ``obj`` (N,) object index or −1,
-    ``key`` (N,) the albedo (mean over RGB), whose steps mark printed edges.
+    dict of numpy float32 arrays: ``laser`` (N,) and ``other`` (N,) for nir, ``rgb`` (N, 3) for
+    rgb; ``t`` (N,) distance along the ray (inf for no hit), ``obj`` (N,) int32 object index or
+    −1, ``key`` (N,) the albedo (mean over RGB), whose steps mark printed edges.
     """
     mi = mitsuba()
     import drjit as dr
@@ -201,10 +201,8 @@ def shade_rays(mscene, tables: MaterialTables, dirs_cam, T_world_cam: np.ndarray
             pos = mi.Point3f(*[float(x) for x in pr.T_world_proj[:3, 3]])
             diff, spec = _point_light(dr, mi, scene_mi, p, n, o, pos, ks, shin, inside, tables.any_spec)
             laser += dr.select(inside, pr.power * pat * (rho * diff + spec), 0.0)
-        dr.eval(laser, other)
-        out["laser"] = laser.numpy().astype(np.float64)
-        out["other"] = other.numpy().astype(np.float64)
         key = rho
+        planes = [laser, other]
     else:
         rgb = []
         amb = np.broadcast_to(np.asarray(ambient, dtype=np.float64), (3,))
@@ -215,12 +213,16 @@ def shade_rays(mscene, tables: MaterialTables, dirs_cam, T_world_cam: np.ndarray
                                       tables.any_spec)
             for c in range(3):
                 acc[c] += lamp.rgb_intensity[c] * (rho[c] * diff + spec)
-        dr.eval(acc)
-        out["rgb"] = np.stack([a.numpy() for a in acc], axis=1).astype(np.float64)
         key = (rho[0] + rho[1] + rho[2]) / 3
+        planes = acc
     t = dr.select(valid, si.t, dr.inf)
-    dr.eval(t, oid_i, key)
-    out["t"] = t.numpy().astype(np.float64)
-    out["obj"] = oid_i.numpy().astype(np.int64)
-    out["key"] = key.numpy().astype(np.float64)
+    # one evaluation for everything: evaluating parts apart would trace the rays again
+    dr.eval(planes, t, oid_i, key)
+    if band == "nir":
+        out["laser"], out["other"] = planes[0].numpy(), planes[1].numpy()
+    else:
+        out["rgb"] = np.stack([a.numpy() for a in planes], axis=1)
+    out["t"] = t.numpy()
+    out["obj"] = oid_i.numpy()
+    out["key"] = key.numpy()
     return out

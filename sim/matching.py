@@ -124,6 +124,10 @@ class PS1080Matcher:
         # The search starts at the farthest depth of the working range.
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
         self.max_shift = self.min_shift + s.search_px - 1
+        w_img = camera.width
+        self._bm_pad = (self.max_shift + k, -self.min_shift + k) if self.min_shift < 0 else (self.max_shift + k, k)
+        pl, pr = self._bm_pad
+        self._ref_u8_bm = np.ascontiguousarray(self.ref_u8[:, self.pad - pl:self.pad + w_img + pr])
         self.bm = cv2.StereoBM_create(numDisparities=s.search_px, blockSize=k)
         self.bm.setMinDisparity(self.min_shift)
         self.bm.setPreFilterType(cv2.STEREO_BM_PREFILTER_XSOBEL)
@@ -150,35 +154,45 @@ class PS1080Matcher:
             self._rect_maps = self._back = None
         self._inside = cv2.erode(border, np.ones((k, k), np.uint8)).astype(bool)
 
-    def _zncc(self, live_dev, pixels: np.ndarray, shifts: np.ndarray, offsets: tuple[int, ...]) -> np.ndarray:
-        """Exact window ZNCC (len(offsets), M) of the live image against the reference for the
-        pixels (M,) (flat indices) at shifts ``shifts + offset`` (M,): one fused Dr.Jit kernel
-        that gathers each pixel's own window, so every window is compared at one shift."""
+    def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sub-pixel shift and its score (both (H, W) float32) from the integer search.
+
+        One fused Dr.Jit kernel: the exact window ZNCC of each pixel's own 9×9 window against
+        the reference at shifts k0 − 2 … k0 + 2 (the reference columns of neighbouring shifts
+        overlap, so a window row costs 13 reference reads, not 45); a climb of one step where
+        the block matcher's SAD optimum sits beside the ZNCC peak; a three-point Gaussian fit
+        on the peak (the dots are Gaussian, so is their correlation peak; a parabola would lock
+        to integers). Score −1 where there is no peak or ``want`` is False.
+        """
         mi = mitsuba()
         import drjit as dr
         s = self.settings
         k, P = s.window_px, self.pad
-        h, w = self.camera.height, self.camera.width
+        h, w = img.shape
         Wl, Wr = w + k - 1, self._ref_padded.shape[1]
-        idx = mi.Int32(np.ascontiguousarray(pixels, dtype=np.int32))
+        # window sums in units of the reference's mean keep float32 exact enough
+        L = mi.Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
+        R = self._ref_dev
+        idx = dr.arange(mi.Int32, h * w)
         y = idx // w
         x = idx - y * w
-        kk = mi.Int32(np.ascontiguousarray(shifts, dtype=np.int32))
-        no = len(offsets)
+        kk = mi.Int32(np.ascontiguousarray(k0.ravel(), dtype=np.int32))
+        offs = (-2, -1, 0, 1, 2)
         sl, sll = mi.Float(0.0), mi.Float(0.0)
-        sr = [mi.Float(0.0) for _ in range(no)]
-        srr = [mi.Float(0.0) for _ in range(no)]
-        slr = [mi.Float(0.0) for _ in range(no)]
+        sr = [mi.Float(0.0) for _ in offs]
+        srr = [mi.Float(0.0) for _ in offs]
+        slr = [mi.Float(0.0) for _ in offs]
+        # reference column of window column dx at shift k0 + o: x + P − k0 − o + dx
+        base_r = y * Wr + x + P - kk
         base_l = y * Wl + x
-        # the padded reference's window for shift v starts at column x + P − v
-        base_r = [y * Wr + x + P - (kk + o) for o in offsets]
         for dy in range(k):
+            rrow = {c: dr.gather(mi.Float, R, mi.UInt32(base_r + (dy * Wr + c))) for c in range(-2, k + 2)}
             for dx in range(k):
-                lv = dr.gather(mi.Float, live_dev, mi.UInt32(base_l + (dy * Wl + dx)))
+                lv = dr.gather(mi.Float, L, mi.UInt32(base_l + (dy * Wl + dx)))
                 sl += lv
                 sll += lv * lv
-                for j in range(no):
-                    rv = dr.gather(mi.Float, self._ref_dev, mi.UInt32(base_r[j] + (dy * Wr + dx)))
+                for j, o in enumerate(offs):
+                    rv = rrow[dx - o]
                     sr[j] += rv
                     srr[j] += rv * rv
                     slr[j] += lv * rv
@@ -186,115 +200,97 @@ class PS1080Matcher:
         floor2 = (s.noise_floor * self._scale) ** 2
         ml = sl / n
         vl = dr.maximum(sll / n - ml * ml, 0.0) + floor2
-        out = []
-        for j in range(no):
+        c = []
+        for j in range(len(offs)):
             mr = sr[j] / n
             vr = dr.maximum(srr[j] / n - mr * mr, 0.0) + floor2
-            out.append((slr[j] / n - ml * mr) * dr.rsqrt(vl * vr))
-        dr.eval(out)
-        return np.stack([o.numpy() for o in out])
+            c.append((slr[j] / n - ml * mr) * dr.rsqrt(vl * vr))
+        active = mi.Bool(np.ascontiguousarray(want.ravel()))
+        up = active & (c[3] > c[2]) & (c[3] >= c[1]) & (kk < self.max_shift)
+        down = active & ~up & (c[1] > c[2]) & (kk > self.min_shift)
+        cm = dr.select(up, c[2], dr.select(down, c[0], c[1]))
+        c0 = dr.select(up, c[3], dr.select(down, c[1], c[2]))
+        cp = dr.select(up, c[4], dr.select(down, c[2], c[3]))
+        kf = mi.Float(kk) + dr.select(up, 1.0, 0.0) - dr.select(down, 1.0, 0.0)
+        lm, l0, lp = (dr.log(dr.maximum(v, 1e-4)) for v in (cm, c0, cp))
+        den = lm - 2 * l0 + lp
+        delta = dr.select(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
+        sh = kf + dr.clip(delta, -0.5, 0.5)
+        peak = active & (c0 >= cm) & (c0 >= cp)
+        score = dr.select(peak, c0, -1.0)
+        dr.eval(sh, score)
+        return sh.numpy().reshape(h, w), score.numpy().reshape(h, w)
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Sub-pixel shift s (H, W) float64 against the reference, NaN where no match, and the
-        ZNCC (H, W) of the match, both in the IR image's own pixel grid."""
+        """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
+        ZNCC (H, W) of the match (−1: none), both in the IR image's own pixel grid."""
         s = self.settings
         k, P = s.window_px, self.pad
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         _, mu, sd = _moments(img, k, s.noise_floor)
-        u8 = cv2.copyMakeBorder(_to_u8(img, mu, sd), 0, 0, P, P, cv2.BORDER_CONSTANT, value=128)
-        disp = self.bm.compute(u8, self.ref_u8)[:, P:P + img.shape[1]]
+        # the block matcher needs only as much reference as its search reaches past the image
+        pl, pr = self._bm_pad
+        u8 = cv2.copyMakeBorder(_to_u8(img, mu, sd), 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
+        disp = self.bm.compute(u8, self._ref_u8_bm)[:, pl:pl + img.shape[1]]
         searched = disp >= self.min_shift * 16
-        k0 = np.where(searched, np.rint(disp / 16.0), 0).astype(np.int64)
+        k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
         want = searched & self._inside
-        mi = mitsuba()
-        # window sums in units of the reference's mean keep float32 exact enough
-        live_dev = mi.Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
-        flat_k0 = k0.ravel()
-        cm, c0, cp = (c.reshape(k0.shape) for c in self._zncc(live_dev, np.arange(k0.size), flat_k0, (-1, 0, 1)))
-        # The block matcher's SAD optimum can sit one step off the ZNCC peak: climb once.
-        up = (cp > c0) & (cp >= cm) & (k0 < self.max_shift) & want
-        down = (cm > c0) & ~up & (k0 > self.min_shift) & want
-        moved = np.nonzero((up | down).ravel())[0]
-        if moved.size:
-            step = np.where(up.ravel()[moved], 1, -1)
-            beyond = self._zncc(live_dev, moved, flat_k0[moved] + 2 * step, (0,))[0]
-            cm, c0, cp = cm.ravel(), c0.ravel(), cp.ravel()
-            u = step > 0
-            new_m = np.where(u, c0[moved], beyond)
-            new_0 = np.where(u, cp[moved], cm[moved])
-            new_p = np.where(u, beyond, c0[moved])
-            cm[moved], c0[moved], cp[moved] = new_m, new_0, new_p
-            cm, c0, cp = cm.reshape(k0.shape), c0.reshape(k0.shape), cp.reshape(k0.shape)
-            k0 = k0 + up - down
-        # three-point Gaussian fit on the (positive) correlation peak; parabola where it cannot
-        eps = 1e-4
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lm, l0, lp = (np.log(np.maximum(c, eps)) for c in (cm, c0, cp))
-            den = lm - 2 * l0 + lp
-            delta = np.where(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
-        peak = (c0 >= cm) & (c0 >= cp)
-        sh = k0 + np.clip(delta, -0.5, 0.5)
-        score = np.where(want & peak, c0, -1.0).astype(np.float32)
+        sh, score = self._match_kernel(img, k0, want)
         if s.shiftable_px > 0:
             sh, score = self._shiftable(sh, score, s.shiftable_px)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
         # grazing surfaces), however well a window reaching into lit surroundings matches.
         _, _, sd_local = _moments(img, s.signal_window_px, 0.0)
         ok = (score >= s.min_zncc) & (sd_local >= s.min_signal)
-        sh = np.where(ok, sh, np.nan)
+        sh = np.where(ok, sh, np.float32(np.nan))
         if s.speckle_window_px > 0:
             # small islands that disagree with everything around them are mismatches: drop them
             fixed = np.where(ok, np.rint((sh - self.min_shift + 1) * 16), 0).astype(np.int16)
             cv2.filterSpeckles(fixed, 0, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
             sh[fixed == 0] = np.nan
-        zncc = c0
         if self._back is not None:
-            sh, zncc = self._to_ir_grid(sh), cv2.remap(c0, *self._back, cv2.INTER_NEAREST,
-                                                       borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        return sh, zncc
+            sh = self._to_ir_grid(sh)
+            score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
+        return sh, score
 
     @staticmethod
     def _shiftable(sh: np.ndarray, score: np.ndarray, r: int):
         """Shiftable windows: each pixel takes the shift of the best-scoring window among those
         centred within ±r px that still contain it. Near a depth edge the window that lies on
         one surface wins, so edges stay where they are instead of dissolving into no data."""
-        # One grey dilation on a key that orders by score and carries the shift in its low bits
-        # (float64 holds 53 bits: 20 for the score, 24 for the shift in 1/1024 px).
-        q_score = np.floor((np.clip(score, -1.0, 1.0) + 1.0) * (1 << 19)).astype(np.float64)
-        q_shift = np.where(np.isfinite(sh), np.rint((sh + 4096.0) * 1024.0), 0.0)
-        key = q_score * float(1 << 24) + q_shift
+        # One grey dilation on a float32 key that orders by score (11 bits, 1/1024) and carries
+        # the shift in its low 13 bits (1/64 px over 128 px): 24 bits, exact in float32.
+        base = np.nanmin(sh) if np.isfinite(sh).any() else 0.0
+        q_score = np.floor((np.clip(score, -1.0, 1.0 - 1e-6) + 1.0) * 1024.0)
+        q_shift = np.clip(np.rint(np.nan_to_num(sh - base, nan=0.0) * 64.0), 0, 8191)
+        key = (q_score * 8192.0 + q_shift).astype(np.float32)
         best = cv2.dilate(key, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
-        q_score_b = np.floor(best / float(1 << 24))
-        q_shift_b = best - q_score_b * float(1 << 24)
         better = best > key
-        out_sh = np.where(better, q_shift_b / 1024.0 - 4096.0, sh)
-        out_score = np.where(better, q_score_b / (1 << 19) - 1.0, score)
+        q_score_b = np.floor(best / 8192.0)
+        out_sh = np.where(better, (best - q_score_b * 8192.0) / 64.0 + base, sh)
+        out_score = np.where(better, q_score_b / 1024.0 - 1.0, score)
         return out_sh, out_score.astype(np.float32)
 
     def _to_ir_grid(self, sh: np.ndarray) -> np.ndarray:
-        """Resample a pinhole-grid shift map at each IR pixel's pinhole position: bilinear where
-        the four neighbours agree within 0.5 px, nearest across depth edges (no flying pixels)."""
+        """Resample a pinhole-grid shift map (float32) at each IR pixel's pinhole position:
+        bilinear where its four neighbours all have data and agree (the bilinear value is
+        within 0.25 px of the nearest one), the nearest value across depth edges, so no
+        flying pixels appear between surfaces."""
         mx, my = self._back
-        f = sh.astype(np.float32)
-        lin = cv2.remap(np.nan_to_num(f, nan=0.0), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        near = cv2.remap(f, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-        big = np.where(np.isfinite(f), f, 1e6).astype(np.float32)
-        small = np.where(np.isfinite(f), f, -1e6).astype(np.float32)
-        hi = cv2.dilate(big, np.ones((2, 2), np.uint8), anchor=(0, 0))
-        lo = cv2.erode(small, np.ones((2, 2), np.uint8), anchor=(0, 0))
-        x0 = np.clip(np.floor(mx).astype(np.int64), 0, f.shape[1] - 1)
-        y0 = np.clip(np.floor(my).astype(np.int64), 0, f.shape[0] - 1)
-        spread_max = hi[y0, x0]
-        spread_min = lo[y0, x0]
-        smooth = (spread_max - spread_min <= 0.5) & (spread_max < 1e5) & (spread_min > -1e5)
-        return np.where(smooth, lin, near).astype(np.float64)
+        valid = np.isfinite(sh)
+        filled = np.where(valid, sh, np.float32(0.0))
+        lin = cv2.remap(filled, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        cover = cv2.remap(valid.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        near = cv2.remap(sh, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+        smooth = (cover > 0.9999) & (np.abs(lin - near) <= 0.25)
+        return np.where(smooth, lin, near)
 
     def disparity(self, ir: np.ndarray) -> np.ndarray:
         """Disparity d (H, W) float64 in px, IR-aligned; NaN where there is no data."""
         sh, _ = self.shift(ir)
-        return self.d_ref + sh
+        return self.d_ref + sh.astype(np.float64)
 
     def raw(self, ir: np.ndarray) -> np.ndarray:
         """11-bit raw depth (H, W) uint16 aligned with the IR image (no (5, 4) offset yet)."""

@@ -13,6 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def unit_gamma(k: float, shape, rng: np.random.Generator) -> np.ndarray:
+    """Gamma(k, 1/k) variates (mean 1, std 1/√k) by the Wilson–Hilferty cube of a normal
+    variate: within 0.5 % of the exact quantiles for k ≥ 3, and several times faster than
+    ``Generator.gamma`` — this runs on every pixel of every projector-on frame."""
+    if k < 3:
+        return rng.gamma(k, 1.0 / k, size=shape).astype(np.float32)
+    c = 1.0 / (9.0 * k)
+    z = rng.standard_normal(shape, dtype=np.float32)
+    g = np.maximum(np.float32(1.0 - c) + z * np.float32(np.sqrt(c)), np.float32(0.0))
+    return g * g * g
+
+
 @dataclass(frozen=True)
 class DetectorNoise:
     """Noise of one camera, in its own output units (10-bit IR counts, 8-bit RGB).
@@ -32,14 +44,13 @@ class DetectorNoise:
     read_sigma: float = 1.0
 
     def apply(self, laser: np.ndarray, other: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Noisy image (float64) from its laser-lit part and its other part (same shape)."""
-        laser = np.asarray(laser, dtype=np.float64)
+        """Noisy image (float32) from its laser-lit part and its other part (same shape)."""
+        laser = np.asarray(laser, dtype=np.float32)
         if self.speckle_shape > 0:
-            k = self.speckle_shape
-            laser = laser * rng.gamma(k, 1.0 / k, size=laser.shape)
-        v = laser + np.asarray(other, dtype=np.float64)
-        sigma = np.sqrt(self.shot_gain * np.maximum(v, 0.0) + self.read_sigma ** 2)
-        return v + sigma * rng.standard_normal(v.shape)
+            laser = laser * unit_gamma(self.speckle_shape, laser.shape, rng)
+        v = laser + np.asarray(other, dtype=np.float32)
+        sigma = np.sqrt(np.float32(self.shot_gain) * np.maximum(v, 0.0) + np.float32(self.read_sigma ** 2))
+        return v + sigma * rng.standard_normal(v.shape, dtype=np.float32)
 
 
 IR_NOISE = DetectorNoise(speckle_shape=20.0, shot_gain=0.6, read_sigma=1.5)

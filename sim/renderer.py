@@ -114,23 +114,19 @@ def dot_pattern(seed: int) -> DotPattern:
 
 
 def _edges(obj: np.ndarray, t: np.ndarray, key: np.ndarray) -> np.ndarray:
-    """Pixels (H, W) bool next to an edge of the 1-ray image: another object, a depth step of
-    more than 2 %, or an albedo step (printed edges); dilated by one pixel."""
-    e = np.zeros(obj.shape, dtype=bool)
-    tt = np.where(np.isfinite(t), t, 1e9)
-    for axis in (0, 1):
-        d_obj = np.diff(obj, axis=axis) != 0
-        d_t = np.abs(np.diff(tt, axis=axis)) > 0.02 * np.minimum(tt[:-1] if axis == 0 else tt[:, :-1],
-                                                                  tt[1:] if axis == 0 else tt[:, 1:])
-        d_k = np.abs(np.diff(key, axis=axis)) > 0.02
-        d = d_obj | d_t | d_k
-        if axis == 0:
-            e[:-1] |= d
-            e[1:] |= d
-        else:
-            e[:, :-1] |= d
-            e[:, 1:] |= d
-    return cv2.dilate(e.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    """Pixels (H, W) bool within two pixels of an edge of the one-ray image: another object, a
+    depth step of more than 2 %, or an albedo step (printed edges)."""
+    k3 = np.ones((3, 3), np.uint8)
+
+    def spread(a):
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        return cv2.dilate(a, k3), cv2.erode(a, k3)
+
+    o_hi, o_lo = spread(obj)
+    t_hi, t_lo = spread(np.where(np.isfinite(t), t, np.float32(1e9)))
+    k_hi, k_lo = spread(key)
+    e = (o_hi != o_lo) | (t_hi - t_lo > 0.02 * t_lo) | (k_hi - k_lo > 0.02)
+    return cv2.dilate(e.astype(np.uint8), k3).astype(bool)
 
 
 def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarray, samples: int, band: str,
@@ -144,11 +140,11 @@ def render_view(mscene: MitsubaScene, camera: CameraModel, T_world_cam: np.ndarr
 
     Returns
     -------
-    values : (H, W, C) float64
+    values : (H, W, C) float32
         ``nir``: C = 2, (laser part, other light); ``rgb``: C = 3, linear R, G, B.
-    t : (H·W,) float64
+    t : (H·W,) float32
         Distance along each centre ray to its hit (inf for none).
-    obj : (H·W,) int64
+    obj : (H·W,) int32
         Object index hit by each centre ray, −1 for none.
     """
     h, w = camera.height, camera.width
@@ -185,8 +181,12 @@ del _lin
 def _exposure_peak(values: np.ndarray) -> float:
     """The level auto exposure maps near the top of the range: the 99.5th percentile of the
     pixels that receive any light (so a small object alone in the dark is exposed, not the
-    black around it); 1 for a black image."""
-    lit = values[values > 0]
+    black around it), read on every other row and column as a camera's metering does; 1 for a
+    black image."""
+    v = values[::2, ::2]
+    lit = v[v > 0]
+    if lit.size < 16:
+        lit = values[values > 0]
     return float(np.percentile(lit, 99.5)) if lit.size else 1.0
 
 
@@ -214,6 +214,20 @@ class KinectRenderer:
         self.name = name
         self.pattern = dot_pattern(settings.pattern_seed)
         self._matcher = None
+        self._mscenes: dict = {}
+
+    def mitsuba_scene(self, scene: Scene, band: str) -> MitsubaScene:
+        """The scene loaded into Mitsuba for one band, kept for the next frames of the same
+        (immutable) scene object, as a sensor streams frames of a scene that stands still."""
+        key = (id(scene), band)
+        hit = self._mscenes.get(key)
+        if hit is not None and hit[0] is scene:
+            return hit[1]
+        ms = MitsubaScene(scene, band)
+        if len(self._mscenes) >= 4:
+            self._mscenes.pop(next(iter(self._mscenes)))
+        self._mscenes[key] = (scene, ms)
+        return ms
 
     # --- lights ---------------------------------------------------------------------------
     def projector(self, T_world_ir: np.ndarray) -> Projector:
@@ -247,12 +261,12 @@ class KinectRenderer:
     def _shade_ir(self, scene: Scene, T_world_ir, camera: CameraModel, projectors, samples: int,
                   mscene: MitsubaScene | None = None):
         """(laser part (H, W), other light (H, W), true z (H, W) float32) of an IR view."""
-        mscene = mscene or MitsubaScene(scene, "nir")
+        mscene = mscene or self.mitsuba_scene(scene, "nir")
         vals, t, _ = render_view(mscene, camera, T_world_ir, samples, "nir", projectors, scene.lamps,
                                  scene.ambient_nir)
         rays, _ = camera_rays(camera, 1)
-        z = np.where(np.isfinite(t), t * rays[0][:, 2], np.nan).reshape(camera.height, camera.width)
-        return vals[..., 0], vals[..., 1], z.astype(np.float32)
+        z = np.where(np.isfinite(t), t * rays[0][:, 2], np.float32(np.nan)).reshape(camera.height, camera.width)
+        return np.ascontiguousarray(vals[..., 0]), np.ascontiguousarray(vals[..., 1]), z
 
     def render_ir(self, scene: Scene, T_world_ir: np.ndarray, projector_on: bool = True,
                   other_projectors=(), rng: np.random.Generator | None = None,
@@ -290,9 +304,9 @@ class KinectRenderer:
         s = self.settings
         cam = self.kinect.rgb
         T_world_rgb = T_world_ir @ self.kinect.T_ir_rgb
-        mscene = mscene or MitsubaScene(scene, "rgb")
+        mscene = mscene or self.mitsuba_scene(scene, "rgb")
         lin, _, _ = render_view(mscene, cam, T_world_rgb, s.rgb_samples, "rgb", (), scene.lamps, scene.ambient_rgb)
-        lin = _blur(lin.astype(np.float32), s.blur_sigma_px)
+        lin = _blur(lin, s.blur_sigma_px)
         # The sensor behind the Bayer filter is linear: mosaic, expose, add its noise (in units
         # of the 8-bit range), then the camera's sRGB-like encoding to 8 bits.
         mosaic = mosaic_grbg(lin)
@@ -305,7 +319,7 @@ class KinectRenderer:
     def true_z(self, scene: Scene, T_world_ir: np.ndarray, mscene: MitsubaScene | None = None) -> np.ndarray:
         """True z (480, 640) float32 in metres of the surface seen at each IR pixel centre,
         NaN where nothing is hit (glass is transparent to the IR, as on the sensor)."""
-        mscene = mscene or MitsubaScene(scene, "nir")
+        mscene = mscene or self.mitsuba_scene(scene, "nir")
         return self._shade_ir(scene, T_world_ir, self.kinect.ir, (), 1, mscene)[2]
 
     # --- everything at once -------------------------------------------------------------
@@ -344,7 +358,7 @@ class KinectRenderer:
                                      f"or 'ir_lamps', not both")
         rng = np.random.default_rng(seed)
         rng_ir, rng_rgb = rng.spawn(2)
-        nir = MitsubaScene(scene, "nir")
+        nir = self.mitsuba_scene(scene, "nir")
         frame = KinectFrame(self.name, T_world_ir=np.asarray(T_world_ir, dtype=np.float64),
                             T_world_rgb=T_world_ir @ self.kinect.T_ir_rgb, lamps=bool(scene.lamps))
         z = None

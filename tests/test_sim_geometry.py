@@ -36,26 +36,27 @@ def rms(a, b):
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
-def test_projected_point_pins_the_frames(renderer_k1, k1):
-    """A 2 cm white square at a known point right of and below the axis lands where the model
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_projected_point_pins_the_frames(renderer_k1, k1, seed):
+    """A 4 cm white square at a known point right of and below the axis lands where the model
     projects it: (x right, y down, z forward) and pixel centres at integers, both cameras."""
     p = np.array([0.31, 0.17, 1.4])
     # turned 30° in its plane so its edges cross pixels at every phase (no aliasing bias)
     R = R_from_axis_angle([0, 0, 1], np.radians(30))
-    sq = SceneObject("dot", Rectangle(0.02, 0.02), MATTE_WHITE, make_T(R, p))
+    sq = SceneObject("dot", Rectangle(0.04, 0.04), MATTE_WHITE, make_T(R, p))
     scene = Scene((sq,), (Lamp((0.0, 0.0, 0.0), 1.0, (1.0, 1.0, 1.0)),), ambient_nir=0.0, ambient_rgb=(0, 0, 0))
-    f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=0)
+    f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=seed)
     # the square's image centre: its points projected through the model, averaged
-    g = np.stack(np.meshgrid(np.linspace(-0.01, 0.01, 41), np.linspace(-0.01, 0.01, 41)), -1).reshape(-1, 2)
+    g = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 81), np.linspace(-0.02, 0.02, 81)), -1).reshape(-1, 2)
     pts = p + np.c_[g, np.zeros(len(g))] @ R.T
     for img, cam, p_cam in ((f.ir.astype(float), k1.ir, pts),
                             (f.rgb.astype(float).mean(axis=2), k1.rgb, transform_points(k1.T_rgb_ir, pts))):
         uv = cam.project(p_cam).mean(axis=0)
         assert uv[0] > cam.cx + 50 and uv[1] > cam.cy + 30, "x right, y down"
         u0, v0 = np.rint(uv).astype(int)
-        win = img[v0 - 15: v0 + 16, u0 - 15: u0 + 16]
+        win = img[v0 - 20: v0 + 21, u0 - 20: u0 + 21]
         w = np.clip(win - np.median(img), 0, None)
-        ys, xs = np.mgrid[v0 - 15: v0 + 16, u0 - 15: u0 + 16]
+        ys, xs = np.mgrid[v0 - 20: v0 + 21, u0 - 20: u0 + 21]
         c = np.array([(w * xs).sum(), (w * ys).sum()]) / w.sum()
         assert np.abs(c - uv).max() < 0.1, f"square seen at {c}, model puts it at {uv}"
 
