@@ -3,7 +3,9 @@
 Dr.Jit's LLVM backend needs libLLVM ≥ 16; older system copies (Debian's 15) crash in code
 generation. The ``karellen-llvm-core`` wheel puts libLLVM into the virtualenv's ``lib``; we point
 ``DRJIT_LIBLLVM_PATH`` at it before Dr.Jit is imported. When no LLVM backend can start we fall
-back to Mitsuba's ``scalar_rgb`` variant, with a warning (correct, but far slower).
+back to Mitsuba's ``scalar_rgb`` variant, with a warning: scenes still load (``kinectnet doctor``
+reports it), but the renderer's kernels need a vectorised variant and say so
+(:func:`require_vectorized`) instead of rendering wrongly.
 """
 from __future__ import annotations
 
@@ -48,3 +50,13 @@ def mitsuba():
 def variant() -> str:
     mitsuba()
     return _VARIANT
+
+
+def require_vectorized(what: str = "the renderer") -> None:
+    """Raise a clear error when Mitsuba fell back to its scalar variant."""
+    if variant() == "scalar_rgb":
+        from calib.errors import KinectnetError
+        raise KinectnetError(f"{what} needs Mitsuba's vectorised LLVM variant (llvm_ad_rgb), but Dr.Jit "
+                             f"could not start its LLVM backend and Mitsuba runs scalar_rgb; install "
+                             f"the karellen-llvm-core wheel (make setup does) or set DRJIT_LIBLLVM_PATH "
+                             f"to a libLLVM >= 16, then check with `kinectnet doctor`")

@@ -1,5 +1,10 @@
 """Scene → Mitsuba, and the ray queries the renderer is built on.
 
+Frames: Mitsuba's own camera frame (x left, y up, z forward) never enters. The renderer makes
+its rays itself in the OpenCV optical frame (x right, y down, z forward) from each camera's lens
+model and hands Mitsuba world-space rays only, so there is no conversion to get wrong;
+tests/test_sim_geometry.py pins it with a projected point and with board corners.
+
 Mitsuba (LLVM backend) does all the geometry: camera rays, and shadow rays toward the projector
 and the lamps. Lighting is done by ``sim.kernels`` on the hits. Each camera pixel's rays are made
 from the exact lens model (``CameraModel.rays``), so lens distortion is in the geometry itself and
@@ -15,7 +20,7 @@ from calib.camera import CameraModel
 from calib.errors import KinectnetError
 from scenes.geometry import Box, Rectangle, TriangleMesh
 from scenes.scene import Scene
-from sim.mitsuba_backend import mitsuba
+from sim.mitsuba_backend import mitsuba, require_vectorized
 
 BANDS = ("nir", "rgb")
 
@@ -78,6 +83,7 @@ class MitsubaScene:
         if band not in BANDS:
             raise ValueError(f"band must be one of {BANDS}, found {band!r}")
         mi = mitsuba()
+        require_vectorized("sim.raycast.MitsubaScene")
         self.mi = mi
         self.scene = scene
         self.band = band

@@ -129,3 +129,20 @@ def test_frame_flags(renderer_k1):
     assert renderer_k1.render(scene, np.eye(4), streams=("rgb",)).ir_projector is None
     assert renderer_k1.render(scene, np.eye(4), streams=("ir_projector",)).ir_projector is True
     assert renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",)).ir_projector is False
+
+
+def test_another_projector_interferes(renderer_k1, k1):
+    """A second Kinect's dots on the same wall break the correlation in places: depth is lost
+    there (Maimone & Fuchs saw 16.6 % missing with six Kinects), and what remains is right."""
+    from scenes.paper_rig import paper_kinect
+    from sim.renderer import KinectRenderer
+    other = KinectRenderer(paper_kinect("K2"), renderer_k1.settings, name="K2")
+    scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 8, 8),))
+    alone = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=1)
+    both = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=1,
+                              other_projectors=[other.projector(make_T(np.eye(3), [0.6, 0.0, 0.0]))])
+    lost = np.mean(alone.raw_depth != RAW_INVALID) - np.mean(both.raw_depth != RAW_INVALID)
+    assert lost > 0.05, f"only {lost:.1%} of the image lost to the other projector"
+    z = k1.depth.z_from_raw(k1.undo_depth_offset(both.raw_depth))
+    ok = np.isfinite(z) & np.isfinite(both.z_true)
+    assert np.median(np.abs(z[ok] - both.z_true[ok])) < 0.012
