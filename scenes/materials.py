@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from calib.errors import ModelError
 
 
@@ -58,21 +56,3 @@ FOAM_BOARD = Material("foam_board", nir_albedo=0.85, rgb_albedo=(0.85, 0.85, 0.8
 CONCRETE = Material("concrete", nir_albedo=0.35, rgb_albedo=(0.30, 0.29, 0.27))
 WALL_PAINT = Material("wall_paint", nir_albedo=0.70, rgb_albedo=(0.72, 0.70, 0.65))
 GREY_CARD = Material("grey_card", nir_albedo=0.45, rgb_albedo=(0.18, 0.18, 0.18))
-
-
-def as_material(m: Material | str) -> Material:
-    """Look up a built-in material by name, or pass a Material through."""
-    if isinstance(m, Material):
-        return m
-    table = {x.name: x for x in (PAPER, TONER, MATTE_WHITE, FOAM_BOARD, CONCRETE, WALL_PAINT, GREY_CARD)}
-    if m not in table:
-        raise ModelError(f"unknown material '{m}'; built-in materials are {sorted(table)}")
-    return table[m]
-
-
-def mix(a: Material, b: Material, w_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-point blend of two materials' (nir (N,), rgb (N, 3)) albedos; ``w_b`` (N,) in [0, 1]."""
-    w = np.asarray(w_b, dtype=np.float64)
-    nir = (1 - w) * a.nir_albedo + w * b.nir_albedo
-    rgb = (1 - w)[:, None] * np.asarray(a.rgb_albedo) + w[:, None] * np.asarray(b.rgb_albedo)
-    return nir, rgb

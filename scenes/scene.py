@@ -1,7 +1,7 @@
 """A scene: objects, lamps and ambient light."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

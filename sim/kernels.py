@@ -204,7 +204,6 @@ def shade_rays(mscene, tables: MaterialTables, dirs_cam, T_world_cam: np.ndarray
         key = rho
         planes = [laser, other]
     else:
-        rgb = []
         amb = np.broadcast_to(np.asarray(ambient, dtype=np.float64), (3,))
         rho = [dr.select(valid, dr.select(ink, g(tables.ink_rgb[c]), g(tables.base_rgb[c])), 0.0) for c in range(3)]
         acc = [rho[c] * float(amb[c]) for c in range(3)]

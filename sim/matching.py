@@ -225,7 +225,7 @@ class PS1080Matcher:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
         ZNCC (H, W) of the match (−1: none), both in the IR image's own pixel grid."""
         s = self.settings
-        k, P = s.window_px, self.pad
+        k = s.window_px
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)

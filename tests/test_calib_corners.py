@@ -3,7 +3,6 @@ import numpy as np
 
 from calib.corners import find_board_corners, grid_is_regular, to_gray_u8
 from calib.transforms import make_T
-from scenes.board_poses import sample_board_poses
 from scenes.geometry import wall
 from scenes.scene import Scene, lamps_beside
 from scenes.targets import PAPER_BOARD

@@ -3,8 +3,7 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.kinect import DepthModel
-from sim.matching import MatcherSettings, PS1080Matcher
+from sim.matching import PS1080Matcher
 
 
 @pytest.fixture(scope="module")
