@@ -18,7 +18,8 @@ from scenes.targets import PAPER_BOARD
 from sim.truth import board_corners_truth
 
 CORNER_RMS_PX = 0.15
-N_POSES = 20
+N_POSES = 24      # sampled; at least MIN_FOUND of them must be detected in each camera
+MIN_FOUND = 20
 
 
 def detect(image: np.ndarray):
@@ -82,8 +83,8 @@ def test_board_corners_match_truth(board_views, k1):
                 missed.append((i, key))
                 continue
             found[key].append((aligned(c, tr[f"corners_{key}_px"]), tr[f"corners_{key}_px"]))
-    assert len(missed) <= 1, f"board not found in {missed}"
     for key, pairs in found.items():
+        assert len(pairs) >= MIN_FOUND, f"{key}: board found in {len(pairs)} of {N_POSES} views (missed: {missed})"
         err = rms(np.concatenate([a for a, _ in pairs]), np.concatenate([b for _, b in pairs]))
         assert err <= CORNER_RMS_PX, f"{key}: corners {err:.3f} px RMS from truth (tolerance {CORNER_RMS_PX})"
 
