@@ -15,6 +15,14 @@ _FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 
 
+def board_object_points(pattern_size: tuple[int, int], square_size_m: float) -> np.ndarray:
+    """Inner corners (N, 3) of a checkerboard in its own frame (metres): (i·s, j·s, 0), OpenCV's
+    order (x fastest) for ``pattern_size`` = (columns, rows) of inner corners."""
+    nx, ny = pattern_size
+    i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+    return np.stack([i.ravel() * square_size_m, j.ravel() * square_size_m, np.zeros(nx * ny)], 1)
+
+
 def to_gray_u8(image: np.ndarray) -> np.ndarray:
     """An 8-bit grey image from 8- or 16-bit grey or colour (RGB order) input, contrast
     stretched for 16-bit data (a 10-bit IR image uses only the bottom of the 16-bit range)."""
@@ -26,14 +34,26 @@ def to_gray_u8(image: np.ndarray) -> np.ndarray:
     return cv2.normalize(img.astype(np.float32), None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
 
 
-def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int], subpix_win: int = 4) -> np.ndarray | None:
+def subpix_window(corners: np.ndarray, pattern_size: tuple[int, int]) -> int:
+    """Half-size (px) of the ``cornerSubPix`` window for a board whose corners are ``corners``:
+    about a third of the spacing between neighbouring corners, 3 to 10 px. A larger window
+    averages more image noise; one that reaches the next corner is biased by it."""
+    nx, ny = pattern_size
+    c = np.asarray(corners, dtype=np.float64).reshape(ny, nx, 2)
+    spacing = min(np.median(np.linalg.norm(np.diff(c, axis=1), axis=-1)),
+                  np.median(np.linalg.norm(np.diff(c, axis=0), axis=-1)))
+    return int(np.clip(round(spacing / 3.0), 3, 10))
+
+
+def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None = None) -> np.ndarray | None:
     """Inner corners (N, 2) in pixels (OpenCV convention), in OpenCV's order, or None.
 
     Parameters
     ----------
     image : (H, W) or (H, W, 3) array, 8- or 16-bit
     pattern_size : (columns, rows) of inner corners, (8, 6) for a 9×7-square board.
-    subpix_win : half-size of the ``cornerSubPix`` search window (px).
+    subpix_win : half-size of the ``cornerSubPix`` search window (px); by default chosen from
+        the board's size in the image (:func:`subpix_window`).
     """
     g = to_gray_u8(image)
     ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
@@ -44,13 +64,15 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int], subpix_
             # resize maps pixel centre i to 2i + 0.5
             c = ((c - 0.5) / 2.0).astype(np.float32)
     if ok:
-        c = cv2.cornerSubPix(g, c, (subpix_win, subpix_win), (-1, -1), _SUBPIX_CRITERIA)
+        win = subpix_win or subpix_window(c.reshape(-1, 2), pattern_size)
+        c = cv2.cornerSubPix(g, c, (win, win), (-1, -1), _SUBPIX_CRITERIA)
         if grid_is_regular(c.reshape(-1, 2), pattern_size):
             return c.reshape(-1, 2).astype(np.float64)
     ok, c = cv2.findChessboardCornersSB(g, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
     if not ok:
         return None
-    c = cv2.cornerSubPix(g, c.astype(np.float32), (subpix_win, subpix_win), (-1, -1), _SUBPIX_CRITERIA)
+    win = subpix_win or subpix_window(c.reshape(-1, 2), pattern_size)
+    c = cv2.cornerSubPix(g, c.astype(np.float32), (win, win), (-1, -1), _SUBPIX_CRITERIA)
     return c.reshape(-1, 2).astype(np.float64) if grid_is_regular(c.reshape(-1, 2), pattern_size) else None
 
 
@@ -70,3 +92,26 @@ def grid_is_regular(corners: np.ndarray, pattern_size: tuple[int, int], max_kink
         if np.any(d2 > max_kink * spacing):
             return False
     return True
+
+
+def canonical_order(corners: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray:
+    """Corners (N, 2) renumbered so that the numbering does not depend on OpenCV's choice.
+
+    A board of odd × odd squares (the paper's 9 × 7) looks the same turned by 180°, so OpenCV
+    may number its corners from either end, differently between views and between the IR and
+    RGB image of one pair — which silently ruins Eq. 1. We fix the numbering by the image: the
+    rows run left to right (the mean step along a row points to +x); for a board turned close to
+    90° in its plane, where that is undecided, the columns run top to bottom. A person holds the
+    board upright enough for this, and the IR and RGB cameras of a Kinect, 2.5 cm apart with the
+    same orientation, see it the same way, so both get the same numbering.
+    """
+    nx, ny = pattern_size
+    c = np.asarray(corners, dtype=np.float64).reshape(ny, nx, 2)
+    row = np.mean(c[:, 1:] - c[:, :-1], axis=(0, 1))
+    col = np.mean(c[1:] - c[:-1], axis=(0, 1))
+    if abs(row[0]) >= 0.3 * np.linalg.norm(row):
+        flip = row[0] < 0
+    else:
+        flip = col[1] < 0
+    out = c.reshape(-1, 2)
+    return out[::-1].copy() if flip else out.copy()

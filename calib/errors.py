@@ -19,5 +19,23 @@ class RigFileError(KinectnetError, ValueError):
     what was expected there."""
 
 
+class CalibrationFileError(RigFileError):
+    """A calibration file (Kinect calibration YAML, ROS camera_info YAML, OpenCV FileStorage) is
+    missing or malformed: the message names the file, the key and what was expected vs found.
+    A :class:`RigFileError`, so one ``except RigFileError`` catches every bad input file."""
+
+
 class OutputError(KinectnetError, OSError):
     """An output folder or file cannot be written."""
+
+
+class BoardNotFoundError(KinectnetError):
+    """The calibration board was not found in an image that needed it."""
+
+
+class NotEnoughViewsError(KinectnetError):
+    """Too few usable views to calibrate: the message names the camera and the counts."""
+
+
+class ImageSetError(KinectnetError, ValueError):
+    """Images that cannot be used together: mixed sizes, IR and RGB sets that do not pair up."""

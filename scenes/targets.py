@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.corners import board_object_points
 from calib.transforms import make_T
 from scenes.geometry import CheckerTexture, Rectangle, SceneObject
 from scenes.materials import FOAM_BOARD, PAPER, TONER, Material
@@ -61,9 +62,7 @@ class Checkerboard:
 
     def corners(self) -> np.ndarray:
         """Inner corners (N, 3) in the board frame, OpenCV order (x fastest), metres."""
-        nx, ny = self.pattern_size
-        i, j = np.meshgrid(np.arange(nx), np.arange(ny))
-        return np.stack([i.ravel() * self.square_size_m, j.ravel() * self.square_size_m, np.zeros(nx * ny)], 1)
+        return board_object_points(self.pattern_size, self.square_size_m)
 
     def sheet_outline(self) -> np.ndarray:
         """The sheet's 4 corners (4, 3) in the board frame."""

@@ -1,0 +1,80 @@
+"""Internal calibration of one Kinect (paper §3.1): both cameras' intrinsics and T_rgb_ir.
+
+From synchronised pairs of images of the board — the IR image with the projector blocked and
+lamps lit, and the RGB image — taken at the same instant: corners in both, each camera by
+Zhang's method (``calib.intrinsics``), then the RGB camera's pose relative to the IR camera by
+Eq. 1 and its joint refinement (``calib.extrinsics_rgb_ir``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Mapping
+
+import numpy as np
+
+from calib.corners import board_object_points
+from calib.errors import ImageSetError
+from calib.extrinsics_rgb_ir import RgbIrExtrinsics, calibrate_rgb_ir
+from calib.intrinsics import BoardViews, IntrinsicsResult, calibrate_intrinsics, detect_board_views
+from calib.kinect import DepthModel, KinectModel
+
+
+@dataclass
+class InternalCalibration:
+    """The estimated Kinect model of one sensor and the reports behind it."""
+
+    sensor: str
+    kinect: KinectModel
+    ir: IntrinsicsResult
+    rgb: IntrinsicsResult
+    extrinsics: RgbIrExtrinsics
+    ir_views: BoardViews
+    rgb_views: BoardViews
+
+
+def check_pairs(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[str, np.ndarray], sensor: str) -> None:
+    """IR and RGB images must come in synchronised pairs with the same names."""
+    only_ir = sorted(set(ir_images) - set(rgb_images))
+    only_rgb = sorted(set(rgb_images) - set(ir_images))
+    if only_ir or only_rgb:
+        def show(v):
+            return (", ".join(v[:6]) + (" …" if len(v) > 6 else "")) or "none"
+        raise ImageSetError(f"sensor {sensor}: IR and RGB images must pair up (same view names); "
+                            f"{len(only_ir)} IR without RGB ({show(only_ir)}), "
+                            f"{len(only_rgb)} RGB without IR ({show(only_rgb)})")
+
+
+def calibrate_internal(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[str, np.ndarray],
+                       pattern_size: tuple[int, int], square_size_m: float, sensor: str = "kinect",
+                       mode: str = "robust", depth: DepthModel | None = None,
+                       rng: np.random.Generator | None = None) -> InternalCalibration:
+    """Calibrate one Kinect from synchronised IR/RGB pairs.
+
+    Parameters
+    ----------
+    ir_images, rgb_images : dict of view name → image
+        Lamp-lit IR (projector blocked; 8/16-bit) and RGB images, paired by name.
+    pattern_size : (int, int)
+        Inner corners (8, 6) for the paper's 9×7 board.
+    square_size_m : float
+    sensor : str
+        For messages and reports.
+    mode : ``"robust"`` or ``"paper"`` (see ``calib.intrinsics``)
+    depth : DepthModel, optional
+        The device's depth model (its factory constants: internal calibration does not
+        estimate them); its focal length is set to the calibrated IR fx.
+    rng : numpy.random.Generator
+        For the paper protocol's random subsets.
+    """
+    check_pairs(ir_images, rgb_images, sensor)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    obj = board_object_points(pattern_size, square_size_m)
+    ir_views = detect_board_views(ir_images, pattern_size, f"sensor {sensor} IR")
+    rgb_views = detect_board_views(rgb_images, pattern_size, f"sensor {sensor} RGB")
+    ir = calibrate_intrinsics(ir_views, obj, mode, rng)
+    rgb = calibrate_intrinsics(rgb_views, obj, mode, rng)
+    ext = calibrate_rgb_ir(obj, ir_views.corners, rgb_views.corners, ir.T_cam_board, rgb.T_cam_board,
+                           ir.camera, rgb.camera, f"sensor {sensor}")
+    depth = replace(depth or DepthModel(), focal_px=ir.camera.fx)
+    kinect = KinectModel(ir=ir.camera, rgb=rgb.camera, T_rgb_ir=ext.T_rgb_ir, depth=depth)
+    return InternalCalibration(sensor, kinect, ir, rgb, ext, ir_views, rgb_views)
