@@ -39,3 +39,9 @@ class NotEnoughViewsError(KinectnetError):
 
 class ImageSetError(KinectnetError, ValueError):
     """Images that cannot be used together: mixed sizes, IR and RGB sets that do not pair up."""
+
+
+class ImageInputError(KinectnetError, ValueError):
+    """An image or array handed to calibration code has the wrong shape, type or values for the
+    sensor model it goes with (e.g. raw depth that is not 11-bit integers, an RGB image whose
+    size is not the colour camera's): the message says what was expected and what was found."""

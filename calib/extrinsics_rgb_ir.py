@@ -42,7 +42,7 @@ class RgbIrExtrinsics:
     T_rgb_ir_eq1 : (4, 4)
         The robust combination of the per-pair Eq. 1 estimates.
     T_rgb_ir : (4, 4)
-        After the joint refinement (``stereoCalibrate``, intrinsics fixed).
+        After the refinement (``stereoCalibrate``, intrinsics fixed).
     per_pair : dict of pair name → (4, 4)
     rejected : list of str
         Pairs dropped as outliers from the combination.
@@ -118,3 +118,31 @@ def calibrate_rgb_ir(object_points: np.ndarray, ir_corners: dict[str, np.ndarray
     rms, *_, R, T, _, _ = cv2.stereoCalibrate(obj, p_ir, p_rgb, ir.K, ir.dist, rgb.K, rgb.dist, ir.size,
                                              flags=cv2.CALIB_FIX_INTRINSIC, criteria=crit)
     return RgbIrExtrinsics(T_eq1, make_T(R, T.ravel()), per_pair, rejected, spread_mm, spread_deg, float(rms))
+
+
+@dataclass
+class JointRefinement:
+    """Both cameras and T_rgb_ir from one ``stereoCalibrate`` with the intrinsics free."""
+
+    ir: CameraModel
+    rgb: CameraModel
+    T_rgb_ir: np.ndarray
+    rms_px: float
+    pairs: list[str]
+
+
+def joint_refine(object_points: np.ndarray, ir_corners: dict[str, np.ndarray], rgb_corners: dict[str, np.ndarray],
+                 pairs: list[str], ir: CameraModel, rgb: CameraModel, label: str = "kinect") -> JointRefinement:
+    """Refine both cameras' intrinsics and their relative pose together, starting from the
+    separate calibrations ``ir`` and ``rgb``, on the corners of the synchronised ``pairs``."""
+    if len(pairs) < 3:
+        raise NotEnoughViewsError(f"{label}: the joint refinement needs at least 3 pairs, found {len(pairs)}")
+    obj = [object_points.astype(np.float32)] * len(pairs)
+    p_ir = [ir_corners[n].astype(np.float32).reshape(-1, 1, 2) for n in pairs]
+    p_rgb = [rgb_corners[n].astype(np.float32).reshape(-1, 1, 2) for n in pairs]
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 300, 1e-12)
+    rms, K1, D1, K2, D2, R, T, _, _ = cv2.stereoCalibrate(obj, p_ir, p_rgb, ir.K, ir.dist, rgb.K, rgb.dist, ir.size,
+                                                         flags=cv2.CALIB_USE_INTRINSIC_GUESS, criteria=crit)
+    return JointRefinement(CameraModel.from_K(K1, ir.width, ir.height, D1.ravel()[:5]),
+                           CameraModel.from_K(K2, rgb.width, rgb.height, D2.ravel()[:5]),
+                           make_T(R, T.ravel()), float(rms), list(pairs))

@@ -3,7 +3,9 @@
 From synchronised pairs of images of the board — the IR image with the projector blocked and
 lamps lit, and the RGB image — taken at the same instant: corners in both, each camera by
 Zhang's method (``calib.intrinsics``), then the RGB camera's pose relative to the IR camera by
-Eq. 1 and its joint refinement (``calib.extrinsics_rgb_ir``).
+Eq. 1 and its refinement (``calib.extrinsics_rgb_ir``). In the robust mode a last joint solve
+refines both cameras and T_rgb_ir together; the paper mode stops at Eq. 1 and its refinement
+with the intrinsics fixed, as the paper does.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from calib.corners import board_object_points
 from calib.errors import ImageSetError
-from calib.extrinsics_rgb_ir import RgbIrExtrinsics, calibrate_rgb_ir
+from calib.extrinsics_rgb_ir import JointRefinement, RgbIrExtrinsics, calibrate_rgb_ir, joint_refine
 from calib.intrinsics import BoardViews, IntrinsicsResult, calibrate_intrinsics, detect_board_views
 from calib.kinect import DepthModel, KinectModel
 
@@ -30,6 +32,8 @@ class InternalCalibration:
     extrinsics: RgbIrExtrinsics
     ir_views: BoardViews
     rgb_views: BoardViews
+    joint: JointRefinement | None = None
+    mode: str = "robust"
 
 
 def check_pairs(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[str, np.ndarray], sensor: str) -> None:
@@ -75,6 +79,12 @@ def calibrate_internal(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[
     rgb = calibrate_intrinsics(rgb_views, obj, mode, rng)
     ext = calibrate_rgb_ir(obj, ir_views.corners, rgb_views.corners, ir.T_cam_board, rgb.T_cam_board,
                            ir.camera, rgb.camera, f"sensor {sensor}")
-    depth = replace(depth or DepthModel(), focal_px=ir.camera.fx)
-    kinect = KinectModel(ir=ir.camera, rgb=rgb.camera, T_rgb_ir=ext.T_rgb_ir, depth=depth)
-    return InternalCalibration(sensor, kinect, ir, rgb, ext, ir_views, rgb_views)
+    joint = None
+    cam_ir, cam_rgb, T_rgb_ir = ir.camera, rgb.camera, ext.T_rgb_ir
+    if mode == "robust":
+        pairs = [n for n in ir.views_used if n in set(rgb.views_used)]
+        joint = joint_refine(obj, ir_views.corners, rgb_views.corners, pairs, ir.camera, rgb.camera, f"sensor {sensor}")
+        cam_ir, cam_rgb, T_rgb_ir = joint.ir, joint.rgb, joint.T_rgb_ir
+    depth = replace(depth or DepthModel(), focal_px=cam_ir.fx)
+    kinect = KinectModel(ir=cam_ir, rgb=cam_rgb, T_rgb_ir=T_rgb_ir, depth=depth)
+    return InternalCalibration(sensor, kinect, ir, rgb, ext, ir_views, rgb_views, joint, mode)
