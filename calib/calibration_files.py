@@ -68,11 +68,9 @@ from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.camera import CameraModel
 from calib.errors import CalibrationFileError, ModelError, RigFileError
 from calib.kinect import KinectModel
-# The rig-file helpers give the same key paths and wording as rig files; reused, not copied.
-from calib.rig_yaml import (
-    _check_duplicate_keys, _check_keys, _describe, _err, _integer, _join, _mapping,
-    _numbers, _optional_string, kinect_from_dict, kinect_to_dict,
-)
+# The rig-file checks (calib.yaml_checks) give the same key paths and wording as rig files.
+from calib import yaml_checks as yc
+from calib.rig_yaml import kinect_from_dict, kinect_to_dict
 
 __all__ = [
     "KINECT_SCHEMA_VERSION", "ROS_KEYS",
@@ -118,7 +116,7 @@ def _as_calibration_error(func):
 
 
 def _cerr(source: str, key: str, message: str) -> CalibrationFileError:
-    return CalibrationFileError(str(_err(source, key, message)))
+    return CalibrationFileError(str(yc.err(source, key, message)))
 
 
 def _check_path(path: Path, what: str) -> None:
@@ -143,7 +141,7 @@ def _read_yaml(path: Path, what: str):
         raise CalibrationFileError(f"{source}: expected UTF-8 YAML text, found undecodable bytes "
                                    f"at byte {e.start}") from e
     try:
-        _check_duplicate_keys(text, source)
+        yc.check_duplicate_keys(text, source)
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
@@ -221,7 +219,7 @@ def _plain(v, key: str):
         for k, x in v.items():
             if not isinstance(k, str):
                 raise TypeError(f"extra: keys must be strings, found {k!r} in {key or 'extra'}")
-            out[k] = _plain(x, _join(key, k))
+            out[k] = _plain(x, yc.join(key, k))
         return out
     if isinstance(v, (list, tuple)):
         return [_plain(x, f"{key}[{i}]") for i, x in enumerate(v)]
@@ -302,7 +300,7 @@ def load_kinect_calibration(path) -> tuple[KinectModel, dict]:
     path = Path(path)
     source = str(path)
     data, _ = _read_yaml(path, "Kinect calibration")
-    data = _mapping(data, source, "", "a Kinect calibration with 'kinectnet_kinect_calibration: 1'")
+    data = yc.mapping(data, source, "", "a Kinect calibration with 'kinectnet_kinect_calibration: 1'")
     if "kinectnet_kinect_calibration" not in data:
         hint = " is this a Kinect calibration file?"
         if "kinectnet_rig" in data:
@@ -315,19 +313,19 @@ def load_kinect_calibration(path) -> tuple[KinectModel, dict]:
     version = data["kinectnet_kinect_calibration"]
     if isinstance(version, bool) or not isinstance(version, numbers.Integral):
         raise _cerr(source, "kinectnet_kinect_calibration",
-                    f"expected the integer schema version {KINECT_SCHEMA_VERSION}, found {_describe(version)}")
+                    f"expected the integer schema version {KINECT_SCHEMA_VERSION}, found {yc.describe(version)}")
     if version != KINECT_SCHEMA_VERSION:
         raise _cerr(source, "kinectnet_kinect_calibration",
                     f"expected schema version {KINECT_SCHEMA_VERSION} (the only one this reader "
                     f"knows), found {version}")
-    _check_keys(data, source, "", _KINECT_REQUIRED, _KINECT_OPTIONAL)
+    yc.check_keys(data, source, "", _KINECT_REQUIRED, _KINECT_OPTIONAL)
     kinect = kinect_from_dict(data["kinect"], source, "kinect")
     extra = data.get("extra")
     if extra is None:
         extra = {}
-    extra = _mapping(extra, source, "extra", "free-form report")
-    meta = {"name": _optional_string(data.get("name"), source, "name"),
-            "serial": _optional_string(data.get("serial"), source, "serial"),
+    extra = yc.mapping(extra, source, "extra", "free-form report")
+    meta = {"name": yc.optional_string(data.get("name"), source, "name"),
+            "serial": yc.optional_string(data.get("serial"), source, "serial"),
             "extra": extra}
     return kinect, meta
 
@@ -386,15 +384,15 @@ def save_ros_camera_info(path, camera: CameraModel, camera_name: str) -> Path:
 
 def _read_ros_matrix(d: dict, name: str, rows: int | None, cols: int | None, source: str) -> list[float]:
     """A ``{rows, cols, data}`` entry; ``rows`` / ``cols`` None: any (for D: one row or column)."""
-    m = _mapping(d[name], source, name, "{rows, cols, data}")
-    _check_keys(m, source, name, _ROS_MATRIX_KEYS)
-    r = _integer(m["rows"], source, _join(name, "rows"))
-    c = _integer(m["cols"], source, _join(name, "cols"))
+    m = yc.mapping(d[name], source, name, "{rows, cols, data}")
+    yc.check_keys(m, source, name, _ROS_MATRIX_KEYS)
+    r = yc.integer(m["rows"], source, yc.join(name, "rows"))
+    c = yc.integer(m["cols"], source, yc.join(name, "cols"))
     if rows is not None and (r, c) != (rows, cols):
         raise _cerr(source, name, f"expected rows: {rows}, cols: {cols}, found rows: {r}, cols: {c}")
     if rows is None and (min(r, c) < 0 or (r != 1 and c != 1 and r * c != 0)):
         raise _cerr(source, name, f"expected one row (rows: 1, cols: n), found rows: {r}, cols: {c}")
-    return _numbers(m["data"], r * c, source, _join(name, "data"))
+    return yc.numbers(m["data"], r * c, source, yc.join(name, "data"))
 
 
 def _scalar_text(text: str, key: str) -> str | None:
@@ -426,27 +424,27 @@ def load_ros_camera_info(path) -> tuple[CameraModel, str]:
     path = Path(path)
     source = str(path)
     data, text = _read_yaml(path, "ROS camera_info")
-    data = _mapping(data, source, "", "a ROS camera_info with image_width, image_height, "
+    data = yc.mapping(data, source, "", "a ROS camera_info with image_width, image_height, "
                                       "camera_matrix, distortion_coefficients, ...")
     if "kinectnet_kinect_calibration" in data:
         raise _cerr(source, "", "expected a ROS camera_info file, found a Kinect calibration file "
                                 "(kinectnet_kinect_calibration): read it with load_kinect_calibration")
-    _check_keys(data, source, "", _ROS_REQUIRED, tuple(k for k in ROS_KEYS if k not in _ROS_REQUIRED))
-    width = _integer(data["image_width"], source, "image_width")
-    height = _integer(data["image_height"], source, "image_height")
+    yc.check_keys(data, source, "", _ROS_REQUIRED, tuple(k for k in ROS_KEYS if k not in _ROS_REQUIRED))
+    width = yc.integer(data["image_width"], source, "image_width")
+    height = yc.integer(data["image_height"], source, "image_height")
 
     if "camera_name" in data:
         camera_name = _scalar_text(text, "camera_name")
         if not camera_name:
             raise _cerr(source, "camera_name", f"expected a camera name (text), found "
-                                               f"{_describe(data['camera_name'])}")
+                                               f"{yc.describe(data['camera_name'])}")
     else:
         camera_name = "unknown"
 
     model = data.get("distortion_model", "plumb_bob")
     if model not in _ROS_DISTORTION_MODELS:
         raise _cerr(source, "distortion_model", f"expected one of {', '.join(_ROS_DISTORTION_MODELS)} "
-                                                f"(OpenCV's k1 k2 p1 p2 k3 model), found {_describe(model)}")
+                                                f"(OpenCV's k1 k2 p1 p2 k3 model), found {yc.describe(model)}")
     K = np.array(_read_ros_matrix(data, "camera_matrix", 3, 3, source)).reshape(3, 3)
     D = _read_ros_matrix(data, "distortion_coefficients", None, None, source)
     if model == "rational_polynomial" and len(D) != 8:
@@ -524,7 +522,7 @@ def _cv_matrix(fs, key: str, source: str, hint: str = "") -> np.ndarray:
         raise _cerr(source, key, f"expected {want} with integer rows and cols and a data sequence")
     n = int(rows.real()) * int(cols.real())
     if data.size() != n:
-        raise _cerr(source, _join(key, "data"), f"expected rows × cols = {n} numbers, found {data.size()}")
+        raise _cerr(source, yc.join(key, "data"), f"expected rows × cols = {n} numbers, found {data.size()}")
     try:
         m = node.mat()
     except cv2.error as e:

@@ -45,8 +45,6 @@ the key path (``sensors.K2.ir.fx_px``), what was expected and what was found.
 """
 from __future__ import annotations
 
-import difflib
-import math
 import numbers
 from pathlib import Path
 
@@ -55,6 +53,7 @@ import yaml
 
 from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.camera import CameraModel
+from calib import yaml_checks as yc
 from calib.errors import ModelError, RigFileError
 from calib.kinect import DepthModel, KinectModel
 from calib.rig import Rig, RigSensor
@@ -86,124 +85,6 @@ _TRANSFORM_FORMS = ("matrix", "quaternion")
 
 # --- error helpers --------------------------------------------------------------------------
 
-def _join(key: str, sub) -> str:
-    return f"{key}.{sub}" if key else str(sub)
-
-
-def _err(source: str, key: str, message: str) -> RigFileError:
-    return RigFileError(f"{source}: {key or '(top level)'}: {message}")
-
-
-def _describe(v) -> str:
-    """What was found, in words, for error messages."""
-    if v is None:
-        return "null"
-    if isinstance(v, (bool, np.bool_)):
-        return f"the boolean {str(bool(v)).lower()}"
-    if isinstance(v, str):
-        return f"the string {v!r}"
-    if isinstance(v, numbers.Integral):
-        return f"the integer {int(v)}"
-    if isinstance(v, numbers.Real):
-        return f"the number {float(v)!r}"
-    if isinstance(v, (list, tuple)):
-        return f"a list of {len(v)} item{'s' if len(v) != 1 else ''}"
-    if isinstance(v, dict):
-        return f"a mapping with keys {[k for k in v]}"
-    return f"a {type(v).__name__}"
-
-
-def _closest(key: str, allowed) -> str | None:
-    """The allowed key a typo most likely meant: a prefix match first (``fx`` → ``fx_px``), else
-    the most similar, ties going to the earlier key in the schema's order."""
-    for a in allowed:
-        if a.startswith(key) or key.startswith(a):
-            return a
-    best, best_score = None, 0.5
-    for a in allowed:
-        score = difflib.SequenceMatcher(None, key.lower(), a.lower()).ratio()
-        if score > best_score:
-            best, best_score = a, score
-    return best
-
-
-def _check_keys(d: dict, source: str, key: str, required, optional=()) -> None:
-    """Unknown keys first (a typo also shows up as a missing key), then missing ones."""
-    allowed = tuple(required) + tuple(optional)
-    for k in d:
-        if k not in allowed:
-            hint = ""
-            if isinstance(k, str):
-                close = _closest(k, allowed)
-                if close:
-                    hint = f" (did you mean {close!r}?)"
-            elif isinstance(k, (bool, int, float)) or k is None:
-                hint = " (YAML read this key as a non-string; quote it)"
-            raise _err(source, _join(key, k),
-                       f"unknown key{hint}; allowed keys in {key or 'the top level'}: {', '.join(allowed)}")
-    for k in required:
-        if k not in d:
-            raise _err(source, _join(key, k), f"required key is missing from {key or 'the top level'} "
-                                               f"(expected keys: {', '.join(allowed)})")
-
-
-def _mapping(v, source: str, key: str, what: str) -> dict:
-    if not isinstance(v, dict):
-        raise _err(source, key, f"expected a mapping ({what}), found {_describe(v)}")
-    return v
-
-
-def _number(v, source: str, key: str) -> float:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
-        hint = ""
-        if isinstance(v, str):
-            try:
-                float(v)
-            except ValueError:
-                pass
-            else:
-                hint = (" (YAML 1.1 reads an exponent without a decimal point, like 1e-5, as a "
-                        "string: write 1.0e-5)" if "e" in v.lower() and "." not in v
-                        else " (remove the quotes)")
-        raise _err(source, key, f"expected a number, found {_describe(v)}{hint}")
-    try:
-        f = float(v)
-    except OverflowError:
-        f = math.inf
-    if not math.isfinite(f):
-        raise _err(source, key, f"expected a finite number, found {v!r}")
-    return f
-
-
-def _integer(v, source: str, key: str) -> int:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral):
-        raise _err(source, key, f"expected an integer, found {_describe(v)}")
-    return int(v)
-
-
-def _numbers(v, n: int, source: str, key: str) -> list[float]:
-    if isinstance(v, np.ndarray):
-        v = v.tolist()
-    if not isinstance(v, (list, tuple)):
-        raise _err(source, key, f"expected a list of {n} numbers, found {_describe(v)}")
-    if len(v) != n:
-        raise _err(source, key, f"expected a list of {n} numbers, found a list of {len(v)}")
-    return [_number(x, source, f"{key}[{i}]") for i, x in enumerate(v)]
-
-
-def _optional_string(v, source: str, key: str) -> str | None:
-    if v is None or isinstance(v, str):
-        return v
-    raise _err(source, key, f"expected a string or null, found {_describe(v)} "
-                            f"(quote values that YAML would read as numbers)")
-
-
-def _floats(values) -> list[float]:
-    return [float(x) for x in np.asarray(values, dtype=np.float64).ravel()]
-
-
-# --- transforms -----------------------------------------------------------------------------
-
 def transform_to_dict(T: np.ndarray, form: str = "matrix") -> dict:
     """A rigid transform (4, 4) as a YAML-ready mapping.
 
@@ -217,9 +98,9 @@ def transform_to_dict(T: np.ndarray, form: str = "matrix") -> dict:
     """
     T = check_T(T, "transform_to_dict")
     if form == "matrix":
-        return {"matrix": [_floats(row) for row in T]}
+        return {"matrix": [yc.floats(row) for row in T]}
     if form == "quaternion":
-        return {"translation_m": _floats(T[:3, 3]), "quaternion_wxyz": _floats(quaternion_from_R(T[:3, :3]))}
+        return {"translation_m": yc.floats(T[:3, 3]), "quaternion_wxyz": yc.floats(quaternion_from_R(T[:3, :3]))}
     raise ValueError(f"transform form must be one of {_TRANSFORM_FORMS}, found {form!r}")
 
 
@@ -233,32 +114,32 @@ def transform_from_dict(d, source: str = "<dict>", key: str = "transform") -> np
         ``QUATERNION_NORM_TOL``, or a matrix that is not a rigid transform within
         ``MATRIX_ROTATION_TOL``. The message names ``source`` and ``key``.
     """
-    d = _mapping(d, source, key, "{translation_m: [x, y, z], quaternion_wxyz: [w, x, y, z]} "
+    d = yc.mapping(d, source, key, "{translation_m: [x, y, z], quaternion_wxyz: [w, x, y, z]} "
                                  "or {matrix: 4 rows of 4 numbers}")
     if "matrix" in d:
         if len(d) > 1:
             others = [k for k in d if k != "matrix"]
-            raise _err(source, key, f"expected either 'matrix' or 'translation_m' + "
+            raise yc.err(source, key, f"expected either 'matrix' or 'translation_m' + "
                                     f"'quaternion_wxyz', found 'matrix' together with {others}")
         rows = d["matrix"]
-        mkey = _join(key, "matrix")
+        mkey = yc.join(key, "matrix")
         if isinstance(rows, np.ndarray):
             rows = rows.tolist()
         if not isinstance(rows, (list, tuple)) or len(rows) != 4:
-            raise _err(source, mkey, f"expected 4 rows of 4 numbers, found {_describe(rows)}")
-        T = np.array([_numbers(r, 4, source, f"{mkey}[{i}]") for i, r in enumerate(rows)])
+            raise yc.err(source, mkey, f"expected 4 rows of 4 numbers, found {yc.describe(rows)}")
+        T = np.array([yc.numbers(r, 4, source, f"{mkey}[{i}]") for i, r in enumerate(rows)])
         try:
             return check_T(T, "matrix", tol=MATRIX_ROTATION_TOL)
         except ModelError as e:
-            raise _err(source, mkey, f"expected a rigid transform (orthonormal rotation with "
+            raise yc.err(source, mkey, f"expected a rigid transform (orthonormal rotation with "
                                      f"det +1 within {MATRIX_ROTATION_TOL:g}, last row 0 0 0 1); {e}") from e
-    _check_keys(d, source, key, ("translation_m", "quaternion_wxyz"), ("matrix",))
-    t = _numbers(d["translation_m"], 3, source, _join(key, "translation_m"))
-    qkey = _join(key, "quaternion_wxyz")
-    q = np.array(_numbers(d["quaternion_wxyz"], 4, source, qkey))
+    yc.check_keys(d, source, key, ("translation_m", "quaternion_wxyz"), ("matrix",))
+    t = yc.numbers(d["translation_m"], 3, source, yc.join(key, "translation_m"))
+    qkey = yc.join(key, "quaternion_wxyz")
+    q = np.array(yc.numbers(d["quaternion_wxyz"], 4, source, qkey))
     norm = float(np.linalg.norm(q))
     if abs(norm - 1.0) > QUATERNION_NORM_TOL:
-        raise _err(source, qkey, f"expected a unit quaternion (w, x, y, z) (norm 1 within "
+        raise yc.err(source, qkey, f"expected a unit quaternion (w, x, y, z) (norm 1 within "
                                  f"{QUATERNION_NORM_TOL:g}), found {q.tolist()} with norm {norm:.6g}")
     return make_T(R_from_quaternion(q), t)
 
@@ -271,7 +152,7 @@ def camera_to_dict(camera: CameraModel) -> dict:
         "width": int(camera.width), "height": int(camera.height),
         "fx_px": float(camera.fx), "fy_px": float(camera.fy),
         "cx_px": float(camera.cx), "cy_px": float(camera.cy),
-        "distortion_k1_k2_p1_p2_k3": _floats(camera.dist),
+        "distortion_k1_k2_p1_p2_k3": yc.floats(camera.dist),
     }
 
 
@@ -284,21 +165,21 @@ def camera_from_dict(d, source: str = "<dict>", key: str = "camera") -> CameraMo
         Missing / unknown keys, wrong types, non-finite numbers, or values that
         :class:`CameraModel` rejects (non-positive size or focal length).
     """
-    d = _mapping(d, source, key, "camera intrinsics")
-    _check_keys(d, source, key, _CAMERA_KEYS)
+    d = yc.mapping(d, source, key, "camera intrinsics")
+    yc.check_keys(d, source, key, _CAMERA_KEYS)
     args = dict(
-        width=_integer(d["width"], source, _join(key, "width")),
-        height=_integer(d["height"], source, _join(key, "height")),
-        fx=_number(d["fx_px"], source, _join(key, "fx_px")),
-        fy=_number(d["fy_px"], source, _join(key, "fy_px")),
-        cx=_number(d["cx_px"], source, _join(key, "cx_px")),
-        cy=_number(d["cy_px"], source, _join(key, "cy_px")),
-        dist=_numbers(d["distortion_k1_k2_p1_p2_k3"], 5, source, _join(key, "distortion_k1_k2_p1_p2_k3")),
+        width=yc.integer(d["width"], source, yc.join(key, "width")),
+        height=yc.integer(d["height"], source, yc.join(key, "height")),
+        fx=yc.number(d["fx_px"], source, yc.join(key, "fx_px")),
+        fy=yc.number(d["fy_px"], source, yc.join(key, "fy_px")),
+        cx=yc.number(d["cx_px"], source, yc.join(key, "cx_px")),
+        cy=yc.number(d["cy_px"], source, yc.join(key, "cy_px")),
+        dist=yc.numbers(d["distortion_k1_k2_p1_p2_k3"], 5, source, yc.join(key, "distortion_k1_k2_p1_p2_k3")),
     )
     try:
         return CameraModel(**args)
     except ModelError as e:
-        raise _err(source, key, str(e)) from e
+        raise yc.err(source, key, str(e)) from e
 
 
 def depth_to_dict(depth: DepthModel) -> dict:
@@ -307,7 +188,7 @@ def depth_to_dict(depth: DepthModel) -> dict:
         "focal_px": float(depth.focal_px), "baseline_m": float(depth.baseline_m),
         "doff": float(depth.doff), "reference_distance_m": float(depth.reference_distance_m),
         "min_range_m": float(depth.min_range_m), "max_range_m": float(depth.max_range_m),
-        "offset_px": _floats(depth.offset_px),
+        "offset_px": yc.floats(depth.offset_px),
     }
 
 
@@ -322,22 +203,22 @@ def depth_from_dict(d, source: str = "<dict>", key: str = "depth",
         Unknown keys, wrong types, non-finite numbers, or values that :class:`DepthModel`
         rejects.
     """
-    d = _mapping(d, source, key, "depth model")
-    _check_keys(d, source, key, (), _DEPTH_KEYS)
+    d = yc.mapping(d, source, key, "depth model")
+    yc.check_keys(d, source, key, (), _DEPTH_KEYS)
     args = {}
     for k in _DEPTH_KEYS:
         if k not in d:
             continue
         if k == "offset_px":
-            args[k] = tuple(_numbers(d[k], 2, source, _join(key, k)))
+            args[k] = tuple(yc.numbers(d[k], 2, source, yc.join(key, k)))
         else:
-            args[k] = _number(d[k], source, _join(key, k))
+            args[k] = yc.number(d[k], source, yc.join(key, k))
     if "focal_px" not in args and default_focal_px is not None:
         args["focal_px"] = float(default_focal_px)
     try:
         return DepthModel(**args)
     except ModelError as e:
-        raise _err(source, key, str(e)) from e
+        raise yc.err(source, key, str(e)) from e
 
 
 def kinect_to_dict(kinect: KinectModel, transform_form: str = "matrix") -> dict:
@@ -351,21 +232,21 @@ def kinect_to_dict(kinect: KinectModel, transform_form: str = "matrix") -> dict:
 
 
 def _kinect_from_mapping(d: dict, source: str, key: str, extra_keys=()) -> KinectModel:
-    _check_keys(d, source, key, _KINECT_REQUIRED, _KINECT_OPTIONAL + tuple(extra_keys))
-    ir = camera_from_dict(d["ir"], source, _join(key, "ir"))
-    rgb = camera_from_dict(d["rgb"], source, _join(key, "rgb"))
-    T_rgb_ir = transform_from_dict(d["T_rgb_ir"], source, _join(key, "T_rgb_ir"))
+    yc.check_keys(d, source, key, _KINECT_REQUIRED, _KINECT_OPTIONAL + tuple(extra_keys))
+    ir = camera_from_dict(d["ir"], source, yc.join(key, "ir"))
+    rgb = camera_from_dict(d["rgb"], source, yc.join(key, "rgb"))
+    T_rgb_ir = transform_from_dict(d["T_rgb_ir"], source, yc.join(key, "T_rgb_ir"))
     if "depth" in d:
-        depth = depth_from_dict(d["depth"], source, _join(key, "depth"), default_focal_px=ir.fx)
+        depth = depth_from_dict(d["depth"], source, yc.join(key, "depth"), default_focal_px=ir.fx)
     else:
         try:
             depth = DepthModel(focal_px=ir.fx)
         except ModelError as e:
-            raise _err(source, _join(key, "depth"), f"the default depth model does not fit: {e}") from e
+            raise yc.err(source, yc.join(key, "depth"), f"the default depth model does not fit: {e}") from e
     try:
         return KinectModel(ir=ir, rgb=rgb, T_rgb_ir=T_rgb_ir, depth=depth)
     except ModelError as e:
-        raise _err(source, key, str(e)) from e
+        raise yc.err(source, key, str(e)) from e
 
 
 def kinect_from_dict(d, source: str = "<dict>", key: str = "kinect") -> KinectModel:
@@ -376,7 +257,7 @@ def kinect_from_dict(d, source: str = "<dict>", key: str = "kinect") -> KinectMo
     RigFileError
         Anything malformed, with ``key`` prefixed to the key path.
     """
-    d = _mapping(d, source, key, "a Kinect: ir, rgb, T_rgb_ir, depth")
+    d = yc.mapping(d, source, key, "a Kinect: ir, rgb, T_rgb_ir, depth")
     return _kinect_from_mapping(d, source, key)
 
 
@@ -415,37 +296,37 @@ def rig_from_dict(d, source: str = "<dict>") -> Rig:
         what was found.
     """
     if d is None:
-        raise _err(source, "", "expected a mapping with 'kinectnet_rig: 1', found an empty document")
-    d = _mapping(d, source, "", "a rig file with 'kinectnet_rig: 1'")
+        raise yc.err(source, "", "expected a mapping with 'kinectnet_rig: 1', found an empty document")
+    d = yc.mapping(d, source, "", "a rig file with 'kinectnet_rig: 1'")
     if "kinectnet_rig" not in d:
-        raise _err(source, "kinectnet_rig", f"required key is missing: expected 'kinectnet_rig: "
+        raise yc.err(source, "kinectnet_rig", f"required key is missing: expected 'kinectnet_rig: "
                                             f"{SCHEMA_VERSION}' (the schema version); is this a rig file?")
     version = d["kinectnet_rig"]
     if isinstance(version, bool) or not isinstance(version, numbers.Integral):
-        raise _err(source, "kinectnet_rig", f"expected the integer schema version {SCHEMA_VERSION}, "
-                                            f"found {_describe(version)}")
+        raise yc.err(source, "kinectnet_rig", f"expected the integer schema version {SCHEMA_VERSION}, "
+                                            f"found {yc.describe(version)}")
     if version != SCHEMA_VERSION:
-        raise _err(source, "kinectnet_rig", f"expected schema version {SCHEMA_VERSION} (the only "
+        raise yc.err(source, "kinectnet_rig", f"expected schema version {SCHEMA_VERSION} (the only "
                                             f"one this reader knows), found {version}")
-    _check_keys(d, source, "", _RIG_REQUIRED, _RIG_OPTIONAL)
+    yc.check_keys(d, source, "", _RIG_REQUIRED, _RIG_OPTIONAL)
 
     name = d.get("name", "rig")
     if not isinstance(name, str):
-        raise _err(source, "name", f"expected a string, found {_describe(name)}")
-    sensors_d = _mapping(d["sensors"], source, "sensors", "sensor name -> sensor")
+        raise yc.err(source, "name", f"expected a string, found {yc.describe(name)}")
+    sensors_d = yc.mapping(d["sensors"], source, "sensors", "sensor name -> sensor")
     if not sensors_d:
-        raise _err(source, "sensors", "expected at least one sensor, found an empty mapping")
+        raise yc.err(source, "sensors", "expected at least one sensor, found an empty mapping")
     for sname in sensors_d:
         if not isinstance(sname, str) or not sname:
-            raise _err(source, "sensors", f"expected sensor names to be non-empty strings, found "
-                                          f"{_describe(sname)} (quote names YAML reads as "
+            raise yc.err(source, "sensors", f"expected sensor names to be non-empty strings, found "
+                                          f"{yc.describe(sname)} (quote names YAML reads as "
                                           f"numbers or booleans)")
     reference = d["reference"]
     if not isinstance(reference, str):
-        raise _err(source, "reference", f"expected the name of a sensor (a string), found "
-                                        f"{_describe(reference)}")
+        raise yc.err(source, "reference", f"expected the name of a sensor (a string), found "
+                                        f"{yc.describe(reference)}")
     if reference not in sensors_d:
-        raise _err(source, "reference", f"expected one of the sensors {list(sensors_d)}, "
+        raise yc.err(source, "reference", f"expected one of the sensors {list(sensors_d)}, "
                                         f"found {reference!r}")
     T_world_ref = (transform_from_dict(d["T_world_ref"], source, "T_world_ref")
                    if "T_world_ref" in d else np.eye(4))
@@ -453,55 +334,33 @@ def rig_from_dict(d, source: str = "<dict>") -> Rig:
     sensors = []
     for sname, sd in sensors_d.items():
         key = f"sensors.{sname}"
-        sd = _mapping(sd, source, key, "a sensor: serial, T_ref_sensor, ir, rgb, T_rgb_ir, depth")
+        sd = yc.mapping(sd, source, key, "a sensor: serial, T_ref_sensor, ir, rgb, T_rgb_ir, depth")
         kinect = _kinect_from_mapping(sd, source, key, _SENSOR_EXTRA)
-        serial = _optional_string(sd.get("serial"), source, _join(key, "serial"))
-        tkey = _join(key, "T_ref_sensor")
+        serial = yc.optional_string(sd.get("serial"), source, yc.join(key, "serial"))
+        tkey = yc.join(key, "T_ref_sensor")
         if "T_ref_sensor" in sd:
             T_ref_sensor = transform_from_dict(sd["T_ref_sensor"], source, tkey)
         elif sname == reference:
             T_ref_sensor = np.eye(4)
         else:
-            raise _err(source, tkey, f"required key is missing (only the reference sensor "
+            raise yc.err(source, tkey, f"required key is missing (only the reference sensor "
                                      f"{reference!r} may omit it)")
         if sname == reference and np.abs(T_ref_sensor - np.eye(4)).max() > 1e-9:
-            raise _err(source, tkey, f"expected the identity for the reference sensor {reference!r} "
+            raise yc.err(source, tkey, f"expected the identity for the reference sensor {reference!r} "
                                      f"(or omit the key), found translation "
                                      f"{T_ref_sensor[:3, 3].tolist()} m and rotation "
                                      f"{T_ref_sensor[:3, :3].tolist()}")
         try:
             sensors.append(RigSensor(name=sname, kinect=kinect, T_ref_sensor=T_ref_sensor, serial=serial))
         except ModelError as e:
-            raise _err(source, key, str(e)) from e
+            raise yc.err(source, key, str(e)) from e
     try:
         return Rig(sensors=tuple(sensors), reference=reference, T_world_ref=T_world_ref, name=name)
     except ModelError as e:
-        raise _err(source, "", str(e)) from e
+        raise yc.err(source, "", str(e)) from e
 
 
 # --- files ----------------------------------------------------------------------------------
-
-def _check_duplicate_keys(text: str, source: str) -> None:
-    """``yaml.safe_load`` keeps the last of repeated keys silently (a repeated sensor name
-    would drop a sensor): find them on the node tree first."""
-    root = yaml.compose(text, Loader=yaml.SafeLoader)
-    stack = [(root, "")]
-    while stack:
-        node, key = stack.pop()
-        if isinstance(node, yaml.MappingNode):
-            seen = {}
-            for k, v in node.value:
-                label = k.value if isinstance(k, yaml.ScalarNode) else None
-                sub = _join(key, label if label is not None else "?")
-                if label is not None:
-                    if (k.tag, label) in seen:
-                        raise _err(source, sub, f"duplicate key: first at line {seen[(k.tag, label)]}, "
-                                                f"again at line {k.start_mark.line + 1}")
-                    seen[(k.tag, label)] = k.start_mark.line + 1
-                stack.append((v, sub))
-        elif isinstance(node, yaml.SequenceNode):
-            stack.extend((v, f"{key}[{i}]") for i, v in enumerate(node.value))
-
 
 def load_rig(path) -> Rig:
     """Read a rig file (schema in ``docs/rig-yaml.md``).
@@ -528,7 +387,7 @@ def load_rig(path) -> Rig:
         raise RigFileError(f"{source}: expected UTF-8 YAML text, found undecodable bytes at "
                            f"byte {e.start}") from e
     try:
-        _check_duplicate_keys(text, source)
+        yc.check_duplicate_keys(text, source)
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)

@@ -1,0 +1,153 @@
+"""Checks for hand-written YAML files: each failure a RigFileError naming the file, the key path,
+what was expected and what was found. Shared by rig files and calibration files so both speak
+the same way."""
+from __future__ import annotations
+
+import difflib
+import math
+import numbers as _numbers
+
+import numpy as np
+import yaml
+
+from calib.errors import RigFileError
+
+
+def join(key: str, sub) -> str:
+    return f"{key}.{sub}" if key else str(sub)
+
+
+def err(source: str, key: str, message: str) -> RigFileError:
+    return RigFileError(f"{source}: {key or '(top level)'}: {message}")
+
+
+def describe(v) -> str:
+    """What was found, in words, for error messages."""
+    if v is None:
+        return "null"
+    if isinstance(v, (bool, np.bool_)):
+        return f"the boolean {str(bool(v)).lower()}"
+    if isinstance(v, str):
+        return f"the string {v!r}"
+    if isinstance(v, _numbers.Integral):
+        return f"the integer {int(v)}"
+    if isinstance(v, _numbers.Real):
+        return f"the number {float(v)!r}"
+    if isinstance(v, (list, tuple)):
+        return f"a list of {len(v)} item{'s' if len(v) != 1 else ''}"
+    if isinstance(v, dict):
+        return f"a mapping with keys {[k for k in v]}"
+    return f"a {type(v).__name__}"
+
+
+def closest(key: str, allowed) -> str | None:
+    """The allowed key a typo most likely meant: a prefix match first (``fx`` → ``fx_px``), else
+    the most similar, ties going to the earlier key in the schema's order."""
+    for a in allowed:
+        if a.startswith(key) or key.startswith(a):
+            return a
+    best, best_score = None, 0.5
+    for a in allowed:
+        score = difflib.SequenceMatcher(None, key.lower(), a.lower()).ratio()
+        if score > best_score:
+            best, best_score = a, score
+    return best
+
+
+def check_keys(d: dict, source: str, key: str, required, optional=()) -> None:
+    """Unknown keys first (a typo also shows up as a missing key), then missing ones."""
+    allowed = tuple(required) + tuple(optional)
+    for k in d:
+        if k not in allowed:
+            hint = ""
+            if isinstance(k, str):
+                close = closest(k, allowed)
+                if close:
+                    hint = f" (did you mean {close!r}?)"
+            elif isinstance(k, (bool, int, float)) or k is None:
+                hint = " (YAML read this key as a non-string; quote it)"
+            raise err(source, join(key, k),
+                       f"unknown key{hint}; allowed keys in {key or 'the top level'}: {', '.join(allowed)}")
+    for k in required:
+        if k not in d:
+            raise err(source, join(key, k), f"required key is missing from {key or 'the top level'} "
+                                               f"(expected keys: {', '.join(allowed)})")
+
+
+def mapping(v, source: str, key: str, what: str) -> dict:
+    if not isinstance(v, dict):
+        raise err(source, key, f"expected a mapping ({what}), found {describe(v)}")
+    return v
+
+
+def number(v, source: str, key: str) -> float:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, _numbers.Real):
+        hint = ""
+        if isinstance(v, str):
+            try:
+                float(v)
+            except ValueError:
+                pass
+            else:
+                hint = (" (YAML 1.1 reads an exponent without a decimal point, like 1e-5, as a "
+                        "string: write 1.0e-5)" if "e" in v.lower() and "." not in v
+                        else " (remove the quotes)")
+        raise err(source, key, f"expected a number, found {describe(v)}{hint}")
+    try:
+        f = float(v)
+    except OverflowError:
+        f = math.inf
+    if not math.isfinite(f):
+        raise err(source, key, f"expected a finite number, found {v!r}")
+    return f
+
+
+def integer(v, source: str, key: str) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, _numbers.Integral):
+        raise err(source, key, f"expected an integer, found {describe(v)}")
+    return int(v)
+
+
+def numbers(v, n: int, source: str, key: str) -> list[float]:
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    if not isinstance(v, (list, tuple)):
+        raise err(source, key, f"expected a list of {n} numbers, found {describe(v)}")
+    if len(v) != n:
+        raise err(source, key, f"expected a list of {n} numbers, found a list of {len(v)}")
+    return [number(x, source, f"{key}[{i}]") for i, x in enumerate(v)]
+
+
+def optional_string(v, source: str, key: str) -> str | None:
+    if v is None or isinstance(v, str):
+        return v
+    raise err(source, key, f"expected a string or null, found {describe(v)} "
+                            f"(quote values that YAML would read as numbers)")
+
+
+def floats(values) -> list[float]:
+    return [float(x) for x in np.asarray(values, dtype=np.float64).ravel()]
+
+
+# --- transforms -----------------------------------------------------------------------------
+
+def check_duplicate_keys(text: str, source: str) -> None:
+    """``yaml.safe_load`` keeps the last of repeated keys silently (a repeated sensor name
+    would drop a sensor): find them on the node tree first."""
+    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    stack = [(root, "")]
+    while stack:
+        node, key = stack.pop()
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for k, v in node.value:
+                label = k.value if isinstance(k, yaml.ScalarNode) else None
+                sub = join(key, label if label is not None else "?")
+                if label is not None:
+                    if (k.tag, label) in seen:
+                        raise err(source, sub, f"duplicate key: first at line {seen[(k.tag, label)]}, "
+                                                f"again at line {k.start_mark.line + 1}")
+                    seen[(k.tag, label)] = k.start_mark.line + 1
+                stack.append((v, sub))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((v, f"{key}[{i}]") for i, v in enumerate(node.value))
