@@ -48,6 +48,21 @@ def check_pairs(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[str, np
                             f"{len(only_rgb)} RGB without IR ({show(only_rgb)})")
 
 
+def board_poses(views: BoardViews, camera, object_points: np.ndarray, known: dict) -> dict:
+    """The board's pose (4, 4) in every view where it was found: ``known`` ones as given, the
+    others by ``cv2.solvePnP`` through the calibrated camera."""
+    import cv2
+    from calib.transforms import R_from_rotvec, make_T
+    out = dict(known)
+    for name, c in views.corners.items():
+        if name in out:
+            continue
+        ok, r, t = cv2.solvePnP(object_points, c.reshape(-1, 1, 2), camera.K, camera.dist, flags=cv2.SOLVEPNP_ITERATIVE)
+        if ok:
+            out[name] = make_T(R_from_rotvec(r.ravel()), t.ravel())
+    return out
+
+
 def calibrate_internal(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[str, np.ndarray],
                        pattern_size: tuple[int, int], square_size_m: float, sensor: str = "kinect",
                        mode: str = "robust", depth: DepthModel | None = None,
@@ -77,7 +92,11 @@ def calibrate_internal(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[
     rgb_views = detect_board_views(rgb_images, pattern_size, f"sensor {sensor} RGB")
     ir = calibrate_intrinsics(ir_views, obj, mode, rng)
     rgb = calibrate_intrinsics(rgb_views, obj, mode, rng)
-    ext = calibrate_rgb_ir(obj, ir_views.corners, rgb_views.corners, ir.T_cam_board, rgb.T_cam_board,
+    # Eq. 1 uses every synchronised pair: board poses for the views a calibration did not use
+    # (the paper protocol keeps 30 of 100) come from PnP with the calibrated camera.
+    T_ir_board = board_poses(ir_views, ir.camera, obj, ir.T_cam_board)
+    T_rgb_board = board_poses(rgb_views, rgb.camera, obj, rgb.T_cam_board)
+    ext = calibrate_rgb_ir(obj, ir_views.corners, rgb_views.corners, T_ir_board, T_rgb_board,
                            ir.camera, rgb.camera, f"sensor {sensor}")
     joint = None
     cam_ir, cam_rgb, T_rgb_ir = ir.camera, rgb.camera, ext.T_rgb_ir

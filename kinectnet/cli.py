@@ -3,6 +3,8 @@
     kinectnet doctor
     kinectnet render --rig paper --sensor K1 --views 4 --seed 0 --streams ir_lamps,depth --out DIR
     kinectnet demo --out DIR [--quick]
+    kinectnet calibrate intrinsics IMAGE... --corners 8x6 --square-mm 36 --out FILE.yaml [--mode robust|paper]
+    kinectnet calibrate internal CAPTURE_DIR --out OUT_DIR [--mode robust|paper] [--sensor K1 ...] [--seed S]
 
 Errors of ours (``KinectnetError``: a bad rig file, an unknown sensor, an output folder that
 cannot be written, a sensor that sees nothing) are printed as one line, ``kinectnet: error: …``,
@@ -53,6 +55,14 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _corners(text: str) -> tuple[int, int]:
+    from kinectnet.calibrate import parse_corners
+    try:
+        return parse_corners(text)
+    except ModelError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("board corners: ")) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     from kinectnet.scenarios import SCENARIOS, STREAMS, WALL_DISTANCE_M
     p = argparse.ArgumentParser(prog="kinectnet", description="Simulated network of Kinect v1 sensors: "
@@ -89,6 +99,52 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=0, help="seeds board poses and noise (default: 0)")
     m.add_argument("--overwrite", action="store_true", help="replace DIR if it exists and is not empty")
     m.set_defaults(func=_cmd_demo)
+
+    c = sub.add_parser("calibrate", help="calibrate cameras and Kinects from images (paper §3.1)",
+                       description="Calibrate one camera from image files, or every Kinect of a capture "
+                                   "folder (both cameras and T_rgb_ir).")
+    csub = c.add_subparsers(dest="what", required=True, metavar="WHAT")
+    ci = csub.add_parser("intrinsics", help="one camera from image files of a checkerboard → ROS camera_info YAML",
+                         description="Calibrate one camera by Zhang's method from image files of a checkerboard "
+                                     "(PNG or JPG, 8- or 16-bit, grey or colour, real photos too; read as stored, "
+                                     "without EXIF rotation) and write a ROS camera_info YAML. Prints the RMS "
+                                     "reprojection error, the images used and those rejected, with the reason.")
+    ci.add_argument("images", nargs="+", metavar="IMAGE", help="image files of one camera, all of one size")
+    ci.add_argument("--corners", type=_corners, required=True, metavar="CxR",
+                    help="inner corners, columns x rows (8x6 for the paper's 9×7-square board)")
+    ci.add_argument("--square-mm", type=_positive_float, required=True, metavar="S",
+                    help="side of one square, millimetres")
+    ci.add_argument("--out", required=True, metavar="FILE.yaml", help="ROS camera_info YAML to write")
+    ci.add_argument("--mode", choices=("robust", "paper"), default="robust",
+                    help="robust: all views, outliers rejected, standard deviations; paper: the paper's "
+                         "10 trials of 30 random views, least RMS kept (default: robust)")
+    ci.add_argument("--name", metavar="NAME", help="camera_name in the file (default: the file's name without .yaml)")
+    ci.add_argument("--seed", type=int, default=0, help="seeds the paper mode's random subsets (default: 0)")
+    ci.set_defaults(func=_cmd_calibrate_intrinsics)
+
+    cn = csub.add_parser("internal", help="every Kinect of a capture folder: intrinsics, T_rgb_ir (Tables 1, 2)",
+                         description="The internal calibration of paper §3.1 for every sensor of a capture "
+                                     "folder: each sensor's lamp-lit IR images paired with the colour images of "
+                                     "the same views, both cameras by Zhang's method, T_rgb_ir by Eq. 1 and its "
+                                     "refinement. Writes per sensor a Kinect calibration YAML, ROS camera_info and "
+                                     "OpenCV files, a rig YAML of the estimated sensors, internal_report.md and "
+                                     "internal_report.json; prints Tables 1 and 2 in the paper's layout, with the "
+                                     "truth and the error beside each estimate when the capture is a render.")
+    cn.add_argument("capture", metavar="CAPTURE_DIR",
+                    help="capture folder (e.g. kinectnet render --streams ir_lamps,rgb --views 100)")
+    cn.add_argument("--out", required=True, metavar="OUT_DIR", help="folder to write the calibration files to")
+    cn.add_argument("--mode", choices=("robust", "paper"), default="robust",
+                    help="robust: all views, outliers rejected, joint refinement; paper: the paper's protocol, "
+                         "10 trials of 30 views, least RMS kept, needs ≥ 30 pairs (default: robust)")
+    cn.add_argument("--sensor", action="extend", nargs="+", metavar="NAME",
+                    help="sensor(s) to calibrate (default: every sensor with frames in the folder)")
+    cn.add_argument("--seed", type=int, default=0, help="seeds the paper mode's random subsets (default: 0)")
+    cn.add_argument("--corners", type=_corners, metavar="CxR",
+                    help="the board's inner corners (default: from the capture's truth or scene description)")
+    cn.add_argument("--square-mm", type=_positive_float, metavar="S",
+                    help="the board's square side, millimetres (default: as --corners)")
+    cn.add_argument("--overwrite", action="store_true", help="replace calibration files already in OUT_DIR")
+    cn.set_defaults(func=_cmd_calibrate_internal)
     return p
 
 
@@ -161,6 +217,41 @@ def _cmd_demo(args) -> int:
             bar.close()
     print(format_table(result))
     print(f"wrote {args.out} (capture folder, summary.md, summary.json) in {result.total_s:.1f} s")
+    return 0
+
+
+def _cmd_calibrate_intrinsics(args) -> int:
+    from pathlib import Path
+
+    from calib.errors import OutputError
+    from kinectnet.calibrate import calibrate_image_files, format_image_calibration, write_image_calibration
+
+    out = Path(args.out)
+    if out.is_dir():  # before the work, not after
+        raise OutputError(f"output file {args.out} is a folder, expected a .yaml file path")
+    name = args.name if args.name is not None else (out.stem or "camera")
+    if not name.strip():
+        raise ModelError(f"camera name must not be empty, found {name!r}")
+    cal = calibrate_image_files(args.images, args.corners, args.square_mm / 1000.0, mode=args.mode, seed=args.seed,
+                                label=f"camera {name}")
+    write_image_calibration(cal, out, name)
+    print(format_image_calibration(cal, str(out)))
+    return 0
+
+
+def _cmd_calibrate_internal(args) -> int:
+    from kinectnet.calibrate import format_internal_report, run_internal
+
+    def progress(message: str) -> None:
+        print(f"calibrate: {message}", file=sys.stderr, flush=True)
+
+    run = run_internal(args.capture, args.out, sensors=args.sensor, mode=args.mode, seed=args.seed,
+                       pattern_size=args.corners,
+                       square_size_m=None if args.square_mm is None else args.square_mm / 1000.0,
+                       overwrite=args.overwrite, progress=progress)
+    print(format_internal_report(run))
+    print(f"wrote {len(run.files)} files to {args.out} ({', '.join(p.name for p in run.files[-3:])}, and per "
+          f"sensor its calibration set) in {run.total_s:.1f} s")
     return 0
 
 
