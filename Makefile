@@ -29,6 +29,7 @@ test: setup
 
 bench: setup
 	$(PY) bench/bench_render.py
+	$(PY) bench/bench_internal.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
