@@ -37,8 +37,8 @@ def _open_temp(folder: Path, name: str) -> tuple[int, Path]:
     raise FileExistsError(f"no free temporary name in {folder}")
 
 
-def _fsync_dir(folder: Path) -> None:
-    # Makes the rename itself durable; not every platform / file system allows it.
+def fsync_dir(folder) -> None:
+    """Make renames into ``folder`` durable; a no-op where the platform or file system cannot."""
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:
@@ -106,7 +106,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
             raise OutputError(f"cannot write {path}: {_reason(e)}; the existing file, if any, "
                               f"is unchanged") from e
         raise
-    _fsync_dir(folder)
+    fsync_dir(folder)
     return path
 
 

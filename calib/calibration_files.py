@@ -135,21 +135,7 @@ def _read_yaml(path: Path, what: str):
         raw = path.read_bytes()
     except OSError as e:
         raise CalibrationFileError(f"{source}: cannot read the {what} file ({e.strerror or e})") from e
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise CalibrationFileError(f"{source}: expected UTF-8 YAML text, found undecodable bytes "
-                                   f"at byte {e.start}") from e
-    try:
-        yc.check_duplicate_keys(text, source)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(e, "problem", None) or str(e)
-        context = getattr(e, "context", None)
-        raise CalibrationFileError(f"{source}: not valid YAML{where}: {problem}"
-                                   + (f" ({context})" if context else "")) from e
+    data, text = yc.parse_yaml_bytes(raw, source, CalibrationFileError)
     if data is None:
         raise _cerr(source, "", f"expected a {what} mapping, found an empty document")
     return data, text

@@ -381,21 +381,7 @@ def load_rig(path) -> Rig:
         raise RigFileError(f"{source}: is a folder, expected a rig file") from e
     except OSError as e:
         raise RigFileError(f"{source}: cannot read the rig file ({e.strerror or e})") from e
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise RigFileError(f"{source}: expected UTF-8 YAML text, found undecodable bytes at "
-                           f"byte {e.start}") from e
-    try:
-        yc.check_duplicate_keys(text, source)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        problem = getattr(e, "problem", None) or str(e)
-        context = getattr(e, "context", None)
-        raise RigFileError(f"{source}: not valid YAML{where}: {problem}"
-                           + (f" ({context})" if context else "")) from e
+    data, _ = yc.parse_yaml_bytes(raw, source)
     return rig_from_dict(data, source)
 
 

@@ -151,3 +151,26 @@ def check_duplicate_keys(text: str, source: str) -> None:
                 stack.append((v, sub))
         elif isinstance(node, yaml.SequenceNode):
             stack.extend((v, f"{key}[{i}]") for i, v in enumerate(node.value))
+
+
+def parse_yaml_bytes(raw: bytes, source: str, error=RigFileError):
+    """Decode and parse YAML with the checks every file of ours gets: UTF-8, YAML syntax (the
+    line and column of a mistake), no repeated keys. Raises ``error`` naming ``source``."""
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise error(f"{source}: expected UTF-8 YAML text, found undecodable bytes at byte {e.start}") from e
+    try:
+        check_duplicate_keys(text, source)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e)
+        context = getattr(e, "context", None)
+        raise error(f"{source}: not valid YAML{where}: {problem}" + (f" ({context})" if context else "")) from e
+    except RigFileError as e:
+        if error is RigFileError or isinstance(e, error):
+            raise
+        raise error(str(e)) from e
+    return data, text

@@ -60,7 +60,7 @@ import cv2
 import numpy as np
 import yaml
 
-from calib.atomic import atomic_write_text
+from calib.atomic import atomic_write_text, fsync_dir
 from calib.errors import OutputError
 from calib.kinect import RAW_INVALID
 from calib.rig import Rig
@@ -712,14 +712,7 @@ class CaptureWriter:
                               f"an existing folder is unchanged") from e
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-        try:  # make the rename durable
-            fd = os.open(target.parent, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-        except OSError:
-            pass
+        fsync_dir(target.parent)  # make the rename durable
 
     def _require_open(self) -> None:
         if self.partial_path is None:

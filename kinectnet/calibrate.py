@@ -47,7 +47,7 @@ from typing import Callable, Iterable, Sequence
 import cv2
 import numpy as np
 
-from calib.atomic import atomic_write_text, ensure_writable_dir
+from calib.atomic import atomic_write_text, ensure_writable_dir, fsync_dir
 from calib.calibration_files import save_kinect_calibration_set, save_ros_camera_info
 from calib.camera import CameraModel
 from calib.corners import board_object_points, to_gray_u8
@@ -712,14 +712,7 @@ def _write_internal(run: InternalRun, names: list[str], overwrite: bool) -> None
                                   f"{len(moved)} file(s) already in place ({_show(moved, 3) or 'none'}), "
                                   f"each complete") from e
             moved.append(n)
-        try:
-            fd = os.open(out, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
-        except OSError:
-            pass
+        fsync_dir(out)
         ok = True
     finally:
         shutil.rmtree(staging, ignore_errors=True)
