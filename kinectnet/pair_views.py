@@ -1,0 +1,88 @@
+"""The board in the overlap of two sensors, seen by both with both projectors on (paper §3.2,
+§4.3): poses a person would hold it at, and the two sensors' frames of it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from calib.errors import KinectnetError
+from calib.rig import Rig
+from calib.transforms import R_from_euler_xyz_deg, invert_T, make_T, transform_points
+from scenes.geometry import floor
+from scenes.scene import Scene
+from scenes.targets import PAPER_BOARD, Checkerboard
+from sim.renderer import KinectFrame, KinectRenderer, RenderSettings
+
+
+def sees_whole(rig: Rig, sensor: str, board: Checkerboard, T_world_board: np.ndarray, margin_px: float = 12.0,
+               max_angle_deg: float = 60.0, range_m: tuple[float, float] = (0.7, 3.5)) -> bool:
+    """Whether ``sensor``'s IR camera sees the whole sheet, within range and not grazing."""
+    T_ir_world = invert_T(rig.T_world_sensor(sensor))
+    k = rig.kinect(sensor)
+    T = T_ir_world @ T_world_board
+    pts = transform_points(T, board.sheet_outline())
+    if np.any(pts[:, 2] < range_m[0]) or np.any(pts[:, 2] > range_m[1]):
+        return False
+    if not np.all(k.ir.contains(k.ir.project(pts), margin_px)):
+        return False
+    centre = transform_points(T, board.center_m)
+    cos = abs(T[:3, 2] @ centre) / np.linalg.norm(centre)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1))) <= max_angle_deg
+
+
+def pair_board_poses(rig: Rig, a: str, b: str, n: int, rng: np.random.Generator,
+                     board: Checkerboard = PAPER_BOARD, tilt_deg: float = 20.0, max_tries: int = 4000) -> list[np.ndarray]:
+    """``n`` world poses of the board standing where both sensors see it whole.
+
+    The board's centre is drawn between the two sensors' lines of sight, facing the mean of
+    their viewing directions, tilted up to ``tilt_deg``; the floor and the range limit the rest.
+
+    Raises
+    ------
+    KinectnetError
+        When the pair shares no place where a board fits (names the pair).
+    """
+    Ta, Tb = rig.T_world_sensor(a), rig.T_world_sensor(b)
+    view = Ta[:3, 2] + Tb[:3, 2]
+    view /= np.linalg.norm(view)
+    mid = (Ta[:3, 3] + Tb[:3, 3]) / 2
+    out = []
+    for _ in range(max_tries):
+        if len(out) == n:
+            break
+        d = rng.uniform(1.2, 3.2)
+        lateral = np.cross([0.0, 0.0, 1.0], view)
+        c = mid + view * d + lateral * rng.uniform(-0.4, 0.4) + np.array([0, 0, rng.uniform(-0.25, 0.25)])
+        z = view
+        x = np.cross([0.0, 0.0, -1.0], z)
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        R = np.stack([x, y, z], 1) @ R_from_euler_xyz_deg(*rng.uniform(-tilt_deg, tilt_deg, 2), rng.uniform(-10, 10))
+        T = make_T(R, c - R @ board.center_m)
+        low = transform_points(T, board.sheet_outline())[:, 2].min()
+        if low < 0.05:
+            continue
+        if sees_whole(rig, a, board, T) and sees_whole(rig, b, board, T):
+            out.append(T)
+    if len(out) < n:
+        raise KinectnetError(f"pair ({a}, {b}): found {len(out)} of {n} board poses seen whole by both sensors "
+                             f"within range after {max_tries} draws; the pair may share no overlap")
+    return out
+
+
+def render_pair(rig: Rig, a: str, b: str, T_world_board: np.ndarray, seed: int = 0,
+                board: Checkerboard = PAPER_BOARD, settings: RenderSettings = RenderSettings(),
+                renderers: dict | None = None) -> dict[str, KinectFrame]:
+    """Both sensors' projector-on IR + raw depth of the board (and the floor), each with the
+    other's projector on as well — external calibration never covers a projector."""
+    renderers = renderers if renderers is not None else {}
+    for s in (a, b):
+        if s not in renderers:
+            renderers[s] = KinectRenderer(rig.kinect(s), settings, name=s)
+    scene = Scene((board.scene_object(T_world_board), floor()))
+    out = {}
+    for i, (s, other) in enumerate(((a, b), (b, a))):
+        proj = renderers[other].projector(rig.T_world_sensor(other))
+        out[s] = renderers[s].render(scene, rig.T_world_sensor(s), streams=("ir_projector", "depth"),
+                                     seed=seed * 2 + i, other_projectors=[proj])
+    return out
