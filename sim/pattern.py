@@ -118,7 +118,7 @@ def _splat_gaussians(image: np.ndarray, xy: np.ndarray, amp: np.ndarray, sigma: 
 
 def make_dot_pattern(seed: int = 0, tile_px: tuple[int, int] = (500, 375), focal_px: float = 1160.0,
                      dots_per_tile: int = 5600, min_dist_px: float = 3.0, dot_sigma_px: float = 1.5,
-                     zero_order_gain: float = 6.0) -> DotPattern:
+                     zero_order_gain: float = 6.0, haze: float = 0.1) -> DotPattern:
     """Draw the 3×3-tiled pattern.
 
     Parameters
@@ -139,6 +139,11 @@ def make_dot_pattern(seed: int = 0, tile_px: tuple[int, int] = (500, 375), focal
         camera px).
     zero_order_gain : float
         Brightness of each tile's centre dot relative to the brightest ordinary dot.
+    haze : float
+        A diffractive element also scatters part of the laser into a faint even glow under the
+        dots. It is why a projector-lit board still shows its squares after the paper's 3×3
+        median filter (Fig. 3): without it the median of a window holding one dot is dark on
+        white and black squares alike. Relative to the brightest ordinary dot.
     """
     rng = np.random.default_rng(seed)
     tw, th = tile_px
@@ -153,7 +158,7 @@ def make_dot_pattern(seed: int = 0, tile_px: tuple[int, int] = (500, 375), focal
             centres.append(c)
     pts = np.concatenate(pts)
     amps = np.concatenate(amps)
-    img = np.zeros((3 * th, 3 * tw), dtype=np.float64)
+    img = np.full((3 * th, 3 * tw), float(haze), dtype=np.float64)
     _splat_gaussians(img, pts, amps, dot_sigma_px)
     centres = np.asarray(centres)
     _splat_gaussians(img, centres, np.full(len(centres), zero_order_gain), dot_sigma_px)
