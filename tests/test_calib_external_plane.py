@@ -1,0 +1,134 @@
+"""The paper's best-fit-plane external calibration (calib.external_plane, §3.2, Eqs. 9–15)."""
+import numpy as np
+import pytest
+
+from calib.corners import board_object_points
+from calib.errors import BoardNotFoundError, ImageInputError
+from calib.evaluation import transform_errors
+from calib.external_plane import (R_eq14, odr_plane, plane_frame_paper, relative_pose_paper_frame,
+                                  relative_pose_paper_normals, twist_about_deg)
+from calib.transforms import (R_from_axis_angle, R_from_euler_xyz_deg, R_from_quaternion, invert_T, make_T,
+                              transform_points)
+
+PS = (8, 6)
+BOARD = board_object_points(PS, 0.036)
+
+
+def _cam2_board():
+    # board 2 m in front of camera 2, tilted, facing it (board z away from the camera)
+    return make_T(R_from_euler_xyz_deg(15, -20, 5), [0.1, -0.05, 2.0])
+
+
+def test_eq14_is_the_transpose_of_the_active_quaternion_matrix_and_maps_n2_onto_n1():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=4)
+    assert np.allclose(R_eq14(q), R_from_quaternion(q).T)
+    n1, n2 = np.array([0.0, 0.0, -1.0]), np.array([0.3, 0.1, -0.9])
+    n2 /= np.linalg.norm(n2)
+    T = relative_pose_paper_normals(n1, np.zeros(3), n2, np.zeros(3))
+    assert np.allclose(T[:3, :3] @ n2, n1)
+
+
+def test_odr_plane_is_orthogonal_not_ols():
+    rng = np.random.default_rng(1)
+    n = np.array([-0.6, 0.0, -0.8])  # −(board z) after 37° about y
+    P = transform_points(make_T(R_from_euler_xyz_deg(0, 37, 0), [0, 0, 2.0]), BOARD)
+    P += rng.normal(scale=0.003, size=P.shape)  # isotropic noise
+    pl = odr_plane(P)
+    assert np.degrees(np.arccos(min(1.0, abs(pl.normal @ n)))) < 1.0
+    assert pl.normal @ pl.centroid < 0  # toward the camera
+    assert np.allclose(pl.A * P[:, 0] + pl.B * P[:, 1] + pl.C, P[:, 2], atol=0.02)
+
+
+@pytest.mark.parametrize("twist_deg", [0.0, 10.0])
+def test_synthetic_exact_corners(twist_deg):
+    T2b = _cam2_board()
+    P2 = transform_points(T2b, BOARD)
+    n2 = -T2b[:3, 2]
+    # true relative rotation: about an axis ⟂ the normal (what two normals can see) ...
+    axis = np.cross(n2, [0.0, 1.0, 0.0])
+    R = R_from_axis_angle(axis, np.radians(25))
+    # ... then optionally a twist about the board's normal (what they cannot)
+    R = R @ R_from_axis_angle(n2, np.radians(twist_deg))
+    T12 = make_T(R, [0.8, 0.02, -0.3])
+    P1 = transform_points(invert_T(T12), P2)
+    F1, F2 = plane_frame_paper(P1, PS), plane_frame_paper(P2, PS)
+    centre = BOARD.mean(0)
+    assert np.allclose(F2.O, transform_points(T2b, centre), atol=1e-9)
+    assert np.allclose(F2.n, n2, atol=1e-9)
+    T_true = invert_T(T12)  # maps camera 2's points into camera 1 (P1 = T_true · P2)
+    e_frame = transform_errors(relative_pose_paper_frame(F1, F2), T_true)
+    assert e_frame["translation_mm"] < 1e-6 and e_frame["rotation_deg"] < 1e-6
+    Tn = relative_pose_paper_normals(F1.n, F1.O, F2.n, F2.O)
+    e_norm = transform_errors(Tn, T_true)
+    tw = twist_about_deg(Tn, T_true, F1.n)
+    print(f"twist {twist_deg}°: normals-only {e_norm['translation_mm']:.3f} mm {e_norm['rotation_deg']:.3f}° "
+          f"(about the normal {tw:.3f}°), full frame {e_frame['translation_mm']:.2e} mm {e_frame['rotation_deg']:.2e}°")
+    if twist_deg == 0:
+        assert e_norm["translation_mm"] < 1e-6 and e_norm["rotation_deg"] < 1e-6
+    else:
+        assert e_norm["rotation_deg"] == pytest.approx(twist_deg, abs=1e-6)
+        assert abs(tw) == pytest.approx(twist_deg, abs=1e-6)
+        assert e_norm["translation_mm"] > 10  # the twist carries O2 with it
+
+
+def test_corners_without_depth_name_them():
+    from scenes.paper_rig import paper_kinect
+    from calib.external_plane import board_points_3d
+    k = paper_kinect("K1")
+    with pytest.raises(BoardNotFoundError, match="K1"):
+        board_points_3d(np.zeros((480, 640), np.uint16), np.full((480, 640), 2047, np.uint16), k, PS, "K1")
+
+
+# --- rendered pairs of the paper's rig -----------------------------------------------------
+def _rendered_errors(a, b, seed, want=2, candidates=6):
+    from calib.external_plane import board_points_3d
+    from kinectnet.pair_views import pair_board_poses, render_pair
+    from scenes.paper_rig import paper_rig
+    rig = paper_rig()
+    T_true = rig.T_a_b(a, b)
+    poses = pair_board_poses(rig, a, b, candidates, np.random.default_rng(seed))
+    dist = [max(np.linalg.norm(transform_points(invert_T(rig.T_world_sensor(s)) @ T, BOARD.mean(0))) for s in (a, b))
+            for T in poses]
+    renderers, rows, skipped = {}, [], []
+    for i in np.argsort(dist):
+        f = render_pair(rig, a, b, poses[i], seed=int(i), renderers=renderers)
+        try:
+            P = [board_points_3d(f[s].ir, f[s].raw_depth, rig.kinect(s), PS, s)[0] for s in (a, b)]
+        except (BoardNotFoundError, ImageInputError) as e:
+            skipped.append(str(e))
+            continue
+        F1, F2 = (plane_frame_paper(p, PS) for p in P)
+        Tn = relative_pose_paper_normals(F1.n, F1.O, F2.n, F2.O)
+        Tf = relative_pose_paper_frame(F1, F2)
+        rows.append((dist[i], transform_errors(Tn, T_true), twist_about_deg(Tn, T_true, F1.n),
+                     transform_errors(Tf, T_true), Tn, Tf))
+        if len(rows) == want:
+            break
+    return rows, skipped
+
+
+PAIR_MM, PAIR_DEG = 30.0, 1.5   # a loose bound for one board placement, paper's method
+
+
+@pytest.mark.xfail(strict=True, reason="issue 4, not yet: on rendered projector-on pairs at 2.2-3.3 m the "
+                   "board is hard to find and its depth sparse and noisy; the paper's method is 330-650 mm, "
+                   "8-15 deg off. Strict: when it starts to pass, remove this mark.")
+@pytest.mark.parametrize("a,b,seed", [("K1", "K0", 0), ("K2", "K3", 0)])
+def test_rendered_pair_errors_are_reported(a, b, seed, capsys):
+    rows, skipped = _rendered_errors(a, b, seed)
+    with capsys.disabled():
+        print(f"\n({a}, {b}): {len(rows)} placements used, {len(skipped)} skipped")
+        for s in skipped:
+            print("   skipped:", s[:110])
+        for d, en, tw, ef, _, _ in rows:
+            print(f"   board at {d:.2f} m: normals-only {en['translation_mm']:7.1f} mm {en['rotation_deg']:6.2f}° "
+                  f"(about the normal {tw:+6.2f}°) | full frame {ef['translation_mm']:7.1f} mm {ef['rotation_deg']:6.2f}°")
+    if not rows:  # the projector-on board at 2.5–3.3 m is often not found at all: report, don't hide it
+        pytest.skip(f"({a}, {b}): no placement gave corners with depth in both sensors: {skipped[:3]}")
+    for _, en, tw, ef, Tn, Tf in rows:
+        for T in (Tn, Tf):
+            assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-9) and np.linalg.det(T[:3, :3]) > 0
+        assert np.isfinite([en["translation_mm"], en["rotation_deg"], tw, ef["translation_mm"], ef["rotation_deg"]]).all()
+        assert ef["translation_mm"] <= PAIR_MM and ef["rotation_deg"] <= PAIR_DEG, \
+            f"({a}, {b}) full frame {ef['translation_mm']:.1f} mm {ef['rotation_deg']:.2f}°"
