@@ -146,26 +146,6 @@ class MitsubaScene:
         nn[flip] *= -1
         return Hits(t, p, nn, obj.astype(np.int64))
 
-    def occluded(self, points: np.ndarray, normals: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """True where the segment from each point (N, 3) to ``target`` (3,) or (N, 3) is blocked.
-
-        Rays start a little off the surface along its normal, so a surface does not shadow itself.
-        """
-        mi = self.mi
-        n = len(points)
-        if self.empty or n == 0:
-            return np.zeros(n, dtype=bool)
-        eps = 1e-4 * (1.0 + np.abs(points).max(axis=1, keepdims=True))
-        start = points + normals * eps
-        to = np.asarray(target, dtype=np.float64) - start
-        dist = np.linalg.norm(to, axis=1)
-        d = to / dist[:, None]
-        s = np.ascontiguousarray(start, dtype=np.float32)
-        dd = np.ascontiguousarray(d, dtype=np.float32)
-        ray = mi.Ray3f(mi.Point3f(s[:, 0], s[:, 1], s[:, 2]), mi.Vector3f(dd[:, 0], dd[:, 1], dd[:, 2]),
-                       mi.Float((dist * (1 - 1e-5) - eps[:, 0]).astype(np.float32)), mi.Float(0.0), mi.Color0f())
-        return self._mi_scene.ray_test(ray).numpy().astype(bool)
-
 
 _RAY_CACHE: dict = {}
 

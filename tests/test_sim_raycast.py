@@ -1,4 +1,4 @@
-"""Mitsuba ray queries: distances, object identity, normals, shadows, IR-transparent glass."""
+"""Mitsuba ray queries: distances, object identity, normals, IR-transparent glass, camera rays."""
 import numpy as np
 import pytest
 
@@ -40,14 +40,6 @@ def test_glass_is_transparent_in_the_ir_only():
     d = np.array([[0, 0.5, 1.0]]) / np.sqrt(1.25)
     assert sc.objects[MitsubaScene(sc, "rgb").cast(np.zeros(3), d).obj[0]].name == "pane"
     assert sc.objects[MitsubaScene(sc, "nir").cast(np.zeros(3), d).obj[0]].name == "back"
-
-
-def test_shadow_rays():
-    ms = MitsubaScene(scene(), "nir")
-    pts = np.array([[1.0, 0.05, 3.0], [0.0, -1.0, 3.0]])
-    n = np.array([[0, 0, -1.0], [0, 0, -1.0]])
-    occ = ms.occluded(pts, n, np.zeros(3))
-    assert occ.tolist() == [True, False]   # the box hides the first point from the origin
 
 
 def test_camera_rays(k1):
