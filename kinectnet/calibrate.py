@@ -19,7 +19,7 @@ it.
 How Table 2 is read (as :mod:`scenes.paper_rig` reads the paper's): T_x, T_y, T_z (cm) are the
 translation of T_ir_rgb = T_rgb_ir⁻¹ (the RGB camera's position in the IR frame, T_x ≈ +2.5 cm),
 and R_x, R_y, R_z (degrees) its rotation as R = Rz · Ry · Rx
-(:func:`calib.transforms.euler_xyz_deg_from_R`).
+(:func:`scenes.paper_rig.table2_from_T_rgb_ir`).
 
 Writing: every result is computed before anything is written; the files are then written into a
 hidden staging folder inside the output folder and moved into place one by one (``os.replace``,
@@ -47,6 +47,8 @@ from typing import Callable, Iterable, Sequence
 import cv2
 import numpy as np
 
+from calib.transforms import invert_T
+from scenes.paper_rig import table2_from_T_rgb_ir
 from calib.atomic import atomic_write_text, ensure_writable_dir, fsync_dir
 from calib.calibration_files import save_kinect_calibration_set, save_ros_camera_info
 from calib.camera import CameraModel
@@ -59,7 +61,6 @@ from calib.intrinsics import IntrinsicsResult, calibrate_intrinsics, detect_boar
 from calib.kinect import KinectModel
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import save_rig
-from calib.transforms import euler_xyz_deg_from_R, invert_T
 from hardware.capture_folder import CaptureFolder, CaptureFrame, read_capture_folder
 from hardware.errors import CaptureFolderError
 
@@ -737,11 +738,9 @@ def _camera_dict(c: CameraModel) -> dict:
 
 
 def _table2(T_rgb_ir: np.ndarray) -> dict:
-    """Table 2's six numbers: T_ir_rgb's translation (cm) and rotation R = Rz·Ry·Rx (degrees)."""
-    T = invert_T(T_rgb_ir)
-    rx, ry, rz = (float(a) for a in euler_xyz_deg_from_R(T[:3, :3]))
-    tx, ty, tz = (float(v) * 100.0 for v in T[:3, 3])
-    return {"Tx_cm": tx, "Ty_cm": ty, "Tz_cm": tz, "Rx_deg": rx, "Ry_deg": ry, "Rz_deg": rz}
+    """Table 2's six numbers, read as ``scenes.paper_rig`` reads the paper's."""
+    row = table2_from_T_rgb_ir(T_rgb_ir)
+    return dict(zip(("Tx_cm", "Ty_cm", "Tz_cm", "Rx_deg", "Ry_deg", "Rz_deg"), row))
 
 
 def _intrinsics_dict(r: IntrinsicsResult, final: CameraModel, views, truth: CameraModel | None) -> dict:

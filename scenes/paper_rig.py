@@ -28,7 +28,7 @@ import numpy as np
 from calib.camera import CameraModel
 from calib.kinect import DepthModel, KinectModel
 from calib.rig import Rig, RigSensor
-from calib.transforms import R_from_euler_xyz_deg, invert_T, look_at, make_T
+from calib.transforms import R_from_euler_xyz_deg, euler_xyz_deg_from_R, invert_T, look_at, make_T
 
 SENSOR_NAMES = ("K0", "K1", "K2", "K3", "K4")
 REFERENCE = "K1"
@@ -91,15 +91,28 @@ LAYOUT = {
 }
 
 
+def T_rgb_ir_from_table2(row) -> np.ndarray:
+    """T_rgb_ir from a Table 2 row (T_x, T_y, T_z cm, R_x, R_y, R_z degrees), read as the module
+    docstring says: the RGB camera's pose in the IR frame, R = Rz·Ry·Rx."""
+    tx, ty, tz, rx, ry, rz = row
+    return invert_T(make_T(R_from_euler_xyz_deg(rx, ry, rz), np.array([tx, ty, tz]) / 100.0))
+
+
+def table2_from_T_rgb_ir(T_rgb_ir: np.ndarray) -> tuple[float, ...]:
+    """The inverse of :func:`T_rgb_ir_from_table2`: a Table 2 row (cm, degrees)."""
+    T = invert_T(T_rgb_ir)
+    rx, ry, rz = (float(a) for a in euler_xyz_deg_from_R(T[:3, :3]))
+    tx, ty, tz = (float(v) * 100.0 for v in T[:3, 3])
+    return tx, ty, tz, rx, ry, rz
+
+
 def paper_kinect(name: str) -> KinectModel:
     """The Kinect model of sensor ``name`` (K0–K4) from the paper's Tables 1 and 2."""
     fx, fy, cx, cy, _ = TABLE1_IR[name]
     ir = CameraModel(640, 480, fx, fy, cx, cy, TABLE1_IR_DIST[name])
     fx, fy, cx, cy, _ = TABLE1_RGB[name]
     rgb = CameraModel(640, 480, fx, fy, cx, cy, TABLE1_RGB_DIST[name])
-    tx, ty, tz, rx, ry, rz = TABLE2[name]
-    T_ir_rgb = make_T(R_from_euler_xyz_deg(rx, ry, rz), np.array([tx, ty, tz]) / 100.0)
-    return KinectModel(ir=ir, rgb=rgb, T_rgb_ir=invert_T(T_ir_rgb),
+    return KinectModel(ir=ir, rgb=rgb, T_rgb_ir=T_rgb_ir_from_table2(TABLE2[name]),
                        depth=DepthModel(focal_px=ir.fx))
 
 

@@ -115,8 +115,8 @@ class PS1080Matcher:
         self.settings, self.depth, self.camera = settings, depth, camera
         self.pad = s.pad_px
         k = s.window_px
-        self.ref, self.ref_mu, self.ref_sd = _moments(reference, k, s.noise_floor)
-        self.ref_u8 = _to_u8(self.ref, self.ref_mu, self.ref_sd)
+        self.ref, ref_mu, ref_sd = _moments(reference, k, s.noise_floor)
+        self.ref_u8 = _to_u8(self.ref, ref_mu, ref_sd)
         self._ref_padded = np.pad(self.ref, k // 2)
         self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
         self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))

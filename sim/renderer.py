@@ -320,7 +320,11 @@ class KinectRenderer:
         """True z (480, 640) float32 in metres of the surface seen at each IR pixel centre,
         NaN where nothing is hit (glass is transparent to the IR, as on the sensor)."""
         mscene = mscene or self.mitsuba_scene(scene, "nir")
-        return self._shade_ir(scene, T_world_ir, self.kinect.ir, (), 1, mscene)[2]
+        cam = self.kinect.ir
+        # geometry only: no lights, so no shadow rays are traced for nothing
+        _, t, _ = render_view(mscene, cam, T_world_ir, 1, "nir")
+        rays, _ = camera_rays(cam, 1)
+        return np.where(np.isfinite(t), t * rays[0][:, 2], np.float32(np.nan)).reshape(cam.height, cam.width)
 
     # --- everything at once -------------------------------------------------------------
     def render(self, scene: Scene, T_world_ir: np.ndarray, streams=("ir_projector", "depth", "rgb"),
