@@ -12,6 +12,9 @@ The full description, with a complete example, is in ``docs/rig-yaml.md``. In sh
       K0:
         serial: null            # optional string: the device serial this name maps to
         T_ref_sensor: {matrix: [[1.0, 0.0, 0.0, 0.0], [...], [...], [0.0, 0.0, 0.0, 1.0]]}
+        T_ref_sensor_sigma: {rotation_deg: [sx, sy, sz], translation_mm: [sx, sy, sz]}   # optional
+        T_ref_sensor_covariance: {order: [rx, ry, rz, tx, ty, tz], units: [rad, rad, rad, m, m, m],
+                                  matrix: 6 rows of 6 numbers}                        # optional
         ir:  {width: 640, height: 480, fx_px: 584.2, fy_px: 582.6, cx_px: 326.7, cy_px: 233.5,
               distortion_k1_k2_p1_p2_k3: [-0.12, 0.58, 0.0011, 0.0037, -0.87]}
         rgb: {...same keys as ir...}
@@ -28,6 +31,12 @@ Rules
   ``MATRIX_ROTATION_TOL`` and is kept exactly as written.
 * ``T_ref_sensor`` may be omitted only for the reference sensor (identity); if given there it
   must be the identity.
+* ``T_ref_sensor_covariance`` (optional) is the 6×6 covariance of the sensor's pose, order
+  (δr, δt) as :attr:`calib.rig.RigSensor.pose_covariance` defines it; ``order`` and ``units``
+  must be exactly as shown, the matrix symmetric and positive semi-definite. The reference
+  sensor's must be zero. ``T_ref_sensor_sigma`` is its per-axis 1σ (degrees, millimetres),
+  written for people: it is checked against the covariance's diagonal (``SIGMA_RTOL`` relative +
+  ``SIGMA_ATOL`` absolute) and may not appear without the covariance.
 * ``depth`` may be omitted, and any of its keys may be: missing values are
   :class:`calib.kinect.DepthModel`'s defaults, except ``focal_px``, which defaults to the IR
   camera's ``fx_px``.
@@ -56,14 +65,15 @@ from calib.camera import CameraModel
 from calib import yaml_checks as yc
 from calib.errors import ModelError, RigFileError
 from calib.kinect import DepthModel, KinectModel
-from calib.rig import Rig, RigSensor
+from calib.rig import POSE_COVARIANCE_ORDER, Rig, RigSensor, pose_covariance_problem
 from calib.transforms import check_T, make_T, quaternion_from_R, R_from_quaternion
 
 __all__ = [
-    "SCHEMA_VERSION", "QUATERNION_NORM_TOL", "MATRIX_ROTATION_TOL",
+    "SCHEMA_VERSION", "QUATERNION_NORM_TOL", "MATRIX_ROTATION_TOL", "SIGMA_RTOL", "SIGMA_ATOL",
     "load_rig", "save_rig", "rig_to_dict", "rig_from_dict",
     "kinect_to_dict", "kinect_from_dict", "camera_to_dict", "camera_from_dict",
     "depth_to_dict", "depth_from_dict", "transform_to_dict", "transform_from_dict",
+    "pose_covariance_to_dict", "pose_covariance_from_dict", "pose_sigma_to_dict",
 ]
 
 SCHEMA_VERSION = 1
@@ -71,13 +81,21 @@ SCHEMA_VERSION = 1
 QUATERNION_NORM_TOL = 1e-3
 #: |RᵀR − I| allowed for the rotation block of a transform in matrix form.
 MATRIX_ROTATION_TOL = 1e-6
+#: ``T_ref_sensor_sigma`` must match sqrt(diag) of ``T_ref_sensor_covariance`` within
+#: ``SIGMA_ATOL + SIGMA_RTOL·|σ|`` (degrees or millimetres): about seven typed digits.
+SIGMA_RTOL = 1e-6
+SIGMA_ATOL = 1e-9
 
 _CAMERA_KEYS = ("width", "height", "fx_px", "fy_px", "cx_px", "cy_px", "distortion_k1_k2_p1_p2_k3")
 _DEPTH_KEYS = ("focal_px", "baseline_m", "doff", "reference_distance_m", "min_range_m",
                "max_range_m", "offset_px")
 _KINECT_REQUIRED = ("ir", "rgb", "T_rgb_ir")
 _KINECT_OPTIONAL = ("depth",)
-_SENSOR_EXTRA = ("serial", "T_ref_sensor")
+_SENSOR_EXTRA = ("serial", "T_ref_sensor", "T_ref_sensor_sigma", "T_ref_sensor_covariance")
+_COVARIANCE_KEYS = ("order", "units", "matrix")
+_COVARIANCE_ORDER = list(POSE_COVARIANCE_ORDER)
+_COVARIANCE_UNITS = ["rad", "rad", "rad", "m", "m", "m"]
+_SIGMA_KEYS = ("rotation_deg", "translation_mm")
 _RIG_REQUIRED = ("kinectnet_rig", "reference", "sensors")
 _RIG_OPTIONAL = ("name", "T_world_ref")
 _TRANSFORM_FORMS = ("matrix", "quaternion")
@@ -261,6 +279,80 @@ def kinect_from_dict(d, source: str = "<dict>", key: str = "kinect") -> KinectMo
     return _kinect_from_mapping(d, source, key)
 
 
+# --- pose uncertainty -----------------------------------------------------------------------
+
+def pose_covariance_to_dict(C: np.ndarray) -> dict:
+    """A pose covariance (6, 6) as ``{order, units, matrix}``, floats with ``repr`` precision."""
+    C = np.asarray(C, dtype=np.float64)
+    return {"order": list(_COVARIANCE_ORDER), "units": list(_COVARIANCE_UNITS),
+            "matrix": [yc.floats(row) for row in C]}
+
+
+def pose_sigma_to_dict(sensor: RigSensor) -> dict | None:
+    """``{rotation_deg, translation_mm}``: the sensor's 1σ per axis, or None without a covariance."""
+    sigma = sensor.pose_sigma()
+    if sigma is None:
+        return None
+    return {"rotation_deg": yc.floats(sigma[0]), "translation_mm": yc.floats(sigma[1])}
+
+
+def _exact_list(v, expected: list, source: str, key: str, what: str) -> None:
+    if isinstance(v, (list, tuple)) and list(v) == expected and all(isinstance(x, str) for x in v):
+        return
+    found = f"{list(v)}" if isinstance(v, (list, tuple)) else yc.describe(v)
+    raise yc.err(source, key, f"expected exactly [{', '.join(expected)}] ({what}), found {found}")
+
+
+def pose_covariance_from_dict(d, source: str = "<dict>", key: str = "T_ref_sensor_covariance") -> np.ndarray:
+    """Read a covariance written by :func:`pose_covariance_to_dict` → (6, 6) float64.
+
+    Raises
+    ------
+    RigFileError
+        Wrong keys, ``order`` or ``units`` other than exactly the lists written, a matrix that is
+        not 6 rows of 6 finite numbers, not symmetric or not positive semi-definite. The message
+        names ``source`` and ``key``.
+    """
+    d = yc.mapping(d, source, key, f"a pose covariance: order [{', '.join(_COVARIANCE_ORDER)}], "
+                                   f"units [{', '.join(_COVARIANCE_UNITS)}], matrix of 6 rows of 6 numbers")
+    yc.check_keys(d, source, key, _COVARIANCE_KEYS)
+    _exact_list(d["order"], _COVARIANCE_ORDER, source, yc.join(key, "order"),
+                "rotation vector, then translation")
+    _exact_list(d["units"], _COVARIANCE_UNITS, source, yc.join(key, "units"),
+                "radians for rotation, metres for translation")
+    mkey = yc.join(key, "matrix")
+    rows = d["matrix"]
+    if isinstance(rows, np.ndarray):
+        rows = rows.tolist()
+    if not isinstance(rows, (list, tuple)) or len(rows) != 6:
+        raise yc.err(source, mkey, f"expected 6 rows of 6 numbers, found {yc.describe(rows)}")
+    C = np.array([yc.numbers(r, 6, source, f"{mkey}[{i}]") for i, r in enumerate(rows)], dtype=np.float64)
+    problem = pose_covariance_problem(C)
+    if problem is not None:
+        raise yc.err(source, mkey, problem)
+    return C
+
+
+def _check_sigma(d, C: np.ndarray, source: str, key: str, ckey: str) -> None:
+    """``T_ref_sensor_sigma`` must say what the covariance says."""
+    d = yc.mapping(d, source, key, "1σ per axis: {rotation_deg: [x, y, z], translation_mm: [x, y, z]}")
+    yc.check_keys(d, source, key, _SIGMA_KEYS)
+    sigma = np.sqrt(np.clip(np.diag(C), 0.0, None))
+    expected = {"rotation_deg": np.degrees(sigma[:3]), "translation_mm": sigma[3:] * 1000.0}
+    for k, unit in (("rotation_deg", "deg"), ("translation_mm", "mm")):
+        skey = yc.join(key, k)
+        found = np.array(yc.numbers(d[k], 3, source, skey))
+        want = expected[k]
+        off = np.abs(found - want) > SIGMA_ATOL + SIGMA_RTOL * np.abs(want)
+        if off.any():
+            i = int(np.argmax(off))
+            raise yc.err(source, skey, f"disagrees with {ckey}: sqrt of the covariance's diagonal gives "
+                                       f"{want.tolist()} {unit}, found {found.tolist()} {unit} (axis {i}: "
+                                       f"{float(want[i])!r} vs {float(found[i])!r}, tolerance {SIGMA_RTOL:g} relative + "
+                                       f"{SIGMA_ATOL:g}); the covariance is what is read: edit it and "
+                                       f"rewrite the sigma from it, or delete the sigma")
+
+
 # --- rigs -----------------------------------------------------------------------------------
 
 def rig_to_dict(rig: Rig, transform_form: str = "matrix") -> dict:
@@ -268,6 +360,9 @@ def rig_to_dict(rig: Rig, transform_form: str = "matrix") -> dict:
     sensors = {}
     for s in rig.sensors:
         entry = {"serial": s.serial, "T_ref_sensor": transform_to_dict(s.T_ref_sensor, transform_form)}
+        if s.pose_covariance is not None:
+            entry["T_ref_sensor_sigma"] = pose_sigma_to_dict(s)
+            entry["T_ref_sensor_covariance"] = pose_covariance_to_dict(s.pose_covariance)
         entry.update(kinect_to_dict(s.kinect, transform_form))
         sensors[s.name] = entry
     return {
@@ -350,8 +445,23 @@ def rig_from_dict(d, source: str = "<dict>") -> Rig:
                                      f"(or omit the key), found translation "
                                      f"{T_ref_sensor[:3, 3].tolist()} m and rotation "
                                      f"{T_ref_sensor[:3, :3].tolist()}")
+        ckey, skey = yc.join(key, "T_ref_sensor_covariance"), yc.join(key, "T_ref_sensor_sigma")
+        covariance = None
+        if "T_ref_sensor_covariance" in sd:
+            covariance = pose_covariance_from_dict(sd["T_ref_sensor_covariance"], source, ckey)
+            if sname == reference and np.any(covariance != 0):
+                raise yc.err(source, ckey, f"expected zeros for the reference sensor {reference!r} (its "
+                                         f"pose defines the rig's frame; or omit the key), found a largest "
+                                         f"|entry| of {np.abs(covariance).max():.6g}")
+        if "T_ref_sensor_sigma" in sd:
+            if covariance is None:
+                raise yc.err(source, skey, f"given without {ckey}: the sigma is a readable summary "
+                                         f"of the covariance, which is what is read; give the covariance "
+                                         f"or delete the sigma")
+            _check_sigma(sd["T_ref_sensor_sigma"], covariance, source, skey, ckey)
         try:
-            sensors.append(RigSensor(name=sname, kinect=kinect, T_ref_sensor=T_ref_sensor, serial=serial))
+            sensors.append(RigSensor(name=sname, kinect=kinect, T_ref_sensor=T_ref_sensor, serial=serial,
+                                     pose_covariance=covariance))
         except ModelError as e:
             raise yc.err(source, key, str(e)) from e
     try:
@@ -389,7 +499,8 @@ def save_rig(rig: Rig, path, transform_form: str = "matrix") -> Path:
     """Write ``rig`` to ``path`` atomically, creating the folder if needed.
 
     Floats are written with ``repr`` precision; with ``transform_form="matrix"`` (the default)
-    :func:`load_rig` gives back bit-identical values.
+    :func:`load_rig` gives back bit-identical values. A sensor with a ``pose_covariance`` gets
+    ``T_ref_sensor_sigma`` and ``T_ref_sensor_covariance`` (exact in either form).
 
     Raises
     ------

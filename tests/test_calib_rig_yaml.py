@@ -367,3 +367,240 @@ def test_interrupted_save_leaves_old_file(rig, tmp_path, monkeypatch):
     assert path.read_bytes() == old, "the old file is intact"
     assert sorted(os.listdir(tmp_path)) == ["rig.yaml"], "no temporary file left behind"
     assert_rigs_bit_exact(rig, load_rig(path))
+
+
+# --- pose uncertainty (T_ref_sensor_covariance, T_ref_sensor_sigma) ---------------------------
+
+from dataclasses import replace as _replace  # noqa: E402
+
+from calib.errors import ModelError  # noqa: E402
+
+SIGMA_FILE_RTOL = 1e-6  # T_ref_sensor_sigma vs sqrt(diag(covariance)), relative (+ 1e-9 absolute)
+COV = "sensors.K2.T_ref_sensor_covariance"
+SIG = "sensors.K2.T_ref_sensor_sigma"
+
+
+def random_covariance(rng, rank=6):
+    """A full-mantissa PSD covariance, ~1 mrad and ~mm, exactly symmetric."""
+    A = rng.normal(size=(6, rank)) * np.array([1e-3, 2e-3, 5e-4, 1e-3, 3e-3, 2e-3])[:, None]
+    C = A @ A.T
+    return 0.5 * (C + C.T)  # addition commutes: bit-exact symmetry whatever BLAS did
+
+
+@pytest.fixture
+def rig_cov(rig):
+    """The test rig with covariances on K0 and K2, and a zero one on the reference K1."""
+    rng = np.random.default_rng(77)
+    r = rig.with_sensor(_replace(rig.sensor("K0"), pose_covariance=random_covariance(rng)))
+    r = r.with_sensor(_replace(r.sensor("K2"), pose_covariance=random_covariance(rng, rank=4)))
+    return r.with_sensor(_replace(r.sensor("K1"), pose_covariance=np.zeros((6, 6))))
+
+
+def test_covariance_round_trip_bit_exact(rig_cov, tmp_path):
+    path = save_rig(rig_cov, tmp_path / "cov.yaml")
+    back = load_rig(path)
+    assert_rigs_bit_exact(rig_cov, back)
+    for s in rig_cov:
+        assert_bit_exact(back.sensor(s.name).pose_covariance, s.pose_covariance, f"{s.name} pose_covariance")
+    save_rig(back, tmp_path / "again.yaml")
+    assert (tmp_path / "again.yaml").read_text() == path.read_text()
+    # the quaternion form changes transforms only: covariances stay exact
+    q = load_rig(save_rig(rig_cov, tmp_path / "q.yaml", transform_form="quaternion"))
+    assert_bit_exact(q.sensor("K2").pose_covariance, rig_cov.sensor("K2").pose_covariance, "quaternion form")
+
+
+def test_covariance_written_with_order_units_and_sigma(rig_cov, tmp_path):
+    d = yaml.safe_load(save_rig(rig_cov, tmp_path / "cov.yaml").read_text())
+    k2 = d["sensors"]["K2"]
+    assert list(k2)[:4] == ["serial", "T_ref_sensor", "T_ref_sensor_sigma", "T_ref_sensor_covariance"]
+    cov = k2["T_ref_sensor_covariance"]
+    assert cov["order"] == ["rx", "ry", "rz", "tx", "ty", "tz"]
+    assert cov["units"] == ["rad", "rad", "rad", "m", "m", "m"]
+    C = rig_cov.sensor("K2").pose_covariance
+    diag = np.diag(C)
+    assert np.allclose(k2["T_ref_sensor_sigma"]["rotation_deg"], np.sqrt(diag[:3]) * 180 / np.pi, rtol=1e-15, atol=0)
+    assert np.allclose(k2["T_ref_sensor_sigma"]["translation_mm"], np.sqrt(diag[3:]) * 1e3, rtol=1e-15, atol=0)
+
+
+def test_rig_without_covariance_writes_neither_key(rig, tmp_path):
+    text = save_rig(rig, tmp_path / "plain.yaml").read_text()
+    assert "T_ref_sensor_sigma" not in text and "T_ref_sensor_covariance" not in text
+    assert all(s.pose_covariance is None for s in load_rig(tmp_path / "plain.yaml"))
+    # and a rig where only one sensor has one: only that sensor gets the keys
+    one = rig.with_sensor(_replace(rig.sensor("K2"), pose_covariance=np.eye(6) * 1e-6))
+    d = rig_to_dict(one)
+    assert [n for n, s in d["sensors"].items() if "T_ref_sensor_covariance" in s] == ["K2"]
+    assert [n for n, s in d["sensors"].items() if "T_ref_sensor_sigma" in s] == ["K2"]
+
+
+def test_pose_sigma_units(rig):
+    C = np.diag([1e-6, 4e-6, 2.25e-6, 1e-6, 2.25e-6, 4e-6])  # 1, 2, 1.5 mrad; 1, 1.5, 2 mm
+    s = _replace(rig.sensor("K2"), pose_covariance=C)
+    rot_deg, t_mm = s.pose_sigma()
+    assert np.allclose(rot_deg, [0.057295779513082325, 0.11459155902616465, 0.08594366926962348], rtol=1e-12, atol=0)
+    assert np.allclose(t_mm, [1.0, 1.5, 2.0], rtol=1e-12, atol=0)
+    assert rig.sensor("K2").pose_sigma() is None
+
+
+def test_hand_rounded_sigma_is_accepted(rig):
+    d = rig_to_dict(rig)
+    C = np.diag([1e-6, 4e-6, 2.25e-6, 1e-6, 2.25e-6, 4e-6])
+    d["sensors"]["K2"]["T_ref_sensor_covariance"] = {"order": ["rx", "ry", "rz", "tx", "ty", "tz"],
+                                                     "units": ["rad", "rad", "rad", "m", "m", "m"],
+                                                     "matrix": C.tolist()}
+    d["sensors"]["K2"]["T_ref_sensor_sigma"] = {"rotation_deg": [0.0572958, 0.1145916, 0.0859437],
+                                                "translation_mm": [1.0, 1.5, 2.0]}
+    back = rig_from_dict(d)
+    assert np.array_equal(back.sensor("K2").pose_covariance, C)
+    # the sigma alone (no covariance) is optional on the way in: the covariance is what counts
+    del d["sensors"]["K2"]["T_ref_sensor_sigma"]
+    assert np.array_equal(rig_from_dict(d).sensor("K2").pose_covariance, C)
+
+
+def test_docs_pose_uncertainty_snippet_loads(rig):
+    blocks = [b for b in re.findall(r"```yaml\n(.*?)```", DOCS.read_text(), re.S) if "T_ref_sensor_covariance" in b]
+    assert blocks, "docs/rig-yaml.md shows T_ref_sensor_covariance in a yaml snippet"
+    snippet = yaml.safe_load("\n".join(line[4:] for line in blocks[0].splitlines()))
+    d = rig_to_dict(rig)
+    d["sensors"]["K2"].update(snippet)
+    s = rig_from_dict(d, source="docs").sensor("K2")
+    rot_deg, t_mm = s.pose_sigma()
+    assert np.allclose(rot_deg, snippet["T_ref_sensor_sigma"]["rotation_deg"], rtol=SIGMA_FILE_RTOL, atol=0)
+    assert np.allclose(t_mm, snippet["T_ref_sensor_sigma"]["translation_mm"], rtol=SIGMA_FILE_RTOL, atol=0)
+    assert s.pose_covariance[1, 3] == 5.0e-07, "the snippet's pitch–x correlation is read"
+
+
+def setm(key, i, j, f):
+    """Change one matrix entry of the covariance at ``key`` by ``f(old)``."""
+    def g(d):
+        parent, last = _walk(d, key)
+        parent[last]["matrix"][i][j] = f(parent[last]["matrix"][i][j])
+    return g
+
+
+def negate(key):
+    def g(d):
+        parent, last = _walk(d, key)
+        parent[last]["matrix"] = [[-x for x in row] for row in parent[last]["matrix"]]
+    return g
+
+
+def scale_sigma(key, i, factor):
+    def g(d):
+        parent, last = _walk(d, key)
+        parent[last][i] = parent[last][i] * factor
+    return g
+
+
+def then(*fs):
+    def g(d):
+        for f in fs:
+            f(d)
+    return g
+
+
+MALFORMED_COVARIANCE = [
+    ("wrong order list", setk(f"{COV}.order", ["tx", "ty", "tz", "rx", "ry", "rz"]), f"{COV}.order",
+     "expected exactly [rx, ry, rz, tx, ty, tz]"),
+    ("order a string", setk(f"{COV}.order", "rx ry rz tx ty tz"), f"{COV}.order", "the string"),
+    ("wrong units", setk(f"{COV}.units", ["rad", "rad", "rad", "mm", "mm", "mm"]), f"{COV}.units",
+     "expected exactly [rad, rad, rad, m, m, m]"),
+    ("degrees", setk(f"{COV}.units", ["deg", "deg", "deg", "m", "m", "m"]), f"{COV}.units", "found ['deg'"),
+    ("missing order", delk(f"{COV}.order"), f"{COV}.order", "missing"),
+    ("typo key", renamek(f"{COV}.matrix", "matrx"), f"{COV}.matrx", "did you mean 'matrix'"),
+    ("not a mapping", setk(COV, [[0.0] * 6] * 6), COV, "expected a mapping"),
+    ("5 rows", lambda d: _walk(d, f"{COV}.matrix")[0]["matrix"].pop(), f"{COV}.matrix", "6 rows of 6"),
+    ("short row", lambda d: _walk(d, f"{COV}.matrix")[0]["matrix"][3].pop(), f"{COV}.matrix[3]", "list of 5"),
+    ("4x4 matrix", setk(f"{COV}.matrix", np.eye(4).tolist()), f"{COV}.matrix", "a list of 4"),
+    ("nan", setm(COV, 2, 2, lambda x: float("nan")), f"{COV}.matrix[2][2]", "finite"),
+    ("string entry", setm(COV, 0, 0, lambda x: "1e-6"), f"{COV}.matrix[0][0]", "write 1.0e-5"),
+    ("non-symmetric", setm(COV, 0, 4, lambda x: x * (1 + 1e-9) + 1e-15), f"{COV}.matrix", "symmetric"),
+    ("negative definite", negate(COV), f"{COV}.matrix", "positive semi-definite"),
+    ("negative variance", setm(COV, 5, 5, lambda x: -1e-6), f"{COV}.matrix", "positive semi-definite"),
+    ("sigma disagrees (rotation)", scale_sigma(f"{SIG}.rotation_deg", 1, 1 + 1e-5), f"{SIG}.rotation_deg",
+     "disagrees with sensors.K2.T_ref_sensor_covariance"),
+    ("sigma disagrees (translation)", scale_sigma(f"{SIG}.translation_mm", 2, 1000.0), f"{SIG}.translation_mm",
+     "disagrees"),
+    ("covariance edited, sigma not", setm(COV, 3, 3, lambda x: x * 4), f"{SIG}.translation_mm", "disagrees"),
+    ("sigma without covariance", delk(COV), SIG, "without sensors.K2.T_ref_sensor_covariance"),
+    ("sigma short", setk(f"{SIG}.rotation_deg", [0.1, 0.1]), f"{SIG}.rotation_deg", "list of 2"),
+    ("sigma missing key", delk(f"{SIG}.translation_mm"), f"{SIG}.translation_mm", "missing"),
+    ("sigma in radians", renamek(f"{SIG}.rotation_deg", "rotation_rad"), f"{SIG}.rotation_rad", "unknown key"),
+    ("reference non-zero", then(setk("sensors.K1.T_ref_sensor_covariance",
+                                     {"order": ["rx", "ry", "rz", "tx", "ty", "tz"],
+                                      "units": ["rad", "rad", "rad", "m", "m", "m"],
+                                      "matrix": (np.eye(6) * 1e-8).tolist()}),
+                                delk("sensors.K1.T_ref_sensor_sigma")),
+     "sensors.K1.T_ref_sensor_covariance", "reference sensor 'K1'"),
+    ("unknown sensor key", setk("sensors.K2.T_ref_sensor_cov", {}), "sensors.K2.T_ref_sensor_cov", "did you mean"),
+]
+
+
+@pytest.mark.parametrize("mutate, key, fragment", [m[1:] for m in MALFORMED_COVARIANCE],
+                         ids=[m[0] for m in MALFORMED_COVARIANCE])
+def test_malformed_covariance_in_file(rig_cov, tmp_path, mutate, key, fragment):
+    d = copy.deepcopy(rig_to_dict(rig_cov))
+    mutate(d)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False))
+    with pytest.raises(RigFileError) as e:
+        load_rig(path)
+    msg = str(e.value)
+    assert msg.startswith(f"{path}: "), f"message names the file: {msg}"
+    assert f": {key}:" in msg, f"message names the key path {key!r}: {msg}"
+    assert fragment in msg, f"message says {fragment!r}: {msg}"
+
+
+def test_rig_sensor_covariance_validation(rig):
+    s = rig.sensor("K2")
+    C = random_covariance(np.random.default_rng(5))
+    bad = {
+        "shape": (np.eye(3), "expected a 6×6 matrix, found shape (3, 3)"),
+        "nan": (np.where(np.eye(6) > 0, np.nan, 0.0), "finite"),
+        "inf": (np.diag([np.inf] + [1.0] * 5), "finite"),
+        "non-symmetric": (C + np.triu(np.full((6, 6), 1e-11 * np.abs(C).max()), 1), "symmetric"),
+        "negative definite": (-C, "positive semi-definite"),
+        "indefinite": (np.diag([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, -1e-12]), "positive semi-definite"),
+    }
+    for what, (M, fragment) in bad.items():
+        with pytest.raises(ModelError) as e:
+            _replace(s, pose_covariance=M)
+        assert str(e.value).startswith("sensor K2: pose_covariance: "), f"{what}: names the sensor: {e.value}"
+        assert fragment in str(e.value), f"{what}: says {fragment!r}: {e.value}"
+    with pytest.raises(ModelError, match="sensor K0: pose_covariance"):
+        RigSensor("K0", s.kinect, pose_covariance=[[1.0, 2.0]])
+
+
+def test_rig_sensor_covariance_accepts_rounding_and_copies(rig):
+    s = rig.sensor("K2")
+    # rank-deficient (a direction the calibration cannot see): eigenvalues a few ulp below zero pass
+    Z = random_covariance(np.random.default_rng(11), rank=2)
+    w = np.linalg.eigvalsh(Z)
+    assert abs(w[0]) < 1e-15 * w[-1], "singular to rounding, as the case needs"
+    assert np.array_equal(_replace(s, pose_covariance=Z).pose_covariance, Z)
+    # asymmetry below 1e-12 relative passes (stored as given), above it fails (see the test above)
+    C = random_covariance(np.random.default_rng(11))
+    A = C.copy()
+    A[0, 1] += 1e-13 * np.abs(C).max()
+    assert np.array_equal(_replace(s, pose_covariance=A).pose_covariance, A)
+    # stored as a float64 copy: later changes to the caller's array do not reach the sensor
+    ints = np.diag([1, 1, 1, 0, 0, 0])
+    t = _replace(s, pose_covariance=ints)
+    assert t.pose_covariance.dtype == np.float64
+    ints[0, 0] = 7
+    M = C.copy()
+    u = _replace(s, pose_covariance=M)
+    M[0, 0] = 1.0
+    assert t.pose_covariance[0, 0] == 1.0 and u.pose_covariance[0, 0] == C[0, 0]
+    assert s.pose_covariance is None, "replace made a new sensor; the old one is unchanged"
+
+
+def test_rig_reference_covariance_zero_or_none(rig):
+    ref = rig.sensor("K1")
+    assert rig.with_sensor(_replace(ref, pose_covariance=np.zeros((6, 6)))).sensor("K1").pose_sigma()[1].tolist() == [0.0] * 3
+    with pytest.raises(ModelError, match="reference sensor 'K1'.*pose_covariance must be None or zero"):
+        rig.with_sensor(_replace(ref, pose_covariance=np.eye(6) * 1e-8))
+    # with_sensor keeps the others' covariances
+    C = random_covariance(np.random.default_rng(3))
+    r = rig.with_sensor(_replace(rig.sensor("K0"), pose_covariance=C)).with_sensor(_replace(rig.sensor("K2")))
+    assert np.array_equal(r.sensor("K0").pose_covariance, C) and r.sensor("K2").pose_covariance is None
