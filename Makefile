@@ -30,6 +30,7 @@ test: setup
 bench: setup
 	$(PY) bench/bench_render.py
 	$(PY) bench/bench_internal.py
+	$(PY) bench/bench_network.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -135,6 +135,23 @@ def _local_z(z: np.ndarray, uv: np.ndarray, radii: tuple[int, ...], min_pixels: 
     return out
 
 
+def _z_on_board_plane(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, margin_px: int) -> np.ndarray:
+    """z (N,) where each corner's ray meets the total-least-squares plane of the valid depth
+    pixels within ``margin_px`` of the corners' hull (NaN if fewer than 50 pixels)."""
+    h, w = z.shape
+    mask = np.zeros((h, w), np.uint8)
+    cv2.fillConvexPoly(mask, cv2.convexHull(np.rint(uv).astype(np.int32)), 1)
+    mask = cv2.dilate(mask, np.ones((2 * margin_px + 1, 2 * margin_px + 1), np.uint8)).astype(bool)
+    with np.errstate(invalid="ignore"):
+        v, u = np.nonzero(mask & np.isfinite(z) & (z > 0))
+    if len(v) < 50:
+        return np.full(len(uv), np.nan)
+    pl = odr_plane(kinect.ir.backproject(np.stack([u, v], 1).astype(np.float64), z[v, u], undistort=True))
+    rays = kinect.ir.backproject(np.asarray(uv, np.float64), np.ones(len(uv)), undistort=True)  # z = 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (pl.normal @ pl.centroid) / (rays @ pl.normal)
+
+
 def _gate_wrong_matches(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, margin_px: int,
                         iterations: int = 300) -> np.ndarray:
     """z with the depth decoder's wrong matches on the board set to NaN (not in the paper).
@@ -177,7 +194,8 @@ def _gate_wrong_matches(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, marg
 
 def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel, pattern_size: tuple[int, int],
                     sensor: str | None = None,
-                    depth_radii_px: tuple[int, ...] = (4, 8, 12, 16)) -> tuple[np.ndarray, np.ndarray]:
+                    depth_radii_px: tuple[int, ...] = (4, 8, 12, 16),
+                    max_filled: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
     """The board's inner corners in 3D in the IR camera frame (m), from one projector-on IR image
     and the raw depth image taken with it (paper §3.2, Eqs. 2–5).
 
@@ -188,7 +206,9 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
     sub-pixel position is estimated robustly (median) from the valid depth pixels in a
     (2r + 1)² window, r the first of ``depth_radii_px`` with enough valid pixels (black squares
     often have no depth; wrong matches are gated out first by a RANSAC plane of the board region). Each corner
-    is then back-projected along its undistorted ray (Eqs. 3–5).
+    is then back-projected along its undistorted ray (Eqs. 3–5). Up to ``max_filled`` of the
+    corners (a fraction) with no depth around them take it from the plane of the board's depth
+    pixels instead (interpolation, as the paper's §1 allows); more than that is an error.
 
     Returns
     -------
@@ -219,6 +239,13 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
     z = _gate_wrong_matches(z, uv, kinect, max(depth_radii_px))
     zc = _local_z(z, uv, depth_radii_px)
     bad = np.flatnonzero(~np.isfinite(zc) | (zc <= 0))
+    if 0 < len(bad) <= max_filled * len(uv):
+        # The paper's §1: missing depth "can be approximated by filtering or interpolation". A
+        # corner with no depth near it (a black square, the other projector's dots) takes the z
+        # where its ray meets the plane of the board's (gated) depth pixels.
+        zp = _z_on_board_plane(z, uv, kinect, max(depth_radii_px))
+        zc[bad] = zp[bad]
+        bad = np.flatnonzero(~np.isfinite(zc) | (zc <= 0))
     if len(bad):
         nx = pattern_size[0]
         which = ", ".join(f"#{i} (row {i // nx}, col {i % nx})" for i in bad[:12])

@@ -83,10 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--streams", type=_streams, default=STREAMS,
                    help=f"comma-separated, of {','.join(STREAMS)} (default: all); ir_lamps and "
                         f"ir_projector are rendered as two frames of the same view")
-    r.add_argument("--scene", choices=SCENARIOS, default="board",
+    r.add_argument("--scene", choices=SCENARIOS + ("network",), default="board",
                    help=f"board: a 9×7 board held in front (0.6–2.5 m), the floor, a wall at "
                         f"{WALL_DISTANCE_M} m; plane: a flat white wall at --distance; "
-                        f"floor: the bare floor (default: board)")
+                        f"floor: the bare floor; network: --views board placements in every overlap of "
+                        f"two sensors, seen by both with both projectors on (for calibrate network) "
+                        f"(default: board)")
     r.add_argument("--distance", type=_positive_float, default=1.5, metavar="M",
                    help="distance of the plane for --scene plane, metres (default: 1.5)")
     r.add_argument("--out", required=True, metavar="DIR", help="capture folder to write")
@@ -145,6 +147,24 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the board's square side, millimetres (default: as --corners)")
     cn.add_argument("--overwrite", action="store_true", help="replace calibration files already in OUT_DIR")
     cn.set_defaults(func=_cmd_calibrate_internal)
+
+    cw = csub.add_parser("network", help="every sensor's pose in the reference's frame (paper §3.2, §4.3)",
+                         description="External calibration of the network from a capture folder of board "
+                                     "placements (kinectnet render --scene network): per pair the paper's "
+                                     "best-fit-plane method and the exact method (bundle adjustment of the colour "
+                                     "corners), the chain from the reference, one joint solve over every placement, "
+                                     "each loop's closure residual. Writes the rig calibration YAML (every sensor's "
+                                     "Kinect model, T_ref_sensor and its covariance, from the joint solve) and "
+                                     "prints per pair and per sensor the 1σ, and the errors of both methods when "
+                                     "the capture is a render.")
+    cw.add_argument("capture", metavar="CAPTURE_DIR", help="capture folder of board placements (frames name their view)")
+    cw.add_argument("--out", required=True, metavar="FILE.yaml", help="rig calibration YAML to write")
+    cw.add_argument("--internal", metavar="DIR",
+                    help="folder of <sensor>.yaml Kinect calibrations (kinectnet calibrate internal); default: "
+                         "the models in the capture's rig.yaml")
+    cw.add_argument("--reference", metavar="NAME", help="reference sensor (default: the capture rig's)")
+    cw.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if it exists")
+    cw.set_defaults(func=_cmd_calibrate_network)
     return p
 
 
@@ -163,13 +183,71 @@ def _cmd_doctor(args) -> int:
     return 0
 
 
-def _progress_bar(total: int, desc: str):
+def _progress_bar(total: int, desc: str, unit: str = "frame"):
     from tqdm import tqdm
-    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, dynamic_ncols=True)
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True)
+
+
+def _cmd_render_network(args) -> int:
+    from kinectnet.network import overlap_pairs, render_placements, write_network_capture
+    from scenes.rigs import get_rig
+
+    t0 = time.perf_counter()
+    rig = get_rig(args.rig)
+    if args.sensor:
+        raise ModelError("--scene network renders every overlapping pair of the rig; --sensor does not apply")
+    pairs = overlap_pairs(rig)
+    bar = _progress_bar(len(pairs) * args.views, "render", unit="placement")
+    try:
+        placements = render_placements(rig, args.views, args.seed, pairs=pairs, 
+                                       progress=lambda msg: bar.update(1))
+    finally:
+        bar.close()
+    write_network_capture(args.out, rig, placements, overwrite=args.overwrite)
+    print(f"wrote {len(placements)} placements ({args.views} per pair of {', '.join(f'({a}, {b})' for a, b in pairs)}), "
+          f"{sum(len(p.frames) for p in placements)} frames, of rig '{rig.name}' to {args.out} in "
+          f"{time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _cmd_calibrate_network(args) -> int:
+    from calib.calibration_files import load_kinect_calibration
+    from calib.errors import CalibrationFileError
+    from kinectnet.network import format_network_report, read_network_views, run_network
+    from pathlib import Path
+
+    def progress(message: str) -> None:
+        print(f"calibrate: {message}", file=sys.stderr, flush=True)
+
+    views, cap, (pattern, square) = read_network_views(args.capture)
+    rig = cap.rig
+    reference = args.reference or rig.reference
+    rig.sensor(reference)
+    if args.internal:
+        kinects = {}
+        for s in rig.names:
+            f = Path(args.internal) / f"{s}.yaml"
+            if not f.is_file():
+                raise CalibrationFileError(f"sensor {s}: no Kinect calibration {f} in --internal {args.internal} "
+                                           f"(expected <sensor>.yaml from kinectnet calibrate internal)")
+            kinects[s] = load_kinect_calibration(f)[0]
+        progress(f"internal calibration from {args.internal}")
+    else:
+        kinects = {s: rig.kinect(s) for s in rig.names}
+        progress(f"internal calibration: the models in {args.capture}/rig.yaml"
+                 + (" (the truth: this capture is a render)" if cap.source == "render" else ""))
+    truth = rig if cap.source == "render" else None
+    run = run_network(views, kinects, reference, pattern, square, rig, truth=truth, out=args.out,
+                      overwrite=args.overwrite, progress=progress)
+    print(format_network_report(run))
+    print(f"wrote {args.out} in {run.seconds:.1f} s")
+    return 0
 
 
 def _cmd_render(args) -> int:
     from hardware.capture_folder import CaptureWriter
+    if args.scene == "network":
+        return _cmd_render_network(args)
     from kinectnet.scenarios import ShotRenderer, make_scenario, plan_shots
     from scenes.rigs import get_rig
 

@@ -44,6 +44,9 @@ def pair_board_poses(rig: Rig, a: str, b: str, n: int, rng: np.random.Generator,
     """
     Ta, Tb = rig.T_world_sensor(a), rig.T_world_sensor(b)
     view = Ta[:3, 2] + Tb[:3, 2]
+    if np.linalg.norm(view) < 1e-6:
+        raise KinectnetError(f"pair ({a}, {b}): the two sensors face each other head on; a board cannot face "
+                             f"both of them")
     view /= np.linalg.norm(view)
     mid = (Ta[:3, 3] + Tb[:3, 3]) / 2
     out = []

@@ -1,4 +1,4 @@
-"""Finding a rig by name or file: ``paper`` (built in) or a rig YAML path."""
+"""Finding a rig by name or file: ``paper`` or ``ring`` (built in) or a rig YAML path."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 from calib.errors import RigFileError
 from calib.rig import Rig
 
-BUILT_IN = ("paper",)
+BUILT_IN = ("paper", "ring")
 
 
 def get_rig(name_or_path: str | Path) -> Rig:
@@ -21,6 +21,9 @@ def get_rig(name_or_path: str | Path) -> Rig:
     if s == "paper":
         from scenes.paper_rig import paper_rig
         return paper_rig()
+    if s == "ring":
+        from scenes.ring_rig import ring_rig
+        return ring_rig()
     p = Path(s)
     if p.suffix.lower() in (".yaml", ".yml") or p.exists():
         from calib.rig_yaml import load_rig

@@ -54,6 +54,12 @@ class RenderSettings:
     matcher : MatcherSettings
     pattern_seed : int
         Seed of the projector's dot pattern (a Kinect's pattern is fixed; all units share one).
+    pattern_haze : float
+        Diffuse projector light between the dots, relative to a dot's peak
+        (:func:`sim.pattern.make_dot_pattern`). 0 by default: at 0.1 depth edges move by about a
+        pixel. External calibration renders with it (``kinectnet.network``): it is what keeps the
+        board's squares visible under the dots after the paper's 3×3 median filter, as in the
+        paper's Fig. 3.
     """
 
     projector_samples: int = 1
@@ -67,6 +73,7 @@ class RenderSettings:
     rgb_noise: DetectorNoise = RGB_NOISE
     matcher: MatcherSettings = field(default_factory=MatcherSettings)
     pattern_seed: int = 0
+    pattern_haze: float = 0.0
 
 
 @dataclass
@@ -108,9 +115,9 @@ class KinectFrame:
 
 
 @functools.lru_cache(maxsize=4)
-def dot_pattern(seed: int) -> DotPattern:
+def dot_pattern(seed: int, haze: float = 0.0) -> DotPattern:
     """The dot pattern of ``seed`` (cached: drawing it takes a second)."""
-    return make_dot_pattern(seed)
+    return make_dot_pattern(seed, haze=haze)
 
 
 def _edges(obj: np.ndarray, t: np.ndarray, key: np.ndarray) -> np.ndarray:
@@ -212,7 +219,7 @@ class KinectRenderer:
         self.kinect = kinect
         self.settings = settings
         self.name = name
-        self.pattern = dot_pattern(settings.pattern_seed)
+        self.pattern = dot_pattern(settings.pattern_seed, settings.pattern_haze)
         self._matcher = None
         self._mscenes: dict = {}
 

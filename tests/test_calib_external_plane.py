@@ -112,8 +112,8 @@ PAIR_MM, PAIR_DEG = 30.0, 1.5   # a loose bound for one board placement, paper's
 
 
 @pytest.mark.xfail(strict=True, reason="issue 4, not yet: on rendered projector-on pairs at 2.2-3.3 m the "
-                   "board is hard to find and its depth sparse and noisy; the paper's method is 330-650 mm, "
-                   "8-15 deg off. Strict: when it starts to pass, remove this mark.")
+                   "board is hard to find and its depth sparse and noisy; the paper's method is 350-700 mm, "
+                   "5-29 deg off (kinectnet.network's report gives it per pair). Strict: when it starts to pass, remove this mark.")
 @pytest.mark.parametrize("a,b,seed", [("K1", "K0", 0), ("K2", "K3", 0)])
 def test_rendered_pair_errors_are_reported(a, b, seed, capsys):
     rows, skipped = _rendered_errors(a, b, seed)

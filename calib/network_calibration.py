@@ -1,0 +1,268 @@
+"""External calibration of a Kinect network from board placements (paper §3.2, §4.3), by the
+paper's best-fit-plane method and by this project's bundle adjustment, side by side.
+
+Input: for each board *placement* (the board stood still), the images of every sensor that saw
+it — the projector-on IR image and the raw depth taken with it (the paper's method), and the
+colour image (the exact method; the projectors' dots are invisible to it, and a Kinect streams
+colour and depth together, so nothing is covered and nothing moves).
+
+* **Pairs.** Every pair of sensors that saw placements together is calibrated alone: by the
+  paper's method on each placement (:mod:`calib.external_plane`: normals only, Eqs. 11–15, and
+  the full-frame completion of Fig. 4b), combined over the placements by a rotation mean and
+  median translation; and by the bundle adjustment of the pair's corners
+  (:func:`calib.board_network.solve_board_network` with two sensors), with its covariance.
+* **Chain.** The pair poses composed outward from the reference along the breadth-first tree
+  of the overlap graph (the paper's chain on its rig), uncertainty propagated.
+* **Joint.** One bundle adjustment over every placement of every sensor: extra pairs are used,
+  loops close.
+* **Loops.** Each independent cycle of the overlap graph composed from the pair poses.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib.board_network import (BoardObservation, NetworkGraphError, NetworkSolution, mean_pose, overlap_edges,
+                                 solve_board_network)
+from calib.corners import board_object_points, canonical_order, find_board_corners
+from calib.errors import BoardNotFoundError, ImageInputError
+from calib.external_plane import (board_points_3d, odr_plane, plane_frame_paper, relative_pose_paper_frame,
+                                  relative_pose_paper_normals)
+from calib.kinect import KinectModel
+from calib.pose_chain import PairPose, chain_poses, fundamental_cycles, loop_residuals, LoopResidual
+
+__all__ = ["PlacementView", "PaperPair", "NetworkCalibration", "detect_colour_observations",
+           "paper_pair", "calibrate_network"]
+
+
+@dataclass(frozen=True)
+class PlacementView:
+    """What one sensor captured of one placement.
+
+    ``rgb`` (H, W, 3) uint8 colour (RGB order), ``ir`` (H, W) projector-on IR, ``raw_depth``
+    (H, W) uint16 raw 11-bit depth as the sensor outputs it; any may be None. ``source`` names
+    the files for messages."""
+
+    sensor: str
+    placement: str
+    rgb: np.ndarray | None = None
+    ir: np.ndarray | None = None
+    raw_depth: np.ndarray | None = None
+    source: str = ""
+
+
+def _where(v: PlacementView) -> str:
+    return f" ({v.source})" if v.source else ""
+
+
+def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[BoardObservation]:
+    """The board's corners in every view's colour image.
+
+    Raises
+    ------
+    BoardNotFoundError
+        When a sensor missed the board another sensor of the same placement saw, naming the
+        pair, the placement and the sensor that missed it (and its file); or when nobody saw it.
+    ImageInputError
+        A view without a colour image.
+    """
+    by_placement: dict[str, list[PlacementView]] = {}
+    for v in views:
+        by_placement.setdefault(v.placement, []).append(v)
+    out = []
+    for p, vs in by_placement.items():
+        found, missed = [], []
+        for v in vs:
+            if v.rgb is None:
+                raise ImageInputError(f"placement {p}, sensor {v.sensor}: no colour image{_where(v)}; the exact "
+                                      f"method finds the board's corners in the colour image")
+            c = find_board_corners(v.rgb, pattern_size)
+            if c is None:
+                missed.append(v)
+            else:
+                found.append(v.sensor)
+                out.append(BoardObservation(v.sensor, p, "rgb", canonical_order(c, pattern_size)))
+        if missed:
+            names = [v.sensor for v in vs]
+            pair = f"pair ({', '.join(names)})" if len(names) == 2 else f"sensors {names}"
+            who = (f"the board was found by {', '.join(found)} but not by "
+                   if found else "the board was found by none of them: not by ")
+            raise BoardNotFoundError(f"{pair}, placement {p}: {who}"
+                                     + ", ".join(f"{v.sensor}{_where(v)}" for v in missed)
+                                     + f" (no {pattern_size[0]}×{pattern_size[1]} board in its colour image); "
+                                     f"move the board where both sensors see it whole, or leave the placement out")
+    return out
+
+
+@dataclass
+class PaperPair:
+    """The paper's method on one pair, over its placements.
+
+    ``T_frame`` / ``T_normals``: T_a_b combined over the usable placements (None if none);
+    ``per_placement``: placement → (T_frame, T_normals); ``skipped``: placement → reason."""
+
+    a: str
+    b: str
+    T_frame: np.ndarray | None
+    T_normals: np.ndarray | None
+    per_placement: dict[str, tuple[np.ndarray, np.ndarray]]
+    skipped: dict[str, str]
+
+
+def paper_pair(views_a: dict[str, PlacementView], views_b: dict[str, PlacementView], a: str, b: str,
+               kinects: dict[str, KinectModel], pattern_size: tuple[int, int], strict: bool = False,
+               max_used: int = 5, max_tried: int = 10) -> PaperPair:
+    """The paper's §3.2 on the placements both sensors saw (dicts placement → view), in name
+    order, until ``max_used`` have been used (the paper needs one; a few show its spread) or
+    ``max_tried`` tried (a failed board search in a projector-lit image costs 1–3 s).
+
+    A placement where either sensor's IR image shows no board or its corners have no depth is
+    skipped with the reason, or, with ``strict``, raises that error (naming the pair, the
+    placement and the sensor)."""
+    per, skipped = {}, {}
+    for p in sorted(set(views_a) & set(views_b)):
+        if len(per) == max_used or len(per) + len(skipped) == max_tried:
+            break
+        try:
+            frames = []
+            for s, v in ((a, views_a[p]), (b, views_b[p])):
+                if v.ir is None or v.raw_depth is None:
+                    raise ImageInputError(f"sensor {s}: the paper's method needs the projector-on IR image and "
+                                          f"the depth image{_where(v)}")
+                P, _ = board_points_3d(v.ir, v.raw_depth, kinects[s], pattern_size, f"{s}{_where(v)}")
+                # Not in the paper: a board whose corner depths do not lie on a plane to within
+                # 3× the depth noise there is mostly wrong matches (two projectors), not a board.
+                rms, sz = odr_plane(P).rms_m, float(kinects[s].depth.sigma_z_m(np.median(P[:, 2])))
+                if rms > 3.0 * sz:
+                    raise ImageInputError(f"depth image of sensor {s}{_where(v)}: the corners' depths are "
+                                          f"{1000 * rms:.0f} mm RMS off their best-fit plane, expected about "
+                                          f"{1000 * sz:.0f} mm (the depth noise at {np.median(P[:, 2]):.2f} m): "
+                                          f"wrong matches")
+                frames.append(plane_frame_paper(P, pattern_size))
+            F1, F2 = frames
+            per[p] = (relative_pose_paper_frame(F1, F2), relative_pose_paper_normals(F1.n, F1.O, F2.n, F2.O))
+        except (BoardNotFoundError, ImageInputError) as e:
+            if strict:
+                raise type(e)(f"pair ({a}, {b}), placement {p}: {e}") from None
+            skipped[p] = " ".join(str(e).split())
+    T_frame = mean_pose([T for T, _ in per.values()]) if per else None
+    T_normals = mean_pose([T for _, T in per.values()]) if per else None
+    return PaperPair(a, b, T_frame, T_normals, per, skipped)
+
+
+@dataclass
+class NetworkCalibration:
+    """Everything :func:`calibrate_network` found.
+
+    Attributes
+    ----------
+    reference : str
+    pairs : dict (a, b) → PairPose
+        The exact method per pair (bundle adjustment of that pair's placements alone).
+    pair_solutions : dict (a, b) → NetworkSolution
+    pair_placements : dict (a, b) → list of placement names
+    paper : dict (a, b) → PaperPair
+    chain_T, chain_cov : dict sensor → (4, 4), (6, 6)
+        Pair poses composed along ``chain_paths`` from the reference.
+    chain_paths : dict sensor → list of names
+    paper_chain_T : dict sensor → (4, 4) or None
+        The paper's full-frame pair poses along the same chain (None where a pair had none).
+    joint : NetworkSolution
+    loops : list of LoopResidual
+    """
+
+    reference: str
+    pairs: dict[tuple[str, str], PairPose]
+    pair_solutions: dict[tuple[str, str], NetworkSolution]
+    pair_placements: dict[tuple[str, str], list[str]]
+    paper: dict[tuple[str, str], PaperPair]
+    chain_T: dict[str, np.ndarray]
+    chain_cov: dict[str, np.ndarray]
+    chain_paths: dict[str, list[str]]
+    paper_chain_T: dict[str, np.ndarray | None]
+    joint: NetworkSolution
+    loops: list[LoopResidual] = field(default_factory=list)
+
+
+def _oriented_edges(edges, sensors, reference) -> list[tuple[str, str]]:
+    """Edges as (a, b) with a nearer the reference (breadth-first), so pair poses read outward."""
+    from calib.pose_chain import spanning_tree
+    depth = {s: len(p) for s, p in spanning_tree(sensors, list(edges), reference).items()}
+    out = []
+    for a, b in edges:
+        out.append((a, b) if (depth[a], sensors.index(a)) <= (depth[b], sensors.index(b)) else (b, a))
+    return out
+
+
+def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pattern_size: tuple[int, int],
+                      square_size_m: float, paper_strict: bool = False, progress=None) -> NetworkCalibration:
+    """Calibrate every sensor's pose in the reference's frame (see the module's docstring).
+
+    Parameters
+    ----------
+    views : iterable of PlacementView
+    kinects : dict name → KinectModel
+        Every sensor of the network with its internal calibration.
+    reference : str
+    pattern_size : (columns, rows) of inner corners; square_size_m : float
+    paper_strict : bool
+        Make a placement the paper's method cannot use an error instead of a skip.
+
+    Raises
+    ------
+    NetworkGraphError
+        The placements leave the network disconnected (lists the components), or name
+        sensors that are not in ``kinects``.
+    BoardNotFoundError
+        A sensor of a placement missed the board (names pair, placement, sensor).
+    """
+    say = progress or (lambda msg: None)
+    views = list(views)
+    sensors = list(kinects)
+    unknown = sorted({v.sensor for v in views} - set(sensors))
+    if unknown:
+        raise NetworkGraphError(f"views of sensors {unknown}, which are not in the network {sensors}")
+    P = board_object_points(pattern_size, square_size_m)
+    say(f"corners in {len(views)} colour images")
+    obs = detect_colour_observations(views, pattern_size)
+    edges = overlap_edges(obs)
+    from calib.board_network import connected_components
+    comps = connected_components(sensors, edges)
+    if len(comps) > 1:
+        desc = "; ".join("[" + ", ".join(c) + "]" for c in comps)
+        raise NetworkGraphError(f"the overlap graph is disconnected: {len(comps)} components {desc}; no board "
+                                f"placement was seen by sensors of two different components, so their relative "
+                                f"pose is unknown — place the board where they overlap")
+    oriented = _oriented_edges(list(edges), sensors, reference)
+    by_sensor = {s: {v.placement: v for v in views if v.sensor == s} for s in sensors}
+    pairs, sols, placements, paper = {}, {}, {}, {}
+    for a, b in oriented:
+        ps = edges[tuple(sorted((a, b)))]
+        say(f"pair ({a}, {b}): {len(ps)} placements")
+        sel = [o for o in obs if o.placement in ps and o.sensor in (a, b)]
+        sol = solve_board_network({a: kinects[a], b: kinects[b]}, sel, P, a)
+        pairs[(a, b)] = PairPose(a, b, sol.T_ref_sensor[b], sol.covariance[b])
+        sols[(a, b)], placements[(a, b)] = sol, sorted(ps)
+        va = {p: by_sensor[a][p] for p in ps}
+        vb = {p: by_sensor[b][p] for p in ps}
+        paper[(a, b)] = paper_pair(va, vb, a, b, kinects, pattern_size, strict=paper_strict)
+    chain_T, chain_cov, paths = chain_poses(pairs, reference, sensors)
+    paper_chain = {}
+    for s, path in paths.items():
+        T = np.eye(4)
+        for u, v in zip(path[:-1], path[1:]):
+            pp = paper.get((u, v))
+            Tp = pp.T_frame if pp is not None else None
+            if pp is None and (v, u) in paper and paper[(v, u)].T_frame is not None:
+                Tp = np.linalg.inv(paper[(v, u)].T_frame)
+            if Tp is None:
+                T = None
+                break
+            T = T @ Tp
+        paper_chain[s] = T
+    say(f"joint solve: {len(sensors)} sensors, {len({o.placement for o in obs})} placements")
+    joint = solve_board_network(kinects, obs, P, reference)
+    loops = loop_residuals(pairs, fundamental_cycles(sensors, oriented, reference))
+    return NetworkCalibration(reference, pairs, sols, placements, paper, chain_T, chain_cov, paths, paper_chain,
+                              joint, loops)

@@ -1,0 +1,283 @@
+"""Network calibration, end to end: board placements in every overlap of a rig (rendered, or a
+capture folder from the real rig), both methods, the rig calibration file, and the report.
+
+The overlap graph comes from the rig: a pair of sensors is an edge when a board can stand
+where both see it whole, within range and not grazing (:func:`overlap_pairs`). A placement is
+kept only when both sensors find the board in their colour images — the check an operator makes
+on the live view before leaving the board there.
+
+Capture folder (``hardware.capture_folder``, format 1): each placement is a ``view``; its frames
+are the sensors that saw it, each with the projector-on IR image, the raw depth and the colour
+image, both projectors of the pair on. ``frames.yaml``'s ``scene`` says ``kind: network`` and
+the board; renders carry the truth (``rig.yaml`` is then the true rig).
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from calib.board_network import mahalanobis2, pose_error_vector
+from calib.corners import find_board_corners
+from calib.errors import KinectnetError
+from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
+from calib.rig import Rig, RigSensor
+from calib.transforms import pose_error
+from kinectnet.pair_views import pair_board_poses
+from scenes.geometry import floor
+from scenes.scene import Scene
+from scenes.targets import PAPER_BOARD, Checkerboard
+
+__all__ = ["NETWORK_STREAMS", "TWO_SIGMA_CHI2_6", "overlap_pairs", "RenderedPlacement", "render_placements",
+           "write_network_capture", "read_network_views", "NetworkRun", "run_network", "format_network_report",
+           "calibrated_rig"]
+
+NETWORK_STREAMS = ("ir_projector", "depth", "rgb")
+#: χ² (6 degrees of freedom) at 95.45 %, the probability of ±2σ in one dimension: a pose's true
+#: error is "within its reported 2σ" when eᵀΣ⁻¹e is below this.
+TWO_SIGMA_CHI2_6 = 12.8489
+#: Held boards are tilted up to this much (degrees) about both in-plane axes: tilt is what makes
+#: the board's orientation, and so the pair's rotation, observable at 2–3 m.
+PLACEMENT_TILT_DEG = 35.0
+
+
+def _network_settings():
+    from sim.renderer import RenderSettings
+    # The projector's diffuse glow under the dots (sim.pattern.make_dot_pattern's haze): what
+    # keeps the board's squares visible after the paper's median filter (its Fig. 3b).
+    return RenderSettings(pattern_haze=0.2)
+
+
+def overlap_pairs(rig: Rig, board: Checkerboard = PAPER_BOARD, need: int = 3, tries: int = 1500) -> list[tuple[str, str]]:
+    """The rig's overlap graph: pairs (in rig order) where the board fits in both views at
+    ``need`` distinct poses among ``tries`` draws (fixed seed: the graph is the rig's, not a
+    run's; one lucky pose at the edge of an overlap is not an overlap)."""
+    names = rig.names
+    out = []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            try:
+                pair_board_poses(rig, a, b, need, np.random.default_rng(0), board=board, max_tries=tries)
+            except KinectnetError:
+                continue
+            out.append((a, b))
+    return out
+
+
+@dataclass
+class RenderedPlacement:
+    """One placement: the pair, the board's world pose, each sensor's frame and seed."""
+
+    index: int
+    pair: tuple[str, str]
+    T_world_board: np.ndarray
+    frames: dict
+    seeds: dict[str, int]
+
+
+def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboard = PAPER_BOARD,
+                      pairs=None, streams=NETWORK_STREAMS, settings=None, progress=None,
+                      max_draws_factor: int = 4) -> list[RenderedPlacement]:
+    """Render ``per_pair`` placements for each overlapping pair, both projectors on.
+
+    A drawn pose is kept when both sensors find the board in their colour images (if colour is
+    rendered); otherwise another is drawn, up to ``max_draws_factor``·``per_pair`` draws.
+
+    Raises
+    ------
+    KinectnetError
+        A pair where too few placements could be kept (names the pair).
+    """
+    from sim.renderer import KinectRenderer
+    settings = settings or _network_settings()
+    pairs = list(pairs) if pairs is not None else overlap_pairs(rig, board)
+    renderers = {s: KinectRenderer(rig.kinect(s), settings, name=s) for s in rig.names}
+    rng = np.random.default_rng(seed)
+    out: list[RenderedPlacement] = []
+    for a, b in pairs:
+        poses = pair_board_poses(rig, a, b, per_pair * max_draws_factor, rng, board=board, tilt_deg=PLACEMENT_TILT_DEG)
+        kept = 0
+        for T in poses:
+            if kept == per_pair:
+                break
+            scene = Scene((board.scene_object(T), floor()))
+            index = len(out)
+            frames, seeds, ok = {}, {}, True
+            for k, (s, other) in enumerate(((a, b), (b, a))):
+                seeds[s] = int(seed) * 1_000_003 + index * 2 + k
+                proj = renderers[other].projector(rig.T_world_sensor(other))
+                f = renderers[s].render(scene, rig.T_world_sensor(s), streams=streams, seed=seeds[s],
+                                        other_projectors=[proj] if "ir_projector" in streams or "depth" in streams else [])
+                if "rgb" in streams and find_board_corners(f.rgb, board.pattern_size) is None:
+                    ok = False
+                    break
+                frames[s] = dataclasses.replace(f, z_true=None)
+            if ok:
+                out.append(RenderedPlacement(index, (a, b), T, frames, seeds))
+                kept += 1
+                if progress:
+                    progress(f"pair ({a}, {b}): placement {kept}/{per_pair}")
+        if kept < per_pair:
+            raise KinectnetError(f"pair ({a}, {b}): only {kept} of {per_pair} placements had the board found "
+                                 f"by both sensors in {len(poses)} drawn poses")
+    return out
+
+
+def _views_of(placements: list[RenderedPlacement]) -> list[PlacementView]:
+    return [PlacementView(s, f"{p.index:03d}", rgb=f.rgb, ir=f.ir, raw_depth=f.raw_depth, source=f"placement {p.index}")
+            for p in placements for s, f in p.frames.items()]
+
+
+def write_network_capture(out, rig: Rig, placements: list[RenderedPlacement], board: Checkerboard = PAPER_BOARD,
+                          overwrite: bool = False) -> Path:
+    """Write rendered placements as a capture folder (all or nothing)."""
+    from hardware.capture_folder import CaptureWriter
+    scene = {"kind": "network", "squares": list(board.squares), "square_size_m": board.square_size_m,
+             "pairs": [list(p) for p in dict.fromkeys(pl.pair for pl in placements)]}
+    with CaptureWriter(out, rig, overwrite=overwrite, scene=scene) as w:
+        for p in placements:
+            for s, f in p.frames.items():
+                w.add_kinect_frame(f, seed=p.seeds[s], view=p.index, board=board, T_world_board=p.T_world_board)
+    return Path(out)
+
+
+def read_network_views(capture_dir) -> tuple[list[PlacementView], "object", tuple[tuple[int, int], float]]:
+    """The placements of a capture folder as views, the folder, and the board (pattern size,
+    square size) from its scene description or its frames' truth.
+
+    Raises
+    ------
+    CaptureFolderError, KinectnetError
+        Unreadable folder; frames without a view number; no board description.
+    """
+    from hardware.capture_folder import read_capture_folder
+    cap = read_capture_folder(capture_dir)
+    scene = cap.scene or {}
+    squares = scene.get("squares")
+    square = scene.get("square_size_m")
+    if squares is None:
+        truth = next((f.truth.board for f in cap.frames if f.truth and f.truth.board), None)
+        if truth is None:
+            raise KinectnetError(f"{capture_dir}: frames.yaml's scene names no board (squares, square_size_m) "
+                                 f"and no frame has board truth; give --corners and --square-mm")
+        squares, square = truth.squares, truth.square_size_m
+    pattern = (int(squares[0]) - 1, int(squares[1]) - 1)
+    views = []
+    for f in cap.frames:
+        if f.view is None:
+            raise KinectnetError(f"{capture_dir}: frame {f.id} (sensor {f.sensor}) has no view number; network "
+                                 f"calibration needs every frame to name its board placement")
+
+        def get(stream):
+            return cap.load(f, stream) if stream in f.files else None
+        views.append(PlacementView(f.sensor, f"{f.view:03d}", rgb=get("rgb"), ir=get("ir"), raw_depth=get("depth_raw"),
+                                   source=", ".join(f.files[k] for k in ("rgb", "ir", "depth_raw") if k in f.files)))
+    return views, cap, (pattern, float(square))
+
+
+def calibrated_rig(rig: Rig, kinects: dict, cal: NetworkCalibration, name: str | None = None) -> Rig:
+    """The rig file's content: every sensor's Kinect model and its joint-solve pose with its
+    covariance; the world placement is kept from ``rig`` (calibration does not know it)."""
+    sol = cal.joint
+    sensors = []
+    for s in rig.names:
+        C = sol.covariance[s]
+        C = None if s == cal.reference else 0.5 * (C + C.T)
+        sensors.append(RigSensor(s, kinects[s], sol.T_ref_sensor[s], rig.sensor(s).serial, pose_covariance=C))
+    return Rig(tuple(sensors), cal.reference, rig.T_world_ref, name=name or f"{rig.name}-calibrated")
+
+
+@dataclass
+class NetworkRun:
+    """One ``calibrate network`` run: the calibration, the rig written, the truth if known."""
+
+    calibration: NetworkCalibration
+    rig: Rig
+    truth: Rig | None
+    out: Path | None
+    seconds: float
+
+
+def run_network(views, kinects: dict, reference: str, pattern_size, square_size_m: float, rig: Rig,
+                truth: Rig | None = None, out=None, overwrite: bool = False, progress=None) -> NetworkRun:
+    """Calibrate and (when ``out`` is given) write the rig calibration YAML atomically; an
+    existing file is replaced only with ``overwrite`` and is untouched on any failure."""
+    from calib.errors import OutputError
+    from calib.rig_yaml import save_rig
+    t0 = time.perf_counter()
+    if out is not None:
+        out = Path(out)
+        if out.is_dir():
+            raise OutputError(f"output {out} is a folder, expected a rig .yaml file path")
+        if out.exists() and not overwrite:
+            raise OutputError(f"output {out} exists; pass --overwrite to replace it")
+    cal = calibrate_network(views, kinects, reference, pattern_size, square_size_m, progress=progress)
+    result = calibrated_rig(rig, kinects, cal)
+    if out is not None:
+        save_rig(result, out)
+    return NetworkRun(cal, result, truth, out, time.perf_counter() - t0)
+
+
+def _err(T, T_true):
+    if T is None:
+        return "—"
+    dt, dr = pose_error(T, T_true)
+    return f"{1000 * dt:6.2f} mm {dr:6.3f}°"
+
+
+def format_network_report(run: NetworkRun) -> str:
+    """Per pair and per sensor: the estimates' 1σ and, with a truth, the errors of the paper's
+    method and of the exact method side by side; the loops' residuals."""
+    cal, truth = run.calibration, run.truth
+    lines = [f"network calibration, reference {cal.reference}: {len(cal.pairs)} pairs, "
+             f"{len(cal.joint.T_ref_board)} placements, corner noise {cal.joint.sigma_px.get('rgb', float('nan')):.3f} px "
+             f"(colour, from the residuals)", "", "pairs (T_a_b):"]
+    head = f"  {'pair':10} {'n':>3}  {'exact 1σ (rot°, mm)':>22}"
+    if truth is not None:
+        head += f"  {'exact error':>20}  {'paper frame error':>20}  {'paper normals error':>20}"
+    lines.append(head + "  paper placements used")
+    for (a, b), pp in cal.pairs.items():
+        sig = np.sqrt(np.clip(np.diag(pp.covariance), 0, None))
+        row = (f"  ({a}, {b}){'':{max(0, 8 - len(a) - len(b))}} {len(cal.pair_placements[(a, b)]):3d}  "
+               f"{np.degrees(np.linalg.norm(sig[:3])):9.4f}° {1000 * np.linalg.norm(sig[3:]):8.2f} mm")
+        paper = cal.paper[(a, b)]
+        if truth is not None:
+            T_true = truth.T_a_b(a, b)
+            row += f"  {_err(pp.T_a_b, T_true):>20}  {_err(paper.T_frame, T_true):>20}  {_err(paper.T_normals, T_true):>20}"
+        row += f"  {len(paper.per_placement)}/{len(cal.pair_placements[(a, b)])}"
+        lines.append(row)
+    lines += ["", f"sensors in {cal.reference}'s frame (joint solve; chain = pairs composed along the tree):"]
+    head = f"  {'sensor':7} {'joint 1σ (rot°, mm)':>22}"
+    if truth is not None:
+        head += f"  {'joint error':>20}  {'chain error':>20}  {'paper chain error':>20}  {'χ²₆':>6}"
+    lines.append(head + "  chain")
+    for s in run.rig.names:
+        rd, tm = cal.joint.sigma(s)
+        row = f"  {s:7} {np.linalg.norm(rd):9.4f}° {np.linalg.norm(tm):8.2f} mm"
+        if truth is not None:
+            T_true = truth.T_a_b(cal.reference, s)
+            m2 = 0.0 if s == cal.reference else mahalanobis2(pose_error_vector(cal.joint.T_ref_sensor[s], T_true),
+                                                             cal.joint.covariance[s])
+            row += (f"  {_err(cal.joint.T_ref_sensor[s], T_true):>20}  {_err(cal.chain_T[s], T_true):>20}  "
+                    f"{_err(cal.paper_chain_T.get(s), T_true):>20}  {m2:6.1f}")
+        lines.append(row + "  " + " → ".join(cal.chain_paths[s]))
+    if cal.loops:
+        lines += ["", "loops (pair poses composed around each cycle; 0 if perfect):"]
+        for L in cal.loops:
+            lines.append(f"  {' → '.join(L.cycle)}: {L.translation_mm:.2f} mm, {L.rotation_deg:.4f}° "
+                         f"(1σ expected {L.sigma_mm:.2f} mm, {L.sigma_deg:.4f}°)")
+    else:
+        lines += ["", "loops: none (the overlap graph is a tree)"]
+    skipped = {(a, b): p.skipped for (a, b), p in cal.paper.items() if p.skipped}
+    if skipped:
+        lines += ["", "paper's method, placements it could not use:"]
+        for (a, b), reasons in skipped.items():
+            first = next(iter(reasons.items()))
+            lines.append(f"  ({a}, {b}): {len(reasons)} — e.g. placement {first[0]}: {first[1]}")
+    if truth is not None:
+        lines += ["", "errors: translation mm, rotation degrees, against the truth in the capture's rig.yaml; "
+                  f"χ²₆ = eᵀΣ⁻¹e of the joint pose (within the reported 2σ when < {TWO_SIGMA_CHI2_6:.2f})"]
+    return "\n".join(lines)

@@ -1,0 +1,137 @@
+"""The network bundle adjustment and the pose chain on synthetic corners (exact truth, white
+noise of known σ): exactness, honest covariances, corner numbering, graph errors."""
+import numpy as np
+import pytest
+
+from calib.board_network import (BoardObservation, NetworkGraphError, mahalanobis2, pose_error_vector,
+                                 solve_board_network)
+from calib.corners import board_object_points
+from calib.pose_chain import PairPose, chain_poses, compose, fundamental_cycles, invert_pair, loop_residuals
+from calib.transforms import R_from_rotvec, invert_T, make_T, pose_error, transform_points
+from kinectnet.network import TWO_SIGMA_CHI2_6
+from kinectnet.pair_views import pair_board_poses
+from scenes.paper_rig import PAPER_PAIRS, paper_rig
+from scenes.targets import PAPER_BOARD as B
+
+P = board_object_points(B.pattern_size, B.square_size_m)
+RIG = paper_rig()
+KINECTS = {s: RIG.kinect(s) for s in RIG.names}
+
+
+def _placements(per_pair=6, seed=0, pairs=PAPER_PAIRS, rig=RIG):
+    rng = np.random.default_rng(seed)
+    out = []
+    for a, b in pairs:
+        for T in pair_board_poses(rig, a, b, per_pair, rng, tilt_deg=35.0):
+            out.append(((a, b), T))
+    return out
+
+
+def _observations(placements, sigma_px, rng, rig=RIG):
+    obs = []
+    for i, ((a, b), T_world_board) in enumerate(placements):
+        for s in (a, b):
+            k = rig.kinect(s)
+            T_rgb_board = k.T_rgb_ir @ invert_T(rig.T_world_sensor(s)) @ T_world_board
+            uv = k.rgb.project(transform_points(T_rgb_board, P))
+            obs.append(BoardObservation(s, f"{i:03d}", "rgb", uv + rng.normal(scale=sigma_px, size=uv.shape)))
+    return obs
+
+
+def test_exact_corners_give_the_exact_network():
+    obs = _observations(_placements(3), 0.0, np.random.default_rng(0))
+    sol = solve_board_network(KINECTS, obs, P, "K1")
+    for s in RIG.names:
+        dt, dr = pose_error(sol.T_ref_sensor[s], RIG.T_a_b("K1", s))
+        assert dt < 1e-8 and dr < 1e-5, (s, dt, dr)  # arccos resolves ~1e-6°
+    assert max(sol.rms_px.values()) < 1e-6
+
+
+def test_covariance_is_honest_for_white_corner_noise():
+    """Over 25 noise draws, the 6-D error of each sensor pose is within the reported 2σ
+    (χ²₆ ≤ 12.85, 95.45 % if honest) for ≥ 90 % of the 100 poses, and σ_px is recovered."""
+    pl = _placements(5, seed=1)
+    within, sig = [], []
+    for seed in range(25):
+        sol = solve_board_network(KINECTS, _observations(pl, 0.12, np.random.default_rng(seed)), P, "K1")
+        sig.append(sol.sigma_px["rgb"])
+        for s in RIG.names:
+            if s != "K1":
+                e = pose_error_vector(sol.T_ref_sensor[s], RIG.T_a_b("K1", s))
+                within.append(mahalanobis2(e, sol.covariance[s]) <= TWO_SIGMA_CHI2_6)
+    frac = np.mean(within)
+    print(f"within 2σ: {frac:.1%} of {len(within)}; σ_px {np.mean(sig):.4f} (true 0.12)")
+    assert frac >= 0.90
+    assert np.mean(sig) == pytest.approx(0.12, rel=0.03)
+
+
+def test_a_sensor_numbering_the_corners_from_the_other_end_is_handled():
+    pl = _placements(3, seed=2)
+    obs = _observations(pl, 0.05, np.random.default_rng(3))
+    ref = solve_board_network(KINECTS, obs, P, "K1")
+    # K3 numbers every board from the other end (as a detector may on a sensor mounted upside down)
+    flipped = [BoardObservation(o.sensor, o.placement, o.camera, o.corners_px[::-1]) if o.sensor == "K3" else o
+               for o in obs]
+    sol = solve_board_network(KINECTS, flipped, P, "K1")
+    dt, dr = pose_error(sol.T_ref_sensor["K3"], ref.T_ref_sensor["K3"])
+    assert dt < 1e-6 and dr < 1e-5
+
+
+def test_a_disconnected_overlap_graph_lists_its_components():
+    pl = [p for p in _placements(2, seed=4) if p[0] != ("K2", "K3")]
+    obs = _observations(pl, 0.1, np.random.default_rng(0))
+    with pytest.raises(NetworkGraphError, match=r"2 components \[K0, K1, K2, K4\]; \[K3\]"):
+        solve_board_network(KINECTS, obs, P, "K1")
+
+
+def test_wrong_corner_count_names_sensor_and_placement():
+    obs = _observations(_placements(1, seed=5), 0.1, np.random.default_rng(0))
+    bad = [BoardObservation(obs[0].sensor, obs[0].placement, "rgb", obs[0].corners_px[:40])] + obs[1:]
+    with pytest.raises(Exception, match=rf"sensor {obs[0].sensor}, placement {obs[0].placement}.*expected 48 corners, found 40"):
+        solve_board_network(KINECTS, bad, P, "K1")
+
+
+# --- chains and loops ------------------------------------------------------------------------
+def _random_pair(rng, scale=1e-4):
+    A = rng.normal(size=(6, 6))
+    return make_T(R_from_rotvec(rng.normal(size=3) * 0.6), rng.normal(size=3)), A @ A.T * scale
+
+
+def _perturb(T, x):
+    return make_T(R_from_rotvec(x[:3]) @ T[:3, :3], T[:3, 3] + x[3:])
+
+
+def test_composition_and_inversion_covariances_match_monte_carlo():
+    rng = np.random.default_rng(0)
+    (T1, C1), (T2, C2) = _random_pair(rng), _random_pair(rng)
+    e_comp, e_inv = [], []
+    for _ in range(20000):
+        x1, x2 = rng.multivariate_normal(np.zeros(6), C1), rng.multivariate_normal(np.zeros(6), C2)
+        e_comp.append(pose_error_vector(_perturb(T1, x1) @ _perturb(T2, x2), T1 @ T2))
+        e_inv.append(pose_error_vector(invert_T(_perturb(T1, x1)), invert_T(T1)))
+    _, C = compose(T1, C1, T2, C2)
+    Ci = invert_pair(PairPose("a", "b", T1, C1)).covariance
+    assert np.abs(np.cov(np.array(e_comp).T) - C).max() < 0.04 * np.abs(C).max()
+    assert np.abs(np.cov(np.array(e_inv).T) - Ci).max() < 0.04 * np.abs(Ci).max()
+
+
+def test_chain_follows_the_tree_and_a_ring_has_one_loop_that_closes_when_exact():
+    from scenes.ring_rig import ring_rig
+    rig = ring_rig()
+    names = rig.names
+    edges = [(names[i], names[(i + 1) % 6]) for i in range(6)]
+    pairs = {(a, b): PairPose(a, b, rig.T_a_b(a, b), np.eye(6) * 1e-8) for a, b in edges}
+    T, C, paths = chain_poses(pairs, "R0", names)
+    assert paths["R3"] in (["R0", "R1", "R2", "R3"], ["R0", "R5", "R4", "R3"])
+    for s in names:
+        assert pose_error(T[s], rig.T_a_b("R0", s))[0] < 1e-12
+    cycles = fundamental_cycles(names, edges, "R0")
+    assert len(cycles) == 1 and len(cycles[0]) == 7 and cycles[0][0] == cycles[0][-1]
+    (loop,) = loop_residuals(pairs, cycles)
+    assert loop.translation_mm < 1e-9 and loop.rotation_deg < 1e-9
+    # a 1 mm error on one pair shows as a 1 mm residual
+    a, b = edges[2]
+    bad = dict(pairs)
+    bad[(a, b)] = PairPose(a, b, rig.T_a_b(a, b) @ make_T(np.eye(3), [0.001, 0, 0]), np.eye(6) * 1e-8)
+    (loop,) = loop_residuals(bad, cycles)
+    assert loop.translation_mm == pytest.approx(1.0, abs=1e-6)
