@@ -33,11 +33,12 @@ import numpy as np
 from scipy.sparse import coo_matrix
 
 from calib.errors import KinectnetError
+from calib.camera import CameraModel
 from calib.kinect import KinectModel
 from calib.transforms import R_from_rotvec, invert_T, make_T, rotation_angle_deg, rotvec_from_R
 
 __all__ = ["CAMERAS", "BoardObservation", "NetworkSolution", "NetworkGraphError", "overlap_edges",
-           "connected_components", "mean_pose", "solve_board_network", "pose_error_vector", "mahalanobis2"]
+           "connected_components", "check_connected", "mean_pose", "solve_board_network", "pose_error_vector", "mahalanobis2"]
 
 #: The cameras of a Kinect a board can be seen in.
 CAMERAS = ("rgb", "ir")
@@ -95,6 +96,8 @@ class NetworkSolution:
     n_residuals, n_parameters : int
     initial_T_ref_sensor : dict name → (4, 4)
         The start of the solve (chained per-view PnP poses), for reports.
+    cameras, camera_sigma : dict (sensor, camera) → CameraModel, (4,) px
+        The refined cameras (with ``intrinsics_sigma``) and the 1σ of their fx, fy, cx, cy.
     """
 
     reference: str
@@ -106,6 +109,8 @@ class NetworkSolution:
     n_residuals: int
     n_parameters: int
     initial_T_ref_sensor: dict[str, np.ndarray] = field(default_factory=dict)
+    cameras: dict[tuple[str, str], CameraModel] = field(default_factory=dict)
+    camera_sigma: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
 
     def sigma(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """1σ per axis of a sensor's pose: (rotation (3,) degrees, translation (3,) mm), in the
@@ -155,6 +160,16 @@ def connected_components(nodes, edges) -> list[list[str]]:
                     queue.append(k)
         comps.append([x for x in nodes if x in comp])
     return comps
+
+
+def check_connected(nodes, edges) -> None:
+    """Raise :class:`NetworkGraphError` listing the components if the graph is not connected."""
+    comps = connected_components(nodes, edges)
+    if len(comps) > 1:
+        desc = "; ".join("[" + ", ".join(c) + "]" for c in comps)
+        raise NetworkGraphError(f"the overlap graph is disconnected: {len(comps)} components {desc}; no board "
+                                f"placement was seen by sensors of two different components, so their "
+                                f"relative pose is unknown — place the board where they overlap")
 
 
 # --- per-view start ----------------------------------------------------------------------
@@ -275,7 +290,7 @@ def _apply(T0: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def solve_board_network(kinects: dict[str, KinectModel], observations, object_points: np.ndarray,
                         reference: str, sigma_prior_px: dict[str, float] | None = None,
-                        max_iterations: int = 100) -> NetworkSolution:
+                        intrinsics_sigma: dict | None = None, max_iterations: int = 100) -> NetworkSolution:
     """Bundle adjustment of sensor and board poses on corner reprojection residuals.
 
     Parameters
@@ -291,6 +306,12 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
     sigma_prior_px : dict camera → float, optional
         Relative weights of the camera kinds (default rgb 0.15, ir 1.0 px: the IR image is
         lit by the projectors' dots); the covariance's scale comes from the residuals.
+    intrinsics_sigma : dict (sensor, camera) → (σ_fx, σ_fy, σ_cx, σ_cy) px, optional
+        Refine those cameras' focal lengths and principal point too, each held to its internal
+        calibration by a prior of that σ: the poses' covariance then carries the internal
+        calibration's uncertainty (a focal length off by δf/f scales every distance the
+        camera measures by as much), and the network's data may improve them. The distortion
+        and T_rgb_ir stay fixed.
 
     Raises
     ------
@@ -310,13 +331,7 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
         if len(o.corners_px) != len(P):
             raise KinectnetError(f"sensor {o.sensor}, placement {o.placement} ({o.camera}): expected "
                                  f"{len(P)} corners, found {len(o.corners_px)}")
-    edges = overlap_edges(observations)
-    comps = connected_components(sensors, edges)
-    if len(comps) > 1:
-        desc = "; ".join("[" + ", ".join(c) + "]" for c in comps)
-        raise NetworkGraphError(f"the overlap graph is disconnected: {len(comps)} components {desc}; no board "
-                                f"placement was seen by sensors of two different components, so their "
-                                f"relative pose is unknown — place the board where they overlap")
+    check_connected(sensors, overlap_edges(observations))
     T_sensor0, T_board0, observations = _initial_poses(kinects, observations, P, reference, sensors)
     placements = sorted(T_board0)
     observations = [o for o in observations if o.placement in T_board0]
@@ -326,7 +341,16 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
     n_par = 6 * (len(free) + len(placements))
     prior = {"rgb": 0.15, "ir": 1.0, **(sigma_prior_px or {})}
     groups = sorted({(o.sensor, o.camera) for o in observations})
-    cams = {g: _camera(kinects[g[0]], g[1]) for g in groups}
+    cams0 = {g: _camera(kinects[g[0]], g[1]) for g in groups}
+    isig = {g: np.asarray(v, dtype=np.float64) for g, v in (intrinsics_sigma or {}).items() if g in cams0}
+    for g, v in isig.items():
+        if v.shape != (4,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise KinectnetError(f"sensor {g[0]} {g[1]}: intrinsics σ must be 4 positive numbers (fx, fy, cx, cy "
+                                 f"px), found {v.tolist()}")
+    refined = sorted(isig)
+    i_idx = {g: n_par + 4 * i for i, g in enumerate(refined)}
+    n_pose = n_par
+    n_par += 4 * len(refined)
     n = len(P)
     Ph = np.c_[P, np.ones(n)]
     o_sensor = np.array([sensors.index(o.sensor) for o in observations])
@@ -336,7 +360,7 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
     weights = np.array([prior[o.camera] for o in observations])
     measured = np.stack([o.corners_px for o in observations])
 
-    def project(Ts, Tb):
+    def project(Ts, Tb, cams):
         """Corners through every observation's camera: uv (K, N, 2), the points in the
         reference frame (K, N, 3) and in the cameras' frames (K, N, 3)."""
         inv = np.stack([invert_T(Ts[s]) for s in sensors])
@@ -350,9 +374,10 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
             uv[sel] = cams[cam].project(X_cam[sel].reshape(-1, 3)).reshape(-1, n, 2)
         return uv, X_ref, X_cam
 
-    def jacobian(Ts, Tb, X_ref, X_cam):
-        """d(uv)/d(perturbations) as a sparse (2·K·N, n_par) matrix, weighted: the poses'
-        chain analytically, the lens's d(uv)/dX by central differences in the camera frame."""
+    def jacobian(Ts, Tb, cams, uv, X_ref, X_cam, s2):
+        """d(residuals)/d(perturbations) as a sparse matrix, weighted: the poses' chain
+        analytically, the lens's d(uv)/dX by central differences in the camera frame, the
+        intrinsics' (u = fx·x_d + cx) analytically; then the priors' rows."""
         A = np.empty(X_cam.shape[:2] + (2, 3))
         for g, cam in enumerate(groups):
             sel = o_group == g
@@ -379,50 +404,83 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
             if o.sensor != reference:
                 cs = 6 * s_idx[o.sensor] + np.arange(6)
                 r_idx.append(rk.ravel()), c_idx.append(np.tile(cs, 2 * n)), vals.append(d_sensor[k].reshape(-1))
+            g = (o.sensor, o.camera)
+            if g in i_idx:
+                c = cams[g]
+                ru, rv = rows[k][:, 0], rows[k][:, 1]
+                j0 = i_idx[g]
+                w = weights[k]
+                r_idx += [ru, rv, ru, rv]
+                c_idx += [np.full(n, j0), np.full(n, j0 + 1), np.full(n, j0 + 2), np.full(n, j0 + 3)]
+                vals += [(uv[k, :, 0] - c.cx) / c.fx / w, (uv[k, :, 1] - c.cy) / c.fy / w,
+                         np.full(n, 1.0 / w), np.full(n, 1.0 / w)]
+        m = rows.size
+        for j, g in enumerate(refined):
+            r_idx.append(m + 4 * j + np.arange(4))
+            c_idx.append(i_idx[g] + np.arange(4))
+            vals.append(np.sqrt(s2) / isig[g])
         return coo_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
-                          shape=(rows.size, n_par)).tocsr()
+                          shape=(m + 4 * len(refined), n_par)).tocsr()
 
-    def residual(uv):
-        r = (uv - measured) / weights[:, None, None]
-        return np.nan_to_num(r.ravel(), nan=1e3)
+    def residual(uv, cams, s2):
+        r = np.nan_to_num(((uv - measured) / weights[:, None, None]).ravel(), nan=1e3)
+        if not refined:
+            return r
+        # Priors weighted by √s2: the corners' weights are relative, s2 their scale, so the
+        # cost Σ r_c² + s2·Σ r_p² is s2 times the properly weighted one.
+        pr = [(np.array([cams[g].fx, cams[g].fy, cams[g].cx, cams[g].cy])
+               - np.array([cams0[g].fx, cams0[g].fy, cams0[g].cx, cams0[g].cy])) / isig[g] for g in refined]
+        return np.r_[r, np.sqrt(s2) * np.concatenate(pr)]
 
-    def update(Ts, Tb, x):
+    def update(Ts, Tb, cams, x):
         Ts = {s: (T if s == reference else _apply(T, x[6 * s_idx[s]:6 * s_idx[s] + 6])) for s, T in Ts.items()}
         Tb = {p: _apply(T, x[6 * b_idx[p]:6 * b_idx[p] + 6]) for p, T in Tb.items()}
-        return Ts, Tb
+        cams = dict(cams)
+        for g in refined:
+            d = x[i_idx[g]:i_idx[g] + 4]
+            c = cams[g]
+            cams[g] = CameraModel(c.width, c.height, c.fx + d[0], c.fy + d[1], c.cx + d[2], c.cy + d[3], c.dist)
+        return Ts, Tb, cams
+
+    def corner_s2(r):
+        m = 2 * n * len(observations)
+        return float(r[:m] @ r[:m]) / max(m - n_pose, 1)
 
     # Levenberg–Marquardt on the normal equations; every step re-centres the perturbations on
     # the current estimate, so the final Jacobian (and the covariance) is about the solution.
-    Ts, Tb = dict(T_sensor0), dict(T_board0)
-    uv, X_ref, X_cam = project(Ts, Tb)
-    r = residual(uv)
-    cost, lam = float(r @ r), 1e-3
-    for _ in range(max_iterations):
-        J = jacobian(Ts, Tb, X_ref, X_cam)
-        H = (J.T @ J).toarray()
-        g = J.T @ r
-        improved = False
-        while lam < 1e12:
-            step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
-            Ts_new, Tb_new = update(Ts, Tb, step)
-            uv_new, Xr_new, Xc_new = project(Ts_new, Tb_new)
-            r_new = residual(uv_new)
-            cost_new = float(r_new @ r_new)
-            if cost_new < cost:
-                improved = True
+    # With priors, two passes: the second with the corner noise the first measured.
+    Ts, Tb, cams = dict(T_sensor0), dict(T_board0), dict(cams0)
+    s2 = 1.0
+    for _ in range(2 if refined else 1):
+        uv, X_ref, X_cam = project(Ts, Tb, cams)
+        r = residual(uv, cams, s2)
+        cost, lam = float(r @ r), 1e-3
+        for _ in range(max_iterations):
+            J = jacobian(Ts, Tb, cams, uv, X_ref, X_cam, s2)
+            H = (J.T @ J).toarray()
+            g = J.T @ r
+            improved = False
+            while lam < 1e12:
+                step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
+                Ts_new, Tb_new, cams_new = update(Ts, Tb, cams, step)
+                uv_new, Xr_new, Xc_new = project(Ts_new, Tb_new, cams_new)
+                r_new = residual(uv_new, cams_new, s2)
+                cost_new = float(r_new @ r_new)
+                if cost_new < cost:
+                    improved = True
+                    break
+                lam *= 10.0
+            if not improved:
                 break
-            lam *= 10.0
-        if not improved:
-            break
-        done = cost - cost_new < 1e-12 * cost or np.abs(step).max() < 1e-12
-        Ts, Tb, uv, X_ref, X_cam, r, cost = Ts_new, Tb_new, uv_new, Xr_new, Xc_new, r_new, cost_new
-        lam = max(lam / 10.0, 1e-9)
-        if done:
-            break
-    J = jacobian(Ts, Tb, X_ref, X_cam)
+            done = cost - cost_new < 1e-12 * cost or np.abs(step).max() < 1e-12
+            Ts, Tb, cams, uv, X_ref, X_cam, r, cost = Ts_new, Tb_new, cams_new, uv_new, Xr_new, Xc_new, r_new, cost_new
+            lam = max(lam / 10.0, 1e-9)
+            if done:
+                break
+        s2 = corner_s2(r)  # variance factor: the corner weights' scale from the data
+    r = residual(uv, cams, s2)
+    J = jacobian(Ts, Tb, cams, uv, X_ref, X_cam, s2)
     H = (J.T @ J).toarray()
-    dof = max(len(r) - n_par, 1)
-    s2 = cost / dof  # variance factor: the weights' scale from the data
     cov_all = s2 * np.linalg.pinv(H)
     raw = (uv - measured)
     rms = {(o.sensor, o.placement, o.camera): float(np.sqrt(np.nanmean((raw[k] ** 2).sum(-1))))
@@ -432,7 +490,9 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
     for s in free:
         i = 6 * s_idx[s]
         cov[s] = cov_all[i:i + 6, i:i + 6]
-    return NetworkSolution(reference, Ts, cov, Tb, sigma_px, rms, len(r), n_par, T_sensor0)
+    cam_sigma = {g: np.sqrt(np.clip(np.diag(cov_all)[i_idx[g]:i_idx[g] + 4], 0, None)) for g in refined}
+    return NetworkSolution(reference, Ts, cov, Tb, sigma_px, rms, len(r), n_par, T_sensor0,
+                           {g: cams[g] for g in refined}, cam_sigma)
 
 
 # --- judging against truth -----------------------------------------------------------------

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from calib.board_network import (BoardObservation, NetworkGraphError, NetworkSolution, mean_pose, overlap_edges,
+from calib.board_network import (BoardObservation, NetworkGraphError, NetworkSolution, check_connected, mean_pose,
+                                 overlap_edges,
                                  solve_board_network)
 from calib.corners import board_object_points, canonical_order, find_board_corners
 from calib.errors import BoardNotFoundError, ImageInputError
@@ -196,7 +197,8 @@ def _oriented_edges(edges, sensors, reference) -> list[tuple[str, str]]:
 
 
 def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pattern_size: tuple[int, int],
-                      square_size_m: float, paper_strict: bool = False, progress=None) -> NetworkCalibration:
+                      square_size_m: float, paper_strict: bool = False, intrinsics_sigma: dict | None = None,
+                      progress=None) -> NetworkCalibration:
     """Calibrate every sensor's pose in the reference's frame (see the module's docstring).
 
     Parameters
@@ -208,6 +210,10 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
     pattern_size : (columns, rows) of inner corners; square_size_m : float
     paper_strict : bool
         Make a placement the paper's method cannot use an error instead of a skip.
+    intrinsics_sigma : dict (sensor, "rgb") → (σ_fx, σ_fy, σ_cx, σ_cy) px, optional
+        The internal calibration's uncertainty of the colour cameras: they are then refined
+        under that prior in every solve, and the poses' covariances include it
+        (:func:`calib.board_network.solve_board_network`).
 
     Raises
     ------
@@ -227,13 +233,7 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
     say(f"corners in {len(views)} colour images")
     obs = detect_colour_observations(views, pattern_size)
     edges = overlap_edges(obs)
-    from calib.board_network import connected_components
-    comps = connected_components(sensors, edges)
-    if len(comps) > 1:
-        desc = "; ".join("[" + ", ".join(c) + "]" for c in comps)
-        raise NetworkGraphError(f"the overlap graph is disconnected: {len(comps)} components {desc}; no board "
-                                f"placement was seen by sensors of two different components, so their relative "
-                                f"pose is unknown — place the board where they overlap")
+    check_connected(sensors, edges)
     oriented = _oriented_edges(list(edges), sensors, reference)
     by_sensor = {s: {v.placement: v for v in views if v.sensor == s} for s in sensors}
     pairs, sols, placements, paper = {}, {}, {}, {}
@@ -241,7 +241,8 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
         ps = edges[tuple(sorted((a, b)))]
         say(f"pair ({a}, {b}): {len(ps)} placements")
         sel = [o for o in obs if o.placement in ps and o.sensor in (a, b)]
-        sol = solve_board_network({a: kinects[a], b: kinects[b]}, sel, P, a)
+        isig = {g: v for g, v in (intrinsics_sigma or {}).items() if g[0] in (a, b)}
+        sol = solve_board_network({a: kinects[a], b: kinects[b]}, sel, P, a, intrinsics_sigma=isig or None)
         pairs[(a, b)] = PairPose(a, b, sol.T_ref_sensor[b], sol.covariance[b])
         sols[(a, b)], placements[(a, b)] = sol, sorted(ps)
         va = {p: by_sensor[a][p] for p in ps}
@@ -262,7 +263,7 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
             T = T @ Tp
         paper_chain[s] = T
     say(f"joint solve: {len(sensors)} sensors, {len({o.placement for o in obs})} placements")
-    joint = solve_board_network(kinects, obs, P, reference)
+    joint = solve_board_network(kinects, obs, P, reference, intrinsics_sigma=intrinsics_sigma)
     loops = loop_residuals(pairs, fundamental_cycles(sensors, oriented, reference))
     return NetworkCalibration(reference, pairs, sols, placements, paper, chain_T, chain_cov, paths, paper_chain,
                               joint, loops)

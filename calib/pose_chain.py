@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.board_network import NetworkGraphError, connected_components
+from calib.board_network import check_connected
 from calib.transforms import invert_T, pose_error
 
 __all__ = ["PairPose", "skew", "compose", "invert_pair", "spanning_tree", "chain_poses",
@@ -99,10 +99,7 @@ def spanning_tree(nodes, edges, root: str) -> dict[str, list[str]]:
                 paths[k] = paths[m] + [k]
                 queue.append(k)
     if len(paths) < len(nodes):
-        comps = connected_components(nodes, edges)
-        desc = "; ".join("[" + ", ".join(c) + "]" for c in comps)
-        raise NetworkGraphError(f"the overlap graph is disconnected: {len(comps)} components {desc}; the "
-                                f"sensors outside {root}'s component cannot be placed in its frame")
+        check_connected(nodes, edges)
     return paths
 
 

@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="folder of <sensor>.yaml Kinect calibrations (kinectnet calibrate internal); default: "
                          "the models in the capture's rig.yaml")
     cw.add_argument("--reference", metavar="NAME", help="reference sensor (default: the capture rig's)")
+    cw.add_argument("--fix-intrinsics", action="store_true",
+                    help="hold the --internal colour intrinsics fixed instead of refining them under their "
+                         "calibrated 1σ (the poses' σ then leave their uncertainty out)")
     cw.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if it exists")
     cw.set_defaults(func=_cmd_calibrate_network)
     return p
@@ -213,7 +216,8 @@ def _cmd_render_network(args) -> int:
 def _cmd_calibrate_network(args) -> int:
     from calib.calibration_files import load_kinect_calibration
     from calib.errors import CalibrationFileError
-    from kinectnet.network import format_network_report, read_network_views, run_network
+    from kinectnet.network import (format_network_report, intrinsics_sigma_from_calibration, read_network_views,
+                                   run_network)
     from pathlib import Path
 
     def progress(message: str) -> None:
@@ -224,21 +228,25 @@ def _cmd_calibrate_network(args) -> int:
     reference = args.reference or rig.reference
     rig.sensor(reference)
     if args.internal:
-        kinects = {}
+        kinects, isig = {}, {}
         for s in rig.names:
             f = Path(args.internal) / f"{s}.yaml"
             if not f.is_file():
                 raise CalibrationFileError(f"sensor {s}: no Kinect calibration {f} in --internal {args.internal} "
                                            f"(expected <sensor>.yaml from kinectnet calibrate internal)")
-            kinects[s] = load_kinect_calibration(f)[0]
-        progress(f"internal calibration from {args.internal}")
+            kinects[s], meta = load_kinect_calibration(f)
+            sig = intrinsics_sigma_from_calibration(meta, s)
+            if sig is not None and not args.fix_intrinsics:
+                isig[(s, "rgb")] = sig
+        progress(f"internal calibration from {args.internal}"
+                 + (f"; colour intrinsics refined under their 1σ for {', '.join(g[0] for g in isig)}" if isig else ""))
     else:
-        kinects = {s: rig.kinect(s) for s in rig.names}
+        kinects, isig = {s: rig.kinect(s) for s in rig.names}, {}
         progress(f"internal calibration: the models in {args.capture}/rig.yaml"
                  + (" (the truth: this capture is a render)" if cap.source == "render" else ""))
     truth = rig if cap.source == "render" else None
     run = run_network(views, kinects, reference, pattern, square, rig, truth=truth, out=args.out,
-                      overwrite=args.overwrite, progress=progress)
+                      overwrite=args.overwrite, intrinsics_sigma=isig or None, progress=progress)
     print(format_network_report(run))
     print(f"wrote {args.out} in {run.seconds:.1f} s")
     return 0

@@ -25,7 +25,7 @@ from calib.corners import find_board_corners
 from calib.errors import KinectnetError
 from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
 from calib.rig import Rig, RigSensor
-from calib.transforms import pose_error
+from calib.transforms import euler_xyz_deg_from_R, pose_error
 from kinectnet.pair_views import pair_board_poses
 from scenes.geometry import floor
 from scenes.scene import Scene
@@ -33,7 +33,7 @@ from scenes.targets import PAPER_BOARD, Checkerboard
 
 __all__ = ["NETWORK_STREAMS", "TWO_SIGMA_CHI2_6", "overlap_pairs", "RenderedPlacement", "render_placements",
            "write_network_capture", "read_network_views", "NetworkRun", "run_network", "format_network_report",
-           "calibrated_rig"]
+           "calibrated_rig", "intrinsics_sigma_from_calibration"]
 
 NETWORK_STREAMS = ("ir_projector", "depth", "rgb")
 #: χ² (6 degrees of freedom) at 95.45 %, the probability of ±2σ in one dimension: a pose's true
@@ -178,15 +178,30 @@ def read_network_views(capture_dir) -> tuple[list[PlacementView], "object", tupl
     return views, cap, (pattern, float(square))
 
 
+def intrinsics_sigma_from_calibration(meta: dict, sensor: str) -> tuple[float, float, float, float] | None:
+    """(σ_fx, σ_fy, σ_cx, σ_cy) px of the colour camera from a Kinect calibration file's
+    metadata (``extra.rgb.std``, written by ``kinectnet calibrate internal``), or None."""
+    try:
+        st = meta["extra"]["rgb"]["std"]
+        v = tuple(float(st[k]) for k in ("fx", "fy", "cx", "cy"))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return v if all(np.isfinite(x) and x > 0 for x in v) else None
+
+
 def calibrated_rig(rig: Rig, kinects: dict, cal: NetworkCalibration, name: str | None = None) -> Rig:
-    """The rig file's content: every sensor's Kinect model and its joint-solve pose with its
-    covariance; the world placement is kept from ``rig`` (calibration does not know it)."""
+    """The rig file's content: every sensor's Kinect model (with its colour camera as the
+    joint solve refined it, when it did) and its joint-solve pose with its covariance; the
+    world placement is kept from ``rig`` (calibration does not know it)."""
     sol = cal.joint
     sensors = []
     for s in rig.names:
         C = sol.covariance[s]
         C = None if s == cal.reference else 0.5 * (C + C.T)
-        sensors.append(RigSensor(s, kinects[s], sol.T_ref_sensor[s], rig.sensor(s).serial, pose_covariance=C))
+        k = kinects[s]
+        if (s, "rgb") in sol.cameras:
+            k = dataclasses.replace(k, rgb=sol.cameras[(s, "rgb")])
+        sensors.append(RigSensor(s, k, sol.T_ref_sensor[s], rig.sensor(s).serial, pose_covariance=C))
     return Rig(tuple(sensors), cal.reference, rig.T_world_ref, name=name or f"{rig.name}-calibrated")
 
 
@@ -202,7 +217,8 @@ class NetworkRun:
 
 
 def run_network(views, kinects: dict, reference: str, pattern_size, square_size_m: float, rig: Rig,
-                truth: Rig | None = None, out=None, overwrite: bool = False, progress=None) -> NetworkRun:
+                truth: Rig | None = None, out=None, overwrite: bool = False, intrinsics_sigma: dict | None = None,
+                progress=None) -> NetworkRun:
     """Calibrate and (when ``out`` is given) write the rig calibration YAML atomically; an
     existing file is replaced only with ``overwrite`` and is untouched on any failure."""
     from calib.errors import OutputError
@@ -214,7 +230,8 @@ def run_network(views, kinects: dict, reference: str, pattern_size, square_size_
             raise OutputError(f"output {out} is a folder, expected a rig .yaml file path")
         if out.exists() and not overwrite:
             raise OutputError(f"output {out} exists; pass --overwrite to replace it")
-    cal = calibrate_network(views, kinects, reference, pattern_size, square_size_m, progress=progress)
+    cal = calibrate_network(views, kinects, reference, pattern_size, square_size_m,
+                            intrinsics_sigma=intrinsics_sigma, progress=progress)
     result = calibrated_rig(rig, kinects, cal)
     if out is not None:
         save_rig(result, out)
@@ -264,6 +281,22 @@ def format_network_report(run: NetworkRun) -> str:
             row += (f"  {_err(cal.joint.T_ref_sensor[s], T_true):>20}  {_err(cal.chain_T[s], T_true):>20}  "
                     f"{_err(cal.paper_chain_T.get(s), T_true):>20}  {m2:6.1f}")
         lines.append(row + "  " + " → ".join(cal.chain_paths[s]))
+    lines += ["", f"poses in {cal.reference}'s frame (joint solve): translation ± 1σ (mm); rotation as x-y-z Euler "
+              f"angles (°), 1σ about {cal.reference}'s x, y, z axes (°):"]
+    for s in run.rig.names:
+        T = cal.joint.T_ref_sensor[s]
+        rd, tm = cal.joint.sigma(s)
+        t = 1000 * T[:3, 3]
+        e = euler_xyz_deg_from_R(T[:3, :3])
+        lines.append(f"  {s:7} t = ({t[0]:9.2f}, {t[1]:9.2f}, {t[2]:9.2f}) ± ({tm[0]:.2f}, {tm[1]:.2f}, {tm[2]:.2f}) mm   "
+                     f"R = ({e[0]:8.3f}, {e[1]:8.3f}, {e[2]:8.3f})° ± ({rd[0]:.4f}, {rd[1]:.4f}, {rd[2]:.4f})°")
+    if cal.joint.cameras:
+        lines += ["", "colour intrinsics refined under their internal-calibration prior (fx, fy, cx, cy px, value ± 1σ):"]
+        for (s, cam), c in cal.joint.cameras.items():
+            lines.append(f"  {s} {cam}: ({c.fx:.2f}, {c.fy:.2f}, {c.cx:.2f}, {c.cy:.2f}) ± "
+                         f"({', '.join(f'{x:.2f}' for x in cal.joint.camera_sigma[(s, cam)])})")
+    else:
+        lines += ["", "intrinsics held fixed: the 1σ above do not include their uncertainty"]
     if cal.loops:
         lines += ["", "loops (pair poses composed around each cycle; 0 if perfect):"]
         for L in cal.loops:

@@ -135,3 +135,37 @@ def test_chain_follows_the_tree_and_a_ring_has_one_loop_that_closes_when_exact()
     bad[(a, b)] = PairPose(a, b, rig.T_a_b(a, b) @ make_T(np.eye(3), [0.001, 0, 0]), np.eye(6) * 1e-8)
     (loop,) = loop_residuals(bad, cycles)
     assert loop.translation_mm == pytest.approx(1.0, abs=1e-6)
+
+
+def test_intrinsics_refined_under_their_prior_carry_the_internal_calibrations_uncertainty():
+    """Colour intrinsics as an internal calibration gives them (off by N(0, 0.6 px) in fx, fy,
+    cx, cy): held fixed, the poses' covariance is far too small; refined under a 0.6 px prior,
+    the error is within the reported 2σ for ≥ 85 % of the poses and smaller on average."""
+    import dataclasses
+    pl = _placements(8, seed=6)
+    sig = 0.6
+    within_fixed, within_ref, err_fixed, err_ref = [], [], [], []
+    for seed in range(8):
+        rng = np.random.default_rng(100 + seed)
+        obs = _observations(pl, 0.1, rng)
+        kin = {}
+        for s, k in KINECTS.items():
+            c = k.rgb
+            d = rng.normal(scale=sig, size=4)
+            kin[s] = dataclasses.replace(k, rgb=type(c)(c.width, c.height, c.fx + d[0], c.fy + d[1], c.cx + d[2],
+                                                        c.cy + d[3], c.dist))
+        fixed = solve_board_network(kin, obs, P, "K1")
+        ref = solve_board_network(kin, obs, P, "K1", intrinsics_sigma={(s, "rgb"): (sig,) * 4 for s in kin})
+        for s in RIG.names:
+            if s == "K1":
+                continue
+            T_true = RIG.T_a_b("K1", s)
+            for sol, within, err in ((fixed, within_fixed, err_fixed), (ref, within_ref, err_ref)):
+                e = pose_error_vector(sol.T_ref_sensor[s], T_true)
+                within.append(mahalanobis2(e, sol.covariance[s]) <= TWO_SIGMA_CHI2_6)
+                err.append(1000 * np.linalg.norm(e[3:]))
+    print(f"within 2σ: fixed {np.mean(within_fixed):.0%}, refined {np.mean(within_ref):.0%}; mean error "
+          f"fixed {np.mean(err_fixed):.2f} mm, refined {np.mean(err_ref):.2f} mm")
+    assert np.mean(within_ref) >= 0.85
+    assert np.mean(within_fixed) < 0.6
+    assert np.mean(err_ref) < np.mean(err_fixed)
