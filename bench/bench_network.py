@@ -75,7 +75,8 @@ def main(argv=None) -> int:
 
         def paper_pairs():
             by = {s: {v.placement: v for v in views if v.sensor == s} for s in kin}
-            return [paper_pair({p: v for p, v in by[a].items() if p in by[b]}, by[b], a, b, kin, pattern) for a, b in pairs]
+            return [paper_pair({p: v for p, v in by[a].items() if p in by[b]}, by[b], a, b, kin, pattern,
+                               square_size_m=square) for a, b in pairs]
         t_p, _ = _timed(paper_pairs, args.repeat)
         t_j, _ = _timed(lambda: solve_board_network(kin, obs, P, cap.rig.reference), args.repeat)
 

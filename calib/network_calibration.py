@@ -43,7 +43,9 @@ class PlacementView:
 
     ``rgb`` (H, W, 3) uint8 colour (RGB order), ``ir`` (H, W) projector-on IR, ``raw_depth``
     (H, W) uint16 raw 11-bit depth as the sensor outputs it; any may be None. ``source`` names
-    the files for messages."""
+    the files for messages. ``rgb_corners`` (N, 2): the board's corners already found in
+    ``rgb`` by :func:`calib.corners.find_board_corners` (a capture's live check), used as they
+    are instead of searching again."""
 
     sensor: str
     placement: str
@@ -51,6 +53,7 @@ class PlacementView:
     ir: np.ndarray | None = None
     raw_depth: np.ndarray | None = None
     source: str = ""
+    rgb_corners: np.ndarray | None = None
 
 
 def _where(v: PlacementView) -> str:
@@ -78,7 +81,7 @@ def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[Boa
             if v.rgb is None:
                 raise ImageInputError(f"placement {p}, sensor {v.sensor}: no colour image{_where(v)}; the exact "
                                       f"method finds the board's corners in the colour image")
-            c = find_board_corners(v.rgb, pattern_size)
+            c = v.rgb_corners if v.rgb_corners is not None else find_board_corners(v.rgb, pattern_size)
             if c is None:
                 missed.append(v)
             else:
@@ -113,14 +116,18 @@ class PaperPair:
 
 def paper_pair(views_a: dict[str, PlacementView], views_b: dict[str, PlacementView], a: str, b: str,
                kinects: dict[str, KinectModel], pattern_size: tuple[int, int], strict: bool = False,
-               max_used: int = 5, max_tried: int = 10) -> PaperPair:
+               max_used: int = 5, max_tried: int = 10, square_size_m: float | None = None,
+               max_scale_error: float = 0.15) -> PaperPair:
     """The paper's §3.2 on the placements both sensors saw (dicts placement → view), in name
     order, until ``max_used`` have been used (the paper needs one; a few show its spread) or
     ``max_tried`` tried (a failed board search in a projector-lit image costs 1–3 s).
 
     A placement where either sensor's IR image shows no board or its corners have no depth is
     skipped with the reason, or, with ``strict``, raises that error (naming the pair, the
-    placement and the sensor)."""
+    placement and the sensor). With ``square_size_m``, a board whose corners' 3D spacing is off
+    the printed square by more than ``max_scale_error`` (a fraction) is refused too: its depth
+    is a wrong match at another distance (the other projector's copy of the same dot pattern can
+    fit a whole board), which the plane test alone cannot see."""
     per, skipped = {}, {}
     for p in sorted(set(views_a) & set(views_b)):
         if len(per) == max_used or len(per) + len(skipped) == max_tried:
@@ -140,6 +147,15 @@ def paper_pair(views_a: dict[str, PlacementView], views_b: dict[str, PlacementVi
                                           f"{1000 * rms:.0f} mm RMS off their best-fit plane, expected about "
                                           f"{1000 * sz:.0f} mm (the depth noise at {np.median(P[:, 2]):.2f} m): "
                                           f"wrong matches")
+                if square_size_m is not None:
+                    g = P.reshape(pattern_size[1], pattern_size[0], 3)
+                    spacing = np.median(np.r_[np.linalg.norm(np.diff(g, axis=1), axis=-1).ravel(),
+                                              np.linalg.norm(np.diff(g, axis=0), axis=-1).ravel()])
+                    if abs(spacing / square_size_m - 1.0) > max_scale_error:
+                        raise ImageInputError(f"depth image of sensor {s}{_where(v)}: the corners are "
+                                              f"{1000 * spacing:.1f} mm apart in 3D, the board's squares are "
+                                              f"{1000 * square_size_m:.1f} mm: its depth "
+                                              f"({np.median(P[:, 2]):.2f} m) is a wrong match")
                 frames.append(plane_frame_paper(P, pattern_size))
             F1, F2 = frames
             per[p] = (relative_pose_paper_frame(F1, F2), relative_pose_paper_normals(F1.n, F1.O, F2.n, F2.O))
@@ -198,7 +214,7 @@ def _oriented_edges(edges, sensors, reference) -> list[tuple[str, str]]:
 
 def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pattern_size: tuple[int, int],
                       square_size_m: float, paper_strict: bool = False, intrinsics_sigma: dict | None = None,
-                      progress=None) -> NetworkCalibration:
+                      paper_max_tried: int = 10, progress=None) -> NetworkCalibration:
     """Calibrate every sensor's pose in the reference's frame (see the module's docstring).
 
     Parameters
@@ -210,6 +226,8 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
     pattern_size : (columns, rows) of inner corners; square_size_m : float
     paper_strict : bool
         Make a placement the paper's method cannot use an error instead of a skip.
+    paper_max_tried : int
+        Placements the paper's method tries per pair (:func:`paper_pair`).
     intrinsics_sigma : dict (sensor, "rgb") → (σ_fx, σ_fy, σ_cx, σ_cy) px, optional
         The internal calibration's uncertainty of the colour cameras: they are then refined
         under that prior in every solve, and the poses' covariances include it
@@ -247,7 +265,8 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
         sols[(a, b)], placements[(a, b)] = sol, sorted(ps)
         va = {p: by_sensor[a][p] for p in ps}
         vb = {p: by_sensor[b][p] for p in ps}
-        paper[(a, b)] = paper_pair(va, vb, a, b, kinects, pattern_size, strict=paper_strict)
+        paper[(a, b)] = paper_pair(va, vb, a, b, kinects, pattern_size, strict=paper_strict,
+                                   square_size_m=square_size_m, max_tried=paper_max_tried)
     chain_T, chain_cov, paths = chain_poses(pairs, reference, sensors)
     paper_chain = {}
     for s, path in paths.items():

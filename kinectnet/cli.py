@@ -166,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     cw.add_argument("--fix-intrinsics", action="store_true",
                     help="hold the --internal colour intrinsics fixed instead of refining them under their "
                          "calibrated 1σ (the poses' σ then leave their uncertainty out)")
+    cw.add_argument("--paper-tries", type=_positive_int, default=10, metavar="N",
+                    help="placements per pair the paper's method tries (it uses up to 5; a failed board search "
+                         "in a projector-lit IR image costs 1–3 s) (default: 10)")
     cw.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if it exists")
     cw.set_defaults(func=_cmd_calibrate_network)
     return p
@@ -246,7 +249,8 @@ def _cmd_calibrate_network(args) -> int:
                  + (" (the truth: this capture is a render)" if cap.source == "render" else ""))
     truth = rig if cap.source == "render" else None
     run = run_network(views, kinects, reference, pattern, square, rig, truth=truth, out=args.out,
-                      overwrite=args.overwrite, intrinsics_sigma=isig or None, progress=progress)
+                      overwrite=args.overwrite, intrinsics_sigma=isig or None, paper_max_tried=args.paper_tries,
+                      progress=progress)
     print(format_network_report(run))
     print(f"wrote {args.out} in {run.seconds:.1f} s")
     return 0

@@ -69,13 +69,15 @@ def overlap_pairs(rig: Rig, board: Checkerboard = PAPER_BOARD, need: int = 3, tr
 
 @dataclass
 class RenderedPlacement:
-    """One placement: the pair, the board's world pose, each sensor's frame and seed."""
+    """One placement: the pair, the board's world pose, each sensor's frame and seed, and the
+    colour corners the live check found (None without colour)."""
 
     index: int
     pair: tuple[str, str]
     T_world_board: np.ndarray
     frames: dict
     seeds: dict[str, int]
+    rgb_corners: dict = dataclasses.field(default_factory=dict)
 
 
 def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboard = PAPER_BOARD,
@@ -105,18 +107,20 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
                 break
             scene = Scene((board.scene_object(T), floor()))
             index = len(out)
-            frames, seeds, ok = {}, {}, True
+            frames, seeds, corners, ok = {}, {}, {}, True
             for k, (s, other) in enumerate(((a, b), (b, a))):
                 seeds[s] = int(seed) * 1_000_003 + index * 2 + k
                 proj = renderers[other].projector(rig.T_world_sensor(other))
                 f = renderers[s].render(scene, rig.T_world_sensor(s), streams=streams, seed=seeds[s],
                                         other_projectors=[proj] if "ir_projector" in streams or "depth" in streams else [])
-                if "rgb" in streams and find_board_corners(f.rgb, board.pattern_size) is None:
+                c = find_board_corners(f.rgb, board.pattern_size) if "rgb" in streams else None
+                if "rgb" in streams and c is None:
                     ok = False
                     break
                 frames[s] = dataclasses.replace(f, z_true=None)
+                corners[s] = c
             if ok:
-                out.append(RenderedPlacement(index, (a, b), T, frames, seeds))
+                out.append(RenderedPlacement(index, (a, b), T, frames, seeds, corners))
                 kept += 1
                 if progress:
                     progress(f"pair ({a}, {b}): placement {kept}/{per_pair}")
@@ -127,8 +131,8 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
 
 
 def _views_of(placements: list[RenderedPlacement]) -> list[PlacementView]:
-    return [PlacementView(s, f"{p.index:03d}", rgb=f.rgb, ir=f.ir, raw_depth=f.raw_depth, source=f"placement {p.index}")
-            for p in placements for s, f in p.frames.items()]
+    return [PlacementView(s, f"{p.index:03d}", rgb=f.rgb, ir=f.ir, raw_depth=f.raw_depth, source=f"placement {p.index}",
+                          rgb_corners=p.rgb_corners.get(s)) for p in placements for s, f in p.frames.items()]
 
 
 def write_network_capture(out, rig: Rig, placements: list[RenderedPlacement], board: Checkerboard = PAPER_BOARD,
@@ -218,7 +222,7 @@ class NetworkRun:
 
 def run_network(views, kinects: dict, reference: str, pattern_size, square_size_m: float, rig: Rig,
                 truth: Rig | None = None, out=None, overwrite: bool = False, intrinsics_sigma: dict | None = None,
-                progress=None) -> NetworkRun:
+                paper_max_tried: int = 10, progress=None) -> NetworkRun:
     """Calibrate and (when ``out`` is given) write the rig calibration YAML atomically; an
     existing file is replaced only with ``overwrite`` and is untouched on any failure."""
     from calib.errors import OutputError
@@ -231,7 +235,7 @@ def run_network(views, kinects: dict, reference: str, pattern_size, square_size_
         if out.exists() and not overwrite:
             raise OutputError(f"output {out} exists; pass --overwrite to replace it")
     cal = calibrate_network(views, kinects, reference, pattern_size, square_size_m,
-                            intrinsics_sigma=intrinsics_sigma, progress=progress)
+                            intrinsics_sigma=intrinsics_sigma, paper_max_tried=paper_max_tried, progress=progress)
     result = calibrated_rig(rig, kinects, cal)
     if out is not None:
         save_rig(result, out)

@@ -79,7 +79,7 @@ def test_paper_rig_sensors_within_5mm_and_0p15deg_and_the_file_holds_them(paper_
 
 
 def test_uncertainty_is_honest_over_20_seeds():
-    """20 independent network calibrations (colour only: the exact method's data), 3
+    """20 independent network calibrations (colour only: the exact method's data), 2
     placements per pair: each sensor's true 6-D error within its reported 2σ (χ²₆ ≤ 12.85) for
     ≥ 90 % of the 80 sensor poses."""
     rig = paper_rig()
@@ -87,7 +87,7 @@ def test_uncertainty_is_honest_over_20_seeds():
     m2 = []
     pairs = [("K1", "K0"), ("K1", "K2"), ("K2", "K3"), ("K0", "K4")]
     for seed in range(20):
-        pl = render_placements(rig, 3, seed + 100, pairs=pairs, streams=("rgb",))
+        pl = render_placements(rig, 2, seed + 100, pairs=pairs, streams=("rgb",))
         from calib.board_network import solve_board_network
         from calib.network_calibration import detect_colour_observations
         obs = detect_colour_observations(_views(pl), B.pattern_size)
@@ -114,7 +114,7 @@ def test_ring_joint_solve_beats_the_chain_at_the_far_sensor_and_reports_the_loop
     pairs = overlap_pairs(rig)
     assert len(pairs) == 6, pairs  # the ring's six neighbours, one cycle
     for seed in range(2):
-        pl = render_placements(rig, 6, seed, pairs=pairs, streams=("rgb",))
+        pl = render_placements(rig, 4, seed, pairs=pairs, streams=("rgb",))
         views = _views(pl)
         # colour only: the paper's method needs IR and depth and is skipped with its reason
         cal = calibrate_network(views, kinects, "R0", B.pattern_size, B.square_size_m)
@@ -180,13 +180,13 @@ def test_command_line_writes_the_rig_file_and_prints_both_methods(tmp_path, caps
     rig = paper_rig()
     cap = write_network_capture(tmp_path / "cap", rig, render_placements(rig, 2, 11))
     out = tmp_path / "rig.yaml"
-    assert main(["calibrate", "network", str(cap), "--out", str(out)]) == 0
+    assert main(["calibrate", "network", str(cap), "--out", str(out), "--paper-tries", "2"]) == 0
     text = capsys.readouterr().out
     assert "paper frame error" in text and "exact error" in text and "K4" in text
     assert load_rig(out).sensor("K3").pose_covariance is not None
     # the file is not replaced without --overwrite, and stays as it was
     before = out.read_bytes()
-    assert main(["calibrate", "network", str(cap), "--out", str(out)]) == 2
+    assert main(["calibrate", "network", str(cap), "--out", str(out), "--paper-tries", "2"]) == 2
     assert "exists" in capsys.readouterr().err and out.read_bytes() == before
 
 
