@@ -1,0 +1,58 @@
+"""Time slots from the overlap graph (paper §4.4) and their timing."""
+import pytest
+
+from kinectnet.acquisition import DeviceTiming, SlotError, check_slots, slot_schedule, time_slots
+from kinectnet.network import overlap_pairs
+from scenes.paper_rig import paper_rig
+
+
+def test_paper_rig_gets_the_papers_slots():
+    rig = paper_rig()
+    edges = overlap_pairs(rig)
+    slots = time_slots(rig.names, edges)
+    assert slots == [["K0", "K2"], ["K1", "K3", "K4"]]  # "K0 and K2 ... Then, sensors K1, K3 and K4"
+    check_slots(slots, rig.names, edges)
+
+
+def test_ring_of_six_needs_two_slots_and_a_triangle_three():
+    from scenes.ring_rig import ring_rig
+    rig = ring_rig()
+    edges = overlap_pairs(rig)
+    slots = time_slots(rig.names, edges)
+    assert slots == [["R0", "R2", "R4"], ["R1", "R3", "R5"]]
+    check_slots(slots, rig.names, edges)
+    tri = time_slots(["A", "B", "C", "D"], [("A", "B"), ("B", "C"), ("C", "A")])
+    assert len(tri) == 3 and sorted(sum(tri, [])) == ["A", "B", "C", "D"]
+    check_slots(tri, ["A", "B", "C", "D"], [("A", "B"), ("B", "C"), ("C", "A")])
+
+
+@pytest.mark.parametrize("slots, match", [
+    ([["K0", "K1"], ["K2", "K3", "K4"]], r"slot 1 \['K0', 'K1'\]: sensors K0 and K1 overlap"),
+    ([["K0", "K2"], ["K1", "K3"]], r"sensors \['K4'\] are in no slot"),
+    ([["K0", "K2"], ["K1", "K3", "K4", "K0"]], r"sensor K0 is in slot 1 and in slot 2"),
+    ([["K0", "K9"], ["K1", "K3", "K4", "K2"]], r"slot 1 names sensor 'K9'"),
+])
+def test_bad_slots_name_what_is_wrong(slots, match):
+    rig = paper_rig()
+    with pytest.raises(SlotError, match=match):
+        check_slots(slots, rig.names, overlap_pairs(rig))
+
+
+def test_schedule_times_follow_the_device_model():
+    slots = [["K0", "K2"], ["K1", "K3", "K4"]]
+    fixed = DeviceTiming(start_s=(1.5, 1.5), stop_s=(1.0, 1.0), sequential=True, frames=3, fps=30.0)
+    sch = slot_schedule(slots, fixed)
+    # slot 1: two starts in turn (3 s), 0.1 s of frames, 1 s stop; slot 2: three starts (4.5 s), 0.1 s, 1 s
+    assert sch.total_s == pytest.approx(3.0 + 0.1 + 1.0 + 4.5 + 0.1 + 1.0)
+    b1, e1 = sch.capture_window(0)
+    b2, _ = sch.capture_window(1)
+    assert e1 - b1 == pytest.approx(0.1) and b2 > e1 + 1.0  # slot 2 captures only after slot 1 is off
+    par = slot_schedule(slots, DeviceTiming(start_s=(1.5, 1.5), stop_s=(1.0, 1.0), sequential=False))
+    assert par.total_s == pytest.approx(2 * (1.5 + 1 / 30 + 1.0))
+    drawn = slot_schedule(slots, DeviceTiming(), seed=3)
+    assert 2 * (2 * 1.0) + 3 * 1.0 <= drawn.total_s <= 2 * 2.0 + 3 * 2.0 + 2 * 2.0 + 2 / 30
+
+
+def test_device_timing_rejects_bad_ranges():
+    with pytest.raises(Exception, match="start_s"):
+        DeviceTiming(start_s=(2.0, 1.0))
