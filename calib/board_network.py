@@ -20,8 +20,10 @@ Uncertainty: the covariance of the estimate is ``σ² (JᵀJ)⁻¹`` at the solu
 corner noise estimated from the residuals (``RSS / (m − n)``, per camera kind), so it scales
 with what the images actually gave. It is expressed as a perturbation of each pose about its
 estimate: ``R = Exp(δr) R̂`` (δr a rotation vector in the reference frame, radians) and
-``t = t̂ + δt`` (metres, reference frame), the order (δr, δt). The uncertainty is conditional on
-the intrinsics and ``T_rgb_ir``: their errors are not in it.
+``t = t̂ + δt`` (metres, reference frame), the order (δr, δt). It is conditional on the
+intrinsics and ``T_rgb_ir`` unless the cameras' intrinsics are refined under their calibrated
+σ (``intrinsics_sigma``): then their uncertainty is in it too (priors weighted so that the
+corner noise's scale does not rescale them). ``T_rgb_ir``'s is not.
 """
 from __future__ import annotations
 
