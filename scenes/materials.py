@@ -56,3 +56,19 @@ FOAM_BOARD = Material("foam_board", nir_albedo=0.85, rgb_albedo=(0.85, 0.85, 0.8
 CONCRETE = Material("concrete", nir_albedo=0.35, rgb_albedo=(0.30, 0.29, 0.27))
 WALL_PAINT = Material("wall_paint", nir_albedo=0.70, rgb_albedo=(0.72, 0.70, 0.65))
 GREY_CARD = Material("grey_card", nir_albedo=0.45, rgb_albedo=(0.18, 0.18, 0.18))
+
+# Vehicles (scenes/vehicles.py). Automotive paints: the pigment sets the visible colour, but most
+# binders, clear coats and many pigments reflect strongly in the near-IR (solar-reflective paint
+# data put a mid blue/red at 0.4–0.6 at 830 nm, white at 0.7–0.85); the clear coat adds a gloss lobe.
+CAR_PAINT = Material("car_paint", nir_albedo=0.55, rgb_albedo=(0.10, 0.18, 0.45), specular=0.30, shininess=80.0)
+VAN_PAINT = Material("van_paint", nir_albedo=0.78, rgb_albedo=(0.80, 0.80, 0.78), specular=0.25, shininess=60.0)
+# Carbon-black filled tyre rubber absorbs in the visible and the near-IR alike (≈ 5–8 %).
+RUBBER = Material("rubber", nir_albedo=0.06, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
+# Clear soda-lime glass passes ≈ 90 % of 830 nm light (the rest is ≈ 4 % Fresnel reflection per
+# face): the Kinect gets no depth on windows. Modelled as fully transmitting in the IR.
+GLASS = Material("glass", nir_albedo=0.04, rgb_albedo=(0.05, 0.06, 0.07), specular=0.9, shininess=400.0,
+                 nir_transmission=1.0)
+# Privacy-tinted rear glass: visible transmission ≈ 20–30 %, near-IR ≈ 50–60 % (the dyes absorb
+# mainly in the visible), so the IR sees through it only in part.
+TINTED_GLASS = Material("tinted_glass", nir_albedo=0.05, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
+                        shininess=400.0, nir_transmission=0.55)
