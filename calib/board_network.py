@@ -33,14 +33,21 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from scipy.sparse import coo_matrix
+from scipy.special import erf
+from scipy.stats import chi2
 
 from calib.errors import KinectnetError
+from calib.extrinsics_rgb_ir import rotation_mean
 from calib.camera import CameraModel
 from calib.kinect import KinectModel
 from calib.transforms import R_from_rotvec, invert_T, make_T, rotation_angle_deg, rotvec_from_R
 
-__all__ = ["CAMERAS", "BoardObservation", "NetworkSolution", "NetworkGraphError", "overlap_edges",
+__all__ = ["CAMERAS", "TWO_SIGMA_CHI2_6", "BoardObservation", "NetworkSolution", "NetworkGraphError", "overlap_edges",
            "connected_components", "check_connected", "mean_pose", "solve_board_network", "pose_error_vector", "mahalanobis2"]
+
+#: χ² (6 degrees of freedom) at the probability of ±2σ in one dimension (95.45 %): a pose's true
+#: error is "within its reported 2σ" when eᵀΣ⁻¹e is below this (≈ 12.85).
+TWO_SIGMA_CHI2_6 = float(chi2.ppf(erf(2.0 / np.sqrt(2.0)), 6))
 
 #: The cameras of a Kinect a board can be seen in.
 CAMERAS = ("rgb", "ir")
@@ -195,7 +202,6 @@ def _pnp_T_ir_board(kinect: KinectModel, obs: BoardObservation, object_points: n
 
 def mean_pose(Ts: list[np.ndarray]) -> np.ndarray:
     """A robust mean of poses (M, 4, 4): the rotations' geodesic mean, the translations' median."""
-    from calib.extrinsics_rgb_ir import rotation_mean
     Ts = np.asarray(Ts)
     return make_T(rotation_mean(Ts[:, :3, :3]), np.median(Ts[:, :3, 3], axis=0))
 
@@ -229,10 +235,6 @@ def _initial_poses(kinects, observations, object_points, reference, sensors):
     T_sensor = {reference: np.eye(4)}
     T_board: dict[str, np.ndarray] = {}
 
-    def oriented(s, p):
-        T = T_s_board[(s, p)]
-        return T @ F if (s, p) in flipped else T
-
     while True:
         grew = False
         for p in placements:
@@ -241,12 +243,12 @@ def _initial_poses(kinects, observations, object_points, reference, sensors):
             seen = [s for (s, q) in T_s_board if q == p and s in T_sensor]
             if not seen:
                 continue
-            anchor = T_sensor[seen[0]] @ oriented(seen[0], p)
+            # a board not yet placed has no flipped observation: its first viewer's numbering is the anchor
+            anchor = T_sensor[seen[0]] @ T_s_board[(seen[0], p)]
             est = []
             for s in seen:
                 cands = [T_sensor[s] @ T_s_board[(s, p)], T_sensor[s] @ T_s_board[(s, p)] @ F]
                 k = _closest(anchor, cands)
-                flipped.discard((s, p))
                 if k:
                     flipped.add((s, p))
                 est.append(cands[k])

@@ -135,18 +135,28 @@ def _local_z(z: np.ndarray, uv: np.ndarray, radii: tuple[int, ...], min_pixels: 
     return out
 
 
-def _z_on_board_plane(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, margin_px: int) -> np.ndarray:
-    """z (N,) where each corner's ray meets the total-least-squares plane of the valid depth
-    pixels within ``margin_px`` of the corners' hull (NaN if fewer than 50 pixels)."""
+def _board_region_points(z: np.ndarray, uv: np.ndarray, kinect: KinectModel,
+                         margin_px: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The valid depth pixels within ``margin_px`` of the corners' convex hull: their rows,
+    columns (K,) and back-projected points (K, 3) in the IR frame (m)."""
     h, w = z.shape
     mask = np.zeros((h, w), np.uint8)
     cv2.fillConvexPoly(mask, cv2.convexHull(np.rint(uv).astype(np.int32)), 1)
     mask = cv2.dilate(mask, np.ones((2 * margin_px + 1, 2 * margin_px + 1), np.uint8)).astype(bool)
     with np.errstate(invalid="ignore"):
         v, u = np.nonzero(mask & np.isfinite(z) & (z > 0))
-    if len(v) < 50:
+    P = kinect.ir.backproject(np.stack([u, v], 1).astype(np.float64), z[v, u], undistort=True) if len(v) \
+        else np.zeros((0, 3))
+    return v, u, P
+
+
+def _z_on_board_plane(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, margin_px: int) -> np.ndarray:
+    """z (N,) where each corner's ray meets the total-least-squares plane of the valid depth
+    pixels within ``margin_px`` of the corners' hull (NaN if fewer than 50 pixels)."""
+    _, _, P = _board_region_points(z, uv, kinect, margin_px)
+    if len(P) < 50:
         return np.full(len(uv), np.nan)
-    pl = odr_plane(kinect.ir.backproject(np.stack([u, v], 1).astype(np.float64), z[v, u], undistort=True))
+    pl = odr_plane(P)
     rays = kinect.ir.backproject(np.asarray(uv, np.float64), np.ones(len(uv)), undistort=True)  # z = 1
     with np.errstate(divide="ignore", invalid="ignore"):
         return (pl.normal @ pl.centroid) / (rays @ pl.normal)
@@ -163,16 +173,9 @@ def _gate_wrong_matches(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, marg
     0.3 m of the camera centre are refused — they would contain whole rays of wrong depths); pixels further than
     max(1 cm, 4·σ_z) from it are dropped. Only a gate: each corner's depth is still its own
     local fit (:func:`_local_z`)."""
-    h, w = z.shape
-    mask = np.zeros((h, w), np.uint8)
-    cv2.fillConvexPoly(mask, cv2.convexHull(np.rint(uv).astype(np.int32)), 1)
-    mask = cv2.dilate(mask, np.ones((2 * margin_px + 1, 2 * margin_px + 1), np.uint8)).astype(bool)
-    with np.errstate(invalid="ignore"):
-        valid = mask & np.isfinite(z) & (z > 0)
-    v, u = np.nonzero(valid)
+    v, u, P = _board_region_points(z, uv, kinect, margin_px)
     if len(v) < 3:
         return z
-    P = kinect.ir.backproject(np.stack([u, v], 1).astype(np.float64), z[v, u], undistort=True)
     tol = max(0.01, 4.0 * float(kinect.depth.sigma_z_m(np.median(P[:, 2]))))
     rng = np.random.default_rng(0)
     best, best_n = None, -1

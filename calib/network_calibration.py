@@ -31,7 +31,8 @@ from calib.errors import BoardNotFoundError, ImageInputError
 from calib.external_plane import (board_points_3d, odr_plane, plane_frame_paper, relative_pose_paper_frame,
                                   relative_pose_paper_normals)
 from calib.kinect import KinectModel
-from calib.pose_chain import PairPose, chain_poses, fundamental_cycles, loop_residuals, LoopResidual
+from calib.pose_chain import (LoopResidual, PairPose, chain_poses, compose_path, fundamental_cycles, loop_residuals,
+                              spanning_tree)
 
 __all__ = ["PlacementView", "PaperPair", "NetworkCalibration", "detect_colour_observations",
            "paper_pair", "calibrate_network"]
@@ -204,7 +205,6 @@ class NetworkCalibration:
 
 def _oriented_edges(edges, sensors, reference) -> list[tuple[str, str]]:
     """Edges as (a, b) with a nearer the reference (breadth-first), so pair poses read outward."""
-    from calib.pose_chain import spanning_tree
     depth = {s: len(p) for s, p in spanning_tree(sensors, list(edges), reference).items()}
     out = []
     for a, b in edges:
@@ -268,19 +268,13 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
         paper[(a, b)] = paper_pair(va, vb, a, b, kinects, pattern_size, strict=paper_strict,
                                    square_size_m=square_size_m, max_tried=paper_max_tried)
     chain_T, chain_cov, paths = chain_poses(pairs, reference, sensors)
-    paper_chain = {}
-    for s, path in paths.items():
-        T = np.eye(4)
-        for u, v in zip(path[:-1], path[1:]):
-            pp = paper.get((u, v))
-            Tp = pp.T_frame if pp is not None else None
-            if pp is None and (v, u) in paper and paper[(v, u)].T_frame is not None:
-                Tp = np.linalg.inv(paper[(v, u)].T_frame)
-            if Tp is None:
-                T = None
-                break
-            T = T @ Tp
-        paper_chain[s] = T
+    # The paper's full-frame pair poses along the same chain (no covariance: zeros); a sensor
+    # behind a pair the paper's method could not calibrate has none.
+    paper_pairs = {k: PairPose(k[0], k[1], pp.T_frame, np.zeros((6, 6))) for k, pp in paper.items()
+                   if pp.T_frame is not None}
+    paper_chain = {s: (compose_path(paper_pairs, path)[0]
+                       if all((u, v) in paper_pairs or (v, u) in paper_pairs for u, v in zip(path[:-1], path[1:]))
+                       else None) for s, path in paths.items()}
     say(f"joint solve: {len(sensors)} sensors, {len({o.placement for o in obs})} placements")
     joint = solve_board_network(kinects, obs, P, reference, intrinsics_sigma=intrinsics_sigma)
     loops = loop_residuals(pairs, fundamental_cycles(sensors, oriented, reference))

@@ -21,7 +21,7 @@ import numpy as np
 from calib.board_network import check_connected
 from calib.transforms import invert_T, pose_error
 
-__all__ = ["PairPose", "skew", "compose", "invert_pair", "spanning_tree", "chain_poses",
+__all__ = ["PairPose", "skew", "compose", "invert_pair", "compose_path", "spanning_tree", "chain_poses",
            "fundamental_cycles", "LoopResidual", "loop_residuals"]
 
 
@@ -76,6 +76,16 @@ def _pair_between(pairs: dict[tuple[str, str], PairPose], a: str, b: str) -> Pai
     return invert_pair(pairs[(b, a)])
 
 
+def compose_path(pairs: dict[tuple[str, str], PairPose], path) -> tuple[np.ndarray, np.ndarray]:
+    """T_first_last and its covariance: the pair poses along ``path`` (names, each step a pair
+    in ``pairs`` either way round) composed in order."""
+    T, C = np.eye(4), np.zeros((6, 6))
+    for u, v in zip(path[:-1], path[1:]):
+        p = _pair_between(pairs, u, v)
+        T, C = compose(T, C, p.T_a_b, p.covariance)
+    return T, C
+
+
 def spanning_tree(nodes, edges, root: str) -> dict[str, list[str]]:
     """Breadth-first tree of the graph from ``root``: node → its path from the root
     (``[root, ..., node]``), fewest pairs first, ties by the edges' order.
@@ -124,11 +134,7 @@ def chain_poses(pairs: dict[tuple[str, str], PairPose], reference: str, nodes,
     paths = spanning_tree(nodes, edges, reference)
     T, C = {}, {}
     for s, path in paths.items():
-        Ts, Cs = np.eye(4), np.zeros((6, 6))
-        for u, v in zip(path[:-1], path[1:]):
-            p = _pair_between(pairs, u, v)
-            Ts, Cs = compose(Ts, Cs, p.T_a_b, p.covariance)
-        T[s], C[s] = Ts, Cs
+        T[s], C[s] = compose_path(pairs, path)
     return T, C, paths
 
 
@@ -167,10 +173,7 @@ class LoopResidual:
 def loop_residuals(pairs: dict[tuple[str, str], PairPose], cycles) -> list[LoopResidual]:
     out = []
     for cyc in cycles:
-        T, C = np.eye(4), np.zeros((6, 6))
-        for u, v in zip(cyc[:-1], cyc[1:]):
-            p = _pair_between(pairs, u, v)
-            T, C = compose(T, C, p.T_a_b, p.covariance)
+        T, C = compose_path(pairs, cyc)
         dt, dr = pose_error(T, np.eye(4))
         out.append(LoopResidual(tuple(cyc), 1000 * dt, dr, 1000 * float(np.sqrt(np.trace(C[3:, 3:]))),
                                 float(np.degrees(np.sqrt(np.trace(C[:3, :3]))))))

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.board_network import mahalanobis2, pose_error_vector
+from calib.board_network import TWO_SIGMA_CHI2_6, mahalanobis2, pose_error_vector
 from calib.corners import find_board_corners
 from calib.errors import KinectnetError
 from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
@@ -32,13 +32,11 @@ from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD, Checkerboard
 
 __all__ = ["NETWORK_STREAMS", "TWO_SIGMA_CHI2_6", "overlap_pairs", "RenderedPlacement", "render_placements",
+           "placement_views",
            "write_network_capture", "read_network_views", "NetworkRun", "run_network", "format_network_report",
            "calibrated_rig", "intrinsics_sigma_from_calibration"]
 
 NETWORK_STREAMS = ("ir_projector", "depth", "rgb")
-#: χ² (6 degrees of freedom) at 95.45 %, the probability of ±2σ in one dimension: a pose's true
-#: error is "within its reported 2σ" when eᵀΣ⁻¹e is below this.
-TWO_SIGMA_CHI2_6 = 12.8489
 #: Held boards are tilted up to this much (degrees) about both in-plane axes: tilt is what makes
 #: the board's orientation, and so the pair's rotation, observable at 2–3 m.
 PLACEMENT_TILT_DEG = 35.0
@@ -130,7 +128,8 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
     return out
 
 
-def _views_of(placements: list[RenderedPlacement]) -> list[PlacementView]:
+def placement_views(placements: list[RenderedPlacement]) -> list[PlacementView]:
+    """Rendered placements as the views calibration takes (with the live check's corners)."""
     return [PlacementView(s, f"{p.index:03d}", rgb=f.rgb, ir=f.ir, raw_depth=f.raw_depth, source=f"placement {p.index}",
                           rgb_corners=p.rgb_corners.get(s)) for p in placements for s, f in p.frames.items()]
 

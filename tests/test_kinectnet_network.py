@@ -23,8 +23,8 @@ PER_PAIR = 16                       # placements per pair on the paper's rig
 
 
 def _views(placements):
-    from kinectnet.network import _views_of
-    return _views_of(placements)
+    from kinectnet.network import placement_views
+    return placement_views(placements)
 
 
 @pytest.fixture(scope="module")
