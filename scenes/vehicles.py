@@ -21,11 +21,12 @@ import numpy as np
 
 from calib.errors import ModelError
 from calib.transforms import check_T
-from scenes.geometry import SceneObject, TriangleMesh
+from scenes.geometry import SceneObject, TriangleMesh, floor
+from scenes.scene import Scene
 from scenes.materials import CAR_PAINT, GLASS, RUBBER, TINTED_GLASS, VAN_PAINT, Material
 
-__all__ = ["VehicleSpec", "CAR", "VAN", "VehicleTruth", "MeshDimensions", "build_vehicle",
-           "vehicle_truth", "load_vehicle_mesh", "body_profile"]
+__all__ = ["VehicleSpec", "CAR", "VAN", "VEHICLES", "VehicleTruth", "MeshDimensions", "build_vehicle",
+           "vehicle_truth", "load_vehicle_mesh", "body_profile", "scan_scene"]
 
 # How far windows stand off the body surface (m): enough that a ray tracer in float32 never
 # confuses the pane with the paint under it, small against any measured dimension.
@@ -169,6 +170,8 @@ VAN = VehicleSpec(
     tyre_width=0.205, ground_clearance=0.170, front_overhang=1.000,
     bonnet=0.10, windshield=0.12, roof=0.74, rear_window=0.03, belt=0.52, nose=0.40, tail=0.93,
     edge_radius=0.08, side_windows=3, paint=VAN_PAINT, rear_glass=TINTED_GLASS)
+#: The built-in vehicles by name (``--vehicle car``).
+VEHICLES = {"car": CAR, "van": VAN}
 
 
 @dataclass(frozen=True)
@@ -585,3 +588,22 @@ def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None
     ext = verts.max(0) - verts.min(0)
     obj = SceneObject(name or p.stem, TriangleMesh(verts, faces), material, _check_pose(T))
     return obj, MeshDimensions(float(ext[0]), float(ext[1]), float(ext[2]))
+
+
+def scan_scene(vehicle, T_world_vehicle: np.ndarray | None = None, floor_size_m: float = 30.0) -> Scene:
+    """The scene of a vehicle scan (paper §4.4, Fig. 8): the vehicle on a concrete floor, room
+    light only (no lamps: the projectors do the work).
+
+    Parameters
+    ----------
+    vehicle : VehicleSpec or sequence of SceneObject
+        A built-in or user spec (built with :func:`build_vehicle`), or objects already built
+        (e.g. from :func:`load_vehicle_mesh`).
+    T_world_vehicle : ndarray (4, 4) or None
+        Where a spec's vehicle stands; None: the identity (the paper's layout, ``scenes.paper_rig``).
+        Ignored for objects already built.
+    floor_size_m : float
+        Side of the square floor (m), large enough to hold the vehicle and the rig.
+    """
+    objs = build_vehicle(vehicle, T_world_vehicle) if isinstance(vehicle, VehicleSpec) else list(vehicle)
+    return Scene((floor(floor_size_m),) + tuple(objs), ())
