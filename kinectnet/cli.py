@@ -2,7 +2,7 @@
 
     kinectnet doctor
     kinectnet render --rig paper --sensor K1 --views 4 --seed 0 --streams ir_lamps,depth --out DIR
-    kinectnet demo --out DIR [--quick]
+    kinectnet demo --out DIR [--quick] [--rig FILE.yaml] [--vehicle car|van|MESH] [--resume]
     kinectnet calibrate intrinsics IMAGE... --corners 8x6 --square-mm 36 --out FILE.yaml [--mode robust|paper]
     kinectnet calibrate internal CAPTURE_DIR --out OUT_DIR [--mode robust|paper] [--sensor K1 ...] [--seed S]
 
@@ -95,11 +95,30 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--overwrite", action="store_true", help="replace DIR if it exists and is not empty")
     r.set_defaults(func=_cmd_render)
 
-    m = sub.add_parser("demo", help="render the paper's rig looking at boards and summarise accuracy")
-    m.add_argument("--out", required=True, metavar="DIR", help="capture folder (with summary.md, summary.json)")
-    m.add_argument("--quick", action="store_true", help="one view per sensor instead of three")
-    m.add_argument("--seed", type=int, default=0, help="seeds board poses and noise (default: 0)")
-    m.add_argument("--overwrite", action="store_true", help="replace DIR if it exists and is not empty")
+    m = sub.add_parser("demo", help="the paper's whole experiment in simulation: calibrate, scan, fuse, measure",
+                       description="The paper's experiment (§3–4) on a simulated rig: internal calibration of every "
+                                   "sensor (Tables 1, 2), network calibration by the paper's method and the exact "
+                                   "method, a slotted capture of each vehicle, fusion in the reference's frame, the "
+                                   "vehicle measured (Table 3, truth beside estimate and the paper's figures). "
+                                   "Writes calibration files, <vehicle>.ply, results.json and report.md (with "
+                                   "pictures) to --out.")
+    m.add_argument("--out", required=True, metavar="DIR", help="the run's folder")
+    m.add_argument("--quick", action="store_true",
+                   help="fewer views (16 per sensor, 3 placements per pair, no mesh): about 2–3 minutes")
+    m.add_argument("--rig", default="paper", help="'paper' (built in), 'ring', or a rig YAML file (default: paper)")
+    m.add_argument("--vehicle", action="append", metavar="NAME|FILE",
+                   help="car, van (the paper's) or a mesh file (OBJ/PLY/GLB/STL, x along the length, z up, metres); "
+                        "repeat for several (default: car and van)")
+    m.add_argument("--seed", type=int, default=0, help="seeds every render and random choice (default: 0)")
+    m.add_argument("--internal-views", type=_positive_int, metavar="N",
+                   help="board views per sensor for the internal calibration (default: 100; 16 with --quick)")
+    m.add_argument("--per-pair", type=_positive_int, metavar="N",
+                   help="board placements per overlapping pair (default: 16; 3 with --quick)")
+    m.add_argument("--no-icp", action="store_true", help="skip the ICP refinement")
+    m.add_argument("--no-mesh", action="store_true", help="skip the TSDF mesh")
+    m.add_argument("--overwrite", action="store_true", help="replace an earlier run in DIR")
+    m.add_argument("--resume", action="store_true",
+                   help="finish an interrupted run in DIR (same settings), reusing the stages it finished")
     m.set_defaults(func=_cmd_demo)
 
     c = sub.add_parser("calibrate", help="calibrate cameras and Kinects from images (paper §3.1)",
@@ -290,23 +309,46 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from kinectnet.demo import format_table, run_demo
+    import dataclasses
 
-    bar = None
+    from kinectnet.experiment import FULL, QUICK, run_experiment
+    from kinectnet.experiment_report import format_tables
 
-    def progress(done, total):
-        nonlocal bar
-        if bar is None:
-            bar = _progress_bar(total, "demo")
-        bar.update(1)
+    settings = QUICK if args.quick else FULL
+    changes = {"seed": args.seed}
+    if args.internal_views:
+        changes["internal_views"] = args.internal_views
+    if args.per_pair:
+        changes["per_pair"] = args.per_pair
+    if args.no_icp:
+        changes["icp"] = False
+    if args.no_mesh:
+        changes["mesh"] = False
+    settings = dataclasses.replace(settings, **changes)
+    bars = {}
+
+    def progress(p):
+        if p.total:
+            bar = bars.get(p.stage)
+            if bar is None:
+                bar = bars[p.stage] = _progress_bar(p.total, p.stage, unit="step")
+            bar.n = p.done
+            bar.set_postfix_str(p.message, refresh=True)
+            if p.done >= p.total:
+                bar.close()
+        elif p.message:
+            print(f"demo: {p.stage}: {p.message}", file=sys.stderr, flush=True)
 
     try:
-        result = run_demo(args.out, quick=args.quick, overwrite=args.overwrite, seed=args.seed, progress=progress)
+        result = run_experiment(args.out, rig=args.rig, vehicles=args.vehicle or ("car", "van"), settings=settings,
+                                overwrite=args.overwrite, resume=args.resume, progress=progress)
     finally:
-        if bar is not None:
+        for bar in bars.values():
             bar.close()
-    print(format_table(result))
-    print(f"wrote {args.out} (capture folder, summary.md, summary.json) in {result.total_s:.1f} s")
+    print(format_tables(result.results))
+    reused = f" ({len(result.stages_reused)} stages reused from the earlier run)" if result.stages_reused else ""
+    print(f"wrote {args.out} (report.md, results.json, calibration/, "
+          f"{', '.join(v + '.ply' for v in result.results['vehicles'])}) in {result.seconds:.1f} s{reused}")
     return 0
 
 
@@ -358,5 +400,5 @@ def main(argv=None) -> int:
         print(f"kinectnet: error: {' '.join(str(e).split())}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print("kinectnet: interrupted; no output folder was written", file=sys.stderr)
+        print("kinectnet: interrupted; outputs already finished are intact (nothing half-written)", file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -1,0 +1,328 @@
+"""The paper's whole experiment (§3–4) on a rig, in simulation: what ``make demo`` runs.
+
+Stages, in order, each writing its own outputs into the run's folder atomically and recording
+itself in ``stages.json`` when done (so a run interrupted half-way leaves every finished stage's
+outputs intact and readable, nothing half-written, and ``--resume`` goes on from there):
+
+1. ``internal_capture`` — per sensor, lamp-lit IR + colour views of the 9×7 board (§3.1.1);
+2. ``internal_calibration`` — ``kinectnet calibrate internal`` on them: Tables 1 and 2;
+3. ``network_capture`` — board placements in every overlap of the rig's overlap graph (§4.3);
+4. ``network_calibration`` — both methods (the paper's best-fit plane §3.2; the exact bundle
+   adjustment), every sensor's pose in the reference's frame;
+5. ``scan_<vehicle>`` — the vehicle captured slot by slot (§4.4), and once with every projector
+   on to measure the interference the slots avoid;
+6. ``fusion_<vehicle>`` — each method's calibration applied to the slotted capture (Eqs. 2–8,
+   merged in the reference's frame, no filtering), optional ICP and TSDF mesh, the vehicle
+   measured: Table 3;
+7. ``report`` — ``results.json``, ``report.md`` and its pictures.
+
+Layout of the folder::
+
+    stages.json                      which stages are done, with their times
+    capture/internal/ network/ scan_<v>/ scan_<v>_all_on/     capture folders (hardware.capture_folder)
+    calibration/internal/            <S>.yaml … internal_report.{md,json}  (kinectnet calibrate internal)
+    calibration/rig_exact.yaml       the exact method's rig (poses with covariance)
+    calibration/rig_paper.yaml       the paper method's rig (poses along the paper's chain)
+    calibration/network.json         both methods' figures
+    <v>.ply  <v>_paper.ply  [<v>_mesh.ply]   fused clouds (exact, paper), optional mesh
+    scan_<v>.json  fusion_<v>.json   per-stage figures
+    figures/*.png  report.md  results.json
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from calib.atomic import atomic_write_text, ensure_writable_dir
+from calib.errors import KinectnetError, ModelError, OutputError
+from calib.rig import Rig
+
+__all__ = ["ExperimentSettings", "FULL", "QUICK", "VehicleChoice", "resolve_vehicle", "Progress",
+           "ExperimentError", "VehicleNotVisibleError", "run_experiment", "STAGES_FILE"]
+
+STAGES_FILE = "stages.json"
+
+
+class ExperimentError(KinectnetError):
+    """The experiment cannot run as asked (names the stage, the sensor or the vehicle)."""
+
+
+class VehicleNotVisibleError(ExperimentError):
+    """No sensor of the rig sees the vehicle within its working range."""
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """How big a run is.
+
+    Parameters
+    ----------
+    internal_views : int
+        Board views per sensor for the internal calibration (the paper: 100).
+    per_pair : int
+        Board placements per overlapping pair for the network calibration.
+    paper_tries : int
+        Placements per pair the paper's method tries (it uses up to 5).
+    seed : int
+        Seeds every render and every random choice.
+    icp, mesh : bool
+        Run the optional ICP refinement / TSDF mesh on the exact method's fusion.
+    keep_internal_capture : bool
+        Keep the internal calibration's capture folder (≈ 1 MB per view) after calibrating.
+    """
+
+    internal_views: int = 100
+    per_pair: int = 16
+    paper_tries: int = 10
+    seed: int = 0
+    icp: bool = True
+    mesh: bool = True
+    keep_internal_capture: bool = False
+
+    def __post_init__(self):
+        for k in ("internal_views", "per_pair", "paper_tries"):
+            v = getattr(self, k)
+            if int(v) != v or v < 1:
+                raise ModelError(f"experiment settings: {k} must be a positive integer, found {v!r}")
+        if self.internal_views < 12:
+            raise ModelError(f"experiment settings: internal_views must be ≥ 12 (the robust internal "
+                             f"calibration's minimum, with margin for views it rejects), found {self.internal_views}")
+
+
+FULL = ExperimentSettings()
+QUICK = ExperimentSettings(internal_views=16, per_pair=3, paper_tries=3, mesh=False)
+
+
+@dataclass(frozen=True)
+class VehicleChoice:
+    """A vehicle to scan.
+
+    name : str                      output names (``<name>.ply``)
+    objects : tuple of SceneObject  in the world (standing on the floor)
+    truth : dict                    true dimensions, mm: ``height``, ``length``, ``wheelbase``
+                                    (None where unknown, e.g. a loaded mesh's wheelbase)
+    source : str                    ``built-in`` or the mesh file
+    """
+
+    name: str
+    objects: tuple
+    truth: dict
+    source: str
+
+
+def resolve_vehicle(choice: str) -> VehicleChoice:
+    """``car`` / ``van`` (the paper's, Table 3) or a mesh file (OBJ/PLY/GLB/STL: x along the
+    length, z up, metres), placed centred on the rig's origin with its lowest point on the floor.
+
+    Raises
+    ------
+    ModelError
+        Unknown name that is not a file, or an unreadable mesh (names it).
+    """
+    from scenes.vehicles import VEHICLES, build_vehicle, load_vehicle_mesh, vehicle_truth
+    if choice in VEHICLES:
+        spec = VEHICLES[choice]
+        t = vehicle_truth(spec)
+        return VehicleChoice(choice, tuple(build_vehicle(spec)),
+                             {"height": t.height_mm, "length": t.length_mm, "wheelbase": t.wheelbase_mm}, "built-in")
+    p = Path(choice)
+    if not p.exists() and p.suffix == "":
+        raise ModelError(f"unknown vehicle '{choice}': expected one of {sorted(VEHICLES)} or a mesh file "
+                         f"(OBJ/PLY/GLB/STL)")
+    obj, dims = load_vehicle_mesh(p)
+    V = np.asarray(obj.shape.vertices)
+    lo, hi = V.min(0), V.max(0)
+    from calib.transforms import make_T
+    T = make_T(np.eye(3), [-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    return VehicleChoice(p.stem, (obj.moved(T),),
+                         {"height": dims.height_m * 1000, "length": dims.length_m * 1000, "wheelbase": None}, str(p))
+
+
+@dataclass(frozen=True)
+class Progress:
+    """One progress report: ``stage`` with ``done`` of ``total`` steps (total 0: a message)."""
+
+    stage: str
+    done: int
+    total: int
+    message: str = ""
+
+
+# --- the folder and its stages ------------------------------------------------------------------
+class _Stages:
+    """``stages.json``: the stages done, their seconds and the settings they were made with."""
+
+    def __init__(self, out: Path, meta: dict):
+        self.path = out / STAGES_FILE
+        self.meta = meta
+        self.done: dict = {}
+        if self.path.is_file():
+            try:
+                data = json.loads(self.path.read_text())
+            except (OSError, ValueError) as e:
+                raise OutputError(f"{self.path}: cannot read the stages of the earlier run ({e}); "
+                                  f"run with --overwrite to start again") from e
+            if data.get("meta") != meta:
+                raise OutputError(f"{out}: the earlier run was made with other settings "
+                                  f"({data.get('meta')}, now {meta}); run with --overwrite to start again")
+            self.done = data.get("done", {})
+
+    def is_done(self, stage: str) -> bool:
+        return stage in self.done
+
+    def mark(self, stage: str, seconds: float) -> None:
+        self.done[stage] = {"seconds": round(seconds, 2)}
+        atomic_write_text(self.path, json.dumps({"kinectnet_experiment": 1, "meta": self.meta,
+                                                 "done": self.done}, indent=2) + "\n")
+
+
+def _prepare_out(out: Path, overwrite: bool, resume: bool) -> None:
+    """Check the output folder before any work (nothing is removed unless ``overwrite``)."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output {out} is a file, expected a folder")
+    if out.is_dir() and any(out.iterdir()):
+        # ours: an experiment's folder, or a capture folder (what ``demo`` wrote before it ran the
+        # whole experiment)
+        ours = (out / STAGES_FILE).is_file() or (out / "frames.yaml").is_file()
+        if resume:
+            if not (out / STAGES_FILE).is_file():
+                raise OutputError(f"--resume: {out} holds no {STAGES_FILE} of an earlier run")
+            return
+        if not overwrite:
+            raise OutputError(f"output folder {out} exists and is not empty; pass --overwrite to replace it "
+                              f"or --resume to finish an interrupted run")
+        if not ours:
+            raise OutputError(f"--overwrite: {out} is not a kinectnet experiment folder (no {STAGES_FILE}); "
+                              f"refusing to delete it")
+        for child in out.iterdir():
+            shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
+    ensure_writable_dir(out)
+
+
+def _write_json(path: Path, doc) -> Path:
+    return atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n")
+
+
+def _json_default(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    raise TypeError(f"not JSON: {type(v).__name__}")
+
+
+def _read_json(path: Path) -> dict:
+    return json.loads(path.read_text())
+
+
+# --- checks before any work ---------------------------------------------------------------------
+def check_vehicle_visible(rig: Rig, vehicle: VehicleChoice, range_m=(0.5, 4.0)) -> dict:
+    """Pixels of each sensor's IR camera that see the vehicle within ``range_m`` (z, m).
+
+    Raises
+    ------
+    VehicleNotVisibleError
+        No sensor sees any of it (names the vehicle, each sensor and the nearest z it would see).
+    """
+    from scenes.scene import Scene
+    from sim.renderer import KinectRenderer
+    scene = Scene(tuple(vehicle.objects), ())
+    seen, nearest = {}, {}
+    for s in rig.names:
+        z = KinectRenderer(rig.kinect(s), name=s).true_z(scene, rig.T_world_sensor(s))
+        with np.errstate(invalid="ignore"):
+            seen[s] = int(np.sum((z >= range_m[0]) & (z <= range_m[1])))
+        nearest[s] = float(np.nanmin(z)) if np.isfinite(z).any() else None
+    if not any(seen.values()):
+        what = ", ".join(f"{s}: " + ("nothing of it in view" if nearest[s] is None else f"nearest {nearest[s]:.2f} m")
+                         for s in rig.names)
+        raise VehicleNotVisibleError(
+            f"vehicle '{vehicle.name}': no sensor of rig '{rig.name}' sees it within {range_m[0]:g}–{range_m[1]:g} m "
+            f"({what}); place the vehicle in front of the rig (world origin, length along x) or use a rig that "
+            f"looks at it")
+    return seen
+
+
+# --- the run --------------------------------------------------------------------------------------
+@dataclass
+class ExperimentResult:
+    out: Path
+    results: dict
+    seconds: float
+    stages_run: list = field(default_factory=list)
+    stages_reused: list = field(default_factory=list)
+
+
+def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: ExperimentSettings = FULL,
+                   overwrite: bool = False, resume: bool = False,
+                   progress: Callable[[Progress], None] | None = None) -> ExperimentResult:
+    """Run the whole experiment into ``out`` (see the module docstring).
+
+    Parameters
+    ----------
+    out : str or Path
+        The run's folder.
+    rig : str or Path or Rig
+        ``paper`` (built in), ``ring``, a rig YAML file, or a Rig.
+    vehicles : sequence of str
+        ``car``, ``van`` or mesh files.
+    settings : ExperimentSettings
+    overwrite : bool
+        Replace an earlier run's folder.
+    resume : bool
+        Go on with an interrupted run in ``out`` (same settings), reusing its finished stages.
+    progress : callable, optional
+        Receives :class:`Progress` reports.
+
+    Raises
+    ------
+    OutputError, VehicleNotVisibleError, ExperimentError, and the errors of each stage.
+    """
+    from kinectnet import experiment_stages as st
+    from scenes.rigs import get_rig
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    rig_obj = rig if isinstance(rig, Rig) else get_rig(rig)
+    if not vehicles:
+        raise ModelError("no vehicle to scan: give at least one of car, van or a mesh file")
+    chosen = [resolve_vehicle(v) for v in dict.fromkeys(vehicles)]
+    names = [v.name for v in chosen]
+    if len(set(names)) != len(names):
+        raise ModelError(f"two vehicles share the name {sorted({n for n in names if names.count(n) > 1})}; "
+                         f"rename the mesh files")
+    for v in chosen:  # before anything is written or rendered
+        check_vehicle_visible(rig_obj, v)
+    _prepare_out(out, overwrite, resume)
+    meta = {"rig": rig_obj.name, "vehicles": names, "settings": asdict(settings)}
+    stages = _Stages(out, meta)
+    note = progress or (lambda p: None)
+    ctx = st.Context(out, rig_obj, settings, chosen, note)
+    run, reused = [], []
+    plan = [("internal_capture", st.internal_capture), ("internal_calibration", st.internal_calibration),
+            ("network_capture", st.network_capture), ("network_calibration", st.network_calibration)]
+    for v in chosen:
+        plan += [(f"scan_{v.name}", lambda c, v=v: st.scan(c, v)), (f"fusion_{v.name}", lambda c, v=v: st.fusion(c, v))]
+    plan.append(("report", st.report))
+    for name, fn in plan:
+        if stages.is_done(name) and name != "report":
+            reused.append(name)
+            note(Progress(name, 1, 1, "done in an earlier run; reused"))
+            continue
+        ts = time.perf_counter()
+        note(Progress(name, 0, 0, "starting"))
+        if name == "report":
+            ctx.stage_seconds = {k: d["seconds"] for k, d in stages.done.items()}
+            ctx.total_seconds = time.perf_counter() - t0 + sum(
+                d["seconds"] for k, d in stages.done.items() if k in reused)
+        fn(ctx)
+        stages.mark(name, time.perf_counter() - ts)
+        run.append(name)
+    results = _read_json(out / "results.json")
+    return ExperimentResult(out, results, time.perf_counter() - t0, run, reused)

@@ -1,0 +1,248 @@
+"""The experiment's report: ``results.json`` (every number of Tables 1–3 and the rest),
+``report.md`` with its pictures, and the plain-text tables the command line prints.
+
+Everything here is read back from the files the stages wrote, so the report of a resumed run is
+the report of the whole run.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["PAPER_TABLE3", "build_results", "write_report", "format_tables", "table3_text"]
+
+#: The paper's Table 3 (real Kinects): actual and model (mm), error (%).
+PAPER_TABLE3 = {
+    "car": {"height": (1460, 1471, 0.75), "length": (4300, 4391, 2.11), "wheelbase": (2550, 2603, 2.07)},
+    "van": {"height": (1748, 1764, 0.91), "length": (5093, 5206, 2.21), "wheelbase": (3030, 3101, 2.34)},
+}
+DIMENSIONS = ("height", "length", "wheelbase")
+#: The issue's bounds for the exact method (% of the true dimension).
+EXACT_GOALS_PCT = {"height": 0.3, "length": 0.5, "wheelbase": 0.5}
+
+
+def _load(path: Path):
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _paper_table1() -> dict:
+    from scenes.paper_rig import TABLE1_IR, TABLE1_RGB
+    return {s: {"ir": TABLE1_IR[s][4], "rgb": TABLE1_RGB[s][4]} for s in TABLE1_IR}
+
+
+def build_results(ctx) -> dict:
+    """Every number of the run as one JSON-safe dict (``results.json``)."""
+    from dataclasses import asdict
+    internal = _load(ctx.internal_dir / "internal_report.json") or {"sensors": []}
+    paper_rms = _paper_table1() if ctx.rig.name == "paper" else {}
+    table1, table2 = {}, {}
+    for s in internal["sensors"]:
+        name = s["sensor"]
+        table1[name] = {}
+        for cam in ("ir", "rgb"):
+            c = s[cam]
+            keep = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+            table1[name][cam] = {
+                "estimate": {k: c["estimate"][k] for k in keep},
+                "truth": None if c["truth"] is None else {k: c["truth"][k] for k in keep},
+                "error": None if c["errors"] is None else {k: c["errors"].get(k) for k in keep if k in c["errors"]},
+                "rms_px": c["rms_px"], "views_used": len(c["views_used"]),
+                "paper_rms_px": paper_rms.get(name, {}).get(cam)}
+        t = s["T_rgb_ir"]
+        table2[name] = {"estimate": t["estimate"]["table2"], "truth": t["truth"] and t["truth"]["table2"],
+                        "error": t["errors"] and t["errors"]["table2"],
+                        "error_mm_deg": t["errors"] and t["errors"]["final"]}
+    table3, surface, icp, interference, glass, mesh, schedule, fused = {}, {}, {}, {}, {}, {}, {}, {}
+    for v in ctx.vehicles:
+        f = _load(ctx.out / f"fusion_{v.name}.json") or {}
+        for method, m in f.get("methods", {}).items():
+            table3.setdefault(method, {})[v.name] = {d: m["dimensions"][d] for d in DIMENSIONS}
+            fused.setdefault(method, {})[v.name] = {k: m[k] for k in ("ply", "points", "sensors", "sensors_missing")}
+        surface[v.name] = f.get("surface")
+        icp[v.name] = f.get("icp")
+        mesh[v.name] = f.get("mesh")
+        sc = _load(ctx.out / f"scan_{v.name}.json") or {}
+        interference[v.name] = sc.get("interference")
+        glass[v.name] = sc.get("glass")
+        schedule[v.name] = sc.get("schedule")
+    return {
+        "kinectnet_results": 1,
+        "rig": ctx.rig.name, "reference": ctx.rig.reference,
+        "vehicles": {v.name: {"source": v.source, "truth_mm": v.truth} for v in ctx.vehicles},
+        "settings": asdict(ctx.settings),
+        "seconds": ctx.total_seconds, "stage_seconds": ctx.stage_seconds,
+        "table1": table1, "table2": table2,
+        "network": _load(ctx.network_json),
+        "table3": table3,
+        "paper_table3": {v: {d: dict(zip(("truth_mm", "model_mm", "error_pct"), x)) for d, x in dims.items()}
+                         for v, dims in PAPER_TABLE3.items()},
+        "exact_goals_pct": EXACT_GOALS_PCT,
+        "fused": fused, "surface": surface, "icp": icp, "mesh": mesh,
+        "interference": interference, "glass": glass, "schedule": schedule,
+    }
+
+
+# --- text ----------------------------------------------------------------------------------------
+def _n(v, digits=1, sign=False) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:+.{digits}f}" if sign else f"{v:.{digits}f}"
+
+
+def _grid(header: list[str], rows: list[list[str]]) -> list[str]:
+    w = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
+    line = lambda r: "  ".join(c.ljust(w[i]) if i == 0 else c.rjust(w[i]) for i, c in enumerate(r))  # noqa: E731
+    return [line(header), "  ".join("-" * x for x in w)] + [line(r) for r in rows]
+
+
+def table1_text(res: dict) -> list[str]:
+    out = []
+    for cam, label in (("ir", "IR"), ("rgb", "RGB")):
+        rows = []
+        for s, t in res["table1"].items():
+            c = t[cam]
+            e, tr = c["estimate"], c["truth"] or {}
+            er = c["error"] or {}
+            rows.append([s] + [f"{_n(e[k], 1)} ({_n(er.get(k), 2, True)})" for k in ("fx", "fy", "cx", "cy")]
+                        + [_n(c["rms_px"], 3), _n(c["paper_rms_px"], 3)])
+        out += [f"Table 1 — {label} camera intrinsics (px): estimate (error against the truth)"]
+        out += _grid(["sensor", "f_x", "f_y", "O_x", "O_y", "RMS px", "paper RMS px"], rows) + [""]
+    return out
+
+
+def table2_text(res: dict) -> list[str]:
+    rows = []
+    for s, t in res["table2"].items():
+        e, er = t["estimate"], t["error"] or {}
+        rows.append([s] + [f"{_n(e[k], 3 if k.endswith('cm') else 4)} ({_n(er.get(k), 3 if k.endswith('cm') else 4, True)})"
+                           for k in ("Tx_cm", "Ty_cm", "Tz_cm", "Rx_deg", "Ry_deg", "Rz_deg")]
+                    + [_n((t["error_mm_deg"] or {}).get("translation_mm"), 2)])
+    return (["Table 2 — RGB↔IR extrinsics: estimate (error), translation cm, rotation degrees"]
+            + _grid(["sensor", "T_x", "T_y", "T_z", "R_x", "R_y", "R_z", "|Δt| mm"], rows) + [""])
+
+
+def network_text(res: dict) -> list[str]:
+    net = res.get("network")
+    if not net:
+        return []
+    rows = []
+    for s, d in net["sensors"].items():
+        ex, pa = d["exact"], d["paper"]
+        rows.append([s, f"{_n(ex['translation_mm'], 2)} mm {_n(ex['rotation_deg'], 3)}°",
+                     f"{_n(ex['sigma_mm'], 2)} mm", f"{_n(pa['translation_mm'], 1)} mm {_n(pa['rotation_deg'], 2)}°",
+                     d["chain"]])
+    return ([f"Network calibration — every sensor's pose in {net['reference']}'s frame, error against the truth"]
+            + _grid(["sensor", "exact method", "exact 1σ", "paper's method", "chain"], rows) + [""])
+
+
+def table3_text(res: dict) -> list[str]:
+    out = ["Table 3 — reconstruction compared with the truth (mm; error %)"]
+    vehicles = list(res["vehicles"])
+    header = ["", *[f"{v} {d}" for v in vehicles for d in DIMENSIONS]]
+    rows = [["truth"] + [_n(res["vehicles"][v]["truth_mm"].get(d), 0) for v in vehicles for d in DIMENSIONS]]
+    for method in ("exact", "exact_icp", "paper"):
+        t = res["table3"].get(method)
+        if not t:
+            continue
+        label = {"exact": "exact method", "exact_icp": "exact + ICP", "paper": "paper's method"}[method]
+        rows.append([f"{label}: model"] + [_n(t.get(v, {}).get(d, {}).get("model_mm"), 1) for v in vehicles for d in DIMENSIONS])
+        rows.append([f"{label}: error %"] + [_n(t.get(v, {}).get(d, {}).get("error_pct"), 2) for v in vehicles for d in DIMENSIONS])
+    pt = res["paper_table3"]
+    rows.append(["paper (real Kinects): model"] + [_n(pt[v][d]["model_mm"], 0) if v in pt else "—" for v in vehicles for d in DIMENSIONS])
+    rows.append(["paper (real Kinects): error %"] + [_n(pt[v][d]["error_pct"], 2) if v in pt else "—" for v in vehicles for d in DIMENSIONS])
+    return out + _grid(header, rows) + [""]
+
+
+def extras_text(res: dict) -> list[str]:
+    out = []
+    for v in res["vehicles"]:
+        i = res["interference"].get(v) or {}
+        g = res["glass"].get(v) or {}
+        s = res["surface"].get(v) or {}
+        c = res["icp"].get(v) or {}
+        bits = []
+        if i:
+            bits.append(f"depth lost in overlaps: all projectors on {_n(100 * i.get('all_on_lost_fraction', float('nan')), 1)} %, "
+                        f"slotted {_n(100 * i.get('slotted_lost_fraction', float('nan')), 2)} %")
+        if g:
+            bits.append("depth on " + ", ".join(f"{k} {_n(100 * x, 1)} %" for k, x in g.items() if x is not None))
+        if s:
+            bits.append(f"body points within 3σ(z) of the true surface {_n(100 * s.get('within_3sigma_fraction', float('nan')), 1)} %")
+        if c:
+            bits.append(f"ICP: {c.get('verdict', '—')}")
+        if bits:
+            out.append(f"{v}: " + "; ".join(bits))
+    return out + ([""] if out else [])
+
+
+def format_tables(res: dict) -> str:
+    """Tables 1, 2, the network and Table 3, as the command line prints them."""
+    return "\n".join(table1_text(res) + table2_text(res) + network_text(res) + table3_text(res) + extras_text(res))
+
+
+# --- Markdown + pictures ---------------------------------------------------------------------------
+def _pictures(ctx, res: dict) -> dict:
+    """Draw the rig from above and the reprojection errors (the per-vehicle pictures are drawn
+    by the fusion stage); returns name → relative path."""
+    from kinectnet import figures
+    from kinectnet.network import overlap_pairs
+    from kinectnet.acquisition import time_slots
+    pics = {}
+    pairs = overlap_pairs(ctx.rig)
+    slots = time_slots(ctx.rig.names, pairs)
+    outline = None
+    for v in ctx.vehicles:
+        V = np.concatenate([np.asarray(o.shape.vertices) @ o.T_world_obj[:3, :3].T + o.T_world_obj[:3, 3]
+                            for o in v.objects if hasattr(o.shape, "vertices")])
+        lo, hi = V[:, :2].min(0), V[:, :2].max(0)
+        outline = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        break
+    pics["rig"] = figures.rig_from_above(ctx.rig, ctx.figures / "rig_from_above.png", pairs=pairs, slots=slots,
+                                         outline_xy=outline)
+    rms = {s: {cam: t[cam]["rms_px"] for cam in ("ir", "rgb")} for s, t in res["table1"].items()}
+    if rms:
+        paper = {s: {cam: t[cam]["paper_rms_px"] for cam in ("ir", "rgb")} for s, t in res["table1"].items()}
+        pics["reprojection"] = figures.reprojection_errors(rms, ctx.figures / "reprojection_errors.png",
+                                                           paper if any(p["ir"] for p in paper.values()) else None)
+    return {k: str(p.relative_to(ctx.out)) for k, p in pics.items()}
+
+
+def _md_block(lines: list[str]) -> str:
+    return "```\n" + "\n".join(lines) + "\n```"
+
+
+def write_report(ctx) -> None:
+    """Write ``results.json`` and ``report.md`` (with the rig and reprojection pictures)."""
+    from kinectnet.experiment import _write_json
+    from calib.atomic import atomic_write_text
+    res = build_results(ctx)
+    pics = _pictures(ctx, res)
+    res["figures"] = pics | {f"{v.name}_{k}": f"figures/{v.name}_{k}.png" for v in ctx.vehicles
+                             for k in ("fused", "measurement") if (ctx.figures / f"{v.name}_{k}.png").is_file()}
+    _write_json(ctx.out / "results.json", res)
+    md = [f"# kinectnet: the paper's experiment in simulation", "",
+          f"Rig `{res['rig']}` (reference {res['reference']}), vehicles {', '.join(res['vehicles'])}; "
+          f"{ctx.settings.internal_views} board views per sensor for the internal calibration, "
+          f"{ctx.settings.per_pair} placements per overlapping pair for the network calibration, seed "
+          f"{ctx.settings.seed}. Whole run: {_n(res['seconds'], 0)} s "
+          f"({', '.join(f'{k} {v:.0f} s' for k, v in res['stage_seconds'].items())}).", "",
+          "## The rig", "", f"![rig from above]({pics['rig']})", "",
+          "Fields of view within the paper's working range (0.8–3 m), coloured by time slot; dashed: the "
+          "pairs calibrated (the overlap graph).", "",
+          "## Internal calibration (paper Tables 1 and 2)", "", _md_block(table1_text(res) + table2_text(res)), ""]
+    if "reprojection" in pics:
+        md += [f"![reprojection errors]({pics['reprojection']})", ""]
+    md += ["## Network calibration", "", _md_block(network_text(res)), "",
+           "## The vehicles (paper Table 3)", "", _md_block(table3_text(res) + extras_text(res)), ""]
+    for v in ctx.vehicles:
+        for k, title in (("fused", "fused cloud, six views (as the paper's Fig. 9)"), ("measurement", "measurement")):
+            rel = res["figures"].get(f"{v.name}_{k}")
+            if rel:
+                md += [f"### {v.name}: {title}", "", f"![{v.name} {k}]({rel})", ""]
+    md += ["Files: `results.json` (every number above), `calibration/` (Kinect and rig calibration files), "
+           + ", ".join(f"`{v.name}.ply`" for v in ctx.vehicles) + " (exact method) and `*_paper.ply` (paper's method), "
+           "`capture/` (the rendered captures, readable by `kinectnet calibrate`).", ""]
+    atomic_write_text(ctx.out / "report.md", "\n".join(md))

@@ -1,0 +1,210 @@
+"""The stages of :func:`kinectnet.experiment.run_experiment`, one function each.
+
+Every stage reads what earlier stages wrote (from disk, so a resumed run and a fresh one do the
+same), writes its outputs atomically, and returns nothing; :mod:`kinectnet.experiment` records
+it as done.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from calib.errors import KinectnetError
+from calib.rig import Rig, RigSensor
+from calib.transforms import invert_T
+
+__all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
+           "scan", "fusion", "report", "pose_errors"]
+
+
+@dataclass
+class Context:
+    """What every stage needs: the folder, the true rig, the settings, the vehicles, progress."""
+
+    out: Path
+    rig: Rig
+    settings: object
+    vehicles: list
+    note: Callable
+    stage_seconds: dict = field(default_factory=dict)
+    total_seconds: float = float("nan")
+
+    # the folder's parts
+    @property
+    def internal_capture_dir(self) -> Path:
+        return self.out / "capture" / "internal"
+
+    @property
+    def internal_dir(self) -> Path:
+        return self.out / "calibration" / "internal"
+
+    @property
+    def network_capture_dir(self) -> Path:
+        return self.out / "capture" / "network"
+
+    def rig_file(self, method: str) -> Path:
+        return self.out / "calibration" / f"rig_{method}.yaml"
+
+    @property
+    def network_json(self) -> Path:
+        return self.out / "calibration" / "network.json"
+
+    def scan_dir(self, vehicle: str, all_on: bool = False) -> Path:
+        return self.out / "capture" / (f"scan_{vehicle}_all_on" if all_on else f"scan_{vehicle}")
+
+    @property
+    def figures(self) -> Path:
+        return self.out / "figures"
+
+    def progress(self, stage: str, message: str = "", done: int = 0, total: int = 0) -> None:
+        from kinectnet.experiment import Progress
+        self.note(Progress(stage, done, total, message))
+
+
+def _write_json(path: Path, doc) -> Path:
+    from kinectnet.experiment import _write_json as w
+    return w(path, doc)
+
+
+def pose_errors(T, T_true) -> dict:
+    """{"translation_mm", "rotation_deg"} of an estimated pose against the truth (None: no estimate)."""
+    from calib.evaluation import pose_error
+    if T is None:
+        return {"translation_mm": None, "rotation_deg": None}
+    dt, dr = pose_error(T, T_true)
+    return {"translation_mm": 1000 * float(dt), "rotation_deg": float(dr)}
+
+
+# --- 1–2: internal calibration -------------------------------------------------------------------
+def internal_capture(ctx: Context) -> None:
+    """Lamp-lit IR and colour views of the board, per sensor (what ``kinectnet render --streams
+    ir_lamps,rgb`` writes); true z left out (internal calibration does not use it)."""
+    from hardware.capture_folder import CaptureWriter
+    from kinectnet.scenarios import BoardScenario, ShotRenderer, plan_shots
+
+    scenario = BoardScenario()
+    shots = plan_shots(ctx.rig, ctx.rig.names, ctx.settings.internal_views, ctx.settings.seed, ("ir_lamps", "rgb"),
+                       scenario)
+    renderer = ShotRenderer(ctx.rig)
+    with CaptureWriter(ctx.internal_capture_dir, ctx.rig, overwrite=True, scene=scenario.describe()) as w:
+        for i, shot in enumerate(shots):
+            frame, _ = renderer.render(shot)
+            w.add_kinect_frame(dataclasses.replace(frame, z_true=None), seed=shot.seed, view=shot.view,
+                               board=shot.board, T_world_board=shot.T_world_board)
+            ctx.progress("internal_capture", f"{shot.sensor} view {shot.view + 1}", i + 1, len(shots))
+
+
+def internal_calibration(ctx: Context) -> None:
+    """``kinectnet calibrate internal`` on the internal capture (robust mode)."""
+    from kinectnet.calibrate import run_internal
+    run_internal(ctx.internal_capture_dir, ctx.internal_dir, seed=ctx.settings.seed, overwrite=True,
+                 progress=lambda m: ctx.progress("internal_calibration", m))
+    if not ctx.settings.keep_internal_capture:
+        shutil.rmtree(ctx.internal_capture_dir, ignore_errors=True)
+
+
+def _internal_models(ctx: Context) -> tuple[dict, dict]:
+    """(sensor → calibrated KinectModel, (sensor, "rgb") → colour intrinsics 1σ) from the files."""
+    from calib.calibration_files import load_kinect_calibration
+    from kinectnet.network import intrinsics_sigma_from_calibration
+    kinects, isig = {}, {}
+    for s in ctx.rig.names:
+        f = ctx.internal_dir / f"{s}.yaml"
+        if not f.is_file():
+            raise KinectnetError(f"sensor {s}: no internal calibration {f}; the internal calibration stage "
+                                 f"did not calibrate it")
+        kinects[s], meta = load_kinect_calibration(f)
+        sig = intrinsics_sigma_from_calibration(meta, s)
+        if sig is not None:
+            isig[(s, "rgb")] = sig
+    return kinects, isig
+
+
+# --- 3–4: network calibration --------------------------------------------------------------------
+def network_capture(ctx: Context) -> None:
+    """Board placements in every overlap (``kinectnet render --scene network``)."""
+    from kinectnet.network import overlap_pairs, render_placements, write_network_capture
+    pairs = overlap_pairs(ctx.rig)
+    total = len(pairs) * ctx.settings.per_pair
+    count = [0]
+
+    def step(message):
+        count[0] += 1
+        ctx.progress("network_capture", message, count[0], total)
+
+    placements = render_placements(ctx.rig, ctx.settings.per_pair, ctx.settings.seed, pairs=pairs, progress=step)
+    write_network_capture(ctx.network_capture_dir, ctx.rig, placements, overwrite=True)
+
+
+def paper_rig_from(cal, kinects: dict, rig: Rig) -> tuple[Rig, list[str]]:
+    """The rig of the paper's method: the internal models at the paper's chained poses; sensors
+    whose chain has a pair the paper's method could not calibrate are left out (named)."""
+    sensors, missing = [], []
+    for s in rig.names:
+        T = np.eye(4) if s == cal.reference else cal.paper_chain_T.get(s)
+        if T is None:
+            missing.append(s)
+            continue
+        sensors.append(RigSensor(s, kinects[s], T, rig.sensor(s).serial))
+    return Rig(tuple(sensors), cal.reference, rig.T_world_ref, name=f"{rig.name}-paper-method"), missing
+
+
+def network_calibration(ctx: Context) -> None:
+    """Both methods on the network capture; the rigs and their figures."""
+    from calib.rig_yaml import save_rig
+    from kinectnet.network import read_network_views, run_network
+    views, cap, (pattern, square) = read_network_views(ctx.network_capture_dir)
+    kinects, isig = _internal_models(ctx)
+    run = run_network(views, kinects, ctx.rig.reference, pattern, square, ctx.rig, truth=ctx.rig,
+                      out=ctx.rig_file("exact"), overwrite=True, intrinsics_sigma=isig or None,
+                      paper_max_tried=ctx.settings.paper_tries,
+                      progress=lambda m: ctx.progress("network_calibration", m))
+    cal = run.calibration
+    paper, missing = paper_rig_from(cal, kinects, ctx.rig)
+    save_rig(paper, ctx.rig_file("paper"))
+    ref = cal.reference
+    doc = {"reference": ref, "pairs": {}, "sensors": {}, "paper_uncalibrated": missing,
+           "loops": [{"cycle": list(L.cycle), "translation_mm": L.translation_mm, "rotation_deg": L.rotation_deg}
+                     for L in cal.loops],
+           "corner_noise_px": cal.joint.sigma_px.get("rgb"), "seconds": run.seconds}
+    for (a, b), pp in cal.pairs.items():
+        T_true = ctx.rig.T_a_b(a, b)
+        doc["pairs"][f"{a}-{b}"] = {
+            "placements": len(cal.pair_placements[(a, b)]),
+            "exact": pose_errors(pp.T_a_b, T_true),
+            "paper": pose_errors(cal.paper[(a, b)].T_frame, T_true) | {
+                "placements_used": len(cal.paper[(a, b)].per_placement)}}
+    for s in ctx.rig.names:
+        T_true = ctx.rig.T_a_b(ref, s)
+        rd, tm = cal.joint.sigma(s)
+        doc["sensors"][s] = {"exact": pose_errors(cal.joint.T_ref_sensor[s], T_true) | {
+                                 "sigma_mm": float(np.linalg.norm(tm)), "sigma_deg": float(np.linalg.norm(rd))},
+                             "paper": pose_errors(np.eye(4) if s == ref else cal.paper_chain_T.get(s), T_true),
+                             "chain": " → ".join(cal.chain_paths[s])}
+    _write_json(ctx.network_json, doc)
+
+
+def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
+    """``{"exact": Rig, "paper": Rig}`` as the network stage wrote them."""
+    from calib.rig_yaml import load_rig
+    return {m: load_rig(ctx.rig_file(m)) for m in ("exact", "paper")}
+
+
+# --- 5–6: the vehicles (wired to sim/fusion in the next functions) --------------------------------
+def scan(ctx: Context, vehicle) -> None:
+    raise NotImplementedError
+
+
+def fusion(ctx: Context, vehicle) -> None:
+    raise NotImplementedError
+
+
+def report(ctx: Context) -> None:
+    from kinectnet.experiment_report import write_report
+    write_report(ctx)
