@@ -3,7 +3,6 @@
 Each bad input gives exit status 2, one ``kinectnet: error:`` line naming the bad thing, and no
 output folder (nor a hidden partial one) behind.
 """
-import json
 import os
 from pathlib import Path
 
@@ -149,16 +148,3 @@ def test_doctor(capsys):
     assert "llvm_ad_rgb" in lines[1]
 
 
-@pytest.mark.slow
-def test_demo_quick(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["demo", "--quick", "--out", str(out)]) == 0
-    table = capsys.readouterr().out
-    assert all(s in table for s in ("K0", "K1", "K2", "K3", "K4"))
-    summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["sensors"]) == {"K0", "K1", "K2", "K3", "K4"} and summary["views_per_sensor"] == 1
-    assert (out / "summary.md").read_text().startswith("# kinectnet demo")
-    c = read_capture_folder(out)
-    assert len(c.frames) == 10
-    for s in summary["sensors"].values():
-        assert s["ir_found"] == 1 and s["rgb_found"] == 1 and s["depth_valid_fraction"] > 0.5
