@@ -27,8 +27,10 @@ class Material:
     shininess : float
         Blinn–Phong exponent of that lobe (higher = tighter highlight).
     nir_transmission : float
-        Fraction of 830 nm light that passes through (glass: ≈ 1, tinted glass < 1). A camera
-        ray through a surface with transmission ≥ 0.5 does not stop there in the IR.
+        Fraction of 830 nm light that passes through (glass: ≈ 1, tinted glass < 1). In the IR
+        a ray passes a surface that lets most of the light through both ways
+        (``sim.raycast.IR_PASS_TRANSMISSION``: clear glass, clear lamp lenses) and stops at one
+        that does not (tinted glass), which then returns only its own diffuse part.
     """
 
     name: str
@@ -64,11 +66,37 @@ CAR_PAINT = Material("car_paint", nir_albedo=0.55, rgb_albedo=(0.10, 0.18, 0.45)
 VAN_PAINT = Material("van_paint", nir_albedo=0.78, rgb_albedo=(0.80, 0.80, 0.78), specular=0.25, shininess=60.0)
 # Carbon-black filled tyre rubber absorbs in the visible and the near-IR alike (≈ 5–8 %).
 RUBBER = Material("rubber", nir_albedo=0.06, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
-# Clear soda-lime glass passes ≈ 90 % of 830 nm light (the rest is ≈ 4 % Fresnel reflection per
-# face): the Kinect gets no depth on windows. Modelled as fully transmitting in the IR.
-GLASS = Material("glass", nir_albedo=0.04, rgb_albedo=(0.05, 0.06, 0.07), specular=0.9, shininess=400.0,
+# Clear soda-lime glass passes ≈ 90 % of 830 nm light; the rest is ≈ 4 % Fresnel reflection per
+# face, which is a mirror's (specular, deflected: the lobe below is for the colour camera's
+# highlights; sim.kernels gives the IR a mirror, whose glint of the projector is a point), and
+# a clean pane scatters well under 1 % diffusely (haze). Modelled as fully transmitting in the
+# IR: the IR ray goes on to what lies behind (a vehicle's cabin, CABIN), and the Kinect gets
+# no depth on windows (paper §4.4).
+GLASS = Material("glass", nir_albedo=0.005, rgb_albedo=(0.05, 0.06, 0.07), specular=0.9, shininess=400.0,
                  nir_transmission=1.0)
 # Privacy-tinted rear glass: visible transmission ≈ 20–30 %, near-IR ≈ 50–60 % (the dyes absorb
-# mainly in the visible), so the IR sees through it only in part.
+# mainly in the visible). Through it and back the IR keeps 0.55² ≈ 30 % of what a dark cabin
+# returns, so the pane's own diffuse scatter dominates and the IR ray stops at the pane
+# (transmission < sim.raycast.IR_PASS_TRANSMISSION). That scatter (the dyed interlayer's haze,
+# dust) is a few per cent, as dark as tyre rubber: at the rig's 2–3 m it is at the sensor's
+# detection limit, so the pane is partly captured, as the van's rear window in paper §4.4 — with a
+# sensor as sensitive as the paper's (tests/test_scenes_vehicles.py: ≈ 18 % of the pane at 3×
+# the default projector power; at the default, which also loses the tyres, ≈ 0).
 TINTED_GLASS = Material("tinted_glass", nir_albedo=0.05, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
                         shininess=400.0, nir_transmission=0.55)
+# What the IR meets behind a clear window: the cabin. Its trim (carbon-black plastics, dark
+# fabrics) reflects ≈ 3–5 % at 830 nm, 0.5–1.5 m behind the pane, and much of the light that
+# enters leaves by the far windows. scenes.vehicles puts it as a panel just inside each pane
+# (the body is a closed solid, so the cabin cannot be carved out of it): at the pane's
+# distance it returns ≈ 1 %, too little for depth.
+CABIN = Material("cabin", nir_albedo=0.01, rgb_albedo=(0.02, 0.02, 0.02))
+# Lamp lenses: clear polycarbonate passes ≈ 90 % of 830 nm light; red rear-lamp lenses too (red
+# colourants are transparent beyond ≈ 650 nm). Their colour stands for lens and reflector
+# together, as the colour camera sees them.
+LAMP_LENS = Material("lamp_lens", nir_albedo=0.005, rgb_albedo=(0.55, 0.56, 0.58), specular=0.9, shininess=400.0,
+                     nir_transmission=0.9)
+REAR_LAMP_LENS = Material("rear_lamp_lens", nir_albedo=0.005, rgb_albedo=(0.45, 0.03, 0.03), specular=0.9,
+                          shininess=400.0, nir_transmission=0.9)
+# Behind a lamp lens: a metallised reflector, a mirror that sends the projector's light along
+# the lamp's axis, not back to the camera; its diffuse part is small.
+LAMP_REFLECTOR = Material("lamp_reflector", nir_albedo=0.01, rgb_albedo=(0.6, 0.6, 0.6))

@@ -10,7 +10,18 @@ swept across the width, with its long edges rounded by quarter circles of ``edge
 profile's roof is flat at exactly ``height``, its bumper faces are vertical at exactly the two
 ends, so the body's measured height and length are the spec's, to rounding. Tyres are closed
 cylinders (axis across the vehicle) touching the floor, centred at x = ±wheelbase/2. Windows are
-thin single-sheet panels a few millimetres proud of the body, in glass that passes the IR.
+thin single-sheet panels a few millimetres proud of the body, in glass that passes the IR;
+headlamps and rear lamps are clear (front) and red (rear) lens panels on the bumper faces, just
+below the bonnet and the boot, in the same way.
+
+What the IR finds behind them (paper §4.4: windshield, side windows and lamps return no depth).
+A real window lets the projector's light into a dark cabin, and a lamp lens onto a mirror
+reflector that sends it along the lamp's axis; neither comes back. The body here is a closed
+solid (its height, length and wheelbase are exact and tested), so the cabin cannot be carved out
+of it; instead a thin panel just inside each pane, half-way between pane and paint and a seal's
+width larger than the pane, stands for the cabin (``<name>_cabin``, CABIN: ≈ 1 % back) and one
+inside each lens for the reflector (``<name>_lamp_reflectors``). In colour the panes hide them but
+for the rim, which reads as the black seal around a window and the bezel around a lamp.
 """
 from __future__ import annotations
 
@@ -23,7 +34,8 @@ from calib.errors import ModelError
 from calib.transforms import check_T
 from scenes.geometry import SceneObject, TriangleMesh, floor
 from scenes.scene import Scene
-from scenes.materials import CAR_PAINT, GLASS, RUBBER, TINTED_GLASS, VAN_PAINT, Material
+from scenes.materials import (CABIN, CAR_PAINT, GLASS, LAMP_LENS, LAMP_REFLECTOR, REAR_LAMP_LENS, RUBBER,
+                              TINTED_GLASS, VAN_PAINT, Material)
 
 __all__ = ["VehicleSpec", "CAR", "VAN", "VEHICLES", "VehicleTruth", "MeshDimensions", "build_vehicle",
            "vehicle_truth", "load_vehicle_mesh", "body_profile", "scan_scene"]
@@ -31,6 +43,14 @@ __all__ = ["VehicleSpec", "CAR", "VAN", "VEHICLES", "VehicleTruth", "MeshDimensi
 # How far windows stand off the body surface (m): enough that a ray tracer in float32 never
 # confuses the pane with the paint under it, small against any measured dimension.
 GLASS_OFFSET_M = 0.004
+# How much larger than its pane the cabin panel is (m): a window's black seal; it also catches
+# the rays that cross the pane near its edge at a slant, which would otherwise reach the paint.
+SEAL_M = 0.01
+# Lamps: lens size (m, capped for small bodies), their gap to the body's edges and to the top of
+# the bumper face (m).
+LAMP_WIDTH_M = 0.35
+LAMP_HEIGHT_M = 0.11
+LAMP_GAP_M = 0.03
 # Clearance between a tyre and its wheel arch (m).
 ARCH_GAP_M = 0.04
 TYRE_SEGMENTS = 48           # a multiple of 4: the tyre has a vertex exactly on the floor
@@ -428,7 +448,8 @@ def _line_x_at(p0, p1, z):
     return p0[0] + (z - p0[1]) * (p1[0] - p0[0]) / (p1[1] - p0[1])
 
 
-def _windows(spec: VehicleSpec) -> list[tuple[str, TriangleMesh, Material]]:
+def _windows(spec: VehicleSpec) -> list[tuple[str, np.ndarray, np.ndarray, Material]]:
+    """Each pane: (name, polygon (k, 3) in the vehicle frame, outward unit normal (3,), glass)."""
     kp = _profile_keypoints(spec)
     H, W, c, mg = spec.height, spec.width, spec.edge_radius, spec.window_margin
     zb = spec.belt * H
@@ -449,7 +470,7 @@ def _windows(spec: VehicleSpec) -> list[tuple[str, TriangleMesh, Material]]:
         a = p_lo + t0 * d + GLASS_OFFSET_M * nrm
         b = p_lo + t1 * d + GLASS_OFFSET_M * nrm
         poly = np.array([[a[0], -ymax, a[1]], [a[0], ymax, a[1]], [b[0], ymax, b[1]], [b[0], -ymax, b[1]]])
-        out.append((name, _panel(poly), material))
+        out.append((name, poly, np.array([nrm[0], 0.0, nrm[1]]), material))
 
     sloped(ws0, ws1, f"{spec.name}_windshield", GLASS)
     if spec.tail < spec.belt:
@@ -460,7 +481,7 @@ def _windows(spec: VehicleSpec) -> list[tuple[str, TriangleMesh, Material]]:
         z_t = spec.tail * H
         z_lo, z_hi = zb + mg, z_t - 0.25 * (z_t - zb) - mg   # below the corner cut at the top
         poly = np.array([[xr, -ymax, z_lo], [xr, -ymax, z_hi], [xr, ymax, z_hi], [xr, ymax, z_lo]])
-        out.append((f"{spec.name}_rear_window", _panel(poly), spec.rear_glass))
+        out.append((f"{spec.name}_rear_window", poly, np.array([-1.0, 0.0, 0.0]), spec.rear_glass))
     # Side windows: the greenhouse between belt and roof inside the pillars, split by pillars.
     z_lo, z_hi = zb + mg, H - c - mg
     back_lo, back_hi = (rw0, rf1) if spec.tail < spec.belt else (kp[-1] + [0.25, 0], kp[-2] + [0.25, 0])
@@ -487,8 +508,64 @@ def _windows(spec: VehicleSpec) -> list[tuple[str, TriangleMesh, Material]]:
             lo = hi - span
             p2 = _clip_x(_clip_x(quad, lo, True), hi, False)
             p3 = np.stack([p2[:, 0], np.full(len(p2), y), p2[:, 1]], 1)
-            out.append((f"{spec.name}_window_{side}_{w}", _panel(p3), GLASS))
+            out.append((f"{spec.name}_window_{side}_{w}", p3, np.array([0.0, float(ys), 0.0]), GLASS))
     return out
+
+
+def _bumper_face_top(spec: VehicleSpec, front: bool) -> float:
+    """Height (m) where the vertical bumper face at the front (or rear) end of the smoothed
+    outline ends."""
+    upper = _chaikin_open(_profile_keypoints(spec), 1)
+    x_end = spec.wheelbase / 2 + spec.front_overhang - (0 if front else spec.length)
+    on = np.isclose(upper[:, 0], x_end, atol=1e-9)
+    return float(upper[on, 1].max())
+
+
+def _lamps(spec: VehicleSpec) -> list[tuple[str, np.ndarray, np.ndarray, Material]]:
+    """Headlamps and rear lamps, as :func:`_windows`: lens panels on the vertical bumper faces,
+    near the body's sides, their top ``LAMP_GAP_M`` below the face's top (and below the belt,
+    under a van's rear window)."""
+    W, c, z0 = spec.width, spec.edge_radius, spec.ground_clearance
+    xf = spec.wheelbase / 2 + spec.front_overhang
+    out = []
+    for front in (True, False):
+        top = min(_bumper_face_top(spec, front), spec.belt * spec.height) - LAMP_GAP_M
+        h = min(LAMP_HEIGHT_M, 0.5 * (top - z0))
+        y_out = W / 2 - c - LAMP_GAP_M
+        w = min(LAMP_WIDTH_M, 0.3 * y_out)
+        sx = 1.0 if front else -1.0
+        x = (xf if front else xf - spec.length) + sx * GLASS_OFFSET_M
+        kind, material = ("headlamp", LAMP_LENS) if front else ("rear_lamp", REAR_LAMP_LENS)
+        for side, sy in (("left", 1.0), ("right", -1.0)):
+            ys = np.array([y_out - w, y_out]) * sy
+            poly = np.array([[x, ys[0], top - h], [x, ys[1], top - h], [x, ys[1], top], [x, ys[0], top]])
+            out.append((f"{spec.name}_{kind}_{side}", poly, np.array([sx, 0.0, 0.0]), material))
+    return out
+
+
+def _grown(poly3: np.ndarray, normal: np.ndarray, d: float) -> np.ndarray:
+    """A flat convex polygon (k, 3) with normal (3,) grown outwards in its plane by d (m)."""
+    u = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    o = poly3.mean(0)
+    p2 = np.stack([(poly3 - o) @ u, (poly3 - o) @ v], 1)
+    flip = _polygon_area(p2) < 0
+    q = _inset(p2[::-1] if flip else p2, -d)
+    q = q[::-1] if flip else q
+    return o + q[:, :1] * u + q[:, 1:] * v
+
+
+def _behind(panes, name: str, material: Material, grow_m: float, T: np.ndarray) -> SceneObject:
+    """One object of panels half-way between each pane and the body, ``grow_m`` larger: what
+    the IR finds behind the panes (the module docstring)."""
+    verts, faces = [], []
+    for _, poly, n, _ in panes:
+        q = _grown(poly, n, grow_m) - 0.5 * GLASS_OFFSET_M * n
+        k = len(q)
+        faces.append(np.stack([np.zeros(k - 2, int), np.arange(1, k - 1), np.arange(2, k)], 1) + sum(map(len, verts)))
+        verts.append(q)
+    return SceneObject(name, TriangleMesh(np.concatenate(verts), np.concatenate(faces)), material, T)
 
 
 # ---------------------------------------------------------------- public API
@@ -520,9 +597,11 @@ def build_vehicle(spec: VehicleSpec, T_world_vehicle: np.ndarray | None = None) 
     -------
     list of SceneObject
         ``<name>_body`` (closed, outward normals, ``spec.paint``), ``<name>_tyre_{fl,fr,rl,rr}``
-        (RUBBER), ``<name>_windshield``, ``<name>_window_{left,right}_<i>`` (GLASS) and
-        ``<name>_rear_window`` (``spec.rear_glass``). Every mesh is in the vehicle frame and
-        carries ``T_world_vehicle``.
+        (RUBBER), ``<name>_windshield``, ``<name>_window_{left,right}_<i>`` (GLASS),
+        ``<name>_rear_window`` (``spec.rear_glass``), ``<name>_headlamp_{left,right}``
+        (LAMP_LENS), ``<name>_rear_lamp_{left,right}`` (REAR_LAMP_LENS), and what the IR finds
+        behind them: ``<name>_cabin`` (CABIN) and ``<name>_lamp_reflectors`` (LAMP_REFLECTOR)
+        (module docstring). Every mesh is in the vehicle frame and carries ``T_world_vehicle``.
     """
     T = _check_pose(T_world_vehicle)
     V, F, _ = _body_mesh(spec)
@@ -530,8 +609,11 @@ def build_vehicle(spec: VehicleSpec, T_world_vehicle: np.ndarray | None = None) 
     tv, tf = _tyre_mesh(spec.wheel_radius, spec.tyre_width)
     for tag, ctr in zip(("fl", "fr", "rl", "rr"), _wheel_centres(spec)):
         objs.append(SceneObject(f"{spec.name}_tyre_{tag}", TriangleMesh(tv + ctr, tf), RUBBER, T))
-    for name, mesh, mat in _windows(spec):
-        objs.append(SceneObject(name, mesh, mat, T))
+    windows, lamps = _windows(spec), _lamps(spec)
+    for name, poly, _, mat in windows + lamps:
+        objs.append(SceneObject(name, _panel(poly), mat, T))
+    objs.append(_behind(windows, f"{spec.name}_cabin", CABIN, SEAL_M, T))
+    objs.append(_behind(lamps, f"{spec.name}_lamp_reflectors", LAMP_REFLECTOR, 0.5 * SEAL_M, T))
     return objs
 
 

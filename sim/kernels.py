@@ -54,9 +54,15 @@ def _pattern_texture(pattern: DotPattern):
 
 
 class MaterialTables:
-    """Per-object material and texture parameters as Dr.Jit arrays, indexed by object."""
+    """Per-object material and texture parameters as Dr.Jit arrays, indexed by object.
 
-    def __init__(self, scene: Scene):
+    In the ``nir`` band a surface that transmits (glass, lamp lenses) has no glossy lobe: a
+    smooth pane reflects the projector like a mirror, and a mirror's glint of a point source is
+    a point, where a Blinn–Phong lobe would spread lit dots over the pane (the lobe stays for
+    the colour camera, whose highlights come from extended lights).
+    """
+
+    def __init__(self, scene: Scene, band: str = "rgb"):
         mi = mitsuba()
         n = max(len(scene.objects), 1)
         base_nir, ink_nir = np.zeros(n), np.zeros(n)
@@ -69,6 +75,8 @@ class MaterialTables:
             m = obj.material
             base_nir[i], base_rgb[i] = m.nir_albedo, m.rgb_albedo
             ks[i], shin[i] = m.specular, m.shininess
+            if band == "nir" and m.nir_transmission > 0:
+                ks[i] = 0.0
             tex = obj.texture
             if tex is not None:
                 if not isinstance(tex, CheckerTexture):

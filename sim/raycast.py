@@ -23,6 +23,11 @@ from scenes.scene import Scene
 from sim.mitsuba_backend import mitsuba, require_vectorized
 
 BANDS = ("nir", "rgb")
+#: In the IR, a ray passes a surface that transmits at least this much of the 830 nm light: what
+#: lies behind then comes back with ≥ 0.7² ≈ half its light and outweighs the pane's own faint
+#: scatter (clear glass, clear lamp lenses). A surface that transmits less (tinted glass, 0.55:
+#: 30 % back from behind) stops the ray, and returns only its diffuse part.
+IR_PASS_TRANSMISSION = 0.7
 
 
 @dataclass
@@ -75,8 +80,9 @@ def _shape_dict(mi, obj, key):
 class MitsubaScene:
     """A :class:`scenes.scene.Scene` loaded into Mitsuba for one band.
 
-    In the ``nir`` band, objects that pass most 830 nm light (``nir_transmission ≥ 0.5``: clear
-    glass) are left out, so IR rays go through them, as on the real sensor.
+    In the ``nir`` band, objects that pass most 830 nm light (``nir_transmission`` ≥
+    :data:`IR_PASS_TRANSMISSION`: clear glass) are left out, so IR rays go through them, as on
+    the real sensor; a tinted pane that absorbs more stays, and stops the ray.
     """
 
     def __init__(self, scene: Scene, band: str = "nir"):
@@ -90,7 +96,7 @@ class MitsubaScene:
         d = {"type": "scene"}
         keys = {}
         for i, obj in enumerate(scene.objects):
-            if band == "nir" and obj.material.nir_transmission >= 0.5:
+            if band == "nir" and obj.material.nir_transmission >= IR_PASS_TRANSMISSION:
                 continue
             key = f"o{i}"
             d[key] = _shape_dict(mi, obj, key)
@@ -116,7 +122,7 @@ class MitsubaScene:
         """Per-object material parameters on the device (built on first use)."""
         if self._tables is None:
             from sim.kernels import MaterialTables
-            self._tables = MaterialTables(self.scene)
+            self._tables = MaterialTables(self.scene, self.band)
         return self._tables
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:

@@ -98,6 +98,13 @@ class KinectFrame:
     z_true : (480, 640) float32
         True z (m, along the IR optical axis) of the surface seen at each IR pixel centre;
         NaN where the ray hits nothing.
+    ir_object : (480, 640) int16 or None
+        Index in ``object_names`` of the first surface each IR pixel-centre ray meets, glass
+        included (what the pixel looks at: the windshield, not the cabin behind it), −1 for
+        none. Like ``ir`` and ``z_true`` it is on the IR image's grid; ``raw_depth`` carries the
+        (5, 4) px offset (``KinectModel.undo_depth_offset`` aligns it).
+    object_names : tuple of str
+        The scene's object names, in scene order.
     T_world_ir, T_world_rgb : (4, 4)
         Poses of the two cameras.
     """
@@ -110,8 +117,27 @@ class KinectFrame:
     bayer: np.ndarray | None = None
     rgb: np.ndarray | None = None
     z_true: np.ndarray | None = None
+    ir_object: np.ndarray | None = None
+    object_names: tuple[str, ...] = ()
     T_world_ir: np.ndarray = field(default_factory=lambda: np.eye(4))
     T_world_rgb: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def object_mask(self, name_prefix) -> np.ndarray:
+        """IR pixels (480, 640) bool that look at an object whose name starts with
+        ``name_prefix`` (a str, or a tuple of them: ``"car_window_"``, ``("car_tyre_",)``).
+
+        Raises
+        ------
+        RenderRequestError
+            If the frame carries no object truth, or no object of the scene has such a name.
+        """
+        if self.ir_object is None:
+            raise RenderRequestError(f"sensor {self.sensor}: this frame carries no object truth (ir_object)")
+        ids = [i for i, n in enumerate(self.object_names) if n.startswith(name_prefix)]
+        if not ids:
+            raise RenderRequestError(f"sensor {self.sensor}: no scene object's name starts with {name_prefix!r}; "
+                                     f"the scene has {list(self.object_names)}")
+        return np.isin(self.ir_object, ids)
 
 
 @functools.lru_cache(maxsize=4)
@@ -325,13 +351,23 @@ class KinectRenderer:
     # --- truth ----------------------------------------------------------------------------
     def true_z(self, scene: Scene, T_world_ir: np.ndarray, mscene: MitsubaScene | None = None) -> np.ndarray:
         """True z (480, 640) float32 in metres of the surface seen at each IR pixel centre,
-        NaN where nothing is hit (glass is transparent to the IR, as on the sensor)."""
+        NaN where nothing is hit (clear glass is transparent to the IR, as on the sensor: z is
+        that of what lies behind it)."""
         mscene = mscene or self.mitsuba_scene(scene, "nir")
         cam = self.kinect.ir
         # geometry only: no lights, so no shadow rays are traced for nothing
         _, t, _ = render_view(mscene, cam, T_world_ir, 1, "nir")
         rays, _ = camera_rays(cam, 1)
         return np.where(np.isfinite(t), t * rays[0][:, 2], np.float32(np.nan)).reshape(cam.height, cam.width)
+
+    def seen_objects(self, scene: Scene, T_world_ir: np.ndarray) -> np.ndarray:
+        """Index in ``scene.objects`` (480, 640) int16 of the first surface each IR pixel-centre
+        ray meets, glass included (the colour band's geometry holds every object), −1 for none."""
+        cam = self.kinect.ir
+        rays, ok = camera_rays(cam, 1)
+        T = np.asarray(T_world_ir, dtype=np.float64)
+        hits = self.mitsuba_scene(scene, "rgb").cast(T[:3, 3], rays[0].astype(np.float64) @ T[:3, :3].T)
+        return np.where(ok[0], hits.obj, -1).astype(np.int16).reshape(cam.height, cam.width)
 
     # --- everything at once -------------------------------------------------------------
     def render(self, scene: Scene, T_world_ir: np.ndarray, streams=("ir_projector", "depth", "rgb"),
@@ -385,6 +421,8 @@ class KinectRenderer:
         if z is None:
             z = self.true_z(scene, T_world_ir, nir)
         frame.z_true = z
+        frame.ir_object = self.seen_objects(scene, T_world_ir)
+        frame.object_names = tuple(o.name for o in scene.objects)
         if not np.isfinite(z).any():
             raise NothingInViewError(f"sensor {self.name} sees nothing: none of its IR camera's "
                                      f"{z.size} rays hits an object of the scene "

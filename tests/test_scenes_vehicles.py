@@ -8,11 +8,22 @@ import trimesh
 from calib.errors import ModelError
 from calib.transforms import R_from_euler_xyz_deg, make_T
 from scenes.geometry import TriangleMesh
-from scenes.materials import GLASS, TINTED_GLASS
+from scenes.materials import CABIN, GLASS, TINTED_GLASS
 from scenes.vehicles import CAR, VAN, body_profile, build_vehicle, load_vehicle_mesh, vehicle_truth
 
 EXACT_M = 1e-9   # height, length, wheelbase: exact up to floating-point rounding
 TABLE3 = {"car": (1.460, 4.300, 2.550), "van": (1.748, 5.093, 3.030)}   # height, length, wheelbase (m)
+
+
+def needs_mitsuba():
+    """Skip without Mitsuba. Through sim.mitsuba_backend, which points Dr.Jit at the venv's
+    libLLVM before the first import (a bare ``import mitsuba`` would take the system's, which
+    crashes in code generation)."""
+    from sim.mitsuba_backend import mitsuba
+    try:
+        mitsuba()
+    except ImportError:
+        pytest.skip("mitsuba is not installed")
 
 
 def by_name(objs):
@@ -205,8 +216,9 @@ def test_load_vehicle_mesh_errors_name_the_file(tmp_path):
 
 def test_raycast_sees_paint_through_rgb_glass_and_past_it_in_the_ir():
     """From K1's position (y = −3.1, 1 m up), a ray across the car's side: the paint below the
-    belt in both bands; at window height the pane in colour, not in the IR."""
-    pytest.importorskip("mitsuba")
+    belt in both bands; at window height the pane in colour, not in the IR, which goes on to
+    the (dark) cabin behind it, not to the paint."""
+    needs_mitsuba()
     from scenes.scene import Scene
     from sim.raycast import MitsubaScene
     sc = Scene(tuple(build_vehicle(CAR)))
@@ -219,5 +231,143 @@ def test_raycast_sees_paint_through_rgb_glass_and_past_it_in_the_ir():
     assert names[rgb.obj[0]] == names[nir.obj[0]] == "car_body"
     assert rgb.p[0, 1] == pytest.approx(-0.875, abs=1e-5)
     assert names[rgb.obj[1]] == "car_window_right_0"
-    assert names[nir.obj[1]] == "car_body"
+    assert names[nir.obj[1]] == "car_cabin" and sc.objects[nir.obj[1]].material is CABIN
     assert rgb.p[1, 1] == pytest.approx(-0.875 - 0.004, abs=1e-5)
+    assert nir.p[1, 1] == pytest.approx(-0.875 - 0.002, abs=1e-5)   # half-way between pane and paint
+
+
+def test_lamps_are_lenses_on_the_bumper_faces():
+    from sim.raycast import IR_PASS_TRANSMISSION
+    for spec in (CAR, VAN):
+        objs = by_name(build_vehicle(spec))
+        body = objs[f"{spec.name}_body"].shape.vertices
+        x_front, x_rear = body[:, 0].max(), body[:, 0].min()
+        for kind, x_face, sx in (("headlamp", x_front, 1), ("rear_lamp", x_rear, -1)):
+            for side, sy in (("left", 1), ("right", -1)):
+                lamp = objs[f"{spec.name}_{kind}_{side}"]
+                v = lamp.shape.vertices
+                assert lamp.material.nir_transmission >= IR_PASS_TRANSMISSION, lamp.name
+                # a lens 4 mm proud of the face, on its side of the car, within the body's outline
+                assert np.allclose(v[:, 0], x_face + sx * 0.004, atol=1e-9), lamp.name
+                assert (np.sign(v[:, 1]) == sy).all() and np.abs(v[:, 1]).max() < spec.width / 2 - spec.edge_radius
+                assert spec.ground_clearance < v[:, 2].min() < v[:, 2].max() < spec.belt * spec.height
+        assert objs[f"{spec.name}_rear_lamp_left"].material.rgb_albedo[0] > 5 * objs[f"{spec.name}_rear_lamp_left"].material.rgb_albedo[1]
+
+
+@pytest.mark.parametrize("spec", [CAR, VAN], ids=["car", "van"])
+def test_behind_every_pane_and_lens_the_ir_meets_the_dark_cabin_or_a_reflector(spec):
+    """A ray through the middle of each pane and lens, from 2 m out: in colour it stops on the
+    pane; in the IR it passes clear glass and meets the cabin (or the lamp's reflector) just
+    behind it, never the paint; a tinted pane stops the IR ray itself."""
+    needs_mitsuba()
+    from scenes.scene import Scene
+    from sim.raycast import MitsubaScene
+    sc = Scene(tuple(build_vehicle(spec)))
+    names = [o.name for o in sc.objects]
+    rgb, nir = MitsubaScene(sc, "rgb"), MitsubaScene(sc, "nir")
+    panes = [o for o in sc.objects if any(k in o.name for k in ("window", "windshield", "lamp_"))
+             and not o.name.endswith("reflectors")]
+    assert len(panes) == 2 + 2 * spec.side_windows + 4
+    for o in panes:
+        v = o.shape.vertices
+        c = v.mean(0)
+        n = np.cross(v[1] - v[0], v[2] - v[0])
+        n /= np.linalg.norm(n)
+        n = n if np.dot(n, c - [0, 0, spec.height / 2]) > 0 else -n      # outward
+        origin, d = c + 2.0 * n, -n[None]
+        assert names[rgb.cast(origin, d).obj[0]] == o.name
+        seen = names[nir.cast(origin, d).obj[0]]
+        if o.material is TINTED_GLASS:
+            assert seen == o.name
+        else:
+            assert seen == f"{spec.name}_{'lamp_reflectors' if 'lamp' in o.name else 'cabin'}", (o.name, seen)
+
+
+# --- what the paper's rig gets in depth (paper §4.4): rendered once per module -----------------
+# Default sensor: no depth on clear glass, lamps mostly missing. The default projector power
+# (sim.renderer.RenderSettings, 350) returns too little from dark surfaces at 2–3 m to see tyre
+# rubber (≈ 1 % of tyre pixels) or the tinted pane (≈ 0 %), though the paper reconstructs the
+# tyres and partly the tinted window; at 1000 (≈ 3× the light, the "sensitive" sensor) both
+# appear as the paper says. Both are tested: the default's gap as strict xfails with its figures.
+GLASS_MAX_DEPTH = 0.005     # windshield, side windows, the car's rear window: fraction of their pixels with depth
+LAMP_MAX_DEPTH = 0.20       # lamp lenses, mostly missing (measured ≈ 8 %: their edges take the paint's depth)
+BODY_MIN_DEPTH = 0.75       # the painted body, pooled over K0–K4 (measured ≈ 83 %)
+TYRE_MIN_DEPTH = 0.60       # tyre pixels with depth, K0–K2 (sensitive: ≈ 75 %; default ≈ 1 %)
+TINTED_DEPTH = (0.05, 0.60)  # the van's tinted rear window from K4 (sensitive: ≈ 19 %; default ≈ 0.1 %)
+SENSITIVE_POWER = 1000.0
+
+
+def _depth_frames(spec, sensors, power=None):
+    from calib.kinect import RAW_INVALID
+    from scenes.paper_rig import paper_rig
+    from scenes.vehicles import scan_scene
+    from sim.renderer import KinectRenderer, RenderSettings
+    rig = paper_rig()
+    sc = scan_scene(spec)
+    settings = RenderSettings() if power is None else RenderSettings(projector_power=power)
+    out = {}
+    for i, n in enumerate(sensors):
+        k = rig.kinect(n)
+        f = KinectRenderer(k, settings, name=n).render(sc, rig.T_world_sensor(n), streams=("depth",), seed=20 + i)
+        out[n] = (f, k.undo_depth_offset(f.raw_depth) != RAW_INVALID)
+    return out
+
+
+def _fraction(frames, prefix):
+    """(pixels that look at objects named ``prefix``…, fraction of them with depth), pooled."""
+    seen = with_depth = 0
+    for f, valid in frames.values():
+        m = f.object_mask(prefix)
+        seen += int(m.sum())
+        with_depth += int(valid[m].sum())
+    return seen, (with_depth / seen if seen else float("nan"))
+
+
+@pytest.fixture(scope="module")
+def car_depth():
+    needs_mitsuba()
+    return _depth_frames(CAR, ("K0", "K1", "K2", "K3", "K4"))
+
+
+@pytest.fixture(scope="module")
+def sensitive_depth():
+    needs_mitsuba()
+    return {"car": _depth_frames(CAR, ("K0", "K1", "K2"), SENSITIVE_POWER),
+            "van": _depth_frames(VAN, ("K4",), SENSITIVE_POWER)}
+
+
+def test_no_depth_on_clear_glass_and_little_on_lamps(car_depth):
+    for prefix, min_px, limit in (("car_windshield", 5000, GLASS_MAX_DEPTH), ("car_window_", 50000, GLASS_MAX_DEPTH),
+                                  ("car_rear_window", 5000, GLASS_MAX_DEPTH),
+                                  (("car_headlamp_", "car_rear_lamp_"), 2000, LAMP_MAX_DEPTH)):
+        seen, frac = _fraction(car_depth, prefix)
+        print(f"{prefix}: {seen} px seen, {100 * frac:.2f} % with depth")
+        assert seen >= min_px, f"{prefix}: only {seen} px in view of K0–K4"
+        assert frac <= limit, f"{prefix}: {frac:.2%} of {seen} px have depth (at most {limit:.1%})"
+    seen, frac = _fraction(car_depth, "car_body")
+    print(f"car_body: {seen} px seen, {100 * frac:.2f} % with depth")
+    assert frac >= BODY_MIN_DEPTH, f"only {frac:.1%} of the body has depth"
+
+
+@pytest.mark.parametrize("which", [
+    "sensitive", pytest.param("default", marks=pytest.mark.xfail(
+        strict=True, reason="the default projector power returns ≈ 1 % of tyre pixels at 2.2–2.6 m"))])
+def test_tyres_are_reconstructed(which, request):
+    frames = request.getfixturevalue("sensitive_depth")["car"] if which == "sensitive" else \
+        {n: v for n, v in request.getfixturevalue("car_depth").items() if n in ("K0", "K1", "K2")}
+    seen, frac = _fraction(frames, "car_tyre_")
+    print(f"{which}: car tyres {seen} px seen by K0–K2, {100 * frac:.1f} % with depth")
+    assert seen > 30000
+    assert frac >= TYRE_MIN_DEPTH, f"{frac:.1%} of tyre pixels have depth (at least {TYRE_MIN_DEPTH:.0%})"
+
+
+@pytest.mark.parametrize("which", [
+    "sensitive", pytest.param("default", marks=pytest.mark.xfail(
+        strict=True, reason="the default projector power returns ≈ 0.1 % of the tinted pane from K4"))])
+def test_tinted_rear_window_is_partly_captured(which, request):
+    frames = request.getfixturevalue("sensitive_depth")["van"] if which == "sensitive" else _depth_frames(VAN, ("K4",))
+    seen, frac = _fraction(frames, "van_rear_window")
+    print(f"{which}: van rear window {seen} px seen by K4, {100 * frac:.1f} % with depth")
+    assert seen > 10000
+    lo, hi = TINTED_DEPTH
+    assert lo <= frac <= hi, f"{frac:.1%} of the tinted pane has depth, expected partly: {lo:.0%}–{hi:.0%}"

@@ -71,3 +71,29 @@ def test_subpixel_rays_on_the_device(k1):
 def test_empty_scene():
     h = MitsubaScene(Scene(), "nir").cast(np.zeros(3), np.array([[0, 0, 1.0]]))
     assert h.obj[0] == -1
+
+
+
+def test_frame_knows_what_each_ir_pixel_looks_at(renderer_k1, k1):
+    """ir_object names the first surface of each IR pixel-centre ray, glass included; z_true is
+    that of what the IR reaches, behind the pane."""
+    from sim.errors import RenderRequestError
+    centre = np.array([0.2, 0.1, 1.0])
+    sc = Scene((wall([0, 0, 3.0], [0, 0, -1], 8, 8, name="back"),
+                SceneObject("pane", Rectangle(0.3, 0.3), GLASS, make_T(np.eye(3), centre)),
+                SceneObject("box", Box((0.2, 0.2, 0.2)), MATTE_WHITE, make_T(np.eye(3), [-0.4, 0, 1.5]))))
+    f = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=1)
+    assert f.ir_object.shape == (480, 640) and f.ir_object.dtype == np.int16
+    assert f.object_names == ("back", "pane", "box")
+    u, v = k1.ir.project(centre[None])[0]
+    px = (int(round(v)), int(round(u)))
+    assert f.object_names[f.ir_object[px]] == "pane"
+    assert f.z_true[px] == pytest.approx(3.0, abs=1e-4)       # the back wall, through the glass
+    pane = f.object_mask("pane")
+    # a 0.3 m square at 1 m covers ≈ (0.3·f)² pixels (lens distortion and the slant: within 10 %)
+    assert pane.sum() == pytest.approx((0.3 * k1.ir.fx) ** 2, rel=0.1)
+    box = f.object_mask(("box", "tri"))
+    assert not (box & pane).any() and box.sum() > 1000
+    assert (f.ir_object == -1).sum() == 0                     # the back wall fills the view
+    with pytest.raises(RenderRequestError, match="no scene object's name starts with 'car'"):
+        f.object_mask("car")
