@@ -64,8 +64,14 @@ GREY_CARD = Material("grey_card", nir_albedo=0.45, rgb_albedo=(0.18, 0.18, 0.18)
 # data put a mid blue/red at 0.4–0.6 at 830 nm, white at 0.7–0.85); the clear coat adds a gloss lobe.
 CAR_PAINT = Material("car_paint", nir_albedo=0.55, rgb_albedo=(0.10, 0.18, 0.45), specular=0.30, shininess=80.0)
 VAN_PAINT = Material("van_paint", nir_albedo=0.78, rgb_albedo=(0.80, 0.80, 0.78), specular=0.25, shininess=60.0)
-# Carbon-black filled tyre rubber absorbs in the visible and the near-IR alike (≈ 5–8 %).
-RUBBER = Material("rubber", nir_albedo=0.06, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
+# Carbon-black filled tyre rubber absorbs in the visible and the near-IR alike (≈ 5–8 % for new
+# rubber; a used sidewall's dust and bloom add a few per cent). The paper's Kinects reconstruct
+# the tyres at 2.2–2.6 m (§4.4), but this simulator's detection limit was set on calibration
+# boards (RenderSettings.projector_power, MatcherSettings.min_signal), and at 0.06 only ≈ 1 % of
+# tyre pixels get depth there. The near-IR albedo is therefore calibrated to the paper's
+# observation: 0.20 gives ≈ 73 % of tyre pixels depth at the paper's layout (3.3× the signal of
+# 0.06), tests/test_scenes_vehicles.py. Visible: black.
+RUBBER = Material("rubber", nir_albedo=0.20, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
 # Clear soda-lime glass passes ≈ 90 % of 830 nm light; the rest is ≈ 4 % Fresnel reflection per
 # face, which is a mirror's (specular, deflected: the lobe below is for the colour camera's
 # highlights; sim.kernels gives the IR a mirror, whose glint of the projector is a point), and
@@ -78,11 +84,11 @@ GLASS = Material("glass", nir_albedo=0.005, rgb_albedo=(0.05, 0.06, 0.07), specu
 # mainly in the visible). Through it and back the IR keeps 0.55² ≈ 30 % of what a dark cabin
 # returns, so the pane's own diffuse scatter dominates and the IR ray stops at the pane
 # (transmission < sim.raycast.IR_PASS_TRANSMISSION). That scatter (the dyed interlayer's haze,
-# dust) is a few per cent, as dark as tyre rubber: at the rig's 2–3 m it is at the sensor's
-# detection limit, so the pane is partly captured, as the van's rear window in paper §4.4 — with a
-# sensor as sensitive as the paper's (tests/test_scenes_vehicles.py: ≈ 18 % of the pane at 3×
-# the default projector power; at the default, which also loses the tyres, ≈ 0).
-TINTED_GLASS = Material("tinted_glass", nir_albedo=0.05, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
+# dust) is a few per cent: at the rig's 2–3 m it is at the sensor's detection limit, so the pane
+# is partly captured, as the van's rear window in paper §4.4. Calibrated like RUBBER to the
+# paper's observation against this simulator's detection limit: 0.14 (≈ 16 % of the pane from
+# K4, tests/test_scenes_vehicles.py; 0.05 gives ≈ 0.1 %).
+TINTED_GLASS = Material("tinted_glass", nir_albedo=0.14, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
                         shininess=400.0, nir_transmission=0.55)
 # What the IR meets behind a clear window: the cabin. Its trim (carbon-black plastics, dark
 # fabrics) reflects ≈ 3–5 % at 830 nm, 0.5–1.5 m behind the pane, and much of the light that
