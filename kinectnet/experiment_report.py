@@ -55,7 +55,7 @@ def build_results(ctx) -> dict:
         table2[name] = {"estimate": t["estimate"]["table2"], "truth": t["truth"] and t["truth"]["table2"],
                         "error": t["errors"] and t["errors"]["table2"],
                         "error_mm_deg": t["errors"] and t["errors"]["final"]}
-    table3, surface, icp, interference, glass, mesh, schedule, fused = {}, {}, {}, {}, {}, {}, {}, {}
+    table3, surface, icp, interference, parts, mesh, schedule, fused = {}, {}, {}, {}, {}, {}, {}, {}
     for v in ctx.vehicles:
         f = _load(ctx.out / f"fusion_{v.name}.json") or {}
         for method, m in f.get("methods", {}).items():
@@ -66,7 +66,7 @@ def build_results(ctx) -> dict:
         mesh[v.name] = f.get("mesh")
         sc = _load(ctx.out / f"scan_{v.name}.json") or {}
         interference[v.name] = sc.get("interference")
-        glass[v.name] = sc.get("glass")
+        parts[v.name] = sc.get("depth_on_parts")
         schedule[v.name] = sc.get("schedule")
     return {
         "kinectnet_results": 1,
@@ -81,7 +81,7 @@ def build_results(ctx) -> dict:
                          for v, dims in PAPER_TABLE3.items()},
         "exact_goals_pct": EXACT_GOALS_PCT,
         "fused": fused, "surface": surface, "icp": icp, "mesh": mesh,
-        "interference": interference, "glass": glass, "schedule": schedule,
+        "interference": interference, "depth_on_parts": parts, "schedule": schedule,
     }
 
 
@@ -104,7 +104,7 @@ def table1_text(res: dict) -> list[str]:
         rows = []
         for s, t in res["table1"].items():
             c = t[cam]
-            e, tr = c["estimate"], c["truth"] or {}
+            e = c["estimate"]
             er = c["error"] or {}
             rows.append([s] + [f"{_n(e[k], 1)} ({_n(er.get(k), 2, True)})" for k in ("fx", "fy", "cx", "cy")]
                         + [_n(c["rms_px"], 3), _n(c["paper_rms_px"], 3)])
@@ -156,21 +156,28 @@ def table3_text(res: dict) -> list[str]:
     return out + _grid(header, rows) + [""]
 
 
+def _pct(v):
+    return None if v is None else 100 * v
+
+
 def extras_text(res: dict) -> list[str]:
     out = []
     for v in res["vehicles"]:
         i = res["interference"].get(v) or {}
-        g = res["glass"].get(v) or {}
+        g = res["depth_on_parts"].get(v) or {}
         s = res["surface"].get(v) or {}
         c = res["icp"].get(v) or {}
         bits = []
         if i:
-            bits.append(f"depth lost in overlaps: all projectors on {_n(100 * i.get('all_on_lost_fraction', float('nan')), 1)} %, "
-                        f"slotted {_n(100 * i.get('slotted_lost_fraction', float('nan')), 2)} %")
+            sc = res["schedule"].get(v) or {}
+            slots = " / ".join(",".join(x["sensors"]) for x in sc.get("slots", []))
+            bits.append(f"depth lost in the overlap regions: every projector on {_n(_pct(i.get('all_on_lost_fraction')), 1)} %, "
+                        f"in this run's slots ({slots}) {_n(_pct(i.get('slotted_lost_fraction')), 2)} %, in the paper's "
+                        f"slots {_n(_pct(i.get('paper_slots_lost_fraction')), 2)} %")
         if g:
-            bits.append("depth on " + ", ".join(f"{k} {_n(100 * x, 1)} %" for k, x in g.items() if x is not None))
+            bits.append("share of pixels with depth: " + ", ".join(f"{k} {_n(_pct(x), 1)} %" for k, x in g.items()))
         if s:
-            bits.append(f"body points within 3σ(z) of the true surface {_n(100 * s.get('within_3sigma_fraction', float('nan')), 1)} %")
+            bits.append(f"body points within 3σ(z) of the true surface {_n(_pct(s.get('within_3sigma_fraction')), 1)} %")
         if c:
             bits.append(f"ICP: {c.get('verdict', '—')}")
         if bits:
@@ -223,7 +230,7 @@ def write_report(ctx) -> None:
     res["figures"] = pics | {f"{v.name}_{k}": f"figures/{v.name}_{k}.png" for v in ctx.vehicles
                              for k in ("fused", "measurement") if (ctx.figures / f"{v.name}_{k}.png").is_file()}
     _write_json(ctx.out / "results.json", res)
-    md = [f"# kinectnet: the paper's experiment in simulation", "",
+    md = ["# kinectnet: the paper's experiment in simulation", "",
           f"Rig `{res['rig']}` (reference {res['reference']}), vehicles {', '.join(res['vehicles'])}; "
           f"{ctx.settings.internal_views} board views per sensor for the internal calibration, "
           f"{ctx.settings.per_pair} placements per overlapping pair for the network calibration, seed "

@@ -7,7 +7,6 @@ it as done.
 from __future__ import annotations
 
 import dataclasses
-import json
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +16,6 @@ import numpy as np
 
 from calib.errors import KinectnetError
 from calib.rig import Rig, RigSensor
-from calib.transforms import invert_T
 
 __all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
            "scan", "fusion", "report", "pose_errors"]
@@ -196,11 +194,97 @@ def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
     return {m: load_rig(ctx.rig_file(m)) for m in ("exact", "paper")}
 
 
-# --- 5–6: the vehicles (wired to sim/fusion in the next functions) --------------------------------
+# --- 5: the vehicles' capture ---------------------------------------------------------------------
+#: Parts of a procedural vehicle whose depth the report gives (object-name suffixes after
+#: ``<vehicle>_``): the glass, the lamps, the tyres and the body.
+PARTS = {"windshield": ("windshield",), "side windows": ("window_",), "rear window": ("rear_window",),
+         "lamps": ("headlamp", "rear_lamp"), "tyres": ("tyre_",), "body": ("body",)}
+
+
+def _write_scan(path: Path, rig: Rig, capture, scene_desc: dict) -> None:
+    from hardware.capture_folder import CaptureWriter
+    with CaptureWriter(path, rig, overwrite=True, scene=scene_desc) as w:
+        for s, f in capture.frames.items():
+            w.add_kinect_frame(f, seed=capture.seeds[s], view=0)
+
+
 def scan(ctx: Context, vehicle) -> None:
-    raise NotImplementedError
+    """The vehicle captured slot by slot (the paper's §4.4), and — to measure what slots save —
+    alone and with every projector on, all with the same frame seeds.
+
+    The slots: the paper's come from the overlap graph (calibration neighbours apart); this run
+    also measures how much depth each sensor loses to each other projector and keeps apart every
+    pair that interferes measurably (:func:`kinectnet.scan_capture.interference_slots`). The
+    capture fused is the one in those slots; the paper's slots are captured too, for the figure.
+    """
+    from kinectnet.acquisition import time_slots
+    from kinectnet.network import overlap_pairs
+    from kinectnet.scan_capture import (capture_scan, depth_fraction, interference_pairs, interference_slots,
+                                        measured_interference, scan_interference, scan_renderers)
+    from sim.interference import InterferenceReport, depth_loss
+    from scenes.vehicles import scan_scene
+    stage = f"scan_{vehicle.name}"
+    rig, seed = ctx.rig, ctx.settings.seed
+    scene = scan_scene(list(vehicle.objects))
+    renderers = scan_renderers(rig)
+    edges = overlap_pairs(rig)
+    paper_slots = time_slots(rig.names, edges)
+    n = len(rig)
+    loss = measured_interference(rig, scene, seed=seed, renderers=renderers,
+                                 progress=lambda d, t, m: ctx.progress(stage, m, d, t + 4 * n))
+    slots = interference_slots(rig, edges, loss)
+    si = scan_interference(rig, scene, slots, edges=edges, streams=("depth", "rgb"), seed=seed, renderers=renderers,
+                           progress=lambda d, t, m: ctx.progress(stage, m, n * n + d, n * n + 4 * n))
+    paper_cap = capture_scan(rig, scene, paper_slots, edges=edges, streams=("depth",), seed=seed, renderers=renderers,
+                             progress=lambda d, t, m: ctx.progress(stage, m, n * n + 3 * n + d, n * n + 4 * n))
+    paper_rep = InterferenceReport(tuple(depth_loss(rig.kinect(s), si.alone.frames[s].raw_depth,
+                                                    paper_cap.frames[s].raw_depth, si.regions[s], s)
+                                         for s in rig.names))
+    desc = {"kind": "vehicle", "vehicle": vehicle.name, "source": vehicle.source, "truth_mm": vehicle.truth}
+    _write_scan(ctx.scan_dir(vehicle.name), rig, si.slotted_capture, desc | {"slots": [list(x) for x in slots]})
+    _write_scan(ctx.scan_dir(vehicle.name, all_on=True), rig, si.all_on_capture, desc | {"all_on": True})
+    parts = {}
+    for part, suffixes in PARTS.items():
+        px, frac = depth_fraction(si.slotted_capture, rig, tuple(f"{vehicle.name}_{x}" for x in suffixes))
+        if px:
+            parts[part] = frac
+    sched = si.slotted_capture.schedule
+
+    def losses(rep):
+        return {"lost_fraction": rep.lost_fraction, "region_px": rep.region_px,
+                "per_sensor": {d.sensor: {"region_px": d.region_px, "valid_alone_px": d.valid_alone_px,
+                                          "lost_px": d.lost_px, "moved_px": d.moved_px}
+                               for d in rep.losses},
+                "table": rep.table()}
+
+    doc = {"vehicle": vehicle.name, "slots": [list(x) for x in slots], "paper_slots": [list(x) for x in paper_slots],
+           "interference": {"all_on_lost_fraction": si.all_on.lost_fraction,
+                            "slotted_lost_fraction": si.slotted.lost_fraction,
+                            "paper_slots_lost_fraction": paper_rep.lost_fraction,
+                            "slotted_whole_frame_lost_fraction": si.slotted_frame.lost_fraction,
+                            "pair_loss": {f"{b} by {a}": f for (a, b), f in loss.items()},
+                            "interfering_pairs": [list(p) for p in interference_pairs(loss)],
+                            "all_on": losses(si.all_on), "slotted": losses(si.slotted),
+                            "paper_slots": losses(paper_rep)},
+           "depth_on_parts": parts,
+           "schedule": {"total_s": sched.total_s,
+                        "slots": [{"sensors": list(x), "capture_window_s": list(sched.capture_window(i))}
+                                  for i, x in enumerate(slots)]}}
+    _write_json(ctx.out / f"scan_{vehicle.name}.json", _finite(doc))
 
 
+def _finite(doc):
+    """NaN → None throughout (JSON has no NaN)."""
+    if isinstance(doc, dict):
+        return {k: _finite(v) for k, v in doc.items()}
+    if isinstance(doc, (list, tuple)):
+        return [_finite(v) for v in doc]
+    if isinstance(doc, float) and not np.isfinite(doc):
+        return None
+    return doc
+
+
+# --- 6: fusion and measurement ---------------------------------------------------------------------
 def fusion(ctx: Context, vehicle) -> None:
     raise NotImplementedError
 

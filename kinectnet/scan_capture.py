@@ -24,7 +24,8 @@ from kinectnet.acquisition import DeviceTiming, SlotError, SlotSchedule, check_s
 from scenes.scene import Scene
 
 __all__ = ["SCAN_STREAMS", "ScanCapture", "frame_seed", "scan_renderers", "capture_scan", "capture_all_on",
-           "capture_alone", "depth_fraction", "ScanInterference", "scan_interference"]
+           "capture_alone", "depth_fraction", "ScanInterference", "scan_interference", "INTERFERENCE_PAIR_LOSS",
+           "measured_interference", "interference_pairs", "interference_slots"]
 
 SCAN_STREAMS = ("depth", "rgb")
 
@@ -258,3 +259,63 @@ def scan_interference(rig: Rig, scene: Scene, slots=None, *, edges=None, streams
     frame = lambda s: np.ones_like(regions[s])  # noqa: E731
     return ScanInterference(regions, report(all_on, regions.get), report(slotted, regions.get),
                             report(slotted, frame), alone, all_on, slotted)
+
+
+#: Two sensors interfere when either loses at least this share of its depth to the other's
+#: projector: half the issue's 0.5 % bound for a whole slotted capture, so a slot's few weak
+#: interferers cannot add up past it.
+INTERFERENCE_PAIR_LOSS = 0.0025
+
+
+def measured_interference(rig: Rig, scene: Scene, *, seed: int = 0, settings=None, renderers=None,
+                          progress: Progress | None = None) -> dict[tuple[str, str], float]:
+    """For every ordered pair (a, b): the share of b's depth (b alone) that b loses when a's
+    projector is on too — measured by rendering, same frame seeds (``len(rig)²`` depth frames).
+
+    The overlap graph (calibration neighbours) misses sensors whose projectors reach each
+    other's views from afar: on the paper's rig K3 and K4 lose 1.4–2 % of their depth to K1 at
+    4–5 m, which the paper's slots [[K0, K2], [K1, K3, K4]] put together.
+    """
+    from calib.kinect import RAW_INVALID
+    renderers = renderers if renderers is not None else scan_renderers(rig, settings)
+    names = rig.names
+    T = {n: rig.T_world_sensor(n) for n in names}
+    index = {n: i for i, n in enumerate(names)}
+    total, done = len(names) ** 2, 0
+    out = {}
+    for b in names:
+        r = renderers[b]
+
+        def valid(others):
+            f = r.render(scene, T[b], ("depth",), seed=frame_seed(seed, index[b]),
+                         other_projectors=[renderers[a].projector(T[a]) for a in others])
+            return f.raw_depth != RAW_INVALID
+
+        alone = valid(())
+        done += 1
+        n_alone = int(alone.sum())
+        for a in names:
+            if a == b:
+                continue
+            out[(a, b)] = float((alone & ~valid((a,))).sum() / n_alone) if n_alone else 0.0
+            done += 1
+            if progress is not None:
+                progress(done, total, f"{b} with {a}'s projector on: {100 * out[(a, b)]:.2f} % of its depth lost")
+    return out
+
+
+def interference_pairs(loss: dict[tuple[str, str], float], threshold: float = INTERFERENCE_PAIR_LOSS) -> list[tuple[str, str]]:
+    """Unordered pairs (in first-seen order) where either sensor loses ≥ ``threshold`` of its
+    depth to the other's projector (:func:`measured_interference`)."""
+    out = []
+    for (a, b), f in loss.items():
+        if max(f, loss.get((b, a), 0.0)) >= threshold and (b, a) not in out and (a, b) not in out:
+            out.append((a, b))
+    return out
+
+
+def interference_slots(rig: Rig, edges, loss: dict[tuple[str, str], float],
+                       threshold: float = INTERFERENCE_PAIR_LOSS) -> list[list[str]]:
+    """Slots that keep apart both the calibration neighbours (``edges``) and every pair that
+    interferes measurably (:func:`interference_pairs`): a DSatur colouring of their union."""
+    return time_slots(rig.names, list(edges) + interference_pairs(loss, threshold))
