@@ -349,7 +349,8 @@ def registered_cloud(raw_o: np.ndarray, rgb_image: np.ndarray, kinect: KinectMod
     return ColouredCloud(points, c8, has, pixels)
 
 
-def write_ply(path, cloud: ColouredCloud, binary: bool = True, include_uncoloured: bool = False):
+def write_ply(path, cloud: ColouredCloud, binary: bool = True, include_uncoloured: bool = False,
+              extra_properties: dict | None = None, comment: str | None = None):
     """Write a coloured cloud as PLY (``x y z`` float32 in metres, ``red green blue`` uchar),
     atomically (temporary file, then rename).
 
@@ -364,6 +365,12 @@ def write_ply(path, cloud: ColouredCloud, binary: bool = True, include_uncoloure
         Also write the points without colour; they then carry an extra ``uchar has_colour``
         property (0 for them, 1 otherwise) so that their colour 0, 0, 0 is never read as black.
         By default only coloured points are written.
+    extra_properties : dict of str → ndarray (N,) unsigned integer, optional
+        More per-point properties, written after the colour (and ``has_colour``) in the dict's
+        order: ``uint8`` as ``uchar``, ``uint16`` as ``ushort`` (e.g. the sensor of each point of
+        a fused cloud). Names must be plain identifiers not already used.
+    comment : str or None
+        The header's comment line; None: "kinectnet registered cloud, IR camera frame, metres".
 
     Returns
     -------
@@ -385,8 +392,19 @@ def write_ply(path, cloud: ColouredCloud, binary: bool = True, include_uncoloure
               ("red", "u1", "uchar"), ("green", "u1", "uchar"), ("blue", "u1", "uchar")]
     if include_uncoloured:
         fields.append(("has_colour", "u1", "uchar"))
+    extra = {}
+    for name, values in (extra_properties or {}).items():
+        v = np.asarray(values)
+        ply_type = {np.dtype(np.uint8): "uchar", np.dtype(np.uint16): "ushort"}.get(v.dtype)
+        if not str(name).isidentifier() or name in {f[0] for f in fields} or ply_type is None \
+                or v.shape != (len(cloud),):
+            raise ImageInputError(f"write_ply: extra property {name!r} must be a new identifier with "
+                                  f"({len(cloud)},) uint8 or uint16 values, found shape {v.shape}, dtype {v.dtype}")
+        extra[name] = v[m]
+        fields.append((name, "u1" if ply_type == "uchar" else "u2", ply_type))
     fmt = "binary_little_endian" if binary else "ascii"
-    header = ["ply", f"format {fmt} 1.0", "comment kinectnet registered cloud, IR camera frame, metres",
+    comment = "kinectnet registered cloud, IR camera frame, metres" if comment is None else comment
+    header = ["ply", f"format {fmt} 1.0", f"comment {' '.join(str(comment).split())}",
               f"element vertex {len(pts)}"]
     header += [f"property {ply} {name}" for name, _, ply in fields]
     header.append("end_header")
@@ -397,10 +415,12 @@ def write_ply(path, cloud: ColouredCloud, binary: bool = True, include_uncoloure
         rec["red"], rec["green"], rec["blue"] = col[:, 0], col[:, 1], col[:, 2]
         if include_uncoloured:
             rec["has_colour"] = flag
+        for name, v in extra.items():
+            rec[name] = v
         body = rec.tobytes()
     else:
-        table = np.column_stack([pts.astype(np.float64), col, flag] if include_uncoloured
-                                else [pts.astype(np.float64), col])
+        table = np.column_stack([pts.astype(np.float64), col] + ([flag] if include_uncoloured else [])
+                                + list(extra.values()))
         buf = io.StringIO()
         # ASCII is for reading by eye and small clouds; binary is the fast path
         np.savetxt(buf, table, fmt=["%.7g"] * 3 + ["%d"] * (table.shape[1] - 3))

@@ -1,0 +1,100 @@
+"""fusion.icp: ICP refinement along the paper's pairs, on the rendered car scan.
+
+Tolerances, where a reader sees them:
+- exact poses: ICP moves no sensor by more than 10 mm / 0.3° from the truth (it may move one:
+  two sensors' depth levels disagree by a few mm on a flat panel; measured: none moved, as the
+  paper found: "did not significantly improve");
+- a calibration error in the K1–K2 link (K2 and K3 moved 2 cm and 1° together): ICP at least
+  halves K2's position error and its rotation error, and at least halves the K1–K2 overlap's
+  median nearest-neighbour distance (measured: 43.5 → 0.8 mm, 0.99 → 0.21°, 19.1 → 6.4 mm).
+"""
+import numpy as np
+import pytest
+
+from calib.transforms import R_from_euler_xyz_deg, make_T, pose_error
+from fusion.errors import FusionInputError
+from fusion.icp import refine_poses_icp
+from scenes.paper_rig import PAPER_PAIRS
+from tests.fusion_scans import scan
+
+EXACT_MOVE_MM = 10.0
+EXACT_TURN_DEG = 0.3
+GAIN = 0.5                     # at least halves
+STATUSES = {"refined", "no gain", "too few points", "loop"}
+
+
+@pytest.fixture(scope="module")
+def car():
+    return scan("car")
+
+
+@pytest.fixture(scope="module")
+def exact(car):
+    return refine_poses_icp(car.cloud, PAPER_PAIRS)
+
+
+def test_icp_reports_every_pair_and_a_verdict(exact):
+    assert [(p.target, p.source) for p in exact.pairs] == list(PAPER_PAIRS)
+    for p in exact.pairs:
+        assert p.status in STATUSES and p.message
+        assert p.overlap_points >= 300, f"{p.source}–{p.target} overlap"
+        assert np.isfinite([p.rms_before_mm, p.median_before_mm, p.rms_after_mm, p.median_after_mm]).all()
+        if p.status != "refined":
+            assert p.translation_mm == 0 and p.rotation_deg == 0
+            # a tree pair not refined keeps its relative pose (a correction upstream moves both)
+            assert p.median_after_mm == pytest.approx(p.median_before_mm, abs=1e-6)
+    assert "ICP" in exact.verdict and exact.helped == any(p.status == "refined" for p in exact.pairs)
+    assert set(exact.T_ref_sensor) == set(exact.cloud.sensor_names)
+
+
+def test_icp_does_not_spoil_exact_poses(car, exact):
+    for s in car.rig.names:
+        dt, dr = pose_error(exact.T_ref_sensor[s], car.rig.sensor(s).T_ref_sensor)
+        assert dt * 1e3 <= EXACT_MOVE_MM and dr <= EXACT_TURN_DEG, f"{s}: {dt * 1e3:.1f} mm, {dr:.3f}°"
+    refined_rig = exact.rig(car.rig)
+    assert refined_rig.names == car.rig.names
+    np.testing.assert_allclose(refined_rig.sensor("K0").T_ref_sensor, exact.T_ref_sensor["K0"])
+
+
+def test_icp_repairs_a_wrong_link(car):
+    dT = make_T(R_from_euler_xyz_deg(0.5, -0.8, 0.3), [0.02, -0.01, 0.015])
+    wrong = car.cloud.with_poses({s: dT @ car.rig.sensor(s).T_ref_sensor for s in ("K2", "K3")})
+    res = refine_poses_icp(wrong, PAPER_PAIRS)
+    before = pose_error(wrong.T_ref_sensor["K2"], car.rig.sensor("K2").T_ref_sensor)
+    after = pose_error(res.T_ref_sensor["K2"], car.rig.sensor("K2").T_ref_sensor)
+    assert after[0] <= GAIN * before[0] and after[1] <= GAIN * before[1], (before, after)
+    k2 = next(p for p in res.pairs if p.source == "K2")
+    assert k2.status == "refined" and k2.median_after_mm <= GAIN * k2.median_before_mm
+    # K3 was calibrated through K2: it follows K2's correction
+    k3_after = pose_error(res.T_ref_sensor["K3"], car.rig.sensor("K3").T_ref_sensor)
+    assert k3_after[1] <= GAIN * before[1]
+    assert res.helped and "improved" in res.verdict
+
+
+def test_a_pair_without_overlap_keeps_its_pose(car):
+    res = refine_poses_icp(car.cloud, [("K1", "K0"), ("K0", "K3")])
+    k3 = next(p for p in res.pairs if p.source == "K3")
+    assert k3.status == "too few points" and "left as it was" in k3.message
+    np.testing.assert_array_equal(res.T_ref_sensor["K3"], car.cloud.T_ref_sensor["K3"])
+
+
+def test_a_loop_pair_is_measured_not_used(car):
+    res = refine_poses_icp(car.cloud, [("K1", "K0"), ("K1", "K2"), ("K0", "K2")])
+    loop = next(p for p in res.pairs if {p.source, p.target} == {"K0", "K2"})
+    assert loop.status == "loop" and loop.translation_mm == 0
+
+
+@pytest.mark.parametrize("pairs,match", [
+    ([("K1", "K9")], r"\['K9'\] not in the fused cloud"),
+    ([("K0", "K4")], r"not connected to the reference sensor 'K1'"),
+    ([("K1", "K1")], "cannot pair with itself"),
+    (["K1K0"], "expected pairs of sensor names"),
+])
+def test_bad_pairs_are_refused(car, pairs, match):
+    with pytest.raises(FusionInputError, match=match):
+        refine_poses_icp(car.cloud, pairs)
+
+
+def test_icp_wants_a_fused_cloud():
+    with pytest.raises(FusionInputError, match="expects a FusedCloud"):
+        refine_poses_icp(np.zeros((10, 3)), PAPER_PAIRS)
