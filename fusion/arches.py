@@ -14,7 +14,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.optimize import least_squares
 
-__all__ = ["Arch", "wheel_arches", "fit_circle"]
+__all__ = ["Arch", "wheel_arches", "fit_circle", "tyre_circle"]
 
 ARCH_CELL_M = 0.01           # raster of the side points
 ARCH_MAX_HEIGHT = 0.5        # arches lie below half the vehicle's height (the windows above)
@@ -144,3 +144,43 @@ def wheel_arches(u: np.ndarray, w: np.ndarray, h: np.ndarray, height_m: float) -
         rms = float(np.sqrt(np.mean((np.hypot(eu - cx, eh - cy) - r) ** 2)) * 1e3)
         arches.append(Arch(cx, cy, r, rms, np.column_stack([eu, eh])))
     return sorted(arches, key=lambda a: a.u_m)
+
+
+TYRE_BIN_DEG = 5.0           # angular bins of the tyre's outline about the arch's centre
+TYRE_MIN_BIN_POINTS = 5      # a bin with fewer tyre points has no outline point
+TYRE_FLOOR_GAP_M = 0.03      # tyre points this close to the floor are the floor's noise too
+TYRE_DEPTH_M = (-0.02, 0.40)  # tyre points lie this far behind the side plane (its face is recessed)
+
+
+def tyre_circle(u: np.ndarray, w: np.ndarray, h: np.ndarray, arch: Arch) -> tuple[float, float, float, int]:
+    """The tyre inside an arch, from its own points: (u, h) of its centre, its radius (m) and
+    the outline points used.
+
+    The points inside the arch's circle (less 1 cm), above the floor's noise and behind the side
+    plane are the tyre's; in each 5° sector about the arch's centre the farthest of them is on
+    its outline; a circle fitted to the outline is the tyre. A cross-check of the arch's centre
+    from the tyre points alone: dark rubber's depth scatters by centimetres and the floor cuts
+    off its lowest sector, so it is the less precise of the two (docs/measuring.md).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 12 outline sectors with points.
+    """
+    d = np.hypot(u - arch.u_m, h - arch.h_m)
+    sel = (d < arch.radius_m - 0.01) & (w > TYRE_DEPTH_M[0]) & (w < TYRE_DEPTH_M[1]) & (h > TYRE_FLOOR_GAP_M)
+    du, dh = u[sel] - arch.u_m, h[sel] - arch.h_m
+    r = np.hypot(du, dh)
+    sector = np.floor((np.arctan2(dh, du) + np.pi) / np.radians(TYRE_BIN_DEG)).astype(int)
+    outline = []
+    for b in np.unique(sector):
+        k = np.nonzero(sector == b)[0]
+        if len(k) >= TYRE_MIN_BIN_POINTS:
+            j = k[np.argmax(r[k])]
+            outline.append((du[j], dh[j]))
+    if len(outline) < 12:
+        raise ValueError(f"tyre in the arch at u = {arch.u_m:.3f} m: {len(outline)} outline sectors with points, "
+                         f"expected ≥ 12")
+    o = np.array(outline)
+    cx, cy, rad = fit_circle(o[:, 0], o[:, 1])
+    return arch.u_m + cx, arch.h_m + cy, rad, len(o)

@@ -21,9 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from calib.kinect import DepthModel
-from fusion.arches import Arch, wheel_arches
+from fusion.arches import Arch, tyre_circle, wheel_arches
 from fusion.cloud import FusedCloud
 from fusion.errors import FusionInputError, MeasurementError
 from fusion.floor import Plane, floor_plane, unit
@@ -81,6 +82,11 @@ class VehicleMeasurement:
         The wheel arches, sorted by u (their u_m, h_m in measurement coordinates).
     wheel_centres_ref : ndarray (2, 3)
         The wheel centres (the arches' centres) in the reference frame (m), in the side plane.
+    tyre_wheelbase_mm : float
+        The wheelbase from the tyres' own outlines (:func:`fusion.arches.tyre_circle`), a
+        cross-check of ``wheelbase_mm``; NaN when a tyre had too few points.
+    tyres : tuple of two ((u, h, radius) m, or None)
+        The tyre circles, in measurement coordinates as ``wheels``.
     """
 
     height_mm: float
@@ -99,6 +105,37 @@ class VehicleMeasurement:
     ends_u_m: tuple
     wheels: tuple
     wheel_centres_ref: np.ndarray
+    tyre_wheelbase_mm: float = float("nan")
+    tyres: tuple = ()
+
+
+CLUSTER_CELL_M = 0.05        # voxels of the vehicle's connected part
+
+
+def _main_cluster(P: np.ndarray, mask: np.ndarray, cell_m: float = CLUSTER_CELL_M) -> np.ndarray:
+    """``mask`` kept only on its largest 26-connected part of ``cell_m`` voxels: the vehicle,
+    without stray points (a flying pixel at a depth edge, the patch of floor a slightly
+    miscalibrated sensor puts above the others' floor) that would set its length."""
+    idx = np.nonzero(mask)[0]
+    if idx.size == 0:
+        return mask
+    q = np.floor(P[idx] / cell_m).astype(np.int64)
+    lo = np.percentile(q, 0.5, axis=0).astype(np.int64) - 20
+    hi = np.percentile(q, 99.5, axis=0).astype(np.int64) + 20
+    inside = np.all((q >= lo) & (q <= hi), axis=1)
+    g = q[inside] - lo
+    occ = np.zeros(tuple(hi - lo + 1), dtype=bool)
+    occ[tuple(g.T)] = True
+    labels, n = ndimage.label(occ, structure=np.ones((3, 3, 3), bool))
+    if n <= 1:
+        out = np.zeros_like(mask)
+        out[idx[inside]] = True
+        return out
+    lab = labels[tuple(g.T)]
+    biggest = np.argmax(np.bincount(lab, minlength=n + 1)[1:]) + 1
+    out = np.zeros_like(mask)
+    out[idx[inside][lab == biggest]] = True
+    return out
 
 
 def _side_plane(points: np.ndarray, up: np.ndarray, sensors: np.ndarray, seed: int) -> Plane:
@@ -194,6 +231,7 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
     if vehicle.sum() < MIN_VEHICLE_POINTS:
         raise MeasurementError(f"vehicle: expected at least {MIN_VEHICLE_POINTS} points above the floor, "
                                f"found {int(vehicle.sum())}")
+    vehicle = _main_cluster(P, vehicle)
     sensors = np.array([np.asarray(cloud.T_ref_sensor[s])[:3, 3] for s in cloud.sensor_names])
     side = _side_plane(P[vehicle], n_up, sensors, seed)
     w_dir = side.normal
@@ -231,6 +269,14 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
     o = o + mid * axis
     uwh[:, 0] -= mid
     wheels = tuple(Arch(a.u_m - mid, a.h_m, a.radius_m, a.rms_mm, a.edge_uh - [mid, 0.0]) for a in arches)
+    # the cross-check from the tyres' own points (None where a tyre has too few)
+    tyres = []
+    for a in wheels:
+        try:
+            tyres.append(tyre_circle(uwh[:, 0], depth, uwh[:, 2], a)[:3])
+        except ValueError:
+            tyres.append(None)
+    tyre_wb = abs(tyres[1][0] - tyres[0][0]) * 1e3 if all(tyres) else float("nan")
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = axis, w_dir, n_up, o
 
@@ -241,7 +287,8 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
 
     return VehicleMeasurement(
         height_mm=height_m * 1e3, length_mm=(u_hi - u_lo) * 1e3,
-        wheelbase_mm=abs(wheels[1].u_m - wheels[0].u_m) * 1e3,
+        wheelbase_mm=abs(wheels[1].u_m - wheels[0].u_m) * 1e3, tyre_wheelbase_mm=tyre_wb,
+        tyres=tuple(tyres),
         floor=floor, side=side, axis_ref=axis, T_ref_measure=T, uwh=uwh,
         floor_mask=floor_mask, vehicle_mask=vehicle, side_mask=side_mask,
         top_mask=vehicle & (uwh[:, 2] >= height_m - TOP_BAND_M),

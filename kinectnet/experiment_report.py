@@ -48,7 +48,8 @@ def build_results(ctx) -> dict:
             table1[name][cam] = {
                 "estimate": {k: c["estimate"][k] for k in keep},
                 "truth": None if c["truth"] is None else {k: c["truth"][k] for k in keep},
-                "error": None if c["errors"] is None else {k: c["errors"].get(k) for k in keep if k in c["errors"]},
+                "error": None if c["errors"] is None else {k: c["errors"].get({"cx": "cx_px", "cy": "cy_px"}.get(k, k))
+                                                           for k in keep},
                 "rms_px": c["rms_px"], "views_used": len(c["views_used"]),
                 "paper_rms_px": paper_rms.get(name, {}).get(cam)}
         t = s["T_rgb_ir"]
@@ -61,6 +62,8 @@ def build_results(ctx) -> dict:
         for method, m in f.get("methods", {}).items():
             table3.setdefault(method, {})[v.name] = {d: m["dimensions"][d] for d in DIMENSIONS}
             fused.setdefault(method, {})[v.name] = {k: m[k] for k in ("ply", "points", "sensors", "sensors_missing")}
+            fused[method][v.name]["measurement_error"] = m.get("error")
+            fused[method][v.name]["wheelbase_from_tyres"] = m.get("wheelbase_from_tyres")
         surface[v.name] = f.get("surface")
         icp[v.name] = f.get("icp")
         mesh[v.name] = f.get("mesh")
@@ -180,6 +183,17 @@ def extras_text(res: dict) -> list[str]:
             bits.append(f"body points within 3σ(z) of the true surface {_n(_pct(s.get('within_3sigma_fraction')), 1)} %")
         if c:
             bits.append(f"ICP: {c.get('verdict', '—')}")
+        for method, per in res["fused"].items():
+            f = per.get(v) or {}
+            t = f.get("wheelbase_from_tyres") or {}
+            if t.get("model_mm") is not None:
+                bits.append(f"{method} method: wheelbase from the tyres' outlines {_n(t['model_mm'], 1)} mm "
+                            f"({_n(t.get('error_pct'), 2)} %)")
+            if f.get("sensors_missing"):
+                bits.append(f"{method} method: sensors without calibration, left out of its cloud: "
+                            f"{', '.join(f['sensors_missing'])}")
+            if f.get("measurement_error"):
+                bits.append(f"{method} method: not measured: {f['measurement_error']}")
         if bits:
             out.append(f"{v}: " + "; ".join(bits))
     return out + ([""] if out else [])

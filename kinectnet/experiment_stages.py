@@ -285,8 +285,114 @@ def _finite(doc):
 
 
 # --- 6: fusion and measurement ---------------------------------------------------------------------
+def _dimensions(m, truth: dict) -> dict:
+    """Table 3's three entries: truth, model, error % (truth None → error None)."""
+    out = {}
+    for d, v in (("height", m.height_mm), ("length", m.length_mm), ("wheelbase", m.wheelbase_mm)):
+        t = truth.get(d)
+        out[d] = {"truth_mm": t, "model_mm": float(v),
+                  "error_pct": None if t is None or not np.isfinite(v) else float(100 * abs(v - t) / t)}
+    return out
+
+
+def _measure(cloud, truth: dict) -> tuple[object, dict]:
+    from fusion.errors import MeasurementError
+    from fusion.measure import measure_vehicle
+    try:
+        m = measure_vehicle(cloud)
+    except MeasurementError as e:
+        return None, {"error": " ".join(str(e).split()),
+                      "dimensions": {d: {"truth_mm": truth.get(d), "model_mm": None, "error_pct": None}
+                                     for d in ("height", "length", "wheelbase")}}
+    wb = truth.get("wheelbase")
+    tyres = {"model_mm": m.tyre_wheelbase_mm, "truth_mm": wb,
+             "error_pct": None if wb is None or not np.isfinite(m.tyre_wheelbase_mm)
+             else float(100 * abs(m.tyre_wheelbase_mm - wb) / wb)}
+    return m, {"dimensions": _dimensions(m, truth), "wheelbase_from_tyres": tyres}
+
+
 def fusion(ctx: Context, vehicle) -> None:
-    raise NotImplementedError
+    """Both methods' calibrations applied to the slotted capture: fused clouds (PLY), Table 3,
+    the surface agreement with the truth, optional ICP and TSDF mesh, the pictures."""
+    from fusion.cloud import fuse_frames, write_fused_ply
+    from hardware.capture_folder import read_capture_folder
+    from kinectnet import figures
+    from kinectnet.scan_accuracy import surface_agreement
+    stage = f"fusion_{vehicle.name}"
+    cap = read_capture_folder(ctx.scan_dir(vehicle.name))
+    frames = {f.sensor: (cap.load(f, "depth_raw"), cap.load(f, "rgb")) for f in cap.frames}
+    doc = {"vehicle": vehicle.name, "methods": {}}
+    kept = {}
+    for method, rig in calibrated_rigs(ctx).items():
+        ctx.progress(stage, f"fusing with the {method} method's calibration")
+        usable = {s: fr for s, fr in frames.items() if s in rig.names}
+        missing = [s for s in frames if s not in rig.names]
+        cloud = fuse_frames(usable, rig)
+        ply = ctx.out / (f"{vehicle.name}.ply" if method == "exact" else f"{vehicle.name}_{method}.ply")
+        write_fused_ply(ply, cloud)
+        m, entry = _measure(cloud, vehicle.truth)
+        doc["methods"][method] = entry | {"ply": ply.name, "points": len(cloud), "sensors": list(cloud.sensor_names),
+                                          "sensors_missing": missing}
+        kept[method] = (cloud, m)
+    cloud, m = kept["exact"]
+    body = next((o.name for o in vehicle.objects if o.name.endswith("_body")), vehicle.objects[0].name)
+    from scenes.vehicles import scan_scene
+    truth_objects = scan_scene(list(vehicle.objects)).objects
+    agree = surface_agreement(cloud.points, cloud.z_sensor_m, ctx.rig.T_world_sensor(ctx.rig.reference),
+                              truth_objects, body)
+    doc["surface"] = {"object": body, "points": agree.points, "within_3sigma": agree.within,
+                      "within_3sigma_fraction": agree.fraction, "median_mm": agree.median_mm, "p95_mm": agree.p95_mm}
+    if ctx.settings.icp:
+        doc["icp"] = _icp(ctx, cloud, vehicle, stage, truth_objects, body)
+    if ctx.settings.mesh:
+        doc["mesh"] = _mesh(ctx, cloud, vehicle, stage)
+    if m is not None:
+        P = m.uwh[m.vehicle_mask]
+        figures.fused_views(P, cloud.colours[m.vehicle_mask], ctx.figures / f"{vehicle.name}_fused.png",
+                            title=f"{vehicle.name}: fused cloud (exact method), {len(cloud)} points")
+        figures.measurement_view(P[:, [0, 2]], ctx.figures / f"{vehicle.name}_measurement.png",
+                                 height_m=m.height_mm / 1000, length_ends_m=tuple(m.ends_u_m),
+                                 wheel_centres_xz=[(w.u_m, w.h_m) for w in m.wheels],
+                                 wheel_radii_m=[w.radius_m for w in m.wheels],
+                                 title=f"{vehicle.name}: measured from the fused cloud")
+    _write_json(ctx.out / f"fusion_{vehicle.name}.json", _finite(doc))
+
+
+def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> dict:
+    """ICP on the exact method's cloud along the overlap graph (the paper tried it: "did not
+    significantly improve the registration"), with its effect on the poses' errors, on the
+    surface agreement and on Table 3."""
+    from fusion.icp import refine_poses_icp
+    from kinectnet.network import overlap_pairs
+    from kinectnet.scan_accuracy import surface_agreement
+    ctx.progress(stage, "ICP refinement along the overlap graph")
+    ref = ctx.rig.reference
+    icp = refine_poses_icp(cloud, overlap_pairs(ctx.rig))
+    moved = icp.cloud
+    agree = surface_agreement(moved.points, moved.z_sensor_m, ctx.rig.T_world_sensor(ref), truth_objects, body)
+    _, measured = _measure(moved, vehicle.truth)
+    return {"helped": bool(icp.helped), "verdict": icp.verdict,
+            "pairs": [{"target": p.target, "source": p.source, "status": p.status, "overlap_points": p.overlap_points,
+                       "median_before_mm": p.median_before_mm, "median_after_mm": p.median_after_mm,
+                       "rms_before_mm": p.rms_before_mm, "rms_after_mm": p.rms_after_mm,
+                       "translation_mm": p.translation_mm, "rotation_deg": p.rotation_deg, "message": p.message}
+                      for p in icp.pairs],
+            "pose_errors": {s: {"before": pose_errors(cloud.T_ref_sensor[s], ctx.rig.T_a_b(ref, s)),
+                                "after": pose_errors(icp.T_ref_sensor[s], ctx.rig.T_a_b(ref, s))}
+                            for s in cloud.sensor_names},
+            "within_3sigma_fraction_after": agree.fraction,
+            "dimensions_after": measured["dimensions"]}
+
+
+def _mesh(ctx: Context, cloud, vehicle, stage: str) -> dict:
+    """The optional TSDF mesh of the exact method's cloud: ``<vehicle>_mesh.ply``."""
+    from calib.rig_yaml import load_rig
+    from fusion.mesh import TSDF_VOXEL_M, tsdf_mesh, write_mesh_ply
+    ctx.progress(stage, "TSDF mesh")
+    mesh = tsdf_mesh(cloud, load_rig(ctx.rig_file("exact")))
+    path = ctx.out / f"{vehicle.name}_mesh.ply"
+    write_mesh_ply(path, mesh)
+    return {"ply": path.name, "vertices": len(mesh.vertices), "triangles": len(mesh.faces), "voxel_m": TSDF_VOXEL_M}
 
 
 def report(ctx: Context) -> None:

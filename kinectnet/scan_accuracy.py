@@ -1,0 +1,96 @@
+"""How close a fused cloud of a rendered scan lies to the true surfaces (simulation only).
+
+A fused cloud is in the reference sensor's frame; the truth is in the world. The true pose of
+the reference (``T_world_ref`` of the rig the scan was rendered with) takes the points to the
+world, where their unsigned distance to each true object is computed with Open3D's
+``RaycastingScene`` (exact point–triangle distance). A point "on the body" is one whose nearest
+true object is the body; it "agrees" when its distance is within ``k``·σ(z), σ(z) the Kinect's
+random depth error at the point's own depth (``calib.kinect.DepthModel.sigma_z_m``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.kinect import DepthModel
+from calib.transforms import transform_points
+from fusion.open3d_backend import open3d
+from scenes.triangles import object_triangles
+
+__all__ = ["SurfaceAgreement", "distances_to_objects", "surface_agreement"]
+
+
+@dataclass(frozen=True)
+class SurfaceAgreement:
+    """Points on one true object and how many lie within k·σ(z) of it.
+
+    Attributes
+    ----------
+    object_prefix : str
+    k_sigma : float
+    points : int
+        Fused points whose nearest true object is the one named.
+    within : int
+        Of those, points within ``k_sigma``·σ(z) of its surface.
+    median_mm, p95_mm : float
+        Their distances' median and 95th percentile (mm).
+    """
+
+    object_prefix: str
+    k_sigma: float
+    points: int
+    within: int
+    median_mm: float
+    p95_mm: float
+
+    @property
+    def fraction(self) -> float:
+        return self.within / self.points if self.points else float("nan")
+
+
+def distances_to_objects(points_world: np.ndarray, objects) -> tuple[np.ndarray, np.ndarray]:
+    """(nearest object index (N,) int, distance to it (N,) m) of world points (N, 3)."""
+    o3d = open3d()
+    scenes = []
+    for obj in objects:
+        v, f = object_triangles(obj)
+        s = o3d.t.geometry.RaycastingScene()
+        s.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+        scenes.append(s)
+    q = o3d.core.Tensor(np.asarray(points_world, dtype=np.float32))
+    d = np.stack([s.compute_distance(q).numpy() for s in scenes], 1)
+    idx = np.argmin(d, axis=1)
+    return idx, d[np.arange(len(d)), idx].astype(np.float64)
+
+
+def surface_agreement(points_ref: np.ndarray, z_sensor_m: np.ndarray, T_world_ref: np.ndarray, objects,
+                      object_prefix: str, k_sigma: float = 3.0) -> SurfaceAgreement:
+    """How many fused points on the true object named ``object_prefix…`` lie within
+    ``k_sigma``·σ(z) of it.
+
+    Parameters
+    ----------
+    points_ref : ndarray (N, 3)
+        Fused points in the reference sensor's frame (m).
+    z_sensor_m : ndarray (N,)
+        Each point's depth in its own sensor (m).
+    T_world_ref : ndarray (4, 4)
+        The true pose of the reference sensor.
+    objects : sequence of SceneObject
+        Every true object the points may lie on (floor included), so that a point of the floor
+        or a tyre is not counted against the body.
+    object_prefix : str
+    k_sigma : float
+    """
+    objects = list(objects)
+    target = [i for i, o in enumerate(objects) if o.name.startswith(object_prefix)]
+    if not target:
+        raise ValueError(f"no true object named {object_prefix!r}…; objects are {[o.name for o in objects]}")
+    idx, dist = distances_to_objects(transform_points(T_world_ref, points_ref), objects)
+    on = np.isin(idx, target)
+    d = dist[on]
+    sig = DepthModel.sigma_z_m(np.asarray(z_sensor_m)[on])
+    within = int(np.sum(d <= k_sigma * sig))
+    med, p95 = (float(np.median(d) * 1e3), float(np.percentile(d, 95) * 1e3)) if d.size else (float("nan"),) * 2
+    return SurfaceAgreement(object_prefix, k_sigma, int(on.sum()), within, med, p95)

@@ -1,0 +1,149 @@
+"""The whole experiment (issue 5's `make demo`), small: one run interrupted half-way, then resumed;
+its files, its results.json schema, its figures; bad input before any work."""
+import json
+
+import numpy as np
+import pytest
+
+from calib.errors import KinectnetError, ModelError, OutputError, RigFileError
+from kinectnet.cli import main
+from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVisibleError, check_vehicle_visible,
+                                  resolve_vehicle, run_experiment)
+
+pytestmark = pytest.mark.slow
+
+# The smallest run that exercises every stage: 12 views per sensor, 2 placements per pair, the car.
+SMALL = ExperimentSettings(internal_views=12, per_pair=2, paper_tries=2, mesh=False)
+FINISHED_BEFORE_STOP = ["internal_capture", "internal_calibration", "network_capture", "network_calibration"]
+
+
+class Stop(Exception):
+    pass
+
+
+@pytest.fixture(scope="module")
+def interrupted_then_resumed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("experiment") / "run"
+
+    def stop_at_scan(p):
+        if p.stage == "scan_car":
+            raise Stop()
+
+    with pytest.raises(Stop):
+        run_experiment(out, vehicles=("car",), settings=SMALL, progress=stop_at_scan)
+    after_stop = {p.relative_to(out): p.read_bytes() for p in (out / "calibration").rglob("*") if p.is_file()}
+    stages_after_stop = json.loads((out / STAGES_FILE).read_text())["done"]
+    res = run_experiment(out, vehicles=("car",), settings=SMALL, resume=True)
+    return out, res, after_stop, stages_after_stop
+
+
+def test_an_interrupted_run_keeps_its_finished_stages_and_resumes(interrupted_then_resumed):
+    from calib.calibration_files import load_kinect_calibration
+    from calib.rig_yaml import load_rig
+    out, res, after_stop, stages = interrupted_then_resumed
+    assert list(stages) == FINISHED_BEFORE_STOP
+    # what was written before the stop is whole and readable, and no partial file was left
+    assert load_rig(out / "calibration" / "rig_exact.yaml").reference == "K1"
+    for s in ("K0", "K1", "K2", "K3", "K4"):
+        load_kinect_calibration(out / "calibration" / "internal" / f"{s}.yaml")
+    assert not [p for p in out.rglob("*") if "partial" in p.name or p.name.startswith(".")]
+    # the resumed run reused them untouched and did the rest
+    assert res.stages_reused == FINISHED_BEFORE_STOP
+    assert res.stages_run == ["scan_car", "fusion_car", "report"]
+    for rel, data in after_stop.items():
+        assert (out / rel).read_bytes() == data, rel
+
+
+def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
+    out, res, _, _ = interrupted_then_resumed
+    r = json.loads((out / "results.json").read_text())
+    assert set(r["table1"]) == {"K0", "K1", "K2", "K3", "K4"}
+    for s, t in r["table1"].items():
+        for cam in ("ir", "rgb"):
+            assert abs(t[cam]["error"]["fx"]) < 5.0, (s, cam)        # px, 12 views
+            assert t[cam]["paper_rms_px"] > 0.1
+    for s, t in r["table2"].items():
+        assert abs(t["error"]["Tx_cm"]) < 0.5, s                      # cm
+    assert set(r["table3"]) == {"exact", "paper"}
+    car = r["table3"]["exact"]["car"]
+    assert car["height"]["truth_mm"] == pytest.approx(1460.0)
+    assert car["length"]["truth_mm"] == pytest.approx(4300.0)
+    assert car["wheelbase"]["truth_mm"] == pytest.approx(2550.0)
+    for d in ("height", "length", "wheelbase"):
+        e = car[d]
+        assert e["error_pct"] == pytest.approx(100 * abs(e["model_mm"] - e["truth_mm"]) / e["truth_mm"])
+        # a small run's calibration is rough (a few mm, a few tenths of a degree), yet the car
+        # comes out within a few per cent
+        assert e["error_pct"] < 3.0, (d, e)
+    assert r["paper_table3"]["van"]["wheelbase"]["error_pct"] == 2.34
+    i = r["interference"]["car"]
+    assert i["all_on_lost_fraction"] >= 0.05                        # every projector on: ≥ 5 % lost
+    assert i["slotted_lost_fraction"] <= 0.005                      # this run's slots: ≤ 0.5 %
+    parts = r["depth_on_parts"]["car"]
+    assert parts["windshield"] <= 0.005 and parts["side windows"] <= 0.005
+    assert parts["tyres"] >= 0.5
+    assert r["surface"]["car"]["within_3sigma_fraction"] >= 0.9     # rough calibration: ≥ 90 % (full run: ≥ 95 %)
+
+
+def test_files_and_report(interrupted_then_resumed):
+    from fusion.open3d_backend import open3d
+    out, res, _, _ = interrupted_then_resumed
+    pcd = open3d().io.read_point_cloud(str(out / "car.ply"))
+    assert len(pcd.points) > 50000 and pcd.has_colors()
+    assert (out / "car_paper.ply").is_file()
+    md = (out / "report.md").read_text()
+    assert "Table 3" in md and "Table 1" in md and "Table 2" in md
+    import re
+    pics = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    assert {"figures/rig_from_above.png", "figures/reprojection_errors.png", "figures/car_fused.png",
+            "figures/car_measurement.png"} <= set(pics)
+    for p in pics:
+        assert (out / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", p
+    from hardware.capture_folder import read_capture_folder
+    assert len(read_capture_folder(out / "capture" / "scan_car").frames) == 5
+
+
+# --- bad input: before anything is written ---------------------------------------------------
+def test_a_vehicle_no_sensor_sees_is_refused_before_any_work(tmp_path):
+    from calib.rig import Rig, RigSensor
+    from calib.transforms import make_T
+    from scenes.paper_rig import paper_rig
+    rig = paper_rig()
+    # the whole rig turned round: every sensor looks away from the vehicle
+    turn = make_T(np.diag([-1.0, -1.0, 1.0]), [0.0, -6.2, 0.0])
+    away = Rig(tuple(RigSensor(s.name, s.kinect, s.T_ref_sensor) for s in rig), rig.reference,
+               turn @ rig.T_world_ref, name="away")
+    with pytest.raises(VehicleNotVisibleError, match=r"vehicle 'car': no sensor of rig 'away' sees it .*K0: "):
+        check_vehicle_visible(away, resolve_vehicle("car"))
+    with pytest.raises(VehicleNotVisibleError):
+        run_experiment(tmp_path / "run", rig=away, vehicles=("car",), settings=SMALL)
+    assert not (tmp_path / "run").exists()
+
+
+def test_bad_names_files_and_folders(tmp_path, capsys):
+    with pytest.raises(ModelError, match=r"unknown vehicle 'bus': expected one of \['car', 'van'\]"):
+        resolve_vehicle("bus")
+    with pytest.raises(ModelError, match=r"vehicle mesh file .*nosuch.obj' does not exist"):
+        resolve_vehicle(str(tmp_path / "nosuch.obj"))
+    # a rig file naming an unknown sensor as its reference
+    from calib.rig_yaml import save_rig
+    from scenes.paper_rig import paper_rig
+    good = tmp_path / "rig.yaml"
+    save_rig(paper_rig(), good)
+    bad = tmp_path / "bad_rig.yaml"
+    bad.write_text(good.read_text().replace("reference: K1", "reference: K9"))
+    with pytest.raises(RigFileError, match="K9"):
+        run_experiment(tmp_path / "run", rig=str(bad), settings=SMALL)
+    assert main(["demo", "--rig", str(bad), "--out", str(tmp_path / "run")]) == 2
+    assert "K9" in capsys.readouterr().err
+    # a folder that is not an experiment's is never deleted, even with --overwrite
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "thesis.tex").write_text("keep me")
+    with pytest.raises(OutputError, match="not a kinectnet experiment folder"):
+        run_experiment(other, settings=SMALL, overwrite=True)
+    with pytest.raises(OutputError, match="exists and is not empty"):
+        run_experiment(other, settings=SMALL)
+    assert (other / "thesis.tex").read_text() == "keep me"
+    with pytest.raises(KinectnetError, match="internal_views must be ≥ 12"):
+        ExperimentSettings(internal_views=5)
