@@ -31,6 +31,7 @@ bench: setup
 	$(PY) bench/bench_render.py
 	$(PY) bench/bench_internal.py
 	$(PY) bench/bench_network.py
+	$(PY) bench/bench_demo.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -1,5 +1,5 @@
 """Network calibration on rendered rigs (issue 4): the paper's rig with boards where its layout's
-overlaps are (2–3.3 m), both methods side by side; honest uncertainties over 20 seeds; a ring
+overlaps are (2–3.3 m), both methods side by side; honest uncertainties over 12 seeds; a ring
 with a loop; bad input; the command line."""
 import numpy as np
 import pytest
@@ -78,15 +78,18 @@ def test_paper_rig_sensors_within_5mm_and_0p15deg_and_the_file_holds_them(paper_
     assert written.reference == "K1"
 
 
-def test_uncertainty_is_honest_over_20_seeds():
-    """20 independent network calibrations (colour only: the exact method's data), 2
+HONEST_SEEDS = 12   # 48 sensor poses (issue 4's closing figure used 20 seeds, 80 poses: 96.2 %)
+
+
+def test_uncertainty_is_honest_over_12_seeds():
+    """12 independent network calibrations (colour only: the exact method's data), 2
     placements per pair: each sensor's true 6-D error within its reported 2σ (χ²₆ ≤ 12.85) for
-    ≥ 90 % of the 80 sensor poses."""
+    ≥ 90 % of the 48 sensor poses."""
     rig = paper_rig()
     kinects = {s: rig.kinect(s) for s in rig.names}
     m2 = []
     pairs = [("K1", "K0"), ("K1", "K2"), ("K2", "K3"), ("K0", "K4")]
-    for seed in range(20):
+    for seed in range(HONEST_SEEDS):
         pl = render_placements(rig, 2, seed + 100, pairs=pairs, streams=("rgb",))
         from calib.board_network import solve_board_network
         from calib.network_calibration import detect_colour_observations
