@@ -87,6 +87,8 @@ class VehicleMeasurement:
         cross-check of ``wheelbase_mm``; NaN when a tyre had too few points.
     tyres : tuple of two ((u, h, radius) m, or None)
         The tyre circles, in measurement coordinates as ``wheels``.
+    notes : tuple of str
+        What could not be measured (``require_wheelbase=False``), with the reason.
     """
 
     height_mm: float
@@ -107,6 +109,7 @@ class VehicleMeasurement:
     wheel_centres_ref: np.ndarray
     tyre_wheelbase_mm: float = float("nan")
     tyres: tuple = ()
+    notes: tuple = ()
 
 
 CLUSTER_CELL_M = 0.05        # voxels of the vehicle's connected part
@@ -195,7 +198,7 @@ def _end_faces(P: np.ndarray, u: np.ndarray, axis: np.ndarray) -> list[tuple[flo
     return ends
 
 
-def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasurement:
+def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0, require_wheelbase: bool = True) -> VehicleMeasurement:
     """Height, length and wheelbase of the vehicle in a fused cloud (no truth used).
 
     Parameters
@@ -208,6 +211,10 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
         (:func:`fusion.floor.up_hint`). The floor's fit refines it.
     seed : int
         Seed of the side plane's RANSAC (the same seed, the same result).
+    require_wheelbase : bool
+        Raise when the two wheel arches are not found (default); False: return the height and
+        length with the wheelbase NaN, no wheels, and the reason in ``notes`` (a badly
+        calibrated cloud can still be measured in part).
 
     Returns
     -------
@@ -259,9 +266,14 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
     depth = side.distance(P)                      # behind the side plane, into the vehicle
     si = np.nonzero(vehicle & face_on & (depth > -ARCH_NEAR_M) & (depth < ARCH_FAR_M))[0]
     arches = wheel_arches(uwh[si, 0], depth[si], uwh[si, 2], height_m)
+    notes = []
     if len(arches) < 2:
-        raise MeasurementError(f"wheelbase: expected two wheel arches along the side, found {len(arches)} "
-                               f"({len(si)} face-on side points)")
+        why = (f"wheelbase: expected two wheel arches along the side, found {len(arches)} "
+               f"({len(si)} face-on side points)")
+        if require_wheelbase:
+            raise MeasurementError(why)
+        notes.append(why)
+        arches = []
     if len(arches) > 2:              # the two with the longest edges (a gap in the panel is smaller)
         arches = sorted(sorted(arches, key=lambda a: -len(a.edge_uh))[:2], key=lambda a: a.u_m)
 
@@ -276,7 +288,7 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
             tyres.append(tyre_circle(uwh[:, 0], depth, uwh[:, 2], a)[:3])
         except ValueError:
             tyres.append(None)
-    tyre_wb = abs(tyres[1][0] - tyres[0][0]) * 1e3 if all(tyres) else float("nan")
+    tyre_wb = abs(tyres[1][0] - tyres[0][0]) * 1e3 if len(tyres) == 2 and all(tyres) else float("nan")
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = axis, w_dir, n_up, o
 
@@ -287,10 +299,10 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0) -> VehicleMeasure
 
     return VehicleMeasurement(
         height_mm=height_m * 1e3, length_mm=(u_hi - u_lo) * 1e3,
-        wheelbase_mm=abs(wheels[1].u_m - wheels[0].u_m) * 1e3, tyre_wheelbase_mm=tyre_wb,
-        tyres=tuple(tyres),
+        wheelbase_mm=abs(wheels[1].u_m - wheels[0].u_m) * 1e3 if wheels else float("nan"),
+        tyre_wheelbase_mm=tyre_wb, tyres=tuple(tyres), notes=tuple(notes),
         floor=floor, side=side, axis_ref=axis, T_ref_measure=T, uwh=uwh,
         floor_mask=floor_mask, vehicle_mask=vehicle, side_mask=side_mask,
         top_mask=vehicle & (uwh[:, 2] >= height_m - TOP_BAND_M),
         end_masks=(mask(vi[f_lo]), mask(vi[f_hi])), ends_u_m=(u_lo - mid, u_hi - mid), wheels=wheels,
-        wheel_centres_ref=np.array([o + a.u_m * axis + a.h_m * n_up for a in wheels]))
+        wheel_centres_ref=np.array([o + a.u_m * axis + a.h_m * n_up for a in wheels]).reshape(-1, 3))

@@ -193,7 +193,7 @@ def extras_text(res: dict) -> list[str]:
                 bits.append(f"{method} method: sensors without calibration, left out of its cloud: "
                             f"{', '.join(f['sensors_missing'])}")
             if f.get("measurement_error"):
-                bits.append(f"{method} method: not measured: {f['measurement_error']}")
+                bits.append(f"{method} method: {f['measurement_error']}")
         if bits:
             out.append(f"{v}: " + "; ".join(bits))
     return out + ([""] if out else [])

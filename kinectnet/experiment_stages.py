@@ -290,7 +290,7 @@ def _dimensions(m, truth: dict) -> dict:
     out = {}
     for d, v in (("height", m.height_mm), ("length", m.length_mm), ("wheelbase", m.wheelbase_mm)):
         t = truth.get(d)
-        out[d] = {"truth_mm": t, "model_mm": float(v),
+        out[d] = {"truth_mm": t, "model_mm": float(v) if np.isfinite(v) else None,
                   "error_pct": None if t is None or not np.isfinite(v) else float(100 * abs(v - t) / t)}
     return out
 
@@ -299,7 +299,7 @@ def _measure(cloud, truth: dict) -> tuple[object, dict]:
     from fusion.errors import MeasurementError
     from fusion.measure import measure_vehicle
     try:
-        m = measure_vehicle(cloud)
+        m = measure_vehicle(cloud, require_wheelbase=False)
     except MeasurementError as e:
         return None, {"error": " ".join(str(e).split()),
                       "dimensions": {d: {"truth_mm": truth.get(d), "model_mm": None, "error_pct": None}
@@ -308,7 +308,10 @@ def _measure(cloud, truth: dict) -> tuple[object, dict]:
     tyres = {"model_mm": m.tyre_wheelbase_mm, "truth_mm": wb,
              "error_pct": None if wb is None or not np.isfinite(m.tyre_wheelbase_mm)
              else float(100 * abs(m.tyre_wheelbase_mm - wb) / wb)}
-    return m, {"dimensions": _dimensions(m, truth), "wheelbase_from_tyres": tyres}
+    out = {"dimensions": _dimensions(m, truth), "wheelbase_from_tyres": tyres}
+    if m.notes:
+        out["error"] = "; ".join(m.notes)
+    return m, out
 
 
 def fusion(ctx: Context, vehicle) -> None:

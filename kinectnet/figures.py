@@ -146,7 +146,8 @@ def _view_basis(d) -> np.ndarray:
     """Rows: image right, image up, view direction (orthonormal), for an orthographic view."""
     d = np.asarray(d, float)
     d /= np.linalg.norm(d)
-    up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    # seen from above, the image's up is across the vehicle, so its length runs left to right
+    up = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
     right = np.cross(d, up)
     right /= np.linalg.norm(right)
     return np.stack([right, np.cross(right, d), d])
@@ -178,6 +179,12 @@ def fused_views(points_vehicle: np.ndarray, colours: np.ndarray, path, title: st
         q = p @ B.T
         order = np.argsort(-q[:, 2])          # far first, near last
         ax.scatter(q[order, 0], q[order, 1], c=c[order], s=0.4, marker=".", linewidths=0)
+        # frame the bulk of the points: the merged data is unfiltered (as the paper's), and a
+        # few stray points far behind the vehicle would shrink it to a corner
+        lo, hi = np.percentile(q[:, :2], 0.5, axis=0), np.percentile(q[:, :2], 99.5, axis=0)
+        pad = 0.05 * (hi - lo).max()
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_aspect("equal")
         ax.set_title(name, fontsize=9)
         ax.set_xticks([])
