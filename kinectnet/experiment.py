@@ -44,7 +44,8 @@ from calib.errors import KinectnetError, ModelError, OutputError
 from calib.rig import Rig
 
 __all__ = ["ExperimentSettings", "FULL", "QUICK", "VehicleChoice", "resolve_vehicle", "Progress",
-           "ExperimentError", "VehicleNotVisibleError", "run_experiment", "STAGES_FILE"]
+           "ExperimentError", "VehicleNotVisibleError", "check_vehicle_visible", "ExperimentResult", "run_experiment",
+           "STAGES_FILE"]
 
 STAGES_FILE = "stages.json"
 
