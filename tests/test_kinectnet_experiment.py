@@ -147,3 +147,29 @@ def test_bad_names_files_and_folders(tmp_path, capsys):
     assert (other / "thesis.tex").read_text() == "keep me"
     with pytest.raises(KinectnetError, match="internal_views must be ≥ 12"):
         ExperimentSettings(internal_views=5)
+
+
+def test_a_users_mesh_vehicle_is_measured_and_placed_on_the_floor(tmp_path):
+    """--vehicle FILE: a mesh (here the procedural van's body and tyres written as one PLY, lifted
+    and shifted) is
+    stood on the floor at the rig's origin, its true height and length taken from the mesh, its
+    wheelbase unknown; the paper's rig sees it."""
+    import trimesh
+    from scenes.paper_rig import paper_rig
+    from scenes.vehicles import VAN, build_vehicle
+    parts = [trimesh.Trimesh(np.asarray(o.shape.vertices), np.asarray(o.shape.faces), process=False)
+             for o in build_vehicle(VAN) if o.name == "van_body" or "tyre" in o.name]
+    mesh = trimesh.util.concatenate(parts)
+    mesh.apply_translation([0.7, -0.3, 0.25])
+    path = tmp_path / "my_van.ply"
+    mesh.export(path)
+    choice = resolve_vehicle(str(path))
+    assert choice.name == "my_van" and choice.truth["wheelbase"] is None
+    assert choice.truth["height"] == pytest.approx(1748.0, abs=0.01)     # mm, from the mesh's extent
+    assert choice.truth["length"] == pytest.approx(5093.0, abs=0.01)
+    placed = np.asarray(choice.objects[0].shape.vertices) @ choice.objects[0].T_world_obj[:3, :3].T \
+        + choice.objects[0].T_world_obj[:3, 3]
+    assert placed[:, 2].min() == pytest.approx(0.0, abs=1e-9)            # on the floor
+    assert np.ptp(placed[:, 0]) / 2 == pytest.approx(placed[:, 0].max(), abs=1e-9)   # centred along x
+    seen = check_vehicle_visible(paper_rig(), choice)
+    assert seen["K1"] > 100000                                            # px within 0.5–4 m
