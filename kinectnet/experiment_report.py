@@ -73,6 +73,7 @@ def build_results(ctx) -> dict:
         schedule[v.name] = sc.get("schedule")
     return {
         "kinectnet_results": 1,
+        "render_check": _load(ctx.out / "render_check.json"),
         "rig": ctx.rig.name, "reference": ctx.rig.reference,
         "vehicles": {v.name: {"source": v.source, "truth_mm": v.truth} for v in ctx.vehicles},
         "settings": asdict(ctx.settings),
@@ -114,6 +115,18 @@ def table1_text(res: dict) -> list[str]:
         out += [f"Table 1 — {label} camera intrinsics (px): estimate (error against the truth)"]
         out += _grid(["sensor", "f_x", "f_y", "O_x", "O_y", "RMS px", "paper RMS px"], rows) + [""]
     return out
+
+
+def render_check_text(res: dict) -> list[str]:
+    rc = res.get("render_check")
+    if not rc:
+        return []
+    rows = [[s, f"{c['ir']['found']}/{c['ir']['images']}", _n(c["ir"]["rms_px"], 3), str(c["ir"]["over_1px"]),
+             f"{c['rgb']['found']}/{c['rgb']['images']}", _n(c["rgb"]["rms_px"], 3), str(c["rgb"]["over_1px"])]
+            for s, c in rc["sensors"].items()]
+    return ([f"The renders against their truth: board corners found by OpenCV in the first {rc['views_per_sensor']} "
+             f"views per sensor, RMS distance from the true corners (px)"]
+            + _grid(["sensor", "IR found", "IR RMS", "IR >1 px", "RGB found", "RGB RMS", "RGB >1 px"], rows) + [""])
 
 
 def table2_text(res: dict) -> list[str]:
@@ -253,7 +266,8 @@ def write_report(ctx) -> None:
           "## The rig", "", f"![rig from above]({pics['rig']})", "",
           "Fields of view within the paper's working range (0.8–3 m), coloured by time slot; dashed: the "
           "pairs calibrated (the overlap graph).", "",
-          "## Internal calibration (paper Tables 1 and 2)", "", _md_block(table1_text(res) + table2_text(res)), ""]
+          "## Internal calibration (paper Tables 1 and 2)", "",
+          _md_block(render_check_text(res) + table1_text(res) + table2_text(res)), ""]
     if "reprojection" in pics:
         md += [f"![reprojection errors]({pics['reprojection']})", ""]
     md += ["## Network calibration", "", _md_block(network_text(res)), "",

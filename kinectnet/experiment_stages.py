@@ -80,22 +80,40 @@ def pose_errors(T, T_true) -> dict:
 
 
 # --- 1–2: internal calibration -------------------------------------------------------------------
+#: Views per sensor whose board corners (OpenCV's, as the calibration finds them) are checked
+#: against the renders' truth: how exact the images the calibration starts from are.
+RENDER_CHECK_VIEWS = 10
+
+
 def internal_capture(ctx: Context) -> None:
     """Lamp-lit IR and colour views of the board, per sensor (what ``kinectnet render --streams
-    ir_lamps,rgb`` writes); true z left out (internal calibration does not use it)."""
+    ir_lamps,rgb`` writes); true z left out (internal calibration does not use it). The first
+    ``RENDER_CHECK_VIEWS`` views' detected corners are checked against the truth
+    (``render_check.json``)."""
     from hardware.capture_folder import CaptureWriter
+    from kinectnet.accuracy import OUTLIER_PX, corner_accuracy, pooled_rms
     from kinectnet.scenarios import BoardScenario, ShotRenderer, plan_shots
 
     scenario = BoardScenario()
     shots = plan_shots(ctx.rig, ctx.rig.names, ctx.settings.internal_views, ctx.settings.seed, ("ir_lamps", "rgb"),
                        scenario)
     renderer = ShotRenderer(ctx.rig)
+    checks = {s: {"ir": [], "rgb": []} for s in ctx.rig.names}
     with CaptureWriter(ctx.internal_capture_dir, ctx.rig, overwrite=True, scene=scenario.describe()) as w:
         for i, shot in enumerate(shots):
             frame, _ = renderer.render(shot)
-            w.add_kinect_frame(dataclasses.replace(frame, z_true=None), seed=shot.seed, view=shot.view,
-                               board=shot.board, T_world_board=shot.T_world_board)
+            entry = w.add_kinect_frame(dataclasses.replace(frame, z_true=None), seed=shot.seed, view=shot.view,
+                                       board=shot.board, T_world_board=shot.T_world_board)
+            if shot.view < RENDER_CHECK_VIEWS:
+                truth = entry.truth.board
+                checks[shot.sensor]["ir"].append(corner_accuracy(frame.ir, truth.corners_ir_px, shot.board.pattern_size))
+                checks[shot.sensor]["rgb"].append(corner_accuracy(frame.rgb, truth.corners_rgb_px, shot.board.pattern_size))
             ctx.progress("internal_capture", f"{shot.sensor} view {shot.view + 1}", i + 1, len(shots))
+    _write_json(ctx.out / "render_check.json", _finite({
+        "views_per_sensor": min(RENDER_CHECK_VIEWS, ctx.settings.internal_views),
+        "sensors": {s: {cam: {"found": sum(r.found for r in rs), "images": len(rs), "rms_px": pooled_rms(rs),
+                              "over_1px": sum(r.n_outliers(OUTLIER_PX) for r in rs)}
+                        for cam, rs in c.items()} for s, c in checks.items()}}))
 
 
 def internal_calibration(ctx: Context) -> None:

@@ -58,6 +58,9 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
     out, res, _, _ = interrupted_then_resumed
     r = json.loads((out / "results.json").read_text())
     assert set(r["table1"]) == {"K0", "K1", "K2", "K3", "K4"}
+    for s, c in r["render_check"]["sensors"].items():   # the renders' corners against their truth
+        for cam in ("ir", "rgb"):
+            assert c[cam]["found"] >= 8 and c[cam]["rms_px"] < 0.3, (s, cam, c[cam])
     for s, t in r["table1"].items():
         for cam in ("ir", "rgb"):
             assert abs(t[cam]["error"]["fx"]) < 5.0, (s, cam)        # px, 12 views
