@@ -206,18 +206,6 @@ def _prepare_out(out: Path, overwrite: bool, resume: bool) -> None:
     ensure_writable_dir(out)
 
 
-def _write_json(path: Path, doc) -> Path:
-    return atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n")
-
-
-def _json_default(v):
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    raise TypeError(f"not JSON: {type(v).__name__}")
-
-
 def _read_json(path: Path) -> dict:
     return json.loads(path.read_text())
 

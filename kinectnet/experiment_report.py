@@ -222,20 +222,16 @@ def _pictures(ctx, res: dict) -> dict:
     """Draw the rig from above and the reprojection errors (the per-vehicle pictures are drawn
     by the fusion stage); returns name → relative path."""
     from kinectnet import figures
-    from kinectnet.network import overlap_pairs
-    from kinectnet.acquisition import time_slots
     pics = {}
-    pairs = overlap_pairs(ctx.rig)
-    slots = time_slots(ctx.rig.names, pairs)
-    outline = None
-    for v in ctx.vehicles:
-        V = np.concatenate([np.asarray(o.shape.vertices) @ o.T_world_obj[:3, :3].T + o.T_world_obj[:3, 3]
-                            for o in v.objects if hasattr(o.shape, "vertices")])
-        lo, hi = V[:, :2].min(0), V[:, :2].max(0)
-        outline = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-        break
-    pics["rig"] = figures.rig_from_above(ctx.rig, ctx.figures / "rig_from_above.png", pairs=pairs, slots=slots,
-                                         outline_xy=outline)
+    # the first vehicle's footprint and the slots its scan ran in (the stages' own record)
+    first = ctx.vehicles[0]
+    V = np.concatenate([np.asarray(o.shape.vertices) @ o.T_world_obj[:3, :3].T + o.T_world_obj[:3, 3]
+                        for o in first.objects if hasattr(o.shape, "vertices")])
+    lo, hi = V[:, :2].min(0), V[:, :2].max(0)
+    outline = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    slots = [x["sensors"] for x in (res["schedule"].get(first.name) or {}).get("slots", [])]
+    pics["rig"] = figures.rig_from_above(ctx.rig, ctx.figures / "rig_from_above.png", pairs=ctx.overlap_pairs,
+                                         slots=slots, outline_xy=outline)
     rms = {s: {cam: t[cam]["rms_px"] for cam in ("ir", "rgb")} for s, t in res["table1"].items()}
     if rms:
         paper = {s: {cam: t[cam]["paper_rms_px"] for cam in ("ir", "rgb")} for s, t in res["table1"].items()}
@@ -250,13 +246,13 @@ def _md_block(lines: list[str]) -> str:
 
 def write_report(ctx) -> None:
     """Write ``results.json`` and ``report.md`` (with the rig and reprojection pictures)."""
-    from kinectnet.experiment import _write_json
     from calib.atomic import atomic_write_text
+    from kinectnet.experiment_stages import write_json
     res = build_results(ctx)
     pics = _pictures(ctx, res)
     res["figures"] = pics | {f"{v.name}_{k}": f"figures/{v.name}_{k}.png" for v in ctx.vehicles
                              for k in ("fused", "measurement") if (ctx.figures / f"{v.name}_{k}.png").is_file()}
-    _write_json(ctx.out / "results.json", res)
+    write_json(ctx.out / "results.json", res)
     md = ["# kinectnet: the paper's experiment in simulation", "",
           f"Rig `{res['rig']}` (reference {res['reference']}), vehicles {', '.join(res['vehicles'])}; "
           f"{ctx.settings.internal_views} board views per sensor for the internal calibration, "

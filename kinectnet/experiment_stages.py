@@ -7,6 +7,7 @@ it as done.
 from __future__ import annotations
 
 import dataclasses
+import json
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,8 +15,10 @@ from typing import Callable
 
 import numpy as np
 
+from calib.atomic import atomic_write_text
 from calib.errors import KinectnetError
 from calib.rig import Rig, RigSensor
+from kinectnet.experiment import Progress
 
 __all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
            "scan", "fusion", "report", "pose_errors"]
@@ -61,13 +64,33 @@ class Context:
         return self.out / "figures"
 
     def progress(self, stage: str, message: str = "", done: int = 0, total: int = 0) -> None:
-        from kinectnet.experiment import Progress
         self.note(Progress(stage, done, total, message))
 
+    @property
+    def overlap_pairs(self) -> list[tuple[str, str]]:
+        """The rig's overlap graph, as the network stages found it (``network.json``): found
+        once, a few seconds of pose sampling, not again by every later stage."""
+        return [tuple(p) for p in json.loads(self.network_json.read_text())["overlap_pairs"]]
 
-def _write_json(path: Path, doc) -> Path:
-    from kinectnet.experiment import _write_json as w
-    return w(path, doc)
+
+def _finite(doc):
+    """NaN → None throughout (JSON has no NaN), numpy scalars and arrays → Python."""
+    if isinstance(doc, dict):
+        return {k: _finite(v) for k, v in doc.items()}
+    if isinstance(doc, (list, tuple)):
+        return [_finite(v) for v in doc]
+    if isinstance(doc, np.ndarray):
+        return _finite(doc.tolist())
+    if isinstance(doc, np.generic):
+        doc = doc.item()
+    if isinstance(doc, float) and not np.isfinite(doc):
+        return None
+    return doc
+
+
+def write_json(path: Path, doc) -> Path:
+    """Write ``doc`` as JSON atomically, NaN as null."""
+    return atomic_write_text(path, json.dumps(_finite(doc), indent=2, allow_nan=False) + "\n")
 
 
 def pose_errors(T, T_true) -> dict:
@@ -109,11 +132,11 @@ def internal_capture(ctx: Context) -> None:
                 checks[shot.sensor]["ir"].append(corner_accuracy(frame.ir, truth.corners_ir_px, shot.board.pattern_size))
                 checks[shot.sensor]["rgb"].append(corner_accuracy(frame.rgb, truth.corners_rgb_px, shot.board.pattern_size))
             ctx.progress("internal_capture", f"{shot.sensor} view {shot.view + 1}", i + 1, len(shots))
-    _write_json(ctx.out / "render_check.json", _finite({
+    write_json(ctx.out / "render_check.json", {
         "views_per_sensor": min(RENDER_CHECK_VIEWS, ctx.settings.internal_views),
         "sensors": {s: {cam: {"found": sum(r.found for r in rs), "images": len(rs), "rms_px": pooled_rms(rs),
                               "over_1px": sum(r.n_outliers(OUTLIER_PX) for r in rs)}
-                        for cam, rs in c.items()} for s, c in checks.items()}}))
+                        for cam, rs in c.items()} for s, c in checks.items()}})
 
 
 def internal_calibration(ctx: Context) -> None:
@@ -185,7 +208,8 @@ def network_calibration(ctx: Context) -> None:
     paper, missing = paper_rig_from(cal, kinects, ctx.rig)
     save_rig(paper, ctx.rig_file("paper"))
     ref = cal.reference
-    doc = {"reference": ref, "pairs": {}, "sensors": {}, "paper_uncalibrated": missing,
+    doc = {"reference": ref, "overlap_pairs": [list(p) for p in cap.scene["pairs"]], "pairs": {}, "sensors": {},
+           "paper_uncalibrated": missing,
            "loops": [{"cycle": list(L.cycle), "translation_mm": L.translation_mm, "rotation_deg": L.rotation_deg}
                      for L in cal.loops],
            "corner_noise_px": cal.joint.sigma_px.get("rgb"), "seconds": run.seconds}
@@ -203,7 +227,7 @@ def network_calibration(ctx: Context) -> None:
                                  "sigma_mm": float(np.linalg.norm(tm)), "sigma_deg": float(np.linalg.norm(rd))},
                              "paper": pose_errors(np.eye(4) if s == ref else cal.paper_chain_T.get(s), T_true),
                              "chain": " → ".join(cal.chain_paths[s])}
-    _write_json(ctx.network_json, doc)
+    write_json(ctx.network_json, doc)
 
 
 def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
@@ -236,7 +260,6 @@ def scan(ctx: Context, vehicle) -> None:
     capture fused is the one in those slots; the paper's slots are captured too, for the figure.
     """
     from kinectnet.acquisition import time_slots
-    from kinectnet.network import overlap_pairs
     from kinectnet.scan_capture import (capture_scan, depth_fraction, interference_pairs, interference_slots,
                                         measured_interference, scan_interference, scan_renderers)
     from sim.interference import InterferenceReport, depth_loss
@@ -245,7 +268,7 @@ def scan(ctx: Context, vehicle) -> None:
     rig, seed = ctx.rig, ctx.settings.seed
     scene = scan_scene(list(vehicle.objects))
     renderers = scan_renderers(rig)
-    edges = overlap_pairs(rig)
+    edges = ctx.overlap_pairs
     paper_slots = time_slots(rig.names, edges)
     n = len(rig)
     loss = measured_interference(rig, scene, seed=seed, renderers=renderers,
@@ -288,18 +311,8 @@ def scan(ctx: Context, vehicle) -> None:
            "schedule": {"total_s": sched.total_s,
                         "slots": [{"sensors": list(x), "capture_window_s": list(sched.capture_window(i))}
                                   for i, x in enumerate(slots)]}}
-    _write_json(ctx.out / f"scan_{vehicle.name}.json", _finite(doc))
+    write_json(ctx.out / f"scan_{vehicle.name}.json", doc)
 
-
-def _finite(doc):
-    """NaN → None throughout (JSON has no NaN)."""
-    if isinstance(doc, dict):
-        return {k: _finite(v) for k, v in doc.items()}
-    if isinstance(doc, (list, tuple)):
-        return [_finite(v) for v in doc]
-    if isinstance(doc, float) and not np.isfinite(doc):
-        return None
-    return doc
 
 
 # --- 6: fusion and measurement ---------------------------------------------------------------------
@@ -376,7 +389,7 @@ def fusion(ctx: Context, vehicle) -> None:
                                  wheel_centres_xz=[(w.u_m, w.h_m) for w in m.wheels],
                                  wheel_radii_m=[w.radius_m for w in m.wheels],
                                  title=f"{vehicle.name}: measured from the fused cloud")
-    _write_json(ctx.out / f"fusion_{vehicle.name}.json", _finite(doc))
+    write_json(ctx.out / f"fusion_{vehicle.name}.json", doc)
 
 
 def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> dict:
@@ -384,11 +397,10 @@ def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> 
     significantly improve the registration"), with its effect on the poses' errors, on the
     surface agreement and on Table 3."""
     from fusion.icp import refine_poses_icp
-    from kinectnet.network import overlap_pairs
     from kinectnet.scan_accuracy import surface_agreement
     ctx.progress(stage, "ICP refinement along the overlap graph")
     ref = ctx.rig.reference
-    icp = refine_poses_icp(cloud, overlap_pairs(ctx.rig))
+    icp = refine_poses_icp(cloud, ctx.overlap_pairs)
     moved = icp.cloud
     agree = surface_agreement(moved.points, moved.z_sensor_m, ctx.rig.T_world_sensor(ref), truth_objects, body)
     _, measured = _measure(moved, vehicle.truth)
