@@ -55,7 +55,6 @@ Every missing or malformed file raises :class:`calib.errors.CalibrationFileError
 """
 from __future__ import annotations
 
-import functools
 import numbers
 import re
 from pathlib import Path
@@ -66,7 +65,7 @@ import yaml
 
 from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.camera import CameraModel
-from calib.errors import CalibrationFileError, ModelError, RigFileError
+from calib.errors import CalibrationFileError, ModelError
 from calib.kinect import KinectModel
 # The rig-file checks (calib.yaml_checks) give the same key paths and wording as rig files.
 from calib import yaml_checks as yc
@@ -101,18 +100,7 @@ _CV_NODE_NAMES = {cv2.FileNode_NONE: "nothing", cv2.FileNode_INT: "an integer",
 
 # --- shared -----------------------------------------------------------------------------------
 
-def _as_calibration_error(func):
-    """Errors raised by the reused rig-file helpers become :class:`CalibrationFileError` (same
-    message), so every loader here raises one type."""
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        try:
-            return func(*args, **kwargs)
-        except CalibrationFileError:
-            raise
-        except RigFileError as e:
-            raise CalibrationFileError(str(e)) from e
-    return wrapper
+_as_calibration_error = yc.raising(CalibrationFileError)
 
 
 def _cerr(source: str, key: str, message: str) -> CalibrationFileError:

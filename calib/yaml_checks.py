@@ -4,6 +4,7 @@ the same way."""
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import numbers as _numbers
 
@@ -19,6 +20,22 @@ def join(key: str, sub) -> str:
 
 def err(source: str, key: str, message: str) -> RigFileError:
     return RigFileError(f"{source}: {key or '(top level)'}: {message}")
+
+
+def raising(error):
+    """Decorator: the RigFileErrors these checks raise inside the function become ``error`` (a
+    RigFileError subclass, e.g. CalibrationFileError), same message, so a loader raises one type."""
+    def wrap(func):
+        @functools.wraps(func)
+        def wrapper(*args, **kwargs):
+            try:
+                return func(*args, **kwargs)
+            except error:
+                raise
+            except RigFileError as e:
+                raise error(str(e)) from e
+        return wrapper
+    return wrap
 
 
 def describe(v) -> str:

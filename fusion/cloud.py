@@ -20,12 +20,12 @@ import numpy as np
 
 from calib.errors import ImageInputError, ModelError
 from calib.kinect import DepthModel
-from calib.registration import ColouredCloud, registered_cloud, write_ply
+from calib.registration import ColouredCloud, depth_points, registered_cloud, write_ply
 from calib.rig import Rig
 from calib.transforms import check_T, invert_T, transform_points
 from fusion.errors import EmptyCloudError, FusionInputError
 
-__all__ = ["FusedCloud", "fuse_frames", "write_fused_ply", "frame_arrays"]
+__all__ = ["FusedCloud", "fuse_frames", "depth_cloud", "write_fused_ply", "frame_arrays"]
 
 MAX_SENSORS = 255
 """Most sensors one cloud holds: the per-point sensor index is a uint8 (PLY ``uchar``)."""
@@ -232,6 +232,70 @@ def fuse_frames(frames: Mapping, rig: Rig, undistort: bool = True, occlusion: bo
         T_ref_sensor=poses,
         reference=rig.reference,
     )
+
+
+def depth_cloud(depth_frames: Mapping, rig: Rig, undistort: bool = True) -> FusedCloud:
+    """Several raw depth frames per sensor, without colour, merged in the reference frame: a
+    static scene (the empty bay whose floor :func:`fusion.floor.calibrate_floor` fits) seen
+    frame after frame, each frame's points kept as they are (Eqs. 2–5, no averaging).
+
+    Parameters
+    ----------
+    depth_frames : mapping of str → sequence of ndarray (480, 640) uint16
+        Per sensor name: its raw depth frames as delivered (with the (5, 4) px offset, 2047 =
+        no data). Any subset of the rig's sensors.
+    rig : Rig
+        The (calibrated) rig.
+    undistort : bool
+        As :func:`calib.registration.depth_points`.
+
+    Returns
+    -------
+    FusedCloud
+        ``has_colour`` all False (colours 0); ``pixels`` of the frame each point came from.
+
+    Raises
+    ------
+    FusionInputError
+        As :func:`fuse_frames` (no frames, unknown sensors, no pose), and a sensor with an
+        empty list of frames.
+    calib.errors.ImageInputError
+        A frame of the wrong shape or type (the message names the sensor and the frame).
+    EmptyCloudError
+        No frame has any depth.
+    """
+    if not isinstance(rig, Rig):
+        raise FusionInputError(f"expected a calib.rig.Rig, found {type(rig).__name__}")
+    if not isinstance(depth_frames, Mapping) or not depth_frames:
+        raise FusionInputError(f"expected depth frames as a non-empty mapping sensor name → list of raw "
+                               f"depth images for some of the rig's sensors {rig.names}")
+    unknown = [s for s in depth_frames if s not in rig.names]
+    if unknown:
+        raise FusionInputError(f"depth frames for sensor(s) {unknown} that rig '{rig.name}' does not have; "
+                               f"expected some of its sensors {rig.names}")
+    names = tuple(s for s in rig.names if s in depth_frames)
+    empty = [s for s in names if len(depth_frames[s]) == 0]
+    if empty:
+        raise FusionInputError(f"sensor(s) {empty}: expected at least one raw depth frame, found none")
+    poses = {s: _checked_pose(getattr(rig.sensor(s), "T_ref_sensor", None), s) for s in names}
+    pts, pix, zs, idx = [], [], [], []
+    for i, s in enumerate(names):
+        for k, raw in enumerate(depth_frames[s]):
+            try:
+                P, px = depth_points(raw, rig.kinect(s), undistort=undistort)
+            except ImageInputError as e:
+                raise ImageInputError(f"sensor {s!r}, depth frame {k}: {e}") from e
+            pts.append(transform_points(poses[s], P))
+            pix.append(px)
+            zs.append(P[:, 2])
+            idx.append(np.full(len(P), i, np.uint8))
+    n = sum(len(p) for p in pts)
+    if n == 0:
+        raise EmptyCloudError(f"no depth in any frame: sensors {list(names)} all report 2047 (no data) "
+                              f"everywhere; expected depth pixels with data")
+    return FusedCloud(points=np.concatenate(pts), colours=np.zeros((n, 3), np.uint8), has_colour=np.zeros(n, bool),
+                      sensor_index=np.concatenate(idx), sensor_names=names, z_sensor_m=np.concatenate(zs),
+                      pixels=np.concatenate(pix), T_ref_sensor=poses, reference=rig.reference)
 
 
 def write_fused_ply(path, cloud: FusedCloud, binary: bool = True, include_uncoloured: bool = True):

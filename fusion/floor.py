@@ -101,7 +101,10 @@ def _map_plane(points: np.ndarray, sigma: np.ndarray, up: np.ndarray, normal: np
     """The plane that best agrees with ``points`` (K, 3) m, each with noise ``sigma`` (K,) m,
     and with the prior that its normal is ``up`` within ``prior_rad`` (1σ): least squares of
     the distances / σ and of the normal's two tilt components / prior σ, from (``normal``, ``d``).
-    A Cauchy loss (scale 1σ) keeps the odd wrong cell from pulling."""
+    A Cauchy loss (scale 1σ) on the distances keeps the odd wrong cell from pulling; the prior
+    stays Gaussian. (A Cauchy loss on the prior too, as ``least_squares(loss=...)`` would put
+    it, lets a few cells tilt the floor by many σ of the prior at a cost that grows only as the
+    log of the tilt: 2.9° from seven cells against a 1° prior, seen on a van's scan.)"""
     e1, e2 = basis(up)
 
     def plane(x):
@@ -109,11 +112,12 @@ def _map_plane(points: np.ndarray, sigma: np.ndarray, up: np.ndarray, normal: np
 
     def residuals(x):
         n, dd = plane(x)
-        return np.concatenate([(points @ n + dd) / sigma, x[:2] / prior_rad])
+        r = (points @ n + dd) / sigma
+        # sign(r)·√log(1 + r²) squares to the Cauchy cost of r
+        return np.concatenate([np.sign(r) * np.sqrt(np.log1p(r * r)), x[:2] / prior_rad])
 
     n0 = normal / (normal @ up)                     # written as up + a·e1 + b·e2
-    fit = least_squares(residuals, [n0 @ e1, n0 @ e2, d], loss="cauchy", f_scale=1.0,
-                        x_scale=[0.01, 0.01, 0.01])
+    fit = least_squares(residuals, [n0 @ e1, n0 @ e2, d], x_scale=[0.01, 0.01, 0.01])
     return plane(fit.x)
 
 

@@ -4,8 +4,9 @@ Nothing here knows the truth or the world frame: every step works in the referen
 frame from the points, with the sensors' poses as a hint of "up" and of where the sensors
 stand. docs/measuring.md gives the method and the reasons; in short:
 
-1. **Floor** (:func:`fusion.floor.floor_plane`): the lowest flat surface, its normal nearest
-   the sensors' "up".
+1. **Floor**: the floor calibration's plane where one is given (``floor=``, fitted to the empty
+   bay: :mod:`fusion.floor_file`), else :func:`fusion.floor.floor_plane` on the scan itself,
+   the lowest flat surface, its normal nearest the sensors' "up".
 2. **Near side and long axis**: the vertical plane (normal ⊥ the floor's) holding the most
    vehicle points is the side the sensors face; the long axis is its horizontal direction.
    From here a point has coordinates (u along the axis, w across it into the vehicle, h above
@@ -198,7 +199,11 @@ def _end_faces(P: np.ndarray, u: np.ndarray, axis: np.ndarray) -> list[tuple[flo
     return ends
 
 
-def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0, require_wheelbase: bool = True) -> VehicleMeasurement:
+FLOOR_BAND_M = 0.03           # with a given floor plane, the points this close to it are "the floor"
+
+
+def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0, require_wheelbase: bool = True,
+                    floor: Plane | None = None) -> VehicleMeasurement:
     """Height, length and wheelbase of the vehicle in a fused cloud (no truth used).
 
     Parameters
@@ -215,6 +220,11 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0, require_wheelbase
         Raise when the two wheel arches are not found (default); False: return the height and
         length with the wheelbase NaN, no wheels, and the reason in ``notes`` (a badly
         calibrated cloud can still be measured in part).
+    floor : fusion.floor.Plane or None
+        The floor in the cloud's reference frame, normal up: the floor calibration's
+        (:class:`fusion.floor_file.FloorCalibration` ``.plane``, fitted to the empty bay with
+        the same rig). None: the floor is fitted to the scan's own floor points (``up`` is the
+        hint for that; with a plane given, ``up`` is not used).
 
     Returns
     -------
@@ -230,8 +240,14 @@ def measure_vehicle(cloud: FusedCloud, up=None, seed: int = 0, require_wheelbase
     """
     if not isinstance(cloud, FusedCloud):
         raise FusionInputError(f"measure_vehicle expects a FusedCloud, found {type(cloud).__name__}")
-    floor, floor_mask = floor_plane(cloud, up)
     P = cloud.points
+    if floor is None:
+        floor, floor_mask = floor_plane(cloud, up)
+    elif isinstance(floor, Plane):
+        floor_mask = np.abs(floor.distance(P)) < FLOOR_BAND_M
+    else:
+        raise FusionInputError(f"floor: expected a fusion.floor.Plane in the cloud's reference frame "
+                               f"({cloud.reference}) or None, found {type(floor).__name__}")
     n_up = floor.normal
     h = floor.distance(P)
     vehicle = h > np.maximum(VEHICLE_CLEARANCE_M, 4.0 * DepthModel.sigma_z_m(cloud.z_sensor_m))

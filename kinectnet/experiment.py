@@ -9,23 +9,26 @@ outputs intact and readable, nothing half-written, and ``--resume`` goes on from
 3. ``network_capture`` — board placements in every overlap of the rig's overlap graph (§4.3);
 4. ``network_calibration`` — both methods (the paper's best-fit plane §3.2; the exact bundle
    adjustment), every sensor's pose in the reference's frame;
-5. ``scan_<vehicle>`` — the vehicle captured slot by slot (§4.4), and once with every projector
+5. ``floor`` — the empty bay, a few depth frames per sensor, and the floor fitted to them with
+   each method's rig (:mod:`fusion.floor_file`): every scan's height is measured from it;
+6. ``scan_<vehicle>`` — the vehicle captured slot by slot (§4.4), and once with every projector
    on to measure the interference the slots avoid;
-6. ``fusion_<vehicle>`` — each method's calibration applied to the slotted capture (Eqs. 2–8,
+7. ``fusion_<vehicle>`` — each method's calibration applied to the slotted capture (Eqs. 2–8,
    merged in the reference's frame, no filtering), optional ICP and TSDF mesh, the vehicle
    measured: Table 3;
-7. ``report`` — ``results.json``, ``report.md`` and its pictures.
+8. ``report`` — ``results.json``, ``report.md`` and its pictures.
 
 Layout of the folder::
 
     stages.json                      which stages are done, with their times
-    capture/internal/ network/ scan_<v>/ scan_<v>_all_on/     capture folders (hardware.capture_folder)
+    capture/internal/ network/ empty_bay/ scan_<v>/ scan_<v>_all_on/   capture folders (hardware.capture_folder)
     calibration/internal/            <S>.yaml … internal_report.{md,json}  (kinectnet calibrate internal)
     calibration/rig_exact.yaml       the exact method's rig (poses with covariance)
     calibration/rig_paper.yaml       the paper method's rig (poses along the paper's chain)
     calibration/network.json         both methods' figures
+    calibration/floor_<method>.yaml  the empty bay's floor plane with each method's rig (fusion.floor_file)
     <v>.ply  <v>_paper.ply  [<v>_mesh.ply]   fused clouds (exact, paper), optional mesh
-    scan_<v>.json  fusion_<v>.json   per-stage figures
+    floor.json  scan_<v>.json  fusion_<v>.json   per-stage figures
     figures/*.png  report.md  results.json
 """
 from __future__ import annotations
@@ -72,6 +75,8 @@ class ExperimentSettings:
         Placements per pair the paper's method tries (it uses up to 5).
     seed : int
         Seeds every render and every random choice.
+    floor_frames : int
+        Depth frames per sensor of the empty bay, for the floor calibration.
     icp, mesh : bool
         Run the optional ICP refinement / TSDF mesh on the exact method's fusion.
     keep_internal_capture : bool
@@ -81,13 +86,14 @@ class ExperimentSettings:
     internal_views: int = 100
     per_pair: int = 16
     paper_tries: int = 10
+    floor_frames: int = 8
     seed: int = 0
     icp: bool = True
     mesh: bool = True
     keep_internal_capture: bool = False
 
     def __post_init__(self):
-        for k in ("internal_views", "per_pair", "paper_tries"):
+        for k in ("internal_views", "per_pair", "paper_tries", "floor_frames"):
             v = getattr(self, k)
             if int(v) != v or v < 1:
                 raise ModelError(f"experiment settings: {k} must be a positive integer, found {v!r}")
@@ -97,7 +103,7 @@ class ExperimentSettings:
 
 
 FULL = ExperimentSettings()
-QUICK = ExperimentSettings(internal_views=16, per_pair=3, paper_tries=3, mesh=False)
+QUICK = ExperimentSettings(internal_views=16, per_pair=3, paper_tries=3, floor_frames=3, mesh=False)
 
 
 @dataclass(frozen=True)
@@ -295,7 +301,8 @@ def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: Exper
     ctx = st.Context(out, rig_obj, settings, chosen, note)
     run, reused = [], []
     plan = [("internal_capture", st.internal_capture), ("internal_calibration", st.internal_calibration),
-            ("network_capture", st.network_capture), ("network_calibration", st.network_calibration)]
+            ("network_capture", st.network_capture), ("network_calibration", st.network_calibration),
+            ("floor", st.floor_calibration)]
     for v in chosen:
         plan += [(f"scan_{v.name}", lambda c, v=v: st.scan(c, v)), (f"fusion_{v.name}", lambda c, v=v: st.fusion(c, v))]
     plan.append(("report", st.report))

@@ -64,6 +64,7 @@ def build_results(ctx) -> dict:
             fused.setdefault(method, {})[v.name] = {k: m[k] for k in ("ply", "points", "sensors", "sensors_missing")}
             fused[method][v.name]["measurement_error"] = m.get("error")
             fused[method][v.name]["wheelbase_from_tyres"] = m.get("wheelbase_from_tyres")
+            fused[method][v.name]["floor"] = m.get("floor")
         surface[v.name] = f.get("surface")
         icp[v.name] = f.get("icp")
         mesh[v.name] = f.get("mesh")
@@ -80,6 +81,7 @@ def build_results(ctx) -> dict:
         "seconds": ctx.total_seconds, "stage_seconds": ctx.stage_seconds,
         "table1": table1, "table2": table2,
         "network": _load(ctx.network_json),
+        "floor": _load(ctx.out / "floor.json"),
         "table3": table3,
         "paper_table3": {v: {d: dict(zip(("truth_mm", "model_mm", "error_pct"), x)) for d, x in dims.items()}
                          for v, dims in PAPER_TABLE3.items()},
@@ -176,6 +178,22 @@ def _pct(v):
     return None if v is None else 100 * v
 
 
+def floor_text(res: dict) -> list[str]:
+    """The floor calibration the heights are measured from, against the truth."""
+    f = res.get("floor") or {}
+    out = []
+    for method, m in (f.get("methods") or {}).items():
+        if m.get("error"):
+            out.append(f"floor ({method} method): not found in the empty bay ({m['error']}); its scans are "
+                       f"measured from their own floor points")
+        else:
+            out.append(f"floor ({method} method): {m['points']} points of the empty bay, {f['frames_per_sensor']} "
+                       f"depth frames per sensor; against the true floor it is tilted {_n(m['tilt_error_deg'], 2)}° "
+                       f"and {_n(abs(m['offset_error_at_origin_mm']), 1)} mm "
+                       f"{'below' if m['offset_error_at_origin_mm'] > 0 else 'above'} it at the bay's centre")
+    return out + ([""] if out else [])
+
+
 def extras_text(res: dict) -> list[str]:
     out = []
     for v in res["vehicles"]:
@@ -214,7 +232,7 @@ def extras_text(res: dict) -> list[str]:
 
 def format_tables(res: dict) -> str:
     """Tables 1, 2, the network and Table 3, as the command line prints them."""
-    return "\n".join(table1_text(res) + table2_text(res) + network_text(res) + table3_text(res) + extras_text(res))
+    return "\n".join(table1_text(res) + table2_text(res) + network_text(res) + table3_text(res) + floor_text(res) + extras_text(res))
 
 
 # --- Markdown + pictures ---------------------------------------------------------------------------
@@ -267,7 +285,7 @@ def write_report(ctx) -> None:
     if "reprojection" in pics:
         md += [f"![reprojection errors]({pics['reprojection']})", ""]
     md += ["## Network calibration", "", _md_block(network_text(res)), "",
-           "## The vehicles (paper Table 3)", "", _md_block(table3_text(res) + extras_text(res)), ""]
+           "## The vehicles (paper Table 3)", "", _md_block(table3_text(res) + floor_text(res) + extras_text(res)), ""]
     for v in ctx.vehicles:
         for k, title in (("fused", "fused cloud, six views (as the paper's Fig. 9)"), ("measurement", "measurement")):
             rel = res["figures"].get(f"{v.name}_{k}")

@@ -21,7 +21,7 @@ from calib.rig import Rig, RigSensor
 from kinectnet.experiment import Progress
 
 __all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
-           "scan", "fusion", "report", "pose_errors"]
+           "floor_calibration", "scan", "fusion", "report", "pose_errors"]
 
 
 @dataclass
@@ -55,6 +55,13 @@ class Context:
     @property
     def network_json(self) -> Path:
         return self.out / "calibration" / "network.json"
+
+    @property
+    def floor_capture_dir(self) -> Path:
+        return self.out / "capture" / "empty_bay"
+
+    def floor_file(self, method: str) -> Path:
+        return self.out / "calibration" / f"floor_{method}.yaml"
 
     def scan_dir(self, vehicle: str, all_on: bool = False) -> Path:
         return self.out / "capture" / (f"scan_{vehicle}_all_on" if all_on else f"scan_{vehicle}")
@@ -236,6 +243,67 @@ def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
     return {m: load_rig(ctx.rig_file(m)) for m in ("exact", "paper")}
 
 
+# --- 4½: the floor of the empty bay -----------------------------------------------------------------
+#: Run seed of the empty bay's frame k: apart from every scan's (whose run seed is the settings').
+def _floor_seed(seed: int, k: int) -> int:
+    from kinectnet.scan_capture import frame_seed
+    return frame_seed(seed, 10_000 + k)
+
+
+def floor_calibration(ctx: Context) -> None:
+    """The empty bay, ``settings.floor_frames`` depth frames per sensor (each alone: no other
+    projector), and the floor fitted to them with each method's rig (:mod:`fusion.floor_file`):
+    ``calibration/floor_<method>.yaml``, from which every scan is measured, and ``floor.json``
+    with the fit against the truth (the world floor z = 0)."""
+    from calib.transforms import transform_points
+    from fusion.floor_file import calibrate_floor, save_floor
+    from hardware.capture_folder import CaptureWriter
+    from kinectnet.scan_capture import capture_alone, scan_renderers
+    from scenes.vehicles import scan_scene
+    stage, rig, n = "floor", ctx.rig, ctx.settings.floor_frames
+    scene = scan_scene([])
+    renderers = scan_renderers(rig)
+    frames = {s: [] for s in rig.names}
+    with CaptureWriter(ctx.floor_capture_dir, rig, overwrite=True, scene={"kind": "empty bay"}) as w:
+        for k in range(n):
+            cap = capture_alone(rig, scene, streams=("depth",), seed=_floor_seed(ctx.settings.seed, k),
+                                renderers=renderers,
+                                progress=lambda d, t, m, k=k: ctx.progress(stage, f"empty bay, frame {k + 1}/{n}: {m}",
+                                                                           k * t + d, n * t))
+            for s, f in cap.frames.items():
+                w.add_kinect_frame(f, seed=cap.seeds[s], view=k)
+                frames[s].append(f.raw_depth)
+    doc = {"frames_per_sensor": n, "methods": {}}
+    for method, rig_m in calibrated_rigs(ctx).items():
+        usable = {s: v for s, v in frames.items() if s in rig_m.names}
+        try:
+            fc = calibrate_floor(usable, rig_m)
+        except KinectnetError as e:     # the scans are then measured from their own floor points
+            doc["methods"][method] = {"error": " ".join(str(e).split())}
+            ctx.floor_file(method).unlink(missing_ok=True)
+            continue
+        save_floor(fc, ctx.floor_file(method))
+        # truth: the world floor z = 0, in the true reference frame (the calibration's frame);
+        # its offset at the world origin: the bay's centre, where the vehicle stands
+        T = rig.T_world_sensor(rig.reference)
+        n_true = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        origin = transform_points(np.linalg.inv(T), np.zeros((1, 3)))
+        doc["methods"][method] = {
+            "file": ctx.floor_file(method).name, "points": fc.plane.inliers, "floor_points": fc.floor_points,
+            "rms_mm": 1000 * fc.plane.rms_m,
+            "tilt_error_deg": float(np.degrees(np.arccos(np.clip(fc.plane.normal @ n_true, -1.0, 1.0)))),
+            # > 0: the true floor lies above the plane (heights come out that much too large)
+            "offset_error_at_origin_mm": 1000 * float(fc.plane.distance(origin)[0])}
+    write_json(ctx.out / "floor.json", doc)
+
+
+def calibrated_floor(ctx: Context, method: str):
+    """The floor plane the floor stage fitted with ``method``'s rig, or None (it found none)."""
+    from fusion.floor_file import load_floor
+    path = ctx.floor_file(method)
+    return load_floor(path, ctx.rig.reference).plane if path.is_file() else None
+
+
 # --- 5: the vehicles' capture ---------------------------------------------------------------------
 #: Parts of a procedural vehicle whose depth the report gives (object-name suffixes after
 #: ``<vehicle>_``): the glass, the lamps, the tyres and the body.
@@ -326,11 +394,11 @@ def _dimensions(m, truth: dict) -> dict:
     return out
 
 
-def _measure(cloud, truth: dict) -> tuple[object, dict]:
+def _measure(cloud, truth: dict, floor=None) -> tuple[object, dict]:
     from fusion.errors import MeasurementError
     from fusion.measure import measure_vehicle
     try:
-        m = measure_vehicle(cloud, require_wheelbase=False)
+        m = measure_vehicle(cloud, require_wheelbase=False, floor=floor)
     except MeasurementError as e:
         return None, {"error": " ".join(str(e).split()),
                       "dimensions": {d: {"truth_mm": truth.get(d), "model_mm": None, "error_pct": None}
@@ -364,8 +432,9 @@ def fusion(ctx: Context, vehicle) -> None:
         cloud = fuse_frames(usable, rig)
         ply = ctx.out / (f"{vehicle.name}.ply" if method == "exact" else f"{vehicle.name}_{method}.ply")
         write_fused_ply(ply, cloud)
-        m, entry = _measure(cloud, vehicle.truth)
-        doc["methods"][method] = entry | {"ply": ply.name, "points": len(cloud), "sensors": list(cloud.sensor_names),
+        floor = calibrated_floor(ctx, method)
+        m, entry = _measure(cloud, vehicle.truth, floor)
+        doc["methods"][method] = entry | {"floor": "empty bay" if floor is not None else "the scan's own", "ply": ply.name, "points": len(cloud), "sensors": list(cloud.sensor_names),
                                           "sensors_missing": missing}
         kept[method] = (cloud, m)
     cloud, m = kept["exact"]
@@ -403,7 +472,7 @@ def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> 
     icp = refine_poses_icp(cloud, ctx.overlap_pairs)
     moved = icp.cloud
     agree = surface_agreement(moved.points, moved.z_sensor_m, ctx.rig.T_world_sensor(ref), truth_objects, body)
-    _, measured = _measure(moved, vehicle.truth)
+    _, measured = _measure(moved, vehicle.truth, calibrated_floor(ctx, "exact"))
     return {"helped": bool(icp.helped), "verdict": icp.verdict,
             "pairs": [{"target": p.target, "source": p.source, "status": p.status, "overlap_points": p.overlap_points,
                        "median_before_mm": p.median_before_mm, "median_after_mm": p.median_after_mm,

@@ -51,6 +51,19 @@ def scan(vehicle: str) -> Scan:
     return Scan(rig, spec, scene, frames, fuse_frames(frames, rig))
 
 
+EMPTY_BAY_FRAMES = 3     # depth frames per sensor of the empty bay (the experiment's --quick)
+
+
+@functools.lru_cache(maxsize=1)
+def empty_bay() -> dict:
+    """Raw depth frames of the bay with nothing in it but the floor: sensor → list of
+    ``EMPTY_BAY_FRAMES`` (480, 640) uint16, each frame with its own noise seed."""
+    rig, rend = renderers()
+    scene = scan_scene([])
+    return {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=1000 + 10 * k + i).raw_depth
+                for k in range(EMPTY_BAY_FRAMES)] for i, s in enumerate(rig.names)}
+
+
 def nearest_object(points_world: np.ndarray, scene: Scene) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """For points (N, 3) in the world: (index of the nearest scene object (N,), the distance to
     it (N,) m, the objects' names), distances by Open3D's RaycastingScene."""

@@ -13,8 +13,8 @@ from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVis
 pytestmark = pytest.mark.slow
 
 # The smallest run that exercises every stage: 12 views per sensor, 2 placements per pair, the car.
-SMALL = ExperimentSettings(internal_views=12, per_pair=2, paper_tries=2, mesh=False)
-FINISHED_BEFORE_STOP = ["internal_capture", "internal_calibration", "network_capture", "network_calibration"]
+SMALL = ExperimentSettings(internal_views=12, per_pair=2, paper_tries=2, floor_frames=2, mesh=False)
+FINISHED_BEFORE_STOP = ["internal_capture", "internal_calibration", "network_capture", "network_calibration", "floor"]
 
 
 class Stop(Exception):
@@ -86,6 +86,11 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
     assert parts["windshield"] <= 0.005 and parts["side windows"] <= 0.005
     assert parts["tyres"] >= 0.5
     assert r["surface"]["car"]["within_3sigma_fraction"] >= 0.9     # rough calibration: ≥ 90 % (full run: ≥ 95 %)
+    # the heights are measured from the empty bay's floor, which lies on the true floor
+    fl = r["floor"]["methods"]["exact"]
+    assert r["fused"]["exact"]["car"]["floor"] == "empty bay"
+    assert fl["points"] >= 1000 and fl["tilt_error_deg"] < 1.0     # 2 frames per sensor: ≥ 1000 points, < 1°
+    assert abs(fl["offset_error_at_origin_mm"]) < 15.0             # mm
 
 
 def test_files_and_report(interrupted_then_resumed):
