@@ -1,0 +1,489 @@
+"""A simulated Kinect: one sensor of a rig, rendered by ``sim/``, behind the :class:`~hardware.device.Device`
+interface, so that every pipeline command runs against simulated and real devices alike.
+
+What it renders, per stream (:data:`hardware.device.STREAMS`):
+
+``depth``
+    The raw 11-bit depth the sensor outputs, with its (5, 4) px offset, exactly as
+    ``sim.renderer.KinectRenderer.render(..., ("depth",), seed=frame_seed)`` makes it: the device
+    adds nothing. With the projector covered the chip sees no pattern of its own: every pixel
+    is 2047 (what it might correlate in other units' dots then is not modelled).
+``ir``
+    The 10-bit IR image, 488 rows as on the wire: lit by the dot pattern with the projector
+    uncovered (the renderer's ``ir_projector``), by the lamps and the room only with it covered
+    (``ir_lamps``). **The 488 rows:** rows 0–479 are the IR camera model's 640 × 480 pixel grid
+    (the one the rig's intrinsics, the depth offset and every ``calib`` routine use); rows
+    480–487 are 8 more rows of the same lens below it, rendered with the same intrinsics and
+    distortion on a 488-row sensor. They hold real image content (not a fill that would look
+    like dark pixels), so ``frame.data[:480]`` is what ``calib`` wants, and a calibration run on
+    all 488 rows finds the same fx, fy, cx, cy. Which 8 rows a real Kinect adds (top, bottom or
+    split) is not documented; this is the simulator's choice.
+``rgb_bayer``
+    The renderer's GRBG Bayer mosaic, 8-bit.
+
+Operator state, as on the real rig for internal calibration (paper §3.1.1): the Kinect 1414 has
+no projector switch, so the operator covers its window (:meth:`SimulatedDevice.cover_projector`)
+and lights lamps beside the sensor (:meth:`SimulatedDevice.set_lamps`). Frames carry the flags.
+
+Time. The device has its own clock, simulated and deterministic: frames of every running stream
+fall on one grid of ``1/fps`` s (a real Kinect's depth and video frames of one instant carry
+timestamps within ~2 ms of each other); a stream started at simulated time *t* delivers its
+first frame at the next grid instant after *t*, and one more per instant after that, each read
+moving the clock on to that frame's instant. Frames are rendered lazily, when read: however
+long a render takes on the host, the simulated clock advances by exactly one frame period, and
+no frame is dropped. :meth:`SimulatedDevice.advance` lets simulated time pass without reading
+(an operator moving a board): the frames that fall in the gap are skipped, as a host that does
+not read loses them. ``Frame.timestamp`` is the clock in ticks of 60 MHz (libfreenect's
+documented rate: 2,000,000 ticks per frame at 30 fps), as an unsigned 32-bit counter that wraps
+every 71.6 s, starting at a per-device value drawn from the seed (a real counter starts at
+power-up: two devices' counters never agree). ``Frame.host_time_s`` is ``time.monotonic()``
+when the frame was ready.
+
+Seeds. Frame *k* of the *r*-th run (start) of a stream is rendered with the seed
+:meth:`SimulatedDevice.frame_seed` (stream, k, r), drawn from (device seed, stream, r, k) by a
+``numpy.random.SeedSequence``: the same device and seed give the same frames bit for bit, every
+frame of a run has its own noise, and a stream stopped and started again does not repeat the
+noise of its earlier run. :func:`simulated_rig_devices` gives each sensor its own device seed.
+
+Tilt. :meth:`~hardware.device.Device.set_tilt` turns the sensor about its IR camera's x axis (through
+the camera's centre) by that angle relative to its rig pose, positive up (the optical axis turns
+towards −y, as a Kinect tilted up by its motor): renders and the accelerometer follow. The rig
+then no longer describes where the sensor looks: its calibration does not hold until the tilt is
+set back to 0. (A real Kinect's motor tilts about a pivot in its base, relative to the horizon
+as its accelerometer measures it, in 0.5° steps; on a level rig such as the paper's, "relative to
+the rig pose" and "relative to the horizon" agree.)
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from calib.kinect import RAW_INVALID
+from calib.rig import Rig
+from calib.transforms import R_from_axis_angle, make_T
+from hardware.device import COUNTS_PER_G, STREAMS, AccelReading, Device, DeviceInfo, Frame
+from hardware.errors import DeviceDisconnected, DeviceError, NoDeviceError, StreamError
+from scenes.scene import Scene, lamps_beside
+
+__all__ = ["SimulatedDevice", "simulated_rig_devices", "sim_serial", "CLOCK_HZ", "IR_WIRE_ROWS",
+           "ACCEL_NOISE_SIGMA_COUNTS", "ACCEL_NOISE_MAX_COUNTS", "PACKETS_PER_FRAME"]
+
+#: The Kinect's frame timestamps count ticks of this clock (Hz), in an unsigned 32-bit counter.
+CLOCK_HZ = 60_000_000
+#: Rows of the IR stream on the wire at 640 wide (the IR camera model has 480).
+IR_WIRE_ROWS = STREAMS["ir"].shape[0]
+#: Accelerometer noise: normal with this σ (counts), rounded, clipped to ±ACCEL_NOISE_MAX_COUNTS —
+#: the last-digit jitter of a KXSD9 at rest.
+ACCEL_NOISE_SIGMA_COUNTS = 0.7
+ACCEL_NOISE_MAX_COUNTS = 2
+#: Isochronous packets per frame at 640 wide (the project's Kinect v1 USB notes, §3), for the
+#: device's counters: the simulated device never loses one.
+PACKETS_PER_FRAME = {"depth": 242, "ir": 205, "rgb_bayer": 162}
+
+# Fixed indices of the streams and of the accelerometer in the seed sequences (do not reorder:
+# they fix every frame's noise).
+_STREAM_INDEX = {"depth": 0, "ir": 1, "rgb_bayer": 2}
+_ACCEL_INDEX = 3
+_CLOCK_INDEX = 4
+
+
+def sim_serial(sensor: str) -> str:
+    """A stable fake serial for a simulated sensor: ``"SIM"`` + 13 upper-case hex digits of a
+    hash of its name, 16 characters like a real Kinect's (``"A00366A08793039A"``)."""
+    return "SIM" + hashlib.sha1(sensor.encode("utf-8")).hexdigest()[:13].upper()
+
+
+def _draw(*entropy: int) -> int:
+    """A 32-bit integer drawn from ``entropy`` (non-negative ints) by SeedSequence."""
+    return int(np.random.SeedSequence([int(e) for e in entropy]).generate_state(1)[0])
+
+
+def _gravity_counts(T_world_ir: np.ndarray) -> np.ndarray:
+    """(3,) float: what a resting accelerometer along the IR camera's axes reads, in counts
+    (819 per g): the direction of gravity (world −z) in the IR frame, times 1 g."""
+    return COUNTS_PER_G * (np.asarray(T_world_ir, dtype=np.float64)[:3, :3].T @ np.array([0.0, 0.0, -1.0]))
+
+
+class SimulatedDevice(Device):
+    """One sensor of a rig, rendered by ``sim/``, behind the Device interface.
+
+    Parameters
+    ----------
+    rig : calib.rig.Rig
+        The true rig: the sensor's Kinect model and its pose in the world
+        (``rig.T_world_sensor``) are what the frames are rendered with.
+    sensor : str
+        The sensor's name in the rig.
+    scene : scenes.scene.Scene
+        What stands in front of it (replace it between frames with :meth:`set_scene`).
+    serial : str, optional
+        Default: the rig sensor's ``serial`` where the rig has one (so a rig file mapping serials
+        to names works with simulated devices), else :func:`sim_serial` of the sensor's name.
+    seed : int
+        Non-negative; seeds every frame's noise, the accelerometer's and the clock's start.
+    settings : sim.renderer.RenderSettings, optional
+        For the renderer made here (ignored when ``renderer`` is given).
+    renderer : sim.renderer.KinectRenderer, optional
+        A renderer of this sensor's model to reuse (e.g. from
+        ``kinectnet.scan_capture.scan_renderers``): it keeps its correlation reference.
+    fps : float
+        Frame rate of the simulated clock (Hz); the Kinect's is 30.
+    accel_bias_counts : (3,) float
+        A constant offset the accelerometer adds to its readings (counts along x, y, z).
+
+    Attributes
+    ----------
+    renderer : sim.renderer.KinectRenderer
+        The one renderer every frame of this device is made with.
+    scene : scenes.scene.Scene
+    projector_covered : bool
+        The operator covered the projector's window (default False).
+    lamps : bool or None
+        None (default): the scene's own lamps, as given. True: lamps lit — the scene's own if
+        it has any, else two beside the sensor (``scenes.scene.lamps_beside`` of its rig pose:
+        they stand on the floor, they do not tilt with it). False: no lamps.
+    tilt_deg : float
+        The motor's tilt relative to the rig pose (degrees, positive up).
+    led : str
+        The LED's state (``hardware.device.LED_STATES``); ``blink_green`` until set, as a
+        Kinect that no driver has set.
+    time_s : float
+        The simulated clock (s since the device was made).
+
+    Raises
+    ------
+    hardware.errors.NoDeviceError
+        ``sensor`` is not a sensor of the rig (the message lists the rig's sensors).
+    hardware.errors.DeviceError
+        Another argument is not what is expected (the message says which and why).
+    """
+
+    def __init__(self, rig: Rig, sensor: str, scene: Scene, *, serial: str | None = None, seed: int = 0,
+                 settings=None, renderer=None, fps: float = 30.0, accel_bias_counts=(0.0, 0.0, 0.0)):
+        if not isinstance(rig, Rig):
+            raise DeviceError(f"simulated device: expected a calib.rig.Rig, found {type(rig).__name__}")
+        if sensor not in rig.names:
+            raise NoDeviceError(f"no simulated Kinect for sensor {sensor!r}: rig '{rig.name}' has the sensors "
+                                f"{rig.names}")
+        where = f"simulated Kinect of sensor {sensor} (rig '{rig.name}')"
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise DeviceError(f"{where}: seed must be a non-negative integer, found {seed!r}")
+        if not (isinstance(fps, (int, float, np.number)) and np.isfinite(fps) and fps > 0):
+            raise DeviceError(f"{where}: fps must be a positive number of frames per second, found {fps!r}")
+        bias = np.asarray(accel_bias_counts, dtype=np.float64)
+        if bias.shape != (3,) or not np.all(np.isfinite(bias)):
+            raise DeviceError(f"{where}: accel_bias_counts must be 3 finite numbers (counts along x, y, z), "
+                              f"found {accel_bias_counts!r}")
+        if serial is None:
+            serial = rig.sensor(sensor).serial or sim_serial(sensor)
+        if not isinstance(serial, str) or not serial:
+            raise DeviceError(f"{where}: serial must be a non-empty string, found {serial!r}")
+        super().__init__(DeviceInfo(serial=serial, model="simulated", backend="sim"), sensor=sensor)
+        from sim.renderer import KinectRenderer, RenderSettings
+        if renderer is None:
+            renderer = KinectRenderer(rig.kinect(sensor), settings if settings is not None else RenderSettings(),
+                                      name=sensor)
+        elif not isinstance(renderer, KinectRenderer):
+            raise DeviceError(f"{where}: renderer must be a sim.renderer.KinectRenderer, found "
+                              f"{type(renderer).__name__}")
+        self.rig = rig
+        self.seed = int(seed)
+        self.fps = float(fps)
+        self.accel_bias_counts = bias
+        self.renderer = renderer
+        self._ir_renderer = None          # the 488-row IR renderer, made on the first IR frame
+        self.scene = self._check_scene(scene)
+        self.projector_covered = False
+        self.lamps: bool | None = None
+        self.tilt_deg = 0.0
+        self.led = "blink_green"
+        self.time_s = 0.0
+        self._lit: tuple | None = None    # (scene, lamps state, the scene rendered) for Mitsuba's cache
+        self._others: list = []
+        self._other_renderers: dict = {}
+        self._unplugged = False
+        self._clock_offset = _draw(self.seed, _CLOCK_INDEX)
+        self._accel_reads = 0
+        self._runs = {s: 0 for s in STREAMS}      # how many times each stream was started
+        self._next_tick = {s: 0 for s in STREAMS}  # grid index of each running stream's next frame
+
+    # -- configuration --------------------------------------------------------------------
+    def _check_scene(self, scene) -> Scene:
+        if not isinstance(scene, Scene):
+            raise DeviceError(f"{self._name()}: expected a scenes.scene.Scene, found {type(scene).__name__}")
+        return scene
+
+    def set_scene(self, scene: Scene) -> None:
+        """What stands in front of the sensor from the next frame on (a board the operator
+        moved, a vehicle driven in)."""
+        self.scene = self._check_scene(scene)
+
+    def cover_projector(self, covered: bool = True) -> None:
+        """The operator covers (True) or uncovers (False) the projector's window: covered, the
+        IR stream shows no dots and depth has no data."""
+        self.projector_covered = bool(covered)
+
+    def set_lamps(self, on: bool | None) -> None:
+        """The operator lights (True) or puts out (False) the lamps; None: the scene's own
+        lamps, as given (see the class's ``lamps`` attribute)."""
+        self.lamps = None if on is None else bool(on)
+
+    def set_other_projectors(self, others) -> None:
+        """Other projectors that light the scene during this device's depth and IR frames
+        (interference).
+
+        Parameters
+        ----------
+        others : sequence
+            Each one of: a rig sensor's name (its projector at its rig pose, on),
+            a :class:`SimulatedDevice` (its projector at its current pose, tilt included, lit
+            while it runs depth or IR with its projector uncovered — decided at each frame),
+            or a ``sim.kernels.Projector``.
+
+        Raises
+        ------
+        hardware.errors.DeviceError
+            A name that is not one of the rig's other sensors, or an object of another kind.
+        """
+        from sim.kernels import Projector
+        out = []
+        for o in others:
+            if isinstance(o, str):
+                if o == self.sensor:
+                    raise DeviceError(f"{self._name()}: other projector {o!r} is this sensor's own (it lights "
+                                      f"its frames whenever its projector is uncovered)")
+                if o not in self.rig.names:
+                    raise DeviceError(f"{self._name()}: other projector {o!r} is not a sensor of rig "
+                                      f"'{self.rig.name}'; its sensors are {self.rig.names}")
+            elif isinstance(o, SimulatedDevice):
+                if o is self:
+                    raise DeviceError(f"{self._name()}: a device cannot be its own other projector")
+            elif not isinstance(o, Projector):
+                raise DeviceError(f"{self._name()}: other projector {o!r}: expected a rig sensor's name, a "
+                                  f"SimulatedDevice or a sim.kernels.Projector, found {type(o).__name__}")
+            out.append(o)
+        self._others = out
+
+    def unplug(self) -> None:
+        """Simulate the cable pulled: every later read, accelerometer reading or motor
+        command raises :class:`~hardware.errors.DeviceDisconnected` (closing still works)."""
+        self._unplugged = True
+
+    def advance(self, seconds: float) -> None:
+        """Let ``seconds`` of simulated time pass without reading frames; frames of running
+        streams that fall in the gap are skipped (they are not delivered, so sequence numbers
+        do not count them; timestamps jump)."""
+        try:
+            dt = float(seconds)
+        except (TypeError, ValueError):
+            dt = float("nan")
+        if not (np.isfinite(dt) and dt >= 0):
+            raise DeviceError(f"{self._name()}: advance() takes a non-negative number of seconds, "
+                              f"found {seconds!r}")
+        self.time_s += dt
+        for s in self._running:
+            self._next_tick[s] = max(self._next_tick[s], self._first_tick_after(self.time_s))
+
+    # -- what is rendered -------------------------------------------------------------------
+    @property
+    def T_world_rig(self) -> np.ndarray:
+        """(4, 4) the sensor's IR camera pose in the world by the rig (no tilt)."""
+        return self.rig.T_world_sensor(self.sensor)
+
+    @property
+    def T_world_ir(self) -> np.ndarray:
+        """(4, 4) the IR camera's true pose in the world now: the rig pose turned by the tilt
+        about the camera's x axis (positive up: the optical axis turns towards −y)."""
+        R = R_from_axis_angle(np.array([1.0, 0.0, 0.0]), math.radians(self.tilt_deg))
+        return self.T_world_rig @ make_T(R, np.zeros(3))
+
+    @property
+    def projector_lit(self) -> bool:
+        """Whether this device's projector lights the scene now: it runs with depth or IR
+        (the 1414 has no switch) and its window is not covered."""
+        return self._open and not self.projector_covered and bool({"depth", "ir"} & self._running)
+
+    def projector_light(self):
+        """This device's projector as a light (``sim.kernels.Projector``) at its current pose,
+        or None while it is not lit (:attr:`projector_lit`)."""
+        return self.renderer.projector(self.T_world_ir) if self.projector_lit else None
+
+    def render_scene(self) -> Scene:
+        """The scene as rendered now: :attr:`scene` with the lamps the operator set. The same
+        object is returned until the scene or the lamps change, so Mitsuba keeps it loaded."""
+        key = (self.scene, self.lamps)
+        if self._lit is not None and self._lit[0] is key[0] and self._lit[1] == key[1]:
+            return self._lit[2]
+        s = self.scene
+        if self.lamps is True and not s.lamps:
+            s = s.with_lamps(lamps_beside(self.T_world_rig))
+        elif self.lamps is False and s.lamps:
+            s = s.with_lamps(())
+        self._lit = (self.scene, self.lamps, s)
+        return s
+
+    def other_projectors(self) -> list:
+        """The other projectors lighting this device's frames now (``sim.kernels.Projector``)."""
+        from sim.renderer import KinectRenderer
+        out = []
+        for o in self._others:
+            if isinstance(o, str):
+                r = self._other_renderers.get(o)
+                if r is None:
+                    # the projector exactly as kinectnet.scan_capture makes it (same pattern, power)
+                    r = self._other_renderers[o] = KinectRenderer(self.rig.kinect(o), self.renderer.settings, name=o)
+                out.append(r.projector(self.rig.T_world_sensor(o)))
+            elif isinstance(o, SimulatedDevice):
+                p = o.projector_light()
+                if p is not None:
+                    out.append(p)
+            else:
+                out.append(o)
+        return out
+
+    def frame_seed(self, stream: str, sequence: int, run: int | None = None) -> int:
+        """The render seed of frame ``sequence`` of the ``run``-th start of ``stream`` (from
+        1; default: the current or last run)."""
+        if stream not in STREAMS:
+            raise StreamError(f"{self._name()}: unknown stream {stream!r}; expected one of {list(STREAMS)}")
+        run = self._runs[stream] if run is None else int(run)
+        return _draw(self.seed, _STREAM_INDEX[stream], run, int(sequence))
+
+    @property
+    def ir_renderer(self):
+        """The renderer of the 488-row IR stream: this sensor's model with an IR camera of 488
+        rows, same intrinsics and distortion (see the module docstring)."""
+        if self._ir_renderer is None:
+            from sim.renderer import KinectRenderer
+            k = self.renderer.kinect
+            ir = replace(k.ir, height=IR_WIRE_ROWS)
+            self._ir_renderer = KinectRenderer(k.with_(ir=ir), self.renderer.settings, name=self.renderer.name)
+        return self._ir_renderer
+
+    def _render(self, stream: str, seed: int) -> np.ndarray:
+        # The generators are split as KinectRenderer.render splits them (first child: IR, second:
+        # colour), so a depth frame equals render(..., ("depth",), seed=seed).raw_depth bit for
+        # bit (tests pin it). The renderer's parts are called directly rather than render(): it
+        # would also cast rays for the object truth, and raise where the sensor sees nothing,
+        # where a real Kinect simply delivers a frame without data.
+        rng_ir, rng_rgb = np.random.default_rng(seed).spawn(2)
+        T = self.T_world_ir
+        scene = self.render_scene()
+        if stream == "rgb_bayer":
+            bayer, _ = self.renderer.render_rgb(scene, T, rng_rgb)
+            return bayer
+        nir = self.renderer.mitsuba_scene(scene, "nir")   # one Mitsuba scene for both renderers
+        if stream == "depth":
+            if self.projector_covered:
+                return np.full(STREAMS["depth"].shape, RAW_INVALID, dtype=np.uint16)
+            ir, _ = self.renderer.render_ir(scene, T, True, self.other_projectors(), rng_ir, nir)
+            return self.renderer.render_depth(ir)
+        ir, _ = self.ir_renderer.render_ir(scene, T, not self.projector_covered, self.other_projectors(),
+                                           rng_ir, nir)
+        return ir
+
+    # -- time -----------------------------------------------------------------------------
+    def _first_tick_after(self, t: float) -> int:
+        """Index of the first frame instant strictly after simulated time ``t``."""
+        return int(math.floor(t * self.fps + 1e-9)) + 1
+
+    def _timestamp(self, t: float) -> int:
+        return (self._clock_offset + int(round(t * CLOCK_HZ))) % (1 << 32)
+
+    # -- the Device interface ---------------------------------------------------------------
+    def _check_plugged(self) -> None:
+        if self._unplugged:
+            raise DeviceDisconnected(f"{self._name()}: the device went away (simulated unplug); plug it in "
+                                     f"again by making a new device")
+
+    def _open_device(self) -> None:
+        self._check_plugged()
+
+    def _close_device(self) -> None:
+        pass
+
+    def _start(self, stream: str) -> None:
+        self._check_plugged()
+        self._runs[stream] += 1
+        self._next_tick[stream] = self._first_tick_after(self.time_s)
+
+    def _stop(self, stream: str) -> None:
+        pass
+
+    def _read_frame(self, stream: str, timeout_s: float) -> Frame:
+        # timeout_s has nothing to wait for: a simulated frame is ready when it is rendered
+        self._check_plugged()
+        tick = self._next_tick[stream]
+        t = tick / self.fps
+        sequence = self.counters[stream].frames
+        seed = self.frame_seed(stream, sequence)
+        data = self._render(stream, seed)
+        self._next_tick[stream] = tick + 1
+        self.time_s = max(self.time_s, t)
+        c = self.counters[stream]
+        c.frames += 1
+        c.packets += PACKETS_PER_FRAME[stream]
+        lamps = bool(self.render_scene().lamps)
+        projector = None if stream == "rgb_bayer" else not self.projector_covered
+        accel = self._reading(_draw(seed, _ACCEL_INDEX))
+        return Frame(stream=stream, data=data, timestamp=self._timestamp(t), host_time_s=time.monotonic(),
+                     sequence=sequence, serial=self.serial, sensor=self.sensor, projector=projector,
+                     projector_covered=self.projector_covered, lamps=lamps, accel=accel)
+
+    def _reading(self, noise_seed: int) -> AccelReading:
+        rng = np.random.default_rng(noise_seed)
+        noise = np.clip(np.rint(rng.normal(0.0, ACCEL_NOISE_SIGMA_COUNTS, 3)),
+                        -ACCEL_NOISE_MAX_COUNTS, ACCEL_NOISE_MAX_COUNTS)
+        counts = np.rint(_gravity_counts(self.T_world_ir) + self.accel_bias_counts + noise).astype(np.int64)
+        return AccelReading(counts=counts, tilt_deg=float(self.tilt_deg), motor_status="stopped")
+
+    def _accelerometer(self) -> AccelReading:
+        self._check_plugged()
+        self._accel_reads += 1
+        return self._reading(_draw(self.seed, _ACCEL_INDEX, self._accel_reads))
+
+    def _set_tilt(self, degrees: float) -> None:
+        # the motor is modelled as reaching the angle at once ("stopped" right after)
+        self._check_plugged()
+        self.tilt_deg = float(degrees)
+
+    def _set_led(self, state: str) -> None:
+        self._check_plugged()
+        self.led = state
+
+
+def simulated_rig_devices(rig: Rig, scene: Scene, seed: int = 0, *, settings=None,
+                          renderers: dict | None = None, fps: float = 30.0) -> dict[str, SimulatedDevice]:
+    """One :class:`SimulatedDevice` per sensor of the rig, in rig order, all in one scene.
+
+    Parameters
+    ----------
+    rig : calib.rig.Rig
+    scene : scenes.scene.Scene
+    seed : int
+        The run's seed (non-negative); each sensor's device seed is drawn from it and the
+        sensor's index in the rig, so one sensor's frames do not change when others are added
+        after it.
+    settings : sim.renderer.RenderSettings, optional
+    renderers : dict str → sim.renderer.KinectRenderer, optional
+        Renderers to reuse (``kinectnet.scan_capture.scan_renderers``); sensors without one get
+        their own.
+    fps : float
+
+    Returns
+    -------
+    dict str → SimulatedDevice
+        Unopened; their projectors do not light each other's frames until
+        :meth:`SimulatedDevice.set_other_projectors` says so.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise DeviceError(f"simulated rig '{getattr(rig, 'name', rig)}': seed must be a non-negative integer, "
+                          f"found {seed!r}")
+    renderers = renderers or {}
+    return {n: SimulatedDevice(rig, n, scene, seed=_draw(seed, i), settings=settings, renderer=renderers.get(n),
+                               fps=fps)
+            for i, n in enumerate(rig.names)}

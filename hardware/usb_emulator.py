@@ -1,0 +1,528 @@
+"""An emulated Kinect for Xbox 360 at the USB level: a PyUSB backend that plays the device's side.
+
+The driver (:mod:`hardware.pyusb_driver`) is the same code that runs a real Kinect; given this
+backend (``usb.core.find(backend=EmulatorBackend(...))``) it enumerates emulated devices, reads
+their descriptors and serial strings, sends 'GM' commands and polls for 'RB' replies, writes
+registers, and reads isochronous packets with real headers, sequence numbers and sizes, laid out
+as PyUSB's libusb1 backend lays them (one packet per 1920-byte slot; the read returns the sum of
+the packets' lengths, not their lengths: the notes' "PyUSB caveat"). What it streams is what a
+frame source gives — a :class:`hardware.device.Device`, typically the simulated one, so the
+frames are the simulator's, packed into the Kinect's wire formats.
+
+Faults can be injected (:class:`Faults`): packets lost at random, bad magic, a sequence jump, a
+stall (no packets: the read times out), unplugging after some packets, permission denied and
+device busy on opening.
+
+Each emulated Kinect is two USB devices, as a model 1414 is: the camera (045E:02AE, bcdDevice
+0x010B, with a serial string) and the motor (045E:02B0), both behind the Kinect's own hub (their
+``port_numbers`` share the hub's path, which is how the driver pairs them).
+"""
+from __future__ import annotations
+
+import array
+import errno
+import struct
+import threading
+import time
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+
+import numpy as np
+import usb.backend
+import usb.core
+
+from hardware.device import AccelReading, Device, DeviceInfo, Frame, STREAMS
+from hardware.protocol import (BCD_1414, EP_DEPTH, EP_VIDEO, HEADER_BYTES, ISO_SLOT_BYTES, LAYOUTS, LED_CODES,
+                               PID_CAMERA, PID_MOTOR, VID_MICROSOFT, WMAXPACKETSIZE, DepthParameters,
+                               MotorRequest, Opcode, Reg, decode_command, encode_reply, pack_packet_header)
+
+__all__ = ["Faults", "EmulatedKinect", "EmulatorBackend", "ArrayDevice", "TICKS_PER_S"]
+
+TICKS_PER_S = 60_000_000          # the device timestamp's clock (a convention of this emulator)
+MICROFRAME_S = 125e-6
+FRAME_PERIOD_S = 1 / 30
+LANGID_EN_US = 0x0409
+
+
+def _usb_error(code: int, text: str) -> usb.core.USBError:
+    return usb.core.USBError(text, error_code=-code, errno=code)
+
+
+@dataclass
+class Faults:
+    """What to get wrong, and when (counts are of packets the device sends on that endpoint).
+
+    Attributes
+    ----------
+    loss_rate : float
+        Probability that a packet is lost on the way (the device sent it: its sequence number
+        is used up).
+    bad_magic_rate : float
+        Probability that a packet arrives with its magic corrupted.
+    seq_jump_after : int or None
+        After this many packets the sequence number jumps by ``seq_jump`` (a device glitch).
+    seq_jump : int
+    stall_after : int or None
+        After this many packets the endpoint sends nothing (its transfers come back empty).
+    unplug_after : int or None
+        After this many packets (on any endpoint) the device is gone: every call fails with
+        ENODEV, as libusb reports an unplugged device.
+    open_error : str or None
+        ``"permission"``: opening fails with EACCES; ``"busy"``: claiming the interface fails
+        with EBUSY.
+    seed : int
+        Seeds the random faults.
+    """
+
+    loss_rate: float = 0.0
+    bad_magic_rate: float = 0.0
+    seq_jump_after: int | None = None
+    seq_jump: int = 3
+    stall_after: int | None = None
+    unplug_after: int | None = None
+    open_error: str | None = None
+    seed: int = 0
+
+
+class ArrayDevice(Device):
+    """A frame source of given arrays, each stream's played in turn and round again: what the
+    emulator streams in tests and benchmarks where rendering each frame would cost too long.
+
+    Parameters
+    ----------
+    frames : dict str → sequence of ndarray
+        Per stream, its frames (shapes and dtypes as :data:`hardware.device.STREAMS`).
+    serial : str
+    accel_counts : (3,) int
+        What the accelerometer reads.
+    """
+
+    def __init__(self, frames: dict, serial: str = "A00000E0000000EM", accel_counts=(0, 819, 0)):
+        super().__init__(DeviceInfo(serial, "array", backend="array"))
+        self.frames = {k: list(v) for k, v in frames.items()}
+        self.index = {k: 0 for k in STREAMS}
+        self.accel_counts = np.asarray(accel_counts)
+        self.tilt_deg, self.led = 0.0, "green"
+
+    def _open_device(self): pass
+
+    def _close_device(self): pass
+
+    def _start(self, stream):
+        if not self.frames.get(stream):
+            from hardware.errors import StreamError
+            raise StreamError(f"array device {self.serial}: no {stream} frames were given")
+
+    def _stop(self, stream): pass
+
+    def _read_frame(self, stream, timeout_s):
+        k = self.index[stream]
+        self.index[stream] += 1
+        data = self.frames[stream][k % len(self.frames[stream])]
+        return Frame(stream, data, k, time.monotonic(), k, self.serial, projector=stream != "rgb_bayer" or None)
+
+    def _accelerometer(self):
+        return AccelReading(self.accel_counts.copy(), self.tilt_deg, "stopped")
+
+    def _set_tilt(self, degrees):
+        self.tilt_deg = degrees
+
+    def _set_led(self, state):
+        self.led = state
+
+
+class _Stream:
+    """One stream's packets as the device sends them: frames from the source, cut into packets."""
+
+    def __init__(self, name: str, kinect: "EmulatedKinect"):
+        self.name = name
+        self.layout = LAYOUTS[name]
+        self.kinect = kinect
+        self.seq = 0
+        self.frame_index = 0
+        self.pending: list[bytes] = []     # packets of the current frame still to send
+        self.idle = 0                      # empty microframes before the next frame
+        self.sent = 0
+
+    def _next_frame(self) -> None:
+        from hardware.packing import pack_10bit, pack_11bit
+        frame = self.kinect.source.read_frame(self.name)
+        data = frame.data
+        packed = pack_11bit(data) if self.name == "depth" else pack_10bit(data) if self.name == "ir" \
+            else np.ascontiguousarray(data, dtype=np.uint8).tobytes()
+        L = self.layout
+        t0 = int(round(self.kinect.clock_s * TICKS_PER_S))
+        pkts = []
+        for k in range(L.packets):
+            payload = packed[k * L.payload_bytes:(k + 1) * L.payload_bytes]
+            flag = L.sof if k == 0 else (L.eof if k == L.packets - 1 else L.mof)
+            ts = t0 + int(k * MICROFRAME_S * TICKS_PER_S)
+            pkts.append(pack_packet_header(flag, 0, HEADER_BYTES + len(payload), ts) + payload)
+        self.pending = pkts
+        if self.kinect.keep_frames:         # by the end-of-frame packet's timestamp: the frame's
+            self.kinect.sent_frames.setdefault(self.name, {})[ts & 0xFFFFFFFF] = data
+        self.frame_index += 1
+        # the rest of the frame period is empty microframes
+        self.idle = max(0, int(round(FRAME_PERIOD_S / MICROFRAME_S)) - L.packets)
+        self.kinect.clock_s += FRAME_PERIOD_S
+
+    def next_slot(self) -> bytes | None:
+        """The packet of the next microframe (with its sequence number), or None (empty)."""
+        if not self.pending:
+            if self.idle > 0:
+                self.idle -= 1
+                return None
+            self._next_frame()
+        pkt = bytearray(self.pending.pop(0))
+        pkt[5] = self.seq & 0xFF
+        self.seq += 1
+        self.sent += 1
+        return bytes(pkt)
+
+
+class EmulatedKinect:
+    """The device side of one Kinect 1414: camera and motor state, streams, faults.
+
+    Parameters
+    ----------
+    source : hardware.device.Device
+        Where the frames come from (opened here; started and stopped as the host starts and
+        stops the camera's streams; its accelerometer, tilt and LED serve the motor device).
+    serial : str, optional
+        The camera's serial string (default: the source's).
+    depth_parameters : DepthParameters, optional
+        What the firmware reports (default: those that reproduce the source's depth model,
+        where the source has a ``kinect`` attribute; else the typical 1414's).
+    faults : Faults, optional
+    bus, hub_port : int
+        Where it is on USB.
+    reply_polls : int
+        Empty replies before a command's reply is ready (the host polls, as libfreenect does).
+    realtime : bool
+        Pace iso reads to the bus's 8 000 microframes per second (else as fast as read).
+    keep_frames : bool
+        Keep every frame streamed (``sent_frames[stream][timestamp]``, the timestamp of its
+        end-of-frame packet, which the host's frame carries): what a test compares with.
+    """
+
+    def __init__(self, source: Device, serial: str | None = None, depth_parameters: DepthParameters | None = None,
+                 faults: Faults | None = None, bus: int = 1, hub_port: int = 1, reply_polls: int = 1,
+                 realtime: bool = False, keep_frames: bool = False):
+        self.source = source
+        self.keep_frames = keep_frames
+        self.sent_frames: dict[str, dict] = {}      # keep_frames: stream → {timestamp: frame array}
+        self.serial = serial or source.serial
+        if depth_parameters is None:
+            k = getattr(source, "kinect", None)
+            if k is not None:
+                depth_parameters = DepthParameters.from_depth_model(
+                    k.depth.focal_px, k.depth.baseline_m, k.depth.doff,
+                    float(np.linalg.norm(np.asarray(k.T_ir_rgb)[:3, 3])))
+            else:
+                depth_parameters = DepthParameters.from_depth_model(580.0, 0.075, 1090.0)
+        self.depth_parameters = depth_parameters
+        self.faults = faults or Faults()
+        self.rng = np.random.default_rng(self.faults.seed)
+        self.bus, self.hub_port = bus, hub_port
+        self.reply_polls = reply_polls
+        self.realtime = realtime
+        self.registers: dict[int, int] = {}
+        self.reply: bytes | None = None
+        self.polls_left = 0
+        self.streams: dict[int, _Stream | None] = {EP_DEPTH: None, EP_VIDEO: None}
+        self.clock_s = 0.0
+        self.packets_sent = 0
+        self.unplugged = False
+        self.commands: list[tuple[int, bytes]] = []     # what the host sent: (opcode, payload)
+        self.tilt_deg = 0.0
+        self.led = "green"
+        self.lock = threading.RLock()
+        self._t_read = None
+
+    # -- camera: control -------------------------------------------------------------------------
+    def _check_plugged(self) -> None:
+        if self.unplugged:
+            raise _usb_error(errno.ENODEV, "No such device (it may have been disconnected)")
+
+    def camera_control(self, bm: int, req: int, value: int, index: int, data) -> bytes | int:
+        with self.lock:
+            self._check_plugged()
+            if bm == 0x40 and req == 0:           # a command
+                hdr, payload = decode_command(bytes(data))
+                self.commands.append((hdr.cmd, payload))
+                self.reply = encode_reply(hdr.cmd, hdr.tag, self._answer(hdr.cmd, payload))
+                self.polls_left = self.reply_polls
+                return len(data)
+            if bm == 0xC0 and req == 0:           # the host polls for the reply
+                if self.reply is None or self.polls_left > 0:
+                    self.polls_left -= 1
+                    return b""
+                r, self.reply = self.reply, None
+                return r
+            raise _usb_error(errno.EPIPE, f"Pipe error (camera: unexpected control request {bm:#04x} {req:#04x})")
+
+    def _answer(self, cmd: int, payload: bytes) -> bytes:
+        words = struct.unpack(f"<{len(payload) // 2}H", payload)
+        ack = struct.pack("<H", 0)
+        if cmd == Opcode.READ_REGISTER:
+            return ack + struct.pack("<H", self.registers.get(words[0], 0))
+        if cmd == Opcode.WRITE_REGISTER:
+            reg, value = words[0], words[1]
+            self.registers[reg] = value
+            self._register_written(reg, value)
+            return ack
+        if cmd == Opcode.FIXED_PARAMS:
+            return self.depth_parameters.fixed_params_payload()
+        if cmd == Opcode.ALGORITHM_PARAMS and words[0] == 0x00:
+            return ack + struct.pack("<H", self.depth_parameters.const_shift)
+        return struct.pack("<H", 1)               # NAK: not a command this emulator knows
+
+    def _register_written(self, reg: int, value: int) -> None:
+        if reg == Reg.DEPTH_STREAM:
+            self._set_stream(EP_DEPTH, "depth" if value == 2 else None)
+        elif reg == Reg.VIDEO_STREAM:
+            self._set_stream(EP_VIDEO, {1: "rgb_bayer", 3: "ir"}.get(value))
+
+    def _src(self) -> Device:
+        if not self.source.is_open:
+            self.source.open()
+        return self.source
+
+    def _set_stream(self, ep: int, name: str | None) -> None:
+        self._src()
+        old = self.streams[ep]
+        if old is not None and (name is None or old.name != name):
+            self.source.stop(old.name)
+            self.streams[ep] = None
+        if name is not None and self.streams[ep] is None:
+            self.source.start(name)
+            self.streams[ep] = _Stream(name, self)
+
+    # -- camera: isochronous reads -----------------------------------------------------------------
+    def iso_read(self, ep: int, buff, timeout_ms: int) -> int:
+        """Fill ``buff`` (an array('B')) with packets at the 1920-byte stride; return the sum of
+        the packets' lengths, as PyUSB's libusb1 backend does."""
+        with self.lock:
+            self._check_plugged()
+            n = len(buff) // ISO_SLOT_BYTES
+            stream = self.streams.get(ep)
+            total = 0
+            view = memoryview(buff).cast("B")
+            f = self.faults
+            stalled = False
+            for i in range(n):
+                if stream is None:
+                    break
+                if f.stall_after is not None and stream.sent >= f.stall_after:
+                    stalled = True                    # a stalled device: empty microframes
+                    break
+                if f.unplug_after is not None and self.packets_sent >= f.unplug_after:
+                    self.unplugged = True
+                    raise _usb_error(errno.ENODEV, "No such device (it may have been disconnected)")
+                if f.seq_jump_after is not None and stream.sent == f.seq_jump_after:
+                    stream.seq += f.seq_jump
+                pkt = stream.next_slot()
+                if pkt is None:
+                    continue
+                self.packets_sent += 1
+                if f.loss_rate and self.rng.random() < f.loss_rate:
+                    continue                          # lost on the way: the slot stays empty
+                if f.bad_magic_rate and self.rng.random() < f.bad_magic_rate:
+                    pkt = b"XX" + pkt[2:]
+                view[i * ISO_SLOT_BYTES:i * ISO_SLOT_BYTES + len(pkt)] = pkt
+                total += len(pkt)
+            if stalled and total == 0:
+                time.sleep(n * MICROFRAME_S)          # the transfer lasts its microframes, and is empty
+            if self.realtime:
+                now = time.monotonic()
+                due = (self._t_read or now) + n * MICROFRAME_S
+                if due > now:
+                    time.sleep(due - now)
+                self._t_read = max(due, now)
+            return total
+
+    # -- motor -------------------------------------------------------------------------------------
+    def motor_control(self, bm: int, req: int, value: int, index: int, data) -> bytes | int:
+        with self.lock:
+            self._check_plugged()
+            if bm == 0x40 and req == MotorRequest.SET_TILT:
+                deg = struct.unpack("<h", struct.pack("<H", value & 0xFFFF))[0] / 2.0
+                self._src().set_tilt(deg)
+                self.tilt_deg = deg
+                return 0
+            if bm == 0x40 and req == MotorRequest.SET_LED:
+                names = {v: k for k, v in LED_CODES.items()}
+                if value not in names:
+                    raise _usb_error(errno.EPIPE, f"Pipe error (LED code {value})")
+                self._src().set_led(names[value])
+                self.led = names[value]
+                return 0
+            if bm == 0xC0 and req == MotorRequest.GET_STATE:
+                a = self._src().accelerometer()
+                x, y, z = (int(np.clip(round(c), -32768, 32767)) for c in a.counts)
+                tilt = int(np.clip(round(2 * self.tilt_deg), -128, 127))
+                return struct.pack(">xxhhhbB", x, y, z, tilt, 0)
+            raise _usb_error(errno.EPIPE, f"Pipe error (motor: unexpected control request {bm:#04x} {req:#04x})")
+
+
+# --- descriptors -------------------------------------------------------------------------------------
+def _device_descriptor(pid: int, bcd: int, iserial: int, bus: int, address: int, ports: tuple) -> SimpleNamespace:
+    return SimpleNamespace(bLength=18, bDescriptorType=1, bcdUSB=0x0200, bDeviceClass=0, bDeviceSubClass=0,
+                           bDeviceProtocol=0, bMaxPacketSize0=64, idVendor=VID_MICROSOFT, idProduct=pid,
+                           bcdDevice=bcd, iManufacturer=1, iProduct=2, iSerialNumber=iserial,
+                           bNumConfigurations=1, address=address, bus=bus, port_number=ports[-1],
+                           port_numbers=ports, speed=3)
+
+
+@dataclass(eq=False)
+class _USBDevice:
+    kinect: EmulatedKinect
+    role: str                 # "camera" or "motor"
+    address: int
+
+    @property
+    def ports(self) -> tuple:
+        return (self.kinect.hub_port, 1 if self.role == "motor" else 3)
+
+    def descriptor(self) -> SimpleNamespace:
+        if self.role == "camera":
+            return _device_descriptor(PID_CAMERA, BCD_1414, 3, self.kinect.bus, self.address, self.ports)
+        return _device_descriptor(PID_MOTOR, 0x010B, 0, self.kinect.bus, self.address, self.ports)
+
+    def strings(self) -> dict:
+        s = {1: "Microsoft", 2: "Xbox NUI Camera" if self.role == "camera" else "Xbox NUI Motor"}
+        if self.role == "camera":
+            s[3] = self.kinect.serial
+        return s
+
+
+@dataclass(eq=False)
+class _Handle:
+    device: _USBDevice
+    claimed: set = field(default_factory=set)
+    configuration: int = 1
+
+
+class EmulatorBackend(usb.backend.IBackend):
+    """A PyUSB backend whose devices are :class:`EmulatedKinect` s.
+
+    Parameters
+    ----------
+    kinects : sequence of EmulatedKinect
+        Each appears as a camera and a motor device on its own bus position.
+    """
+
+    def __init__(self, kinects=()):
+        super().__init__()
+        self.devices: list[_USBDevice] = []
+        for i, k in enumerate(kinects):
+            self.add(k, address=10 + 3 * i)
+
+    def add(self, kinect: EmulatedKinect, address: int | None = None) -> None:
+        """Plug in another emulated Kinect."""
+        a = address if address is not None else 10 + 3 * len(self.devices) // 2
+        self.devices += [_USBDevice(kinect, "motor", a), _USBDevice(kinect, "camera", a + 1)]
+
+    # enumeration and descriptors
+    def enumerate_devices(self):
+        return iter([d for d in self.devices if not d.kinect.unplugged])
+
+    def get_device_descriptor(self, dev):
+        return dev.descriptor()
+
+    def get_configuration_descriptor(self, dev, config):
+        if config != 0:
+            raise IndexError(f"configuration {config}")
+        return SimpleNamespace(bLength=9, bDescriptorType=2, wTotalLength=9 + 9 + (14 if dev.role == "camera" else 0),
+                               bNumInterfaces=1, bConfigurationValue=1, iConfiguration=0, bmAttributes=0x80,
+                               bMaxPower=250, extra_descriptors=[])
+
+    def get_interface_descriptor(self, dev, intf, alt, config):
+        if intf != 0 or alt != 0 or config != 0:
+            raise IndexError(f"interface {intf} alternate setting {alt}")
+        n = 2 if dev.role == "camera" else 0
+        return SimpleNamespace(bLength=9, bDescriptorType=4, bInterfaceNumber=0, bAlternateSetting=0,
+                               bNumEndpoints=n, bInterfaceClass=0xFF, bInterfaceSubClass=0xFF,
+                               bInterfaceProtocol=0xFF, iInterface=0, extra_descriptors=[])
+
+    def get_endpoint_descriptor(self, dev, ep, intf, alt, config):
+        if dev.role != "camera" or ep not in (0, 1):
+            raise IndexError(f"endpoint {ep}")
+        return SimpleNamespace(bLength=7, bDescriptorType=5, bEndpointAddress=(EP_VIDEO, EP_DEPTH)[ep],
+                               bmAttributes=0x01, wMaxPacketSize=WMAXPACKETSIZE, bInterval=1, bRefresh=0,
+                               bSynchAddress=0, extra_descriptors=[])
+
+    # opening
+    def open_device(self, dev):
+        dev.kinect._check_plugged()
+        if dev.kinect.faults.open_error == "permission":
+            raise _usb_error(errno.EACCES, "Access denied (insufficient permissions)")
+        return _Handle(dev)
+
+    def close_device(self, dev_handle):
+        pass
+
+    def set_configuration(self, dev_handle, config_value):
+        dev_handle.device.kinect._check_plugged()
+        dev_handle.configuration = config_value
+
+    def get_configuration(self, dev_handle):
+        return dev_handle.configuration
+
+    def set_interface_altsetting(self, dev_handle, intf, altsetting):
+        if altsetting != 0:
+            raise _usb_error(errno.EINVAL, "Invalid parameter")
+
+    def claim_interface(self, dev_handle, intf):
+        dev_handle.device.kinect._check_plugged()
+        if dev_handle.device.kinect.faults.open_error == "busy":
+            raise _usb_error(errno.EBUSY, "Resource busy")
+        dev_handle.claimed.add(intf)
+
+    def release_interface(self, dev_handle, intf):
+        dev_handle.claimed.discard(intf)
+
+    def is_kernel_driver_active(self, dev_handle, intf):
+        return False
+
+    def detach_kernel_driver(self, dev_handle, intf):
+        pass
+
+    def attach_kernel_driver(self, dev_handle, intf):
+        pass
+
+    def clear_halt(self, dev_handle, ep):
+        pass
+
+    # transfers
+    def ctrl_transfer(self, dev_handle, bmRequestType, bRequest, wValue, wIndex, data, timeout):
+        dev = dev_handle.device
+        if bmRequestType == 0x80 and bRequest == 6 and (wValue >> 8) == 3:     # GET_DESCRIPTOR string
+            dev.kinect._check_plugged()
+            idx = wValue & 0xFF
+            if idx == 0:
+                body = struct.pack("<H", LANGID_EN_US)
+            else:
+                text = dev.strings().get(idx)
+                if text is None:
+                    raise _usb_error(errno.EPIPE, "Pipe error")
+                body = text.encode("utf-16-le")
+            desc = bytes([2 + len(body), 3]) + body
+            n = min(len(desc), len(data))
+            data[:n] = array.array("B", desc[:n])
+            return n
+        handler = dev.kinect.camera_control if dev.role == "camera" else dev.kinect.motor_control
+        r = handler(bmRequestType, bRequest, wValue, wIndex, data)
+        if isinstance(r, int):
+            return r
+        n = min(len(r), len(data))
+        if n:
+            data[:n] = array.array("B", r[:n])
+        return n
+
+    def iso_read(self, dev_handle, ep, intf, buff, timeout):
+        if dev_handle.device.role != "camera":
+            raise _usb_error(errno.EINVAL, "Invalid parameter")
+        if intf not in dev_handle.claimed:
+            raise _usb_error(errno.EBUSY, "Resource busy (interface not claimed)")
+        return dev_handle.device.kinect.iso_read(ep, buff, timeout)
