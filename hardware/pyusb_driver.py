@@ -11,10 +11,10 @@ libusb) and, in the tests, the emulated one (:class:`hardware.usb_emulator.Emula
   :meth:`KinectUSB.depth_mm`), and finds its motor (the motor device behind the same hub).
   Each started stream has a reader thread: large iso transfers into a zeroed buffer, each
   1920-byte slot parsed by its own header (:class:`hardware.reassembly.FrameAssembler`), whole
-  frames unpacked (:mod:`hardware.packing`) into a queue. A frame with a lost or bad packet
-  is counted (``counters[stream].frames_incomplete``) and never delivered. When the reader
-  falls behind the queue fills and the reader waits: the device's packets are then lost and
-  counted, not silently skipped.
+  frames unpacked (:mod:`hardware.packing`) into a queue (one frame deep by default: the
+  freshest). A frame with a lost or bad packet is counted (``counters[stream].frames_incomplete``)
+  and never delivered. While the queue is full the reader waits: the device's packets are then
+  lost and counted, not silently skipped.
 
 Errors say what to do: no Kinect (cable, power adapter, ``lsusb``), permission denied (udev
 rule), busy (another program has it), unplugged mid-stream (frames delivered before are kept by
@@ -48,7 +48,12 @@ UDEV_HINT = ('on Linux, allow your user to use it with a udev rule, e.g. a file 
              'ATTR{idProduct}=="02ae", MODE="0666" (and the same for 02b0, the motor), then unplug and '
              'replug the Kinect')
 TRANSFER_SLOTS = 128          # packets per iso transfer: 16 ms of microframes, a few per frame
-QUEUE_FRAMES = 8              # whole frames a stream keeps for the reader of read_frame
+# Whole frames a stream keeps for read_frame. One: a capture wants the freshest frame, and a
+# frame the reader holds back is one it has not yet received from the device, so what
+# read_frame returns after the host changed something (started another projector) was exposed
+# at most two frames earlier (this one queued, one in flight). A recorder that must not lose
+# frames to a slow consumer passes a deeper queue.
+QUEUE_FRAMES = 1
 REPLY_POLLS = 200             # reply polls before a command is given up
 
 
@@ -116,7 +121,7 @@ class _Reader(threading.Thread):
         self.kinect, self.stream = kinect, stream
         self.layout = LAYOUTS[stream]
         self.assembler = FrameAssembler(self.layout, kinect.counters[stream])
-        self.frames: queue.Queue = queue.Queue(QUEUE_FRAMES)
+        self.frames: queue.Queue = queue.Queue(kinect.queue_frames)
         self.stop_flag = threading.Event()
         self.error: Exception | None = None
         self.delivered = 0
@@ -171,10 +176,14 @@ class KinectUSB(Device):
     transfer_timeout_ms : int
         Timeout of one iso transfer (a stall shows as :class:`FrameTimeout` after
         ``read_frame``'s own timeout).
+    queue_frames : int
+        Whole frames each stream holds for ``read_frame`` (:data:`QUEUE_FRAMES`); while the
+        queue is full the reader waits and the device's frames are lost (and counted).
     """
 
     def __init__(self, serial: str | None = None, backend=None, sensor: str | None = None,
-                 transfer_timeout_ms: int = 100):
+                 transfer_timeout_ms: int = 100, queue_frames: int = QUEUE_FRAMES):
+        self.queue_frames = int(queue_frames)
         self._backend = default_backend() if backend is None else backend
         cams = _find(self._backend, (PID_CAMERA, PID_CAMERA_K4W))
         if not cams:

@@ -121,6 +121,34 @@ def build_parser() -> argparse.ArgumentParser:
                    help="finish an interrupted run in DIR (same settings), reusing the stages it finished")
     m.set_defaults(func=_cmd_demo)
 
+    dv = sub.add_parser("devices", help="list the Kinects attached on USB (serial, model, bus)",
+                        description="List the Kinect for Xbox 360 cameras on USB: serial (what a rig file maps "
+                                    "sensor names to), model, bus and address. Says so when there are none.")
+    dv.set_defaults(func=_cmd_devices)
+
+    cp = sub.add_parser("capture", help="capture a rig's Kinects into a capture folder (internal, network, scan)",
+                        description="Capture with the rig's Kinects, mapped to its sensors by the serials in the "
+                                    "rig file: 'internal' guides the operator sensor by sensor (cover the "
+                                    "projector, lamps on, move the board) and keeps the views whose board is found "
+                                    "in the IR and colour images; 'network' takes board placements in every "
+                                    "overlapping pair, both projectors on; 'scan' runs the time slots. The folder "
+                                    "goes to `kinectnet calibrate internal|network` and the fusion as rendered "
+                                    "captures do. --simulate runs the same capture on the rig's simulated "
+                                    "sensors (with --usb, through the PyUSB driver and an emulated USB Kinect), "
+                                    "the operator's part done by the simulation.")
+    cp.add_argument("what", choices=("internal", "network", "scan"))
+    cp.add_argument("--rig", required=True, help="rig YAML file (sensors with their serials), or 'paper' with --simulate")
+    cp.add_argument("--out", required=True, metavar="DIR", help="capture folder to write")
+    cp.add_argument("--views", type=_positive_int, default=20, help="internal: views to accept per sensor (default: 20)")
+    cp.add_argument("--per-pair", type=_positive_int, default=4, help="network: placements per pair (default: 4)")
+    cp.add_argument("--sensor", action="extend", nargs="+", metavar="NAME", help="internal: only these sensors")
+    cp.add_argument("--simulate", action="store_true", help="the rig's sensors simulated (no hardware)")
+    cp.add_argument("--usb", action="store_true", help="with --simulate: through the PyUSB driver and emulated USB Kinects")
+    cp.add_argument("--vehicle", default="car", help="scan with --simulate: car or van (default: car)")
+    cp.add_argument("--seed", type=int, default=0, help="with --simulate: seeds the frames and board poses")
+    cp.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
+    cp.set_defaults(func=_cmd_capture)
+
     c = sub.add_parser("calibrate", help="calibrate cameras and Kinects from images (paper §3.1)",
                        description="Calibrate one camera from image files, or every Kinect of a capture "
                                    "folder (both cameras and T_rgb_ir).")
@@ -349,6 +377,63 @@ def _cmd_demo(args) -> int:
     reused = f" ({len(result.stages_reused)} stages reused from the earlier run)" if result.stages_reused else ""
     print(f"wrote {args.out} (report.md, results.json, calibration/, "
           f"{', '.join(v + '.ply' for v in result.results['vehicles'])}) in {result.seconds:.1f} s{reused}")
+    return 0
+
+
+def _cmd_devices(args) -> int:
+    from hardware.pyusb_driver import default_backend, list_kinects
+    backend = default_backend()
+    if backend is None:
+        print("no USB access: PyUSB found no libusb (install the libusb-package wheel, or libusb-1.0)")
+        return 1
+    found = list_kinects(backend)
+    if not found:
+        print("no Kinect attached (looked for 045E:02AE and 045E:02BF on USB): check the USB cable and that the "
+              "Kinect's own power adapter is plugged in")
+        return 1
+    for d in found:
+        print(d.describe() + ("   (serial unreadable: permissions?)" if d.serial == "?" else ""))
+    return 0
+
+
+def _cmd_capture(args) -> int:
+    from kinectnet import rig_capture as rc
+    from kinectnet.acquisition import time_slots
+    from kinectnet.network import overlap_pairs
+    from scenes.rigs import get_rig
+    rig = get_rig(args.rig)
+    sims = None
+    if args.simulate:
+        from kinectnet.sim_rig import SimulatedOperator, emulated_rig, simulated_rig
+        from scenes.vehicles import VEHICLES, scan_scene
+        sims = simulated_rig(rig, seed=args.seed)
+        devices = emulated_rig(sims)[0] if args.usb else sims
+        scene = scan_scene(VEHICLES[args.vehicle]) if args.what == "scan" and args.vehicle in VEHICLES else None
+        operator, source = SimulatedOperator(sims, rig, seed=args.seed, scan_scene=scene), "render"
+    else:
+        devices, operator, source = rc.open_rig_devices(rig), rc.ConsoleOperator(), "kinect"
+
+    def progress(who, done, total, message):
+        print(f"capture: {who}: {done}/{total} {message}", file=sys.stderr, flush=True)
+
+    try:
+        for d in devices.values():
+            d.open()
+        if args.what == "internal":
+            path = rc.capture_internal(devices, rig, args.out, args.views, operator, sensors=args.sensor,
+                                       overwrite=args.overwrite, source=source, progress=progress)
+        else:
+            pairs = overlap_pairs(rig)
+            if args.what == "network":
+                path = rc.capture_network(devices, rig, args.out, pairs, args.per_pair, operator,
+                                          overwrite=args.overwrite, source=source, progress=progress)
+            else:
+                path = rc.capture_scan(devices, rig, args.out, time_slots(rig.names, pairs), operator,
+                                       overwrite=args.overwrite, source=source, progress=progress)
+    finally:
+        for d in devices.values():
+            d.close()
+    print(f"wrote {path}")
     return 0
 
 

@@ -1,0 +1,381 @@
+"""Capturing a rig of devices into capture folders: what ``kinectnet capture`` runs.
+
+The devices are anything with the :class:`hardware.device.Device` interface — real Kinects
+through the PyUSB driver, emulated ones behind it, simulated ones — and what is written is a
+capture folder (:mod:`hardware.capture_folder`) that ``kinectnet calibrate internal``,
+``kinectnet calibrate network`` and the fusion read exactly as they read renders.
+
+Three captures, each guided by an :class:`Operator` (a person at the console, or a script that
+moves boards in a simulation):
+
+- :func:`capture_internal` (paper §3.1.1): sensor by sensor, the operator covers the projector
+  and lights the lamps; for each view the board is moved, the lamp-lit IR and the colour image
+  are grabbed, and the view is accepted only if the board is found in both; until enough views.
+- :func:`capture_network` (§4.3): for each overlapping pair, board placements that both sensors
+  see, both projectors on: projector-on IR, raw depth and colour of each.
+- :func:`capture_scan` (§4.4): the time slots one after another — start the slot's devices, a
+  frame each, stop them — so no depth map carries another unit's dots.
+
+Every frame is written as it arrives. When a device fails half-way (unplugged, stalled) the
+frames captured before it are kept: the folder is closed with what it has (``frames.yaml``'s
+``scene.interrupted`` says what happened) and :class:`CaptureInterrupted` names it.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from calib.corners import find_board_corners
+from calib.errors import KinectnetError
+from calib.rig import Rig
+from hardware.capture_folder import CaptureWriter
+from scenes.targets import PAPER_BOARD, Checkerboard
+from hardware.device import Device
+from hardware.errors import DeviceError, NoDeviceError
+
+__all__ = ["Operator", "ConsoleOperator", "CaptureAborted", "CaptureInterrupted", "rig_serials", "open_rig_devices",
+           "grab", "capture_internal", "capture_network", "capture_scan", "IR_ROWS"]
+
+IR_ROWS = 480        # the IR camera model's rows: the wire's 488-row IR frame is cut to them
+
+
+class CaptureAborted(KinectnetError):
+    """The operator stopped the capture (nothing of it is kept)."""
+
+
+class CaptureInterrupted(KinectnetError):
+    """A device failed during a capture; the frames before it were saved (``path``)."""
+
+    def __init__(self, message: str, path: Path, frames: int):
+        super().__init__(message)
+        self.path, self.frames = path, frames
+
+
+class Operator:
+    """What a capture asks of the person at the rig. Each method returns when they are done; a
+    subclass that raises :class:`CaptureAborted` stops the capture."""
+
+    def tell(self, message: str) -> None:
+        """Something to know (a view refused, a slot done)."""
+
+    def prepare_internal(self, sensor: str, device: Device) -> None:
+        """Cover ``sensor``'s projector window and light the lamps beside it."""
+
+    def finish_internal(self, sensor: str, device: Device) -> None:
+        """Uncover the projector and switch the lamps off."""
+
+    def place_board(self, sensors: tuple, view: int, wanted: int, attempt: int) -> None:
+        """Put (move) the board where every one of ``sensors`` sees it whole, then hold it still."""
+
+    def clear_bay(self, what: str) -> None:
+        """Get the bay ready for ``what`` (e.g. "the scan of the vehicle")."""
+
+
+class ConsoleOperator(Operator):
+    """The operator at the terminal: each step printed, Enter when done, ``q`` to stop."""
+
+    def __init__(self, ask=input, say=print):
+        self.ask, self.say = ask, say
+
+    def _wait(self, message: str) -> None:
+        if self.ask(f"{message} — Enter when done, q to stop: ").strip().lower() in ("q", "quit"):
+            raise CaptureAborted("stopped by the operator")
+
+    def tell(self, message):
+        self.say(message)
+
+    def prepare_internal(self, sensor, device):
+        self._wait(f"{sensor}: cover its projector window (the left one, seen from the front) and switch on the "
+                   f"lamps beside it")
+
+    def finish_internal(self, sensor, device):
+        self._wait(f"{sensor}: uncover its projector and switch the lamps off")
+
+    def place_board(self, sensors, view, wanted, attempt):
+        who = " and ".join(sensors)
+        self._wait(f"view {view + 1}/{wanted}: move the board to a new place where {who} see"
+                   f"{'s' if len(sensors) == 1 else ''} it whole, tilted a little, and hold it still"
+                   + (f" (try {attempt + 1})" if attempt else ""))
+
+    def clear_bay(self, what):
+        self._wait(f"ready for {what}: nothing but what should be captured in view of the sensors")
+
+
+# --- devices --------------------------------------------------------------------------------------
+def rig_serials(rig: Rig, attached: list) -> dict[str, str]:
+    """Map the rig's sensors to the serials of attached devices (``DeviceInfo`` list).
+
+    Raises
+    ------
+    NoDeviceError
+        A sensor without a serial in the rig file, or whose serial is not attached (all such
+        are named, with the serials that are attached).
+    """
+    have = {d.serial for d in attached}
+    no_serial = [s.name for s in rig if not s.serial]
+    if no_serial:
+        raise NoDeviceError(f"rig '{rig.name}': sensor(s) {no_serial} have no serial; give each sensor the serial "
+                            f"of its Kinect in the rig file (attached: {sorted(have) or 'none'}; `kinectnet devices` "
+                            f"lists them)")
+    missing = [f"{s.name} ({s.serial})" for s in rig if s.serial not in have]
+    if missing:
+        raise NoDeviceError(f"rig '{rig.name}': no attached Kinect for {', '.join(missing)}; attached: "
+                            f"{sorted(have) or 'none'}")
+    return {s.name: s.serial for s in rig}
+
+
+def open_rig_devices(rig: Rig, backend=None) -> dict[str, Device]:
+    """Open the rig's Kinects on USB by the serials in the rig file (closing any opened if one fails)."""
+    from hardware.pyusb_driver import KinectUSB, list_kinects
+    serials = rig_serials(rig, list_kinects(backend))
+    devices: dict[str, Device] = {}
+    try:
+        for name, serial in serials.items():
+            devices[name] = KinectUSB(serial, backend=backend, sensor=name).open()
+    except BaseException:
+        for d in devices.values():
+            d.close()
+        raise
+    return devices
+
+
+def grab(device: Device, streams, timeout_s: float = 3.0) -> dict:
+    """One frame of each of ``streams`` (``depth``, ``ir``, ``rgb_bayer``): started, read, and
+    stopped again — those this call started; a stream already running stays on. Depth runs
+    beside either video stream; IR and colour take turns (they share an endpoint)."""
+    streams = list(streams)
+    before = set(device.running)
+    out = {}
+    video = [s for s in streams if s in ("ir", "rgb_bayer")]
+    first = (["depth"] if "depth" in streams else []) + video[:1]
+    try:
+        for s in first:
+            device.start(s)
+        for s in first:
+            out[s] = device.read_frame(s, timeout_s)
+        for s in video[1:]:
+            device.stop(video[0])
+            device.start(s)
+            out[s] = device.read_frame(s, timeout_s)
+    finally:
+        for s in streams:
+            if s in device.running and s not in before:
+                device.stop(s)
+    return out
+
+
+def _demosaic(bayer: np.ndarray) -> np.ndarray:
+    from sim.bayer import demosaic_grbg
+    return demosaic_grbg(bayer)
+
+
+def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool) -> None:
+    """The frames of one sensor in one view. ``lamps``: the internal calibration's frame, the
+    projector covered and the lamps lit — what the operator was asked to do, since a Kinect
+    1414 cannot tell (its frames say the projector runs whenever IR runs)."""
+    ir = frames.get("ir")
+    bayer = frames.get("rgb_bayer")
+    depth = frames.get("depth")
+    w.add(sensor, ir=None if ir is None else ir.data[:IR_ROWS],
+          ir_projector=None if ir is None else not lamps,
+          lamps=lamps, depth_raw=None if depth is None else depth.data,
+          rgb_bayer=None if bayer is None else bayer.data, rgb=None if bayer is None else _demosaic(bayer.data),
+          view=view)
+
+
+class _Session:
+    """A capture folder written frame by frame, closed with what it has if a device fails."""
+
+    def __init__(self, out, rig: Rig, scene: dict, overwrite: bool, source: str):
+        self.w = CaptureWriter(out, rig, overwrite=overwrite, source=source, scene=scene)
+        self.out = Path(out)
+
+    def __enter__(self) -> CaptureWriter:
+        self.w.open()
+        return self.w
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.w.close()
+            return False
+        if issubclass(exc_type, DeviceError) and self.w.frames:
+            self.w.scene = dict(self.w.scene or {}, interrupted=" ".join(str(exc).split()))
+            path = self.w.close()
+            raise CaptureInterrupted(f"{exc} — the {len(self.w.frames)} frames captured before it are saved in "
+                                     f"{path} (frames.yaml says where it stopped)", path, len(self.w.frames)) from exc
+        self.w.abort()
+        return False
+
+
+SETTLE_FRAMES = 2    # depth frames dropped after a group of devices starts, before the one kept
+
+
+def _start_together(devices: Mapping, sensors, settle_frames: int) -> None:
+    """Start depth (and so the projector) on every one of ``sensors``, then drop each one's
+    first ``settle_frames`` depth frames: a frame exposed while a later device of the group was
+    still starting would hold fewer projectors than the others (and a real Kinect's first frames
+    after starting are its auto exposure settling). Two suffice for the PyUSB driver's one-frame
+    queue: of the frames a device delivers, only the first two (one queued, one in flight) can
+    have been received before every device of the group ran — so a capture through the driver
+    keeps the same frame a simulated device renders on demand, bit for bit."""
+    for s in sensors:
+        devices[s].start("depth")
+    for s in sensors:
+        for _ in range(settle_frames):
+            devices[s].read_frame("depth")
+
+
+def _stop_depth(devices: Mapping, sensors) -> None:
+    for s in sensors:
+        if devices[s].is_open and "depth" in devices[s].running:
+            devices[s].stop("depth")
+
+
+def _check_devices(devices: Mapping, sensors) -> None:
+    missing = [s for s in sensors if s not in devices]
+    if missing:
+        raise NoDeviceError(f"no device for sensor(s) {missing}; devices given for {sorted(devices)}")
+
+
+def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, operator: Operator, *,
+                     sensors=None, board: Checkerboard = PAPER_BOARD, max_attempts: int = 5,
+                     overwrite: bool = False, source: str = "kinect", progress=None) -> Path:
+    """The internal calibration's captures (paper §3.1.1), ``views`` accepted views per sensor.
+
+    Parameters
+    ----------
+    devices : mapping sensor → Device
+    rig : Rig
+        The rig (written as the folder's ``rig.yaml``; its sensors' models are the nominal ones
+        until calibrated).
+    views : int
+        Views to accept per sensor (the paper: 100).
+    operator : Operator
+    board : scenes.targets.Checkerboard
+        The board (the paper's: 9 × 7 squares of 36 mm); written in ``frames.yaml``'s scene.
+    max_attempts : int
+        Tries per view before giving up on the sensor (raises).
+    progress : callable (sensor, accepted, wanted, message), optional
+
+    Raises
+    ------
+    KinectnetError
+        A view not accepted after ``max_attempts`` tries (names the sensor and what was missing).
+    CaptureInterrupted
+        A device failed; the views before it are saved.
+    """
+    sensors = list(sensors or rig.names)
+    _check_devices(devices, sensors)
+    pattern = (board.squares[0] - 1, board.squares[1] - 1)
+    scene = {"kind": "board", "board_squares": list(board.squares), "board_square_size_m": board.square_size_m}
+    with _Session(out, rig, scene, overwrite, source) as w:
+        for s in sensors:
+            dev = devices[s]
+            operator.prepare_internal(s, dev)
+            for v in range(views):
+                for attempt in range(max_attempts):
+                    operator.place_board((s,), v, views, attempt)
+                    fr = grab(dev, ("ir", "rgb_bayer"))
+                    ir_ok = find_board_corners(fr["ir"].data[:IR_ROWS], pattern) is not None
+                    rgb_ok = find_board_corners(_demosaic(fr["rgb_bayer"].data), pattern) is not None
+                    if ir_ok and rgb_ok:
+                        _add(w, s, fr, v, lamps=True)
+                        if progress:
+                            progress(s, v + 1, views, "view accepted")
+                        break
+                    why = " and ".join(n for n, ok in (("IR", ir_ok), ("colour", rgb_ok)) if not ok)
+                    operator.tell(f"{s}: view {v + 1} not accepted: no {pattern[0]}×{pattern[1]} board in the {why} "
+                                  f"image")
+                else:
+                    raise KinectnetError(f"{s}: view {v + 1}: the board was not found in both images in "
+                                         f"{max_attempts} tries; is it lit, whole in view, within 0.5–2.5 m?")
+            operator.finish_internal(s, dev)
+    return Path(out)
+
+
+def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pair: int, operator: Operator, *,
+                    board: Checkerboard = PAPER_BOARD, max_attempts: int = 5, overwrite: bool = False,
+                    source: str = "kinect", settle_frames: int = SETTLE_FRAMES, progress=None) -> Path:
+    """Board placements in every pair's overlap (§4.3), both projectors on: per placement (a
+    ``view``), each sensor's projector-on IR, raw depth and colour. A placement is kept only
+    when both sensors find the board in their colour images.
+
+    Raises
+    ------
+    KinectnetError, CaptureInterrupted
+        As :func:`capture_internal`.
+    """
+    pairs = [tuple(p) for p in pairs]
+    _check_devices(devices, {s for p in pairs for s in p})
+    pattern = (board.squares[0] - 1, board.squares[1] - 1)
+    scene = {"kind": "network", "squares": list(board.squares), "square_size_m": board.square_size_m,
+             "pairs": [list(p) for p in pairs]}
+    view = 0
+    with _Session(out, rig, scene, overwrite, source) as w:
+        for a, b in pairs:
+            for k in range(per_pair):
+                for attempt in range(max_attempts):
+                    operator.place_board((a, b), k, per_pair, attempt)
+                    # both projectors on while each captures: the paper's placements, as rendered
+                    try:
+                        _start_together(devices, (a, b), settle_frames)
+                        fr = {s: grab(devices[s], ("depth", "ir", "rgb_bayer")) for s in (a, b)}
+                    finally:
+                        _stop_depth(devices, (a, b))
+                    seen = [s for s in (a, b) if find_board_corners(_demosaic(fr[s]["rgb_bayer"].data), pattern)
+                            is not None]
+                    if len(seen) == 2:
+                        for s in (a, b):
+                            _add(w, s, fr[s], view, lamps=False)
+                        view += 1
+                        if progress:
+                            progress(f"{a}-{b}", k + 1, per_pair, "placement kept")
+                        break
+                    operator.tell(f"({a}, {b}) placement {k + 1}: the board is not seen by "
+                                  f"{' and '.join(s for s in (a, b) if s not in seen)}")
+                else:
+                    raise KinectnetError(f"pair ({a}, {b}): placement {k + 1}: no board both sensors see in "
+                                         f"{max_attempts} tries")
+    return Path(out)
+
+
+def capture_scan(devices: Mapping[str, Device], rig: Rig, out, slots, operator: Operator, *,
+                 streams=("depth", "rgb_bayer"), settle_s: float = 0.0, settle_frames: int = SETTLE_FRAMES,
+                 overwrite: bool = False,
+                 source: str = "kinect", scene: dict | None = None, progress=None) -> Path:
+    """The scene captured slot by slot (§4.4): the devices of a slot started together, a frame
+    of each of ``streams`` from each, stopped, then the next slot.
+
+    Parameters
+    ----------
+    slots : sequence of sequence of str
+        From :func:`kinectnet.acquisition.time_slots` (or the interference slots).
+    settle_s : float
+        Wait after starting a slot's devices.
+    settle_frames : int
+        Depth frames dropped per device once the slot's devices all run (:data:`SETTLE_FRAMES`).
+
+    Raises
+    ------
+    CaptureInterrupted
+        As :func:`capture_internal`.
+    """
+    slots = [list(s) for s in slots]
+    _check_devices(devices, {s for slot in slots for s in slot})
+    operator.clear_bay("the scan")
+    with _Session(out, rig, dict(scene or {"kind": "scan"}, slots=slots), overwrite, source) as w:
+        for i, slot in enumerate(slots):
+            try:
+                _start_together(devices, slot, settle_frames)   # the whole slot's projectors on together
+                if settle_s:
+                    time.sleep(settle_s)
+                for s in slot:
+                    _add(w, s, grab(devices[s], streams), 0, lamps=False)
+            finally:
+                _stop_depth(devices, slot)
+            if progress:
+                progress(f"slot {i + 1}", i + 1, len(slots), ", ".join(slot))
+    return Path(out)

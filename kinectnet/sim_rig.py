@@ -1,0 +1,96 @@
+"""A simulated rig behind the device interface, and the operator who works it.
+
+``kinectnet capture --simulate`` and the end-to-end tests run the real capture code
+(:mod:`kinectnet.rig_capture`) on devices that are simulated (:class:`hardware.sim_device.SimulatedDevice`)
+or emulated at the USB level (the PyUSB driver talking to :mod:`hardware.usb_emulator`, which
+streams the simulated devices' frames): the same captures, through more or less of the stack.
+
+:class:`SimulatedOperator` does in the simulation what a person does at the rig: it covers a
+projector and lights the lamps (on the simulated devices, whichever way the capture reaches them),
+and moves the board to poses drawn by the same samplers the renders use (a sensor's views:
+``kinectnet.scenarios.BoardScenario``; a pair's placements: ``kinectnet.pair_views.pair_board_poses``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from calib.rig import Rig
+from kinectnet.rig_capture import Operator
+from scenes.geometry import floor
+from scenes.scene import Scene
+from scenes.targets import PAPER_BOARD, Checkerboard
+
+__all__ = ["simulated_rig", "emulated_rig", "SimulatedOperator"]
+
+
+def simulated_rig(rig: Rig, scene: Scene | None = None, seed: int = 0, renderers=None) -> dict:
+    """One opened-on-use :class:`SimulatedDevice` per sensor, each lit by every other one's
+    projector while that one runs (interference as on the real rig)."""
+    from hardware.sim_device import simulated_rig_devices
+    sims = simulated_rig_devices(rig, scene if scene is not None else Scene((floor(),), ()), seed,
+                                 renderers=renderers)
+    for name, d in sims.items():
+        d.set_other_projectors([o for n, o in sims.items() if n != name])
+    return sims
+
+
+def emulated_rig(sims: dict, faults=None) -> tuple[dict, object]:
+    """The simulated devices behind emulated USB Kinects: returns (sensor → KinectUSB, the
+    PyUSB backend). ``faults``: sensor → hardware.usb_emulator.Faults."""
+    from hardware.pyusb_driver import KinectUSB
+    from hardware.usb_emulator import EmulatedKinect, EmulatorBackend
+    faults = faults or {}
+    backend = EmulatorBackend([EmulatedKinect(d, faults=faults.get(n), hub_port=i + 1)
+                               for i, (n, d) in enumerate(sims.items())])
+    return {n: KinectUSB(d.serial, backend=backend, sensor=n) for n, d in sims.items()}, backend
+
+
+class SimulatedOperator(Operator):
+    """The operator of a simulated rig.
+
+    Parameters
+    ----------
+    sims : dict str → SimulatedDevice
+        The simulated devices (also when the capture reaches them through the USB emulator).
+    rig : Rig
+        The true rig (where the board can stand).
+    seed : int
+        Seeds the board poses.
+    board : Checkerboard
+    scan_scene : Scene, optional
+        What the bay holds for the scan (a vehicle on the floor).
+    """
+
+    def __init__(self, sims: dict, rig: Rig, seed: int = 0, board: Checkerboard = PAPER_BOARD,
+                 scan_scene: Scene | None = None):
+        self.sims, self.rig, self.board, self.scan = sims, rig, board, scan_scene
+        self.rng = np.random.default_rng(seed)
+        self.messages: list[str] = []
+
+    def _set(self, scene: Scene) -> None:
+        for d in self.sims.values():
+            d.set_scene(scene)
+
+    def tell(self, message):
+        self.messages.append(message)
+
+    def prepare_internal(self, sensor, device):
+        self.sims[sensor].cover_projector(True)
+        self.sims[sensor].set_lamps(True)
+
+    def finish_internal(self, sensor, device):
+        self.sims[sensor].cover_projector(False)
+        self.sims[sensor].set_lamps(False)
+
+    def place_board(self, sensors, view, wanted, attempt):
+        from kinectnet.scenarios import BoardScenario
+        if len(sensors) == 1:
+            v = BoardScenario(self.board).views(self.rig, sensors[0], 1, self.rng)[0]
+            self._set(Scene(v.objects, ()))
+        else:
+            from kinectnet.pair_views import pair_board_poses
+            T = pair_board_poses(self.rig, sensors[0], sensors[1], 1, self.rng, self.board)[0]
+            self._set(Scene((self.board.scene_object(T), floor()), ()))
+
+    def clear_bay(self, what):
+        self._set(self.scan if self.scan is not None else Scene((floor(),), ()))

@@ -1,0 +1,139 @@
+"""kinectnet.rig_capture: capturing a rig's devices, and the calibration through the USB stack.
+
+The issue: "the whole internal + network calibration run once end-to-end through the emulated
+devices (drivers and USB protocol in the loop), giving the same calibration as through the
+simulated device". Here on two sensors of the paper's rig (K1, K0): K1's internal calibration
+(12 views, the robust calibration's minimum) and the network calibration of the pair (2
+placements), once with the simulated devices and once with the same devices behind emulated USB
+Kinects and the PyUSB driver. Every frame is bit-identical, hence so is the calibration (bench/
+bench_hardware.py --end-to-end runs all five sensors).
+"""
+import numpy as np
+import pytest
+
+from calib.calibration_files import load_kinect_calibration
+from calib.rig import Rig, RigSensor
+from hardware.capture_folder import read_capture_folder
+from hardware.errors import NoDeviceError
+from hardware.usb_emulator import Faults
+from kinectnet.rig_capture import CaptureInterrupted, capture_internal, capture_network, capture_scan, rig_serials
+from kinectnet.sim_rig import SimulatedOperator, emulated_rig, simulated_rig
+from scenes.paper_rig import paper_rig
+
+VIEWS = 12
+PLACEMENTS = 2
+
+
+def two_sensor_rig() -> Rig:
+    full = paper_rig()
+    return Rig(tuple(full.sensor(n) for n in ("K1", "K0")), "K1", full.T_world_ref, name="paper-K1-K0")
+
+
+def capture(path: str, out, faults=None):
+    rig = two_sensor_rig()
+    sims = simulated_rig(rig, seed=4)
+    devices = sims if path == "sim" else emulated_rig(sims, faults)[0]
+    op = SimulatedOperator(sims, rig, seed=9)
+    for d in devices.values():
+        d.open()
+    try:
+        capture_internal(devices, rig, out / "internal", VIEWS, op, sensors=["K1"])
+        capture_network(devices, rig, out / "network", [("K1", "K0")], PLACEMENTS, op)
+    finally:
+        for d in devices.values():
+            d.close()
+    return rig, op
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    out = {}
+    for path in ("sim", "usb"):
+        d = tmp_path_factory.mktemp(path)
+        rig, op = capture(path, d)
+        out[path] = (d, rig, op)
+    return out
+
+
+def test_the_usb_stack_delivers_the_simulated_frames_bit_for_bit(both):
+    for part, streams in (("internal", ("ir", "rgb_bayer")), ("network", ("ir", "depth_raw", "rgb_bayer"))):
+        a, b = (read_capture_folder(both[p][0] / part) for p in ("sim", "usb"))
+        assert len(a.frames) == len(b.frames) > 0, part
+        for fa, fb in zip(a.frames, b.frames):
+            assert (fa.sensor, fa.view, fa.ir_projector, fa.lamps) == (fb.sensor, fb.view, fb.ir_projector, fb.lamps)
+            for k in streams:
+                assert np.array_equal(a.load(fa, k), b.load(fb, k)), (part, fa.id, k)
+    internal = read_capture_folder(both["usb"][0] / "internal")
+    assert all(f.ir_projector is False and f.lamps for f in internal.frames)      # the operator covered it
+    assert len({f.view for f in internal.frames}) == VIEWS
+
+
+def test_the_calibration_through_usb_is_the_calibration_through_the_simulated_device(both, tmp_path):
+    from kinectnet.calibrate import run_internal
+    from kinectnet.network import read_network_views, run_network
+    results = {}
+    for path in ("sim", "usb"):
+        d, rig, _ = both[path]
+        run_internal(d / "internal", tmp_path / path / "cal", sensors=["K1"])
+        k1, _ = load_kinect_calibration(tmp_path / path / "cal" / "K1.yaml")
+        views, _, (pattern, square) = read_network_views(d / "network")
+        net = run_network(views, {"K1": k1, "K0": rig.kinect("K0")}, "K1", pattern, square, rig)
+        results[path] = (k1, net.rig)
+    (k_sim, r_sim), (k_usb, r_usb) = results["sim"], results["usb"]
+    assert k_sim.ir.K.tolist() == k_usb.ir.K.tolist() and k_sim.rgb.K.tolist() == k_usb.rgb.K.tolist()
+    assert k_sim.ir.dist.tolist() == k_usb.ir.dist.tolist()
+    assert np.array_equal(k_sim.T_rgb_ir, k_usb.T_rgb_ir)
+    assert np.array_equal(r_sim.sensor("K0").T_ref_sensor, r_usb.sensor("K0").T_ref_sensor)
+    # and it is a calibration: K1's IR focal within 2 px of the truth from 12 views
+    assert abs(k_usb.ir.K[0, 0] - paper_rig().kinect("K1").ir.K[0, 0]) < 2.0
+
+
+def test_a_device_unplugged_mid_capture_keeps_the_frames_before_it(tmp_path):
+    rig = two_sensor_rig()
+    sims = simulated_rig(rig, seed=4)
+    # K0's camera goes half-way through its fourth depth frame (two settle frames, then the one kept)
+    devices, _ = emulated_rig(sims, faults={"K0": Faults(unplug_after=242 * 3 + 100)})
+    for d in devices.values():
+        d.open()
+    op = SimulatedOperator(sims, rig, seed=9)
+    try:
+        with pytest.raises(CaptureInterrupted, match=r"K0.*disconnected.*the 1 frames captured before it are saved"):
+            capture_scan(devices, rig, tmp_path / "scan", [["K1"], ["K0"]], op)
+    finally:
+        for d in devices.values():
+            d.close()
+    saved = read_capture_folder(tmp_path / "scan")
+    assert [f.sensor for f in saved.frames] == ["K1"]
+    assert "disconnected" in saved.scene["interrupted"]
+    assert saved.load(saved.frames[0], "depth_raw").shape == (480, 640)
+
+
+def test_rig_sensors_are_mapped_to_attached_serials_or_named():
+    from hardware.device import DeviceInfo
+    full = paper_rig()
+    rig = Rig(tuple(RigSensor(s.name, s.kinect, s.T_ref_sensor, f"SER{i}") for i, s in enumerate(full)),
+              full.reference, full.T_world_ref, name="serials")
+    attached = [DeviceInfo(f"SER{i}", "1414") for i in range(5)]
+    assert rig_serials(rig, attached) == {f"K{i}": f"SER{i}" for i in range(5)}
+    with pytest.raises(NoDeviceError, match=r"no attached Kinect for K3 \(SER3\), K4 \(SER4\); attached: "
+                                            r"\['SER0', 'SER1', 'SER2'\]"):
+        rig_serials(rig, attached[:3])
+    with pytest.raises(NoDeviceError, match=r"sensor\(s\) \['K0', 'K1', 'K2', 'K3', 'K4'\] have no serial"):
+        rig_serials(full, attached)
+
+
+def test_kinectnet_devices_says_plainly_when_there_are_none(monkeypatch, capsys):
+    import hardware.pyusb_driver as drv
+    from hardware.usb_emulator import ArrayDevice, EmulatedKinect, EmulatorBackend
+    from kinectnet.cli import main
+    monkeypatch.setattr(drv, "default_backend", lambda: EmulatorBackend([]))
+    assert main(["devices"]) == 1
+    assert "no Kinect attached" in capsys.readouterr().out
+    frames = {"depth": [np.zeros((480, 640), np.uint16)]}
+    be = EmulatorBackend([EmulatedKinect(ArrayDevice(frames, serial="A00366A08793039A")),
+                          EmulatedKinect(ArrayDevice(frames, serial="B00367707435043B"), hub_port=2)])
+    monkeypatch.setattr(drv, "default_backend", lambda: be)
+    assert main(["devices"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in out] == ["A00366A08793039A", "B00367707435043B"]
+    assert "model 1414" in out[0] and "bus 001" in out[0]
