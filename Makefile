@@ -32,6 +32,7 @@ bench: setup
 	$(PY) bench/bench_internal.py
 	$(PY) bench/bench_network.py
 	$(PY) bench/bench_demo.py
+	$(PY) bench/bench_hardware.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
