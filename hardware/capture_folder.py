@@ -28,6 +28,7 @@ IR, depth and z images have the IR camera's size, colour images the colour camer
       seed: 1234                  # renders: the seed that reproduces the frame (else null)
       ir_projector: false         # the IR image was lit by the projector (null: no IR image)
       lamps: true                 # lamps were lit
+      accel_counts: [0, 819, 0]   # the accelerometer with the frame (optional; 819 per g, IR axes)
       files: {ir: K1/00000_ir.png, rgb_bayer: K1/00000_rgb_bayer.png, ...}
       truth:                      # renders only
         T_world_ir: [[...], [...], [...], [0, 0, 0, 1]]    # 4 rows; maps IR-frame points to the world (m)
@@ -179,6 +180,9 @@ class CaptureFrame:
     seed : int or None
     view : int or None
     truth : FrameTruth or None
+    accel_counts : tuple of 3 int, or None
+        The sensor's accelerometer when the frame was taken (819 counts per g along the IR
+        camera's x, y, z: which way is down; ``hardware.device.AccelReading``).
     """
 
     id: str
@@ -189,6 +193,7 @@ class CaptureFrame:
     seed: int | None = None
     view: int | None = None
     truth: FrameTruth | None = None
+    accel_counts: tuple | None = None
 
     @property
     def streams(self) -> tuple[str, ...]:
@@ -207,6 +212,8 @@ def _points_to_list(p) -> list:
 def _frame_to_dict(f: CaptureFrame) -> dict:
     d = {"id": f.id, "sensor": f.sensor, "view": f.view, "seed": f.seed,
          "ir_projector": f.ir_projector, "lamps": f.lamps, "files": dict(f.files)}
+    if f.accel_counts is not None:
+        d["accel_counts"] = [int(c) for c in f.accel_counts]
     if f.truth is not None:
         t = {"T_world_ir": _matrix_to_list(f.truth.T_world_ir),
              "T_world_rgb": _matrix_to_list(f.truth.T_world_rgb)}
@@ -497,7 +504,8 @@ def read_capture_folder(path) -> CaptureFolder:
     frames, by_id = [], {}
     for i, fd in enumerate(doc["frames"]):
         key = f"frames[{i}]"
-        fd = r.mapping(fd, key, ("id", "sensor", "files"), ("view", "seed", "ir_projector", "lamps", "truth"))
+        fd = r.mapping(fd, key, ("id", "sensor", "files"), ("view", "seed", "ir_projector", "lamps", "truth",
+                                                            "accel_counts"))
         fid = fd["id"]
         if not isinstance(fid, str) or not fid:
             raise r.err(f"{key}.id", f"expected a non-empty string, {r.found(fid)}")
@@ -518,10 +526,16 @@ def read_capture_folder(path) -> CaptureFolder:
         if "ir" in files and ir_projector is None:
             raise r.err(f"{key}.ir_projector", "expected true or false: the frame has an IR image")
         truth = _truth_from_dict(r, fd["truth"], f"{key}.truth") if fd.get("truth") is not None else None
+        accel = fd.get("accel_counts")
+        if accel is not None:
+            if not isinstance(accel, list) or len(accel) != 3:
+                raise r.err(f"{key}.accel_counts", f"expected a list of 3 integers (accelerometer counts), "
+                                                   f"{r.found(accel)}")
+            accel = tuple(r.integer(c, f"{key}.accel_counts[{j}]") for j, c in enumerate(accel))
         frame = CaptureFrame(fid, sensor, dict(files), ir_projector,
                              r.boolean(fd.get("lamps", False), f"{key}.lamps"),
                              r.integer(fd.get("seed"), f"{key}.seed", allow_none=True),
-                             r.integer(fd.get("view"), f"{key}.view", allow_none=True), truth)
+                             r.integer(fd.get("view"), f"{key}.view", allow_none=True), truth, accel)
         frames.append(frame)
         by_id[fid] = frame
     return CaptureFolder(path, rig, tuple(frames), source, scene, by_id)
@@ -735,7 +749,7 @@ class CaptureWriter:
     def add(self, sensor: str, *, ir: np.ndarray | None = None, ir_projector: bool | None = None,
             lamps: bool = False, depth_raw: np.ndarray | None = None, rgb_bayer: np.ndarray | None = None,
             rgb: np.ndarray | None = None, z_true: np.ndarray | None = None, seed: int | None = None,
-            view: int | None = None, truth: FrameTruth | None = None) -> CaptureFrame:
+            view: int | None = None, truth: FrameTruth | None = None, accel_counts=None) -> CaptureFrame:
         """Add one frame of one sensor.
 
         Parameters
@@ -757,6 +771,8 @@ class CaptureWriter:
             True z in metres, NaN = nothing.
         seed, view : int, optional
         truth : FrameTruth, optional
+        accel_counts : sequence of 3 int, optional
+            The sensor's accelerometer reading with the frame (819 counts per g).
 
         Returns
         -------
@@ -794,8 +810,13 @@ class CaptureWriter:
             rel = f"{sensor}/{fid}{STREAMS[name].suffix}"
             self._write(rel, _encode(STREAMS[name], a))
             files[name] = rel
+        if accel_counts is not None:
+            accel_counts = tuple(int(c) for c in np.asarray(accel_counts).reshape(-1))
+            if len(accel_counts) != 3:
+                raise CaptureFolderError(f"{where}: accel_counts: expected 3 integers, found {len(accel_counts)}")
         frame = CaptureFrame(fid, sensor, files, ir_projector if ir is not None else None, bool(lamps),
-                             None if seed is None else int(seed), None if view is None else int(view), truth)
+                             None if seed is None else int(seed), None if view is None else int(view), truth,
+                             accel_counts)
         self.frames.append(frame)
         return frame
 

@@ -172,10 +172,12 @@ def _demosaic(bayer: np.ndarray) -> np.ndarray:
     return demosaic_grbg(bayer)
 
 
-def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool) -> None:
+def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool, device: Device | None = None) -> None:
     """The frames of one sensor in one view. ``lamps``: the internal calibration's frame, the
     projector covered and the lamps lit — what the operator was asked to do, since a Kinect
-    1414 cannot tell (its frames say the projector runs whenever IR runs)."""
+    1414 cannot tell (its frames say the projector runs whenever IR runs). The accelerometer's
+    reading goes with every frame (``accel_counts``): the gravity vector, a prior for the
+    network calibration."""
     ir = frames.get("ir")
     bayer = frames.get("rgb_bayer")
     depth = frames.get("depth")
@@ -183,7 +185,21 @@ def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool) ->
           ir_projector=None if ir is None else not lamps,
           lamps=lamps, depth_raw=None if depth is None else depth.data,
           rgb_bayer=None if bayer is None else bayer.data, rgb=None if bayer is None else _demosaic(bayer.data),
-          view=view)
+          view=view, accel_counts=_accel(device, frames))
+
+
+def _accel(device: Device | None, frames: dict):
+    """The accelerometer with the frames: the frame's own reading where it has one, else the
+    device's now (None where it has no accelerometer, e.g. a Kinect without its motor device)."""
+    for f in frames.values():
+        if f.accel is not None:
+            return f.accel.counts
+    if device is None:
+        return None
+    try:
+        return device.accelerometer().counts
+    except DeviceError:
+        return None
 
 
 class _Session:
@@ -282,7 +298,7 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
                     ir_ok = find_board_corners(fr["ir"].data[:IR_ROWS], pattern) is not None
                     rgb_ok = find_board_corners(_demosaic(fr["rgb_bayer"].data), pattern) is not None
                     if ir_ok and rgb_ok:
-                        _add(w, s, fr, v, lamps=True)
+                        _add(w, s, fr, v, lamps=True, device=dev)
                         if progress:
                             progress(s, v + 1, views, "view accepted")
                         break
@@ -329,7 +345,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
                             is not None]
                     if len(seen) == 2:
                         for s in (a, b):
-                            _add(w, s, fr[s], view, lamps=False)
+                            _add(w, s, fr[s], view, lamps=False, device=devices[s])
                         view += 1
                         if progress:
                             progress(f"{a}-{b}", k + 1, per_pair, "placement kept")
@@ -373,7 +389,7 @@ def capture_scan(devices: Mapping[str, Device], rig: Rig, out, slots, operator: 
                 if settle_s:
                     time.sleep(settle_s)
                 for s in slot:
-                    _add(w, s, grab(devices[s], streams), 0, lamps=False)
+                    _add(w, s, grab(devices[s], streams), 0, lamps=False, device=devices[s])
             finally:
                 _stop_depth(devices, slot)
             if progress:

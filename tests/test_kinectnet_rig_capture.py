@@ -65,6 +65,9 @@ def test_the_usb_stack_delivers_the_simulated_frames_bit_for_bit(both):
                 assert np.array_equal(a.load(fa, k), b.load(fb, k)), (part, fa.id, k)
     internal = read_capture_folder(both["usb"][0] / "internal")
     assert all(f.ir_projector is False and f.lamps for f in internal.frames)      # the operator covered it
+    # every frame carries the accelerometer, read through the motor device: a level Kinect, ≈ 1 g down
+    for f in internal.frames:
+        assert abs(f.accel_counts[0]) <= 3 and abs(f.accel_counts[1] - 819) <= 3 and abs(f.accel_counts[2]) <= 3
     assert len({f.view for f in internal.frames}) == VIEWS
 
 
