@@ -164,6 +164,25 @@ def frame_arrays(frame, name: str) -> tuple[np.ndarray, np.ndarray]:
     return raw, rgb
 
 
+def _sensors_and_poses(frames, rig: Rig, what: str, value: str) -> tuple[tuple[str, ...], dict]:
+    """The sensors of a mapping of frames, in the rig's order (whatever the mapping's), and their
+    checked poses; FusionInputError for no frames, sensors the rig lacks (all named), too many."""
+    if not isinstance(rig, Rig):
+        raise FusionInputError(f"expected a calib.rig.Rig, found {type(rig).__name__}")
+    if not isinstance(frames, Mapping) or not frames:
+        raise FusionInputError(f"expected {what} as a non-empty mapping sensor name → {value} "
+                               f"for some of the rig's sensors {rig.names}, found "
+                               f"{'an empty mapping' if isinstance(frames, Mapping) else type(frames).__name__}")
+    unknown = [s for s in frames if s not in rig.names]
+    if unknown:
+        raise FusionInputError(f"{what} for sensor(s) {unknown} that rig '{rig.name}' does not have; "
+                               f"expected some of its sensors {rig.names}")
+    names = tuple(s for s in rig.names if s in frames)
+    if len(names) > MAX_SENSORS:
+        raise FusionInputError(f"expected at most {MAX_SENSORS} sensors in one cloud, found {len(names)}")
+    return names, {s: _checked_pose(getattr(rig.sensor(s), "T_ref_sensor", None), s) for s in names}
+
+
 def fuse_frames(frames: Mapping, rig: Rig, undistort: bool = True, occlusion: bool = True) -> FusedCloud:
     """Merge the sensors' frames into one coloured cloud in the reference frame (paper §4.4).
 
@@ -194,20 +213,7 @@ def fuse_frames(frames: Mapping, rig: Rig, undistort: bool = True, occlusion: bo
     EmptyCloudError
         No frame has any depth.
     """
-    if not isinstance(rig, Rig):
-        raise FusionInputError(f"expected a calib.rig.Rig, found {type(rig).__name__}")
-    if not isinstance(frames, Mapping) or not frames:
-        raise FusionInputError(f"expected frames as a non-empty mapping sensor name → (raw_depth, rgb) "
-                               f"for some of the rig's sensors {rig.names}, found "
-                               f"{'an empty mapping' if isinstance(frames, Mapping) else type(frames).__name__}")
-    unknown = [s for s in frames if s not in rig.names]
-    if unknown:
-        raise FusionInputError(f"frames for sensor(s) {unknown} that rig '{rig.name}' does not have; "
-                               f"expected some of its sensors {rig.names}")
-    names = tuple(s for s in rig.names if s in frames)   # the rig's order, whatever the mapping's
-    if len(names) > MAX_SENSORS:
-        raise FusionInputError(f"expected at most {MAX_SENSORS} sensors in one cloud, found {len(names)}")
-    poses = {s: _checked_pose(getattr(rig.sensor(s), "T_ref_sensor", None), s) for s in names}
+    names, poses = _sensors_and_poses(frames, rig, "frames", "(raw_depth, rgb)")
     parts = []
     for i, s in enumerate(names):
         raw, rgb = frame_arrays(frames[s], s)
@@ -264,20 +270,10 @@ def depth_cloud(depth_frames: Mapping, rig: Rig, undistort: bool = True) -> Fuse
     EmptyCloudError
         No frame has any depth.
     """
-    if not isinstance(rig, Rig):
-        raise FusionInputError(f"expected a calib.rig.Rig, found {type(rig).__name__}")
-    if not isinstance(depth_frames, Mapping) or not depth_frames:
-        raise FusionInputError(f"expected depth frames as a non-empty mapping sensor name → list of raw "
-                               f"depth images for some of the rig's sensors {rig.names}")
-    unknown = [s for s in depth_frames if s not in rig.names]
-    if unknown:
-        raise FusionInputError(f"depth frames for sensor(s) {unknown} that rig '{rig.name}' does not have; "
-                               f"expected some of its sensors {rig.names}")
-    names = tuple(s for s in rig.names if s in depth_frames)
+    names, poses = _sensors_and_poses(depth_frames, rig, "depth frames", "list of raw depth images")
     empty = [s for s in names if len(depth_frames[s]) == 0]
     if empty:
         raise FusionInputError(f"sensor(s) {empty}: expected at least one raw depth frame, found none")
-    poses = {s: _checked_pose(getattr(rig.sensor(s), "T_ref_sensor", None), s) for s in names}
     pts, pix, zs, idx = [], [], [], []
     for i, s in enumerate(names):
         for k, raw in enumerate(depth_frames[s]):
