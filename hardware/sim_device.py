@@ -290,6 +290,12 @@ class SimulatedDevice(Device):
 
     # -- what is rendered -------------------------------------------------------------------
     @property
+    def kinect(self):
+        """The sensor's true model (``calib.kinect.KinectModel``): what it renders with, and
+        what an emulated USB Kinect streaming it reports as its firmware's depth parameters."""
+        return self.rig.kinect(self.sensor)
+
+    @property
     def T_world_rig(self) -> np.ndarray:
         """(4, 4) the sensor's IR camera pose in the world by the rig (no tilt)."""
         return self.rig.T_world_sensor(self.sensor)

@@ -37,7 +37,7 @@ from hardware.device import Device
 from hardware.errors import DeviceError, NoDeviceError
 
 __all__ = ["Operator", "ConsoleOperator", "CaptureAborted", "CaptureInterrupted", "rig_serials", "open_rig_devices",
-           "grab", "capture_internal", "capture_network", "capture_scan", "IR_ROWS"]
+           "grab", "capture_internal", "capture_network", "capture_scan", "rig_with_device_depth", "IR_ROWS"]
 
 IR_ROWS = 480        # the IR camera model's rows: the wire's 488-row IR frame is cut to them
 
@@ -202,10 +202,31 @@ def _accel(device: Device | None, frames: dict):
         return None
 
 
-class _Session:
-    """A capture folder written frame by frame, closed with what it has if a device fails."""
+def rig_with_device_depth(rig: Rig, devices: Mapping) -> Rig:
+    """The rig with each sensor's depth model (f·b, doff) taken from its device's firmware
+    parameters where the device reports them (a Kinect on USB: ``KinectUSB.depth_parameters``),
+    so the capture's ``rig.yaml`` turns its raw depth into metres as the device itself would.
+    The focal length stays the rig's; the baseline becomes f·b / focal."""
+    import dataclasses
+    out = rig
+    for name, dev in devices.items():
+        p = getattr(dev, "depth_parameters", None)
+        if p is None or name not in rig.names:
+            continue
+        fb, doff = p.depth_model_terms()
+        k = rig.kinect(name)
+        depth = dataclasses.replace(k.depth, baseline_m=fb / k.depth.focal_px, doff=doff)
+        sensor = rig.sensor(name)
+        out = out.with_sensor(dataclasses.replace(sensor, kinect=k.with_(depth=depth)))
+    return out
 
-    def __init__(self, out, rig: Rig, scene: dict, overwrite: bool, source: str):
+
+class _Session:
+    """A capture folder written frame by frame, closed with what it has if a device fails. Its
+    ``rig.yaml`` carries the devices' own depth parameters (:func:`rig_with_device_depth`)."""
+
+    def __init__(self, out, rig: Rig, scene: dict, overwrite: bool, source: str, devices: Mapping | None = None):
+        rig = rig_with_device_depth(rig, devices or {})
         self.w = CaptureWriter(out, rig, overwrite=overwrite, source=source, scene=scene)
         self.out = Path(out)
 
@@ -287,7 +308,7 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
     _check_devices(devices, sensors)
     pattern = (board.squares[0] - 1, board.squares[1] - 1)
     scene = {"kind": "board", "board_squares": list(board.squares), "board_square_size_m": board.square_size_m}
-    with _Session(out, rig, scene, overwrite, source) as w:
+    with _Session(out, rig, scene, overwrite, source, devices) as w:
         for s in sensors:
             dev = devices[s]
             operator.prepare_internal(s, dev)
@@ -330,7 +351,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
     scene = {"kind": "network", "squares": list(board.squares), "square_size_m": board.square_size_m,
              "pairs": [list(p) for p in pairs]}
     view = 0
-    with _Session(out, rig, scene, overwrite, source) as w:
+    with _Session(out, rig, scene, overwrite, source, devices) as w:
         for a, b in pairs:
             for k in range(per_pair):
                 for attempt in range(max_attempts):
@@ -382,7 +403,7 @@ def capture_scan(devices: Mapping[str, Device], rig: Rig, out, slots, operator: 
     slots = [list(s) for s in slots]
     _check_devices(devices, {s for slot in slots for s in slot})
     operator.clear_bay("the scan")
-    with _Session(out, rig, dict(scene or {"kind": "scan"}, slots=slots), overwrite, source) as w:
+    with _Session(out, rig, dict(scene or {"kind": "scan"}, slots=slots), overwrite, source, devices) as w:
         for i, slot in enumerate(slots):
             try:
                 _start_together(devices, slot, settle_frames)   # the whole slot's projectors on together

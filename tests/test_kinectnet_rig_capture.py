@@ -65,6 +65,11 @@ def test_the_usb_stack_delivers_the_simulated_frames_bit_for_bit(both):
                 assert np.array_equal(a.load(fa, k), b.load(fb, k)), (part, fa.id, k)
     internal = read_capture_folder(both["usb"][0] / "internal")
     assert all(f.ir_projector is False and f.lamps for f in internal.frames)      # the operator covered it
+    # the capture's rig carries the depth model the device's firmware reports (through USB: the
+    # emulator reports the parameters of the simulated sensor, to float32)
+    true_k1 = paper_rig().kinect("K1").depth
+    got = internal.rig.kinect("K1").depth
+    assert got.doff == pytest.approx(true_k1.doff, abs=1e-3) and got.fb == pytest.approx(true_k1.fb, rel=1e-6)
     # every frame carries the accelerometer, read through the motor device: a level Kinect, ≈ 1 g down
     for f in internal.frames:
         assert abs(f.accel_counts[0]) <= 3 and abs(f.accel_counts[1] - 819) <= 3 and abs(f.accel_counts[2]) <= 3
