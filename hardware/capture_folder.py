@@ -42,7 +42,8 @@ IR, depth and z images have the IR camera's size, colour images the colour camer
 
 Writing is all or nothing: :class:`CaptureWriter` fills a hidden sibling folder
 ``.<name>.partial-XXXX`` and renames it into place only when the run succeeds, so an interrupted
-run never leaves a half-written folder and never damages an existing one. Reading
+run never leaves a half-written folder and never damages an existing one (the life cycle is
+:mod:`hardware.partial_folder`'s, shared with recordings). Reading
 (:func:`read_capture_folder`) checks the index and every file's presence, size and type up front
 (from the PNG and ``.npy`` headers, without decoding), and decodes arrays only when asked.
 """
@@ -50,8 +51,6 @@ from __future__ import annotations
 
 import os
 import re
-import secrets
-import shutil
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,12 +60,13 @@ import cv2
 import numpy as np
 import yaml
 
-from calib.atomic import atomic_write_text, fsync_dir
+from calib.atomic import atomic_write_text
 from calib.errors import OutputError
 from calib.kinect import RAW_INVALID
 from calib.rig import Rig
 from calib.rig_yaml import load_rig, save_rig
 from hardware.errors import CaptureFolderError
+from hardware.partial_folder import PartialFolderWriter, os_reason as _reason
 from sim.renderer import IR_MAX  # the Kinect's IR stream is 10-bit
 
 __all__ = [
@@ -548,11 +548,7 @@ def _is_inside(rel: str) -> bool:
 
 
 # --- writing -----------------------------------------------------------------------------------
-def _reason(e: OSError) -> str:
-    return e.strerror or str(e) or type(e).__name__
-
-
-class CaptureWriter:
+class CaptureWriter(PartialFolderWriter):
     """Writes a capture folder all at once or not at all.
 
     Use as a context manager::
@@ -565,7 +561,8 @@ class CaptureWriter:
     the index is written and the partial folder is renamed to the target (an existing target is
     moved aside first and removed only after the rename succeeded). On an exception — including
     KeyboardInterrupt — the partial folder and any parent folders the writer created are removed
-    and an existing target is left untouched.
+    and an existing target is left untouched. That life cycle is
+    :class:`hardware.partial_folder.PartialFolderWriter`'s.
 
     Parameters
     ----------
@@ -588,150 +585,34 @@ class CaptureWriter:
         its parent cannot be created or written. On writing or closing: any failed write.
     """
 
+    # How the messages name this writer's output (PartialFolderWriter).
+    _what = "output folder"
+    _folder = "output folder"
+    _a_what = "a capture folder"
+    _writer = "capture writer"
+
     def __init__(self, out, rig: Rig, *, overwrite: bool = False, source: str = "render",
                  scene: dict | None = None):
-        self.path = Path(out)
+        super().__init__(out, overwrite=overwrite)
         self.rig = rig
-        self.overwrite = overwrite
         self.source = source
         self.scene = scene
         self.frames: list[CaptureFrame] = []
-        self.partial_path: Path | None = None
-        self._created_parents: list[Path] = []
         self._extra: set[str] = set()
-        self._closed = False
         for name in rig.names:
             if not _SAFE_NAME.fullmatch(name):
                 raise CaptureFolderError(f"sensor name {name!r} of rig '{rig.name}' cannot be a folder name; "
                                          f"expected letters, digits, '_', '.', '-'")
 
-    # --- life cycle ------------------------------------------------------------------------
-    def __enter__(self) -> "CaptureWriter":
-        self.open()
-        return self
+    # --- life cycle: the partial folder's first and last files ---------------------------------
+    def _fill(self, partial: Path) -> None:
+        save_rig(self.rig, partial / RIG_NAME)
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-        return False
-
-    def _target(self) -> Path:
-        target = Path(os.path.abspath(self.path))
-        if not target.name:
-            raise OutputError(f"cannot write a capture folder at {self.path}: expected a folder name")
-        return target
-
-    def open(self) -> None:
-        """Check the target and create the partial folder (called by ``with``)."""
-        target = self._target()
-        self._check_target(target)
-        parent = target.parent
-        missing = []
-        p = parent
-        while not p.exists() and p != p.parent:
-            missing.append(p)
-            p = p.parent
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise OutputError(f"cannot create the folder {parent} for the output folder {self.path}: "
-                              f"{_reason(e)}") from e
-        self._created_parents = missing  # deepest first: removed in this order on abort
-        if not parent.is_dir():
-            self._remove_created_parents()
-            raise OutputError(f"cannot write the output folder {self.path}: {parent} is not a folder")
-        for _ in range(100):
-            partial = parent / f".{target.name}.partial-{secrets.token_hex(4)}"
-            try:
-                partial.mkdir()
-                break
-            except FileExistsError:
-                continue
-            except OSError as e:
-                self._remove_created_parents()
-                raise OutputError(f"cannot write the output folder {self.path}: cannot create a folder "
-                                  f"in {parent} ({_reason(e)})") from e
-        else:
-            raise OutputError(f"cannot write the output folder {self.path}: no free temporary name in {parent}")
-        self.partial_path = partial
-        try:
-            save_rig(self.rig, partial / RIG_NAME)
-        except BaseException:
-            self.abort()
-            raise
-
-    def _check_target(self, target: Path) -> None:
-        if not (target.exists() or target.is_symlink()):
-            return
-        if not target.is_dir():
-            raise OutputError(f"output folder {self.path} is a file, expected a folder")
-        try:
-            entries = os.listdir(target)
-        except OSError as e:
-            raise OutputError(f"output folder {self.path} cannot be read ({_reason(e)})") from e
-        if entries and not self.overwrite:
-            raise OutputError(f"output folder {self.path} exists and is not empty ({len(entries)} entries); "
-                              f"refusing to replace it: choose another folder or allow overwriting")
-
-    def _remove_created_parents(self) -> None:
-        for p in self._created_parents:
-            try:
-                p.rmdir()  # only if still empty
-            except OSError:
-                break
-        self._created_parents = []
-
-    def abort(self) -> None:
-        """Remove the partial folder (and parents the writer created); the target is untouched."""
-        if self.partial_path is not None:
-            shutil.rmtree(self.partial_path, ignore_errors=True)
-            self.partial_path = None
-        self._remove_created_parents()
-        self._closed = True
-
-    def close(self) -> Path:
-        """Write the index and put the folder in place; returns the target path."""
-        self._require_open()
-        try:
-            doc = {"kinectnet_capture": FORMAT_VERSION, "rig": RIG_NAME, "source": self.source,
-                   "scene": self.scene, "frames": [_frame_to_dict(f) for f in self.frames]}
-            atomic_write_text(self.partial_path / INDEX_NAME,
-                              yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
-            target = self._target()
-            self._check_target(target)  # it may have appeared while we rendered
-            self._put_in_place(self.partial_path, target)
-        except BaseException:
-            self.abort()
-            raise
-        self.partial_path = None
-        self._created_parents = []
-        self._closed = True
-        return self.path
-
-    def _put_in_place(self, partial: Path, target: Path) -> None:
-        old = None
-        try:
-            if target.is_dir() and os.listdir(target):
-                # Move the old folder aside rather than deleting it first: if the rename below
-                # fails, it goes back, and no moment exists without a complete folder.
-                old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
-                os.rename(target, old)
-            os.replace(partial, target)  # onto a missing or empty folder: one atomic step
-        except OSError as e:
-            if old is not None and not target.exists():
-                os.rename(old, target)
-            raise OutputError(f"cannot put the output folder {self.path} in place: {_reason(e)}; "
-                              f"an existing folder is unchanged") from e
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        fsync_dir(target.parent)  # make the rename durable
-
-    def _require_open(self) -> None:
-        if self.partial_path is None:
-            raise OutputError(f"capture writer for {self.path} is not open "
-                              f"({'already closed' if self._closed else 'use it in a with statement'})")
+    def _finish(self, partial: Path) -> None:
+        doc = {"kinectnet_capture": FORMAT_VERSION, "rig": RIG_NAME, "source": self.source,
+               "scene": self.scene, "frames": [_frame_to_dict(f) for f in self.frames]}
+        atomic_write_text(partial / INDEX_NAME,
+                          yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
 
     # --- adding -----------------------------------------------------------------------------
     def _write(self, rel: str, data: bytes) -> None:

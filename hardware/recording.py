@@ -70,7 +70,7 @@ channel, so the reader gets the mosaic back bit for bit by taking, at each pixel
 the GRBG pattern. libfreenect's own bilinear demosaic keeps those samples too (its
 ``convert_bayer_to_rgb``), so a fakenect recording gives back the mosaic the Kinect sent.
 
-Writing is all or nothing, as for capture folders (:mod:`hardware.capture_folder`): the writer
+Writing is all or nothing, as for capture folders (:mod:`hardware.partial_folder`): the writer
 fills a hidden sibling folder ``.<name>.partial-XXXX`` (``INDEX.txt`` grows line by line there,
 so what a crash leaves is a readable fakenect recording) and renames it into place when closed;
 files are fsync'ed once, at close, not per frame, so recording keeps up with the streams.
@@ -82,7 +82,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import secrets
 import shutil
 import struct
 from dataclasses import dataclass, field
@@ -97,6 +96,7 @@ from calib.atomic import fsync_dir
 from calib.errors import OutputError
 from hardware.device import STREAMS, AccelReading, Device, DeviceInfo, Frame
 from hardware.errors import FrameTimeout, RecordingError, StreamError
+from hardware.partial_folder import PartialFolderWriter, os_reason as _reason
 from sim.bayer import demosaic_grbg, mosaic_grbg
 
 __all__ = ["FORMAT_VERSION", "INDEX_NAME", "META_NAME", "CALIBRATION_NAME", "ACCEL_DUMP_SIZE",
@@ -754,10 +754,6 @@ def _index_mismatch(folder: Path, index, without_ir) -> str:
 
 
 # --- writing ------------------------------------------------------------------------------------
-def _reason(e: OSError) -> str:
-    return e.strerror or str(e) or type(e).__name__
-
-
 def _encode_accel(reading: AccelReading, where: str) -> tuple[bytes, dict]:
     """(dump bytes, kinectnet.yaml mapping) of a reading; RecordingError if it cannot be stored."""
     if not isinstance(reading, AccelReading):
@@ -779,7 +775,7 @@ def _encode_accel(reading: AccelReading, where: str) -> tuple[bytes, dict]:
     return dump, {"counts": counts, "tilt_deg": tilt if math.isfinite(tilt) else None, "motor_status": status}
 
 
-class RecordingWriter:
+class RecordingWriter(PartialFolderWriter):
     """Writes one device's recording, all or nothing. Use as a context manager::
 
         with RecordingWriter(out, serial=dev.serial, sensor="K1", model=dev.model) as rec:
@@ -788,7 +784,8 @@ class RecordingWriter:
 
     On leaving the ``with`` block normally the folder is put in place; on an exception (Ctrl-C
     included: catch KeyboardInterrupt inside the block to keep a recording stopped that way) the
-    partial folder is removed and an existing folder is untouched.
+    partial folder is removed and an existing folder is untouched. That life cycle is
+    :class:`hardware.partial_folder.PartialFolderWriter`'s.
 
     Parameters
     ----------
@@ -818,9 +815,15 @@ class RecordingWriter:
         ``calibration_file`` is missing or not a Kinect calibration YAML.
     """
 
+    # How the messages name this writer's output (PartialFolderWriter).
+    _what = "recording"
+    _folder = "recording folder"
+    _a_what = "a recording"
+    _writer = "recording writer"
+
     def __init__(self, path, *, serial: str | None = None, sensor: str | None = None, model: str = _UNKNOWN,
                  calibration_file=None, little_endian_pgm: bool = False, overwrite: bool = False):
-        self.path = Path(path)
+        super().__init__(path, overwrite=overwrite)
         for name, v in (("serial", serial), ("sensor", sensor)):
             if v is not None and not isinstance(v, str):
                 raise RecordingError(f"recording {self.path}: {name} must be a string, found {v!r}")
@@ -834,99 +837,29 @@ class RecordingWriter:
             from calib.calibration_files import load_kinect_calibration
             load_kinect_calibration(self.calibration_file)   # refuse a bad file before recording
         self.little_endian_pgm = bool(little_endian_pgm)
-        self.overwrite = overwrite
         self.entries: list[dict] = []
-        self.partial_path: Path | None = None
         self._names: set[str] = set()
         self._written: list[Path] = []
         self._index = None
-        self._created_parents: list[Path] = []
-        self._closed = False
 
-    # --- life cycle ------------------------------------------------------------------------
-    def __enter__(self) -> "RecordingWriter":
-        self.open()
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            self.close()
-        else:
-            self.abort()
-        return False
-
-    def _target(self) -> Path:
-        target = Path(os.path.abspath(self.path))
-        if not target.name:
-            raise OutputError(f"cannot write a recording at {self.path}: expected a folder name")
-        return target
-
-    def _check_target(self, target: Path) -> None:
-        if not (target.exists() or target.is_symlink()):
-            return
-        if not target.is_dir():
-            raise OutputError(f"recording folder {self.path} is a file, expected a folder")
-        try:
-            entries = os.listdir(target)
-        except OSError as e:
-            raise OutputError(f"recording folder {self.path} cannot be read ({_reason(e)})") from e
-        if entries and not self.overwrite:
-            raise OutputError(f"recording folder {self.path} exists and is not empty ({len(entries)} entries); "
-                              f"refusing to replace it: choose another folder or allow overwriting")
-
+    # --- life cycle (PartialFolderWriter), with INDEX.txt open from start to end -------------
     def open(self) -> "RecordingWriter":
         """Check the target and create the partial folder (called by ``with``)."""
         if self.partial_path is not None:
             return self
         if self._closed:
             raise OutputError(f"recording writer for {self.path} is already closed")
-        target = self._target()
-        self._check_target(target)
-        parent = target.parent
-        missing, p = [], parent
-        while not p.exists() and p != p.parent:
-            missing.append(p)
-            p = p.parent
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-        except OSError as e:
-            raise OutputError(f"cannot create the folder {parent} for the recording {self.path}: {_reason(e)}") from e
-        self._created_parents = missing   # deepest first: removed in this order on abort
-        for _ in range(100):
-            partial = parent / f".{target.name}.partial-{secrets.token_hex(4)}"
-            try:
-                partial.mkdir()
-                break
-            except FileExistsError:
-                continue
-            except OSError as e:
-                self._remove_created_parents()
-                raise OutputError(f"cannot write the recording {self.path}: cannot create a folder in "
-                                  f"{parent} ({_reason(e)})") from e
-        else:
-            self._remove_created_parents()
-            raise OutputError(f"cannot write the recording {self.path}: no free temporary name in {parent}")
-        self.partial_path = partial
+        super().open()
+        return self
+
+    def _fill(self, partial: Path) -> None:
         try:
             self._index = open(partial / INDEX_NAME, "w", encoding="ascii", newline="\n")
             if self.calibration_file is not None:
                 shutil.copyfile(self.calibration_file, partial / CALIBRATION_NAME)
                 self._written.append(partial / CALIBRATION_NAME)
         except OSError as e:
-            self.abort()
             raise OutputError(f"cannot write the recording {self.path} (in {partial}): {_reason(e)}") from e
-        except BaseException:
-            self.abort()
-            raise
-        return self
-
-    def _remove_created_parents(self) -> None:
-        for p in self._created_parents:
-            try:
-                p.rmdir()   # only if still empty
-            except OSError:
-                break
-        self._created_parents = []
 
     def abort(self) -> None:
         """Remove the partial folder (and parents the writer created); the target is untouched."""
@@ -936,11 +869,7 @@ class RecordingWriter:
             except OSError:
                 pass
             self._index = None
-        if self.partial_path is not None:
-            shutil.rmtree(self.partial_path, ignore_errors=True)
-            self.partial_path = None
-        self._remove_created_parents()
-        self._closed = True
+        super().abort()
 
     def close(self) -> Path:
         """Write ``kinectnet.yaml``, make every file durable and put the folder in place.
@@ -950,64 +879,33 @@ class RecordingWriter:
         Path
             The recording's path.
         """
-        self._require_open()
         try:
-            self._index.close()
-            self._index = None
-            meta = {"kinectnet_recording": FORMAT_VERSION, "serial": self.serial, "sensor": self.sensor,
-                    "model": self.model,
-                    "calibration": CALIBRATION_NAME if self.calibration_file is not None else None,
-                    "calibration_source": self.calibration_file.name if self.calibration_file is not None else None,
-                    "pgm_byte_order": "little" if self.little_endian_pgm else "big",
-                    "files": self.entries}
-            text = yaml.dump(meta, Dumper=_YAML_DUMPER, sort_keys=False, default_flow_style=None, width=200,
-                             allow_unicode=True)
-            self._write(META_NAME, text.encode("utf-8"))
-            for p in [*self._written, self.partial_path / INDEX_NAME]:
-                fd = os.open(p, os.O_RDONLY)
-                try:
-                    os.fsync(fd)
-                finally:
-                    os.close(fd)
-            fsync_dir(self.partial_path)
-            target = self._target()
-            self._check_target(target)   # it may have appeared while we recorded
-            self._put_in_place(self.partial_path, target)
-        except OSError as e:
-            self.abort()
-            if isinstance(e, OutputError):
-                raise
-            raise OutputError(f"cannot finish the recording {self.path}: {_reason(e)}") from e
-        except BaseException:
-            self.abort()
+            return super().close()
+        except OutputError:
             raise
-        self.partial_path = None
-        self._created_parents = []
-        self._closed = True
-        return self.path
+        except OSError as e:   # the partial folder is gone already (PartialFolderWriter.close)
+            raise OutputError(f"cannot finish the recording {self.path}: {_reason(e)}") from e
 
-    def _put_in_place(self, partial: Path, target: Path) -> None:
-        old = None
-        try:
-            if target.is_dir() and os.listdir(target):
-                # Move the old folder aside rather than deleting it first: if the rename below
-                # fails it goes back, and no moment exists without a complete folder.
-                old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
-                os.rename(target, old)
-            os.replace(partial, target)
-        except OSError as e:
-            if old is not None and not target.exists():
-                os.rename(old, target)
-            raise OutputError(f"cannot put the recording {self.path} in place: {_reason(e)}; "
-                              f"an existing folder is unchanged") from e
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        fsync_dir(target.parent)
-
-    def _require_open(self) -> None:
-        if self.partial_path is None:
-            raise OutputError(f"recording writer for {self.path} is not open "
-                              f"({'already closed' if self._closed else 'use it in a with statement'})")
+    def _finish(self, partial: Path) -> None:
+        self._index.close()
+        self._index = None
+        meta = {"kinectnet_recording": FORMAT_VERSION, "serial": self.serial, "sensor": self.sensor,
+                "model": self.model,
+                "calibration": CALIBRATION_NAME if self.calibration_file is not None else None,
+                "calibration_source": self.calibration_file.name if self.calibration_file is not None else None,
+                "pgm_byte_order": "little" if self.little_endian_pgm else "big",
+                "files": self.entries}
+        text = yaml.dump(meta, Dumper=_YAML_DUMPER, sort_keys=False, default_flow_style=None, width=200,
+                         allow_unicode=True)
+        self._write(META_NAME, text.encode("utf-8"))
+        # fsync'ed once here rather than per frame, so that recording keeps up with the streams.
+        for p in [*self._written, partial / INDEX_NAME]:
+            fd = os.open(p, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        fsync_dir(partial)
 
     # --- adding -----------------------------------------------------------------------------
     def _write(self, name: str, data: bytes) -> None:
