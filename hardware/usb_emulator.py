@@ -32,6 +32,7 @@ import usb.backend
 import usb.core
 
 from hardware.device import AccelReading, Device, DeviceInfo, Frame, STREAMS
+from hardware.errors import ProtocolError
 from hardware.protocol import (BCD_1414, EP_DEPTH, EP_VIDEO, HEADER_BYTES, ISO_SLOT_BYTES, LAYOUTS, LED_CODES,
                                PID_CAMERA, PID_MOTOR, VID_MICROSOFT, WMAXPACKETSIZE, DepthParameters,
                                MotorRequest, Opcode, Reg, decode_command, encode_reply, pack_packet_header)
@@ -248,7 +249,10 @@ class EmulatedKinect:
         with self.lock:
             self._check_plugged()
             if bm == 0x40 and req == 0:           # a command
-                hdr, payload = decode_command(bytes(data))
+                try:
+                    hdr, payload = decode_command(bytes(data))
+                except ProtocolError as e:        # a real device stalls the control pipe
+                    raise _usb_error(errno.EPIPE, f"Pipe error (camera: malformed command: {e})") from e
                 self.commands.append((hdr.cmd, payload))
                 self.reply = encode_reply(hdr.cmd, hdr.tag, self._answer(hdr.cmd, payload))
                 self.polls_left = self.reply_polls
