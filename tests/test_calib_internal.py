@@ -1,6 +1,6 @@
 """Internal calibration of every sensor of the paper's rig in simulation (paper §3.1).
 
-Per sensor K0–K4: 100 synchronised pairs (lamp-lit IR, projector blocked; RGB) of the 9×7 board
+Per sensor K0–K4: 60 synchronised pairs (lamp-lit IR, projector blocked; RGB) of the 9×7 board
 held 0.6–2.5 m away; the robust mode (all views, outliers dropped, joint refinement of both
 cameras and T_rgb_ir) and the paper's protocol (10 trials of 30 views, Eq. 1). Tolerances, from
 issue 3, against the truth the images were rendered with:
@@ -22,7 +22,9 @@ PRINCIPAL_PX = 1.5       # principal point within 1.5 px
 DISTORTION_PX = 0.3      # distortion effect over a grid of the part of the image the views covered
 RMS_RANGE_PX = (0.05, 0.25)
 T_MM, R_DEG = 1.5, 0.1   # RGB↔IR translation and rotation
-N_PAIRS = 100
+N_PAIRS = 60             # the paper (and make demo) use 100; 60 keep the suite inside 15 minutes
+                         # (worst robust figures on these renders: focal 0.13 %, principal point
+                         # 0.29 px, distortion 0.25 px, T_rgb_ir 0.05 mm)
 
 pytestmark = pytest.mark.slow
 

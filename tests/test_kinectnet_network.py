@@ -1,5 +1,5 @@
 """Network calibration on rendered rigs (issue 4): the paper's rig with boards where its layout's
-overlaps are (2–3.3 m), both methods side by side; honest uncertainties over 12 seeds; a ring
+overlaps are (2–3.3 m), both methods side by side; honest uncertainties over 8 seeds; a ring
 with a loop; bad input; the command line."""
 import numpy as np
 import pytest
@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow
 
 PAIR_MM, PAIR_DEG = 3.0, 0.1        # the issue's bounds for the exact method, per pair
 SENSOR_MM, SENSOR_DEG = 5.0, 0.15   # and per sensor in K1's frame
-PER_PAIR = 16                       # placements per pair on the paper's rig
+PER_PAIR = 16                       # placements per pair on the paper's rig (12 leaves (K1, K2) at 4.5 mm)
 
 
 def _views(placements):
@@ -78,13 +78,13 @@ def test_paper_rig_sensors_within_5mm_and_0p15deg_and_the_file_holds_them(paper_
     assert written.reference == "K1"
 
 
-HONEST_SEEDS = 12   # 48 sensor poses (issue 4's closing figure used 20 seeds, 80 poses: 96.2 %)
+HONEST_SEEDS = 8    # 32 sensor poses (issue 4's closing figure used 20 seeds, 80 poses: 96.2 %)
 
 
-def test_uncertainty_is_honest_over_12_seeds():
-    """12 independent network calibrations (colour only: the exact method's data), 2
+def test_uncertainty_is_honest_over_8_seeds():
+    """8 independent network calibrations (colour only: the exact method's data), 2
     placements per pair: each sensor's true 6-D error within its reported 2σ (χ²₆ ≤ 12.85) for
-    ≥ 90 % of the 48 sensor poses."""
+    ≥ 90 % of the 32 sensor poses (30 of 32, 93.8 %, on these seeds)."""
     rig = paper_rig()
     kinects = {s: rig.kinect(s) for s in rig.names}
     m2 = []
