@@ -16,9 +16,10 @@ moves boards in a simulation):
 - :func:`capture_scan` (§4.4): the time slots one after another — start the slot's devices, a
   frame each, stop them — so no depth map carries another unit's dots.
 
-Every frame is written as it arrives. When a device fails half-way (unplugged, stalled) the
-frames captured before it are kept: the folder is closed with what it has (``frames.yaml``'s
-``scene.interrupted`` says what happened) and :class:`CaptureInterrupted` names it.
+Every frame is written as it arrives. When a capture stops half-way — a device unplugged or
+stalled, the operator stopping it, a view that cannot be had, Ctrl-C — the frames captured before
+are kept: the folder is closed with what it has (``frames.yaml``'s ``scene.interrupted`` says
+what happened) and :class:`CaptureInterrupted` names it (Ctrl-C goes on as itself).
 """
 from __future__ import annotations
 
@@ -43,11 +44,11 @@ IR_ROWS = 480        # the IR camera model's rows: the wire's 488-row IR frame i
 
 
 class CaptureAborted(KinectnetError):
-    """The operator stopped the capture (nothing of it is kept)."""
+    """The operator stopped the capture (the frames before are kept: :class:`CaptureInterrupted`)."""
 
 
 class CaptureInterrupted(KinectnetError):
-    """A device failed during a capture; the frames before it were saved (``path``)."""
+    """A capture stopped half-way; the frames before were saved (``path``, ``frames``)."""
 
     def __init__(self, message: str, path: Path, frames: int):
         super().__init__(message)
@@ -238,12 +239,17 @@ class _Session:
         if exc_type is None:
             self.w.close()
             return False
-        if issubclass(exc_type, DeviceError) and self.w.frames:
-            self.w.scene = dict(self.w.scene or {}, interrupted=" ".join(str(exc).split()))
-            path = self.w.close()
-            raise CaptureInterrupted(f"{exc} — the {len(self.w.frames)} frames captured before it are saved in "
+        if not self.w.frames:
+            self.w.abort()
+            return False
+        # whatever stopped it — a device lost, the operator's "q", a board not found, Ctrl-C —
+        # the frames already captured are kept: a technician's twenty minutes are not thrown away
+        why = " ".join(str(exc).split()) or exc_type.__name__
+        self.w.scene = dict(self.w.scene or {}, interrupted=why)
+        path = self.w.close()
+        if issubclass(exc_type, KinectnetError):
+            raise CaptureInterrupted(f"{why} — the {len(self.w.frames)} frames captured before it are saved in "
                                      f"{path} (frames.yaml says where it stopped)", path, len(self.w.frames)) from exc
-        self.w.abort()
         return False
 
 

@@ -116,6 +116,32 @@ def test_a_device_unplugged_mid_capture_keeps_the_frames_before_it(tmp_path):
     assert saved.load(saved.frames[0], "depth_raw").shape == (480, 640)
 
 
+def test_an_operator_who_stops_keeps_the_views_accepted(tmp_path):
+    from kinectnet.rig_capture import ConsoleOperator
+    rig = two_sensor_rig()
+    sims = simulated_rig(rig, seed=4)
+    sim_op = SimulatedOperator(sims, rig, seed=9)
+    answers = iter(["", "", "", "q"])            # covered + lamps, view 1, view 2, then stop
+
+    class Operator(ConsoleOperator):             # the console's prompts, the simulation's hands
+        def prepare_internal(self, sensor, device):
+            super().prepare_internal(sensor, device)
+            sim_op.prepare_internal(sensor, device)
+
+        def place_board(self, sensors, view, wanted, attempt):
+            super().place_board(sensors, view, wanted, attempt)
+            sim_op.place_board(sensors, view, wanted, attempt)
+
+    prompts = []
+    op = Operator(ask=lambda p: (prompts.append(p), next(answers))[1], say=lambda m: None)
+    with sims["K1"], pytest.raises(CaptureInterrupted, match=r"stopped by the operator — the 2 frames captured "
+                                                             r"before it are saved"):
+        capture_internal(sims, rig, tmp_path / "internal", 5, op, sensors=["K1"])
+    assert "cover its projector window" in prompts[0] and "view 3/5: move the board" in prompts[3]
+    saved = read_capture_folder(tmp_path / "internal")
+    assert [f.view for f in saved.frames] == [0, 1] and saved.scene["interrupted"] == "stopped by the operator"
+
+
 def test_rig_sensors_are_mapped_to_attached_serials_or_named():
     from hardware.device import DeviceInfo
     full = paper_rig()
