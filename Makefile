@@ -24,8 +24,10 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(PY) -m kinectnet demo --out $(OUT) --overwrite
 
+# Two workers, a test module each (the CI machine's two cores; a module's fixtures render once):
+# ≈ 10.5 min here instead of 14–15 in one process.
 test: setup
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadfile
 
 bench: setup
 	$(PY) bench/bench_render.py
