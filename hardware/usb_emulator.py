@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import array
 import errno
+from collections import deque
 import struct
 import threading
 import time
@@ -32,7 +33,7 @@ import usb.backend
 import usb.core
 
 from hardware.device import AccelReading, Device, DeviceInfo, Frame, STREAMS
-from hardware.errors import ProtocolError
+from hardware.errors import ProtocolError, StreamError
 from hardware.protocol import (BCD_1414, EP_DEPTH, EP_VIDEO, HEADER_BYTES, ISO_SLOT_BYTES, LAYOUTS, LED_CODES,
                                PID_CAMERA, PID_MOTOR, VID_MICROSOFT, WMAXPACKETSIZE, DepthParameters,
                                MotorRequest, Opcode, Reg, decode_command, encode_reply, pack_packet_header)
@@ -111,7 +112,6 @@ class ArrayDevice(Device):
 
     def _start(self, stream):
         if not self.frames.get(stream):
-            from hardware.errors import StreamError
             raise StreamError(f"array device {self.serial}: no {stream} frames were given")
 
     def _stop(self, stream): pass
@@ -141,7 +141,7 @@ class _Stream:
         self.kinect = kinect
         self.seq = 0
         self.frame_index = 0
-        self.pending: list[bytes] = []     # packets of the current frame still to send
+        self.pending: deque[bytes] = deque()   # packets of the current frame still to send
         self.idle = 0                      # empty microframes before the next frame
         self.sent = 0
 
@@ -159,7 +159,7 @@ class _Stream:
             flag = L.sof if k == 0 else (L.eof if k == L.packets - 1 else L.mof)
             ts = t0 + int(k * MICROFRAME_S * TICKS_PER_S)
             pkts.append(pack_packet_header(flag, 0, HEADER_BYTES + len(payload), ts) + payload)
-        self.pending = pkts
+        self.pending = deque(pkts)
         if self.kinect.keep_frames:         # by the end-of-frame packet's timestamp: the frame's
             self.kinect.sent_frames.setdefault(self.name, {})[ts & 0xFFFFFFFF] = data
         self.frame_index += 1
@@ -174,7 +174,7 @@ class _Stream:
                 self.idle -= 1
                 return None
             self._next_frame()
-        pkt = bytearray(self.pending.pop(0))
+        pkt = bytearray(self.pending.popleft())
         pkt[5] = self.seq & 0xFF
         self.seq += 1
         self.sent += 1

@@ -173,7 +173,8 @@ def _demosaic(bayer: np.ndarray) -> np.ndarray:
     return demosaic_grbg(bayer)
 
 
-def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool, device: Device | None = None) -> None:
+def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool, device: Device | None = None,
+         rgb: np.ndarray | None = None) -> None:
     """The frames of one sensor in one view. ``lamps``: the internal calibration's frame, the
     projector covered and the lamps lit — what the operator was asked to do, since a Kinect
     1414 cannot tell (its frames say the projector runs whenever IR runs). The accelerometer's
@@ -185,7 +186,7 @@ def _add(w: CaptureWriter, sensor: str, frames: dict, view: int, lamps: bool, de
     w.add(sensor, ir=None if ir is None else ir.data[:IR_ROWS],
           ir_projector=None if ir is None else not lamps,
           lamps=lamps, depth_raw=None if depth is None else depth.data,
-          rgb_bayer=None if bayer is None else bayer.data, rgb=None if bayer is None else _demosaic(bayer.data),
+          rgb_bayer=None if bayer is None else bayer.data, rgb=rgb if rgb is not None or bayer is None else _demosaic(bayer.data),
           view=view, accel_counts=_accel(device, frames))
 
 
@@ -323,9 +324,10 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
                     operator.place_board((s,), v, views, attempt)
                     fr = grab(dev, ("ir", "rgb_bayer"))
                     ir_ok = find_board_corners(fr["ir"].data[:IR_ROWS], pattern) is not None
-                    rgb_ok = find_board_corners(_demosaic(fr["rgb_bayer"].data), pattern) is not None
+                    rgb = _demosaic(fr["rgb_bayer"].data)      # checked here, written as it is
+                    rgb_ok = find_board_corners(rgb, pattern) is not None
                     if ir_ok and rgb_ok:
-                        _add(w, s, fr, v, lamps=True, device=dev)
+                        _add(w, s, fr, v, lamps=True, device=dev, rgb=rgb)
                         if progress:
                             progress(s, v + 1, views, "view accepted")
                         break
@@ -368,11 +370,11 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
                         fr = {s: grab(devices[s], ("depth", "ir", "rgb_bayer")) for s in (a, b)}
                     finally:
                         _stop_depth(devices, (a, b))
-                    seen = [s for s in (a, b) if find_board_corners(_demosaic(fr[s]["rgb_bayer"].data), pattern)
-                            is not None]
+                    rgb = {s: _demosaic(fr[s]["rgb_bayer"].data) for s in (a, b)}   # checked, then written
+                    seen = [s for s in (a, b) if find_board_corners(rgb[s], pattern) is not None]
                     if len(seen) == 2:
                         for s in (a, b):
-                            _add(w, s, fr[s], view, lamps=False, device=devices[s])
+                            _add(w, s, fr[s], view, lamps=False, device=devices[s], rgb=rgb[s])
                         view += 1
                         if progress:
                             progress(f"{a}-{b}", k + 1, per_pair, "placement kept")
