@@ -4,6 +4,8 @@
     kinectnet render --rig paper --sensor K1 --views 4 --seed 0 --streams ir_lamps,depth --out DIR
     kinectnet demo --out DIR [--quick] [--rig FILE.yaml] [--vehicle car|van|MESH] [--resume]
     kinectnet calibrate intrinsics IMAGE... --corners 8x6 --square-mm 36 --out FILE.yaml [--mode robust|paper]
+    kinectnet plan --rig RIG.yaml --vehicle car [--out DIR]        (layout analysis and report)
+    kinectnet plan search --vehicle car --sensors 5 [--scheduler ADDRESS] [--out DIR]
     kinectnet calibrate internal CAPTURE_DIR --out OUT_DIR [--mode robust|paper] [--sensor K1 ...] [--seed S]
 
 Errors of ours (``KinectnetError``: a bad rig file, an unknown sensor, an output folder that
@@ -148,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--seed", type=int, default=0, help="with --simulate: seeds the frames and board poses")
     cp.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
     cp.set_defaults(func=_cmd_capture)
+
+    from kinectnet.plan_cli import add_plan_parser
+    add_plan_parser(sub, _positive_int, _positive_float)
 
     c = sub.add_parser("calibrate", help="calibrate cameras and Kinects from images (paper §3.1)",
                        description="Calibrate one camera from image files, or every Kinect of a capture "

@@ -28,7 +28,8 @@ import numpy as np
 from calib.camera import CameraModel
 from calib.kinect import DepthModel, KinectModel
 from calib.rig import Rig, RigSensor
-from calib.transforms import R_from_euler_xyz_deg, euler_xyz_deg_from_R, invert_T, look_at, make_T
+from calib.transforms import R_from_euler_xyz_deg, euler_xyz_deg_from_R, invert_T, make_T
+from scenes.layout_file import T_world_sensor_from_mount
 
 SENSOR_NAMES = ("K0", "K1", "K2", "K3", "K4")
 REFERENCE = "K1"
@@ -119,10 +120,7 @@ def paper_kinect(name: str) -> KinectModel:
 def T_world_sensor_layout(name: str) -> np.ndarray:
     """World pose of sensor ``name``'s IR camera in the paper's layout."""
     (x, y), yaw_deg = LAYOUT[name]
-    yaw = np.radians(yaw_deg)
-    eye = np.array([x, y, MOUNT_HEIGHT_M])
-    forward = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-    return look_at(eye, eye + forward, up=(0.0, 0.0, 1.0))
+    return T_world_sensor_from_mount((x, y, MOUNT_HEIGHT_M), yaw_deg)
 
 
 def paper_rig() -> Rig:

@@ -1,4 +1,5 @@
-"""Finding a rig by name or file: ``paper`` or ``ring`` (built in) or a rig YAML path."""
+"""Finding a rig by name or file: ``paper`` or ``ring`` (built in), a rig YAML path or a layout
+YAML path."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,7 +11,8 @@ BUILT_IN = ("paper", "ring")
 
 
 def get_rig(name_or_path: str | Path) -> Rig:
-    """The built-in rig ``name_or_path`` or the rig in that YAML file.
+    """The built-in rig ``name_or_path`` or the rig in that YAML file: a rig file
+    (``calib.rig_yaml``) or a planner's layout file (``scenes.layout_file``, nominal Kinects).
 
     Raises
     ------
@@ -25,6 +27,9 @@ def get_rig(name_or_path: str | Path) -> Rig:
         from scenes.ring_rig import ring_rig
         return ring_rig()
     p = Path(s)
+    from scenes.layout_file import is_layout_file, load_layout
+    if is_layout_file(p):
+        return load_layout(p)
     if p.suffix.lower() in (".yaml", ".yml") or p.exists():
         from calib.rig_yaml import load_rig
         return load_rig(p)

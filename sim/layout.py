@@ -1,12 +1,749 @@
-"""Layout analysis: what each sensor of a rig sees of an object, at what range, and where
-neighbours overlap. (The seed of the planning tools; here for boxes standing in for vehicles.)
+"""Layout analysis: what a rig of Kinects would see of a vehicle, before anything is mounted.
+
+For a rig (poses and lens models) and a vehicle (built in or a mesh), on points sampled evenly
+over the vehicle's surface:
+
+* **views** — which surface points each sensor sees: inside its IR image, not hidden by the
+  vehicle itself (a Mitsuba ray from the camera reaches the point), not at a grazing angle
+  (≤ ``MAX_INCIDENCE_DEG``), and whether its depth z lies in the working range (paper §4.1:
+  0.8–3 m, where the Kinect "performs properly");
+* **coverage** — the share of the surface seen in range by at least one sensor, per face of the
+  vehicle (its sides, ends and top) and per number of sensors;
+* **overlaps** — for each pair, the surface both see in range: its area and its size (extent
+  along its longest horizontal direction; the paper wants 0.5–1 m between neighbours);
+* **board positions** — where the calibration board can stand (empty bay) so that both sensors
+  of a pair see the whole sheet within range and not at a grazing angle, and if nowhere, why
+  (:func:`board_positions`);
+* **interference** — the share of what one sensor measures that another's projector lights; the
+  graph of pairs above ``INTERFERENCE_SHARE`` and its time slots (:mod:`sim.time_slots`);
+* **depth noise** — σ(z) (:meth:`calib.kinect.DepthModel.sigma_z_m`) on each point from the best
+  sensor that sees it; the predicted measurement errors are built on it
+  (``kinectnet.layout_prediction``).
+
+Surface: what can return depth. Clear glass and lamp lenses pass the IR (no depth: paper §4.4),
+and what lies behind them, with an IR albedo under ``MIN_DEPTH_ALBEDO``, returns too little, so
+both are left out of the surface (they stay in the ray caster, which hides what is behind them).
 """
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass, field
+
 import numpy as np
 
+from calib.errors import KinectnetError
+from calib.kinect import DepthModel
 from calib.rig import Rig
 from calib.transforms import invert_T, transform_points
+from scenes.geometry import SceneObject
+from scenes.targets import PAPER_BOARD, Checkerboard
+from scenes.triangles import object_triangles
+from sim.time_slots import time_slots
+
+__all__ = ["WORKING_RANGE_M", "OVERLAP_WANTED_M", "MAX_INCIDENCE_DEG", "SAMPLE_SPACING_M", "FACES",
+           "LayoutError", "VehicleGeometry", "vehicle_geometry", "SensorView", "sensor_views",
+           "PairOverlap", "BoardPositions", "board_positions", "SensorReport", "LayoutAnalysis",
+           "analyse_layout", "box_surface_samples", "seen_by", "overlap_extent_m"]
+
+#: Paper §4.1: depth readings in 0.8–3 m, "the range where Kinect performs properly".
+WORKING_RANGE_M = (0.8, 3.0)
+#: Paper §4.1: "an overlapping area of 0.5 m to 1 m between contiguous sensors".
+OVERLAP_WANTED_M = (0.5, 1.0)
+#: A surface seen more obliquely than this (angle between ray and normal) gives no usable depth:
+#: the projected dots stretch beyond the correlation window.
+MAX_INCIDENCE_DEG = 75.0
+#: Surface samples are this far apart (m) on average.
+SAMPLE_SPACING_M = 0.03
+#: Surfaces with less IR albedo than this return no depth (the cabin behind glass, 0.01).
+MIN_DEPTH_ALBEDO = 0.05
+#: A sample is visible when the ray from the camera hits nothing this much (m, + 1e-4·distance)
+#: before it (float32 ray distances).
+VISIBILITY_TOL_M = 0.004
+#: Two sensors interfere when one's projector lights at least this share of what the other
+#: measures (area of its in-range surface).
+INTERFERENCE_SHARE = 0.01
+#: A projector's dots are taken to reach this far (m): the scan measured depth lost to a pattern
+#: from 4–5 m away (docs of issue 5, K1 on K3 and K4).
+PROJECTOR_REACH_M = 5.0
+#: A pair's overlap counts (the two are neighbours) from this area (m²).
+MIN_OVERLAP_AREA_M2 = 0.01
+#: Board placements: sheet corners this far inside the image (px), the sheet's normal within this
+#: angle of each camera's ray (degrees), its lower edge this high above the floor (m), its centre
+#: at these heights (m, a person holding it) on a grid with this step (m); a pair is calibratable
+#: with at least ``BOARD_MIN_POSITIONS`` positions.
+BOARD_MARGIN_PX = 12.0
+BOARD_MAX_ANGLE_DEG = 60.0
+BOARD_MIN_LOW_EDGE_M = 0.05
+BOARD_HEIGHTS_M = (0.6, 0.9, 1.2, 1.5)
+BOARD_GRID_M = 0.1
+BOARD_MIN_POSITIONS = 3
+#: Faces of the vehicle by the direction of the surface normal in the vehicle's frame.
+FACES = ("side −y", "side +y", "end +x", "end −x", "top", "other")
+
+
+class LayoutError(KinectnetError):
+    """A layout that cannot be analysed: a sensor inside the vehicle, no sensors, no surface."""
+
+
+# --------------------------------------------------------------------------- the vehicle
+
+
+@dataclass(eq=False)
+class VehicleGeometry:
+    """A vehicle for planning: its objects, its surface samples and its true dimensions.
+
+    Attributes
+    ----------
+    name : str
+    objects : tuple of SceneObject
+        Every object of the vehicle (glass included: the ray caster needs it).
+    points, normals : ndarray (N, 3)
+        Surface samples in the world (m) and their unit normals (as the mesh orients them).
+    area_m2 : ndarray (N,)
+        Surface area each sample stands for (m²).
+    face : ndarray (N,) int8
+        Index into :data:`FACES`.
+    height_m, length_m, width_m : float
+        Height above the floor (z = 0), length and width: a spec's (bumper to bumper), a mesh's
+        extents along z, x and y.
+    wheelbase_m : float
+        The spec's wheelbase; NaN for a mesh file (unknown).
+    x_range_m : (float, float)
+        Its lowest and highest world x (the ends).
+    footprint_xy : ndarray (K, 2)
+        Convex hull of the vehicle seen from above (closed polygon's vertices, world x, y).
+    """
+
+    name: str
+    objects: tuple
+    points: np.ndarray
+    normals: np.ndarray
+    area_m2: np.ndarray
+    face: np.ndarray
+    height_m: float
+    length_m: float
+    width_m: float
+    wheelbase_m: float
+    x_range_m: tuple
+    footprint_xy: np.ndarray
+    spacing_m: float = SAMPLE_SPACING_M
+    _mscene: object = field(default=None, repr=False)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def __getstate__(self):
+        # the Mitsuba scene does not pickle (a Dask worker builds its own)
+        d = dict(self.__dict__)
+        d["_mscene"] = None
+        return d
+
+    @property
+    def total_area_m2(self) -> float:
+        return float(self.area_m2.sum())
+
+    def mitsuba_scene(self):
+        """The vehicle in Mitsuba's IR band (built on first use, once per process)."""
+        if self._mscene is None:
+            from scenes.scene import Scene
+            from sim.raycast import MitsubaScene
+            self._mscene = MitsubaScene(Scene(tuple(self.objects), ()), "nir")
+        return self._mscene
+
+    def inside(self, p: np.ndarray, clearance_m: float = 0.0) -> bool:
+        """Whether world point ``p`` (3,) stands within the footprint (grown by ``clearance_m``)
+        and not above the vehicle's top."""
+        if p[2] > self.height_m + clearance_m:
+            return False
+        return _distance_outside_polygon(self.footprint_xy, p[:2]) <= clearance_m
+
+
+def _distance_outside_polygon(poly: np.ndarray, q: np.ndarray) -> float:
+    """Distance (m) from ``q`` (2,) to a convex polygon (K, 2, counter-clockwise); 0 inside."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    e = b - a
+    cross = e[:, 0] * (q[1] - a[:, 1]) - e[:, 1] * (q[0] - a[:, 0])
+    if np.all(cross >= 0):
+        return 0.0
+    t = np.clip(np.einsum("ij,ij->i", q - a, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-18), 0, 1)
+    return float(np.min(np.linalg.norm(a + t[:, None] * e - q, axis=1)))
+
+
+def _depth_surface(obj: SceneObject) -> bool:
+    from sim.raycast import IR_PASS_TRANSMISSION
+    m = obj.material
+    return m.nir_transmission < IR_PASS_TRANSMISSION and m.nir_albedo >= MIN_DEPTH_ALBEDO
+
+
+def _sample_triangles(V: np.ndarray, F: np.ndarray, spacing_m: float, rng: np.random.Generator):
+    """Points spread over triangles at ≈ one per spacing² (stratified by triangle), their face
+    normals and the area each stands for."""
+    A, B, C = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    cr = np.cross(B - A, C - A)
+    area = 0.5 * np.linalg.norm(cr, axis=1)
+    keep = area > 1e-12
+    A, B, C, cr, area = A[keep], B[keep], C[keep], cr[keep], area[keep]
+    n = np.floor(area / spacing_m ** 2 + rng.random(len(area))).astype(np.int64)
+    tri = np.repeat(np.arange(len(area)), n)
+    r1, r2 = np.sqrt(rng.random(len(tri))), rng.random(len(tri))
+    p = (1 - r1)[:, None] * A[tri] + (r1 * (1 - r2))[:, None] * B[tri] + (r1 * r2)[:, None] * C[tri]
+    nrm = cr[tri] / (2 * area[tri])[:, None]
+    w = np.full(len(tri), area.sum() / max(len(tri), 1))
+    return p, nrm, w
+
+
+def _faces(normals: np.ndarray, R_world_vehicle: np.ndarray) -> np.ndarray:
+    n = normals @ R_world_vehicle            # into the vehicle's frame
+    face = np.full(len(n), FACES.index("other"), np.int8)
+    cos45 = np.cos(np.radians(45.0))
+    face[n[:, 2] >= cos45] = FACES.index("top")
+    face[n[:, 1] <= -cos45] = FACES.index("side −y")
+    face[n[:, 1] >= cos45] = FACES.index("side +y")
+    face[n[:, 0] >= cos45] = FACES.index("end +x")
+    face[n[:, 0] <= -cos45] = FACES.index("end −x")
+    return face
+
+
+def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehicle: np.ndarray | None = None,
+                     seed: int = 0) -> VehicleGeometry:
+    """The vehicle for planning, with surface samples ``spacing_m`` apart.
+
+    Parameters
+    ----------
+    vehicle : str, VehicleSpec, path or sequence of SceneObject
+        ``"car"`` / ``"van"`` (built in), a :class:`scenes.vehicles.VehicleSpec`, the path of a
+        mesh file (metres, x along the vehicle, z up, standing on z = 0) or objects already built.
+    spacing_m : float
+        Mean distance between samples (m).
+    T_world_vehicle : ndarray (4, 4) or None
+        Where a built-in or spec vehicle (or a mesh) stands; None: centred on the world origin.
+    seed : int
+        Seeds the sampling (the same seed, the same samples).
+
+    Raises
+    ------
+    LayoutError
+        An unknown vehicle name, an unreadable mesh, or no surface that returns depth.
+    """
+    from pathlib import Path
+
+    from calib.errors import ModelError
+    from scenes.vehicles import VEHICLES, VehicleSpec, build_vehicle, load_vehicle_mesh
+
+    if not spacing_m > 0:
+        raise LayoutError(f"surface sample spacing: expected a positive distance (m), found {spacing_m}")
+    T = np.eye(4) if T_world_vehicle is None else np.asarray(T_world_vehicle, dtype=np.float64)
+    wheelbase, spec = float("nan"), None
+    if isinstance(vehicle, str) and vehicle in VEHICLES:
+        vehicle = VEHICLES[vehicle]
+    if isinstance(vehicle, VehicleSpec):
+        spec = vehicle
+        name, objects, wheelbase = vehicle.name, build_vehicle(vehicle, T), float(vehicle.wheelbase)
+    elif isinstance(vehicle, (str, Path)):
+        p = Path(vehicle)
+        if not p.suffix:
+            raise LayoutError(f"vehicle '{vehicle}': expected one of the built-in vehicles {sorted(VEHICLES)} "
+                              f"or the path of a mesh file (OBJ, PLY, STL, GLB)")
+        try:
+            obj, _ = load_vehicle_mesh(p, T=T)
+        except ModelError as e:
+            raise LayoutError(str(e)) from e
+        name, objects = obj.name, [obj]
+    else:
+        objects = list(vehicle)
+        if not objects or not all(isinstance(o, SceneObject) for o in objects):
+            raise LayoutError(f"vehicle: expected a name, a VehicleSpec, a mesh path or scene objects, found "
+                              f"{type(vehicle).__name__}")
+        name = objects[0].name.split("_")[0]
+    rng = np.random.default_rng(seed)
+    pts, nrm, area, allv = [], [], [], []
+    for obj in objects:
+        V, F = object_triangles(obj)
+        allv.append(V)
+        if not _depth_surface(obj):
+            continue
+        p, n, w = _sample_triangles(V, F, spacing_m, rng)
+        pts.append(p), nrm.append(n), area.append(w)
+    if not pts or sum(len(p) for p in pts) == 0:
+        raise LayoutError(f"vehicle '{name}': no surface that returns depth (every object is glass or "
+                          f"darker than IR albedo {MIN_DEPTH_ALBEDO})")
+    P, N, W = np.concatenate(pts), np.concatenate(nrm), np.concatenate(area)
+    Vall = np.concatenate(allv)
+    from scipy.spatial import ConvexHull
+    hull = ConvexHull(Vall[:, :2])
+    lo, hi = Vall.min(0), Vall.max(0)
+    # a spec's dimensions are the truth a measurement is held to (its lamp lenses stand a few mm
+    # proud of the bumpers, outside the bumper-to-bumper length); a mesh's are its extents
+    dims = (float(spec.height), float(spec.length), float(spec.width)) if spec is not None else \
+        (float(hi[2]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+    return VehicleGeometry(name, tuple(objects), P, N, W, _faces(N, T[:3, :3]), *dims, wheelbase,
+                           (float(lo[0]), float(hi[0])), Vall[hull.vertices, :2].copy(), spacing_m)
+
+
+# --------------------------------------------------------------------------- what each sensor sees
+
+
+@dataclass(eq=False)
+class SensorView:
+    """What one sensor sees of the surface samples (N,).
+
+    Attributes
+    ----------
+    name : str
+    seen : (N,) bool
+        In its IR image, unhidden, not grazing (any depth).
+    z_m : (N,) float
+        Depth along its optical axis (m); NaN where not ``seen``.
+    in_range : (N,) bool
+        ``seen`` with z inside the working range.
+    incidence_deg : (N,) float
+        Angle between its ray and the surface normal (degrees); NaN where not ``seen``.
+    """
+
+    name: str
+    seen: np.ndarray
+    z_m: np.ndarray
+    in_range: np.ndarray
+    incidence_deg: np.ndarray
+
+
+def _visible_from(vg: VehicleGeometry, origins: list, candidates: list) -> list:
+    """Per viewpoint ``origins[i]`` (3,), which of the samples ``candidates[i]`` (indices) a ray
+    from it reaches unhidden, and the cos of the incidence angle: one Mitsuba cast for all."""
+    if not candidates:
+        return []
+    sizes = [len(c) for c in candidates]
+    idx = np.concatenate(candidates).astype(np.int64)
+    O = np.repeat(np.asarray(origins, dtype=np.float64), sizes, axis=0)
+    d = vg.points[idx] - O
+    dist = np.linalg.norm(d, axis=1)
+    dirs = d / np.maximum(dist, 1e-12)[:, None]
+    cos = np.abs(np.einsum("ij,ij->i", dirs, vg.normals[idx]))
+    vis = np.zeros(len(idx), bool)
+    if len(idx):
+        hits = vg.mitsuba_scene().cast(O, dirs)
+        vis = hits.t >= dist - (VISIBILITY_TOL_M + 1e-4 * dist)
+    cuts = np.cumsum(sizes)[:-1]
+    return list(zip(np.split(vis, cuts), np.split(cos, cuts)))
+
+
+def sensor_views(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M,
+                 max_incidence_deg: float = MAX_INCIDENCE_DEG) -> dict[str, SensorView]:
+    """Per sensor of ``rig``, what it sees of ``vg``'s surface (see :class:`SensorView`)."""
+    out = {}
+    cos_max = np.cos(np.radians(max_incidence_deg))
+    n = len(vg)
+    cams, origins, cands = [], [], []
+    for name in rig.names:
+        k = rig.kinect(name).ir
+        T = rig.T_world_sensor(name)
+        pc = transform_points(invert_T(T), vg.points)
+        with np.errstate(invalid="ignore"):
+            in_img = (pc[:, 2] > 0) & k.contains(k.project(pc))
+        # grazing samples are out whatever hides them: test them before casting rays
+        d = vg.points - T[:3, 3]
+        in_img &= np.abs(np.einsum("ij,ij->i", d, vg.normals)) >= cos_max * np.linalg.norm(d, axis=1)
+        cams.append(pc)
+        origins.append(T[:3, 3])
+        cands.append(np.nonzero(in_img)[0])
+    for name, pc, idx, (vis, cos) in zip(rig.names, cams, cands, _visible_from(vg, origins, cands)):
+        ok = vis & (cos >= cos_max)
+        seen = np.zeros(n, bool)
+        seen[idx[ok]] = True
+        z = np.full(n, np.nan)
+        z[seen] = pc[seen, 2]
+        inc = np.full(n, np.nan)
+        inc[idx[ok]] = np.degrees(np.arccos(np.clip(cos[ok], -1, 1)))
+        with np.errstate(invalid="ignore"):
+            in_range = seen & (z >= range_m[0]) & (z <= range_m[1])
+        out[name] = SensorView(name, seen, z, in_range, inc)
+    return out
+
+
+# --------------------------------------------------------------------------- pairs
+
+
+@dataclass(frozen=True)
+class PairOverlap:
+    """The surface two sensors both see within range.
+
+    ``size_m``: its extent along its longest horizontal direction (m); ``area_m2`` its area."""
+
+    a: str
+    b: str
+    area_m2: float
+    size_m: float
+
+    @property
+    def neighbours(self) -> bool:
+        return self.area_m2 >= MIN_OVERLAP_AREA_M2
+
+
+def _overlap(vg: VehicleGeometry, a: SensorView, b: SensorView) -> PairOverlap:
+    both = a.in_range & b.in_range
+    area = float(vg.area_m2[both].sum())
+    if both.sum() < 3:
+        return PairOverlap(a.name, b.name, area, 0.0)
+    xy = vg.points[both, :2]
+    xy = xy - xy.mean(0)
+    w, v = np.linalg.eigh(xy.T @ xy)
+    u = xy @ v[:, -1]
+    return PairOverlap(a.name, b.name, area, float(u.max() - u.min()))
+
+
+@dataclass(frozen=True, eq=False)
+class BoardPositions:
+    """Where the calibration board can stand for a pair (empty bay).
+
+    Attributes
+    ----------
+    a, b : str
+    tried : int
+        Board positions tried (grid × heights; facing both sensors).
+    centres : ndarray (K, 3)
+        World centres (m) of the positions where both see the whole sheet in range and not
+        grazing.
+    reasons : tuple of (str, int)
+        For the positions that failed, the first failed check and how many failed on it,
+        most frequent first.
+    """
+
+    a: str
+    b: str
+    tried: int
+    centres: np.ndarray
+    reasons: tuple
+
+    @property
+    def calibratable(self) -> bool:
+        return len(self.centres) >= BOARD_MIN_POSITIONS
+
+    @property
+    def why_not(self) -> str | None:
+        """None when calibratable; else the reasons, in words."""
+        if self.calibratable:
+            return None
+        if self.tried == 0:
+            return (f"no board position faces both {self.a} and {self.b} within {WORKING_RANGE_M[1]:g} m of "
+                    f"both (they look away from each other or stand too far apart)")
+        top = ", ".join(f"{why} ({100.0 * n / self.tried:.0f} %)" for why, n in self.reasons[:3])
+        return (f"the board fits at {len(self.centres)} of {self.tried} positions (need {BOARD_MIN_POSITIONS}); "
+                f"the others fail: {top}")
+
+
+def board_positions(rig: Rig, a: str, b: str, board: Checkerboard = PAPER_BOARD, range_m=WORKING_RANGE_M,
+                    max_angle_deg: float = BOARD_MAX_ANGLE_DEG, margin_px: float = BOARD_MARGIN_PX,
+                    heights_m=BOARD_HEIGHTS_M, grid_m: float = BOARD_GRID_M) -> BoardPositions:
+    """Where the board (held upright, facing half-way between the two sensors) lets both
+    sensors of pair (a, b) see the whole sheet within ``range_m``, with the sheet's normal within
+    ``max_angle_deg`` of each camera's ray: a grid of centres (``grid_m`` apart, at
+    ``heights_m``) over the floor both could reach; all checks vectorised."""
+    Ta, Tb = rig.T_world_sensor(a), rig.T_world_sensor(b)
+    pa, pb = Ta[:3, 3], Tb[:3, 3]
+    far = range_m[1]
+    lo = np.maximum(pa[:2], pb[:2]) - far
+    hi = np.minimum(pa[:2], pb[:2]) + far
+    if np.any(hi <= lo):
+        return BoardPositions(a, b, 0, np.zeros((0, 3)), ())
+    xs = np.arange(lo[0], hi[0] + 1e-9, grid_m)
+    ys = np.arange(lo[1], hi[1] + 1e-9, grid_m)
+    X, Y, Z = np.meshgrid(xs, ys, np.asarray(heights_m, dtype=np.float64), indexing="ij")
+    c = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+    ua, ub = pa - c, pb - c
+    da, db = np.linalg.norm(ua, axis=1), np.linalg.norm(ub, axis=1)
+    # only centres within reach of both and in front of both
+    fa = np.einsum("ij,j->i", -ua, Ta[:3, 2]) > 0
+    fb = np.einsum("ij,j->i", -ub, Tb[:3, 2]) > 0
+    keep = (da <= far + 0.3) & (db <= far + 0.3) & fa & fb
+    c, ua, ub, da, db = c[keep], ua[keep], ub[keep], da[keep], db[keep]
+    ua, ub = ua / da[:, None], ub / db[:, None]
+    nrm = ua + ub
+    nn = np.linalg.norm(nrm, axis=1)
+    ok = nn > 1e-3
+    c, ua, ub, nrm = c[ok], ua[ok], ub[ok], nrm[ok] / nn[ok, None]
+    tried = len(c)
+    if tried == 0:
+        return BoardPositions(a, b, 0, np.zeros((0, 3)), ())
+    # board frame: z away from the sensors, x horizontal, y = z × x (as kinectnet.pair_views)
+    zb = -nrm
+    xb = np.cross(np.array([0.0, 0.0, -1.0]), zb)
+    xn = np.linalg.norm(xb, axis=1)
+    xb = np.where(xn[:, None] > 1e-6, xb / np.maximum(xn, 1e-12)[:, None], np.array([1.0, 0.0, 0.0]))
+    yb = np.cross(zb, xb)
+    outline = board.sheet_outline() - board.center_m                      # (4, 3), board frame
+    corners = (c[:, None, :] + outline[None, :, 0:1] * xb[:, None, :] + outline[None, :, 1:2] * yb[:, None, :]
+               + outline[None, :, 2:3] * zb[:, None, :])                  # (M, 4, 3)
+    fail = np.full(tried, "", dtype=object)
+
+    def check(mask, why):
+        new = (~mask) & (fail == "")
+        fail[new] = why
+
+    check(corners[:, :, 2].min(1) >= BOARD_MIN_LOW_EDGE_M, "the sheet would touch the floor")
+    cos_max = np.cos(np.radians(max_angle_deg))
+    for s, T, u in ((a, Ta, ua), (b, Tb, ub)):
+        k = rig.kinect(s).ir
+        pc = transform_points(invert_T(T), corners.reshape(-1, 3)).reshape(-1, 4, 3)
+        z = pc[:, :, 2]
+        check(np.all(z >= range_m[0], axis=1), f"nearer than {range_m[0]:g} m to {s}")
+        check(np.all(z <= range_m[1], axis=1), f"beyond {range_m[1]:g} m from {s}")
+        with np.errstate(invalid="ignore"):
+            inside = k.contains(k.project(pc.reshape(-1, 3)), margin_px).reshape(-1, 4)
+        check(np.all(inside, axis=1), f"not whole in {s}'s image")
+        check(np.einsum("ij,ij->i", nrm, u) >= cos_max, f"more than {max_angle_deg:g}° oblique to {s}")
+    good = fail == ""
+    reasons = tuple(sorted(Counter(fail[~good]).items(), key=lambda kv: (-kv[1], kv[0])))
+    return BoardPositions(a, b, tried, c[good], reasons)
+
+
+# --------------------------------------------------------------------------- interference
+
+
+def _lit_share(rig: Rig, vg: VehicleGeometry, views: dict[str, SensorView]) -> dict[tuple[str, str], float]:
+    """(a, b) → share of a's in-range surface area that b's projector lights."""
+    origins, cands = [], []
+    for b in rig.names:
+        k = rig.kinect(b)
+        T_proj = rig.T_world_sensor(b) @ k.T_ir_projector
+        pc = transform_points(invert_T(T_proj), vg.points)
+        with np.errstate(invalid="ignore"):
+            cand = (pc[:, 2] > 0) & k.ir.contains(k.ir.project(pc)) & (np.linalg.norm(pc, axis=1) <= PROJECTOR_REACH_M)
+        origins.append(T_proj[:3, 3])
+        cands.append(np.nonzero(cand)[0])
+    lit = {}
+    for b, idx, (vis, _) in zip(rig.names, cands, _visible_from(vg, origins, cands)):
+        m = np.zeros(len(vg), bool)
+        m[idx[vis]] = True
+        lit[b] = m
+    out = {}
+    for a in rig.names:
+        ra = views[a].in_range
+        total = float(vg.area_m2[ra].sum())
+        for b in rig.names:
+            if a != b:
+                out[(a, b)] = float(vg.area_m2[ra & lit[b]].sum()) / total if total > 0 else 0.0
+    return out
+
+
+# --------------------------------------------------------------------------- the analysis
+
+
+@dataclass(frozen=True)
+class SensorReport:
+    """One sensor's part: where it stands, the depths it sees, what it adds."""
+
+    name: str
+    position_m: tuple
+    z_min_m: float            # nearest / median (of its pixels) / farthest depth it sees (NaN: none)
+    z_median_m: float
+    z_max_m: float
+    in_range_share: float     # share of its depth readings (pixels) on the vehicle within the working range
+    area_in_range_m2: float
+    coverage: float           # share of the vehicle's surface it sees in range
+    only_here_m2: float       # surface no other sensor sees in range
+    sigma_z_median_mm: float  # median σ(z) over what it sees in range
+
+
+@dataclass(eq=False)
+class LayoutAnalysis:
+    """Everything :func:`analyse_layout` finds; ``problems`` lists warnings naming the sensors."""
+
+    rig: Rig
+    vehicle: VehicleGeometry
+    range_m: tuple
+    overlap_wanted_m: tuple
+    views: dict
+    sensors: dict                     # name → SensorReport
+    overlaps: dict                    # (a, b) → PairOverlap, every pair in rig order
+    boards: dict                      # (a, b) → BoardPositions, the neighbour pairs
+    calibration_pairs: list           # the spanning tree (parent, child) from the reference
+    unlinked: list                    # sensors no calibratable chain links to the reference
+    lit_share: dict                   # (a, b) → share of a's surface b's projector lights
+    interference_pairs: list
+    slots: list
+    count: np.ndarray                 # (N,) sensors that see each sample in range
+    sigma_z_m: np.ndarray             # (N,) σ(z) of the best sensor; NaN where unseen
+    coverage: float
+    coverage_by_face: dict            # face → share of that face's area seen
+    problems: list = field(default_factory=list)
+
+    @property
+    def neighbour_pairs(self) -> list[tuple[str, str]]:
+        return [k for k, o in self.overlaps.items() if o.neighbours]
+
+    def summary(self) -> dict:
+        """The figures as plain numbers (for JSON and for comparing runs)."""
+        return {
+            "rig": self.rig.name, "vehicle": self.vehicle.name, "range_m": list(self.range_m),
+            "coverage": self.coverage, "coverage_by_face": dict(self.coverage_by_face),
+            "surface_area_m2": self.vehicle.total_area_m2,
+            "sensors": {n: {k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()}
+                        for n, s in self.sensors.items()},
+            "overlaps": [{"pair": [o.a, o.b], "area_m2": o.area_m2, "size_m": o.size_m}
+                         for o in self.overlaps.values() if o.neighbours],
+            "boards": [{"pair": [p.a, p.b], "calibratable": p.calibratable, "positions": int(len(p.centres)),
+                        "tried": p.tried, "why_not": p.why_not} for p in self.boards.values()],
+            "calibration_pairs": [list(p) for p in self.calibration_pairs],
+            "unlinked": list(self.unlinked),
+            "interference_pairs": [list(p) for p in self.interference_pairs],
+            "slots": [list(s) for s in self.slots],
+            "sigma_z_median_mm": float(np.nanmedian(self.sigma_z_m) * 1e3) if np.any(self.count) else float("nan"),
+            "problems": list(self.problems),
+        }
+
+
+def _weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[float]:
+    """Quantiles ``qs`` of ``values`` weighted by ``weights`` (NaN for no values); 0 and 1 give
+    the smallest and the largest value."""
+    if len(values) == 0:
+        return [float("nan")] * len(qs)
+    o = np.argsort(values)
+    v, c = values[o], np.cumsum(weights[o])
+    out = []
+    for q in qs:
+        if q <= 0:
+            out.append(float(v[0]))
+        elif q >= 1:
+            out.append(float(v[-1]))
+        else:
+            out.append(float(v[min(np.searchsorted(c, q * c[-1]), len(v) - 1)]))
+    return out
+
+
+def _check_sensors_outside(rig: Rig, vg: VehicleGeometry) -> None:
+    inside = [n for n in rig.names if vg.inside(rig.T_world_sensor(n)[:3, 3])]
+    if inside:
+        where = ", ".join(f"{n} at ({', '.join(f'{v:.2f}' for v in rig.T_world_sensor(n)[:3, 3])}) m"
+                          for n in inside)
+        raise LayoutError(f"sensor(s) {inside} stand inside the {vg.name} ({where}; the vehicle's footprint spans "
+                          f"x {vg.x_range_m[0]:.2f}…{vg.x_range_m[1]:.2f} m, its top is at {vg.height_m:.2f} m): "
+                          f"move them out of the vehicle")
+
+
+def _calibration_tree(rig: Rig, overlaps: dict, boards: dict, wanted_m=OVERLAP_WANTED_M) -> tuple[list, list]:
+    """Prim's tree from the reference over calibratable pairs: first the pairs whose overlap
+    has the wanted size (the largest first), then the others (the nearest to that size first)."""
+    ok = {k: overlaps[k].size_m for k, p in boards.items() if p.calibratable}
+    linked, tree = {rig.reference}, []
+
+    def preference(size):
+        off = max(wanted_m[0] - size, size - wanted_m[1], 0.0)
+        return (off == 0.0, size if off == 0.0 else -off)
+
+    while True:
+        best = None
+        for (a, b), size in ok.items():
+            if (a in linked) != (b in linked):
+                key = (preference(size), -rig.names.index(b if a in linked else a))
+                if best is None or key > best[0]:
+                    best = (key, (a, b) if a in linked else (b, a))
+        if best is None:
+            break
+        tree.append(best[1])
+        linked.add(best[1][1])
+    return tree, [n for n in rig.names if n not in linked]
+
+
+def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overlap_wanted_m=OVERLAP_WANTED_M,
+                   board: Checkerboard = PAPER_BOARD, max_incidence_deg: float = MAX_INCIDENCE_DEG) -> LayoutAnalysis:
+    """Analyse a rig around a vehicle (module docstring).
+
+    Parameters
+    ----------
+    rig : Rig
+        Sensors placed in the world (``T_world_ref`` and the poses).
+    vg : VehicleGeometry
+        From :func:`vehicle_geometry`.
+    range_m : (float, float)
+        Working range of depth z (m).
+    overlap_wanted_m : (float, float)
+        The overlap size wanted between the pairs that are calibrated (m); pairs outside it are
+        reported in ``problems``.
+    board : Checkerboard
+        The calibration board.
+
+    Raises
+    ------
+    LayoutError
+        A sensor stands inside the vehicle (names it), or the range is empty.
+    """
+    if not (0 < range_m[0] < range_m[1]):
+        raise LayoutError(f"working range: expected 0 < near < far (m), found {tuple(range_m)}")
+    _check_sensors_outside(rig, vg)
+    views = sensor_views(rig, vg, range_m, max_incidence_deg)
+    names = rig.names
+    A = vg.area_m2
+    total = vg.total_area_m2
+    count = np.sum([views[n].in_range for n in names], axis=0).astype(np.int64)
+    sig = np.full(len(vg), np.inf)
+    for n in names:
+        v = views[n]
+        s = np.where(v.in_range, DepthModel.sigma_z_m(np.nan_to_num(v.z_m, nan=0.0)), np.inf)
+        sig = np.minimum(sig, s)
+    sig[~np.isfinite(sig)] = np.nan
+    covered = count > 0
+    by_face = {}
+    for i, f in enumerate(FACES):
+        m = vg.face == i
+        if A[m].sum() > 0:
+            by_face[f] = float(A[m & covered].sum() / A[m].sum())
+    problems = []
+    sensors = {}
+    for n in names:
+        v = views[n]
+        # a sensor's depth readings: each sample weighs as many pixels as it covers in its image
+        f = rig.kinect(n).ir.fx
+        pix = np.zeros(len(vg))
+        zs = v.z_m[v.seen]
+        pix[v.seen] = A[v.seen] * np.cos(np.radians(v.incidence_deg[v.seen])) * (f / zs) ** 2
+        only = v.in_range & (count == 1)
+        q = _weighted_quantiles(zs, pix[v.seen], (0.0, 0.5, 1.0))
+        sensors[n] = SensorReport(
+            n, tuple(float(x) for x in rig.T_world_sensor(n)[:3, 3]), *q,
+            float(pix[v.in_range].sum() / pix.sum()) if pix.sum() > 0 else 0.0,
+            float(A[v.in_range].sum()), float(A[v.in_range].sum() / total), float(A[only].sum()),
+            float(np.median(DepthModel.sigma_z_m(v.z_m[v.in_range])) * 1e3) if v.in_range.any() else float("nan"))
+        r = sensors[n]
+        if not v.seen.any():
+            problems.append(f"sensor {n} sees none of the {vg.name}: it looks past it")
+        elif not v.in_range.any():
+            problems.append(f"sensor {n} sees the {vg.name} only outside the working range {range_m[0]:g}–"
+                            f"{range_m[1]:g} m (depths {r.z_min_m:.2f}–{r.z_max_m:.2f} m)")
+        elif r.z_min_m < range_m[0]:
+            problems.append(f"sensor {n} is {r.z_min_m:.2f} m from the {vg.name}, nearer than the working range's "
+                            f"{range_m[0]:g} m: its nearest part gets no reliable depth")
+    overlaps = {}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            overlaps[(a, b)] = _overlap(vg, views[a], views[b])
+    boards = {k: board_positions(rig, *k, board=board, range_m=range_m)
+              for k, o in overlaps.items() if o.neighbours}
+    tree, unlinked = _calibration_tree(rig, overlaps, boards, overlap_wanted_m)
+    for n in unlinked:
+        partners = [b if a == n else a for (a, b), o in overlaps.items() if n in (a, b) and o.neighbours]
+        if not partners:
+            problems.append(f"sensor {n} shares no overlap with any other sensor (no part of the {vg.name} is seen "
+                            f"by it and another within {range_m[0]:g}–{range_m[1]:g} m): it cannot be calibrated "
+                            f"to the reference {rig.reference}")
+        else:
+            whys = "; ".join(f"({p.a}, {p.b}): {p.why_not}" for k, p in boards.items() if n in k and p.why_not)
+            problems.append(f"sensor {n} is linked to the reference {rig.reference} by no calibratable pair "
+                            f"(it overlaps {partners}, but {whys})")
+    for a, b in tree:
+        key = (a, b) if (a, b) in overlaps else (b, a)
+        size = overlaps[key].size_m
+        if not (overlap_wanted_m[0] <= size <= overlap_wanted_m[1]):
+            problems.append(f"pair ({key[0]}, {key[1]}) overlaps by {size:.2f} m, outside the wanted "
+                            f"{overlap_wanted_m[0]:g}–{overlap_wanted_m[1]:g} m")
+    lit = _lit_share(rig, vg, views)
+    inter = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
+             if max(lit[(a, b)], lit[(b, a)]) >= INTERFERENCE_SHARE]
+    return LayoutAnalysis(rig, vg, tuple(range_m), tuple(overlap_wanted_m), views, sensors, overlaps, boards, tree,
+                          unlinked, lit, inter, time_slots(names, inter), count, sig,
+                          float(A[covered].sum() / total), by_face, problems)
+
+
+# --------------------------------------------------------------------------- the seed's box helpers
 
 
 def box_surface_samples(length_m: float, width_m: float, height_m: float, spacing_m: float = 0.05,

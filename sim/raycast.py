@@ -126,14 +126,21 @@ class MitsubaScene:
         return self._tables
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
-        """First hits of rays from ``origin`` (3,) along unit ``dirs`` (N, 3)."""
+        """First hits of rays from ``origin`` (3,) — or one origin per ray, (N, 3) — along unit
+        ``dirs`` (N, 3)."""
         mi, dr = self.mi, self._dr
         n = len(dirs)
         if self.empty:
             return Hits(np.full(n, np.inf), np.full((n, 3), np.nan), np.zeros((n, 3)), np.full(n, -1, np.int64))
         d32 = np.ascontiguousarray(dirs, dtype=np.float32)
-        o = np.asarray(origin, dtype=np.float64).reshape(3)
-        ray = mi.Ray3f(mi.Point3f(*[float(v) for v in o]), mi.Vector3f(d32[:, 0], d32[:, 1], d32[:, 2]))
+        o = np.asarray(origin, dtype=np.float64)
+        if o.ndim == 2:
+            o32 = np.ascontiguousarray(o, dtype=np.float32)
+            po = mi.Point3f(o32[:, 0], o32[:, 1], o32[:, 2])
+        else:
+            o = o.reshape(3)
+            po = mi.Point3f(*[float(v) for v in o])
+        ray = mi.Ray3f(po, mi.Vector3f(d32[:, 0], d32[:, 1], d32[:, 2]))
         si = self._mi_scene.ray_intersect(ray, mi.RayFlags.Minimal, True)
         t32 = si.t.numpy()
         sid = dr.reinterpret_array(mi.UInt32, si.shape).numpy()

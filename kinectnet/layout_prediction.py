@@ -1,0 +1,252 @@
+"""Predicted measurement errors of a layout, before anything is mounted: the vehicle's height,
+length and wheelbase as the fusion would measure them, from depth with the Kinect's noise σ(z).
+
+The prediction is a light simulation: no dot pattern and no correlation (that is the full
+render's job, ``sim.renderer``), only what the layout analysis knows (``sim.layout``):
+
+1. each sensor's depth image by casting one Mitsuba ray per pixel at the vehicle and the floor
+   (lens model included), keeping what returns depth — a surface of IR albedo ≥
+   ``sim.layout.MIN_DEPTH_ALBEDO`` (not the cabin behind the glass), seen within
+   ``sim.layout.MAX_INCIDENCE_DEG`` of its normal, lit by the sensor's own projector (its
+   shadow gives no depth);
+2. the correlation window's two marks on a depth map (the PS1080 matches 9 × 9 px windows): each
+   depth edge lands anywhere within a window (a displacement uniform in ±4 px, coherent over a
+   window), and the depth noise of neighbouring pixels goes together (Gaussian σ(z),
+   :meth:`calib.kinect.DepthModel.sigma_z_m`, correlated over a window); then quantised to the
+   raw 11-bit levels and shifted by the (5, 4) px offset, as the sensor delivers it;
+3. the rig the fusion uses: the true poses moved by a calibration error drawn per calibrated
+   pair (``link_sigma``: rotation and translation, 1σ, composed along the calibration tree from
+   the reference), or the true poses (``link_sigma=None``: the sensors' own part);
+4. the empty bay's floor (``fusion.floor_file.calibrate_floor``) and the scan, measured by
+   :func:`fusion.measure.measure_vehicle` exactly as a real scan is.
+
+Repeated over ``trials`` noise draws, the errors against the vehicle's true dimensions give the
+prediction: their RMS (and mean, the bias, and spread). It lives here, not in ``sim``, because it
+runs the fusion's measurement (``sim`` may not import ``fusion``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib.errors import KinectnetError
+from calib.kinect import RAW_INVALID
+from calib.rig import Rig, RigSensor
+from calib.transforms import invert_T, make_T, R_from_rotvec
+from sim.layout import MAX_INCIDENCE_DEG, MIN_DEPTH_ALBEDO, LayoutAnalysis
+
+__all__ = ["LinkSigma", "DEFAULT_LINK_SIGMA", "QuantityError", "PredictedErrors", "virtual_depth",
+           "predict_errors", "QUANTITIES"]
+
+QUANTITIES = ("height", "length", "wheelbase")
+
+
+@dataclass(frozen=True)
+class LinkSigma:
+    """1σ of one calibrated pair's relative pose: rotation (degrees, per axis) and translation
+    (mm, per axis)."""
+
+    rotation_deg: float = 0.04
+    translation_mm: float = 2.5
+
+
+#: What the exact network calibration reached per pair on the paper's rig (issue 4: 2.3–5.2 mm
+#: and ≤ 0.08° per sensor, one or two pairs from the reference): 2.5 mm and 0.04° per pair.
+DEFAULT_LINK_SIGMA = LinkSigma()
+#: The PS1080's correlation window (px; docs: kinect-v1-sensor notes, ``sim.matching``).
+CORRELATION_WINDOW_PX = 9
+#: Depth frames of the empty bay per sensor for the floor (as the experiment's full run).
+FLOOR_FRAMES = 4
+
+
+@dataclass(frozen=True)
+class QuantityError:
+    """One dimension's predicted error over the trials (mm): ``rms``, ``mean`` (bias), ``sd``;
+    ``truth_mm``; ``failed``: trials whose measurement found no value (and why, first one)."""
+
+    name: str
+    truth_mm: float
+    errors_mm: tuple
+    failed: int = 0
+    why_failed: str | None = None
+
+    @property
+    def rms_mm(self) -> float:
+        e = np.asarray(self.errors_mm, dtype=np.float64)
+        return float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
+
+    @property
+    def mean_mm(self) -> float:
+        return float(np.mean(self.errors_mm)) if len(self.errors_mm) else float("nan")
+
+    @property
+    def sd_mm(self) -> float:
+        return float(np.std(self.errors_mm)) if len(self.errors_mm) else float("nan")
+
+    @property
+    def rms_percent(self) -> float:
+        return 100.0 * self.rms_mm / self.truth_mm
+
+
+@dataclass(frozen=True)
+class PredictedErrors:
+    """The prediction for one layout and vehicle: per quantity a :class:`QuantityError`."""
+
+    vehicle: str
+    trials: int
+    link_sigma: LinkSigma | None
+    quantities: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        return {"vehicle": self.vehicle, "trials": self.trials,
+                "link_sigma": None if self.link_sigma is None else self.link_sigma.__dict__,
+                **{q.name: {"truth_mm": q.truth_mm, "rms_mm": q.rms_mm, "mean_mm": q.mean_mm, "sd_mm": q.sd_mm,
+                            "rms_percent": q.rms_percent, "failed": q.failed, "why_failed": q.why_failed,
+                            "errors_mm": list(q.errors_mm)} for q in self.quantities.values()}}
+
+
+def _no_depth_table(scene) -> np.ndarray:
+    """Per scene object: True where its surface returns no depth (too dark in the IR)."""
+    return np.array([o.material.nir_albedo < MIN_DEPTH_ALBEDO for o in scene.objects] + [True])
+
+
+def _window_noise(shape, rng: np.random.Generator, window_px: int) -> np.ndarray:
+    """Unit-σ Gaussian noise correlated over ``window_px`` (a box filter of white noise, rescaled):
+    neighbouring pixels share most of their correlation window, so their depth errors go together."""
+    from scipy.ndimage import uniform_filter
+    return uniform_filter(rng.standard_normal(shape), window_px, mode="reflect") * window_px
+
+
+def _window_edges(z: np.ndarray, rng: np.random.Generator, window_px: int) -> np.ndarray:
+    """Depth edges placed anywhere within the correlation window: each pixel takes the depth of
+    the pixel displaced by a field that is uniform in ±window/2 per window-sized block (bilinear
+    between blocks, rounded to whole pixels). A flat surface seen face-on keeps its depth; an
+    edge moves by up to half a window, coherently along a window's length."""
+    from scipy.ndimage import zoom
+    H, W = z.shape
+    half = window_px // 2
+    nb = (H // window_px + 2, W // window_px + 2)
+    dv = zoom(rng.uniform(-half, half, nb), (H / (nb[0] - 1), W / (nb[1] - 1)), order=1)[:H, :W]
+    du = zoom(rng.uniform(-half, half, nb), (H / (nb[0] - 1), W / (nb[1] - 1)), order=1)[:H, :W]
+    vv, uu = np.mgrid[0:H, 0:W]
+    vs = np.clip(np.rint(vv + dv), 0, H - 1).astype(np.int64)
+    us = np.clip(np.rint(uu + du), 0, W - 1).astype(np.int64)
+    return z[vs, us]
+
+
+def virtual_depth(mscene, no_depth: np.ndarray, rig: Rig, name: str, rng: np.random.Generator,
+                  window_px: int = CORRELATION_WINDOW_PX) -> np.ndarray:
+    """One raw depth frame (480, 640) uint16 of sensor ``name`` at its pose in ``rig`` (module
+    docstring, steps 1–2), as delivered: the (5, 4) px offset applied, 2047 where no depth."""
+    from sim.raycast import camera_rays
+    k = rig.kinect(name)
+    T = rig.T_world_sensor(name)
+    rays, ok = camera_rays(k.ir)
+    d_cam = rays[0].astype(np.float64)
+    d_world = d_cam @ T[:3, :3].T
+    hits = mscene.cast(T[:3, 3], d_world)
+    valid = ok[0] & hits.valid
+    valid &= ~no_depth[np.where(hits.valid, hits.obj, -1)]
+    cos = np.abs(np.einsum("ij,ij->i", d_world, hits.n))
+    valid &= cos >= np.cos(np.radians(MAX_INCIDENCE_DEG))
+    # the sensor's own projector must light the point (its shadow beside near objects has no depth)
+    proj = (T @ k.T_ir_projector)[:3, 3]
+    idx = np.nonzero(valid)[0]
+    to = hits.p[idx] - proj
+    dist = np.linalg.norm(to, axis=1)
+    sh = mscene.cast(proj, to / dist[:, None])
+    valid[idx[sh.t < dist - (0.004 + 1e-4 * dist)]] = False
+    H, W = k.ir.height, k.ir.width
+    z = np.where(valid, hits.t * d_cam[:, 2], np.nan).reshape(H, W)
+    z = _window_edges(z, rng, window_px)
+    zn = z + _window_noise((H, W), rng, window_px) * k.depth.sigma_z_m(np.nan_to_num(z))
+    z, zn, valid = z.ravel(), zn.ravel(), np.isfinite(z).ravel()
+    raw = np.full(len(z), RAW_INVALID, np.uint16)
+    good = valid & (zn > 0)
+    raw[good] = k.depth.raw_from_z(zn[good])       # rounds to the 11-bit levels; 2047 outside range
+    img = raw.reshape(k.ir.height, k.ir.width).astype(np.uint16)
+    return k.apply_depth_offset(img)
+
+
+def _perturbed_rig(rig: Rig, tree, sigma: LinkSigma, rng: np.random.Generator) -> Rig:
+    """The rig as a calibration with per-pair errors ``sigma`` would estimate it: along the
+    tree (parent, child) from the reference, each child's pose relative to its parent is moved
+    by a random rotation and translation."""
+    T_est = {rig.reference: np.eye(4)}
+    for parent, child in tree:
+        T_pc = invert_T(rig.sensor(parent).T_ref_sensor) @ rig.sensor(child).T_ref_sensor
+        dr = rng.standard_normal(3) * np.radians(sigma.rotation_deg)
+        dt = rng.standard_normal(3) * sigma.translation_mm * 1e-3
+        T_est[child] = T_est[parent] @ T_pc @ make_T(R_from_rotvec(dr), dt)
+    sensors = [RigSensor(s.name, s.kinect, T_est.get(s.name, s.T_ref_sensor), s.serial) for s in rig.sensors]
+    return Rig(tuple(sensors), rig.reference, rig.T_world_ref, name=f"{rig.name} (calibration error drawn)")
+
+
+def predict_errors(an: LayoutAnalysis, trials: int = 3, link_sigma: LinkSigma | None = DEFAULT_LINK_SIGMA,
+                   seed: int = 0, floor_frames: int = FLOOR_FRAMES, progress=None) -> PredictedErrors:
+    """Predict the errors of the vehicle's height, length and wheelbase for the analysed layout.
+
+    Parameters
+    ----------
+    an : LayoutAnalysis
+        The layout and vehicle (``sim.layout.analyse_layout``); its calibration tree says which
+        pairs carry calibration error.
+    trials : int
+        Noise draws (each: a scan, an empty bay, a calibration error).
+    link_sigma : LinkSigma or None
+        Calibration error per calibrated pair; None: the true poses (the sensors' part alone).
+    seed : int
+    progress : callable or None
+        Called with (trial index, trials) after each trial.
+
+    Returns
+    -------
+    PredictedErrors
+        A quantity the layout cannot measure in a trial (no end face seen, no two wheel arches)
+        counts in ``failed`` with the reason.
+    """
+    from fusion.cloud import depth_cloud
+    from fusion.errors import EmptyCloudError, FusionInputError, MeasurementError
+    from fusion.floor_file import calibrate_floor
+    from fusion.measure import measure_vehicle
+    from scenes.geometry import floor as floor_object
+    from scenes.scene import Scene
+    from sim.raycast import MitsubaScene
+
+    if trials < 1:
+        raise KinectnetError(f"prediction: expected at least 1 trial, found {trials}")
+    if an.unlinked:
+        raise KinectnetError(f"prediction: sensors {an.unlinked} are linked to the reference {an.rig.reference} by "
+                             f"no calibratable pair, so no fused cloud can include them; fix the layout first")
+    vg, rig = an.vehicle, an.rig
+    scan = Scene((floor_object(30.0),) + tuple(vg.objects), ())
+    bay = Scene((floor_object(30.0),), ())
+    m_scan, m_bay = MitsubaScene(scan, "nir"), MitsubaScene(bay, "nir")
+    nd_scan, nd_bay = _no_depth_table(scan), _no_depth_table(bay)
+    truth = {"height": vg.height_m * 1e3, "length": vg.length_m * 1e3, "wheelbase": vg.wheelbase_m * 1e3}
+    errors = {q: [] for q in QUANTITIES}
+    failed = {q: [0, None] for q in QUANTITIES}
+    rng = np.random.default_rng(seed)
+    for t in range(trials):
+        fused_rig = rig if link_sigma is None else _perturbed_rig(rig, an.calibration_pairs, link_sigma, rng)
+        frames = {s: [virtual_depth(m_scan, nd_scan, rig, s, rng)] for s in rig.names}
+        empty = {s: [virtual_depth(m_bay, nd_bay, rig, s, rng) for _ in range(floor_frames)] for s in rig.names}
+        try:
+            plane = calibrate_floor(empty, fused_rig).plane
+            m = measure_vehicle(depth_cloud(frames, fused_rig), floor=plane, seed=t, require_wheelbase=False)
+            values = {"height": m.height_mm, "length": m.length_mm, "wheelbase": m.wheelbase_mm}
+            why = "; ".join(m.notes) or None
+        except (FusionInputError, EmptyCloudError, MeasurementError) as e:
+            values, why = {q: float("nan") for q in QUANTITIES}, str(e)
+        for q in QUANTITIES:
+            if np.isfinite(values[q]) and np.isfinite(truth[q]):
+                errors[q].append(values[q] - truth[q])
+            elif np.isfinite(truth[q]):
+                failed[q][0] += 1
+                failed[q][1] = failed[q][1] or why
+        if progress is not None:
+            progress(t + 1, trials)
+    quantities = {q: QuantityError(q, truth[q], tuple(errors[q]), *failed[q]) for q in QUANTITIES
+                  if np.isfinite(truth[q])}
+    return PredictedErrors(vg.name, trials, link_sigma, quantities)

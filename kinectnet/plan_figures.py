@@ -1,0 +1,367 @@
+"""The layout planner's pictures (PNG, matplotlib's Agg backend), drawn from a
+:class:`sim.layout.LayoutAnalysis`.
+
+* :func:`layout_from_above` — the rig from above: each sensor's field of view within the working
+  range coloured by its time slot, the vehicle's outline and its surface coloured by how many
+  sensors see it, the pairs calibrated with their overlap sizes;
+* :func:`coverage_views` — each face of the vehicle (its sides, ends and top) seen square on,
+  coloured by how many sensors see it, with the face's coverage;
+* :func:`sensor_coverage_views` — per sensor, the vehicle in its own IR image, coloured by depth
+  (grey: seen but outside the working range);
+* :func:`noise_map` — the near side and the ends coloured by the predicted depth noise σ(z) of
+  the best sensor.
+
+Surface samples are drawn as dots sized to the sample spacing (``an.vehicle.spacing_m``), so the
+surface reads as filled at any spacing without the dots hiding one another.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from calib.transforms import invert_T, transform_points
+from kinectnet.figures import SLOT_COLOURS, _fov_wedge, _pyplot, _save
+from sim.layout import FACES
+
+__all__ = ["layout_from_above", "coverage_views", "sensor_coverage_views", "noise_map", "COUNT_COLOURS",
+           "UNSEEN_COLOUR"]
+
+#: Colours of a surface sample seen in range by 0, 1, 2 and 3 or more sensors.
+COUNT_COLOURS = ("0.85", "#f4a261", "#2a9d8f", "#264653")
+#: Colour of what no sensor sees (in range) where the colour stands for a value (depth, noise).
+UNSEEN_COLOUR = "0.82"
+#: Colour of what a sensor sees outside the working range (in its own image).
+OUT_OF_RANGE_COLOUR = "0.55"
+
+# Orthographic views of the faces, as seen from outside the vehicle: (face, world axes drawn
+# across and up, whether the across axis runs right to left, axis labels).
+_FACE_VIEWS = {
+    "side −y": ((0, 2), False, ("world x (m)", "z above the floor (m)")),
+    "side +y": ((0, 2), True, ("world x (m), right to left", "z above the floor (m)")),
+    "end +x": ((1, 2), False, ("world y (m)", "z above the floor (m)")),
+    "end −x": ((1, 2), True, ("world y (m), right to left", "z above the floor (m)")),
+    "top": ((0, 1), False, ("world x (m)", "world y (m)")),
+}
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _count_cmap():
+    """Discrete colour map and norm of the sensor count: 0, 1, 2, 3+."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    cmap = ListedColormap(COUNT_COLOURS)
+    return cmap, BoundaryNorm([-0.5, 0.5, 1.5, 2.5, 3.5], cmap.N)
+
+
+def _count_colourbar(fig, ax, **kw):
+    """A colour bar of the sensor count (0, 1, 2, 3+) beside ``ax`` (one axes or several)."""
+    from matplotlib.cm import ScalarMappable
+    cmap, norm = _count_cmap()
+    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, ticks=[0, 1, 2, 3], **kw)
+    cb.ax.set_yticklabels(["0 (unseen)", "1", "2", "3+"])
+    cb.set_label("sensors that see it in range")
+    return cb
+
+
+def _points_per_unit(ax) -> float:
+    """Typographic points per data unit along x of ``ax`` once its aspect is applied."""
+    ax.apply_aspect()
+    width_pt = ax.get_position().width * ax.figure.get_figwidth() * 72.0
+    x0, x1 = ax.get_xlim()
+    return width_pt / max(abs(x1 - x0), 1e-12)
+
+
+def _dot_size(ax, spacing: float, lo: float = 0.15, hi: float = 25.0):
+    """Scatter marker size (pt²) of a dot about ``spacing`` data units across (scalar or array)."""
+    d = np.asarray(spacing, dtype=np.float64) * _points_per_unit(ax)
+    return np.clip(d * d, lo, hi)
+
+
+def _frame(ax, xy: np.ndarray, pad: float = 0.1) -> None:
+    """Limits around the points ``xy`` (M, 2) with ``pad`` of their span on each side, equal aspect."""
+    lo, hi = np.nanmin(xy, axis=0), np.nanmax(xy, axis=0)
+    p = pad * max(float(np.max(hi - lo)), 1e-3)
+    ax.set_xlim(lo[0] - p, hi[0] + p)
+    ax.set_ylim(lo[1] - p, hi[1] + p)
+    ax.set_aspect("equal")
+
+
+def _overlap(an, a: str, b: str):
+    """The :class:`sim.layout.PairOverlap` of ``a`` and ``b`` in either order (None if absent)."""
+    return an.overlaps.get((a, b)) or an.overlaps.get((b, a))
+
+
+def _face_panel(ax, an, face: str, values: np.ndarray, mask_extra=None, **scatter_kw):
+    """Draw one face square on: the samples of ``face``, far first (painter's order), coloured by
+    ``values``; returns the mask of the samples drawn (empty: a note instead)."""
+    vg = an.vehicle
+    (i, j), flipped, (xl, yl) = _FACE_VIEWS[face]
+    m = vg.face == FACES.index(face)
+    if mask_extra is not None:
+        m &= mask_extra
+    ax.set_xlabel(xl, fontsize=8)
+    ax.set_ylabel(yl, fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.25)
+    if not m.any():
+        ax.text(0.5, 0.5, "no samples on this face", transform=ax.transAxes, ha="center", va="center")
+        return m
+    p = vg.points[m]
+    _frame(ax, p[:, [i, j]], pad=0.05)
+    if flipped:
+        ax.invert_xaxis()
+    # depth along the view direction (towards the viewer, outside the face): far first
+    k = ({0, 1, 2} - {i, j}).pop()
+    towards = p[:, k] * (-1.0 if face in ("side −y", "end −x") else 1.0)
+    order = np.argsort(towards)
+    v = np.asarray(values)[m][order]
+    ax.scatter(p[order, i], p[order, j], c=v, s=_dot_size(ax, 1.6 * vg.spacing_m, hi=36.0), marker="s", linewidths=0,
+               **scatter_kw)
+    return m
+
+
+# --------------------------------------------------------------------------- the figures
+
+
+def layout_from_above(an, path, title: str | None = None) -> Path:
+    """The rig around the vehicle from above (world x, y; metres).
+
+    Each sensor's horizontal field of view between the working range's near and far depth is a
+    wedge in its time slot's colour; the sensor is a square with an arrow along its optical axis
+    (its horizontal part) and its name. The vehicle's outline (convex footprint) and its surface
+    samples from above are coloured by how many sensors see them in range (unseen first, so what
+    is seen lies on top); the pairs calibrated are dashed lines labelled with their overlap size.
+
+    Parameters
+    ----------
+    an : sim.layout.LayoutAnalysis
+        From :func:`sim.layout.analyse_layout`.
+    path : str or Path
+        PNG to write.
+    title : str, optional
+        Defaults to the rig, the vehicle and the coverage.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    plt = _pyplot()
+    from matplotlib.patches import Patch
+    rig, vg = an.rig, an.vehicle
+    near, far = an.range_m
+    slot_of = {s: i for i, slot in enumerate(an.slots) for s in slot}
+    fig, ax = plt.subplots(figsize=(10, 7.5))
+    extent = [vg.footprint_xy]
+    wedges = {}
+    for name in rig.names:
+        wedges[name] = w = _fov_wedge(rig, name, near, far)
+        extent.append(w)
+        extent.append(rig.T_world_sensor(name)[:2, 3][None])
+    _frame(ax, np.concatenate(extent), pad=0.06)
+    _count_colourbar(fig, ax, shrink=0.6, pad=0.02, aspect=25)
+
+    for name in rig.names:
+        colour = SLOT_COLOURS[slot_of.get(name, 0) % len(SLOT_COLOURS)]
+        w = wedges[name]
+        ax.fill(w[:, 0], w[:, 1], color=colour, alpha=0.13, lw=0, zorder=1)
+        ax.plot(*np.vstack([w, w[:1]]).T, color=colour, lw=0.7, zorder=1)
+
+    o = np.vstack([vg.footprint_xy, vg.footprint_xy[:1]])
+    ax.plot(o[:, 0], o[:, 1], "k-", lw=1.4, zorder=3)
+    cmap, norm = _count_cmap()
+    order = np.argsort(np.minimum(an.count, 3), kind="stable")     # unseen first, seen on top
+    ax.scatter(vg.points[order, 0], vg.points[order, 1], c=np.minimum(an.count[order], 3), cmap=cmap, norm=norm,
+               s=_dot_size(ax, vg.spacing_m, hi=6.0), marker=".", linewidths=0, zorder=2)
+
+    for a, b in an.calibration_pairs:
+        pa, pb = rig.T_world_sensor(a)[:2, 3], rig.T_world_sensor(b)[:2, 3]
+        ax.plot([pa[0], pb[0]], [pa[1], pb[1]], "k--", lw=0.9, zorder=4)
+        ov = _overlap(an, a, b)
+        if ov is not None:
+            mid = 0.5 * (pa + pb)
+            ax.text(mid[0], mid[1], f"{ov.size_m:.2f} m", ha="center", va="center", fontsize=8, zorder=6,
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.4", lw=0.5, alpha=0.9))
+
+    for name in rig.names:
+        colour = SLOT_COLOURS[slot_of.get(name, 0) % len(SLOT_COLOURS)]
+        T = rig.T_world_sensor(name)
+        p, z = T[:2, 3], T[:2, 2]
+        ax.plot(p[0], p[1], "s", color=colour, mec="k", mew=0.6, ms=9, zorder=7)
+        ax.annotate("", xy=(p[0] + 0.5 * z[0], p[1] + 0.5 * z[1]), xytext=(p[0], p[1]), zorder=7,
+                    arrowprops=dict(arrowstyle="-|>", color=colour, lw=1.5))
+        zn = np.linalg.norm(z)
+        back = -z / zn if zn > 0.2 else np.array([0.0, -1.0])      # label behind the sensor
+        ax.text(p[0] + 0.3 * back[0], p[1] + 0.3 * back[1], name, ha="center", va="center", fontsize=9,
+                fontweight="bold", zorder=7)
+
+    handles = [Patch(fc=SLOT_COLOURS[i % len(SLOT_COLOURS)], alpha=0.5, ec=SLOT_COLOURS[i % len(SLOT_COLOURS)],
+                     label=f"slot {i + 1}: {', '.join(s)}") for i, s in enumerate(an.slots)]
+    handles.append(plt.Line2D([], [], color="k", lw=1.4, label=f"{vg.name} outline"))
+    if an.calibration_pairs:
+        handles.append(plt.Line2D([], [], color="k", ls="--", lw=0.9, label="pair calibrated (overlap size)"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=3, fontsize=8, frameon=False,
+              title=f"fields of view {near:g}–{far:g} m, by time slot", title_fontsize=8, alignment="left")
+    ax.set_xlabel("world x (m)")
+    ax.set_ylabel("world y (m)")
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"{rig.name} around the {vg.name}: coverage {100 * an.coverage:.1f} %")
+    return _save(fig, path)
+
+
+def coverage_views(an, path) -> Path:
+    """The vehicle's faces seen square on, coloured by how many sensors see each part in range.
+
+    Panels: ``side −y``, ``side +y``, ``end +x``, ``end −x`` and ``top`` (the faces of
+    :data:`sim.layout.FACES`, by surface normal), each seen from outside the vehicle (the far
+    side and the rear end mirrored so), each titled with its share of area covered
+    (``an.coverage_by_face``).
+
+    Parameters
+    ----------
+    an : sim.layout.LayoutAnalysis
+    path : str or Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 2, figsize=(12, 9.5))
+    faces = ("side −y", "side +y", "end +x", "end −x", "top")
+    layout = {"side −y": axes[0, 0], "side +y": axes[0, 1], "end +x": axes[1, 0], "end −x": axes[1, 1],
+              "top": axes[2, 0]}
+    axes[2, 1].set_visible(False)
+    cmap, norm = _count_cmap()
+    _count_colourbar(fig, [layout[f] for f in faces], shrink=0.6, pad=0.03)
+    c = np.minimum(an.count, 3)
+    for face in faces:
+        ax = layout[face]
+        _face_panel(ax, an, face, c, cmap=cmap, norm=norm)
+        share = an.coverage_by_face.get(face)
+        ax.set_title(f"{face}: " + (f"{100 * share:.1f} % covered" if share is not None else "no surface"),
+                     fontsize=10)
+    fig.suptitle(f"{an.rig.name} around the {an.vehicle.name}: coverage by face, {an.range_m[0]:g}–"
+                 f"{an.range_m[1]:g} m (total {100 * an.coverage:.1f} %)")
+    return _save(fig, path)
+
+
+def sensor_coverage_views(an, path) -> Path:
+    """Per sensor, the vehicle's surface in that sensor's IR image (pixels, v downwards).
+
+    What it sees in range is coloured by depth z (its frame, m; one colour bar for all), what it
+    sees outside the working range is grey. Each panel is titled with the sensor, its median depth
+    and the share of its readings in range (``an.sensors``).
+
+    Parameters
+    ----------
+    an : sim.layout.LayoutAnalysis
+    path : str or Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    rig, vg = an.rig, an.vehicle
+    names = list(rig.names)
+    ncol = min(3, max(len(names), 1))
+    nrow = max(1, -(-len(names) // ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.9 * nrow), squeeze=False)
+    near, far = an.range_m
+    norm = Normalize(near, far)
+    cmap = plt.get_cmap("viridis_r")
+    used = axes.ravel()[:len(names)]
+    for ax in axes.ravel()[len(names):]:
+        ax.set_visible(False)
+    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=list(used), shrink=0.8, pad=0.02)
+    cb.set_label("depth z (m), in range")
+    for ax, name in zip(used, names):
+        k = rig.kinect(name).ir
+        v = an.views[name]
+        ax.set_xlim(0, k.width)
+        ax.set_ylim(k.height, 0)
+        ax.set_aspect("equal")
+        ax.set_facecolor("0.97")
+        ax.tick_params(labelsize=7)
+        r = an.sensors.get(name)
+        if r is not None and np.isfinite(r.z_median_m):
+            head = f"{name}: median z {r.z_median_m:.2f} m, {100 * r.in_range_share:.0f} % in range"
+        else:
+            head = f"{name}: sees nothing of the {vg.name}"
+        ax.set_title(head, fontsize=9)
+        if not v.seen.any():
+            ax.text(k.width / 2, k.height / 2, "nothing seen", ha="center", va="center", color="0.4")
+            continue
+        idx = np.nonzero(v.seen)[0]
+        pc = transform_points(invert_T(rig.T_world_sensor(name)), vg.points[idx])
+        uv = k.project(pc)
+        z = pc[:, 2]
+        order = np.argsort(-z)                               # far first, near on top
+        idx, uv, z = idx[order], uv[order], z[order]
+        # a sample covers about fx·spacing/z pixels of the image
+        s = _dot_size(ax, 1.6 * k.fx * vg.spacing_m / np.maximum(z, 1e-3), lo=0.3, hi=40.0)
+        inr = v.in_range[idx]
+        if (~inr).any():
+            ax.scatter(uv[~inr, 0], uv[~inr, 1], c=OUT_OF_RANGE_COLOUR, s=s[~inr], marker="s", linewidths=0)
+        if inr.any():
+            ax.scatter(uv[inr, 0], uv[inr, 1], c=z[inr], cmap=cmap, norm=norm, s=s[inr], marker="s", linewidths=0)
+    fig.legend(handles=[plt.Line2D([], [], marker="s", lw=0, color=OUT_OF_RANGE_COLOUR,
+                                   label=f"seen outside {near:g}–{far:g} m")],
+               loc="lower center", fontsize=9, frameon=False)
+    fig.suptitle(f"{rig.name} around the {vg.name}: what each sensor sees (IR image, px)")
+    return _save(fig, path)
+
+
+def noise_map(an, path) -> Path:
+    """The near side (``side −y``) and the two ends coloured by the predicted depth noise σ(z)
+    (mm) of the best sensor that sees each part in range; unseen parts grey.
+
+    Parameters
+    ----------
+    an : sim.layout.LayoutAnalysis
+    path : str or Path
+        PNG to write.
+
+    Returns
+    -------
+    Path
+    """
+    plt = _pyplot()
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    vg = an.vehicle
+    sig_mm = np.asarray(an.sigma_z_m, dtype=np.float64) * 1e3
+    seen = np.isfinite(sig_mm)
+    fig = plt.figure(figsize=(13, 7.5))
+    gs = fig.add_gridspec(2, 2, height_ratios=(1.0, 1.1))
+    axes = {"side −y": fig.add_subplot(gs[0, :]), "end +x": fig.add_subplot(gs[1, 0]),
+            "end −x": fig.add_subplot(gs[1, 1])}
+    if seen.any():
+        lo, hi = np.percentile(sig_mm[seen], [1, 99])
+        if hi - lo < 1e-6:
+            lo, hi = lo - 0.5, hi + 0.5
+    else:
+        lo, hi = 0.0, 1.0
+    norm = Normalize(lo, hi)
+    cmap = plt.get_cmap("magma_r").with_extremes(bad=UNSEEN_COLOUR)
+    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=list(axes.values()), shrink=0.75, pad=0.02,
+                      extend="both")
+    cb.set_label("σ(z) of the best sensor (mm)")
+    for face, ax in axes.items():
+        m = vg.face == FACES.index(face)
+        ms = m & seen
+        med = f", median σ(z) {np.median(sig_mm[ms]):.1f} mm" if ms.any() else ", unseen"
+        _face_panel(ax, an, face, sig_mm, cmap=cmap, norm=norm, plotnonfinite=True)
+        ax.set_title(f"{face}{med}", fontsize=10)
+    fig.legend(handles=[plt.Line2D([], [], marker="s", lw=0, color=UNSEEN_COLOUR, label="unseen in range")],
+               loc="lower center", fontsize=9, frameon=False)
+    fig.suptitle(f"{an.rig.name} around the {vg.name}: predicted depth noise σ(z), {an.range_m[0]:g}–"
+                 f"{an.range_m[1]:g} m")
+    return _save(fig, path)

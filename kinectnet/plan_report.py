@@ -1,0 +1,185 @@
+"""The planner's report: a layout's analysis (and its predicted errors) as text, JSON and pictures,
+and a search's outcome with the layout it found.
+
+Everything printed is also in ``report.md`` beside the PNGs and ``plan.json`` (the same figures
+as numbers). A plan folder is written whole or not at all (files atomically, the folder created
+first), so an interrupted run leaves what it finished.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from calib.atomic import atomic_write_text, ensure_writable_dir
+from sim.layout import LayoutAnalysis
+
+__all__ = ["format_analysis", "format_prediction", "format_search", "write_plan", "write_search"]
+
+
+def _pair_overlap(an: LayoutAnalysis, a: str, b: str):
+    return an.overlaps[(a, b)] if (a, b) in an.overlaps else an.overlaps[(b, a)]
+
+
+def format_analysis(an: LayoutAnalysis) -> str:
+    """The analysis as Markdown-friendly text: coverage, ranges, overlaps, pairs, interference."""
+    vg, near, far = an.vehicle, *an.range_m
+    lo, hi = an.overlap_wanted_m
+    L = [f"## Layout '{an.rig.name}' around the {vg.name}",
+         "",
+         f"Vehicle: {vg.length_m * 1e3:.0f} × {vg.width_m * 1e3:.0f} × {vg.height_m * 1e3:.0f} mm (length × width × "
+         f"height); {vg.total_area_m2:.1f} m² of surface that can return depth, {len(vg)} samples "
+         f"{vg.spacing_m * 100:.0f} cm apart. Working range {near:g}–{far:g} m.",
+         "",
+         f"**Coverage: {100 * an.coverage:.1f} %** of the surface is seen within range by at least one sensor. "
+         "By face:",
+         "",
+         "| face | seen |", "|---|---|"]
+    L += [f"| {f} | {100 * v:.1f} % |" for f, v in an.coverage_by_face.items()]
+    A = vg.area_m2
+    counts = [float(A[an.count == k].sum() / A.sum()) for k in range(4)] + [float(A[an.count >= 4].sum() / A.sum())]
+    L += ["", "Seen by 0 / 1 / 2 / 3 / ≥ 4 sensors: " + " / ".join(f"{100 * c:.1f} %" for c in counts) + ".", "",
+          "**Sensors** (depth z along each optical axis; median and share by depth pixels):", "",
+          "| sensor | position (m) | nearest | median | farthest | readings in range | surface seen in range | only it sees | median σ(z) |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for n, r in an.sensors.items():
+        pos = ", ".join(f"{v:.2f}" for v in r.position_m)
+        L.append(f"| {n} | ({pos}) | {r.z_min_m:.2f} m | {r.z_median_m:.2f} m | {r.z_max_m:.2f} m | "
+                 f"{100 * r.in_range_share:.0f} % | {r.area_in_range_m2:.2f} m² ({100 * r.coverage:.1f} %) | "
+                 f"{r.only_here_m2:.2f} m² | {r.sigma_z_median_mm:.1f} mm |")
+    L += ["", f"**Overlaps** between neighbours (surface both see within range; size = its extent along its "
+              f"longest horizontal direction; wanted {lo:g}–{hi:g} m) and where the board can stand:", "",
+          "| pair | overlap size | area | board positions | calibratable | calibrated |", "|---|---|---|---|---|---|"]
+    tree = {frozenset(p) for p in an.calibration_pairs}
+    for (a, b) in an.neighbour_pairs:
+        o, bp = an.overlaps[(a, b)], an.boards[(a, b)]
+        ok = "yes" if bp.calibratable else f"no: {bp.why_not}"
+        mark = ("yes" + ("" if lo <= o.size_m <= hi else " (size outside the wanted band)")) \
+            if frozenset((a, b)) in tree else ""
+        L.append(f"| ({a}, {b}) | {o.size_m:.2f} m | {o.area_m2:.2f} m² | {len(bp.centres)} of {bp.tried} | {ok} | {mark} |")
+    L += ["", "Calibration tree from the reference " + an.rig.reference + ": "
+          + (", ".join(f"({a}, {b})" for a, b in an.calibration_pairs) or "none")
+          + (f"; **not linked: {an.unlinked}**" if an.unlinked else "") + ".", ""]
+    shares = sorted(((v, k) for k, v in an.lit_share.items() if v > 0), reverse=True)
+    L += ["**Interference**: share of what one sensor measures that another's projector lights "
+          f"(pairs ≥ 1 % must not project together):", "",
+          ", ".join(f"{b} on {a} {100 * v:.0f} %" for v, (a, b) in shares[:12]) or "none", "",
+          "Interfering pairs: " + (", ".join(f"({a}, {b})" for a, b in an.interference_pairs) or "none")
+          + ". Time slots: " + " then ".join("[" + ", ".join(s) + "]" for s in an.slots) + ".", ""]
+    sig = an.sigma_z_m[np.isfinite(an.sigma_z_m)]
+    if len(sig):
+        L.append(f"Depth noise σ(z) of the best sensor on each seen point: median {np.median(sig) * 1e3:.1f} mm, "
+                 f"90 % below {np.quantile(sig, 0.9) * 1e3:.1f} mm.")
+    if an.problems:
+        L += ["", "**Problems:**", ""] + [f"- {p}" for p in an.problems]
+    return "\n".join(L) + "\n"
+
+
+def format_prediction(pred) -> str:
+    """Predicted errors (``kinectnet.layout_prediction.PredictedErrors``) as a table."""
+    how = ("true sensor poses (the sensors' part alone)" if pred.link_sigma is None else
+           f"a calibration error of {pred.link_sigma.translation_mm:g} mm and {pred.link_sigma.rotation_deg:g}° "
+           f"(1σ) per calibrated pair")
+    L = [f"**Predicted measurement errors** ({pred.trials} trials of the σ(z) scan; {how}):", "",
+         "| dimension | truth | RMS error | mean (bias) | spread (1σ) | failed |", "|---|---|---|---|---|---|"]
+    for q in pred.quantities.values():
+        fail = f"{q.failed}: {q.why_failed}" if q.failed else "0"
+        L.append(f"| {q.name} | {q.truth_mm:.0f} mm | {q.rms_mm:.1f} mm ({q.rms_percent:.2f} %) | {q.mean_mm:+.1f} mm | "
+                 f"{q.sd_mm:.1f} mm | {fail} |")
+    return "\n".join(L) + "\n"
+
+
+def format_search(result, analysis: LayoutAnalysis | None = None, baseline: LayoutAnalysis | None = None,
+                  confirmed=None, confirmed_baseline=None) -> str:
+    """A search's outcome: the constraints, the winner and why the runner-up lost, and against
+    a baseline layout (the paper's) when given."""
+    c = result.problem.constraints
+    b = result.best
+    L = [f"## Layout search: {c.sensors} sensors around the {result.problem.vehicle}", "",
+         f"Constraints: mounted at {c.mount_height_m[0]:g}–{c.mount_height_m[1]:g} m, pitch {c.pitch_deg[0]:g}…"
+         f"{c.pitch_deg[1]:g}°, on the floor x {c.floor_area_m[0]:g}…{c.floor_area_m[1]:g}, y {c.floor_area_m[2]:g}…"
+         f"{c.floor_area_m[3]:g} m, depth {c.range_m[0]:g}–{c.range_m[1]:g} m, calibrated overlaps "
+         f"{c.overlap_m[0]:g}–{c.overlap_m[1]:g} m.", "",
+         f"{result.evaluated} layouts evaluated in {result.seconds:.1f} s "
+         f"({result.evaluated / max(result.seconds, 1e-9):.1f} per second); best coverage per generation: "
+         + ", ".join("–" if not np.isfinite(v) else f"{100 * v:.1f} %" for v in result.generations) + ".", ""]
+    if b.feasible:
+        L.append(f"**Best: candidate {b.index}, coverage {100 * b.coverage:.2f} %**, every constraint met.")
+    else:
+        L.append(f"**No layout met every constraint.** The nearest, candidate {b.index} "
+                 f"(coverage {100 * b.coverage:.2f} %), breaks: " + "; ".join(b.violations))
+    L += ["", "| sensor | position (m) | yaw | pitch |", "|---|---|---|---|"]
+    for m in result.mounts():
+        L.append(f"| {m.name} | ({', '.join(f'{v:.2f}' for v in m.position_m)}) | {m.yaw_deg:.1f}° | {m.pitch_deg:.1f}° |")
+    L += ["", "Calibrated pairs and their overlaps: "
+          + ", ".join(f"({a}, {bb}) {s:.2f} m" for a, bb, s in b.tree_overlaps_m)
+          + ". Time slots: " + " then ".join("[" + ", ".join(s) + "]" for s in b.slots) + ".", "",
+          f"Runner-up: {result.why_runner_up_lost()}.", ""]
+    if baseline is not None:
+        L.append(f"Against the layout '{baseline.rig.name}': its coverage is {100 * baseline.coverage:.2f} % "
+                 f"(analysed with the same samples).")
+    if confirmed is not None:
+        L += ["", "**Confirmed by the full simulation** (dot pattern, correlation, noise; each sensor alone): "
+              f"{100 * confirmed.coverage:.1f} % of the surface got depth within range"
+              + (f", against {100 * confirmed_baseline.coverage:.1f} % for '{baseline.rig.name}'"
+                 if confirmed_baseline is not None and baseline is not None else "")
+              + ". Measured from its scan: "
+              + ", ".join(f"{q} {v:.1f} mm ({confirmed.errors_mm[q]:+.1f})" for q, v in confirmed.measured_mm.items()
+                          if np.isfinite(v))
+              + ("; " + "; ".join(confirmed.notes) if confirmed.notes else "") + "."]
+    return "\n".join(L) + "\n"
+
+
+def _figures(an: LayoutAnalysis, out: Path) -> list[Path]:
+    from kinectnet import plan_figures as pf
+    return [pf.layout_from_above(an, out / "layout_from_above.png"),
+            pf.coverage_views(an, out / "coverage_views.png"),
+            pf.sensor_coverage_views(an, out / "sensor_views.png"),
+            pf.noise_map(an, out / "noise_map.png")]
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True) -> dict:
+    """Write ``plan.json``, ``report.md`` and (``figures``) the PNGs into folder ``out``;
+    returns {what: path}."""
+    out = ensure_writable_dir(Path(out))
+    paths = {}
+    text = format_analysis(an) + ("\n" + format_prediction(prediction) if prediction is not None else "")
+    if figures:
+        pics = _figures(an, out)
+        text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
+        paths.update({p.stem: p for p in pics})
+    summary = {"analysis": an.summary(), "prediction": None if prediction is None else prediction.summary()}
+    paths["plan.json"] = atomic_write_text(out / "plan.json", json.dumps(summary, indent=2, default=_json_default))
+    paths["report.md"] = atomic_write_text(out / "report.md", text)
+    return paths
+
+
+def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool = True) -> dict:
+    """Write the search's outcome into ``out``: ``layout.yaml`` (mounts), ``rig.yaml`` (the full
+    rig file, nominal Kinects), ``search.json`` (every candidate ranked), ``report.md`` and the
+    best layout's pictures."""
+    from calib.rig_yaml import save_rig
+    from scenes.layout_file import save_layout
+    out = ensure_writable_dir(Path(out))
+    paths = {"layout.yaml": save_layout(out / "layout.yaml", analysis.rig),
+             "rig.yaml": save_rig(analysis.rig, out / "rig.yaml") or out / "rig.yaml"}
+    if figures:
+        pics = _figures(analysis, out)
+        text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
+        paths.update({p.stem: p for p in pics})
+    ranked = [{"index": r.index, "coverage": r.coverage, "feasible": r.feasible, "penalty": r.penalty,
+               "violations": list(r.violations), "genes": [list(g) for g in r.genes]} for r in result.ranked]
+    paths["search.json"] = atomic_write_text(out / "search.json", json.dumps(
+        {"evaluated": result.evaluated, "seconds": result.seconds, "generations": result.generations,
+         "best_analysis": analysis.summary(), "ranked": ranked}, indent=2, default=_json_default))
+    paths["report.md"] = atomic_write_text(out / "report.md", text)
+    return paths

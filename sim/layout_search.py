@@ -1,0 +1,444 @@
+"""Searching sensor layouts: given a vehicle, a sensor budget and the constraints, the layout with
+the best coverage that meets them all.
+
+Each sensor of a candidate stands on a contour around the vehicle — its footprint's bounding
+rectangle grown by a standoff, with rounded corners — and looks at the vehicle: its optical axis
+is the contour's inward normal turned by an aim offset. So a sensor is five numbers: where along
+the contour (0–1), the standoff (m), the aim offset (degrees), the mounting height (m) and the
+pitch (degrees), each inside the constraints' bounds. The search is an evolution strategy: a
+random first generation, then per generation the best quarter kept and the rest replaced by
+mutated copies of tournament winners. It is deterministic for a seed: candidates are drawn by
+one generator in the driver, and each evaluation (:func:`evaluate_candidate`) is a pure function
+of the problem and the candidate, so evaluating a generation serially or on a Dask cluster gives
+the same results, hence the same search.
+
+Ranking: layouts that meet every constraint first, by coverage (share of the vehicle's surface
+seen within range); then the others by how far they are off the constraints (the sum of each
+violation's size: metres of overlap or range missed, 1 per unlinked sensor), then coverage; ties
+by candidate index.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib.errors import KinectnetError
+from scenes.layout_file import SensorMount, rig_from_mounts
+from sim.layout import (OVERLAP_WANTED_M, SAMPLE_SPACING_M, WORKING_RANGE_M, LayoutAnalysis, LayoutError,
+                        VehicleGeometry, analyse_layout, vehicle_geometry)
+
+__all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
+           "layout_violations", "evaluate_candidate", "serial_evaluator", "search_layouts", "mounts_on_contour"]
+
+#: Surface sample spacing for the search's evaluations (m): coarser than an analysis's.
+SEARCH_SPACING_M = 0.05
+#: Every sensor must see at least this much of the vehicle within range (m²) to earn its place.
+MIN_SENSOR_AREA_M2 = 0.1
+
+
+@dataclass(frozen=True)
+class SearchConstraints:
+    """What a layout must satisfy.
+
+    Parameters
+    ----------
+    sensors : int
+        The budget: how many Kinects (≥ 2: a network needs a pair).
+    mount_height_m : (float, float)
+        Lowest and highest mounting height of the IR camera above the floor (m).
+    pitch_deg : (float, float)
+        Range of the optical axis's elevation (degrees; (0, 0): parallel to the floor, §4.1).
+    floor_area_m : (float, float, float, float)
+        Where sensors may stand: x_min, x_max, y_min, y_max in the world (m).
+    range_m : (float, float)
+        Working range of depth z (m): no part of the vehicle nearer, coverage counted within.
+    overlap_m : (float, float)
+        Size wanted of the overlap of every calibrated pair (m).
+    standoff_m : (float, float) or None
+        Distance of the contour from the vehicle's footprint (m); None: from the near end of the
+        range to two thirds of its far end.
+    aim_deg : float
+        Largest aim offset from the contour's inward normal (degrees).
+
+    Raises
+    ------
+    LayoutError
+        An empty or too small budget, or a bound whose low end exceeds its high end.
+    """
+
+    sensors: int
+    mount_height_m: tuple = (1.0, 1.0)
+    pitch_deg: tuple = (0.0, 0.0)
+    floor_area_m: tuple = (-6.0, 6.0, -4.0, 0.0)
+    range_m: tuple = WORKING_RANGE_M
+    overlap_m: tuple = OVERLAP_WANTED_M
+    standoff_m: tuple | None = None
+    aim_deg: float = 70.0
+
+    def __post_init__(self):
+        if not isinstance(self.sensors, (int, np.integer)) or self.sensors < 2:
+            raise LayoutError(f"sensor budget: expected at least 2 sensors (a network calibrates pairs), found "
+                              f"{self.sensors!r}" + (": an empty budget places nothing" if self.sensors == 0 else ""))
+        for name, lo_hi in (("mount_height_m", self.mount_height_m), ("pitch_deg", self.pitch_deg),
+                            ("range_m", self.range_m), ("overlap_m", self.overlap_m)):
+            if len(lo_hi) != 2 or not lo_hi[0] <= lo_hi[1]:
+                raise LayoutError(f"{name}: expected (low, high) with low ≤ high, found {tuple(lo_hi)}")
+        if not self.range_m[0] > 0:
+            raise LayoutError(f"range_m: expected a positive near limit, found {self.range_m[0]}")
+        x0, x1, y0, y1 = self.floor_area_m
+        if not (x0 < x1 and y0 < y1):
+            raise LayoutError(f"floor_area_m: expected x_min < x_max and y_min < y_max, found {tuple(self.floor_area_m)}")
+        if self.mount_height_m[0] <= 0:
+            raise LayoutError(f"mount_height_m: expected heights above the floor (> 0 m), found {self.mount_height_m}")
+        if self.standoff_m is not None and not (0 < self.standoff_m[0] <= self.standoff_m[1]):
+            raise LayoutError(f"standoff_m: expected 0 < low ≤ high, found {tuple(self.standoff_m)}")
+
+    @property
+    def standoff(self) -> tuple:
+        return self.standoff_m or (self.range_m[0], 2.0 * self.range_m[1] / 3.0)
+
+
+_GEOMETRY: dict = {}
+
+
+@dataclass(frozen=True)
+class SearchProblem:
+    """A vehicle and constraints; the geometry is built once per process (a Dask worker builds
+    its own from the vehicle's name or mesh path)."""
+
+    vehicle: str
+    constraints: SearchConstraints
+    spacing_m: float = SEARCH_SPACING_M
+
+    def geometry(self) -> VehicleGeometry:
+        key = (self.vehicle, self.spacing_m)
+        if key not in _GEOMETRY:
+            _GEOMETRY.clear()
+            _GEOMETRY[key] = vehicle_geometry(self.vehicle, self.spacing_m)
+        return _GEOMETRY[key]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One layout: per sensor (contour position 0–1, standoff m, aim offset °, height m, pitch °)."""
+
+    index: int
+    genes: tuple
+
+    def mounts(self, vg: VehicleGeometry) -> list[SensorMount]:
+        return mounts_on_contour(vg, np.asarray(self.genes, dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class CandidateResult:
+    """What an evaluation found; small, so that it travels back from a worker."""
+
+    index: int
+    genes: tuple
+    coverage: float
+    violations: tuple
+    tree_overlaps_m: tuple          # ((a, b, size_m), ...) of the calibrated pairs
+    slots: tuple
+    coverage_by_face: tuple         # ((face, share), ...)
+    penalty: float = 0.0            # how far off the constraints, summed (0: meets them all)
+
+    @property
+    def feasible(self) -> bool:
+        return not self.violations
+
+    @property
+    def rank_key(self) -> tuple:
+        return (not self.feasible, round(self.penalty, 9), -round(self.coverage, 12), self.index)
+
+
+def _contour(vg: VehicleGeometry, s: float, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Point (2,) at fraction ``s`` along the footprint's bounding rectangle grown by ``d``
+    (rounded corners), from the middle of its +y side, and the inward unit normal there."""
+    lo, hi = vg.footprint_xy.min(0), vg.footprint_xy.max(0)
+    w, h = hi - lo
+    c = (lo + hi) / 2
+    arc = 0.5 * np.pi * d
+    # segments in order: +y side (right half, from the middle going +x), corner, +x end, corner,
+    # −y side, corner, −x end, corner, +y side (left half)
+    segs = [("line", (c[0], hi[1] + d), (1, 0), w / 2), ("arc", (hi[0], hi[1]), 90.0, arc),
+            ("line", (hi[0] + d, hi[1]), (0, -1), h), ("arc", (hi[0], lo[1]), 0.0, arc),
+            ("line", (hi[0], lo[1] - d), (-1, 0), w), ("arc", (lo[0], lo[1]), -90.0, arc),
+            ("line", (lo[0] - d, lo[1]), (0, 1), h), ("arc", (lo[0], hi[1]), -180.0, arc),
+            ("line", (lo[0], hi[1] + d), (1, 0), w / 2)]
+    total = sum(sg[3] for sg in segs)
+    t = (s % 1.0) * total
+    for i, (kind, a, b, length) in enumerate(segs):
+        if t <= length or i == len(segs) - 1:
+            if kind == "line":
+                p = np.asarray(a, dtype=np.float64) + np.asarray(b, dtype=np.float64) * min(t, length)
+                dirn = np.asarray(b, dtype=np.float64)
+                inward = np.array([dirn[1], -dirn[0]])      # the contour runs clockwise
+            else:
+                ang = np.radians(b - 90.0 * min(t, length) / max(length, 1e-12))
+                out = np.array([np.cos(ang), np.sin(ang)])
+                p = np.asarray(a, dtype=np.float64) + d * out
+                inward = -out
+            return p, inward
+        t -= length
+    raise AssertionError("unreachable")
+
+
+def mounts_on_contour(vg: VehicleGeometry, genes: np.ndarray) -> list[SensorMount]:
+    """Mounts from genes (S, 5), named K0… in order along the contour."""
+    order = np.argsort(genes[:, 0] % 1.0, kind="stable")
+    out = []
+    for i, g in enumerate(genes[order]):
+        s, d, aim, h, pitch = (float(v) for v in g)
+        p, inward = _contour(vg, s, d)
+        a = np.radians(aim)
+        fwd = np.array([np.cos(a) * inward[0] - np.sin(a) * inward[1], np.sin(a) * inward[0] + np.cos(a) * inward[1]])
+        yaw = float(np.degrees(np.arctan2(-fwd[0], fwd[1])))
+        out.append(SensorMount(f"K{i}", (float(p[0]), float(p[1]), h), yaw, pitch))
+    return out
+
+
+def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[str, float]]:
+    """The constraints ``an``'s layout breaks, each as (message naming the sensors, how far it
+    is off: metres, m², or 1 per unlinked sensor); empty: it meets all."""
+    out = []
+    x0, x1, y0, y1 = c.floor_area_m
+    tol = 1e-9
+    for n in an.rig.names:
+        T = an.rig.T_world_sensor(n)
+        p = T[:3, 3]
+        off = max(x0 - p[0], p[0] - x1, y0 - p[1], p[1] - y1, 0.0)
+        if off > tol:
+            out.append((f"{n} at ({p[0]:.2f}, {p[1]:.2f}) m stands outside the floor area x {x0:g}…{x1:g}, "
+                        f"y {y0:g}…{y1:g} m", off))
+        off = max(c.mount_height_m[0] - p[2], p[2] - c.mount_height_m[1], 0.0)
+        if off > tol:
+            out.append((f"{n} is mounted at {p[2]:.2f} m, outside {c.mount_height_m[0]:g}–{c.mount_height_m[1]:g} m", off))
+        pitch = float(np.degrees(np.arcsin(np.clip(T[2, 2], -1, 1))))
+        off = max(c.pitch_deg[0] - pitch, pitch - c.pitch_deg[1], 0.0)
+        if off > 1e-6:
+            out.append((f"{n} is pitched {pitch:.1f}°, outside {c.pitch_deg[0]:g}…{c.pitch_deg[1]:g}°", off / 10.0))
+        r = an.sensors[n]
+        if np.isfinite(r.z_min_m) and r.z_min_m < c.range_m[0]:
+            out.append((f"{n} sees the {an.vehicle.name} at {r.z_min_m:.2f} m, nearer than {c.range_m[0]:g} m",
+                        c.range_m[0] - r.z_min_m))
+        if r.area_in_range_m2 < MIN_SENSOR_AREA_M2:
+            out.append((f"{n} sees {r.area_in_range_m2:.2f} m² of the {an.vehicle.name} within "
+                        f"{c.range_m[0]:g}–{c.range_m[1]:g} m (needs {MIN_SENSOR_AREA_M2:g} m² to earn its place)",
+                        MIN_SENSOR_AREA_M2 - r.area_in_range_m2))
+    for n in an.unlinked:
+        out.append((f"{n} is linked to the reference {an.rig.reference} by no calibratable pair", 1.0))
+    for a, b in an.calibration_pairs:
+        key = (a, b) if (a, b) in an.overlaps else (b, a)
+        size = an.overlaps[key].size_m
+        off = max(c.overlap_m[0] - size, size - c.overlap_m[1], 0.0)
+        if off > 0:
+            out.append((f"pair ({key[0]}, {key[1]}) overlaps by {size:.2f} m, outside {c.overlap_m[0]:g}–"
+                        f"{c.overlap_m[1]:g} m", off))
+    return out
+
+
+def evaluate_candidate(problem: SearchProblem, cand: Candidate) -> CandidateResult:
+    """Analyse one candidate layout and check it against the constraints (pure: the same
+    problem and candidate give the same result in any process)."""
+    vg = problem.geometry()
+    c = problem.constraints
+    mounts = cand.mounts(vg)
+    rig = rig_from_mounts(mounts, mounts[len(mounts) // 2].name, name=f"candidate {cand.index}")
+    try:
+        an = analyse_layout(rig, vg, c.range_m, c.overlap_m)
+    except LayoutError as e:
+        return CandidateResult(cand.index, cand.genes, 0.0, (str(e),), (), (), (), 10.0)
+    tree = tuple((a, b, an.overlaps[(a, b) if (a, b) in an.overlaps else (b, a)].size_m)
+                 for a, b in an.calibration_pairs)
+    v = layout_violations(an, c)
+    return CandidateResult(cand.index, cand.genes, an.coverage, tuple(m for m, _ in v), tree,
+                           tuple(tuple(s) for s in an.slots), tuple(an.coverage_by_face.items()),
+                           float(sum(x for _, x in v)))
+
+
+def serial_evaluator(problem: SearchProblem):
+    """An evaluator that runs the candidates one after another in this process."""
+    def evaluate(cands, progress=None):
+        out = []
+        for c in cands:
+            out.append(evaluate_candidate(problem, c))
+            if progress is not None:
+                progress(1)
+        return out
+    return evaluate
+
+
+@dataclass
+class SearchResult:
+    """The search's outcome: every evaluated candidate, ranked."""
+
+    problem: SearchProblem
+    ranked: list                      # CandidateResult, best first
+    generations: list = field(default_factory=list)   # best coverage (feasible) per generation
+    evaluated: int = 0
+    seconds: float = 0.0
+
+    @property
+    def best(self) -> CandidateResult:
+        return self.ranked[0]
+
+    @property
+    def runner_up(self) -> CandidateResult | None:
+        return self.ranked[1] if len(self.ranked) > 1 else None
+
+    def why_runner_up_lost(self) -> str:
+        b, r = self.best, self.runner_up
+        if r is None:
+            return "there was no runner-up (one candidate)"
+        if not b.feasible:
+            return "no candidate met every constraint"
+        if not r.feasible:
+            return f"it breaks {len(r.violations)} constraint(s): " + "; ".join(r.violations)
+        faces = dict(b.coverage_by_face)
+        worse = sorted(((faces.get(f, 0.0) - s, f) for f, s in r.coverage_by_face), reverse=True)
+        detail = ", ".join(f"{f} {100 * (faces.get(f, 0.0) - d):.1f} % against {100 * faces.get(f, 0.0):.1f} %"
+                           for d, f in worse[:2] if d > 0)
+        return (f"it meets every constraint but covers {100 * r.coverage:.2f} % of the surface against "
+                f"{100 * b.coverage:.2f} %" + (f" (less of: {detail})" if detail else ""))
+
+    def mounts(self, result: CandidateResult | None = None) -> list[SensorMount]:
+        r = result or self.best
+        return mounts_on_contour(self.problem.geometry(), np.asarray(r.genes, dtype=np.float64))
+
+
+def _bounds(problem: SearchProblem) -> np.ndarray:
+    c = problem.constraints
+    return np.array([[0.0, 1.0], list(c.standoff), [-c.aim_deg, c.aim_deg], list(c.mount_height_m),
+                     list(c.pitch_deg)], dtype=np.float64)
+
+
+def _in_area(problem: SearchProblem, vg: VehicleGeometry, g: np.ndarray) -> bool:
+    x0, x1, y0, y1 = problem.constraints.floor_area_m
+    p, _ = _contour(vg, g[0], g[1])
+    return x0 <= p[0] <= x1 and y0 <= p[1] <= y1
+
+
+def _random_sensor(problem, vg, B, rng, tries: int = 200) -> np.ndarray:
+    g = rng.uniform(B[:, 0], B[:, 1])
+    for _ in range(tries):
+        if _in_area(problem, vg, g):
+            break
+        g = rng.uniform(B[:, 0], B[:, 1])
+    return g
+
+
+def _reachable_arc(problem, vg, d: float, steps: int = 720) -> tuple[float, float]:
+    """The longest run of contour positions (start, length, as fractions) at standoff ``d``
+    that lie inside the floor area; (0, 0) when none does."""
+    s = (np.arange(steps) + 0.5) / steps
+    ok = np.array([_in_area(problem, vg, np.array([v, d, 0, 0, 0])) for v in s])
+    if not ok.any():
+        return 0.0, 0.0
+    if ok.all():
+        return 0.0, 1.0
+    start = int(np.argmin(ok))                # a position outside: runs do not wrap past it
+    ok, s = np.roll(ok, -start), np.roll(s, -start)
+    best, run, best_end = 0, 0, 0
+    for i, v in enumerate(ok):
+        run = run + 1 if v else 0
+        if run > best:
+            best, best_end = run, i
+    return float(s[best_end - best + 1] - 0.5 / steps), best / steps
+
+
+def _spread(problem, vg, B, n: int, rng) -> np.ndarray:
+    d = rng.uniform(B[1, 0], B[1, 1])
+    start, length = _reachable_arc(problem, vg, d)
+    if length == 0:
+        return np.array([_random_sensor(problem, vg, B, rng) for _ in range(n)])
+    g = np.empty((n, 5))
+    for i in range(n):
+        g[i] = rng.uniform(B[:, 0], B[:, 1])
+        g[i, 0] = (start + length * (i + 0.5 + rng.uniform(-0.25, 0.25)) / n) % 1.0
+        g[i, 1] = d
+        g[i, 2] = rng.uniform(-0.3, 0.3) * (B[2, 1] - B[2, 0]) / 2
+    return g
+
+
+def _mutate(problem, vg, genes: np.ndarray, B, rng) -> np.ndarray:
+    g = genes.copy()
+    step = np.array([0.025, 0.15, 8.0, 0.1, 3.0]) * np.minimum(1.0, (B[:, 1] - B[:, 0]) / np.array([1, 1, 1, 1, 1]))
+    # move about two sensors a little, now and then one anywhere
+    for i in range(len(g)):
+        if rng.random() < 0.05:
+            g[i] = _random_sensor(problem, vg, B, rng)
+            continue
+        if rng.random() > 2.0 / len(g):
+            continue
+        new = g[i] + rng.standard_normal(5) * step * rng.choice([0.3, 1.0])
+        new[0] %= 1.0
+        new[1:] = np.clip(new[1:], B[1:, 0], B[1:, 1])
+        if _in_area(problem, vg, new):
+            g[i] = new
+    return g
+
+
+def search_layouts(problem: SearchProblem, evaluate=None, population: int = 24, generations: int = 10,
+                   seed: int = 0, progress=None) -> SearchResult:
+    """Search layouts for ``problem`` (module docstring).
+
+    Parameters
+    ----------
+    evaluate : callable or None
+        ``evaluate(candidates, progress) -> results`` in the candidates' order (
+        :func:`serial_evaluator`, or ``kinectnet.plan_search.dask_evaluator``); None: serial.
+    population, generations : int
+        Candidates per generation and generations (the first is random): population ×
+        generations evaluations.
+    seed : int
+    progress : callable or None
+        Called with the number of candidates just evaluated (for a progress bar).
+    """
+    if population < 4 or generations < 1:
+        raise KinectnetError(f"search: expected a population ≥ 4 and ≥ 1 generation, found {population}, {generations}")
+    evaluate = evaluate or serial_evaluator(problem)
+    vg = problem.geometry()
+    B = _bounds(problem)
+    rng = np.random.default_rng(seed)
+    n = problem.constraints.sensors
+    t0 = time.perf_counter()
+    index = 0
+
+    def make(genes_list):
+        nonlocal index
+        out = []
+        for g in genes_list:
+            out.append(Candidate(index, tuple(tuple(float(v) for v in row) for row in g)))
+            index += 1
+        return out
+
+    # the first generation: half spread evenly along the contour's reachable arc (a budget spread
+    # over the floor one has), half at random
+    pop = [_spread(problem, vg, B, n, rng) for _ in range(population // 2)]
+    pop += [np.array([_random_sensor(problem, vg, B, rng) for _ in range(n)]) for _ in range(population - len(pop))]
+    results = evaluate(make(pop), progress)
+    everything = list(results)
+    history = []
+    for gen in range(1, generations + 1):
+        ranked = sorted(results, key=lambda r: r.rank_key)
+        history.append(max((r.coverage for r in everything if r.feasible), default=float("nan")))
+        if gen == generations:
+            break
+        elite = ranked[:max(1, population // 4)]
+        children = []
+        while len(children) < population - len(elite):
+            i, j = rng.integers(0, len(ranked), 2)
+            parent = ranked[min(i, j)]
+            children.append(_mutate(problem, vg, np.asarray(parent.genes), B, rng))
+        results = elite + evaluate(make(children), progress)
+        everything.extend(results[len(elite):])
+    ranked_all = sorted(everything, key=lambda r: r.rank_key)
+    # the runner-up is another layout, not the winner's twin from an elite copy
+    unique, seen = [], set()
+    for r in ranked_all:
+        if r.genes not in seen:
+            seen.add(r.genes)
+            unique.append(r)
+    return SearchResult(problem, unique, history, len(everything), time.perf_counter() - t0)
