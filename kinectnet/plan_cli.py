@@ -46,7 +46,7 @@ def add_plan_parser(sub, positive_int, positive_float) -> None:
                     metavar=("X_MIN", "X_MAX", "Y_MIN", "Y_MAX"),
                     help="search: floor area where sensors may stand, world m (default: -6 6 -4 0, the −y side "
                          "and beyond the ends)")
-    pl.add_argument("--population", type=positive_int, default=32, help="search: candidates per generation")
+    pl.add_argument("--population", type=positive_int, default=48, help="search: candidates per generation")
     pl.add_argument("--generations", type=positive_int, default=12, help="search: generations")
     g = pl.add_mutually_exclusive_group()
     g.add_argument("--workers", type=positive_int, default=2, help="search: local Dask cluster workers (default: 2)")
@@ -111,7 +111,7 @@ def _cmd_plan(args) -> int:
 def _cmd_plan_search(args) -> int:
     from calib.errors import KinectnetError
     from sim.layout import analyse_layout, vehicle_geometry
-    from sim.layout_search import SEARCH_SPACING_M, SearchConstraints, SearchProblem, search_layouts
+    from sim.layout_search import SEARCH_SPACING_M, SearchConstraints, SearchProblem, evaluations, search_layouts
     from scenes.layout_file import rig_from_mounts
     from kinectnet.plan_report import format_analysis, format_search, write_search
 
@@ -136,7 +136,7 @@ def _cmd_plan_search(args) -> int:
         where = args.scheduler or f"a local Dask cluster of {args.workers} workers"
         print(f"evaluating on {where}", file=sys.stderr)
         evaluate = dask_evaluator(client, problem)
-    bar = _progress(args.population * args.generations, "searching layouts")
+    bar = _progress(evaluations(args.population, args.generations), "searching layouts")
     try:
         result = search_layouts(problem, evaluate, args.population, args.generations, args.seed,
                                 progress=lambda n: bar.update(n))

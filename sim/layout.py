@@ -77,6 +77,14 @@ BOARD_MIN_LOW_EDGE_M = 0.05
 BOARD_HEIGHTS_M = (0.6, 0.9, 1.2, 1.5)
 BOARD_GRID_M = 0.1
 BOARD_MIN_POSITIONS = 3
+#: What the measurement needs (fusion.measure): each end seen on at least this share of its area;
+#: a wheel arch's lip (``ARCH_LIP_M`` beyond the tyre) seen face-on (ray within ``FACE_ON_DEG`` of
+#: the normal) on at least this share, front and rear on one side, for the wheelbase.
+MIN_END_SHARE = 0.10
+MIN_ARCH_SHARE = 0.5
+ARCH_LIP_M = 0.12
+FACE_ON_DEG = 45.0
+WHEEL_NAMES = ("front left", "front right", "rear left", "rear right")
 #: Faces of the vehicle by the direction of the surface normal in the vehicle's frame.
 FACES = ("side −y", "side +y", "end +x", "end −x", "top", "other")
 
@@ -112,6 +120,9 @@ class VehicleGeometry:
         Its lowest and highest world x (the ends).
     footprint_xy : ndarray (K, 2)
         Convex hull of the vehicle seen from above (closed polygon's vertices, world x, y).
+    wheel_centres_m : ndarray (4, 3) or None
+        A spec's wheel centres in the world (front left, front right, rear left, rear right);
+        None for a mesh file. ``wheel_radius_m`` their radius (NaN for a mesh).
     """
 
     name: str
@@ -127,6 +138,8 @@ class VehicleGeometry:
     x_range_m: tuple
     footprint_xy: np.ndarray
     spacing_m: float = SAMPLE_SPACING_M
+    wheel_centres_m: np.ndarray | None = None
+    wheel_radius_m: float = float("nan")
     _mscene: object = field(default=None, repr=False)
 
     def __len__(self) -> int:
@@ -228,7 +241,7 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
     from pathlib import Path
 
     from calib.errors import ModelError
-    from scenes.vehicles import VEHICLES, VehicleSpec, build_vehicle, load_vehicle_mesh
+    from scenes.vehicles import VEHICLES, VehicleSpec, build_vehicle, load_vehicle_mesh, vehicle_truth
 
     if not spacing_m > 0:
         raise LayoutError(f"surface sample spacing: expected a positive distance (m), found {spacing_m}")
@@ -276,8 +289,10 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
     # proud of the bumpers, outside the bumper-to-bumper length); a mesh's are its extents
     dims = (float(spec.height), float(spec.length), float(spec.width)) if spec is not None else \
         (float(hi[2]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+    wheels = vehicle_truth(spec, T).wheel_centres_world if spec is not None else None
     return VehicleGeometry(name, tuple(objects), P, N, W, _faces(N, T[:3, :3]), *dims, wheelbase,
-                           (float(lo[0]), float(hi[0])), Vall[hull.vertices, :2].copy(), spacing_m)
+                           (float(lo[0]), float(hi[0])), Vall[hull.vertices, :2].copy(), spacing_m, wheels,
+                           float(spec.wheel_radius) if spec is not None else float("nan"))
 
 
 # --------------------------------------------------------------------------- what each sensor sees
@@ -566,6 +581,8 @@ class LayoutAnalysis:
     coverage: float
     coverage_by_face: dict            # face → share of that face's area seen
     problems: list = field(default_factory=list)
+    arches_face_on: dict = field(default_factory=dict)   # wheel → share of its arch lip seen face-on
+    measurement_problems: list = field(default_factory=list)  # what the layout cannot measure, and why
 
     @property
     def neighbour_pairs(self) -> list[tuple[str, str]]:
@@ -589,6 +606,8 @@ class LayoutAnalysis:
             "slots": [list(s) for s in self.slots],
             "sigma_z_median_mm": float(np.nanmedian(self.sigma_z_m) * 1e3) if np.any(self.count) else float("nan"),
             "problems": list(self.problems),
+            "arches_face_on": dict(self.arches_face_on),
+            "measurement_problems": list(self.measurement_problems),
         }
 
 
@@ -608,6 +627,37 @@ def _weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[flo
         else:
             out.append(float(v[min(np.searchsorted(c, q * c[-1]), len(v) - 1)]))
     return out
+
+
+def _measurability(vg: VehicleGeometry, views: dict, by_face: dict) -> tuple[dict, list]:
+    """Whether the layout sees what the measurement needs (``fusion.measure``): both ends, and for
+    the wheelbase the front and rear wheel arches of one side face-on. Returns (wheel → share of
+    its arch lip seen face-on, problems in words)."""
+    problems = []
+    for end in ("end +x", "end −x"):
+        if by_face.get(end, 0.0) < MIN_END_SHARE:
+            problems.append(f"the length cannot be measured: the {end} is seen on {100 * by_face.get(end, 0.0):.0f} % "
+                            f"of its area (needs {100 * MIN_END_SHARE:.0f} %)")
+    arches = {}
+    if vg.wheel_centres_m is None:
+        return arches, problems
+    cos_on = np.cos(np.radians(FACE_ON_DEG))
+    face_on = np.zeros(len(vg), bool)
+    for v in views.values():
+        with np.errstate(invalid="ignore"):
+            face_on |= v.in_range & (np.cos(np.radians(v.incidence_deg)) >= cos_on)
+    sides = (vg.face == FACES.index("side −y")) | (vg.face == FACES.index("side +y"))
+    for name, c in zip(WHEEL_NAMES, vg.wheel_centres_m):
+        r = np.hypot(vg.points[:, 0] - c[0], vg.points[:, 2] - c[2])
+        lip = sides & (np.sign(vg.points[:, 1]) == np.sign(c[1])) & (r > vg.wheel_radius_m) \
+            & (r < vg.wheel_radius_m + ARCH_LIP_M)
+        arches[name] = float(vg.area_m2[lip & face_on].sum() / vg.area_m2[lip].sum()) if lip.any() else 0.0
+    ok = [s for s in ("left", "right") if arches[f"front {s}"] >= MIN_ARCH_SHARE and arches[f"rear {s}"] >= MIN_ARCH_SHARE]
+    if not ok:
+        problems.append("the wheelbase cannot be measured: no side has both wheel arches seen face-on (within "
+                        f"{FACE_ON_DEG:g}°, ≥ {100 * MIN_ARCH_SHARE:.0f} % of each arch's lip): "
+                        + ", ".join(f"{w} {100 * v:.0f} %" for w, v in arches.items()))
+    return arches, problems
 
 
 def _check_sensors_outside(rig: Rig, vg: VehicleGeometry) -> None:
@@ -735,12 +785,14 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
         if not (overlap_wanted_m[0] <= size <= overlap_wanted_m[1]):
             problems.append(f"pair ({key[0]}, {key[1]}) overlaps by {size:.2f} m, outside the wanted "
                             f"{overlap_wanted_m[0]:g}–{overlap_wanted_m[1]:g} m")
+    arches, measure_problems = _measurability(vg, views, by_face)
+    problems += measure_problems
     lit = _lit_share(rig, vg, views)
     inter = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
              if max(lit[(a, b)], lit[(b, a)]) >= INTERFERENCE_SHARE]
     return LayoutAnalysis(rig, vg, tuple(range_m), tuple(overlap_wanted_m), views, sensors, overlaps, boards, tree,
                           unlinked, lit, inter, time_slots(names, inter), count, sig,
-                          float(A[covered].sum() / total), by_face, problems)
+                          float(A[covered].sum() / total), by_face, problems, arches, measure_problems)
 
 
 # --------------------------------------------------------------------------- the seed's box helpers

@@ -6,8 +6,10 @@ rectangle grown by a standoff, with rounded corners — and looks at the vehicle
 is the contour's inward normal turned by an aim offset. So a sensor is five numbers: where along
 the contour (0–1), the standoff (m), the aim offset (degrees), the mounting height (m) and the
 pitch (degrees), each inside the constraints' bounds. The search is an evolution strategy: a
-random first generation, then per generation the best quarter kept and the rest replaced by
-mutated copies of tournament winners. It is deterministic for a seed: candidates are drawn by
+first generation half spread evenly along the reachable contour and half random, then per
+generation the best quarter kept and the rest replaced by mutated copies of tournament winners
+(while no layout meets every constraint, half of them are the nearest layout with one sensor
+nudged). It is deterministic for a seed: candidates are drawn by
 one generator in the driver, and each evaluation (:func:`evaluate_candidate`) is a pure function
 of the problem and the candidate, so evaluating a generation serially or on a Dask cluster gives
 the same results, hence the same search.
@@ -30,7 +32,8 @@ from sim.layout import (OVERLAP_WANTED_M, SAMPLE_SPACING_M, WORKING_RANGE_M, Lay
                         VehicleGeometry, analyse_layout, vehicle_geometry)
 
 __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
-           "layout_violations", "evaluate_candidate", "serial_evaluator", "search_layouts", "mounts_on_contour"]
+           "layout_violations", "evaluate_candidate", "serial_evaluator", "search_layouts", "evaluations",
+           "mounts_on_contour"]
 
 #: Surface sample spacing for the search's evaluations (m): coarser than an analysis's.
 SEARCH_SPACING_M = 0.05
@@ -61,6 +64,12 @@ class SearchConstraints:
         range to two thirds of its far end.
     aim_deg : float
         Largest aim offset from the contour's inward normal (degrees).
+    max_slots : int or None
+        Most time slots the projectors may need (each costs 1–2 s per device to switch); None:
+        any number.
+
+    Every layout must also let the vehicle be measured (``sim.layout``: both ends seen, and for a
+    built-in vehicle both wheel arches of one side face-on).
 
     Raises
     ------
@@ -76,6 +85,7 @@ class SearchConstraints:
     overlap_m: tuple = OVERLAP_WANTED_M
     standoff_m: tuple | None = None
     aim_deg: float = 70.0
+    max_slots: int | None = None
 
     def __post_init__(self):
         if not isinstance(self.sensors, (int, np.integer)) or self.sensors < 2:
@@ -229,6 +239,11 @@ def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[st
                         MIN_SENSOR_AREA_M2 - r.area_in_range_m2))
     for n in an.unlinked:
         out.append((f"{n} is linked to the reference {an.rig.reference} by no calibratable pair", 1.0))
+    for p in an.measurement_problems:
+        out.append((p, 0.5))
+    if c.max_slots is not None and len(an.slots) > c.max_slots:
+        out.append((f"its projectors need {len(an.slots)} time slots ({' then '.join(map(str, an.slots))}), more "
+                    f"than {c.max_slots}", 0.2 * (len(an.slots) - c.max_slots)))
     for a, b in an.calibration_pairs:
         key = (a, b) if (a, b) in an.overlaps else (b, a)
         size = an.overlaps[key].size_m
@@ -362,9 +377,22 @@ def _spread(problem, vg, B, n: int, rng) -> np.ndarray:
     return g
 
 
+def _nudge(problem, vg, genes: np.ndarray, B, rng) -> np.ndarray:
+    """One sensor moved by a small step (a third of a mutation's)."""
+    g = genes.copy()
+    i = int(rng.integers(len(g)))
+    step = np.array([0.025, 0.15, 8.0, 0.1, 3.0]) / 3.0
+    new = g[i] + rng.standard_normal(5) * step
+    new[0] %= 1.0
+    new[1:] = np.clip(new[1:], B[1:, 0], B[1:, 1])
+    if _in_area(problem, vg, new):
+        g[i] = new
+    return g
+
+
 def _mutate(problem, vg, genes: np.ndarray, B, rng) -> np.ndarray:
     g = genes.copy()
-    step = np.array([0.025, 0.15, 8.0, 0.1, 3.0]) * np.minimum(1.0, (B[:, 1] - B[:, 0]) / np.array([1, 1, 1, 1, 1]))
+    step = np.array([0.025, 0.15, 8.0, 0.1, 3.0])
     # move about two sensors a little, now and then one anywhere
     for i in range(len(g)):
         if rng.random() < 0.05:
@@ -380,7 +408,12 @@ def _mutate(problem, vg, genes: np.ndarray, B, rng) -> np.ndarray:
     return g
 
 
-def search_layouts(problem: SearchProblem, evaluate=None, population: int = 24, generations: int = 10,
+def evaluations(population: int, generations: int) -> int:
+    """How many candidates :func:`search_layouts` evaluates (the elite is not evaluated again)."""
+    return population + (generations - 1) * (population - max(1, population // 4))
+
+
+def search_layouts(problem: SearchProblem, evaluate=None, population: int = 48, generations: int = 12,
                    seed: int = 0, progress=None) -> SearchResult:
     """Search layouts for ``problem`` (module docstring).
 
@@ -390,8 +423,7 @@ def search_layouts(problem: SearchProblem, evaluate=None, population: int = 24, 
         ``evaluate(candidates, progress) -> results`` in the candidates' order (
         :func:`serial_evaluator`, or ``kinectnet.plan_search.dask_evaluator``); None: serial.
     population, generations : int
-        Candidates per generation and generations (the first is random): population ×
-        generations evaluations.
+        Candidates per generation and generations: :func:`evaluations` evaluations.
     seed : int
     progress : callable or None
         Called with the number of candidates just evaluated (for a progress bar).
@@ -428,6 +460,11 @@ def search_layouts(problem: SearchProblem, evaluate=None, population: int = 24, 
             break
         elite = ranked[:max(1, population // 4)]
         children = []
+        # while nothing meets the constraints, half the children repair the nearest layout: one
+        # sensor moved a little (a violation is usually one pair or one sensor off)
+        if not ranked[0].feasible:
+            while len(children) < (population - len(elite)) // 2:
+                children.append(_nudge(problem, vg, np.asarray(ranked[0].genes), B, rng))
         while len(children) < population - len(elite):
             i, j = rng.integers(0, len(ranked), 2)
             parent = ranked[min(i, j)]

@@ -1,0 +1,105 @@
+"""Predicted measurement errors (kinectnet.layout_prediction) against the full simulation of the
+same layout: the paper's rig, true poses, the car and the van, each scanned with the dot pattern
+and correlation (sim.renderer) over several noise seeds and measured by fusion.measure."""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from fusion.cloud import depth_cloud
+from fusion.floor_file import calibrate_floor
+from fusion.measure import measure_vehicle
+from kinectnet.layout_prediction import LinkSigma, predict_errors, virtual_depth
+from scenes.paper_rig import paper_rig
+from scenes.vehicles import VEHICLES, scan_scene
+from sim.layout import analyse_layout, vehicle_geometry
+
+SEEDS = 5           # full simulated scans per vehicle (≈ 4 s each: depth only)
+TRIALS = 4          # prediction trials per vehicle (≈ 5 s each)
+#: The issue's bound: predicted and simulated errors agree within a factor 2 (RMS over the runs).
+FACTOR = 2.0
+
+
+@functools.lru_cache(maxsize=1)
+def _renderers():
+    from sim.renderer import KinectRenderer, RenderSettings
+    rig = paper_rig()
+    return rig, {s: KinectRenderer(rig.kinect(s), RenderSettings(), s) for s in rig.names}
+
+
+@functools.lru_cache(maxsize=None)
+def simulated_errors(vehicle: str) -> dict:
+    """RMS error (mm) of height, length, wheelbase over SEEDS full renders (true rig)."""
+    rig, rend = _renderers()
+    spec = VEHICLES[vehicle]
+    scene, bay = scan_scene(spec), scan_scene([])
+    errs = {"height": [], "length": [], "wheelbase": []}
+    for seed in range(SEEDS):
+        frames = {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=100 * seed + i).raw_depth]
+                  for i, s in enumerate(rig.names)}
+        empty = {s: [rend[s].render(bay, rig.T_world_sensor(s), ("depth",), seed=5000 + 100 * seed + 10 * k + i).raw_depth
+                     for k in range(3)] for i, s in enumerate(rig.names)}
+        m = measure_vehicle(depth_cloud(frames, rig), floor=calibrate_floor(empty, rig).plane, seed=seed)
+        errs["height"].append(m.height_mm - spec.height * 1e3)
+        errs["length"].append(m.length_mm - spec.length * 1e3)
+        errs["wheelbase"].append(m.wheelbase_mm - spec.wheelbase * 1e3)
+    return {q: float(np.sqrt(np.mean(np.square(v)))) for q, v in errs.items()}
+
+
+@functools.lru_cache(maxsize=None)
+def prediction(vehicle: str, link_sigma=None):
+    an = analyse_layout(paper_rig(), vehicle_geometry(vehicle, 0.05))
+    return predict_errors(an, trials=TRIALS, link_sigma=link_sigma, seed=7)
+
+
+@pytest.mark.parametrize("vehicle", ["car", "van"])
+def test_predicted_errors_agree_with_the_full_simulation_within_a_factor_2(vehicle):
+    sim = simulated_errors(vehicle)
+    pred = prediction(vehicle)
+    for q, s in sim.items():
+        p = pred.quantities[q]
+        assert p.failed == 0, (q, p.why_failed)
+        ratio = p.rms_mm / s
+        assert 1 / FACTOR <= ratio <= FACTOR, f"{vehicle} {q}: predicted {p.rms_mm:.1f} mm, simulated {s:.1f} mm"
+
+
+def test_the_virtual_depth_frame_is_the_sensors_output_layout():
+    # the (5, 4) px offset, 2047 where nothing, raw levels that decode to the true depth ± noise
+    rig = paper_rig()
+    vg = vehicle_geometry("car", 0.1)
+    from scenes.geometry import floor
+    from scenes.scene import Scene
+    from sim.raycast import MitsubaScene
+    from kinectnet.layout_prediction import _no_depth_table
+    scene = Scene((floor(30.0),) + tuple(vg.objects), ())
+    raw = virtual_depth(MitsubaScene(scene, "nir"), _no_depth_table(scene), rig, "K1", np.random.default_rng(0))
+    k = rig.kinect("K1")
+    assert raw.shape == (480, 640) and raw.dtype == np.uint16
+    assert np.all(raw[-4:, :] == 2047) and np.all(raw[:, -5:] == 2047)    # depth_o(x, y) = depth(x + 5, y + 4)
+    z = k.depth.z_from_raw(k.undo_depth_offset(raw))
+    # the image centre looks at the car's flat side, 2.22 m away: σ(z) there ≈ 7 mm
+    centre = z[200:280, 280:360]
+    assert np.nanmedian(centre) == pytest.approx(3.1 - 0.875, abs=0.01)
+    assert 0.003 < np.nanstd(centre) < 0.015
+
+
+def test_calibration_error_is_drawn_per_pair_and_composed_along_the_tree():
+    from kinectnet.layout_prediction import _perturbed_rig
+    rig = paper_rig()
+    an = analyse_layout(rig, vehicle_geometry("car", 0.1))
+    rng = np.random.default_rng(0)
+    d = {"K0": [], "K4": []}
+    for _ in range(300):
+        est = _perturbed_rig(rig, an.calibration_pairs, LinkSigma(rotation_deg=0.0, translation_mm=5.0), rng)
+        for n in d:
+            d[n].append(np.linalg.norm(est.sensor(n).T_ref_sensor[:3, 3] - rig.sensor(n).T_ref_sensor[:3, 3]) * 1e3)
+    # K0 is one pair from the reference K1, K4 two: RMS 5·√3 and 5·√6 mm
+    assert np.sqrt(np.mean(np.square(d["K0"]))) == pytest.approx(5 * np.sqrt(3), rel=0.1)
+    assert np.sqrt(np.mean(np.square(d["K4"]))) == pytest.approx(5 * np.sqrt(6), rel=0.1)
+    assert _perturbed_rig(rig, an.calibration_pairs, LinkSigma(), rng).sensor("K1").T_ref_sensor.tolist() == \
+        np.eye(4).tolist()
+    from calib.errors import KinectnetError
+    with pytest.raises(KinectnetError, match="at least 1 trial"):
+        predict_errors(an, trials=0)

@@ -1,0 +1,216 @@
+"""Layout analysis (sim.layout) on the paper's rig and on layouts built to break: coverage, ranges,
+overlaps against their geometric values, board positions against kinectnet.pair_views, the
+interference graph, and the errors a bad layout gets."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib.errors import RigFileError
+from calib.transforms import make_T
+from kinectnet.pair_views import sees_whole
+from scenes.layout_file import (SensorMount, load_layout, mounts_from_rig, nominal_kinect, rig_from_mounts,
+                                save_layout)
+from scenes.paper_rig import LAYOUT, MOUNT_HEIGHT_M, PAPER_PAIRS, SIDE_STANDOFF_Y_M, paper_rig
+from scenes.rigs import get_rig
+from scenes.targets import PAPER_BOARD
+from scenes.vehicles import CAR
+from sim.layout import (FACES, OVERLAP_WANTED_M, WORKING_RANGE_M, LayoutError, analyse_layout, board_positions,
+                        vehicle_geometry)
+from sim.time_slots import check_slots
+
+SPACING_M = 0.03            # the analysis's default (sim.layout.SAMPLE_SPACING_M)
+
+
+@pytest.fixture(scope="module")
+def car():
+    return vehicle_geometry("car", SPACING_M)
+
+
+@pytest.fixture(scope="module")
+def paper(car):
+    return analyse_layout(paper_rig(), car)
+
+
+def _pairs(pairs):
+    return {frozenset(p) for p in pairs}
+
+
+def test_surface_samples_stand_for_the_surface_that_returns_depth(car):
+    # the body, tyres and tinted glass: the samples' areas add up to the meshes' areas
+    from scenes.triangles import object_triangles
+    from sim.layout import _depth_surface
+    total = 0.0
+    for o in car.objects:
+        if _depth_surface(o):
+            V, F = object_triangles(o)
+            total += 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum()
+    assert car.total_area_m2 == pytest.approx(total, rel=0.02)
+    assert len(car) == pytest.approx(total / SPACING_M ** 2, rel=0.05)
+    assert (car.height_m, car.length_m, car.wheelbase_m) == (CAR.height, CAR.length, CAR.wheelbase)
+    # no sample on clear glass or the cabin behind it
+    names = {o.name for o in car.objects if not _depth_surface(o)}
+    assert any("windshield" in n for n in names) and any("cabin" in n for n in names)
+
+
+def test_the_papers_layout_covers_one_side_and_part_of_each_end(paper):
+    f = paper.coverage_by_face
+    assert f["side −y"] >= 0.80                       # the side the five face
+    assert 0.15 <= f["end +x"] <= 0.45 and 0.15 <= f["end −x"] <= 0.45   # part of front and back
+    assert f["side +y"] <= 0.01                       # the far side: nothing
+    assert f["top"] <= 0.10                           # level sensors at 1 m, under a 1.46 m roof
+    A = paper.vehicle.area_m2
+    assert paper.coverage == pytest.approx(A[paper.count > 0].sum() / A.sum())
+    assert not paper.problems, paper.problems
+
+
+def test_the_papers_ranges_match_the_geometry_and_section_4_1(paper):
+    side_distance = -SIDE_STANDOFF_Y_M - CAR.width / 2          # from K0–K2 to the car's flat side
+    for n in ("K0", "K1", "K2"):
+        r = paper.sensors[n]
+        assert r.z_median_m == pytest.approx(side_distance, abs=0.02)
+        assert r.z_min_m >= WORKING_RANGE_M[0] and r.in_range_share >= 0.95
+    for n in ("K3", "K4"):                                        # the ends, from further away
+        r = paper.sensors[n]
+        assert WORKING_RANGE_M[0] <= r.z_min_m <= r.z_median_m <= WORKING_RANGE_M[1] + 0.1
+        assert r.in_range_share >= 0.4
+    # σ(z) of the side sensors is the model's at that distance
+    from calib.kinect import DepthModel
+    assert paper.sensors["K1"].sigma_z_median_mm == pytest.approx(DepthModel.sigma_z_m(side_distance) * 1e3, rel=0.02)
+
+
+def test_the_papers_neighbours_overlap_by_half_a_metre_to_a_metre_and_are_the_calibrated_pairs(paper):
+    assert _pairs(paper.neighbour_pairs) == _pairs(PAPER_PAIRS)
+    assert _pairs(paper.calibration_pairs) == _pairs(PAPER_PAIRS)
+    for p in paper.neighbour_pairs:
+        assert OVERLAP_WANTED_M[0] <= paper.overlaps[p].size_m <= OVERLAP_WANTED_M[1], p
+        assert paper.boards[p].calibratable
+    assert not paper.unlinked
+
+
+def test_an_overlap_size_is_the_two_fields_of_view_on_the_side(tmp_path):
+    # a block whose side is flat and whose top no level sensor at 1 m sees, and two
+    # distortion-free Kinects at K0 and K1's mounts: on the side, D away, their views meet over
+    # x_K0 + D·(W − 0.5 − cx)/f − (x_K1 − D·(cx + 0.5)/f)
+    import trimesh
+    box = trimesh.creation.box(extents=(4.0, 1.8, 1.5))
+    box.apply_translation((0.0, 0.0, 0.75))
+    box.export(tmp_path / "block.obj")
+    vg = vehicle_geometry(tmp_path / "block.obj", 0.02)
+    k = nominal_kinect()
+    mounts = [SensorMount(n, (LAYOUT[n][0][0], LAYOUT[n][0][1], MOUNT_HEIGHT_M), 0.0) for n in ("K0", "K1")]
+    an = analyse_layout(rig_from_mounts(mounts), vg)
+    D = -SIDE_STANDOFF_Y_M - 0.9
+    # (to the pixels' outer edges: u from −0.5 to 639.5)
+    expected = LAYOUT["K0"][0][0] + D * (639.5 - k.ir.cx) / k.ir.fx - (LAYOUT["K1"][0][0] - D * (k.ir.cx + 0.5) / k.ir.fx)
+    assert an.overlaps[("K0", "K1")].size_m == pytest.approx(expected, abs=0.01)
+    # and over the side's height that both see: from 1 m − D·(cy + 0.5)/f up to the top's 1.5 m
+    seen_height = 1.5 - (MOUNT_HEIGHT_M - D * (k.ir.cy + 0.5) / k.ir.fy)
+    assert an.overlaps[("K0", "K1")].area_m2 == pytest.approx(expected * seen_height, rel=0.05)
+
+
+def test_every_board_position_is_seen_whole_by_both_sensors_as_the_network_capture_checks_it():
+    rig = paper_rig()
+    bp = board_positions(rig, "K1", "K2")
+    assert bp.calibratable and len(bp.centres) >= 20
+    rng = np.random.default_rng(0)
+    for c in bp.centres[rng.choice(len(bp.centres), 10, replace=False)]:
+        u = [rig.T_world_sensor(s)[:3, 3] - c for s in ("K1", "K2")]
+        n = sum(v / np.linalg.norm(v) for v in u)
+        z = -n / np.linalg.norm(n)
+        x = np.cross([0.0, 0.0, -1.0], z)
+        x /= np.linalg.norm(x)
+        R = np.stack([x, np.cross(z, x), z], 1)
+        T = make_T(R, c - R @ PAPER_BOARD.center_m)
+        for s in ("K1", "K2"):
+            assert sees_whole(rig, s, PAPER_BOARD, T, range_m=WORKING_RANGE_M)
+
+
+def test_sensors_that_look_away_from_each_other_cannot_share_a_board():
+    mounts = [SensorMount("A", (0.0, -3.0, 1.0), 60.0), SensorMount("B", (0.5, -3.0, 1.0), -60.0)]
+    bp = board_positions(rig_from_mounts(mounts), "A", "B")
+    assert not bp.calibratable
+    assert bp.why_not.startswith("the board fits at 0 of") and "to A" in bp.why_not
+
+
+def test_the_interference_graph_and_its_slots(paper):
+    # the pairs whose projectors light what the other measures: the graph the rendered scan
+    # measured (issue 5: K1's pattern reaches K3 and K4 from 4–5 m), not the paper's chain
+    assert _pairs(paper.interference_pairs) == _pairs([("K0", "K1"), ("K0", "K4"), ("K1", "K2"), ("K1", "K3"),
+                                                        ("K1", "K4"), ("K2", "K3")])
+    check_slots(paper.slots, paper.rig.names, paper.interference_pairs)
+    assert len(paper.slots) == 3
+    assert paper.lit_share[("K2", "K3")] > 0.5 and paper.lit_share[("K0", "K2")] == 0.0
+
+
+def test_a_sensor_inside_the_vehicle_is_an_error_naming_it(car):
+    mounts = [SensorMount("K0", (-1.7, -3.1, 1.0), 0.0), SensorMount("K9", (0.3, 0.1, 0.8), 0.0)]
+    with pytest.raises(LayoutError, match=r"\['K9'\].*inside the car"):
+        analyse_layout(rig_from_mounts(mounts), car)
+
+
+def test_a_pair_with_no_overlap_is_named_and_its_sensor_left_unlinked(car):
+    # K0 on the side, K1 at the far end looking at the rear: nothing in common
+    mounts = [SensorMount("K0", (0.0, -3.1, 1.0), 0.0), SensorMount("K1", (-4.5, 0.0, 1.0), -90.0)]
+    an = analyse_layout(rig_from_mounts(mounts, "K0"), car)
+    assert an.unlinked == ["K1"]
+    assert not an.overlaps[("K0", "K1")].neighbours
+    assert any("K1 shares no overlap" in p and "reference K0" in p for p in an.problems), an.problems
+
+
+def test_a_sensor_too_near_or_looking_away_is_reported(car):
+    mounts = [SensorMount("K0", (0.0, -1.62, 1.0), 0.0), SensorMount("K1", (0.0, -3.1, 1.0), 180.0)]
+    an = analyse_layout(rig_from_mounts(mounts), car)
+    assert any("sensor K0 sees the car only outside the working range 0.8–3 m (depths 0.7" in p
+               for p in an.problems), an.problems
+    assert any("sensor K1 sees none of the car" in p for p in an.problems), an.problems
+
+
+def test_bad_ranges_and_unknown_vehicles_are_refused(car, tmp_path):
+    with pytest.raises(LayoutError, match="working range"):
+        analyse_layout(paper_rig(), car, range_m=(3.0, 0.8))
+    with pytest.raises(LayoutError, match="built-in vehicles"):
+        vehicle_geometry("lorry")
+    with pytest.raises(LayoutError, match="does not exist"):
+        vehicle_geometry(tmp_path / "missing.obj")
+
+
+def test_a_mesh_file_is_measured_from_its_extents(tmp_path):
+    import trimesh
+    box = trimesh.creation.box(extents=(4.0, 1.8, 1.5))
+    box.apply_translation((0.0, 0.0, 0.75))
+    path = tmp_path / "block.obj"
+    box.export(path)
+    vg = vehicle_geometry(path, 0.1)
+    assert (vg.length_m, vg.width_m, vg.height_m) == pytest.approx((4.0, 1.8, 1.5))
+    assert np.isnan(vg.wheelbase_m)
+    assert vg.total_area_m2 == pytest.approx(2 * (4 * 1.8 + 4 * 1.5 + 1.8 * 1.5), rel=1e-6)
+    # the faces by normal: each box face in its class
+    A = {f: vg.area_m2[vg.face == i].sum() for i, f in enumerate(FACES)}
+    assert A["end +x"] == pytest.approx(1.8 * 1.5, rel=1e-6) and A["top"] == pytest.approx(4 * 1.8, rel=1e-6)
+
+
+def test_a_layout_file_round_trips_and_is_found_by_get_rig(tmp_path):
+    rig = paper_rig()
+    p = save_layout(tmp_path / "layout.yaml", rig)
+    back = get_rig(p)
+    assert back.names == rig.names and back.reference == rig.reference
+    for n in rig.names:
+        assert np.abs(back.T_world_sensor(n) - rig.T_world_sensor(n)).max() < 1e-9
+    assert [m.yaw_deg for m in mounts_from_rig(back)] == pytest.approx([LAYOUT[n][1] for n in rig.names], abs=1e-9)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("kinectnet_layout: 1\nsensors:\n  K0: {yaw_deg: 0.0}\n", r"sensors\.K0.*position_m"),
+    ("kinectnet_layout: 1\nsensors:\n  K0: {position_m: [0.0, 1.0], yaw_deg: 0.0}\n", r"sensors\.K0\.position_m.*3 numbers"),
+    ("kinectnet_layout: 1\nsensors:\n  K0: {position_m: [0.0, 1.0, 1.0], pitch_deg: 95.0}\n", r"pitch_deg.*89"),
+    ("kinectnet_layout: 1\nreference: K7\nsensors:\n  K0: {position_m: [0.0, 1.0, 1.0]}\n", r"reference.*K7"),
+    ("kinectnet_layout: 2\nsensors:\n  K0: {position_m: [0.0, 1.0, 1.0]}\n", r"schema version 1, found 2"),
+    ("kinectnet_layout: 1\nsensors: {}\n", r"at least one sensor"),
+])
+def test_a_bad_layout_file_names_the_file_and_the_key(tmp_path, text, match):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(RigFileError, match=match) as e:
+        load_layout(p)
+    assert "bad.yaml" in str(e.value)
