@@ -35,6 +35,7 @@ bench: setup
 	$(PY) bench/bench_network.py
 	$(PY) bench/bench_demo.py
 	$(PY) bench/bench_hardware.py
+	$(PY) bench/bench_plan.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -1,0 +1,80 @@
+"""Benchmark (not a test): candidate layouts evaluated per second by the layout search (issue 7),
+in this process and on local Dask clusters, on the same candidates.
+
+The candidates are one search generation's worth, drawn once (``sim.layout_search``'s first
+generation for the car, 5 sensors, the paper's constraints; ``--candidates`` of them). Each
+evaluator evaluates all of them, after an untimed warm-up round (a Dask worker builds the
+vehicle's samples and its Mitsuba scene, and Dr.Jit compiles its kernels, on first use); the
+figure is the median of ``--repeat`` rounds, wall clock. The local clusters are started here
+(workers × 1 thread each); their start-up time is printed apart. Rows also check that every
+evaluator returns the very same results as the serial one.
+
+Run: ``python bench/bench_plan.py [--candidates 48] [--repeat 3] [--workers 1 2]``.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from sim.layout_search import Candidate, SearchConstraints, SearchProblem, _random_sensor, _spread, _bounds
+
+
+def candidates(problem: SearchProblem, n: int, seed: int = 0) -> list[Candidate]:
+    vg = problem.geometry()
+    B = _bounds(problem)
+    rng = np.random.default_rng(seed)
+    k = problem.constraints.sensors
+    out = []
+    for i in range(n):
+        g = _spread(problem, vg, B, k, rng) if i % 2 == 0 else \
+            np.array([_random_sensor(problem, vg, B, rng) for _ in range(k)])
+        out.append(Candidate(i, tuple(tuple(float(v) for v in row) for row in g)))
+    return out
+
+
+def timed(evaluate, cands, repeat: int):
+    evaluate(cands[:4])                                  # warm-up: geometry, Mitsuba, kernels
+    times, results = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        results = evaluate(cands)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), results
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--candidates", type=int, default=48)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    a = ap.parse_args(argv)
+    from sim.layout_search import serial_evaluator
+    from kinectnet.plan_search import dask_evaluator, local_client
+    problem = SearchProblem("car", SearchConstraints(5))
+    cands = candidates(problem, a.candidates)
+    rows = []
+    t_serial, ref = timed(serial_evaluator(problem), cands, a.repeat)
+    rows.append(("serial (this process)", "", t_serial, True))
+    for w in a.workers:
+        t0 = time.perf_counter()
+        client = local_client(w)
+        start = time.perf_counter() - t0
+        try:
+            t, res = timed(dask_evaluator(client, problem), cands, a.repeat)
+        finally:
+            client.close()
+            client.cluster.close()
+        rows.append((f"local Dask cluster, {w} worker{'s' if w > 1 else ''}", f"{start:.1f} s", t, res == ref))
+    print(f"{a.candidates} candidate layouts (car, 5 sensors, {problem.spacing_m * 100:.0f} cm samples: "
+          f"{len(problem.geometry())} points), median of {a.repeat} rounds\n")
+    print(f"| evaluator | cluster start | s per round | layouts / s | vs serial | same results |")
+    print(f"|---|---|---|---|---|---|")
+    for name, start, t, same in rows:
+        print(f"| {name} | {start or '–'} | {t:.2f} | {a.candidates / t:.1f} | {t_serial / t:.2f}× | {same} |")
+
+
+if __name__ == "__main__":
+    main()

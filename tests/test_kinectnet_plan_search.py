@@ -1,0 +1,111 @@
+"""The layout search: its constraints and bad input, the contour it places sensors on, the same
+ranking serially and on a local Dask cluster of two workers, and the search for the car with the
+paper's five sensors, confirmed by the full simulation."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from scenes.paper_rig import paper_rig
+from sim.layout import LayoutError, analyse_layout
+from sim.layout_search import (SearchConstraints, SearchProblem, evaluations, layout_violations, mounts_on_contour,
+                               search_layouts)
+
+CAR = SearchProblem("car", SearchConstraints(5))
+
+
+@pytest.mark.parametrize("budget, match", [(0, "empty budget"), (1, "at least 2 sensors"), (-3, "found -3")])
+def test_an_empty_or_too_small_budget_is_refused(budget, match):
+    with pytest.raises(LayoutError, match=match):
+        SearchConstraints(budget)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(mount_height_m=(1.5, 1.0)), "mount_height_m"),
+    (dict(floor_area_m=(2.0, 1.0, -4.0, 0.0)), "floor_area_m"),
+    (dict(range_m=(0.0, 3.0)), "near limit"),
+])
+def test_bad_bounds_are_refused(kw, match):
+    with pytest.raises(LayoutError, match=match):
+        SearchConstraints(5, **kw)
+
+
+def test_sensors_stand_on_the_contour_at_their_standoff_looking_at_the_vehicle():
+    vg = CAR.geometry()
+    lo, hi = vg.footprint_xy.min(0), vg.footprint_xy.max(0)
+    genes = np.array([[0.5, 2.0, 0.0, 1.0, 0.0],     # middle of the −y side, straight at it
+                      [0.25, 1.5, 0.0, 1.2, 5.0],    # middle of the +x end
+                      [0.0, 1.0, 20.0, 0.9, 0.0]])   # middle of the +y side, aimed 20° off
+    m = {mm.position_m: mm for mm in mounts_on_contour(vg, genes)}
+    side = [mm for mm in m.values() if mm.position_m[1] < lo[1]][0]
+    assert side.position_m[1] == pytest.approx(lo[1] - 2.0) and side.yaw_deg == pytest.approx(0.0, abs=1e-9)
+    end = [mm for mm in m.values() if mm.position_m[0] > hi[0]][0]
+    assert end.position_m[0] == pytest.approx(hi[0] + 1.5) and end.yaw_deg == pytest.approx(90.0)
+    assert end.position_m[2] == 1.2 and end.pitch_deg == 5.0
+    far = [mm for mm in m.values() if mm.position_m[1] > hi[1]][0]
+    assert far.position_m[1] == pytest.approx(hi[1] + 1.0) and abs(abs(far.yaw_deg) - 160.0) < 1e-6
+
+
+def test_the_papers_layout_meets_the_papers_constraints():
+    an = analyse_layout(paper_rig(), CAR.geometry())
+    assert layout_violations(an, CAR.constraints) == []
+    # and a tighter floor or overlap band names what it breaks
+    tight = SearchConstraints(5, floor_area_m=(-4.0, 4.0, -4.0, 0.0), overlap_m=(0.6, 1.0))
+    v = [m for m, _ in layout_violations(an, tight)]
+    assert any(m.startswith("K3 at (4.42, -1.95) m stands outside the floor area") for m in v)
+    assert any(m.startswith("pair (K0, K4) overlaps by 0.5") for m in v)
+
+
+def test_a_local_dask_cluster_of_two_workers_ranks_exactly_as_the_serial_run():
+    from kinectnet.plan_search import dask_evaluator, local_client
+    serial = search_layouts(CAR, population=8, generations=3, seed=3)
+    client = local_client(2)
+    try:
+        assert len(client.scheduler_info()["workers"]) == 2
+        dask = search_layouts(CAR, evaluate=dask_evaluator(client, CAR), population=8, generations=3, seed=3)
+    finally:
+        client.close()
+        client.cluster.close()
+    assert serial.evaluated == dask.evaluated == evaluations(8, 3)
+    assert [r.index for r in serial.ranked] == [r.index for r in dask.ranked]
+    assert [r.coverage for r in serial.ranked] == [r.coverage for r in dask.ranked]
+    assert [r.violations for r in serial.ranked] == [r.violations for r in dask.ranked]
+
+
+def test_an_unreachable_scheduler_is_a_clear_error():
+    from kinectnet import plan_search
+    old = plan_search.CONNECT_TIMEOUT_S
+    plan_search.CONNECT_TIMEOUT_S = 2
+    try:
+        with pytest.raises(plan_search.SchedulerError, match="cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'"):
+            plan_search.connect("tcp://127.0.0.1:9")
+    finally:
+        plan_search.CONNECT_TIMEOUT_S = old
+
+
+@pytest.fixture(scope="module")
+def car_search():
+    return search_layouts(CAR)            # the defaults: 48 candidates × 12 generations, seed 0
+
+
+def test_the_search_beats_the_papers_coverage_for_the_car_with_five_sensors(car_search):
+    paper = analyse_layout(paper_rig(), CAR.geometry())
+    best = car_search.best
+    assert best.feasible, best.violations
+    assert best.coverage >= paper.coverage
+    assert car_search.runner_up is not None and car_search.why_runner_up_lost()
+    assert car_search.evaluated == evaluations(48, 12)
+
+
+def test_the_found_layout_is_confirmed_by_the_full_simulation(car_search):
+    from kinectnet.plan_search import confirm_layout
+    from scenes.layout_file import rig_from_mounts
+    vg = CAR.geometry()
+    mounts = car_search.mounts()
+    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg)
+    paper = confirm_layout(paper_rig(), vg)
+    assert found.coverage >= paper.coverage
+    # and the vehicle can be measured from its scan (both ends, both arches of a side)
+    for q in ("height", "length", "wheelbase"):
+        assert np.isfinite(found.measured_mm[q]), (q, found.notes)
+    assert abs(found.errors_mm["length"]) < 0.005 * vg.length_m * 1e3
