@@ -15,6 +15,7 @@ from kinectnet.layout_prediction import LinkSigma, predict_errors, virtual_depth
 from scenes.paper_rig import paper_rig
 from scenes.vehicles import VEHICLES, scan_scene
 from sim.layout import analyse_layout, vehicle_geometry
+from tests.fusion_scans import renderers
 
 SEEDS = 5           # full simulated scans per vehicle (≈ 4 s each: depth only)
 TRIALS = 4          # prediction trials per vehicle (≈ 5 s each)
@@ -22,17 +23,10 @@ TRIALS = 4          # prediction trials per vehicle (≈ 5 s each)
 FACTOR = 2.0
 
 
-@functools.lru_cache(maxsize=1)
-def _renderers():
-    from sim.renderer import KinectRenderer, RenderSettings
-    rig = paper_rig()
-    return rig, {s: KinectRenderer(rig.kinect(s), RenderSettings(), s) for s in rig.names}
-
-
 @functools.lru_cache(maxsize=None)
 def simulated_errors(vehicle: str) -> dict:
     """RMS error (mm) of height, length, wheelbase over SEEDS full renders (true rig)."""
-    rig, rend = _renderers()
+    rig, rend = renderers()
     spec = VEHICLES[vehicle]
     scene, bay = scan_scene(spec), scan_scene([])
     errs = {"height": [], "length": [], "wheelbase": []}
