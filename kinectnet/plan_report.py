@@ -139,6 +139,17 @@ def _figures(an: LayoutAnalysis, out: Path) -> list[Path]:
             pf.noise_map(an, out / "noise_map.png")]
 
 
+def _finite(o):
+    """The same structure with NaN and ±inf as None (strict JSON has no NaN)."""
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if isinstance(o, (float, np.floating)) and not np.isfinite(o):
+        return None
+    return o
+
+
 def _json_default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
@@ -158,7 +169,8 @@ def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True) -
         text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
         paths.update({p.stem: p for p in pics})
     summary = {"analysis": an.summary(), "prediction": None if prediction is None else prediction.summary()}
-    paths["plan.json"] = atomic_write_text(out / "plan.json", json.dumps(summary, indent=2, default=_json_default))
+    paths["plan.json"] = atomic_write_text(out / "plan.json", json.dumps(_finite(summary), indent=2,
+                                                                        default=_json_default, allow_nan=False))
     paths["report.md"] = atomic_write_text(out / "report.md", text)
     return paths
 
@@ -171,15 +183,15 @@ def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool
     from scenes.layout_file import save_layout
     out = ensure_writable_dir(Path(out))
     paths = {"layout.yaml": save_layout(out / "layout.yaml", analysis.rig),
-             "rig.yaml": save_rig(analysis.rig, out / "rig.yaml") or out / "rig.yaml"}
+             "rig.yaml": save_rig(analysis.rig, out / "rig.yaml")}
     if figures:
         pics = _figures(analysis, out)
         text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
         paths.update({p.stem: p for p in pics})
     ranked = [{"index": r.index, "coverage": r.coverage, "feasible": r.feasible, "penalty": r.penalty,
                "violations": list(r.violations), "genes": [list(g) for g in r.genes]} for r in result.ranked]
-    paths["search.json"] = atomic_write_text(out / "search.json", json.dumps(
+    paths["search.json"] = atomic_write_text(out / "search.json", json.dumps(_finite(
         {"evaluated": result.evaluated, "seconds": result.seconds, "generations": result.generations,
-         "best_analysis": analysis.summary(), "ranked": ranked}, indent=2, default=_json_default))
+         "best_analysis": analysis.summary(), "ranked": ranked}), indent=2, default=_json_default, allow_nan=False))
     paths["report.md"] = atomic_write_text(out / "report.md", text)
     return paths

@@ -25,7 +25,9 @@ def test_plan_analyses_the_papers_layout_and_writes_its_report(tmp_path, capsys)
     assert "**Coverage:" in text and "| (K1, K2) |" in text and "Time slots:" in text
     assert {p.name for p in out.iterdir()} >= {"report.md", "plan.json", "layout_from_above.png", "coverage_views.png",
                                               "sensor_views.png", "noise_map.png"}
-    plan = json.loads((out / "plan.json").read_text())
+    raw = (out / "plan.json").read_text()
+    assert "NaN" not in raw and "Infinity" not in raw           # strict JSON
+    plan = json.loads(raw)
     assert plan["analysis"]["calibration_pairs"] == [["K1", "K0"], ["K1", "K2"], ["K2", "K3"], ["K0", "K4"]]
     assert "![layout_from_above](layout_from_above.png)" in (out / "report.md").read_text()
     # a second run into the same folder needs --overwrite
