@@ -36,7 +36,8 @@ from calib.rig import Rig, RigSensor
 from calib.transforms import invert_T, make_T, R_from_rotvec
 from sim.layout import MAX_INCIDENCE_DEG, MIN_DEPTH_ALBEDO, LayoutAnalysis
 
-__all__ = ["LinkSigma", "DEFAULT_LINK_SIGMA", "QuantityError", "PredictedErrors", "virtual_depth",
+__all__ = ["LinkSigma", "DEFAULT_LINK_SIGMA", "QuantityError", "PredictedErrors", "true_depth", "noisy_raw",
+           "virtual_depth",
            "predict_errors", "QUANTITIES"]
 
 QUANTITIES = ("height", "length", "wheelbase")
@@ -135,10 +136,10 @@ def _window_edges(z: np.ndarray, rng: np.random.Generator, window_px: int) -> np
     return z[vs, us]
 
 
-def virtual_depth(mscene, no_depth: np.ndarray, rig: Rig, name: str, rng: np.random.Generator,
-                  window_px: int = CORRELATION_WINDOW_PX) -> np.ndarray:
-    """One raw depth frame (480, 640) uint16 of sensor ``name`` at its pose in ``rig`` (module
-    docstring, steps 1–2), as delivered: the (5, 4) px offset applied, 2047 where no depth."""
+def true_depth(mscene, no_depth: np.ndarray, rig: Rig, name: str) -> np.ndarray:
+    """What sensor ``name`` could measure, noise-free (module docstring, step 1): depth z (m)
+    (480, 640) per IR pixel, NaN where no depth returns. One cast per pixel and one from the
+    projector; the same for every noise draw of a static scene, so computed once."""
     from sim.raycast import camera_rays
     k = rig.kinect(name)
     T = rig.T_world_sensor(name)
@@ -157,16 +158,25 @@ def virtual_depth(mscene, no_depth: np.ndarray, rig: Rig, name: str, rng: np.ran
     dist = np.linalg.norm(to, axis=1)
     sh = mscene.cast(proj, to / dist[:, None])
     valid[idx[sh.t < dist - (0.004 + 1e-4 * dist)]] = False
-    H, W = k.ir.height, k.ir.width
-    z = np.where(valid, hits.t * d_cam[:, 2], np.nan).reshape(H, W)
+    return np.where(valid, hits.t * d_cam[:, 2], np.nan).reshape(k.ir.height, k.ir.width)
+
+
+def noisy_raw(z: np.ndarray, kinect, rng: np.random.Generator, window_px: int = CORRELATION_WINDOW_PX) -> np.ndarray:
+    """One raw depth frame (480, 640) uint16 from the noise-free depth ``z`` (module docstring,
+    step 2), as the sensor delivers it: the (5, 4) px offset applied, 2047 where no depth."""
+    H, W = z.shape
     z = _window_edges(z, rng, window_px)
-    zn = z + _window_noise((H, W), rng, window_px) * k.depth.sigma_z_m(np.nan_to_num(z))
-    z, zn, valid = z.ravel(), zn.ravel(), np.isfinite(z).ravel()
-    raw = np.full(len(z), RAW_INVALID, np.uint16)
-    good = valid & (zn > 0)
-    raw[good] = k.depth.raw_from_z(zn[good])       # rounds to the 11-bit levels; 2047 outside range
-    img = raw.reshape(k.ir.height, k.ir.width).astype(np.uint16)
-    return k.apply_depth_offset(img)
+    zn = z + _window_noise((H, W), rng, window_px) * kinect.depth.sigma_z_m(np.nan_to_num(z))
+    raw = np.full((H, W), RAW_INVALID, np.uint16)
+    good = np.isfinite(z) & (zn > 0)
+    raw[good] = kinect.depth.raw_from_z(zn[good])     # rounds to the 11-bit levels; 2047 outside range
+    return kinect.apply_depth_offset(raw)
+
+
+def virtual_depth(mscene, no_depth: np.ndarray, rig: Rig, name: str, rng: np.random.Generator,
+                  window_px: int = CORRELATION_WINDOW_PX) -> np.ndarray:
+    """One raw depth frame of sensor ``name``: :func:`noisy_raw` of :func:`true_depth`."""
+    return noisy_raw(true_depth(mscene, no_depth, rig, name), rig.kinect(name), rng, window_px)
 
 
 def _perturbed_rig(rig: Rig, tree, sigma: LinkSigma, rng: np.random.Generator) -> Rig:
@@ -228,10 +238,12 @@ def predict_errors(an: LayoutAnalysis, trials: int = 3, link_sigma: LinkSigma | 
     errors = {q: [] for q in QUANTITIES}
     failed = {q: [0, None] for q in QUANTITIES}
     rng = np.random.default_rng(seed)
+    z_scan = {s: true_depth(m_scan, nd_scan, rig, s) for s in rig.names}
+    z_bay = {s: true_depth(m_bay, nd_bay, rig, s) for s in rig.names}
     for t in range(trials):
         fused_rig = rig if link_sigma is None else _perturbed_rig(rig, an.calibration_pairs, link_sigma, rng)
-        frames = {s: [virtual_depth(m_scan, nd_scan, rig, s, rng)] for s in rig.names}
-        empty = {s: [virtual_depth(m_bay, nd_bay, rig, s, rng) for _ in range(floor_frames)] for s in rig.names}
+        frames = {s: [noisy_raw(z_scan[s], rig.kinect(s), rng)] for s in rig.names}
+        empty = {s: [noisy_raw(z_bay[s], rig.kinect(s), rng) for _ in range(floor_frames)] for s in rig.names}
         try:
             plane = calibrate_floor(empty, fused_rig).plane
             m = measure_vehicle(depth_cloud(frames, fused_rig), floor=plane, seed=t, require_wheelbase=False)

@@ -24,18 +24,27 @@ FACTOR = 2.0
 
 
 @functools.lru_cache(maxsize=None)
+def empty_bay_floor(seed: int):
+    """The floor fitted to 3 rendered depth frames per sensor of the empty bay (one capture per
+    seed, shared by the car's and the van's scans, as one floor calibration serves a rig)."""
+    rig, rend = renderers()
+    bay = scan_scene([])
+    empty = {s: [rend[s].render(bay, rig.T_world_sensor(s), ("depth",), seed=5000 + 100 * seed + 10 * k + i).raw_depth
+                 for k in range(3)] for i, s in enumerate(rig.names)}
+    return calibrate_floor(empty, rig).plane
+
+
+@functools.lru_cache(maxsize=None)
 def simulated_errors(vehicle: str) -> dict:
     """RMS error (mm) of height, length, wheelbase over SEEDS full renders (true rig)."""
     rig, rend = renderers()
     spec = VEHICLES[vehicle]
-    scene, bay = scan_scene(spec), scan_scene([])
+    scene = scan_scene(spec)
     errs = {"height": [], "length": [], "wheelbase": []}
     for seed in range(SEEDS):
         frames = {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=100 * seed + i).raw_depth]
                   for i, s in enumerate(rig.names)}
-        empty = {s: [rend[s].render(bay, rig.T_world_sensor(s), ("depth",), seed=5000 + 100 * seed + 10 * k + i).raw_depth
-                     for k in range(3)] for i, s in enumerate(rig.names)}
-        m = measure_vehicle(depth_cloud(frames, rig), floor=calibrate_floor(empty, rig).plane, seed=seed)
+        m = measure_vehicle(depth_cloud(frames, rig), floor=empty_bay_floor(seed), seed=seed)
         errs["height"].append(m.height_mm - spec.height * 1e3)
         errs["length"].append(m.length_mm - spec.length * 1e3)
         errs["wheelbase"].append(m.wheelbase_mm - spec.wheelbase * 1e3)

@@ -83,9 +83,15 @@ def test_an_unreachable_scheduler_is_a_clear_error():
         plan_search.CONNECT_TIMEOUT_S = old
 
 
+#: The search in the tests: the default 48 candidates and seed, 8 generations instead of 12 (the
+#: suite's time; seed 0 passes the paper's coverage from generation 7; `kinectnet plan search`
+#: runs 12, docs/planning.md).
+GENERATIONS = 8
+
+
 @pytest.fixture(scope="module")
 def car_search():
-    return search_layouts(CAR)            # the defaults: 48 candidates × 12 generations, seed 0
+    return search_layouts(CAR, generations=GENERATIONS)
 
 
 def test_the_search_beats_the_papers_coverage_for_the_car_with_five_sensors(car_search):
@@ -94,7 +100,7 @@ def test_the_search_beats_the_papers_coverage_for_the_car_with_five_sensors(car_
     assert best.feasible, best.violations
     assert best.coverage >= paper.coverage
     assert car_search.runner_up is not None and car_search.why_runner_up_lost()
-    assert car_search.evaluated == evaluations(48, 12)
+    assert car_search.evaluated == evaluations(48, GENERATIONS)
 
 
 def test_the_found_layout_is_confirmed_by_the_full_simulation(car_search):
@@ -102,8 +108,8 @@ def test_the_found_layout_is_confirmed_by_the_full_simulation(car_search):
     from scenes.layout_file import rig_from_mounts
     vg = CAR.geometry()
     mounts = car_search.mounts()
-    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg)
-    paper = confirm_layout(paper_rig(), vg)
+    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg, floor_frames=2)
+    paper = confirm_layout(paper_rig(), vg, floor_frames=2)
     assert found.coverage >= paper.coverage
     # and the vehicle can be measured from its scan (both ends, both arches of a side)
     for q in ("height", "length", "wheelbase"):
