@@ -25,7 +25,7 @@ demo: setup
 	$(PY) -m kinectnet demo --out $(OUT) --overwrite
 
 # Two workers, a test module each (the CI machine's two cores; a module's fixtures render once):
-# ≈ 10.5 min here instead of 14–15 in one process.
+# ≈ 12.5 min here (fresh clone, 2026-12-13: 706 tests) instead of well over 15 in one process.
 test: setup
 	$(PY) -m pytest -n 2 --dist loadfile
 

@@ -34,7 +34,8 @@ def add_plan_parser(sub, positive_int, positive_float) -> None:
     pl.add_argument("--spacing", type=positive_float, default=None,
                     help=f"surface sample spacing, m (default: {SAMPLE_SPACING_M:g} analysis, 0.05 search)")
     pl.add_argument("--trials", type=positive_int, default=3, help="analysis: noise trials of the predicted errors")
-    pl.add_argument("--no-predict", action="store_true", help="analysis: skip the predicted errors (≈ 7 s a trial)")
+    pl.add_argument("--no-predict", action="store_true",
+                    help="analysis: skip the predicted errors (≈ 5 s to set up, then ≈ 3 s a trial)")
     pl.add_argument("--seed", type=int, default=0, help="seeds the prediction and the search")
     # search
     pl.add_argument("--sensors", type=int, help="search: the sensor budget (≥ 2)")
