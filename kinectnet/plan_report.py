@@ -114,7 +114,8 @@ def format_search(result, analysis: LayoutAnalysis | None = None, baseline: Layo
         L.append(f"| {m.name} | ({', '.join(f'{v:.2f}' for v in m.position_m)}) | {m.yaw_deg:.1f}° | {m.pitch_deg:.1f}° |")
     L += ["", "Calibrated pairs and their overlaps: "
           + ", ".join(f"({a}, {bb}) {s:.2f} m" for a, bb, s in b.tree_overlaps_m)
-          + ". Time slots: " + " then ".join("[" + ", ".join(s) + "]" for s in b.slots) + ".", "",
+          + (". Time slots: " + " then ".join("[" + ", ".join(s) + "]" for s in analysis.slots)
+             if analysis is not None else "") + ".", "",
           f"Runner-up: {result.why_runner_up_lost()}.", ""]
     if baseline is not None:
         L.append(f"Against the layout '{baseline.rig.name}': its coverage is {100 * baseline.coverage:.2f} % "

@@ -695,7 +695,8 @@ def _calibration_tree(rig: Rig, overlaps: dict, boards: dict, wanted_m=OVERLAP_W
 
 
 def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overlap_wanted_m=OVERLAP_WANTED_M,
-                   board: Checkerboard = PAPER_BOARD, max_incidence_deg: float = MAX_INCIDENCE_DEG) -> LayoutAnalysis:
+                   board: Checkerboard = PAPER_BOARD, max_incidence_deg: float = MAX_INCIDENCE_DEG,
+                   interference: bool = True) -> LayoutAnalysis:
     """Analyse a rig around a vehicle (module docstring).
 
     Parameters
@@ -711,6 +712,9 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
         reported in ``problems``.
     board : Checkerboard
         The calibration board.
+    interference : bool
+        Compute the projectors' lit shares, the interference graph and the slots (a third of
+        the time); False leaves them empty (a search that does not constrain the slots).
 
     Raises
     ------
@@ -787,11 +791,11 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
                             f"{overlap_wanted_m[0]:g}–{overlap_wanted_m[1]:g} m")
     arches, measure_problems = _measurability(vg, views, by_face)
     problems += measure_problems
-    lit = _lit_share(rig, vg, views)
+    lit = _lit_share(rig, vg, views) if interference else {}
     inter = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
-             if max(lit[(a, b)], lit[(b, a)]) >= INTERFERENCE_SHARE]
+             if max(lit[(a, b)], lit[(b, a)]) >= INTERFERENCE_SHARE] if interference else []
     return LayoutAnalysis(rig, vg, tuple(range_m), tuple(overlap_wanted_m), views, sensors, overlaps, boards, tree,
-                          unlinked, lit, inter, time_slots(names, inter), count, sig,
+                          unlinked, lit, inter, time_slots(names, inter) if interference else [], count, sig,
                           float(A[covered].sum() / total), by_face, problems, arches, measure_problems)
 
 

@@ -150,7 +150,7 @@ class CandidateResult:
     coverage: float
     violations: tuple
     tree_overlaps_m: tuple          # ((a, b, size_m), ...) of the calibrated pairs
-    slots: tuple
+    slots: tuple                    # empty unless the constraints bound the slots
     coverage_by_face: tuple         # ((face, share), ...)
     penalty: float = 0.0            # how far off the constraints, summed (0: meets them all)
 
@@ -262,7 +262,8 @@ def evaluate_candidate(problem: SearchProblem, cand: Candidate) -> CandidateResu
     mounts = cand.mounts(vg)
     rig = rig_from_mounts(mounts, mounts[len(mounts) // 2].name, name=f"candidate {cand.index}")
     try:
-        an = analyse_layout(rig, vg, c.range_m, c.overlap_m)
+        # the slots only matter to a search that bounds them (the winner is analysed in full)
+        an = analyse_layout(rig, vg, c.range_m, c.overlap_m, interference=c.max_slots is not None)
     except LayoutError as e:
         return CandidateResult(cand.index, cand.genes, 0.0, (str(e),), (), (), (), 10.0)
     tree = tuple((a, b, an.overlaps[(a, b) if (a, b) in an.overlaps else (b, a)].size_m)

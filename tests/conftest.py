@@ -22,20 +22,3 @@ def centroid(mask: np.ndarray) -> np.ndarray:
     ys, xs = np.nonzero(mask)
     return np.array([xs.mean(), ys.mean()])
 
-
-#: The modules that take minutes (`pytest --durations=0`, 2026-12-13, seconds on two workers):
-#: run first, so that `make test`'s two pytest-xdist workers (--dist loadfile: a module each)
-#: do not end with one long module running alone.
-HEAVY_MODULES_FIRST = (
-    "test_kinectnet_network.py",              # ≈ 350 (the paper rig's network capture)
-    "test_kinectnet_network_uncertainty.py",  # ≈ 205
-    "test_calib_internal.py",                 # ≈ 180
-    "test_kinectnet_experiment.py",           # ≈ 160
-    "test_kinectnet_plan_search.py",          # ≈ 100
-    "test_kinectnet_layout_prediction.py",    # ≈ 90
-)
-
-
-def pytest_collection_modifyitems(session, config, items):
-    rank = {name: i for i, name in enumerate(HEAVY_MODULES_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))    # stable: the rest keep their order
