@@ -47,6 +47,8 @@ def add_plan_parser(sub, positive_int, positive_float) -> None:
                     metavar=("X_MIN", "X_MAX", "Y_MIN", "Y_MAX"),
                     help="search: floor area where sensors may stand, world m (default: -6 6 -4 0, the −y side "
                          "and beyond the ends)")
+    pl.add_argument("--max-slots", type=positive_int, default=None, metavar="N",
+                    help="search: at most N time slots for the projectors (default: any number)")
     pl.add_argument("--population", type=positive_int, default=48, help="search: candidates per generation")
     pl.add_argument("--generations", type=positive_int, default=12, help="search: generations")
     g = pl.add_mutually_exclusive_group()
@@ -126,7 +128,7 @@ def _cmd_plan_search(args) -> int:
     _check_out(args)
     height = (args.height[0], args.height[-1])
     constraints = SearchConstraints(args.sensors, height, tuple(args.pitch), tuple(args.area), tuple(args.range),
-                                    tuple(args.overlap))
+                                    tuple(args.overlap), max_slots=args.max_slots)
     problem = SearchProblem(str(args.vehicle), constraints, args.spacing or SEARCH_SPACING_M)
     vg = problem.geometry()                       # a bad vehicle fails here, before any worker starts
     client = None

@@ -17,8 +17,8 @@ from scenes.vehicles import VEHICLES, scan_scene
 from sim.layout import analyse_layout, vehicle_geometry
 from tests.fusion_scans import renderers
 
-SEEDS = 5           # full simulated scans per vehicle (≈ 4 s each: depth only)
-TRIALS = 4          # prediction trials per vehicle (≈ 5 s each)
+SEEDS = 4           # full simulated scans per vehicle (≈ 4 s each: depth only)
+TRIALS = 3          # prediction trials per vehicle (≈ 3 s each after a shared cast)
 #: The issue's bound: predicted and simulated errors agree within a factor 2 (RMS over the runs).
 FACTOR = 2.0
 

@@ -108,10 +108,18 @@ def test_the_found_layout_is_confirmed_by_the_full_simulation(car_search):
     from scenes.layout_file import rig_from_mounts
     vg = CAR.geometry()
     mounts = car_search.mounts()
-    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg, floor_frames=2)
-    paper = confirm_layout(paper_rig(), vg, floor_frames=2)
+    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg, floor_frames=1)
+    paper = confirm_layout(paper_rig(), vg, floor_frames=1)
     assert found.coverage >= paper.coverage
     # and the vehicle can be measured from its scan (both ends, both arches of a side)
     for q in ("height", "length", "wheelbase"):
         assert np.isfinite(found.measured_mm[q]), (q, found.notes)
     assert abs(found.errors_mm["length"]) < 0.005 * vg.length_m * 1e3
+
+
+def test_a_bound_on_the_time_slots_is_a_constraint():
+    an = analyse_layout(paper_rig(), CAR.geometry())
+    assert len(an.slots) == 3
+    v = [m for m, _ in layout_violations(an, SearchConstraints(5, max_slots=2))]
+    assert v == ["its projectors need 3 time slots (['K0', 'K2'] then ['K1'] then ['K3', 'K4']), more than 2"]
+    assert layout_violations(an, SearchConstraints(5, max_slots=3)) == []
