@@ -19,20 +19,13 @@ import time
 
 import numpy as np
 
-from sim.layout_search import Candidate, SearchConstraints, SearchProblem, _random_sensor, _spread, _bounds
+from sim.layout_search import Candidate, SearchConstraints, SearchProblem, first_generation
 
 
 def candidates(problem: SearchProblem, n: int, seed: int = 0) -> list[Candidate]:
-    vg = problem.geometry()
-    B = _bounds(problem)
-    rng = np.random.default_rng(seed)
-    k = problem.constraints.sensors
-    out = []
-    for i in range(n):
-        g = _spread(problem, vg, B, k, rng) if i % 2 == 0 else \
-            np.array([_random_sensor(problem, vg, B, rng) for _ in range(k)])
-        out.append(Candidate(i, tuple(tuple(float(v) for v in row) for row in g)))
-    return out
+    """``n`` candidates drawn as the search's first generation draws them."""
+    genes = first_generation(problem, n, np.random.default_rng(seed))
+    return [Candidate(i, tuple(tuple(float(v) for v in row) for row in g)) for i, g in enumerate(genes)]
 
 
 def timed(evaluate, cands, repeat: int):

@@ -88,11 +88,6 @@ def _frame(ax, xy: np.ndarray, pad: float = 0.1) -> None:
     ax.set_aspect("equal")
 
 
-def _overlap(an, a: str, b: str):
-    """The :class:`sim.layout.PairOverlap` of ``a`` and ``b`` in either order (None if absent)."""
-    return an.overlaps.get((a, b)) or an.overlaps.get((b, a))
-
-
 def _face_panel(ax, an, face: str, values: np.ndarray, mask_extra=None, **scatter_kw):
     """Draw one face square on: the samples of ``face``, far first (painter's order), coloured by
     ``values``; returns the mask of the samples drawn (empty: a note instead)."""
@@ -179,11 +174,9 @@ def layout_from_above(an, path, title: str | None = None) -> Path:
     for a, b in an.calibration_pairs:
         pa, pb = rig.T_world_sensor(a)[:2, 3], rig.T_world_sensor(b)[:2, 3]
         ax.plot([pa[0], pb[0]], [pa[1], pb[1]], "k--", lw=0.9, zorder=4)
-        ov = _overlap(an, a, b)
-        if ov is not None:
-            mid = 0.5 * (pa + pb)
-            ax.text(mid[0], mid[1], f"{ov.size_m:.2f} m", ha="center", va="center", fontsize=8, zorder=6,
-                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.4", lw=0.5, alpha=0.9))
+        mid = 0.5 * (pa + pb)
+        ax.text(mid[0], mid[1], f"{an.overlap(a, b).size_m:.2f} m", ha="center", va="center", fontsize=8, zorder=6,
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.4", lw=0.5, alpha=0.9))
 
     for name in rig.names:
         colour = SLOT_COLOURS[slot_of.get(name, 0) % len(SLOT_COLOURS)]

@@ -18,10 +18,6 @@ from sim.layout import LayoutAnalysis
 __all__ = ["format_analysis", "format_prediction", "format_search", "write_plan", "write_search"]
 
 
-def _pair_overlap(an: LayoutAnalysis, a: str, b: str):
-    return an.overlaps[(a, b)] if (a, b) in an.overlaps else an.overlaps[(b, a)]
-
-
 def format_analysis(an: LayoutAnalysis) -> str:
     """The analysis as Markdown-friendly text: coverage, ranges, overlaps, pairs, interference."""
     vg, near, far = an.vehicle, *an.range_m

@@ -584,6 +584,10 @@ class LayoutAnalysis:
     arches_face_on: dict = field(default_factory=dict)   # wheel → share of its arch lip seen face-on
     measurement_problems: list = field(default_factory=list)  # what the layout cannot measure, and why
 
+    def overlap(self, a: str, b: str) -> PairOverlap:
+        """The overlap of sensors ``a`` and ``b``, in either order."""
+        return self.overlaps[(a, b)] if (a, b) in self.overlaps else self.overlaps[(b, a)]
+
     @property
     def neighbour_pairs(self) -> list[tuple[str, str]]:
         return [k for k, o in self.overlaps.items() if o.neighbours]

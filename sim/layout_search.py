@@ -33,6 +33,7 @@ from sim.layout import (OVERLAP_WANTED_M, SAMPLE_SPACING_M, WORKING_RANGE_M, Lay
 
 __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
            "layout_violations", "evaluate_candidate", "serial_evaluator", "search_layouts", "evaluations",
+           "first_generation",
            "mounts_on_contour"]
 
 #: Surface sample spacing for the search's evaluations (m): coarser than an analysis's.
@@ -245,8 +246,8 @@ def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[st
         out.append((f"its projectors need {len(an.slots)} time slots ({' then '.join(map(str, an.slots))}), more "
                     f"than {c.max_slots}", 0.2 * (len(an.slots) - c.max_slots)))
     for a, b in an.calibration_pairs:
-        key = (a, b) if (a, b) in an.overlaps else (b, a)
-        size = an.overlaps[key].size_m
+        o = an.overlap(a, b)
+        key, size = (o.a, o.b), o.size_m
         off = max(c.overlap_m[0] - size, size - c.overlap_m[1], 0.0)
         if off > 0:
             out.append((f"pair ({key[0]}, {key[1]}) overlaps by {size:.2f} m, outside {c.overlap_m[0]:g}–"
@@ -266,8 +267,7 @@ def evaluate_candidate(problem: SearchProblem, cand: Candidate) -> CandidateResu
         an = analyse_layout(rig, vg, c.range_m, c.overlap_m, interference=c.max_slots is not None)
     except LayoutError as e:
         return CandidateResult(cand.index, cand.genes, 0.0, (str(e),), (), (), (), 10.0)
-    tree = tuple((a, b, an.overlaps[(a, b) if (a, b) in an.overlaps else (b, a)].size_m)
-                 for a, b in an.calibration_pairs)
+    tree = tuple((a, b, an.overlap(a, b).size_m) for a, b in an.calibration_pairs)
     v = layout_violations(an, c)
     return CandidateResult(cand.index, cand.genes, an.coverage, tuple(m for m, _ in v), tree,
                            tuple(tuple(s) for s in an.slots), tuple(an.coverage_by_face.items()),
@@ -409,6 +409,15 @@ def _mutate(problem, vg, genes: np.ndarray, B, rng) -> np.ndarray:
     return g
 
 
+def first_generation(problem: SearchProblem, population: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """The first generation's genes (population × (sensors, 5)): half spread evenly along the
+    contour's reachable arc (a budget spread over the floor one has), half at random."""
+    vg, B, n = problem.geometry(), _bounds(problem), problem.constraints.sensors
+    pop = [_spread(problem, vg, B, n, rng) for _ in range(population // 2)]
+    return pop + [np.array([_random_sensor(problem, vg, B, rng) for _ in range(n)])
+                  for _ in range(population - len(pop))]
+
+
 def evaluations(population: int, generations: int) -> int:
     """How many candidates :func:`search_layouts` evaluates (the elite is not evaluated again)."""
     return population + (generations - 1) * (population - max(1, population // 4))
@@ -447,10 +456,7 @@ def search_layouts(problem: SearchProblem, evaluate=None, population: int = 48, 
             index += 1
         return out
 
-    # the first generation: half spread evenly along the contour's reachable arc (a budget spread
-    # over the floor one has), half at random
-    pop = [_spread(problem, vg, B, n, rng) for _ in range(population // 2)]
-    pop += [np.array([_random_sensor(problem, vg, B, rng) for _ in range(n)]) for _ in range(population - len(pop))]
+    pop = first_generation(problem, population, rng)
     results = evaluate(make(pop), progress)
     everything = list(results)
     history = []
