@@ -2,11 +2,19 @@
 
 ``calib`` imports nothing else of kinectnet: the same types describe the truth that the
 simulator renders with and the estimate that calibration returns, so the two compare directly.
+
+Importing it first pins the numerical libraries to one instruction set (``calib.cpu_dispatch``),
+before any of them loads: every package of the project imports ``calib`` first.
 """
-from calib.errors import KinectnetError, ModelError, OutputError, RigFileError
-from calib.camera import CameraModel
-from calib.kinect import DepthModel, KinectModel
-from calib.rig import Rig, RigSensor
+from calib.cpu_dispatch import pin_library_dispatch
+
+pin_library_dispatch()
+
+# after the pinning, on purpose: these load NumPy and OpenCV
+from calib.errors import KinectnetError, ModelError, OutputError, RigFileError  # noqa: E402
+from calib.camera import CameraModel  # noqa: E402
+from calib.kinect import DepthModel, KinectModel  # noqa: E402
+from calib.rig import Rig, RigSensor  # noqa: E402
 
 __all__ = [
     "KinectnetError", "ModelError", "OutputError", "RigFileError",

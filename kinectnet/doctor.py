@@ -69,6 +69,17 @@ def _open3d() -> str:
     return f"{o3d.__version__} (libusb from {'libusb-package' if lib else 'the system'}); test ray ok"
 
 
+def _numerics() -> str:
+    """Which code the numerical libraries run (calib.cpu_dispatch): one instruction set on every
+    machine, or each library's own choice for this CPU."""
+    from calib.cpu_dispatch import dispatch_report
+    from sim.mitsuba_backend import drjit_target
+    t = drjit_target()
+    rep = dispatch_report()
+    libs = ", ".join(f"{k} {rep[k]}" for k in ("numpy", "openblas", "opencv"))
+    return f"Dr.Jit {t.get('cpu', '?')} × {t.get('width', '?')} {t.get('state', '')}; {libs}"
+
+
 def _opencv() -> str:
     import cv2
     return cv2.__version__
@@ -93,6 +104,7 @@ CHECKS: tuple[tuple[str, Callable[[], str], bool], ...] = (
     ("open3d", _open3d, True),
     ("opencv", _opencv, True),
     ("pyusb", _pyusb, True),
+    ("numerics", _numerics, False),
 )
 
 

@@ -6,15 +6,26 @@ generation. The ``karellen-llvm-core`` wheel puts libLLVM into the virtualenv's 
 back to Mitsuba's ``scalar_rgb`` variant, with a warning: scenes still load (``kinectnet doctor``
 reports it), but the renderer's kernels need a vectorised variant and say so
 (:func:`require_vectorized`) instead of rendering wrongly.
+
+Dr.Jit compiles each kernel for the CPU it runs on; on an AVX-512 machine that means 16-wide
+vectors and other approximations of 1/√x than on an AVX2 one, so the same seed renders other
+last bits. The backend is started with one target for every x86-64 machine with AVX2
+(``calib.cpu_dispatch.DRJIT_TARGET``), unless ``KINECTNET_CPU_DISPATCH=native``: see
+docs/numerics.md. Dr.Jit's Python API has no setter for it, its C++ core does
+(``jit_llvm_set_target``), and that is called through ctypes.
 """
 from __future__ import annotations
 
+import ctypes
 import glob
 import os
 import sys
 import warnings
 
+from calib.cpu_dispatch import DRJIT_TARGET, pinned
+
 _VARIANT = None
+_TARGET: dict = {}
 
 
 def _find_libllvm() -> str | None:
@@ -39,12 +50,54 @@ def mitsuba():
         try:
             mi.set_variant("llvm_ad_rgb")
             _VARIANT = "llvm_ad_rgb"
+            _pin_drjit_target()
         except Exception as exc:  # no usable LLVM: slow but correct
             warnings.warn(f"Mitsuba's LLVM backend is unavailable ({exc}); falling back to "
                           f"scalar_rgb, which renders far more slowly", RuntimeWarning, stacklevel=2)
             mi.set_variant("scalar_rgb")
             _VARIANT = "scalar_rgb"
     return mi
+
+
+def _drjit_core():
+    import drjit
+    names = glob.glob(os.path.join(os.path.dirname(drjit.__file__), "libdrjit-core.*"))
+    return ctypes.CDLL(names[0]) if names else None
+
+
+def _pin_drjit_target() -> None:
+    """Give Dr.Jit's LLVM backend the pinned target where this CPU runs it (AVX2 and FMA), and
+    record what it compiles for. The C++ symbols' mangled names carry their signatures, so a
+    Dr.Jit whose functions changed is not called wrongly: it is reported unpinned."""
+    lib = _drjit_core()
+    try:
+        get_cpu, get_features, get_width = (lib._Z19jit_llvm_target_cpuv, lib._Z24jit_llvm_target_featuresv,
+                                            lib._Z21jit_llvm_vector_widthv)
+        set_target = lib._Z19jit_llvm_set_targetPKcS0_j
+    except (AttributeError, TypeError):
+        _TARGET.update(cpu="?", width=0, state="native: this Dr.Jit has no jit_llvm_set_target")
+        return
+    get_cpu.restype = get_features.restype = ctypes.c_char_p
+    get_width.restype = ctypes.c_uint32
+    set_target.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint32]
+    host = (get_features() or b"").decode()
+    host_cpu = (get_cpu() or b"?").decode()
+    if not pinned():
+        state = "native (KINECTNET_CPU_DISPATCH=native)"
+    elif not ("+avx2" in host and "+fma" in host):
+        state = f"native: the CPU ({host_cpu}) lacks AVX2 or FMA"
+    else:
+        cpu, features, width = DRJIT_TARGET
+        set_target(cpu.encode(), features.encode(), width)
+        state = f"pinned (the host is {host_cpu})"
+    _TARGET.update(cpu=(get_cpu() or b"?").decode(), width=int(get_width()), state=state)
+
+
+def drjit_target() -> dict:
+    """What Dr.Jit's LLVM backend compiles for: ``cpu``, vector ``width`` and ``state`` (pinned or
+    native, and why); empty without the LLVM variant."""
+    mitsuba()
+    return dict(_TARGET)
 
 
 def variant() -> str:

@@ -1,8 +1,52 @@
-"""Shared fixtures: renderers are costly to build (their reference image), so share them."""
+"""Shared fixtures: renderers are costly to build (their reference image), so share them.
+
+Also the recorder that ``bench/seed_spread.py`` reads: with ``KINECTNET_MARGINS=DIR`` every
+passing assert's explanation (the values pytest shows for a failing one) is appended to
+``DIR/margins-<worker>.jsonl``, so the spread of each asserted figure over seeds can be tabled
+against its bound without a second copy of the tests.
+"""
+import json
+import os
+
+import calib  # noqa: F401  (before NumPy: it pins the libraries' CPU dispatch, calib.cpu_dispatch)
 import numpy as np
 import pytest
 
 from scenes.paper_rig import paper_kinect
+from tests.seeds import seed_offset
+
+
+def pytest_report_header(config):
+    off = seed_offset()
+    return [f"kinectnet: seed offset {off} (KINECTNET_SEED_OFFSET)"] if off else []
+
+
+def _record(rec: dict) -> None:
+    folder = os.environ.get("KINECTNET_MARGINS")
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    with open(os.path.join(folder, f"margins-{worker}.jsonl"), "a", encoding="utf-8") as f:
+        f.write(json.dumps({**rec, "offset": seed_offset()}) + "\n")
+
+
+def pytest_assertion_pass(item, lineno, orig, expl):
+    if os.environ.get("KINECTNET_MARGINS"):
+        _record({"nodeid": item.nodeid, "lineno": lineno, "orig": orig, "expl": expl.split("\n", 1)[0]})
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failing assert's values too (the pass hook sees only those that pass)."""
+    report = yield
+    exc = call.excinfo
+    if os.environ.get("KINECTNET_MARGINS") and exc is not None and exc.errisinstance(AssertionError):
+        entries = [e for e in exc.traceback if str(e.path).endswith(".py") and "/tests/" in str(e.path)]
+        lines = str(exc.value).splitlines()
+        expl = next((ln[len("assert "):] for ln in lines if ln.startswith("assert ")), "")
+        if entries and expl:
+            _record({"nodeid": item.nodeid, "lineno": entries[-1].lineno + 1, "orig": entries[-1].statement.getsource().strip()
+                     if hasattr(entries[-1].statement, "getsource") else str(entries[-1].statement).strip(),
+                     "expl": expl, "failed": True})
+    return report
 
 
 @pytest.fixture(scope="session")
@@ -21,4 +65,3 @@ def renderer_k1(k1):
 def centroid(mask: np.ndarray) -> np.ndarray:
     ys, xs = np.nonzero(mask)
     return np.array([xs.mean(), ys.mean()])
-

@@ -18,6 +18,7 @@ from scenes.paper_rig import paper_rig
 from scenes.scene import Scene
 from scenes.triangles import object_triangles
 from scenes.vehicles import VEHICLES, VehicleSpec, scan_scene
+from tests import seeds
 
 # Seeds of the sensors' noise, per vehicle: the figures in docs/measuring.md are for these.
 SEEDS = {"car": 0, "van": 0}
@@ -46,7 +47,7 @@ def scan(vehicle: str) -> Scan:
     rig, rend = renderers()
     spec = VEHICLES[vehicle]
     scene = scan_scene(spec)
-    frames = {s: rend[s].render(scene, rig.T_world_sensor(s), ("depth", "rgb"), seed=SEEDS[vehicle] + i)
+    frames = {s: rend[s].render(scene, rig.T_world_sensor(s), ("depth", "rgb"), seed=seeds.seed(SEEDS[vehicle] + i))
               for i, s in enumerate(rig.names)}
     return Scan(rig, spec, scene, frames, fuse_frames(frames, rig))
 
@@ -60,7 +61,7 @@ def empty_bay() -> dict:
     ``EMPTY_BAY_FRAMES`` (480, 640) uint16, each frame with its own noise seed."""
     rig, rend = renderers()
     scene = scan_scene([])
-    return {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=1000 + 10 * k + i).raw_depth
+    return {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=seeds.seed(1000 + 10 * k + i)).raw_depth
                 for k in range(EMPTY_BAY_FRAMES)] for i, s in enumerate(rig.names)}
 
 

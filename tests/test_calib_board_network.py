@@ -12,6 +12,7 @@ from kinectnet.network import TWO_SIGMA_CHI2_6
 from kinectnet.pair_views import pair_board_poses
 from scenes.paper_rig import PAPER_PAIRS, paper_rig
 from scenes.targets import PAPER_BOARD as B
+from tests import seeds
 
 P = board_object_points(B.pattern_size, B.square_size_m)
 RIG = paper_rig()
@@ -19,7 +20,7 @@ KINECTS = {s: RIG.kinect(s) for s in RIG.names}
 
 
 def _placements(per_pair=6, seed=0, pairs=PAPER_PAIRS, rig=RIG):
-    rng = np.random.default_rng(seed)
+    rng = seeds.rng(seed)
     out = []
     for a, b in pairs:
         for T in pair_board_poses(rig, a, b, per_pair, rng, tilt_deg=35.0):
@@ -39,7 +40,7 @@ def _observations(placements, sigma_px, rng, rig=RIG):
 
 
 def test_exact_corners_give_the_exact_network():
-    obs = _observations(_placements(3), 0.0, np.random.default_rng(0))
+    obs = _observations(_placements(3), 0.0, seeds.rng(0))
     sol = solve_board_network(KINECTS, obs, P, "K1")
     for s in RIG.names:
         dt, dr = pose_error(sol.T_ref_sensor[s], RIG.T_a_b("K1", s))
@@ -53,7 +54,7 @@ def test_covariance_is_honest_for_white_corner_noise():
     pl = _placements(5, seed=1)
     within, sig = [], []
     for seed in range(25):
-        sol = solve_board_network(KINECTS, _observations(pl, 0.12, np.random.default_rng(seed)), P, "K1")
+        sol = solve_board_network(KINECTS, _observations(pl, 0.12, seeds.rng(seed)), P, "K1")
         sig.append(sol.sigma_px["rgb"])
         for s in RIG.names:
             if s != "K1":
@@ -67,7 +68,7 @@ def test_covariance_is_honest_for_white_corner_noise():
 
 def test_a_sensor_numbering_the_corners_from_the_other_end_is_handled():
     pl = _placements(3, seed=2)
-    obs = _observations(pl, 0.05, np.random.default_rng(3))
+    obs = _observations(pl, 0.05, seeds.rng(3))
     ref = solve_board_network(KINECTS, obs, P, "K1")
     # K3 numbers every board from the other end (as a detector may on a sensor mounted upside down)
     flipped = [BoardObservation(o.sensor, o.placement, o.camera, o.corners_px[::-1]) if o.sensor == "K3" else o
@@ -79,13 +80,13 @@ def test_a_sensor_numbering_the_corners_from_the_other_end_is_handled():
 
 def test_a_disconnected_overlap_graph_lists_its_components():
     pl = [p for p in _placements(2, seed=4) if p[0] != ("K2", "K3")]
-    obs = _observations(pl, 0.1, np.random.default_rng(0))
+    obs = _observations(pl, 0.1, seeds.rng(0))
     with pytest.raises(NetworkGraphError, match=r"2 components \[K0, K1, K2, K4\]; \[K3\]"):
         solve_board_network(KINECTS, obs, P, "K1")
 
 
 def test_wrong_corner_count_names_sensor_and_placement():
-    obs = _observations(_placements(1, seed=5), 0.1, np.random.default_rng(0))
+    obs = _observations(_placements(1, seed=5), 0.1, seeds.rng(0))
     bad = [BoardObservation(obs[0].sensor, obs[0].placement, "rgb", obs[0].corners_px[:40])] + obs[1:]
     with pytest.raises(Exception, match=rf"sensor {obs[0].sensor}, placement {obs[0].placement}.*expected 48 corners, found 40"):
         solve_board_network(KINECTS, bad, P, "K1")
@@ -102,7 +103,7 @@ def _perturb(T, x):
 
 
 def test_composition_and_inversion_covariances_match_monte_carlo():
-    rng = np.random.default_rng(0)
+    rng = seeds.rng(0)
     (T1, C1), (T2, C2) = _random_pair(rng), _random_pair(rng)
     e_comp, e_inv = [], []
     for _ in range(20000):
@@ -146,7 +147,7 @@ def test_intrinsics_refined_under_their_prior_carry_the_internal_calibrations_un
     sig = 0.6
     within_fixed, within_ref, err_fixed, err_ref = [], [], [], []
     for seed in range(8):
-        rng = np.random.default_rng(100 + seed)
+        rng = seeds.rng(100 + seed)
         obs = _observations(pl, 0.1, rng)
         kin = {}
         for s, k in KINECTS.items():

@@ -7,6 +7,7 @@ from scenes.geometry import wall
 from scenes.scene import Scene, lamps_beside
 from scenes.targets import PAPER_BOARD
 from sim.truth import board_corners_truth
+from tests import seeds
 
 
 def test_regular_grid_check():
@@ -31,7 +32,7 @@ def test_gray_conversion():
 def test_finds_rendered_boards_and_nothing_in_blank_images(renderer_k1, k1):
     T = make_T(np.eye(3), [-0.13, -0.09, 1.1])
     scene = Scene((PAPER_BOARD.scene_object(T), wall([0, 0, 3.0], [0, 0, -1], 8, 8)), lamps_beside(np.eye(4)))
-    f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=4)
+    f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=seeds.seed(4))
     tr = board_corners_truth(PAPER_BOARD, T, k1, np.eye(4))
     for img, key in ((f.ir, "corners_ir_px"), (f.rgb, "corners_rgb_px")):
         c = find_board_corners(img, PAPER_BOARD.pattern_size)

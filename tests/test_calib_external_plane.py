@@ -9,6 +9,7 @@ from calib.external_plane import (R_eq14, odr_plane, plane_frame_paper, relative
                                   relative_pose_paper_normals, twist_about_deg)
 from calib.transforms import (R_from_axis_angle, R_from_euler_xyz_deg, R_from_quaternion, invert_T, make_T,
                               transform_points)
+from tests import seeds
 
 PS = (8, 6)
 BOARD = board_object_points(PS, 0.036)
@@ -20,7 +21,7 @@ def _cam2_board():
 
 
 def test_eq14_is_the_transpose_of_the_active_quaternion_matrix_and_maps_n2_onto_n1():
-    rng = np.random.default_rng(0)
+    rng = seeds.rng(0)
     q = rng.normal(size=4)
     assert np.allclose(R_eq14(q), R_from_quaternion(q).T)
     n1, n2 = np.array([0.0, 0.0, -1.0]), np.array([0.3, 0.1, -0.9])
@@ -30,7 +31,7 @@ def test_eq14_is_the_transpose_of_the_active_quaternion_matrix_and_maps_n2_onto_
 
 
 def test_odr_plane_is_orthogonal_not_ols():
-    rng = np.random.default_rng(1)
+    rng = seeds.rng(1)
     n = np.array([-0.6, 0.0, -0.8])  # −(board z) after 37° about y
     P = transform_points(make_T(R_from_euler_xyz_deg(0, 37, 0), [0, 0, 2.0]), BOARD)
     P += rng.normal(scale=0.003, size=P.shape)  # isotropic noise
@@ -87,12 +88,12 @@ def _rendered_errors(a, b, seed, want=2, candidates=6):
     from scenes.paper_rig import paper_rig
     rig = paper_rig()
     T_true = rig.T_a_b(a, b)
-    poses = pair_board_poses(rig, a, b, candidates, np.random.default_rng(seed))
+    poses = pair_board_poses(rig, a, b, candidates, seeds.rng(seed))
     dist = [max(np.linalg.norm(transform_points(invert_T(rig.T_world_sensor(s)) @ T, BOARD.mean(0))) for s in (a, b))
             for T in poses]
     renderers, rows, skipped = {}, [], []
     for i in np.argsort(dist):
-        f = render_pair(rig, a, b, poses[i], seed=int(i), renderers=renderers)
+        f = render_pair(rig, a, b, poses[i], seed=seeds.seed(int(i)), renderers=renderers)
         try:
             P = [board_points_3d(f[s].ir, f[s].raw_depth, rig.kinect(s), PS, s)[0] for s in (a, b)]
         except (BoardNotFoundError, ImageInputError) as e:

@@ -16,6 +16,7 @@ from scenes.paper_rig import SENSOR_NAMES, paper_kinect
 from scenes.scene import Scene, lamps_beside
 from scenes.targets import PAPER_BOARD
 from sim.renderer import KinectRenderer
+from tests import seeds
 
 FOCAL_PCT = 0.2          # focal lengths within 0.2 % of truth
 PRINCIPAL_PX = 1.5       # principal point within 1.5 px
@@ -32,12 +33,12 @@ pytestmark = pytest.mark.slow
 def render_pairs(name: str):
     k = paper_kinect(name)
     r = KinectRenderer(k, name=name)
-    poses = sample_board_poses(N_PAIRS, PAPER_BOARD, k.ir, np.random.default_rng(100 + SENSOR_NAMES.index(name)),
+    poses = sample_board_poses(N_PAIRS, PAPER_BOARD, k.ir, seeds.rng(100 + SENSOR_NAMES.index(name)),
                                k.T_ir_rgb, k.rgb)
     ir, rgb = {}, {}
     for i, T in enumerate(poses):
         scene = Scene((PAPER_BOARD.scene_object(T), wall([0, 0, 3.5], [0, 0, -1], 12, 12)), lamps_beside(np.eye(4)))
-        f = r.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=i)
+        f = r.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=seeds.seed(i))
         ir[f"{i:03d}"], rgb[f"{i:03d}"] = f.ir, f.rgb
     return k, ir, rgb
 
@@ -58,7 +59,7 @@ def results():
     for name in SENSOR_NAMES:
         k, ir, rgb = render_pairs(name)
         out[name] = {mode: errors(calibrate_internal(ir, rgb, PAPER_BOARD.pattern_size, PAPER_BOARD.square_size_m,
-                                                     name, mode, rng=np.random.default_rng(0)), k)
+                                                     name, mode, rng=seeds.rng(0)), k)
                      for mode in ("robust", "paper")}
     lines = ["sensor cam  mode    fx%     fy%    cx px  cy px  dist px (seen/all)  rms px"]
     for name, modes in out.items():

@@ -12,12 +12,13 @@ from calib.transforms import R_from_euler_xyz_deg, make_T, rotation_angle_deg, t
 from scenes.board_poses import sample_board_poses
 from scenes.paper_rig import paper_kinect
 from scenes.targets import PAPER_BOARD
+from tests import seeds
 
 OBJ = board_object_points((8, 6), 0.036)
 
 
 def projected_views(camera, poses, noise_px=0.0, seed=0):
-    rng = np.random.default_rng(seed)
+    rng = seeds.rng(seed)
     v = BoardViews("test camera", camera.size)
     for i, T in enumerate(poses):
         v.corners[f"v{i:03d}"] = camera.project(transform_points(T, OBJ)) + rng.normal(0, noise_px, (48, 2))
@@ -26,7 +27,7 @@ def projected_views(camera, poses, noise_px=0.0, seed=0):
 
 def test_canonical_order_undoes_opencvs_180_degree_ambiguity():
     k = paper_kinect("K1")
-    for T in sample_board_poses(30, PAPER_BOARD, k.ir, np.random.default_rng(2)):
+    for T in sample_board_poses(30, PAPER_BOARD, k.ir, seeds.rng(2)):
         truth = k.ir.project(transform_points(T, OBJ))
         np.testing.assert_allclose(canonical_order(truth, (8, 6)), truth)          # upright: kept
         np.testing.assert_allclose(canonical_order(truth[::-1], (8, 6)), truth)    # reversed: fixed
@@ -38,7 +39,7 @@ def test_canonical_order_undoes_opencvs_180_degree_ambiguity():
 def test_a_wrong_order_would_ruin_eq1():
     """Why the numbering matters: one reversed RGB view turns its Eq. 1 estimate by 180°."""
     k = paper_kinect("K1")
-    T = sample_board_poses(1, PAPER_BOARD, k.ir, np.random.default_rng(4))[0]
+    T = sample_board_poses(1, PAPER_BOARD, k.ir, seeds.rng(4))[0]
     import cv2
     rgb = k.rgb.project(transform_points(k.T_rgb_ir @ T, OBJ))
     ok, r, t = cv2.solvePnP(OBJ, rgb[::-1].copy(), k.rgb.K, k.rgb.dist)
@@ -48,7 +49,7 @@ def test_a_wrong_order_would_ruin_eq1():
 
 def test_zhang_on_exact_corners_recovers_the_model():
     k = paper_kinect("K3")
-    poses = sample_board_poses(40, PAPER_BOARD, k.ir, np.random.default_rng(1))
+    poses = sample_board_poses(40, PAPER_BOARD, k.ir, seeds.rng(1))
     res = calibrate_intrinsics(projected_views(k.ir, poses), OBJ, "robust")
     e = camera_errors(res.camera, k.ir)
     assert abs(e["fx_pct"]) < 1e-4 and abs(e["cx_px"]) < 1e-3 and e["mapping_px"] < 1e-3
@@ -57,13 +58,13 @@ def test_zhang_on_exact_corners_recovers_the_model():
 
 def test_robust_mode_rejects_a_bad_view_and_paper_mode_reports_trials():
     k = paper_kinect("K0")
-    poses = sample_board_poses(40, PAPER_BOARD, k.ir, np.random.default_rng(3))
+    poses = sample_board_poses(40, PAPER_BOARD, k.ir, seeds.rng(3))
     v = projected_views(k.ir, poses, noise_px=0.05)
-    v.corners["v007"] = v.corners["v007"] + np.random.default_rng(9).normal(0, 3.0, (48, 2))  # a misdetection
+    v.corners["v007"] = v.corners["v007"] + seeds.rng(9).normal(0, 3.0, (48, 2))  # a misdetection
     res = calibrate_intrinsics(v, OBJ, "robust")
     assert "v007" in res.views_rejected and "v007" not in res.views_used
     assert "reprojection error" in res.views_rejected["v007"]
-    paper = calibrate_intrinsics(v, OBJ, "paper", np.random.default_rng(0), n_trials=4, n_views=30)
+    paper = calibrate_intrinsics(v, OBJ, "paper", seeds.rng(0), n_trials=4, n_views=30)
     assert len(paper.trials) == 4 and all(len(t.views) == 30 for t in paper.trials)
     assert paper.rms_px == min(t.rms_px for t in paper.trials)
 
@@ -73,7 +74,7 @@ def test_not_enough_views_names_camera_and_counts():
     with pytest.raises(NotEnoughViewsError, match=r"sensor K2 IR.*at least 8 views.*0 of 2.*not found: a.png, b.png"):
         calibrate_intrinsics(v, OBJ, "robust")
     k = paper_kinect("K2")
-    few = projected_views(k.ir, sample_board_poses(12, PAPER_BOARD, k.ir, np.random.default_rng(1)))
+    few = projected_views(k.ir, sample_board_poses(12, PAPER_BOARD, k.ir, seeds.rng(1)))
     with pytest.raises(NotEnoughViewsError, match=r"10 trials of 30.*at least 30 views.*found it in 12 of 12"):
         calibrate_intrinsics(few, OBJ, "paper")
 
@@ -93,7 +94,7 @@ def test_unpaired_ir_and_rgb_sets_are_refused():
 
 
 def test_rotation_mean_and_robust_combination():
-    rng = np.random.default_rng(0)
+    rng = seeds.rng(0)
     R0 = R_from_euler_xyz_deg(3, -2, 10)
     Rs = [R0 @ R_from_euler_xyz_deg(*rng.normal(0, 0.05, 3)) for _ in range(50)]
     assert rotation_angle_deg(rotation_mean(np.stack(Rs)), R0) < 0.02

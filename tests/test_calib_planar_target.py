@@ -25,6 +25,7 @@ from scenes.geometry import wall
 from scenes.paper_rig import SENSOR_NAMES, paper_kinect
 from scenes.scene import Scene
 from scenes.targets import PlanarTarget
+from tests import seeds
 
 DISTANCE_M = 0.60
 ROLL_DEG = 2.0
@@ -67,7 +68,7 @@ def test_planar_target_calibrated_vs_openni(name, scene, request):
     from sim.renderer import KinectRenderer
     kinect = paper_kinect(name)
     renderer = request.getfixturevalue("renderer_k1") if name == "K1" else KinectRenderer(kinect, name=name)
-    frame = renderer.render(scene, np.eye(4), streams=("depth",), seed=1)
+    frame = renderer.render(scene, np.eye(4), streams=("depth",), seed=seeds.seed(1))
     res = planar_target_experiment(frame.raw_depth, kinect, max_range_m=1.0)
     # the same target seen by a perfect chip: the true surface, quantised to raw as the chip does
     exact_raw = kinect.apply_depth_offset(kinect.depth.raw_from_z(frame.z_true.astype(np.float64)))
@@ -115,7 +116,7 @@ def test_measure_is_robust_to_edge_outliers(roll_deg, yaw_deg, z):
     cam = paper_kinect("K3").ir
     T = make_T(R_from_euler_xyz_deg(0, yaw_deg, roll_deg), [0.01, -0.02, z])
     P, uv = synthetic_target(cam, T)
-    rng = np.random.default_rng(4)
+    rng = seeds.rng(4)
     # flying points: 1 % of the points pushed 5–30 cm off the plane
     fly = rng.random(len(P)) < 0.01
     P = P.copy()
@@ -149,7 +150,7 @@ def test_target_cut_by_the_image_border():
 
 
 def test_fit_plane_rejects_outliers():
-    rng = np.random.default_rng(1)
+    rng = seeds.rng(1)
     xy = rng.uniform(-0.3, 0.3, (2000, 2))
     P = np.c_[xy, 0.8 + 0.1 * xy[:, 0] - 0.2 * xy[:, 1] + rng.normal(0, 3e-4, 2000)]
     P[:40, 2] += 0.05

@@ -21,6 +21,7 @@ from scenes.geometry import Box, SceneObject, wall
 from scenes.materials import WALL_PAINT, Material
 from scenes.scene import Scene, lamps_beside
 from scenes.targets import PAPER_BOARD
+from tests import seeds
 
 EDGE_BAND_PX = 3.0          # points nearer than this to a square edge (IR image) are not judged
 MIN_CORRECT = 0.99          # fraction of judged points with their square's colour
@@ -40,7 +41,7 @@ def board_view(renderer_k1):
     T_ir_board = make_T(R_from_euler_xyz_deg(5, 20, 0), [0.0, 0.0, 1.0]) @ make_T(np.eye(3), -PAPER_BOARD.center_m)
     scene = Scene((PAPER_BOARD.scene_object(T_ir_board), wall([0, 0, 2.5], [0, 0, -1], 6, 6)),
                   lamps_beside(np.eye(4)))
-    frame = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=3)
+    frame = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(3))
     return frame, T_ir_board
 
 
@@ -147,7 +148,7 @@ def test_points_hidden_from_the_rgb_camera_get_no_colour(renderer_k1, k1):
     post = SceneObject("post", Box(tuple(size)), BLUE, make_T(np.eye(3), centre))
     z_wall = 3.0
     scene = Scene((post, wall([0, 0, z_wall], [0, 0, -1], 8, 8, material=WALL_PAINT)), lamps_beside(np.eye(4)))
-    frame = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=5)
+    frame = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(5))
 
     def hidden_from_rgb(P):
         """True where the segment from the RGB camera's centre to P passes through the post."""
@@ -221,7 +222,7 @@ def read_ply(path):
 
 @pytest.mark.parametrize("binary", [True, False])
 def test_write_ply_round_trip(tmp_path, binary):
-    rng = np.random.default_rng(0)
+    rng = seeds.rng(0)
     n = 50
     cloud = ColouredCloud(rng.uniform(-1, 3, (n, 3)), rng.integers(0, 256, (n, 3)).astype(np.uint8),
                           rng.random(n) > 0.3, rng.integers(0, 480, (n, 2)).astype(float))

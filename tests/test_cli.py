@@ -143,7 +143,7 @@ def test_usage(capsys):
 def test_doctor(capsys):
     assert main(["doctor"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "open3d", "opencv", "pyusb"]
+    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "open3d", "opencv", "pyusb", "numerics"]
     assert all(ln.startswith("ok") for ln in lines)
     assert "llvm_ad_rgb" in lines[1]
 

@@ -13,9 +13,10 @@ from hardware.sim_device import (ACCEL_NOISE_MAX_COUNTS, CLOCK_HZ, IR_WIRE_ROWS,
 from scenes.paper_rig import paper_rig
 from scenes.vehicles import CAR, scan_scene
 from sim.renderer import KinectRenderer
+from tests import seeds
 
 SENSOR = "K1"            # level, 2.2 m from the car's side
-SEED = 3
+SEED = seeds.seed(3)
 # A level sensor reads 1 g along +y: rounding plus the noise bound.
 LEVEL_TOL_COUNTS = ACCEL_NOISE_MAX_COUNTS + 1
 TILT_TOL_DEG = 0.5

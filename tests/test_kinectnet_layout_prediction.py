@@ -16,6 +16,7 @@ from scenes.paper_rig import paper_rig
 from scenes.vehicles import VEHICLES, scan_scene
 from sim.layout import analyse_layout, vehicle_geometry
 from tests.fusion_scans import renderers
+from tests import seeds
 
 SEEDS = 4           # full simulated scans per vehicle (≈ 4 s each: depth only)
 TRIALS = 3          # prediction trials per vehicle (≈ 3 s each after a shared cast)
@@ -29,7 +30,7 @@ def empty_bay_floor(seed: int):
     seed, shared by the car's and the van's scans, as one floor calibration serves a rig)."""
     rig, rend = renderers()
     bay = scan_scene([])
-    empty = {s: [rend[s].render(bay, rig.T_world_sensor(s), ("depth",), seed=5000 + 100 * seed + 10 * k + i).raw_depth
+    empty = {s: [rend[s].render(bay, rig.T_world_sensor(s), ("depth",), seed=seeds.seed(5000 + 100 * seed + 10 * k + i)).raw_depth
                  for k in range(3)] for i, s in enumerate(rig.names)}
     return calibrate_floor(empty, rig).plane
 
@@ -42,9 +43,9 @@ def simulated_errors(vehicle: str) -> dict:
     scene = scan_scene(spec)
     errs = {"height": [], "length": [], "wheelbase": []}
     for seed in range(SEEDS):
-        frames = {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=100 * seed + i).raw_depth]
+        frames = {s: [rend[s].render(scene, rig.T_world_sensor(s), ("depth",), seed=seeds.seed(100 * seed + i)).raw_depth]
                   for i, s in enumerate(rig.names)}
-        m = measure_vehicle(depth_cloud(frames, rig), floor=empty_bay_floor(seed), seed=seed)
+        m = measure_vehicle(depth_cloud(frames, rig), floor=empty_bay_floor(seed), seed=seeds.seed(seed))
         errs["height"].append(m.height_mm - spec.height * 1e3)
         errs["length"].append(m.length_mm - spec.length * 1e3)
         errs["wheelbase"].append(m.wheelbase_mm - spec.wheelbase * 1e3)
@@ -54,7 +55,7 @@ def simulated_errors(vehicle: str) -> dict:
 @functools.lru_cache(maxsize=None)
 def prediction(vehicle: str, link_sigma=None):
     an = analyse_layout(paper_rig(), vehicle_geometry(vehicle, 0.05))
-    return predict_errors(an, trials=TRIALS, link_sigma=link_sigma, seed=7)
+    return predict_errors(an, trials=TRIALS, link_sigma=link_sigma, seed=seeds.seed(7))
 
 
 @pytest.mark.parametrize("vehicle", ["car", "van"])
@@ -77,7 +78,7 @@ def test_the_virtual_depth_frame_is_the_sensors_output_layout():
     from sim.raycast import MitsubaScene
     from kinectnet.layout_prediction import _no_depth_table
     scene = Scene((floor(30.0),) + tuple(vg.objects), ())
-    raw = virtual_depth(MitsubaScene(scene, "nir"), _no_depth_table(scene), rig, "K1", np.random.default_rng(0))
+    raw = virtual_depth(MitsubaScene(scene, "nir"), _no_depth_table(scene), rig, "K1", seeds.rng(0))
     k = rig.kinect("K1")
     assert raw.shape == (480, 640) and raw.dtype == np.uint16
     assert np.all(raw[-4:, :] == 2047) and np.all(raw[:, -5:] == 2047)    # depth_o(x, y) = depth(x + 5, y + 4)
@@ -92,7 +93,7 @@ def test_calibration_error_is_drawn_per_pair_and_composed_along_the_tree():
     from kinectnet.layout_prediction import _perturbed_rig
     rig = paper_rig()
     an = analyse_layout(rig, vehicle_geometry("car", 0.1))
-    rng = np.random.default_rng(0)
+    rng = seeds.rng(0)
     d = {"K0": [], "K4": []}
     for _ in range(300):
         est = _perturbed_rig(rig, an.calibration_pairs, LinkSigma(rotation_deg=0.0, translation_mm=5.0), rng)

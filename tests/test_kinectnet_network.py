@@ -13,6 +13,7 @@ from kinectnet.cli import main
 from kinectnet.network import format_network_report, read_network_views, render_placements, run_network
 from scenes.paper_rig import paper_rig
 from scenes.targets import PAPER_BOARD as B
+from tests import seeds
 
 pytestmark = pytest.mark.slow
 
@@ -30,7 +31,7 @@ def _views(placements):
 def paper_capture(tmp_path_factory):
     """The paper's rig: PER_PAIR placements per overlapping pair, rendered by the command line."""
     out = tmp_path_factory.mktemp("network") / "capture"
-    assert main(["render", "--scene", "network", "--rig", "paper", "--views", str(PER_PAIR), "--seed", "0",
+    assert main(["render", "--scene", "network", "--rig", "paper", "--views", str(PER_PAIR), "--seed", str(seeds.seed(0)),
                  "--out", str(out)]) == 0
     return out
 
@@ -81,7 +82,7 @@ def test_paper_rig_sensors_within_5mm_and_0p15deg_and_the_file_holds_them(paper_
 @pytest.fixture(scope="module")
 def small_views():
     rig = paper_rig()
-    pl = render_placements(rig, 2, 7, pairs=[("K1", "K0"), ("K1", "K2")])
+    pl = render_placements(rig, 2, seeds.seed(7), pairs=[("K1", "K0"), ("K1", "K2")])
     return rig, _views(pl)
 
 

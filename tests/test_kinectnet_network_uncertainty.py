@@ -11,6 +11,7 @@ from calib.transforms import pose_error
 from kinectnet.network import TWO_SIGMA_CHI2_6, overlap_pairs, placement_views, render_placements
 from scenes.paper_rig import paper_rig
 from scenes.targets import PAPER_BOARD as B
+from tests import seeds
 
 pytestmark = pytest.mark.slow
 
@@ -31,7 +32,7 @@ def test_uncertainty_is_honest_over_8_seeds():
     m2 = []
     pairs = [("K1", "K0"), ("K1", "K2"), ("K2", "K3"), ("K0", "K4")]
     for seed in range(HONEST_SEEDS):
-        pl = render_placements(rig, 2, seed + 100, pairs=pairs, streams=("rgb",))
+        pl = render_placements(rig, 2, seeds.seed(seed + 100), pairs=pairs, streams=("rgb",))
         from calib.board_network import solve_board_network
         from calib.network_calibration import detect_colour_observations
         obs = detect_colour_observations(_views(pl), B.pattern_size)
@@ -59,7 +60,7 @@ def test_ring_joint_solve_beats_the_chain_at_the_far_sensor_and_reports_the_loop
     # one seed (issue 4's closing note gives seed 1 too: joint 3.21 mm, chain 2.14 mm — the chain
     # can be the luckier; its σ never is): the suite's time
     for seed in range(1):
-        pl = render_placements(rig, 4, seed, pairs=pairs, streams=("rgb",))
+        pl = render_placements(rig, 4, seeds.seed(seed), pairs=pairs, streams=("rgb",))
         views = _views(pl)
         # colour only: the paper's method needs IR and depth and is skipped with its reason
         cal = calibrate_network(views, kinects, "R0", B.pattern_size, B.square_size_m)

@@ -12,6 +12,7 @@ from scenes.geometry import wall
 from scenes.paper_rig import paper_rig
 from scenes.scene import Scene
 from scenes.vehicles import CAR, scan_scene
+from tests import seeds as test_seeds
 
 PAPER_SLOTS = (("K0", "K2"), ("K1", "K3", "K4"))
 # Depth lost in the sensors' overlap regions (pixels another projector lights), pooled over
@@ -30,7 +31,7 @@ def paper():
     rig = paper_rig()
     edges = overlap_pairs(rig)
     calls = []
-    res = scan_interference(rig, scan_scene(CAR), edges=edges, seed=3,
+    res = scan_interference(rig, scan_scene(CAR), edges=edges, seed=test_seeds.seed(3),
                             progress=lambda d, t, m: calls.append((d, t, m)))
     print("\ncar, all projectors on:\n" + res.all_on.table())
     print("car, the paper's slots (same regions):\n" + res.slotted.table())
@@ -75,7 +76,7 @@ def test_depth_fraction_on_the_vehicle(paper):
 def test_captures_share_seeds_and_record_who_was_on(paper):
     rig, _, res, calls = paper
     names = rig.names
-    seeds = {n: frame_seed(3, i) for i, n in enumerate(names)}
+    seeds = {n: frame_seed(test_seeds.seed(3), i) for i, n in enumerate(names)}
     for cap in (res.alone, res.all_on_capture, res.slotted_capture):
         assert cap.seeds == seeds and list(cap.frames) == names
         assert all(cap.frames[n].raw_depth is not None and cap.frames[n].rgb is None for n in names)

@@ -10,6 +10,7 @@ from calib.transforms import R_from_euler_xyz_deg, make_T
 from scenes.geometry import TriangleMesh
 from scenes.materials import CABIN, GLASS, TINTED_GLASS
 from scenes.vehicles import CAR, VAN, body_profile, build_vehicle, load_vehicle_mesh, vehicle_truth
+from tests import seeds
 
 EXACT_M = 1e-9   # height, length, wheelbase: exact up to floating-point rounding
 TABLE3 = {"car": (1.460, 4.300, 2.550), "van": (1.748, 5.093, 3.030)}   # height, length, wheelbase (m)
@@ -209,7 +210,7 @@ def test_load_vehicle_mesh_errors_name_the_file(tmp_path):
     with pytest.raises(ModelError, match="junk.ply"):
         load_vehicle_mesh(junk)
     pts = tmp_path / "points.ply"
-    trimesh.PointCloud(np.random.default_rng(0).random((10, 3))).export(pts)
+    trimesh.PointCloud(seeds.rng(0).random((10, 3))).export(pts)
     with pytest.raises(ModelError, match="points.ply"):
         load_vehicle_mesh(pts)
 
@@ -305,7 +306,7 @@ def _depth_frames(spec, sensors):
     out = {}
     for i, n in enumerate(sensors):
         k = rig.kinect(n)
-        f = KinectRenderer(k, settings, name=n).render(sc, rig.T_world_sensor(n), streams=("depth",), seed=20 + i)
+        f = KinectRenderer(k, settings, name=n).render(sc, rig.T_world_sensor(n), streams=("depth",), seed=seeds.seed(20 + i))
         out[n] = (f, k.undo_depth_offset(f.raw_depth) != RAW_INVALID)
     return out
 

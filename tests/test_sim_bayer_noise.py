@@ -4,6 +4,7 @@ import pytest
 
 from sim.bayer import demosaic_grbg, mosaic_grbg
 from sim.noise import DetectorNoise
+from tests import seeds
 
 
 def test_grbg_layout_and_demosaic():
@@ -21,17 +22,17 @@ def test_grbg_layout_and_demosaic():
 def test_speckle_is_unit_mean_with_the_set_spread():
     n = DetectorNoise(speckle_shape=20.0, shot_gain=0.0, read_sigma=0.0)
     laser = np.full(200_000, 100.0)
-    out = n.apply(laser, np.zeros_like(laser), np.random.default_rng(0))
+    out = n.apply(laser, np.zeros_like(laser), seeds.rng(0))
     assert out.mean() == pytest.approx(100.0, rel=0.01)
     assert out.std() / 100.0 == pytest.approx(1 / np.sqrt(20.0), rel=0.03)
     # lamp light does not speckle; shot + read noise add in quadrature
     n2 = DetectorNoise(speckle_shape=20.0, shot_gain=0.5, read_sigma=2.0)
-    out = n2.apply(np.zeros_like(laser), laser, np.random.default_rng(0))
+    out = n2.apply(np.zeros_like(laser), laser, seeds.rng(0))
     assert out.std() == pytest.approx(np.sqrt(0.5 * 100 + 4), rel=0.03)
 
 
 def test_noise_is_seeded():
     n = DetectorNoise(10.0, 0.5, 1.0)
-    a = n.apply(np.ones(100), np.ones(100), np.random.default_rng(5))
-    b = n.apply(np.ones(100), np.ones(100), np.random.default_rng(5))
+    a = n.apply(np.ones(100), np.ones(100), seeds.rng(5))
+    b = n.apply(np.ones(100), np.ones(100), seeds.rng(5))
     np.testing.assert_array_equal(a, b)

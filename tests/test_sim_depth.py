@@ -9,6 +9,7 @@ from scenes.materials import MATTE_WHITE, WALL_PAINT, Material
 from scenes.scene import Scene, lamps_beside
 from sim.errors import NothingInViewError
 from tests.conftest import centroid
+from tests import seeds
 
 DISTANCES_M = (0.6, 1.0, 1.5, 2.0, 2.5, 3.0)
 BORDER_PX = 40           # leave out the image border (no pattern at the left edge up close)
@@ -17,7 +18,7 @@ DARK = Material("dark_wall", 0.25, (0.2, 0.2, 0.2))
 
 def plane_frame(renderer, z, seed=1):
     scene = Scene((wall([0, 0, z], [0, 0, -1], 10, 10, material=WALL_PAINT),))
-    return renderer.render(scene, np.eye(4), streams=("ir_projector", "depth"), seed=seed)
+    return renderer.render(scene, np.eye(4), streams=("ir_projector", "depth"), seed=seeds.seed(seed))
 
 
 @pytest.mark.parametrize("z", DISTANCES_M)
@@ -56,8 +57,8 @@ def test_depth_offset_is_5_4_px(renderer_k1, k1):
     """Measured from the box's edges: where it is in the IR image vs in the raw depth image."""
     z_box = 1.2
     scene = box_scene(z_box, 2.0, lamps=True)
-    ir = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",), seed=3).ir.astype(float)
-    raw = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=3).raw_depth
+    ir = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",), seed=seeds.seed(3)).ir.astype(float)
+    raw = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=seeds.seed(3)).raw_depth
     in_ir = ir > (np.percentile(ir, 99) + np.median(ir)) / 2        # the white box under the lamps
     in_depth = np.abs(k1.depth.z_from_raw(raw) - z_box) < 0.1
     shift = centroid(in_ir) - centroid(in_depth)
@@ -72,7 +73,7 @@ def test_depth_offset_is_5_4_px(renderer_k1, k1):
 def test_projector_shadow_band(renderer_k1, k1, z_box, z_wall, lamps):
     """A box before a wall leaves 2047 on the side away from the projector (−x: the projector
     is 7.5 cm along +x), f·b·(1/z_box − 1/z_wall) px wide, ± 2 px."""
-    f = renderer_k1.render(box_scene(z_box, z_wall, lamps), np.eye(4), streams=("depth",), seed=2)
+    f = renderer_k1.render(box_scene(z_box, z_wall, lamps), np.eye(4), streams=("depth",), seed=seeds.seed(2))
     raw = k1.undo_depth_offset(f.raw_depth)
     z = k1.depth.z_from_raw(raw)
     on_box = np.abs(f.z_true - z_box) < 0.05
@@ -101,9 +102,9 @@ def test_same_seed_same_frames(renderer_k1):
     from scenes.targets import PAPER_BOARD
     scene = Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [-0.15, -0.1, 1.0])),
                    wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
-    a = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=11)
-    b = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=11)
-    c = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=12)
+    a = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(11))
+    b = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(11))
+    c = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(12))
     for name in ("ir", "raw_depth", "bayer", "rgb", "z_true"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert not np.array_equal(a.ir, c.ir) and not np.array_equal(a.bayer, c.bayer)
@@ -138,8 +139,8 @@ def test_another_projector_interferes(renderer_k1, k1):
     from sim.renderer import KinectRenderer
     other = KinectRenderer(paper_kinect("K2"), renderer_k1.settings, name="K2")
     scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 8, 8),))
-    alone = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=1)
-    both = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=1,
+    alone = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=seeds.seed(1))
+    both = renderer_k1.render(scene, np.eye(4), streams=("depth",), seed=seeds.seed(1),
                               other_projectors=[other.projector(make_T(np.eye(3), [0.6, 0.0, 0.0]))])
     lost = np.mean(alone.raw_depth != RAW_INVALID) - np.mean(both.raw_depth != RAW_INVALID)
     assert lost > 0.05, f"only {lost:.1%} of the image lost to the other projector"

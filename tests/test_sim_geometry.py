@@ -16,6 +16,7 @@ from scenes.materials import MATTE_WHITE
 from scenes.scene import Lamp, Scene, lamps_beside
 from scenes.targets import PAPER_BOARD
 from sim.truth import board_corners_truth
+from tests import seeds
 
 CORNER_RMS_PX = 0.15
 N_POSES = 24      # sampled; at least MIN_FOUND of them must be detected in each camera
@@ -46,7 +47,7 @@ def test_projected_point_pins_the_frames(renderer_k1, k1, seed):
     R = R_from_axis_angle([0, 0, 1], np.radians(30))
     sq = SceneObject("dot", Rectangle(0.04, 0.04), MATTE_WHITE, make_T(R, p))
     scene = Scene((sq,), (Lamp((0.0, 0.0, 0.0), 1.0, (1.0, 1.0, 1.0)),), ambient_nir=0.0, ambient_rgb=(0, 0, 0))
-    f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=seed)
+    f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=seeds.seed(seed))
     # the square's image centre: its points projected through the model, averaged
     g = np.stack(np.meshgrid(np.linspace(-0.02, 0.02, 81), np.linspace(-0.02, 0.02, 81)), -1).reshape(-1, 2)
     pts = p + np.c_[g, np.zeros(len(g))] @ R.T
@@ -64,11 +65,11 @@ def test_projected_point_pins_the_frames(renderer_k1, k1, seed):
 
 @pytest.fixture(scope="module")
 def board_views(renderer_k1, k1):
-    poses = sample_board_poses(N_POSES, PAPER_BOARD, k1.ir, np.random.default_rng(3), k1.T_ir_rgb, k1.rgb)
+    poses = sample_board_poses(N_POSES, PAPER_BOARD, k1.ir, seeds.rng(3), k1.T_ir_rgb, k1.rgb)
     views = []
     for i, T in enumerate(poses):
         scene = Scene((PAPER_BOARD.scene_object(T), wall([0, 0, 4.0], [0, 0, -1], 12, 12)), lamps_beside(np.eye(4)))
-        f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=i)
+        f = renderer_k1.render(scene, np.eye(4), streams=("ir_lamps", "rgb"), seed=seeds.seed(i))
         views.append((T, detect(f.ir), detect(f.rgb)))
     return views
 

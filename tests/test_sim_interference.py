@@ -8,6 +8,7 @@ from scenes.geometry import Box, SceneObject, wall
 from scenes.materials import MATTE_WHITE
 from scenes.scene import Scene
 from sim.interference import DepthLoss, InterferenceReport, depth_loss, lit_by, overlap_region
+from tests import seeds
 
 WALL_Z_M = 2.0
 OTHER_X_M = 0.6          # the other projector stands this far along +x, looking the same way
@@ -46,8 +47,8 @@ def wall_pair(renderer_k1):
     sc = Scene((wall([0, 0, WALL_Z_M], [0, 0, -1], 10, 10),))
     pr = other_projector(renderer_k1)
     region = overlap_region(renderer_k1, sc, np.eye(4), [pr])
-    alone = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=4)
-    both = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=4, other_projectors=[pr])
+    alone = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=seeds.seed(4))
+    both = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=seeds.seed(4), other_projectors=[pr])
     return sc, pr, region, alone, both
 
 

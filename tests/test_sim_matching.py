@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from sim.matching import PS1080Matcher
+from tests import seeds
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +30,7 @@ def test_recovers_a_uniform_shift(ref_and_matcher, shift):
 
 def test_no_pattern_no_data(ref_and_matcher):
     _, m, pin = ref_and_matcher
-    flat = np.random.default_rng(0).normal(20, 1.5, (pin.height, pin.width))
+    flat = seeds.rng(0).normal(20, 1.5, (pin.height, pin.width))
     sh, _ = m.shift(flat)
     assert np.isfinite(sh).mean() < 0.01
 

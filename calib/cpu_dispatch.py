@@ -1,0 +1,113 @@
+"""One instruction set for every machine: the same seed gives the same numbers on any x86-64 CPU
+with AVX2, whether it also has AVX-512 or not.
+
+Why. The libraries the project computes with choose their code by the CPU they run on: Dr.Jit's
+LLVM backend compiles every kernel for the host (its vector width, and its approximate
+reciprocal square root, differ between AVX2 and AVX-512), NumPy dispatches AVX-512 loops for
+some maths, OpenBLAS picks kernels per CPU model, OpenCV dispatches AVX-512 variants of its
+filters. Each choice changes the last bits of a float; a rendered IR count that rounds the other
+way moves a match, a corner, a floor cell, and a figure asserted against a bound moves with it
+(docs/numerics.md measures how far). So this module pins each library to the x86-64-v3 level
+(AVX2 + FMA, every machine of the project's kind has it) before the library is loaded:
+
+* NumPy: ``NPY_DISABLE_CPU_FEATURES`` turns its AVX-512 dispatch off;
+* OpenBLAS (NumPy's and SciPy's): ``OPENBLAS_CORETYPE=Haswell``, the AVX2 kernels;
+* OpenCV: ``OPENCV_CPU_DISABLE`` turns its AVX-512 dispatch off (only where the CPU has it:
+  OpenCV warns about features the CPU lacks);
+* Dr.Jit: :data:`DRJIT_TARGET`, applied by ``sim.mitsuba_backend`` when it starts the LLVM backend.
+
+Environment variables only act before their library is imported, so :func:`pin_library_dispatch`
+runs when ``calib`` is first imported (every package of the project imports it before it
+computes anything) and leaves alone any variable the user set. A library already loaded when it
+runs keeps its own choice, and :func:`dispatch_report` says so. ``KINECTNET_CPU_DISPATCH=native``
+turns the pinning off (each library then runs its fastest code for this CPU, and results may
+differ between machines in their last bits). Embree, which Mitsuba uses for triangle meshes,
+cannot be pinned from outside; docs/numerics.md says what that leaves.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import sys
+
+__all__ = ["DRJIT_TARGET", "NATIVE_ENV", "pinned", "cpu_flags", "pin_library_dispatch", "dispatch_report"]
+
+#: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
+#: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
+DRJIT_TARGET = ("haswell",
+                "+avx,+avx2,+bmi,+bmi2,+cx16,+f16c,+fma,+fxsr,+lzcnt,+mmx,+movbe,+popcnt,+sahf,+sse,+sse2,"
+                "+sse3,+sse4.1,+sse4.2,+ssse3,+xsave",
+                8)
+
+#: Set to "native" to let every library choose its own code for this CPU.
+NATIVE_ENV = "KINECTNET_CPU_DISPATCH"
+
+# NumPy ≥ 2.4 groups its x86 dispatch targets by level: X86_V4 is AVX-512 (Skylake-X), the others
+# later AVX-512 extensions.
+_NUMPY_OFF = "X86_V4 AVX512_ICL AVX512_SPR"
+# OpenCV's names of its AVX-512 dispatch groups and of the features they need, by the CPU flag
+# (/proc/cpuinfo) that makes each available.
+_OPENCV_OFF = {"avx512f": ("AVX512F", "AVX512-SKX", "AVX512-CLX", "AVX512-ICL", "AVX512-COMMON"),
+               "avx_vnni": ("AVX_VNNI",)}
+
+_state: dict = {}
+
+
+def pinned() -> bool:
+    """Whether the libraries are to be pinned (``KINECTNET_CPU_DISPATCH`` is not ``native``),
+    on an x86-64 machine."""
+    if os.environ.get(NATIVE_ENV, "").strip().lower() == "native":
+        return False
+    return platform.machine().lower() in ("x86_64", "amd64")
+
+
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags as Linux lists them (``/proc/cpuinfo``); empty elsewhere."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def pin_library_dispatch() -> dict:
+    """Set the environment that pins NumPy, OpenBLAS and OpenCV to AVX2 code, for each library
+    not yet imported and each variable not already set. Idempotent.
+
+    Returns
+    -------
+    dict
+        Per library: ``"pinned"``, ``"set in the environment"``, ``"already imported"`` (its own
+        choice stands) or ``"native"``.
+    """
+    if _state:
+        return dict(_state)
+    if not pinned():
+        _state.update(numpy="native", openblas="native", opencv="native")
+        return dict(_state)
+    flags = cpu_flags()
+    opencv_off = [name for flag, names in _OPENCV_OFF.items() if flag in flags for name in names]
+    for lib, module, var, value in (("numpy", "numpy", "NPY_DISABLE_CPU_FEATURES", _NUMPY_OFF),
+                                    ("openblas", "numpy", "OPENBLAS_CORETYPE", "Haswell"),
+                                    ("opencv", "cv2", "OPENCV_CPU_DISABLE", ",".join(opencv_off))):
+        if var in os.environ:
+            _state[lib] = "set in the environment"
+        elif module in sys.modules:
+            _state[lib] = "already imported"
+        else:
+            if value:
+                os.environ[var] = value
+            _state[lib] = "pinned"
+    return dict(_state)
+
+
+def dispatch_report() -> dict:
+    """What was pinned, for ``kinectnet doctor`` and the numerics check: the libraries' states
+    (:func:`pin_library_dispatch`) and the environment they were given."""
+    rep = pin_library_dispatch()
+    rep["env"] = {v: os.environ[v] for v in ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "OPENCV_CPU_DISABLE")
+                  if v in os.environ}
+    return rep
