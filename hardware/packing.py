@@ -16,18 +16,17 @@ words are read: bytes 0–7 hold pixels 0–4 and bytes 3–10 hold pixels 5–7
 a 5-byte group (a 32-bit word) hold pixels 0–2 and the top two bits of pixel 3, byte 4 its rest.
 This was the fastest of the formulations measured (per-byte column formulas, a zero-padded
 16-byte copy per group, one 32-bit window per pixel, broadcast shifts): about 0.45 ms per frame
-for either format on one core of the development machine, see :func:`unpack_rate`.
+for either format on one core of the development machine (``bench/bench_hardware.py``, its unpack
+column, measures it).
 """
 from __future__ import annotations
-
-import time
 
 import numpy as np
 
 from hardware.errors import PackingError
 
 __all__ = ["DEPTH_SHAPE", "IR_SHAPE", "DEPTH_FRAME_BYTES", "IR_FRAME_BYTES",
-           "packed_size", "unpack_11bit", "pack_11bit", "unpack_10bit", "pack_10bit", "unpack_rate"]
+           "packed_size", "unpack_11bit", "pack_11bit", "unpack_10bit", "pack_10bit"]
 
 DEPTH_SHAPE = (480, 640)
 IR_SHAPE = (488, 640)
@@ -242,35 +241,3 @@ def pack_10bit(array: np.ndarray) -> bytes:
     out[:, :4] = w.astype(">u4").view(np.uint8).reshape(n, 4)
     out[:, 4] = a[:, 3] & np.uint32(0xFF)
     return out.tobytes()
-
-
-# --- speed ------------------------------------------------------------------------------------------
-def unpack_rate(n_frames: int = 200, seed: int = 0) -> dict[str, float]:
-    """Measure unpacking speed on random full frames (for benchmarks; tests never assert it).
-
-    Parameters
-    ----------
-    n_frames : int
-        Frames unpacked per format (after one warm-up frame).
-    seed : int
-        Seed of the random packed bytes.
-
-    Returns
-    -------
-    dict
-        ``{"depth_11bit_fps": …, "ir_10bit_fps": …}``: frames per second (640 × 480 11-bit depth,
-        640 × 488 10-bit IR), measured with ``time.perf_counter`` in this process.
-    """
-    if n_frames < 1:
-        raise ValueError(f"n_frames: expected at least 1, found {n_frames}")
-    rng = np.random.default_rng(seed)
-    rates = {}
-    for key, fn, size in (("depth_11bit_fps", unpack_11bit, DEPTH_FRAME_BYTES),
-                          ("ir_10bit_fps", unpack_10bit, IR_FRAME_BYTES)):
-        data = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
-        fn(data)
-        t0 = time.perf_counter()
-        for _ in range(n_frames):
-            fn(data)
-        rates[key] = n_frames / (time.perf_counter() - t0)
-    return rates

@@ -239,7 +239,7 @@ class PS1080Matcher:
         want = searched & self._inside
         sh, score = self._match_kernel(img, k0, want)
         if s.shiftable_px > 0:
-            sh, score = self._shiftable(sh, score, s.shiftable_px)
+            sh, score = self._shiftable(sh, score, s.shiftable_px, self.min_shift - 2)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
         # grazing surfaces), however well a window reaching into lit surroundings matches.
         _, _, sd_local = _moments(img, s.signal_window_px, 0.0)
@@ -256,13 +256,18 @@ class PS1080Matcher:
         return sh, score
 
     @staticmethod
-    def _shiftable(sh: np.ndarray, score: np.ndarray, r: int):
+    def _shiftable(sh: np.ndarray, score: np.ndarray, r: int, base: float):
         """Shiftable windows: each pixel takes the shift of the best-scoring window among those
         centred within ±r px that still contain it. Near a depth edge the window that lies on
-        one surface wins, so edges stay where they are instead of dissolving into no data."""
+        one surface wins, so edges stay where they are instead of dissolving into no data.
+
+        ``base`` (px) is the lowest shift the search can return (a constant of the matcher, the
+        search's first shift less the sub-pixel climb's reach): the shifts carried are rounded
+        on a grid that starts there. Not the image's own lowest shift, which would make every
+        pixel's rounding depend on what the rest of the image holds (another projector lighting
+        one corner would move depth everywhere by a count)."""
         # One grey dilation on a float32 key that orders by score (11 bits, 1/1024) and carries
         # the shift in its low 13 bits (1/64 px over 128 px): 24 bits, exact in float32.
-        base = np.nanmin(sh) if np.isfinite(sh).any() else 0.0
         q_score = np.floor((np.clip(score, -1.0, 1.0 - 1e-6) + 1.0) * 1024.0)
         q_shift = np.clip(np.rint(np.nan_to_num(sh - base, nan=0.0) * 64.0), 0, 8191)
         key = (q_score * 8192.0 + q_shift).astype(np.float32)

@@ -4,7 +4,7 @@ import pytest
 
 from hardware.errors import PackingError
 from hardware.packing import (DEPTH_FRAME_BYTES, DEPTH_SHAPE, IR_FRAME_BYTES, IR_SHAPE, pack_10bit, pack_11bit,
-                              packed_size, unpack_10bit, unpack_11bit, unpack_rate)
+                              packed_size, unpack_10bit, unpack_11bit)
 
 
 def _formulas_11bit(data: bytes) -> np.ndarray:
@@ -192,11 +192,3 @@ def test_pack_rejects_wrong_dtype_and_shape():
         pack_11bit(np.zeros((3, 3), np.uint16))
     with pytest.raises(PackingError, match="found list"):
         pack_11bit([[0] * 8])
-
-
-def test_unpack_rate_reports_both_formats():
-    rates = unpack_rate(n_frames=2)
-    assert set(rates) == {"depth_11bit_fps", "ir_10bit_fps"}
-    assert all(np.isfinite(v) and v > 0 for v in rates.values())
-    with pytest.raises(ValueError):
-        unpack_rate(n_frames=0)

@@ -78,7 +78,14 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
         # a small run's calibration is rough (a few mm, a few tenths of a degree), yet the car
         # comes out within a few per cent
         assert e["error_pct"] < 3.0, (d, e)
-    assert r["paper_table3"]["van"]["wheelbase"]["error_pct"] == 2.34
+    # the paper's method's figures are this run's own, computed like the exact method's (the
+    # paper's real-hardware Table 3 beside them is checked against the paper's text in
+    # tests/test_kinectnet_experiment_report.py)
+    paper = r["table3"]["paper"]["car"]
+    for d in ("height", "length", "wheelbase"):
+        e = paper[d]
+        assert e["truth_mm"] == car[d]["truth_mm"] and np.isfinite(e["model_mm"]), (d, e)
+        assert e["error_pct"] == pytest.approx(100 * abs(e["model_mm"] - e["truth_mm"]) / e["truth_mm"])
     i = r["interference"]["car"]
     assert i["all_on_lost_fraction"] >= 0.05                        # every projector on: ≥ 5 % lost
     assert i["slotted_lost_fraction"] <= 0.005                      # this run's slots: ≤ 0.5 %

@@ -3,7 +3,9 @@ and its files, and bad input (exit 2, one line naming the problem, nothing writt
 from __future__ import annotations
 
 import json
+import re
 
+import numpy as np
 import pytest
 
 from kinectnet.cli import main
@@ -74,16 +76,40 @@ def test_bad_plan_input_is_one_clear_error(argv, match, capsys):
     assert match in error_line(capsys)
 
 
+CLUSTERED_LAYOUT = """kinectnet_layout: 1
+name: clustered
+reference: K1
+sensors:
+  K0: {position_m: [-0.15, -2.6, 1.0], yaw_deg: 0.0}
+  K1: {position_m: [0.0, -2.6, 1.0], yaw_deg: 0.0}
+  K2: {position_m: [0.15, -2.6, 1.0], yaw_deg: 0.0}
+"""
+
+
 def test_plan_search_writes_a_layout_that_loads_as_a_rig(tmp_path, capsys):
+    """A small search (6 × 2) whose outcome is known without running it: its layout keeps to the
+    bounds it was given (height, pitch, floor area), and three sensors spread by the search see
+    more of the car than the same three bunched together 15 cm apart, all facing the same way."""
     out = tmp_path / "search"
+    clustered = tmp_path / "clustered.yaml"
+    clustered.write_text(CLUSTERED_LAYOUT)
+    area = (-5.0, 5.0, -3.5, -1.5)
     rc = main(["plan", "search", "--vehicle", "car", "--sensors", "3", "--serial", "--population", "6",
-               "--generations", "2", "--spacing", "0.1", "--compare", "paper", "--out", str(out)])
+               "--generations", "2", "--spacing", "0.1", "--height", "0.8", "1.2", "--pitch", "-10", "10",
+               "--area", *map(str, area), "--compare", str(clustered), "--out", str(out)])
     text = capsys.readouterr().out
-    assert rc in (0, 1)                   # 1: no layout met every constraint with so small a search
+    ranked = json.loads((out / "search.json").read_text())["ranked"]
+    assert rc == (0 if ranked[0]["feasible"] else 1)     # the exit status says whether the winner meets every constraint
     assert "## Layout search: 3 sensors around the car" in text and "Runner-up:" in text
-    assert "Against the layout 'paper'" in text
     rig = get_rig(out / "layout.yaml")
     assert rig.names == ["K0", "K1", "K2"]
     assert get_rig(out / "rig.yaml").names == rig.names
-    ranked = json.loads((out / "search.json").read_text())["ranked"]
-    assert len(ranked) >= 2 and ranked[0]["coverage"] >= 0
+    for s in rig.names:
+        T = rig.T_world_sensor(s)
+        x, y, z = T[:3, 3]
+        assert area[0] <= x <= area[1] and area[2] <= y <= area[3] and 0.8 <= z <= 1.2, (s, T[:3, 3])
+        pitch = np.degrees(np.arcsin(np.clip(-T[2, 2], -1.0, 1.0)))   # the optical axis below the horizon
+        assert -10.0 - 1e-6 <= pitch <= 10.0 + 1e-6, (s, pitch)
+    m = re.search(r"Against the layout 'clustered': its coverage is ([0-9.]+) %", text)
+    assert m, text
+    assert 100 * ranked[0]["coverage"] > 1.5 * float(m.group(1))     # seed 0: 14.6 % against 7.9 %

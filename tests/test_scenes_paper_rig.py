@@ -6,10 +6,7 @@ from calib.transforms import euler_xyz_deg_from_R
 from scenes.paper_rig import (PAPER_PAIRS, SENSOR_NAMES, TABLE1_IR, TABLE1_IR_DIST, TABLE1_RGB,
                               TABLE1_RGB_DIST, TABLE2, WORKING_RANGE_M, paper_rig)
 from scenes.rigs import get_rig
-from sim.layout import box_surface_samples, overlap_extent_m, seen_by
-
-CAR_BOX = (4.300, 1.80, 1.460)   # length, width, height (m): Table 3 length and height
-VAN_BOX = (5.093, 2.00, 1.748)
+from sim.layout import FACES, analyse_layout, vehicle_geometry
 
 
 @pytest.fixture(scope="module")
@@ -66,29 +63,40 @@ def test_reference_and_mounting(rig):
     assert axis["K3"][0] < 0 < axis["K4"][0]
 
 
-@pytest.mark.parametrize("box", [CAR_BOX, VAN_BOX], ids=["car", "van"])
-def test_layout_ranges_and_overlaps(rig, box):
-    """Vehicle surfaces within 0.8–3 m; neighbours overlap 0.5–1 m on the side (§4.1)."""
-    L, W, H = box
-    p, n = box_surface_samples(L, W, H, spacing_m=0.01)
-    side = n[:, 1] < 0  # the face toward the rig
+@pytest.fixture(scope="module", params=["car", "van"])
+def analysis(request, rig):
+    """The planner's analysis of the paper's layout (what `kinectnet plan --rig paper` reports)
+    around the simulator's car or van, samples 5 cm apart."""
+    return analyse_layout(rig, vehicle_geometry(request.param, 0.05))
+
+
+def test_layout_ranges_and_overlaps(analysis):
+    """§4.1 and Fig. 5: the three side sensors see the side within 0.8–3 m and over its full
+    height; neighbours overlap 0.5–1 m; the pairs that overlap are the pairs the paper
+    calibrates. (K3 and K4 see the ends obliquely, from further away: half their readings lie
+    beyond 3 m, where the analysis and §4.1's text part, docs/planning.md.)"""
+    an = analysis
+    vg = an.vehicle
     lo, hi = WORKING_RANGE_M
-    seen = {}
+    side = vg.face == FACES.index("side −y")
     for name in SENSOR_NAMES:
-        m, z = seen_by(rig, name, p, n, hi)
-        assert m.sum() > 1000, f"{name} sees almost nothing of the vehicle within {hi} m"
-        assert z[m].min() >= lo, f"{name} sees the vehicle nearer than {lo} m"
-        seen[name] = m
+        v = an.views[name]
+        assert vg.area_m2[v.in_range].sum() > 0.5, f"{name} sees almost nothing of the {vg.name} within {hi} m"
+        assert an.sensors[name].z_min_m >= lo, f"{name} sees the {vg.name} nearer than {lo} m"
     for name in ("K0", "K1", "K2"):
-        zs = p[seen[name] & side, 2]
-        assert zs.min() < 0.15 and zs.max() > H - 0.05, f"{name} does not cover the full height"
-    neighbours = [("K4", "K0"), ("K0", "K1"), ("K1", "K2"), ("K2", "K3")]
-    for a, b in neighbours:
-        ov = overlap_extent_m(p, seen[a] & side, seen[b] & side)
-        assert 0.5 <= ov <= 1.0, f"overlap {a}–{b} on the side is {ov:.2f} m, paper wants 0.5–1 m"
-    # the paper's calibration pairs are all neighbours
-    assert {frozenset(p) for p in PAPER_PAIRS} <= {frozenset(p) for p in neighbours}
-    assert np.any(np.stack(list(seen.values())), axis=0)[side].mean() > 0.95, "the side is not covered"
+        v = an.views[name]
+        assert an.sensors[name].in_range_share >= 0.95, (name, an.sensors[name].in_range_share)
+        seen = v.in_range & side
+        x = vg.points[seen, 0]
+        below = side & (vg.points[:, 0] >= x.min()) & (vg.points[:, 0] <= x.max())   # the side it faces
+        zs, z_side = vg.points[seen, 2], vg.points[below, 2]
+        assert zs.min() < z_side.min() + 0.1 and zs.max() > z_side.max() - 0.05, \
+            f"{name} does not cover the side's full height: sees {zs.min():.2f}–{zs.max():.2f} m of {z_side.min():.2f}–{z_side.max():.2f} m"
+    for p in an.neighbour_pairs:
+        assert 0.5 <= an.overlaps[p].size_m <= 1.0, f"overlap {p} is {an.overlaps[p].size_m:.2f} m, paper wants 0.5–1 m"
+    assert {frozenset(p) for p in an.neighbour_pairs} == {frozenset(p) for p in PAPER_PAIRS}
+    assert {frozenset(p) for p in an.calibration_pairs} == {frozenset(p) for p in PAPER_PAIRS}
+    assert an.coverage_by_face["side −y"] > 0.8, "the side is not covered"
 
 
 def test_get_rig_by_name_and_unknown():
