@@ -82,7 +82,17 @@ def _pin_drjit_target() -> None:
     set_target.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint32]
     host = (get_features() or b"").decode()
     host_cpu = (get_cpu() or b"?").decode()
-    if not pinned():
+    explicit = os.environ.get("KINECTNET_DRJIT_TARGET", "").strip()
+    if explicit:
+        # a diagnostic: compile for another target this CPU can run (bench/bench_numerics.py)
+        try:
+            cpu, features, width = explicit.split(";")
+            set_target(cpu.encode(), features.encode(), int(width))
+        except ValueError:
+            raise ValueError(f"KINECTNET_DRJIT_TARGET: expected 'cpu;features;width' such as "
+                             f"'haswell;+avx2,+fma;16', found {explicit!r}") from None
+        state = f"set by KINECTNET_DRJIT_TARGET (the host is {host_cpu})"
+    elif not pinned():
         state = "native (KINECTNET_CPU_DISPATCH=native)"
     elif not ("+avx2" in host and "+fma" in host):
         state = f"native: the CPU ({host_cpu}) lacks AVX2 or FMA"

@@ -1,0 +1,42 @@
+"""sim.numerics_fingerprint: the fixed scene renders, on this machine, what it rendered on the
+machine that stored tests/data/numerics_fingerprint.json.
+
+Tolerances: the integer figures (pixel counts and sums of the raw depth, IR and colour images)
+and the images' digests are equal; the board's 48 corners in the IR and colour images within
+1e-4 px. With the numerics pinned (calib.cpu_dispatch) any machine with AVX2 renders the same
+bits, so a difference here means the numerics changed — a library version, a pin that did not
+take, new code in the renderer's path — and the failure says which figure moved. When the change
+is meant (a renderer change), store the new fingerprint with
+``.venv/bin/python bench/bench_numerics.py --write-fingerprint tests/data/numerics_fingerprint.json``
+and say in the commit which figures moved.
+"""
+import json
+from pathlib import Path
+
+import pytest
+
+from sim.numerics_fingerprint import compare, fingerprint
+
+STORED = Path(__file__).parent / "data" / "numerics_fingerprint.json"
+
+
+@pytest.fixture(scope="module")
+def now():
+    return fingerprint()
+
+
+def test_the_numerics_are_pinned(now):
+    n = now["numerics"]
+    assert n["drjit"]["state"].startswith(("pinned", "set by")) and n["drjit"]["width"] == 8, n
+    assert all(n[lib] in ("pinned", "set in the environment") for lib in ("numpy", "openblas", "opencv")), n
+
+
+def test_the_fixed_scene_renders_as_stored(now):
+    stored = json.loads(STORED.read_text(encoding="utf-8"))
+    if not now["numerics"]["drjit"]["state"].startswith("pinned"):
+        pytest.skip(f"the numerics are not pinned on this machine ({now['numerics']['drjit']}): the stored "
+                    f"fingerprint holds for the pinned target only")
+    moved = compare(now, stored)
+    assert not moved, ("the numerics changed (docs/numerics.md): " + "; ".join(moved)
+                       + f". Stored on {stored['numerics']['drjit']}, now {now['numerics']['drjit']}")
+    assert now["board_ir_corners_px"] is not None and now["board_rgb_corners_px"] is not None
