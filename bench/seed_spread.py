@@ -7,8 +7,9 @@ a test draws through ``tests.seeds.seed`` moves to a set of its own — and with
 ``KINECTNET_MARGINS`` set, ``tests/conftest.py`` records the values of every assert (those that
 pass, and the one that fails). For each comparison of two numbers (``err <= TOL``,
 ``share >= MIN``, ``a < b``) it prints the value at the test's own seed (offset 0), the range
-over all offsets, the bound, and how much of the bound the worst seed uses; and the bound each
-tolerance would need (worst seed + 25 %).
+over all offsets, the bound, and how much of the bound the worst seed uses — for a share that
+must reach a floor (``≥ 0.95``), how much of the part it may miss (``1 − 0.95``) the worst seed
+misses; and the bound each tolerance would need (the worst seed with 25 % to spare).
 
     .venv/bin/python bench/seed_spread.py                      # 11 offsets (0 = the suite's seeds)
     .venv/bin/python bench/seed_spread.py --offsets 0-10 --modules tests/test_fusion_floor_file.py
@@ -162,15 +163,20 @@ def spread(records: list[dict]) -> list[dict]:
             is_upper = upper
         else:
             bound_side, bound, measured, is_upper = "both vary", None, [v[0] for v in vals.values()], upper
-        use = None
-        if bound is not None and bound > 0 and all(m > 0 for m in measured):
+        use, share = None, False
+        if bound is not None and not is_upper and 0.5 <= bound < 1 and all(0 <= m <= 1 for m in measured):
+            # a share that must reach a floor (≥ 95 % within 3σ): what counts is the part it may
+            # miss, 1 − share, against the 1 − bound allowed
+            share = True
+            use = max((1 - m) / (1 - bound) for m in measured)
+        elif bound is not None and bound > 0 and all(m > 0 for m in measured):
             use = max(m / bound for m in measured) if is_upper else max(bound / m for m in measured)
         elif bound is None:
             # a measured figure against another (method A beats method B): the worst seed's ratio
             ratios = [(a / b if upper else b / a) for a, b in vals.values() if a > 0 and b > 0]
             use = max(ratios) if len(ratios) == len(vals) else None
         out.append({**row, "failed": sorted(row["failed"]), "bound_side": bound_side, "bound": bound,
-                    "upper": is_upper, "measured_min": min(measured), "measured_max": max(measured),
+                    "upper": is_upper, "share": share, "measured_min": min(measured), "measured_max": max(measured),
                     "at_own_seed": (vals[0][0] if bound_side in ("right", "constant", "both vary") else vals[0][1])
                     if 0 in vals else None, "offsets": len(vals), "worst_use": use})
     return sorted(out, key=lambda r: (r["nodeid"], r["lineno"], r["occurrence"], r["index"]))
@@ -197,9 +203,12 @@ def table(rows: list[dict], only_statistical: bool = True) -> str:
             continue
         needs = None
         if r["bound"] is not None and r["worst_use"] is not None:
-            needs = r["measured_max"] * HEADROOM if r["upper"] else r["measured_min"] / HEADROOM
+            if r["share"]:
+                needs = 1 - (1 - r["measured_min"]) * HEADROOM
+            else:
+                needs = r["measured_max"] * HEADROOM if r["upper"] else r["measured_min"] / HEADROOM
         flag = "FAILED on offsets " + ",".join(map(str, r["failed"])) if r["failed"] else \
-            ("tight" if r["worst_use"] is not None and r["worst_use"] * HEADROOM > 1 else "")
+            ("tight" if moves and r["worst_use"] is not None and r["worst_use"] * HEADROOM > 1 else "")
         test = r["nodeid"].split("::", 1)[-1]
         orig = r["orig"].replace("|", "\\|").replace("\n", " ")
         if len(orig) > 70:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -101,7 +102,7 @@ class KinectFrame:
     ir_object : (480, 640) int16 or None
         Index in ``object_names`` of the first surface each IR pixel-centre ray meets, glass
         included (what the pixel looks at: the windshield, not the cabin behind it), −1 for
-        none. Like ``ir`` and ``z_true`` it is on the IR image's grid; ``raw_depth`` carries the
+        none; cast when first read (``object_truth``). Like ``ir`` and ``z_true`` it is on the IR image's grid; ``raw_depth`` carries the
         (5, 4) px offset (``KinectModel.undo_depth_offset`` aligns it).
     object_names : tuple of str
         The scene's object names, in scene order.
@@ -121,6 +122,16 @@ class KinectFrame:
     object_names: tuple[str, ...] = ()
     T_world_ir: np.ndarray = field(default_factory=lambda: np.eye(4))
     T_world_rgb: np.ndarray = field(default_factory=lambda: np.eye(4))
+    #: Makes ``ir_object`` when first read (one more ray cast per frame, which most frames'
+    #: users never need); replaced by its result then.
+    object_truth: Callable[[], np.ndarray] | None = field(default=None, repr=False, compare=False)
+
+    def __getattribute__(self, name):
+        if name == "ir_object":
+            d = object.__getattribute__(self, "__dict__")
+            if d.get("ir_object") is None and d.get("object_truth") is not None:
+                d["ir_object"], d["object_truth"] = d["object_truth"](), None
+        return object.__getattribute__(self, name)
 
     def object_mask(self, name_prefix) -> np.ndarray:
         """IR pixels (480, 640) bool that look at an object whose name starts with
@@ -421,7 +432,7 @@ class KinectRenderer:
         if z is None:
             z = self.true_z(scene, T_world_ir, nir)
         frame.z_true = z
-        frame.ir_object = self.seen_objects(scene, T_world_ir)
+        frame.object_truth = functools.partial(self.seen_objects, scene, np.array(T_world_ir, dtype=np.float64))
         frame.object_names = tuple(o.name for o in scene.objects)
         if not np.isfinite(z).any():
             raise NothingInViewError(f"sensor {self.name} sees nothing: none of its IR camera's "

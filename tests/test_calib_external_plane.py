@@ -115,7 +115,9 @@ PAIR_MM, PAIR_DEG = 30.0, 1.5   # a loose bound for one board placement, paper's
 @pytest.mark.xfail(strict=True, reason="issue 4, not yet: on rendered projector-on pairs at 2.2-3.3 m the "
                    "board is hard to find and its depth sparse and noisy; the paper's method is 350-700 mm, "
                    "5-29 deg off (kinectnet.network's report gives it per pair). Strict: when it starts to pass, remove this mark.")
-@pytest.mark.parametrize("a,b,seed", [("K1", "K0", 0), ("K2", "K3", 0)])
+# (K2, K3), the far pair at 3.3 m, is left out: none of its 6 candidate placements gives the board
+# with depth in both sensors on these renders, so it skipped after 28 s of failed board searches.
+@pytest.mark.parametrize("a,b,seed", [("K1", "K0", 0)])
 def test_rendered_pair_errors_are_reported(a, b, seed, capsys):
     rows, skipped = _rendered_errors(a, b, seed)
     with capsys.disabled():

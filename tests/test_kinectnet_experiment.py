@@ -9,11 +9,13 @@ from calib.errors import KinectnetError, ModelError, OutputError, RigFileError
 from kinectnet.cli import main
 from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVisibleError, check_vehicle_visible,
                                   resolve_vehicle, run_experiment)
+from tests import seeds
 
 pytestmark = pytest.mark.slow
 
 # The smallest run that exercises every stage: 12 views per sensor, 2 placements per pair, the car.
-SMALL = ExperimentSettings(internal_views=12, per_pair=2, paper_tries=2, floor_frames=2, mesh=False)
+SMALL = ExperimentSettings(internal_views=12, per_pair=2, paper_tries=2, floor_frames=2, mesh=False,
+                           seed=seeds.seed(0))
 FINISHED_BEFORE_STOP = ["internal_capture", "internal_calibration", "network_capture", "network_calibration", "floor"]
 
 

@@ -1,7 +1,9 @@
 """Network calibration on rendered rigs (issue 4): the paper's rig with boards where its layout's
-overlaps are (2–3.3 m), both methods side by side; bad input; the command line. (Honest
-uncertainties and the ring's loop: tests/test_kinectnet_network_uncertainty.py, a module of its
-own so that the two pytest-xdist workers share this file's load.)"""
+overlaps are (2–3.3 m), both methods side by side; honest uncertainties over eight independent
+calibrations; bad input; the command line. One capture of the paper's rig (PER_PAIR placements
+per pair, rendered once) serves every test here: the whole for the accuracy, disjoint subsets of
+it for the uncertainties and the smaller cases. (The ring's loop:
+tests/test_kinectnet_network_uncertainty.py.)"""
 import numpy as np
 import pytest
 
@@ -10,7 +12,8 @@ from calib.network_calibration import PlacementView, calibrate_network, paper_pa
 from calib.board_network import NetworkGraphError
 from calib.transforms import pose_error
 from kinectnet.cli import main
-from kinectnet.network import format_network_report, read_network_views, render_placements, run_network
+from kinectnet.network import (TWO_SIGMA_CHI2_6, format_network_report, overlap_pairs, placement_views,
+                               read_network_views, render_placements, run_network, write_network_capture)
 from scenes.paper_rig import paper_rig
 from scenes.targets import PAPER_BOARD as B
 from tests import seeds
@@ -23,17 +26,46 @@ PER_PAIR = 16                       # placements per pair on the paper's rig (12
 
 
 def _views(placements):
-    from kinectnet.network import placement_views
     return placement_views(placements)
 
 
 @pytest.fixture(scope="module")
-def paper_capture(tmp_path_factory):
-    """The paper's rig: PER_PAIR placements per overlapping pair, rendered by the command line."""
-    out = tmp_path_factory.mktemp("network") / "capture"
-    assert main(["render", "--scene", "network", "--rig", "paper", "--views", str(PER_PAIR), "--seed", str(seeds.seed(0)),
+def paper_placements():
+    """The paper's rig: PER_PAIR placements per overlapping pair, both projectors on (what
+    `kinectnet render --scene network` renders), grouped by pair in placement order."""
+    rig = paper_rig()
+    pl = render_placements(rig, PER_PAIR, seeds.seed(0), pairs=overlap_pairs(rig))
+    by_pair = {}
+    for p in pl:
+        by_pair.setdefault(tuple(sorted(p.pair)), []).append(p)
+    assert sorted(by_pair) == [("K0", "K1"), ("K0", "K4"), ("K1", "K2"), ("K2", "K3")]
+    assert all(len(v) == PER_PAIR for v in by_pair.values())
+    return rig, pl, by_pair
+
+
+def subset(by_pair, take, pairs=None):
+    """The placements ``take`` (a slice, or indices) of each pair (or of ``pairs`` only)."""
+    out = []
+    for pair, pls in by_pair.items():
+        if pairs is None or pair in pairs:
+            out += pls[take] if isinstance(take, slice) else [pls[i] for i in take]
+    return sorted(out, key=lambda p: p.index)
+
+
+@pytest.fixture(scope="module")
+def paper_capture(paper_placements, tmp_path_factory):
+    rig, pl, _ = paper_placements
+    return write_network_capture(tmp_path_factory.mktemp("network") / "capture", rig, pl)
+
+
+def test_command_line_renders_a_capture_the_calibration_reads(tmp_path, capsys):
+    out = tmp_path / "capture"
+    assert main(["render", "--scene", "network", "--rig", "paper", "--views", "1", "--seed", "5",
                  "--out", str(out)]) == 0
-    return out
+    assert "wrote 4 placements (1 per pair of (K0, K1), (K0, K4), (K1, K2), (K2, K3)), 8 frames" in capsys.readouterr().out
+    views, cap, (pattern, square) = read_network_views(out)
+    assert len(views) == 8 and pattern == B.pattern_size and square == B.square_size_m
+    assert all(v.rgb is not None and v.ir is not None and v.raw_depth is not None for v in views)
 
 
 @pytest.fixture(scope="module")
@@ -78,12 +110,40 @@ def test_paper_rig_sensors_within_5mm_and_0p15deg_and_the_file_holds_them(paper_
     assert written.reference == "K1"
 
 
+HONEST_SETS = 8     # independent calibrations: 8 × 4 sensor poses (issue 4's closing figure: 20 seeds, 80 poses, 96.2 %)
+
+
+def test_uncertainty_is_honest_over_8_independent_calibrations(paper_placements):
+    """Eight calibrations, each from two placements per pair of its own (disjoint subsets of the
+    module's capture: independent poses and noise; colour only, the exact method's data): each
+    sensor's true 6-D error within its reported 2σ (χ²₆ ≤ 12.85) for ≥ 90 % of the 32 sensor
+    poses."""
+    from calib.board_network import mahalanobis2, pose_error_vector, solve_board_network
+    from calib.corners import board_object_points
+    from calib.network_calibration import detect_colour_observations
+    rig, _, by_pair = paper_placements
+    kinects = {s: rig.kinect(s) for s in rig.names}
+    P = board_object_points(B.pattern_size, B.square_size_m)
+    m2 = []
+    for k in range(HONEST_SETS):
+        obs = detect_colour_observations(_views(subset(by_pair, slice(2 * k, 2 * k + 2))), B.pattern_size)
+        sol = solve_board_network(kinects, obs, P, "K1")
+        for s in rig.names:
+            if s != "K1":
+                m2.append(mahalanobis2(pose_error_vector(sol.T_ref_sensor[s], rig.T_a_b("K1", s)), sol.covariance[s]))
+    m2 = np.array(m2)
+    frac = float(np.mean(m2 <= TWO_SIGMA_CHI2_6))
+    print(f"\nwithin 2σ: {frac:.1%} of {len(m2)} sensor poses; mean χ²₆ {m2.mean():.2f} (6 if honest), "
+          f"95th percentile {np.percentile(m2, 95):.1f} ({TWO_SIGMA_CHI2_6:.1f} if honest)")
+    assert frac >= 0.90
+
+
 # --- bad input ---------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def small_views():
-    rig = paper_rig()
-    pl = render_placements(rig, 2, seeds.seed(7), pairs=[("K1", "K0"), ("K1", "K2")])
-    return rig, _views(pl)
+def small_views(paper_placements):
+    """Two placements of (K0, K1) and two of (K1, K2)."""
+    rig, _, by_pair = paper_placements
+    return rig, _views(subset(by_pair, slice(0, 2), pairs=[("K0", "K1"), ("K1", "K2")]))
 
 
 def test_a_board_seen_by_one_sensor_of_a_pair_names_the_pair_and_the_sensor(small_views):
@@ -117,11 +177,10 @@ def test_corners_without_depth_name_pair_placement_and_sensor(small_views):
         paper_pair(a, b, "K1", "K0", kin, B.pattern_size, strict=True)
 
 
-def test_command_line_writes_the_rig_file_and_prints_both_methods(tmp_path, capsys):
+def test_command_line_writes_the_rig_file_and_prints_both_methods(paper_placements, tmp_path, capsys):
     from calib.rig_yaml import load_rig
-    from kinectnet.network import write_network_capture
-    rig = paper_rig()
-    cap = write_network_capture(tmp_path / "cap", rig, render_placements(rig, 2, 11))
+    rig, _, by_pair = paper_placements
+    cap = write_network_capture(tmp_path / "cap", rig, subset(by_pair, slice(2, 4)))
     out = tmp_path / "rig.yaml"
     assert main(["calibrate", "network", str(cap), "--out", str(out), "--paper-tries", "2"]) == 0
     text = capsys.readouterr().out
@@ -133,11 +192,9 @@ def test_command_line_writes_the_rig_file_and_prints_both_methods(tmp_path, caps
     assert "exists" in capsys.readouterr().err and out.read_bytes() == before
 
 
-def test_command_line_disconnected_capture_writes_nothing(tmp_path, capsys):
-    from kinectnet.network import write_network_capture
-    rig = paper_rig()
-    pl = render_placements(rig, 1, 3, pairs=[("K1", "K0"), ("K2", "K3")], streams=("rgb",))
-    cap = write_network_capture(tmp_path / "cap", rig, pl)
+def test_command_line_disconnected_capture_writes_nothing(paper_placements, tmp_path, capsys):
+    rig, _, by_pair = paper_placements
+    cap = write_network_capture(tmp_path / "cap", rig, subset(by_pair, [4], pairs=[("K0", "K1"), ("K2", "K3")]))
     out = tmp_path / "rig.yaml"
     assert main(["calibrate", "network", str(cap), "--out", str(out)]) == 2
     err = capsys.readouterr().err

@@ -1,15 +1,12 @@
-"""Network calibration's uncertainty on rendered rigs (issue 4): honest covariances over 8 seeds of
-the paper's rig, and a ring whose joint solve beats the chain at the far sensor and reports the
-loop. (Split from tests/test_kinectnet_network.py so the two pytest-xdist workers share the load.)"""
+"""Network calibration on a ring (issue 4): its joint solve beats the chain at the far sensor and
+reports the loop. (The paper rig's honest uncertainties: tests/test_kinectnet_network.py, on its
+capture.)"""
 import numpy as np
 import pytest
 
-from calib.board_network import mahalanobis2, pose_error_vector
-from calib.corners import board_object_points
 from calib.network_calibration import calibrate_network
 from calib.transforms import pose_error
-from kinectnet.network import TWO_SIGMA_CHI2_6, overlap_pairs, placement_views, render_placements
-from scenes.paper_rig import paper_rig
+from kinectnet.network import overlap_pairs, placement_views, render_placements
 from scenes.targets import PAPER_BOARD as B
 from tests import seeds
 
@@ -18,36 +15,6 @@ pytestmark = pytest.mark.slow
 
 def _views(placements):
     return placement_views(placements)
-
-
-HONEST_SEEDS = 8    # 32 sensor poses (issue 4's closing figure used 20 seeds, 80 poses: 96.2 %)
-
-
-def test_uncertainty_is_honest_over_8_seeds():
-    """8 independent network calibrations (colour only: the exact method's data), 2
-    placements per pair: each sensor's true 6-D error within its reported 2σ (χ²₆ ≤ 12.85) for
-    ≥ 90 % of the 32 sensor poses (30 of 32, 93.8 %, on these seeds)."""
-    rig = paper_rig()
-    kinects = {s: rig.kinect(s) for s in rig.names}
-    m2 = []
-    pairs = [("K1", "K0"), ("K1", "K2"), ("K2", "K3"), ("K0", "K4")]
-    for seed in range(HONEST_SEEDS):
-        pl = render_placements(rig, 2, seeds.seed(seed + 100), pairs=pairs, streams=("rgb",))
-        from calib.board_network import solve_board_network
-        from calib.network_calibration import detect_colour_observations
-        obs = detect_colour_observations(_views(pl), B.pattern_size)
-        sol = solve_board_network(kinects, obs, B_P, "K1")
-        for s in rig.names:
-            if s != "K1":
-                m2.append(mahalanobis2(pose_error_vector(sol.T_ref_sensor[s], rig.T_a_b("K1", s)), sol.covariance[s]))
-    m2 = np.array(m2)
-    frac = float(np.mean(m2 <= TWO_SIGMA_CHI2_6))
-    print(f"\nwithin 2σ: {frac:.1%} of {len(m2)} sensor poses; mean χ²₆ {m2.mean():.2f} (6 if honest), "
-          f"95th percentile {np.percentile(m2, 95):.1f} ({TWO_SIGMA_CHI2_6:.1f} if honest)")
-    assert frac >= 0.90
-
-
-B_P = board_object_points(B.pattern_size, B.square_size_m)
 
 
 def test_ring_joint_solve_beats_the_chain_at_the_far_sensor_and_reports_the_loop():

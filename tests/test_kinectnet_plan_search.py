@@ -10,6 +10,7 @@ from scenes.paper_rig import paper_rig
 from sim.layout import LayoutError, analyse_layout
 from sim.layout_search import (SearchConstraints, SearchProblem, evaluations, layout_violations, mounts_on_contour,
                                search_layouts)
+from tests import seeds
 
 CAR = SearchProblem("car", SearchConstraints(5))
 
@@ -91,7 +92,7 @@ GENERATIONS = 8
 
 @pytest.fixture(scope="module")
 def car_search():
-    return search_layouts(CAR, generations=GENERATIONS)
+    return search_layouts(CAR, generations=GENERATIONS, seed=seeds.seed(0))
 
 
 def test_the_search_beats_the_papers_coverage_for_the_car_with_five_sensors(car_search):
@@ -108,8 +109,8 @@ def test_the_found_layout_is_confirmed_by_the_full_simulation(car_search):
     from scenes.layout_file import rig_from_mounts
     vg = CAR.geometry()
     mounts = car_search.mounts()
-    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg, floor_frames=1)
-    paper = confirm_layout(paper_rig(), vg, floor_frames=1)
+    found = confirm_layout(rig_from_mounts(mounts, mounts[len(mounts) // 2].name), vg, seed=seeds.seed(0), floor_frames=1)
+    paper = confirm_layout(paper_rig(), vg, seed=seeds.seed(0), floor_frames=1)
     assert found.coverage >= paper.coverage
     # and the vehicle can be measured from its scan (both ends, both arches of a side)
     for q in ("height", "length", "wheelbase"):
