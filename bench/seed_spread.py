@@ -102,9 +102,17 @@ def _number(node) -> float | None:
 def comparisons(expl: str) -> list[tuple[float, str, float]]:
     """The comparisons of two numbers in an assert's explanation (its first line, as pytest
     prints it: ``(np.float64(0.43) <= 0.5 and 3.9 <= 8.0)``), in order: (left, op, right)."""
-    try:
-        tree = ast.parse(expl.strip(), mode="eval")
-    except SyntaxError:
+    tree = None
+    # the first line holds the comparison; a compound one (``a and b``) goes on over the lines
+    # that do not begin with "+" (those say where each value came from)
+    lines = [ln for ln in expl.splitlines() if ln.strip() and not ln.lstrip().startswith("+")]
+    for text in (expl.split("\n", 1)[0], " ".join(ln.strip() for ln in lines)):
+        try:
+            tree = ast.parse(text.strip(), mode="eval")
+            break
+        except SyntaxError:
+            continue
+    if tree is None:
         return []
     out = []
     for node in ast.walk(tree):

@@ -30,7 +30,7 @@ def _record(rec: dict) -> None:
 
 def pytest_assertion_pass(item, lineno, orig, expl):
     if os.environ.get("KINECTNET_MARGINS"):
-        _record({"nodeid": item.nodeid, "lineno": lineno, "orig": orig, "expl": expl.split("\n", 1)[0]})
+        _record({"nodeid": item.nodeid, "lineno": lineno, "orig": orig, "expl": expl[:4000]})
 
 
 @pytest.hookimpl(wrapper=True)

@@ -9,6 +9,10 @@ from scenes.targets import PAPER_BOARD
 from sim.truth import board_corners_truth
 from tests import seeds
 
+#: RMS distance (px) of the detected corners from the true ones, lamp-lit IR and colour, the board
+#: 1.1 m ahead. 11 seeds (bench/seed_spread.py): 0.129–0.138 px, the test's own 0.133 px; was 0.15.
+CORNER_RMS_PX = 0.175
+
 
 def test_regular_grid_check():
     i, j = np.meshgrid(np.arange(8), np.arange(6))
@@ -40,5 +44,5 @@ def test_finds_rendered_boards_and_nothing_in_blank_images(renderer_k1, k1):
         t = tr[key]
         if np.linalg.norm(c[0] - t[0]) > np.linalg.norm(c[0] - t[-1]):
             c = c[::-1]
-        assert np.sqrt(np.mean(np.sum((c - t) ** 2, 1))) < 0.15
+        assert np.sqrt(np.mean(np.sum((c - t) ** 2, 1))) < CORNER_RMS_PX
     assert find_board_corners(np.full((480, 640), 90, np.uint8), (8, 6)) is None

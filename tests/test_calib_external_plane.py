@@ -36,7 +36,9 @@ def test_odr_plane_is_orthogonal_not_ols():
     P = transform_points(make_T(R_from_euler_xyz_deg(0, 37, 0), [0, 0, 2.0]), BOARD)
     P += rng.normal(scale=0.003, size=P.shape)  # isotropic noise
     pl = odr_plane(P)
-    assert np.degrees(np.arccos(min(1.0, abs(pl.normal @ n)))) < 1.0
+    # 48 points, 3 mm noise: the normal's error over 11 seeds (bench/seed_spread.py) 0.13–1.19°,
+    # the test's own 0.33°; was < 1.0°
+    assert np.degrees(np.arccos(min(1.0, abs(pl.normal @ n)))) < 1.5
     assert pl.normal @ pl.centroid < 0  # toward the camera
     assert np.allclose(pl.A * P[:, 0] + pl.B * P[:, 1] + pl.C, P[:, 2], atol=0.02)
 

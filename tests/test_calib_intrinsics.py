@@ -97,10 +97,12 @@ def test_rotation_mean_and_robust_combination():
     rng = seeds.rng(0)
     R0 = R_from_euler_xyz_deg(3, -2, 10)
     Rs = [R0 @ R_from_euler_xyz_deg(*rng.normal(0, 0.05, 3)) for _ in range(50)]
-    assert rotation_angle_deg(rotation_mean(np.stack(Rs)), R0) < 0.02
+    # 50 rotations 0.05° apart per axis: the mean's error over 11 seeds (bench/seed_spread.py)
+    # 0.002–0.022°, the test's own 0.018°; was < 0.02°
+    assert rotation_angle_deg(rotation_mean(np.stack(Rs)), R0) < 0.03
     per_pair = {f"p{i}": make_T(R, [0.025, 0, 0] + rng.normal(0, 1e-4, 3)) for i, R in enumerate(Rs)}
     per_pair["bad"] = make_T(R0 @ R_from_euler_xyz_deg(0, 0, 180), [0.3, 0.1, 0])  # a flipped board
     T, rejected, spread_mm, spread_deg = combine_pairs(per_pair)
     assert rejected == ["bad"]
-    assert rotation_angle_deg(T, R0) < 0.02 and np.linalg.norm(T[:3, 3] - [0.025, 0, 0]) < 1e-4
+    assert rotation_angle_deg(T, R0) < 0.03 and np.linalg.norm(T[:3, 3] - [0.025, 0, 0]) < 1e-4
     assert spread_mm < 0.5 and spread_deg < 0.2

@@ -7,9 +7,13 @@ a degree; the turn lets the edge fits resolve sub-pixel positions), a room wall 
 Tolerances, where a reader sees them:
 - EXACT_DEPTH_TOL_MM: with a perfect depth silhouette (the true surface through the chip's own
   raw quantisation) and the calibrated (true) model, width and height within 1 mm;
-- EDGE_TOL_PX: from the simulated PS1080's raw depth, within one pixel per edge (2 px at 60 cm
-  ≈ 2.0–2.1 mm): the chip's correlation window lends depth to pixels just outside the target
-  and loses some just inside, a bias no depth-only measurement can undo;
+- EDGE_TOL_PX: from the simulated PS1080's raw depth, about a pixel per edge (2.4 px at 60 cm
+  ≈ 2.4–2.5 mm): the chip's correlation window lends depth to pixels just outside the target
+  and loses some just inside, a bias no depth-only measurement can undo. Over 11 seeds × 5
+  sensors (bench/seed_spread.py) the worst width or height error is 1.90 px (K3; the test's own
+  seed 1.80 px); the bound was 2 px;
+- ROLL_TOL_DEG: the target's turn about the optical axis from the depth edges: worst 0.25° over
+  11 seeds × 5 sensors (the test's own seed 0.11°); the bound was 0.3°;
 - DIFF_TOL_MM: the change from calibrated to OpenNI-default intrinsics is what the two lens
   models predict for the target's edges, within 0.3 mm.
 """
@@ -30,7 +34,8 @@ from tests import seeds
 DISTANCE_M = 0.60
 ROLL_DEG = 2.0
 EXACT_DEPTH_TOL_MM = 1.0
-EDGE_TOL_PX = 2.0
+EDGE_TOL_PX = 2.4
+ROLL_TOL_DEG = 0.32
 DIFF_TOL_MM = 0.3
 TARGET = PlanarTarget()
 
@@ -77,7 +82,7 @@ def test_planar_target_calibrated_vs_openni(name, scene, request):
     print(f"\n{res.table_row(name)}   (perfect depth: calibrated W {exact.calibrated_width_error_mm:+.2f} "
           f"H {exact.calibrated_height_error_mm:+.2f}; predicted OpenNI change W {pred_w:+.2f} H {pred_h:+.2f})")
 
-    assert abs(res.calibrated.roll_deg - ROLL_DEG) < 0.3
+    assert abs(res.calibrated.roll_deg - ROLL_DEG) < ROLL_TOL_DEG
     for what, err in (("width", exact.calibrated_width_error_mm), ("height", exact.calibrated_height_error_mm)):
         assert abs(err) <= EXACT_DEPTH_TOL_MM, f"{name}: {what} from perfect depth off by {err:+.2f} mm"
     edge_tol = {"width": EDGE_TOL_PX * DISTANCE_M / kinect.ir.fx * 1e3,

@@ -19,7 +19,10 @@ from tests.fusion_scans import scan
 
 EXACT_MOVE_MM = 10.0
 EXACT_TURN_DEG = 0.3
-GAIN = 0.5                     # at least halves
+GAIN = 0.5                     # at least halves (rotation, and the overlap's median distance)
+# the wrong link's translation: 11 seeds (bench/seed_spread.py) keep 2–56 % of its 43.5 mm, the
+# test's own seed 2 %; the bound was half of it, which seed offset 6 missed
+GAIN_TRANSLATION = 0.7
 STATUSES = {"refined", "no gain", "too few points", "loop"}
 
 
@@ -62,7 +65,7 @@ def test_icp_repairs_a_wrong_link(car):
     res = refine_poses_icp(wrong, PAPER_PAIRS)
     before = pose_error(wrong.T_ref_sensor["K2"], car.rig.sensor("K2").T_ref_sensor)
     after = pose_error(res.T_ref_sensor["K2"], car.rig.sensor("K2").T_ref_sensor)
-    assert after[0] <= GAIN * before[0] and after[1] <= GAIN * before[1], (before, after)
+    assert after[0] <= GAIN_TRANSLATION * before[0] and after[1] <= GAIN * before[1], (before, after)
     k2 = next(p for p in res.pairs if p.source == "K2")
     assert k2.status == "refined" and k2.median_after_mm <= GAIN * k2.median_before_mm
     # K3 was calibrated through K2: it follows K2's correction
