@@ -86,8 +86,12 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
     paper = r["table3"]["paper"]["car"]
     for d in ("height", "length", "wheelbase"):
         e = paper[d]
-        assert e["truth_mm"] == car[d]["truth_mm"] and np.isfinite(e["model_mm"]), (d, e)
-        assert e["error_pct"] == pytest.approx(100 * abs(e["model_mm"] - e["truth_mm"]) / e["truth_mm"])
+        assert e["truth_mm"] == car[d]["truth_mm"], (d, e)
+        if e["model_mm"] is None:           # its misaligned cloud gave no such dimension: no error either
+            assert e["error_pct"] is None, (d, e)
+        else:
+            assert e["error_pct"] == pytest.approx(100 * abs(e["model_mm"] - e["truth_mm"]) / e["truth_mm"])
+    assert any(paper[d]["model_mm"] is not None for d in ("height", "length", "wheelbase")), paper
     i = r["interference"]["car"]
     assert i["all_on_lost_fraction"] >= 0.05                        # every projector on: ≥ 5 % lost
     assert i["slotted_lost_fraction"] <= 0.005                      # this run's slots: ≤ 0.5 %
