@@ -15,6 +15,9 @@ from calib.errors import KinectnetError, ModelError, OutputError, RigFileError  
 from calib.camera import CameraModel  # noqa: E402
 from calib.kinect import DepthModel, KinectModel  # noqa: E402
 from calib.rig import Rig, RigSensor  # noqa: E402
+from calib.cpu_dispatch import limit_opencv_threads  # noqa: E402
+
+limit_opencv_threads()
 
 __all__ = [
     "KinectnetError", "ModelError", "OutputError", "RigFileError",

@@ -30,7 +30,8 @@ import os
 import platform
 import sys
 
-__all__ = ["DRJIT_TARGET", "NATIVE_ENV", "pinned", "cpu_flags", "pin_library_dispatch", "dispatch_report"]
+__all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
+           "dispatch_report", "thread_limit", "limit_opencv_threads"]
 
 #: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
 #: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
@@ -41,6 +42,11 @@ DRJIT_TARGET = ("haswell",
 
 #: Set to "native" to let every library choose its own code for this CPU.
 NATIVE_ENV = "KINECTNET_CPU_DISPATCH"
+#: Threads per process for Dr.Jit, OpenCV and OpenBLAS (default: each library's own, every core).
+#: Processes that run side by side (pytest-xdist workers, one per core) each want one: two
+#: processes with two threads apiece on two cores render ≈ 20 % slower than with one each. The
+#: thread count does not change results (docs/numerics.md).
+THREADS_ENV = "KINECTNET_THREADS"
 
 # NumPy ≥ 2.4 groups its x86 dispatch targets by level: X86_V4 is AVX-512 (Skylake-X), the others
 # later AVX-512 extensions.
@@ -73,6 +79,34 @@ def cpu_flags() -> set[str]:
     return set()
 
 
+def thread_limit() -> int | None:
+    """The thread count ``KINECTNET_THREADS`` asks for, or None (the libraries' own).
+
+    Raises
+    ------
+    ValueError
+        For anything but a whole number ≥ 1, naming the variable.
+    """
+    text = os.environ.get(THREADS_ENV, "").strip()
+    if not text:
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ValueError(f"{THREADS_ENV}: expected a whole number of threads ≥ 1, found {text!r}")
+    return n
+
+
+def limit_opencv_threads() -> None:
+    """Give OpenCV the thread count of ``KINECTNET_THREADS`` (if set)."""
+    n = thread_limit()
+    if n is not None:
+        import cv2
+        cv2.setNumThreads(n)
+
+
 def pin_library_dispatch() -> dict:
     """Set the environment that pins NumPy, OpenBLAS and OpenCV to AVX2 code, for each library
     not yet imported and each variable not already set. Idempotent.
@@ -85,6 +119,9 @@ def pin_library_dispatch() -> dict:
     """
     if _state:
         return dict(_state)
+    n = thread_limit()
+    if n is not None and "numpy" not in sys.modules:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", str(n))
     if not pinned():
         _state.update(numpy="native", openblas="native", opencv="native")
         return dict(_state)

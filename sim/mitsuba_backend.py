@@ -22,7 +22,7 @@ import os
 import sys
 import warnings
 
-from calib.cpu_dispatch import DRJIT_TARGET, pinned
+from calib.cpu_dispatch import DRJIT_TARGET, pinned, thread_limit
 
 _VARIANT = None
 _TARGET: dict = {}
@@ -51,6 +51,10 @@ def mitsuba():
             mi.set_variant("llvm_ad_rgb")
             _VARIANT = "llvm_ad_rgb"
             _pin_drjit_target()
+            n = thread_limit()
+            if n is not None:
+                import drjit as dr
+                dr.set_thread_count(n)
         except Exception as exc:  # no usable LLVM: slow but correct
             warnings.warn(f"Mitsuba's LLVM backend is unavailable ({exc}); falling back to "
                           f"scalar_rgb, which renders far more slowly", RuntimeWarning, stacklevel=2)

@@ -8,12 +8,17 @@ against its bound without a second copy of the tests.
 import json
 import os
 
-import calib  # noqa: F401  (before NumPy: it pins the libraries' CPU dispatch, calib.cpu_dispatch)
-import numpy as np
-import pytest
+# A pytest-xdist worker shares the cores with the others: one thread each per core share, set
+# before the libraries start their pools (calib.cpu_dispatch.THREADS_ENV).
+if os.environ.get("PYTEST_XDIST_WORKER_COUNT") and "KINECTNET_THREADS" not in os.environ:
+    os.environ["KINECTNET_THREADS"] = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
 
-from scenes.paper_rig import paper_kinect
-from tests.seeds import seed_offset
+import calib  # noqa: E402,F401  (before NumPy: it pins the libraries' CPU dispatch, calib.cpu_dispatch)
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from scenes.paper_rig import paper_kinect  # noqa: E402
+from tests.seeds import seed_offset  # noqa: E402
 
 
 def pytest_report_header(config):
