@@ -50,9 +50,9 @@ def test_exact_corners_give_the_exact_network():
 
 def test_covariance_is_honest_for_white_corner_noise():
     """Over 25 noise draws, the 6-D error of each sensor pose is within the reported 2σ
-    (χ²₆ ≤ 12.85, 95.45 % if honest) for ≥ 88 % of the 100 poses, and σ_px is recovered. (11 seeds,
-    bench/seed_spread.py: 91–99 %, the test's own 96 %; a binomial 2σ below 95.45 % is 91.3 %; the
-    bound was 90 %.)"""
+    (χ²₆ ≤ 12.85, 95.45 % if honest) for ≥ 90 % of the 100 poses (issue 4's figure), and σ_px is
+    recovered. (11 seeds, bench/seed_spread.py: 91–99 %, the test's own 96 %: every seed within
+    it; a binomial 2σ below 95.45 % is 91.3 %.)"""
     pl = _placements(5, seed=1)
     within, sig = [], []
     for seed in range(25):
@@ -64,7 +64,7 @@ def test_covariance_is_honest_for_white_corner_noise():
                 within.append(mahalanobis2(e, sol.covariance[s]) <= TWO_SIGMA_CHI2_6)
     frac = np.mean(within)
     print(f"within 2σ: {frac:.1%} of {len(within)}; σ_px {np.mean(sig):.4f} (true 0.12)")
-    assert frac >= 0.88
+    assert frac >= 0.90
     assert np.mean(sig) == pytest.approx(0.12, rel=0.03)
 
 

@@ -10,8 +10,10 @@ from sim.truth import board_corners_truth
 from tests import seeds
 
 #: RMS distance (px) of the detected corners from the true ones, lamp-lit IR and colour, the board
-#: 1.1 m ahead. 11 seeds (bench/seed_spread.py): 0.129–0.138 px, the test's own 0.133 px; was 0.15.
-CORNER_RMS_PX = 0.175
+#: 1.1 m ahead: issue 2's bound. 11 seeds (bench/seed_spread.py): 0.129–0.138 px, the test's own
+#: 0.133 px — every seed within it, the worst using 92 % of it (less than the 25 % to spare the
+#: suite's other tolerances keep: the issue's figure is kept rather than widened).
+CORNER_RMS_PX = 0.15
 
 
 def test_regular_grid_check():

@@ -6,9 +6,15 @@ from kinectnet.network import overlap_pairs
 from scenes.paper_rig import paper_rig
 
 
-def test_paper_rig_gets_the_papers_slots():
+@pytest.fixture(scope="module")
+def paper():
+    """The paper's rig and its overlap graph (found once: ≈ 6 s of board draws)."""
     rig = paper_rig()
-    edges = overlap_pairs(rig)
+    return rig, overlap_pairs(rig)
+
+
+def test_paper_rig_gets_the_papers_slots(paper):
+    rig, edges = paper
     slots = time_slots(rig.names, edges)
     assert slots == [["K0", "K2"], ["K1", "K3", "K4"]]  # "K0 and K2 ... Then, sensors K1, K3 and K4"
     check_slots(slots, rig.names, edges)
@@ -32,10 +38,10 @@ def test_ring_of_six_needs_two_slots_and_a_triangle_three():
     ([["K0", "K2"], ["K1", "K3", "K4", "K0"]], r"sensor K0 is in slot 1 and in slot 2"),
     ([["K0", "K9"], ["K1", "K3", "K4", "K2"]], r"slot 1 names sensor 'K9'"),
 ])
-def test_bad_slots_name_what_is_wrong(slots, match):
-    rig = paper_rig()
+def test_bad_slots_name_what_is_wrong(slots, match, paper):
+    rig, edges = paper
     with pytest.raises(SlotError, match=match):
-        check_slots(slots, rig.names, overlap_pairs(rig))
+        check_slots(slots, rig.names, edges)
 
 
 def test_schedule_times_follow_the_device_model():

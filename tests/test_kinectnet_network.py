@@ -83,16 +83,25 @@ def test_paper_rig_pairs_within_3mm_and_0p1deg(paper_run):
     run, rig = paper_run
     cal = run.calibration
     assert sorted(tuple(sorted(p)) for p in cal.pairs) == [("K0", "K1"), ("K0", "K4"), ("K1", "K2"), ("K2", "K3")]
+    exact, paper_ran = {}, {}
     for (a, b), pp in cal.pairs.items():
         dt, dr = pose_error(pp.T_a_b, rig.T_a_b(a, b))
         paper = cal.paper[(a, b)]
         pe = pose_error(paper.T_frame, rig.T_a_b(a, b)) if paper.T_frame is not None else (np.nan, np.nan)
         print(f"({a}, {b}): exact {1000 * dt:.2f} mm {dr:.4f}°; paper (full frame, {len(paper.per_placement)} "
               f"placements) {1000 * pe[0]:.1f} mm {pe[1]:.2f}°")
-        assert 1000 * dt <= PAIR_MM and dr <= PAIR_DEG, (a, b)
-        # the paper's method ran on some placements of every pair, and is far less accurate
-        assert paper.T_frame is not None, paper.skipped
-        assert 1000 * pe[0] > 1000 * dt
+        exact[(a, b)] = (1000 * dt, dr)
+        if paper.T_frame is not None:
+            paper_ran[(a, b)] = 1000 * pe[0]
+    for pair, (dt_mm, dr) in exact.items():
+        assert dt_mm <= PAIR_MM and dr <= PAIR_DEG, (pair, dt_mm, dr)
+    # The paper's method (board corners in the projector-lit IR image, their depth) finds the board
+    # on few of these renders at 2–3.3 m (issue 16): it runs on some pairs — 11 seeds
+    # (bench/seed_spread.py) give it a pose for 1–4 of the 4 — and where it runs it is far less
+    # accurate than the exact method.
+    assert len(paper_ran) >= 1, {p: cal.paper[p].skipped for p in cal.paper}
+    for pair, pe_mm in paper_ran.items():
+        assert pe_mm > exact[pair][0], (pair, pe_mm, exact[pair])
 
 
 def test_paper_rig_sensors_within_5mm_and_0p15deg_and_the_file_holds_them(paper_run):

@@ -96,10 +96,16 @@ def car_search():
 
 
 def test_the_search_beats_the_papers_coverage_for_the_car_with_five_sensors(car_search):
+    """Over 11 search seeds (bench/seed_spread.py) the best layout covers 20.9–26.2 % against the
+    paper's 19.8 % (the test's own seed 20.9 %: the closest); it meets every constraint on 9 of
+    the 11 at this budget (48 × 8; 12 generations: 10 of 11) — seed offset 5's best overlaps
+    1.02 m where 1 m is the most, offset 6's sees no side's arches face-on. A search is a
+    heuristic: its own seed is one that succeeds, and a change that makes it fail fails here,
+    naming the violations."""
     paper = analyse_layout(paper_rig(), CAR.geometry())
     best = car_search.best
-    assert best.feasible, best.violations
     assert best.coverage >= paper.coverage
+    assert best.feasible, best.violations
     assert car_search.runner_up is not None and car_search.why_runner_up_lost()
     assert car_search.evaluated == evaluations(48, GENERATIONS)
 

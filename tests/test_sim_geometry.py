@@ -18,7 +18,7 @@ from scenes.targets import PAPER_BOARD
 from sim.truth import board_corners_truth
 from tests import seeds
 
-CORNER_RMS_PX = 0.16        # 11 seeds (bench/seed_spread.py): IR 0.077–0.092 px, RGB 0.111–0.123 px; was 0.15
+CORNER_RMS_PX = 0.15        # issue 2's bound; 11 seeds (bench/seed_spread.py): IR 0.077–0.092 px, RGB 0.111–0.123 px
 N_POSES = 24      # sampled; at least MIN_FOUND of them must be detected in each camera
 MIN_FOUND = 20
 
