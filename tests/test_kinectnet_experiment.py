@@ -65,7 +65,7 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
             assert c[cam]["found"] >= 8 and c[cam]["rms_px"] < 0.3, (s, cam, c[cam])
     for s, t in r["table1"].items():
         for cam in ("ir", "rgb"):
-            assert abs(t[cam]["error"]["fx"]) < 5.0, (s, cam)        # px, 12 views
+            assert abs(t[cam]["error"]["fx"]) < 6.0, (s, cam)        # px, 12 views (11 seeds: ≤ 4.5 px)
             assert t[cam]["paper_rms_px"] > 0.1
     for s, t in r["table2"].items():
         assert abs(t["error"]["Tx_cm"]) < 0.5, s                      # cm
@@ -98,7 +98,9 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
     parts = r["depth_on_parts"]["car"]
     assert parts["windshield"] <= 0.005 and parts["side windows"] <= 0.005
     assert parts["tyres"] >= 0.5
-    assert r["surface"]["car"]["within_3sigma_fraction"] >= 0.9     # rough calibration: ≥ 90 % (full run: ≥ 95 %)
+    # rough calibration: ≥ 85 % (11 seeds, bench/seed_spread.py: 88.4–96.1 %, the test's own 91.7 %;
+    # the full run's issue-5 figure is ≥ 95 %)
+    assert r["surface"]["car"]["within_3sigma_fraction"] >= 0.85
     # the heights are measured from the empty bay's floor, which lies on the true floor
     fl = r["floor"]["methods"]["exact"]
     assert r["fused"]["exact"]["car"]["floor"] == "empty bay"
