@@ -25,7 +25,7 @@ demo: setup
 	$(PY) -m kinectnet demo --out $(OUT) --overwrite
 
 # Two workers, a test module each (the CI machine's two cores; a module's fixtures render once):
-# ≈ 12.5 min here (fresh clone, 2026-12-13: 706 tests) instead of well over 15 in one process.
+# ≈ 8 min of tests, 9 with the install (fresh clone, 2026-12-17: 710 tests; 15 before issue 14).
 test: setup
 	$(PY) -m pytest -n 2 --dist loadfile
 
