@@ -326,7 +326,8 @@ def _ros_text(camera: CameraModel, camera_name: str) -> str:
         "rectification_matrix": _ros_matrix(3, 3, np.eye(3)),
         "projection_matrix": _ros_matrix(3, 4, P),
     }
-    return _dump(data)
+    # a comment line to ROS's parsers; to kinectnet, the mark of a file it wrote (calib.output_policy)
+    return "# kinectnet camera_info (ROS camera_calibration_parsers format)\n" + _dump(data)
 
 
 def save_ros_camera_info(path, camera: CameraModel, camera_name: str) -> Path:

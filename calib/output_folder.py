@@ -1,14 +1,18 @@
-"""Writing a folder all at once or not at all: the life cycle both folder writers share.
+"""Writing a folder all at once or not at all: the life cycle every folder writer shares.
 
-A writer (:class:`hardware.capture_folder.CaptureWriter`, :class:`hardware.recording.RecordingWriter`)
-fills a hidden sibling folder ``.<name>.partial-XXXX`` and, when it is complete, renames it onto
-the target in one step (DESIGN.md, Files: writes are atomic). So an interrupted run never leaves a
-half-written folder and never damages an existing one:
+A writer (:class:`hardware.capture_folder.CaptureWriter`, :class:`hardware.recording.RecordingWriter`,
+the internal calibration's and the planner's) fills a hidden sibling folder ``.<name>.partial-XXXX``
+and, when it is complete, renames it onto the target in one step (DESIGN.md, Files: writes are
+atomic). So an interrupted run never leaves a half-written folder and never damages an existing one:
 
-- on opening, the target is checked (a file, or a non-empty folder without ``overwrite``, is
-  refused) and its missing parent folders are created;
-- on closing, the target is checked again (it may have appeared meanwhile), an existing folder is
+- on opening, the target is checked by the output policy (:func:`calib.output_policy.check_folder_target`:
+  a file, a non-empty folder without ``overwrite``, or with it a folder kinectnet did not write
+  or that holds anything else, is refused) and its missing parent folders are created;
+- on closing, the folder's marker (:data:`calib.output_policy.MARKER`) is written listing its
+  files, the target is checked again (it may have appeared meanwhile), an existing folder is
   moved aside, the partial folder takes its name, and only then is the old one removed;
+- :meth:`~PartialFolderWriter.close_beside` instead keeps what was written so far (an interrupted
+  capture) under a new name beside an existing target, never in its place;
 - on aborting (any exception in the ``with`` block, KeyboardInterrupt included), the partial folder
   and the parent folders this writer created are removed; the target is untouched.
 
@@ -24,8 +28,8 @@ import shutil
 from pathlib import Path
 from typing import Self
 
-from calib.atomic import fsync_dir
 from calib.errors import OutputError
+from calib.output_policy import check_folder_target, swap_into_place, write_marker
 
 __all__ = ["PartialFolderWriter", "os_reason"]
 
@@ -54,7 +58,11 @@ class PartialFolderWriter:
     path : str or os.PathLike
         The folder to create.
     overwrite : bool
-        Replace an existing non-empty folder (only once the new one is complete).
+        Replace an existing non-empty folder kinectnet wrote (only once the new one is complete).
+    inputs : sequence of paths
+        The run's inputs: the target may not be one of them or hold one.
+    marker_info : dict
+        Plain JSON values for the folder's marker (the command, the settings).
 
     Attributes
     ----------
@@ -69,10 +77,14 @@ class PartialFolderWriter:
     _folder = "output folder"
     _a_what = "an output folder"
     _writer = "writer"
+    #: The marker's ``kind``.
+    _kind = "output"
 
-    def __init__(self, path, *, overwrite: bool = False):
+    def __init__(self, path, *, overwrite: bool = False, inputs=(), marker_info: dict | None = None):
         self.path = Path(path)
         self.overwrite = overwrite
+        self.inputs = tuple(inputs)
+        self.marker_info = dict(marker_info or {})
         self.partial_path: Path | None = None
         self._created_parents: list[Path] = []
         self._closed = False
@@ -164,9 +176,10 @@ class PartialFolderWriter:
         self._require_open()
         try:
             self._finish(self.partial_path)
+            write_marker(self.partial_path, self._kind, **self.marker_info)
             target = self._target()
             self._check_target(target)  # it may have appeared while the folder was filled
-            self._put_in_place(self.partial_path, target)
+            swap_into_place(self.partial_path, target, self._what)
         except BaseException:
             self.abort()
             raise
@@ -174,6 +187,39 @@ class PartialFolderWriter:
         self._created_parents = []  # they hold the folder now: never remove them
         self._closed = True
         return self.path
+
+    def close_beside(self, label: str = "interrupted") -> Path:
+        """Keep what was written so far: at the target if it is missing or empty, else under a
+        new name beside it (``<name>.<label>``, ``<name>.<label>-2``…), never in its place.
+
+        Returns
+        -------
+        Path
+            Where the folder now is.
+        """
+        self._require_open()
+        try:
+            self._finish(self.partial_path)
+            write_marker(self.partial_path, self._kind, **self.marker_info)
+            target = self._target()
+            if (target.exists() or target.is_symlink()) and not (target.is_dir() and not os.listdir(target)):
+                n = 1
+                while True:
+                    alt = target.parent / (f"{target.name}.{label}" + (f"-{n}" if n > 1 else ""))
+                    if not (alt.exists() or alt.is_symlink()):
+                        break
+                    n += 1
+                target, where = alt, self.path.parent / alt.name
+            else:
+                where = self.path
+            swap_into_place(self.partial_path, target, self._what)
+        except BaseException:
+            self.abort()
+            raise
+        self.partial_path = None
+        self._created_parents = []
+        self._closed = True
+        return where
 
     def _require_open(self) -> None:
         if self.partial_path is None:
@@ -189,17 +235,8 @@ class PartialFolderWriter:
         return target
 
     def _check_target(self, target: Path) -> None:
-        if not (target.exists() or target.is_symlink()):
-            return
-        if not target.is_dir():
-            raise OutputError(f"{self._folder} {self.path} is a file, expected a folder")
-        try:
-            entries = os.listdir(target)
-        except OSError as e:
-            raise OutputError(f"{self._folder} {self.path} cannot be read ({os_reason(e)})") from e
-        if entries and not self.overwrite:
-            raise OutputError(f"{self._folder} {self.path} exists and is not empty ({len(entries)} entries); "
-                              f"refusing to replace it: choose another folder or allow overwriting")
+        check_folder_target(self.path, overwrite=self.overwrite, what=self._folder, inputs=self.inputs,
+                            kind=self._kind)
 
     def _remove_created_parents(self) -> None:
         for p in self._created_parents:
@@ -208,21 +245,3 @@ class PartialFolderWriter:
             except OSError:
                 break
         self._created_parents = []
-
-    def _put_in_place(self, partial: Path, target: Path) -> None:
-        old = None
-        try:
-            if target.is_dir() and os.listdir(target):
-                # Move the old folder aside rather than deleting it first: if the rename below
-                # fails, it goes back, and no moment exists without a complete folder.
-                old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
-                os.rename(target, old)
-            os.replace(partial, target)  # onto a missing or empty folder: one atomic step
-        except OSError as e:
-            if old is not None and not target.exists():
-                os.rename(old, target)
-            raise OutputError(f"cannot put the {self._what} {self.path} in place: {os_reason(e)}; "
-                              f"an existing folder is unchanged") from e
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-        fsync_dir(target.parent)  # make the rename durable

@@ -43,7 +43,7 @@ IR, depth and z images have the IR camera's size, colour images the colour camer
 Writing is all or nothing: :class:`CaptureWriter` fills a hidden sibling folder
 ``.<name>.partial-XXXX`` and renames it into place only when the run succeeds, so an interrupted
 run never leaves a half-written folder and never damages an existing one (the life cycle is
-:mod:`hardware.partial_folder`'s, shared with recordings). Reading
+:mod:`calib.output_folder`'s, shared with recordings). Reading
 (:func:`read_capture_folder`) checks the index and every file's presence, size and type up front
 (from the PNG and ``.npy`` headers, without decoding), and decodes arrays only when asked.
 """
@@ -66,7 +66,7 @@ from calib.kinect import RAW_INVALID
 from calib.rig import Rig
 from calib.rig_yaml import load_rig, save_rig
 from hardware.errors import CaptureFolderError
-from hardware.partial_folder import PartialFolderWriter, os_reason as _reason
+from calib.output_folder import PartialFolderWriter, os_reason as _reason
 from sim.renderer import IR_MAX  # the Kinect's IR stream is 10-bit
 
 __all__ = [
@@ -562,7 +562,7 @@ class CaptureWriter(PartialFolderWriter):
     moved aside first and removed only after the rename succeeded). On an exception — including
     KeyboardInterrupt — the partial folder and any parent folders the writer created are removed
     and an existing target is left untouched. That life cycle is
-    :class:`hardware.partial_folder.PartialFolderWriter`'s.
+    :class:`calib.output_folder.PartialFolderWriter`'s.
 
     Parameters
     ----------
@@ -590,10 +590,11 @@ class CaptureWriter(PartialFolderWriter):
     _folder = "output folder"
     _a_what = "a capture folder"
     _writer = "capture writer"
+    _kind = "capture"
 
     def __init__(self, out, rig: Rig, *, overwrite: bool = False, source: str = "render",
-                 scene: dict | None = None):
-        super().__init__(out, overwrite=overwrite)
+                 scene: dict | None = None, inputs=()):
+        super().__init__(out, overwrite=overwrite, inputs=inputs)
         self.rig = rig
         self.source = source
         self.scene = scene

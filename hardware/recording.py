@@ -70,7 +70,7 @@ channel, so the reader gets the mosaic back bit for bit by taking, at each pixel
 the GRBG pattern. libfreenect's own bilinear demosaic keeps those samples too (its
 ``convert_bayer_to_rgb``), so a fakenect recording gives back the mosaic the Kinect sent.
 
-Writing is all or nothing, as for capture folders (:mod:`hardware.partial_folder`): the writer
+Writing is all or nothing, as for capture folders (:mod:`calib.output_folder`): the writer
 fills a hidden sibling folder ``.<name>.partial-XXXX`` (``INDEX.txt`` grows line by line there,
 so what a crash leaves is a readable fakenect recording) and renames it into place when closed;
 files are fsync'ed once, at close, not per frame, so recording keeps up with the streams.
@@ -96,7 +96,7 @@ from calib.atomic import fsync_dir
 from calib.errors import OutputError
 from hardware.device import STREAMS, AccelReading, Device, DeviceInfo, Frame
 from hardware.errors import FrameTimeout, RecordingError, StreamError
-from hardware.partial_folder import PartialFolderWriter, os_reason as _reason
+from calib.output_folder import PartialFolderWriter, os_reason as _reason
 from sim.bayer import demosaic_grbg, mosaic_grbg
 
 __all__ = ["FORMAT_VERSION", "INDEX_NAME", "META_NAME", "CALIBRATION_NAME", "ACCEL_DUMP_SIZE",
@@ -785,7 +785,7 @@ class RecordingWriter(PartialFolderWriter):
     On leaving the ``with`` block normally the folder is put in place; on an exception (Ctrl-C
     included: catch KeyboardInterrupt inside the block to keep a recording stopped that way) the
     partial folder is removed and an existing folder is untouched. That life cycle is
-    :class:`hardware.partial_folder.PartialFolderWriter`'s.
+    :class:`calib.output_folder.PartialFolderWriter`'s.
 
     Parameters
     ----------
@@ -820,10 +820,11 @@ class RecordingWriter(PartialFolderWriter):
     _folder = "recording folder"
     _a_what = "a recording"
     _writer = "recording writer"
+    _kind = "recording"
 
     def __init__(self, path, *, serial: str | None = None, sensor: str | None = None, model: str = _UNKNOWN,
                  calibration_file=None, little_endian_pgm: bool = False, overwrite: bool = False):
-        super().__init__(path, overwrite=overwrite)
+        super().__init__(path, overwrite=overwrite, inputs=() if calibration_file is None else (calibration_file,))
         for name, v in (("serial", serial), ("sensor", sensor)):
             if v is not None and not isinstance(v, str):
                 raise RecordingError(f"recording {self.path}: {name} must be a string, found {v!r}")

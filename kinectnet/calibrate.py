@@ -21,11 +21,11 @@ translation of T_ir_rgb = T_rgb_ir⁻¹ (the RGB camera's position in the IR fra
 and R_x, R_y, R_z (degrees) its rotation as R = Rz · Ry · Rx
 (:func:`scenes.paper_rig.table2_from_T_rgb_ir`).
 
-Writing: every result is computed before anything is written; the files are then written into a
-hidden staging folder inside the output folder and moved into place one by one (``os.replace``,
-atomic), the reports last — so a failed or interrupted run leaves no half-written file, files
-that were already there stay intact until replaced whole, and the reports exist only when
-everything they describe does. Existing files are replaced only with ``overwrite``.
+Writing: every result is computed before anything is written; the folder is then written beside
+its target and put in place whole (:class:`calib.output_folder.PartialFolderWriter`), so a failed
+or interrupted run leaves no half-written file and an earlier folder exactly as it was. An
+existing non-empty folder is replaced only with ``overwrite``, and only if kinectnet wrote it and
+it holds nothing else (:mod:`calib.output_policy`).
 
 Library code: nothing here prints; the functions return results and report strings, and the
 command line prints them.
@@ -37,8 +37,6 @@ import json
 import math
 import os
 import re
-import secrets
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,22 +47,24 @@ import numpy as np
 
 from calib.transforms import invert_T
 from scenes.paper_rig import table2_from_T_rgb_ir
-from calib.atomic import atomic_write_text, ensure_writable_dir, fsync_dir
+from calib.atomic import atomic_write_text
 from calib.calibration_files import save_kinect_calibration_set, save_ros_camera_info
 from calib.camera import CameraModel
 from calib.corners import board_object_points, to_gray_u8
-from calib.errors import (ImageInputError, ImageSetError, KinectnetError, ModelError, NotEnoughViewsError,
-                          OutputError)
+from calib.errors import ImageInputError, ImageSetError, KinectnetError, ModelError, NotEnoughViewsError
 from calib.evaluation import camera_errors, transform_errors
 from calib.internal import InternalCalibration, calibrate_internal
 from calib.intrinsics import IntrinsicsResult, calibrate_intrinsics, detect_board_views
 from calib.kinect import KinectModel
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import save_rig
+from calib.output_folder import PartialFolderWriter
+from calib.output_policy import check_folder_target
 from hardware.capture_folder import CaptureFolder, CaptureFrame, read_capture_folder
 from hardware.errors import CaptureFolderError
 
 __all__ = [
+    "image_kind",
     "MODES", "GOALS", "IMAGE_SUFFIXES", "ImageFileError", "parse_corners", "read_image",
     "CalibrationFailedError", "ImageCalibration", "calibrate_image_files", "format_image_calibration", "write_image_calibration",
     "Board", "SensorPairs", "SensorCalibration", "InternalRun", "board_of_capture", "pair_frames",
@@ -180,6 +180,35 @@ def read_image(path) -> np.ndarray:
     return img
 
 
+#: A 3-channel image is colour when more than this share of its pixels has channels more than
+#: ``_COLOUR_DIFF`` grey levels apart (a grey image saved as RGB has none; a Bayer-demosaiced
+#: colour photo of a black-and-white board has thousands, from the lighting and the mosaic).
+_COLOUR_SHARE = 0.01
+_COLOUR_DIFF = 8
+
+
+def image_kind(img: np.ndarray) -> str:
+    """Which kind of camera an image comes from, told by its content, to keep one camera's
+    images together: ``colour`` (3 channels that differ: the Kinect's colour camera) or ``IR or
+    grey`` (one channel, 8- or 16-bit, or 3 equal channels: its IR camera, however it was
+    stored). A set of one camera is of one kind; its bit depth may vary (a 16-bit IR image and
+    the same image saved as 8-bit are both the IR camera's).
+
+    Parameters
+    ----------
+    img : (H, W) or (H, W, 3) uint8 or uint16
+        As :func:`read_image` returns it.
+    """
+    if img.ndim == 3:
+        a = img[::2, ::2].astype(np.int32)
+        diff = np.maximum(np.abs(a[..., 0] - a[..., 1]), np.abs(a[..., 1] - a[..., 2]))
+        if img.dtype == np.uint16:
+            diff = diff // 256
+        if np.mean(diff > _COLOUR_DIFF) > _COLOUR_SHARE:
+            return "colour"
+    return "IR or grey"
+
+
 # --- one camera from image files ------------------------------------------------------------------
 @dataclass
 class ImageCalibration:
@@ -264,15 +293,23 @@ def calibrate_image_files(paths: Sequence, pattern_size: tuple[int, int], square
     if twice:
         raise ImageSetError(f"{label}: each image may be given once; given twice: {', '.join(twice[:6])}")
     t0 = time.perf_counter()
-    images, depths = {}, {}
+    images, depths, kinds = {}, {}, {}
     for i, n in enumerate(names):
         img = read_image(n)
         depths[n] = 16 if img.dtype == np.uint16 else 8
+        kinds.setdefault(image_kind(img), []).append(n)
         # Keep the 8-bit grey image the detector works on (what find_board_corners makes of it):
         # a set of 12-megapixel colour photos would otherwise take gigabytes.
         images[n] = to_gray_u8(img)
         if progress is not None:
             progress(i + 1, len(names))
+    if len(kinds) > 1:
+        # IR and colour images of one Kinect have the same size: only their content tells them
+        # apart, and one camera calibrated from both is neither
+        what = "; ".join(f"{len(v)} {k} ({_show(v, 2)})" for k, v in sorted(kinds.items(), key=lambda kv: -len(kv[1])))
+        raise ImageSetError(f"{label}: the images are of more than one camera: {what}; calibrate each camera "
+                            f"from its own images (a Kinect's IR and colour images have the same size and are "
+                            f"told apart by their content: colour has 3 channels that differ, IR one)")
     views = detect_board_views(images, pattern_size, label)  # ImageSetError for mixed sizes
     need = views_needed(mode)
     if len(views.corners) < need:
@@ -558,15 +595,14 @@ def _output_names(sensors: Iterable[str]) -> list[str]:
     return names + [RIG_OUT, REPORT_JSON, REPORT_MD]
 
 
-def _check_out(out: Path, names: list[str], overwrite: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"output folder {out} is a file, expected a folder")
-    if overwrite or not out.is_dir():
-        return
-    there = [n for n in names if (out / n).exists() or (out / n).is_symlink()]
-    if there:
-        raise OutputError(f"output folder {out} already holds {_show(there, 4)}; refusing to replace them: "
-                          f"choose another folder or allow overwriting")
+class _InternalFolderWriter(PartialFolderWriter):
+    """The internal calibration's folder, put in place whole (:mod:`calib.output_folder`)."""
+
+    _what = "output folder"
+    _folder = "output folder"
+    _a_what = "an internal calibration folder"
+    _writer = "calibration writer"
+    _kind = "internal calibration"
 
 
 def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, mode: str = "robust",
@@ -630,7 +666,8 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
                                      f"'{rig.name}' ({', '.join(rig.names)})")
     board = board_of_capture(capture, pattern_size, square_size_m)
     names = _output_names(chosen)
-    _check_out(out, names, overwrite)
+    check_folder_target(out, overwrite=overwrite, inputs=[capture.path],  # before the work, not after
+                        kind=_InternalFolderWriter._kind)
     need = views_needed(mode)
     plans = []
     for s in chosen:  # every sensor's input is checked before the first is calibrated
@@ -663,7 +700,7 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
     run = InternalRun(capture.path, out, mode, int(seed), board, rig, capture.source, done, skipped,
                       [out / n for n in names])
     run.total_s = time.perf_counter() - t0
-    _write_internal(run, names, overwrite)
+    _write_internal(run, overwrite)
     return run
 
 
@@ -682,46 +719,21 @@ def estimated_rig(run: InternalRun) -> Rig:
     return Rig(tuple(sensors), ref, rig.T_world_sensor(ref), name=rig.name)
 
 
-def _write_internal(run: InternalRun, names: list[str], overwrite: bool) -> None:
-    out = run.out
+def _write_internal(run: InternalRun, overwrite: bool) -> None:
+    """Write the folder whole, in place of an earlier one only once it is complete."""
     rig = estimated_rig(run)  # built before anything is written: a bad model fails here
     report = internal_report_dict(run)
     texts = {REPORT_JSON: json.dumps(report, indent=2, allow_nan=False) + "\n",
              REPORT_MD: internal_report_markdown(run, report)}
-    existed = out.exists()
-    ensure_writable_dir(out)
-    staging = out / f".kinectnet-calibrate.partial-{secrets.token_hex(4)}"
-    try:
-        staging.mkdir()
-    except OSError as e:
-        raise OutputError(f"cannot write to output folder {out}: {e.strerror or e}") from e
-    moved: list[str] = []
-    ok = False
-    try:
+    with _InternalFolderWriter(run.out, overwrite=overwrite, inputs=[run.capture],
+                               marker_info={"capture": str(run.capture), "mode": run.mode}) as w:
+        staging = w.partial_path
         for sc in run.sensors:
             save_kinect_calibration_set(staging, sc.calibration.kinect, sc.sensor,
                                         serial=run.rig.sensor(sc.sensor).serial, extra=_extra(sc, run))
         save_rig(rig, staging / RIG_OUT)
         for n, text in texts.items():
             atomic_write_text(staging / n, text)
-        _check_out(out, names, overwrite)  # files may have appeared while we calibrated
-        for n in names:  # reports last: they exist only when everything they describe does
-            try:
-                os.replace(staging / n, out / n)
-            except OSError as e:
-                raise OutputError(f"cannot put {out / n} in place: {e.strerror or e}; "
-                                  f"{len(moved)} file(s) already in place ({_show(moved, 3) or 'none'}), "
-                                  f"each complete") from e
-            moved.append(n)
-        fsync_dir(out)
-        ok = True
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-        if not ok and not existed and not moved:
-            try:
-                out.rmdir()  # the folder this run created, still empty
-            except OSError:
-                pass
 
 
 # --- the numbers of the report --------------------------------------------------------------------

@@ -28,41 +28,9 @@ EXIT_DOCTOR_FAILED = 1
 EXIT_INTERRUPTED = 130
 
 
-# --- argument types (argparse turns ArgumentTypeError into a usage error, exit 2) -----------------
-def _streams(text: str):
-    from kinectnet.scenarios import parse_streams
-    try:
-        return parse_streams(text)
-    except ModelError as e:
-        raise argparse.ArgumentTypeError(str(e).removeprefix("streams: ")) from None
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, found {v}")
-    return v
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, found {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number, found {text}")
-    return v
-
-
-def _corners(text: str) -> tuple[int, int]:
-    from kinectnet.calibrate import parse_corners
-    try:
-        return parse_corners(text)
-    except ModelError as e:
-        raise argparse.ArgumentTypeError(str(e).removeprefix("board corners: ")) from None
+# argument types: kinectnet.arg_types (argparse turns ArgumentTypeError into a usage error, exit 2)
+from kinectnet.arg_types import corners as _corners, positive_float as _positive_float, positive_int as _positive_int
+from kinectnet.arg_types import seed as _seed, streams as _streams
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--sensor", action="extend", nargs="+", metavar="NAME",
                    help="sensor(s) to render (default: all of the rig's)")
     r.add_argument("--views", type=_positive_int, default=4, help="views per sensor (default: 4)")
-    r.add_argument("--seed", type=int, default=0, help="seeds board poses and noise (default: 0)")
+    r.add_argument("--seed", type=_seed, default=0, help="seeds board poses and noise (default: 0)")
     r.add_argument("--streams", type=_streams, default=STREAMS,
                    help=f"comma-separated, of {','.join(STREAMS)} (default: all); ir_lamps and "
                         f"ir_projector are rendered as two frames of the same view")
@@ -91,10 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
                         f"floor: the bare floor; network: --views board placements in every overlap of "
                         f"two sensors, seen by both with both projectors on (for calibrate network) "
                         f"(default: board)")
-    r.add_argument("--distance", type=_positive_float, default=1.5, metavar="M",
-                   help="distance of the plane for --scene plane, metres (default: 1.5)")
+    r.add_argument("--distance", type=_positive_float, default=None, metavar="M",
+                   help="--scene plane only: distance of the plane, metres, within the sensors' depth range "
+                        "(default: 1.5)")
     r.add_argument("--out", required=True, metavar="DIR", help="capture folder to write")
-    r.add_argument("--overwrite", action="store_true", help="replace DIR if it exists and is not empty")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace DIR if it holds an earlier capture (a folder kinectnet wrote, holding nothing "
+                        "else), once the new one is complete")
     r.set_defaults(func=_cmd_render)
 
     m = sub.add_parser("demo", help="the paper's whole experiment in simulation: calibrate, scan, fuse, measure",
@@ -111,16 +82,20 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--vehicle", action="append", metavar="NAME|FILE",
                    help="car, van (the paper's) or a mesh file (OBJ/PLY/GLB/STL, x along the length, z up, metres); "
                         "repeat for several (default: car and van)")
-    m.add_argument("--seed", type=int, default=0, help="seeds every render and random choice (default: 0)")
+    m.add_argument("--seed", type=_seed, default=0, help="seeds every render and random choice (default: 0)")
     m.add_argument("--internal-views", type=_positive_int, metavar="N",
                    help="board views per sensor for the internal calibration (default: 100; 16 with --quick)")
     m.add_argument("--per-pair", type=_positive_int, metavar="N",
                    help="board placements per overlapping pair (default: 16; 3 with --quick)")
     m.add_argument("--no-icp", action="store_true", help="skip the ICP refinement")
     m.add_argument("--no-mesh", action="store_true", help="skip the TSDF mesh")
-    m.add_argument("--overwrite", action="store_true", help="replace an earlier run in DIR")
-    m.add_argument("--resume", action="store_true",
-                   help="finish an interrupted run in DIR (same settings), reusing the stages it finished")
+    g = m.add_mutually_exclusive_group()
+    g.add_argument("--overwrite", action="store_true",
+                   help="replace an earlier run in DIR (a folder kinectnet wrote, holding nothing else), once the "
+                        "new run is complete")
+    g.add_argument("--resume", action="store_true",
+                   help="finish an interrupted run in DIR (same settings), reusing the stages it finished whose "
+                        "files are still as they were written")
     m.set_defaults(func=_cmd_demo)
 
     dv = sub.add_parser("devices", help="list the Kinects attached on USB (serial, model, bus)",
@@ -141,18 +116,20 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("what", choices=("internal", "network", "scan"))
     cp.add_argument("--rig", required=True, help="rig YAML file (sensors with their serials), or 'paper' with --simulate")
     cp.add_argument("--out", required=True, metavar="DIR", help="capture folder to write")
-    cp.add_argument("--views", type=_positive_int, default=20, help="internal: views to accept per sensor (default: 20)")
-    cp.add_argument("--per-pair", type=_positive_int, default=4, help="network: placements per pair (default: 4)")
+    cp.add_argument("--views", type=_positive_int, default=None, help="internal: views to accept per sensor (default: 20)")
+    cp.add_argument("--per-pair", type=_positive_int, default=None, help="network: placements per pair (default: 4)")
     cp.add_argument("--sensor", action="extend", nargs="+", metavar="NAME", help="internal: only these sensors")
     cp.add_argument("--simulate", action="store_true", help="the rig's sensors simulated (no hardware)")
     cp.add_argument("--usb", action="store_true", help="with --simulate: through the PyUSB driver and emulated USB Kinects")
-    cp.add_argument("--vehicle", default="car", help="scan with --simulate: car or van (default: car)")
-    cp.add_argument("--seed", type=int, default=0, help="with --simulate: seeds the frames and board poses")
-    cp.add_argument("--overwrite", action="store_true", help="replace DIR if it exists")
+    cp.add_argument("--vehicle", default=None, help="scan with --simulate: car or van (default: car)")
+    cp.add_argument("--seed", type=_seed, default=None, help="with --simulate: seeds the frames and board poses")
+    cp.add_argument("--overwrite", action="store_true",
+                    help="replace DIR if it holds an earlier capture (a folder kinectnet wrote, holding nothing else), "
+                         "once the new one is complete; an interrupted capture is kept beside it as DIR.interrupted")
     cp.set_defaults(func=_cmd_capture)
 
     from kinectnet.plan_cli import add_plan_parser
-    add_plan_parser(sub, _positive_int, _positive_float)
+    add_plan_parser(sub)
 
     c = sub.add_parser("calibrate", help="calibrate cameras and Kinects from images (paper §3.1)",
                        description="Calibrate one camera from image files, or every Kinect of a capture "
@@ -169,11 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     ci.add_argument("--square-mm", type=_positive_float, required=True, metavar="S",
                     help="side of one square, millimetres")
     ci.add_argument("--out", required=True, metavar="FILE.yaml", help="ROS camera_info YAML to write")
+    ci.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if kinectnet wrote it")
     ci.add_argument("--mode", choices=("robust", "paper"), default="robust",
                     help="robust: all views, outliers rejected, standard deviations; paper: the paper's "
                          "10 trials of 30 random views, least RMS kept (default: robust)")
     ci.add_argument("--name", metavar="NAME", help="camera_name in the file (default: the file's name without .yaml)")
-    ci.add_argument("--seed", type=int, default=0, help="seeds the paper mode's random subsets (default: 0)")
+    ci.add_argument("--seed", type=_seed, default=0, help="seeds the paper mode's random subsets (default: 0)")
     ci.set_defaults(func=_cmd_calibrate_intrinsics)
 
     cn = csub.add_parser("internal", help="every Kinect of a capture folder: intrinsics, T_rgb_ir (Tables 1, 2)",
@@ -192,12 +170,14 @@ def build_parser() -> argparse.ArgumentParser:
                          "10 trials of 30 views, least RMS kept, needs ≥ 30 pairs (default: robust)")
     cn.add_argument("--sensor", action="extend", nargs="+", metavar="NAME",
                     help="sensor(s) to calibrate (default: every sensor with frames in the folder)")
-    cn.add_argument("--seed", type=int, default=0, help="seeds the paper mode's random subsets (default: 0)")
+    cn.add_argument("--seed", type=_seed, default=0, help="seeds the paper mode's random subsets (default: 0)")
     cn.add_argument("--corners", type=_corners, metavar="CxR",
                     help="the board's inner corners (default: from the capture's truth or scene description)")
     cn.add_argument("--square-mm", type=_positive_float, metavar="S",
                     help="the board's square side, millimetres (default: as --corners)")
-    cn.add_argument("--overwrite", action="store_true", help="replace calibration files already in OUT_DIR")
+    cn.add_argument("--overwrite", action="store_true",
+                    help="replace OUT_DIR if it holds an earlier calibration (a folder kinectnet wrote, holding "
+                         "nothing else)")
     cn.set_defaults(func=_cmd_calibrate_internal)
 
     cw = csub.add_parser("network", help="every sensor's pose in the reference's frame (paper §3.2, §4.3)",
@@ -221,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     cw.add_argument("--paper-tries", type=_positive_int, default=10, metavar="N",
                     help="placements per pair the paper's method tries (it uses up to 5; a failed board search "
                          "in a projector-lit IR image costs 1–3 s) (default: 10)")
-    cw.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if it exists")
+    cw.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if kinectnet wrote it")
     cw.set_defaults(func=_cmd_calibrate_network)
     return p
 
@@ -254,6 +234,10 @@ def _cmd_render_network(args) -> int:
     rig = get_rig(args.rig)
     if args.sensor:
         raise ModelError("--scene network renders every overlapping pair of the rig; --sensor does not apply")
+    _check_distance(args, rig, rig.names)
+    from calib.output_policy import check_folder_target
+    check_folder_target(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig),  # before the renders
+                        kind="capture")
     pairs = overlap_pairs(rig)
     bar = _progress_bar(len(pairs) * args.views, "render", unit="placement")
     try:
@@ -261,7 +245,7 @@ def _cmd_render_network(args) -> int:
                                        progress=lambda msg: bar.update(1))
     finally:
         bar.close()
-    write_network_capture(args.out, rig, placements, overwrite=args.overwrite)
+    write_network_capture(args.out, rig, placements, overwrite=args.overwrite, inputs=_file_inputs(args.rig))
     print(f"wrote {len(placements)} placements ({args.views} per pair of {', '.join(f'({a}, {b})' for a, b in pairs)}), "
           f"{sum(len(p.frames) for p in placements)} frames, of rig '{rig.name}' to {args.out} in "
           f"{time.perf_counter() - t0:.1f} s")
@@ -269,30 +253,22 @@ def _cmd_render_network(args) -> int:
 
 
 def _cmd_calibrate_network(args) -> int:
-    from calib.calibration_files import load_kinect_calibration
-    from calib.errors import CalibrationFileError
-    from kinectnet.network import (format_network_report, intrinsics_sigma_from_calibration, read_network_views,
-                                   run_network)
-    from pathlib import Path
+    from kinectnet.network import format_network_report, load_internal_calibrations, read_network_views, run_network
 
     def progress(message: str) -> None:
         print(f"calibrate: {message}", file=sys.stderr, flush=True)
 
+    from calib.output_policy import check_file_target
+    check_file_target(args.out, overwrite=args.overwrite, what="rig calibration file",  # before any work
+                      inputs=[args.capture, args.internal])
     views, cap, (pattern, square) = read_network_views(args.capture)
     rig = cap.rig
     reference = args.reference or rig.reference
     rig.sensor(reference)
     if args.internal:
-        kinects, isig = {}, {}
-        for s in rig.names:
-            f = Path(args.internal) / f"{s}.yaml"
-            if not f.is_file():
-                raise CalibrationFileError(f"sensor {s}: no Kinect calibration {f} in --internal {args.internal} "
-                                           f"(expected <sensor>.yaml from kinectnet calibrate internal)")
-            kinects[s], meta = load_kinect_calibration(f)
-            sig = intrinsics_sigma_from_calibration(meta, s)
-            if sig is not None and not args.fix_intrinsics:
-                isig[(s, "rgb")] = sig
+        kinects, isig = load_internal_calibrations(args.internal, rig)
+        if args.fix_intrinsics:
+            isig = {}
         progress(f"internal calibration from {args.internal}"
                  + (f"; colour intrinsics refined under their 1σ for {', '.join(g[0] for g in isig)}" if isig else ""))
     else:
@@ -302,10 +278,27 @@ def _cmd_calibrate_network(args) -> int:
     truth = rig if cap.source == "render" else None
     run = run_network(views, kinects, reference, pattern, square, rig, truth=truth, out=args.out,
                       overwrite=args.overwrite, intrinsics_sigma=isig or None, paper_max_tried=args.paper_tries,
-                      progress=progress)
+                      progress=progress, inputs=[args.capture, args.internal])
     print(format_network_report(run))
     print(f"wrote {args.out} in {run.seconds:.1f} s")
     return 0
+
+
+def _check_distance(args, rig, sensors) -> float:
+    """``--distance``: only with ``--scene plane``, and within every chosen sensor's depth range
+    (outside it every pixel would be 2047, no data)."""
+    if args.distance is None:
+        return 1.5
+    if args.scene != "plane":
+        raise ModelError(f"--distance applies to --scene plane only (the plane's distance); --scene {args.scene} "
+                         f"places its objects itself")
+    for s in sensors:
+        d = rig.kinect(s).depth
+        if not d.min_range_m <= args.distance <= d.max_range_m:
+            raise ModelError(f"--distance {args.distance:g} m: outside sensor {s}'s depth range "
+                             f"({d.min_range_m:g}–{d.max_range_m:g} m), where every pixel would be 2047 (no data); "
+                             f"expected a distance within it")
+    return args.distance
 
 
 def _cmd_render(args) -> int:
@@ -320,12 +313,13 @@ def _cmd_render(args) -> int:
     sensors = list(dict.fromkeys(args.sensor)) if args.sensor else rig.names
     for s in sensors:
         rig.sensor(s)  # an unknown name fails here, before anything is written
-    scenario = make_scenario(args.scene, args.distance)
+    scenario = make_scenario(args.scene, _check_distance(args, rig, sensors))
     shots = plan_shots(rig, sensors, args.views, args.seed, args.streams, scenario)
     renderer = ShotRenderer(rig)
     per_sensor = {s: 0 for s in sensors}
     render_s = 0.0
-    with CaptureWriter(args.out, rig, overwrite=args.overwrite, scene=scenario.describe()) as writer, \
+    with CaptureWriter(args.out, rig, overwrite=args.overwrite, scene=scenario.describe(),
+                       inputs=_file_inputs(args.rig)) as writer, \
             _progress_bar(len(shots), "render") as bar:
         for shot in shots:
             frame, seconds = renderer.render(shot)
@@ -401,20 +395,55 @@ def _cmd_devices(args) -> int:
     return 0
 
 
+def _file_inputs(*values) -> list:
+    """The values that name existing files or folders (a rig file, not 'paper'): the run's inputs."""
+    from pathlib import Path
+    return [v for v in values if v is not None and Path(str(v)).exists()]
+
+
+def _check_capture_flags(args) -> None:
+    """Refuse the flags that do not apply to ``capture <what>`` or to a real rig: a flag that
+    would be ignored silently is a mistake the technician should hear about."""
+    from scenes.vehicles import VEHICLES
+    only = {"--views": (args.views, "internal"), "--per-pair": (args.per_pair, "network"),
+            "--sensor": (args.sensor, "internal")}
+    for flag, (value, what) in only.items():
+        if value is not None and args.what != what:
+            raise ModelError(f"capture {args.what}: {flag} applies to capture {what} only"
+                             + (" (capture network takes every overlapping pair)" if flag == "--sensor" else ""))
+    if not args.simulate:
+        for flag, value in (("--usb", args.usb or None), ("--vehicle", args.vehicle), ("--seed", args.seed)):
+            if value is not None:
+                raise ModelError(f"capture {args.what}: {flag} applies to a simulated rig only (with --simulate); "
+                                 f"a real rig captures what stands in front of it")
+    if args.vehicle is not None:
+        if args.what != "scan":
+            raise ModelError(f"capture {args.what}: --vehicle applies to capture scan only")
+        if args.vehicle not in VEHICLES:
+            raise ModelError(f"capture scan: unknown vehicle {args.vehicle!r}; expected one of {sorted(VEHICLES)}")
+
+
 def _cmd_capture(args) -> int:
     from kinectnet import rig_capture as rc
     from kinectnet.acquisition import time_slots
     from kinectnet.network import overlap_pairs
     from scenes.rigs import get_rig
+    _check_capture_flags(args)
     rig = get_rig(args.rig)
+    for s in args.sensor or ():
+        rig.sensor(s)  # an unknown name fails here, before any device is opened
+    from calib.output_policy import check_folder_target
+    check_folder_target(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig),  # before the devices
+                        kind="capture")
     sims = None
     if args.simulate:
         from kinectnet.sim_rig import SimulatedOperator, emulated_rig, simulated_rig
         from scenes.vehicles import VEHICLES, scan_scene
-        sims = simulated_rig(rig, seed=args.seed)
+        seed = args.seed or 0
+        sims = simulated_rig(rig, seed=seed)
         devices = emulated_rig(sims)[0] if args.usb else sims
-        scene = scan_scene(VEHICLES[args.vehicle]) if args.what == "scan" and args.vehicle in VEHICLES else None
-        operator, source = SimulatedOperator(sims, rig, seed=args.seed, scan_scene=scene), "render"
+        scene = scan_scene(VEHICLES[args.vehicle or "car"]) if args.what == "scan" else None
+        operator, source = SimulatedOperator(sims, rig, seed=seed, scan_scene=scene), "render"
     else:
         devices, operator, source = rc.open_rig_devices(rig), rc.ConsoleOperator(), "kinect"
 
@@ -425,12 +454,12 @@ def _cmd_capture(args) -> int:
         for d in devices.values():
             d.open()
         if args.what == "internal":
-            path = rc.capture_internal(devices, rig, args.out, args.views, operator, sensors=args.sensor,
+            path = rc.capture_internal(devices, rig, args.out, args.views or 20, operator, sensors=args.sensor,
                                        overwrite=args.overwrite, source=source, progress=progress)
         else:
             pairs = overlap_pairs(rig)
             if args.what == "network":
-                path = rc.capture_network(devices, rig, args.out, pairs, args.per_pair, operator,
+                path = rc.capture_network(devices, rig, args.out, pairs, args.per_pair or 4, operator,
                                           overwrite=args.overwrite, source=source, progress=progress)
             else:
                 path = rc.capture_scan(devices, rig, args.out, time_slots(rig.names, pairs), operator,
@@ -445,17 +474,18 @@ def _cmd_capture(args) -> int:
 def _cmd_calibrate_intrinsics(args) -> int:
     from pathlib import Path
 
-    from calib.errors import OutputError
+    from calib.output_policy import check_file_target
     from kinectnet.calibrate import calibrate_image_files, format_image_calibration, write_image_calibration
 
     out = Path(args.out)
-    if out.is_dir():  # before the work, not after
-        raise OutputError(f"output file {args.out} is a folder, expected a .yaml file path")
+    # before the work, not after; and again just before writing (it may have appeared meanwhile)
+    check_file_target(out, overwrite=args.overwrite, what="output file", inputs=args.images)
     name = args.name if args.name is not None else (out.stem or "camera")
     if not name.strip():
         raise ModelError(f"camera name must not be empty, found {name!r}")
     cal = calibrate_image_files(args.images, args.corners, args.square_mm / 1000.0, mode=args.mode, seed=args.seed,
                                 label=f"camera {name}")
+    check_file_target(out, overwrite=args.overwrite, what="output file", inputs=args.images)
     write_image_calibration(cal, out, name)
     print(format_image_calibration(cal, str(out)))
     return 0
@@ -467,6 +497,9 @@ def _cmd_calibrate_internal(args) -> int:
     def progress(message: str) -> None:
         print(f"calibrate: {message}", file=sys.stderr, flush=True)
 
+    from calib.output_policy import check_folder_target
+    check_folder_target(args.out, overwrite=args.overwrite, inputs=[args.capture],  # before reading the capture
+                        kind="internal calibration")
     run = run_internal(args.capture, args.out, sensors=args.sensor, mode=args.mode, seed=args.seed,
                        pattern_size=args.corners,
                        square_size_m=None if args.square_mm is None else args.square_mm / 1000.0,
@@ -487,8 +520,13 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except KinectnetError as e:
-        print(f"kinectnet: error: {' '.join(str(e).split())}", file=sys.stderr)
+        note = getattr(e, "kinectnet_note", None)
+        print(f"kinectnet: error: {' '.join(str(e).split())}" + (f" ({note})" if note else ""), file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("kinectnet: interrupted; outputs already finished are intact (nothing half-written)", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        # a writer that kept something says what and where (kinectnet_note); otherwise nothing
+        # half-written exists and every earlier output is as it was
+        note = getattr(e, "kinectnet_note", None)
+        print("kinectnet: interrupted; " + (note or "nothing half-written was left, and earlier outputs are as "
+                                             "they were"), file=sys.stderr)
         return EXIT_INTERRUPTED

@@ -39,6 +39,15 @@ def _mitsuba() -> str:
         v = variant()
     mi = mitsuba()
     if v != "llvm_ad_rgb":
+        import os
+        given = os.environ.get("DRJIT_LIBLLVM_PATH")
+        if given is not None and given != os.environ.get("KINECTNET_LIBLLVM_FOUND"):
+            # the user's variable, not the wheel: say which
+            why = ("no such file" if not os.path.exists(given) else
+                   "not a libLLVM ≥ 16 that Dr.Jit can load")
+            raise RuntimeError(f"Mitsuba runs on {v}, expected llvm_ad_rgb: DRJIT_LIBLLVM_PATH={given} is {why}; "
+                               f"unset it (kinectnet then finds the karellen-llvm-core wheel's libLLVM) or point "
+                               f"it at a libLLVM ≥ 16")
         raise RuntimeError(f"Mitsuba runs on {v}, expected llvm_ad_rgb (Dr.Jit's LLVM backend needs "
                            f"libLLVM ≥ 16: is karellen-llvm-core installed?)")
     # One ray against a plane 2 m ahead proves the JIT compiles and runs, not just imports.

@@ -44,6 +44,8 @@ import numpy as np
 
 from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.errors import KinectnetError, ModelError, OutputError
+from calib.output_policy import (MARKER, check_folder_target, check_name_length, digests, read_marker,
+                                 swap_into_place, verify_files, write_marker)
 from calib.rig import Rig
 
 __all__ = ["ExperimentSettings", "FULL", "QUICK", "VehicleChoice", "resolve_vehicle", "Progress",
@@ -162,54 +164,138 @@ class Progress:
 
 
 # --- the folder and its stages ------------------------------------------------------------------
+def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    """Every file under ``folder`` → (bytes, mtime ns): what a stage added or changed."""
+    out = {}
+    for p in folder.rglob("*"):
+        if p.is_file() and not p.is_symlink():
+            st = p.stat()
+            out[p.relative_to(folder).as_posix()] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
 class _Stages:
-    """``stages.json``: the stages done, their seconds and the settings they were made with."""
+    """``stages.json``: the stages done, with their seconds and the files each wrote (bytes and
+    SHA-256), and the settings the run was made with.
+
+    A stage counts as done on ``--resume`` only if every file it recorded is there and unchanged
+    (:meth:`problems`); files a later stage removed on purpose (the internal capture, once
+    calibrated) are struck from the record of the stage that wrote them (:meth:`mark`)."""
+
+    _BOOK = (STAGES_FILE, MARKER)
 
     def __init__(self, out: Path, meta: dict):
         self.path = out / STAGES_FILE
+        self.out = out
         self.meta = meta
         self.done: dict = {}
         if self.path.is_file():
-            try:
-                data = json.loads(self.path.read_text())
-            except (OSError, ValueError) as e:
-                raise OutputError(f"{self.path}: cannot read the stages of the earlier run ({e}); "
-                                  f"run with --overwrite to start again") from e
-            if data.get("meta") != meta:
-                raise OutputError(f"{out}: the earlier run was made with other settings "
-                                  f"({data.get('meta')}, now {meta}); run with --overwrite to start again")
-            self.done = data.get("done", {})
+            self.done = self._read()
+        else:
+            self._write()
+
+    def _read(self) -> dict:
+        try:
+            data = json.loads(self.path.read_text(encoding="utf-8"))
+        except (OSError, ValueError, UnicodeDecodeError) as e:
+            raise OutputError(f"{self.path}: cannot read the stages of the earlier run ({e}); run with "
+                              f"--overwrite to start again") from e
+        if not isinstance(data, dict) or not isinstance(data.get("done", {}), dict):
+            found = type(data).__name__ if not isinstance(data, dict) else f"'done' of type {type(data['done']).__name__}"
+            raise OutputError(f"{self.path}: expected a JSON object with 'meta' and 'done' (a kinectnet run's "
+                              f"stages), found {found}; run with --overwrite to start again")
+        if data.get("meta") != self.meta:
+            raise OutputError(f"{self.out}: the earlier run was made with other settings ({data.get('meta')}, now "
+                              f"{self.meta}); run with the same settings, or with --overwrite to start again")
+        done = data.get("done", {})
+        for k, v in done.items():
+            if not isinstance(v, dict) or not isinstance(v.get("seconds", 0), (int, float)):
+                raise OutputError(f"{self.path}: stage '{k}': expected an object with 'seconds' and 'outputs', "
+                                  f"found {v!r}; run with --overwrite to start again")
+        return done
+
+    def _write(self) -> None:
+        atomic_write_text(self.path, json.dumps({"kinectnet_experiment": 2, "meta": self.meta, "done": self.done},
+                                                indent=1) + "\n")
+        # what the stages wrote, and this book: never a file the user put in the folder meanwhile
+        files = {STAGES_FILE: self.path.stat().st_size}
+        for d in self.done.values():
+            files.update({r: o["bytes"] for r, o in (d.get("outputs") or {}).items()})
+        write_marker(self.out, "experiment", files=files, meta=self.meta)
 
     def is_done(self, stage: str) -> bool:
         return stage in self.done
 
-    def mark(self, stage: str, seconds: float) -> None:
-        self.done[stage] = {"seconds": round(seconds, 2)}
-        atomic_write_text(self.path, json.dumps({"kinectnet_experiment": 1, "meta": self.meta,
-                                                 "done": self.done}, indent=2) + "\n")
+    def problems(self, stage: str) -> list[str]:
+        """Why ``stage``'s recorded outputs are not as it left them (empty: intact)."""
+        outputs = self.done[stage].get("outputs")
+        if not isinstance(outputs, dict):
+            return [f"{STAGES_FILE} records no outputs of it (an older kinectnet's run)"]
+        return verify_files(self.out, outputs)
+
+    def forget(self, stages) -> None:
+        for s in stages:
+            self.done.pop(s, None)
+        self._write()
+
+    def mark(self, stage: str, seconds: float, before: dict) -> None:
+        """Record ``stage`` as done: the files it added or changed since ``before`` (a
+        :func:`_snapshot`), hashed; those it removed struck from earlier stages' records."""
+        after = _snapshot(self.out)
+        wrote = [r for r, v in after.items() if before.get(r) != v and r not in self._BOOK]
+        removed = set(before) - set(after)
+        for d in self.done.values():
+            if isinstance(d.get("outputs"), dict):
+                gone = removed & set(d["outputs"])
+                for r in gone:
+                    del d["outputs"][r]
+                if gone:
+                    d["removed_later"] = sorted(set(d.get("removed_later", [])) | gone)
+        self.done[stage] = {"seconds": round(seconds, 2), "outputs": digests(self.out, wrote)}
+        self._write()
 
 
-def _prepare_out(out: Path, overwrite: bool, resume: bool) -> None:
-    """Check the output folder before any work (nothing is removed unless ``overwrite``)."""
+def _staging(out: Path) -> Path:
+    """Where a run that replaces ``out`` is made, beside it, until it is complete."""
+    return out.parent / f".{out.name}.replacing"
+
+
+def _prepare_out(out: Path, overwrite: bool, resume: bool, inputs=()) -> Path:
+    """Check the output folder before any work; returns the folder the stages write to.
+
+    That is ``out`` itself for a new run and for ``--resume``; for ``--overwrite`` of an earlier
+    run it is a sibling (:func:`_staging`) that takes ``out``'s place only once the new run is
+    complete, so an interrupted replacement leaves the earlier run exactly as it was (and
+    ``--resume`` goes on with the new one)."""
+    check_name_length(out, "output folder")
+    if overwrite and resume:
+        raise ModelError("--overwrite and --resume: choose one (--resume goes on with an interrupted run, "
+                         "--overwrite starts a new one in place of an earlier run)")
     if out.exists() and not out.is_dir():
         raise OutputError(f"output {out} is a file, expected a folder")
-    if out.is_dir() and any(out.iterdir()):
-        # ours: an experiment's folder, or a capture folder (what ``demo`` wrote before it ran the
-        # whole experiment)
-        ours = (out / STAGES_FILE).is_file() or (out / "frames.yaml").is_file()
-        if resume:
-            if not (out / STAGES_FILE).is_file():
-                raise OutputError(f"--resume: {out} holds no {STAGES_FILE} of an earlier run")
-            return
-        if not overwrite:
-            raise OutputError(f"output folder {out} exists and is not empty; pass --overwrite to replace it "
-                              f"or --resume to finish an interrupted run")
-        if not ours:
-            raise OutputError(f"--overwrite: {out} is not a kinectnet experiment folder (no {STAGES_FILE}); "
-                              f"refusing to delete it")
-        for child in out.iterdir():
-            shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
-    ensure_writable_dir(out)
+    staging = _staging(out)
+    nonempty = out.is_dir() and any(out.iterdir())
+    if resume:
+        if (staging / STAGES_FILE).is_file():
+            return staging        # an interrupted --overwrite: go on with the new run
+        if not (out / STAGES_FILE).is_file():
+            raise OutputError(f"--resume: {out} holds no {STAGES_FILE} of an earlier run; run without --resume "
+                              f"to start one")
+        return out
+    if not nonempty:
+        ensure_writable_dir(out)
+        return out
+    if not overwrite:
+        raise OutputError(f"output folder {out} exists and is not empty; pass --overwrite to replace a run "
+                          f"kinectnet wrote, or --resume to finish an interrupted one")
+    check_folder_target(out, overwrite=True, what="output folder", inputs=inputs, kind="experiment")
+    if staging.exists():
+        if read_marker(staging) is None:
+            raise OutputError(f"--overwrite: {staging} (where the new run is made) exists and is not kinectnet's; "
+                              f"move it away")
+        shutil.rmtree(staging)     # an earlier replacement, abandoned: the earlier run is still in out
+    ensure_writable_dir(staging)
+    return staging
 
 
 def _read_json(path: Path) -> dict:
@@ -294,11 +380,31 @@ def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: Exper
                          f"rename the mesh files")
     for v in chosen:  # before anything is written or rendered
         check_vehicle_visible(rig_obj, v)
-    _prepare_out(out, overwrite, resume)
+    inputs = [v.source for v in chosen if v.source != "built-in"]
+    if not isinstance(rig, Rig) and Path(str(rig)).exists():
+        inputs.append(rig)
+    work = _prepare_out(out, overwrite, resume, inputs)
     meta = {"rig": rig_obj.name, "vehicles": names, "settings": asdict(settings)}
-    stages = _Stages(out, meta)
+    stages = _Stages(work, meta)
     note = progress or (lambda p: None)
-    ctx = st.Context(out, rig_obj, settings, chosen, note)
+    ctx = st.Context(work, rig_obj, settings, chosen, note)
+    try:
+        run, reused = _run_stages(ctx, stages, t0, note)
+        if work != out:
+            swap_into_place(work, out, "run folder")
+    except BaseException as e:
+        if work != out:     # what the command line says when it stops (kinectnet.cli.main)
+            e.kinectnet_note = (f"{out} holds the earlier run, unchanged; the new run's finished stages are in "
+                                f"{work}, and `kinectnet demo --resume --out {out}` goes on with them")
+        raise
+    results = _read_json(out / "results.json")
+    return ExperimentResult(out, results, time.perf_counter() - t0, run, reused)
+
+
+def _run_stages(ctx, stages: _Stages, t0: float, note) -> tuple[list, list]:
+    """Run the stages not done yet (or whose files are no longer as they were) in order."""
+    from kinectnet import experiment_stages as st
+    chosen = ctx.vehicles
     run, reused = [], []
     plan = [("internal_capture", st.internal_capture), ("internal_calibration", st.internal_calibration),
             ("network_capture", st.network_capture), ("network_calibration", st.network_calibration),
@@ -306,19 +412,30 @@ def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: Exper
     for v in chosen:
         plan += [(f"scan_{v.name}", lambda c, v=v: st.scan(c, v)), (f"fusion_{v.name}", lambda c, v=v: st.fusion(c, v))]
     plan.append(("report", st.report))
-    for name, fn in plan:
-        if stages.is_done(name) and name != "report":
-            reused.append(name)
-            note(Progress(name, 1, 1, "done in an earlier run; reused"))
-            continue
+    order = [n for n, _ in plan]
+    again = False
+    for i, (name, fn) in enumerate(plan):
+        if not again and stages.is_done(name) and name != "report":
+            problems = stages.problems(name)
+            if not problems:
+                reused.append(name)
+                note(Progress(name, 1, 1, "done in an earlier run; reused"))
+                continue
+            again = True
+            later = [n for n in order[i + 1:] if n != "report" and stages.is_done(n)]
+            note(Progress(name, 0, 0, f"done in an earlier run, but {'; '.join(problems[:3])}"
+                                      + (f" (and {len(problems) - 3} more)" if len(problems) > 3 else "")
+                                      + f": running it again" + (f", and {', '.join(later)} after it" if later else "")))
+            stages.forget([name, *later])
+        again = True            # every stage after one that runs reads its new outputs: runs too
         ts = time.perf_counter()
+        before = _snapshot(ctx.out)
         note(Progress(name, 0, 0, "starting"))
         if name == "report":
             ctx.stage_seconds = {k: d["seconds"] for k, d in stages.done.items()}
             ctx.total_seconds = time.perf_counter() - t0 + sum(
                 d["seconds"] for k, d in stages.done.items() if k in reused)
         fn(ctx)
-        stages.mark(name, time.perf_counter() - ts)
+        stages.mark(name, time.perf_counter() - ts, before)
         run.append(name)
-    results = _read_json(out / "results.json")
-    return ExperimentResult(out, results, time.perf_counter() - t0, run, reused)
+    return run, reused

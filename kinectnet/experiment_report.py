@@ -57,6 +57,7 @@ def build_results(ctx) -> dict:
                         "error": t["errors"] and t["errors"]["table2"],
                         "error_mm_deg": t["errors"] and t["errors"]["final"]}
     table3, surface, icp, interference, parts, mesh, schedule, fused = {}, {}, {}, {}, {}, {}, {}, {}
+    parts_absent = {}
     for v in ctx.vehicles:
         f = _load(ctx.out / f"fusion_{v.name}.json") or {}
         for method, m in f.get("methods", {}).items():
@@ -71,6 +72,7 @@ def build_results(ctx) -> dict:
         sc = _load(ctx.out / f"scan_{v.name}.json") or {}
         interference[v.name] = sc.get("interference")
         parts[v.name] = sc.get("depth_on_parts")
+        parts_absent[v.name] = sc.get("parts_absent") or []
         schedule[v.name] = sc.get("schedule")
     return {
         "kinectnet_results": 1,
@@ -87,7 +89,7 @@ def build_results(ctx) -> dict:
                          for v, dims in PAPER_TABLE3.items()},
         "exact_goals_pct": EXACT_GOALS_PCT,
         "fused": fused, "surface": surface, "icp": icp, "mesh": mesh,
-        "interference": interference, "depth_on_parts": parts, "schedule": schedule,
+        "interference": interference, "depth_on_parts": parts, "parts_absent": parts_absent, "schedule": schedule,
     }
 
 
@@ -210,6 +212,10 @@ def extras_text(res: dict) -> list[str]:
                         f"slots {_n(_pct(i.get('paper_slots_lost_fraction')), 2)} %")
         if g:
             bits.append("share of pixels with depth: " + ", ".join(f"{k} {_n(_pct(x), 1)} %" for k, x in g.items()))
+        gone = (res.get("parts_absent") or {}).get(v) or []
+        if gone:
+            bits.append(f"the mesh names no {', '.join(gone)} (objects named {v}_windshield, {v}_tyre_… and so on): "
+                        f"those parts are absent from the scene and from these figures")
         if s:
             bits.append(f"body points within 3σ(z) of the true surface {_n(_pct(s.get('within_3sigma_fraction')), 1)} %")
         if c:

@@ -157,19 +157,8 @@ def internal_calibration(ctx: Context) -> None:
 
 def _internal_models(ctx: Context) -> tuple[dict, dict]:
     """(sensor → calibrated KinectModel, (sensor, "rgb") → colour intrinsics 1σ) from the files."""
-    from calib.calibration_files import load_kinect_calibration
-    from kinectnet.network import intrinsics_sigma_from_calibration
-    kinects, isig = {}, {}
-    for s in ctx.rig.names:
-        f = ctx.internal_dir / f"{s}.yaml"
-        if not f.is_file():
-            raise KinectnetError(f"sensor {s}: no internal calibration {f}; the internal calibration stage "
-                                 f"did not calibrate it")
-        kinects[s], meta = load_kinect_calibration(f)
-        sig = intrinsics_sigma_from_calibration(meta, s)
-        if sig is not None:
-            isig[(s, "rgb")] = sig
-    return kinects, isig
+    from kinectnet.network import load_internal_calibrations
+    return load_internal_calibrations(ctx.internal_dir, ctx.rig, option="the internal calibration stage's folder")
 
 
 # --- 3–4: network calibration --------------------------------------------------------------------
@@ -352,9 +341,13 @@ def scan(ctx: Context, vehicle) -> None:
     desc = {"kind": "vehicle", "vehicle": vehicle.name, "source": vehicle.source, "truth_mm": vehicle.truth}
     _write_scan(ctx.scan_dir(vehicle.name), rig, si.slotted_capture, desc | {"slots": [list(x) for x in slots]})
     _write_scan(ctx.scan_dir(vehicle.name, all_on=True), rig, si.all_on_capture, desc | {"all_on": True})
-    parts = {}
+    parts, absent = {}, []
     for part, suffixes in PARTS.items():
-        px, frac = depth_fraction(si.slotted_capture, rig, tuple(f"{vehicle.name}_{x}" for x in suffixes))
+        prefixes = tuple(f"{vehicle.name}_{x}" for x in suffixes)
+        if not any(o.name.startswith(prefixes) for o in vehicle.objects):
+            absent.append(part)     # a mesh without named parts: no glass, no tyres of its own
+            continue
+        px, frac = depth_fraction(si.slotted_capture, rig, prefixes)
         if px:
             parts[part] = frac
     sched = si.slotted_capture.schedule
@@ -375,7 +368,7 @@ def scan(ctx: Context, vehicle) -> None:
                             "interfering_pairs": [list(p) for p in interference_pairs(loss)],
                             "all_on": losses(si.all_on), "slotted": losses(si.slotted),
                             "paper_slots": losses(paper_rep)},
-           "depth_on_parts": parts,
+           "depth_on_parts": parts, "parts_absent": absent,
            "schedule": {"total_s": sched.total_s,
                         "slots": [{"sensors": list(x), "capture_window_s": list(sched.capture_window(i))}
                                   for i, x in enumerate(slots)]}}

@@ -135,12 +135,12 @@ def placement_views(placements: list[RenderedPlacement]) -> list[PlacementView]:
 
 
 def write_network_capture(out, rig: Rig, placements: list[RenderedPlacement], board: Checkerboard = PAPER_BOARD,
-                          overwrite: bool = False) -> Path:
+                          overwrite: bool = False, inputs=()) -> Path:
     """Write rendered placements as a capture folder (all or nothing)."""
     from hardware.capture_folder import CaptureWriter
     scene = {"kind": "network", "squares": list(board.squares), "square_size_m": board.square_size_m,
              "pairs": [list(p) for p in dict.fromkeys(pl.pair for pl in placements)]}
-    with CaptureWriter(out, rig, overwrite=overwrite, scene=scene) as w:
+    with CaptureWriter(out, rig, overwrite=overwrite, scene=scene, inputs=inputs) as w:
         for p in placements:
             for s, f in p.frames.items():
                 w.add_kinect_frame(f, seed=p.seeds[s], view=p.index, board=board, T_world_board=p.T_world_board)
@@ -159,6 +159,12 @@ def read_network_views(capture_dir) -> tuple[list[PlacementView], "object", tupl
     from hardware.capture_folder import read_capture_folder
     cap = read_capture_folder(capture_dir)
     scene = cap.scene or {}
+    kind = scene.get("kind")
+    if kind is not None and kind != "network":
+        raise KinectnetError(f"{capture_dir}: this capture has no network placements (its scene is '{kind}': "
+                             f"each view is seen by one sensor alone); the network calibration needs board "
+                             f"placements seen by two sensors at once: kinectnet render --scene network, or "
+                             f"kinectnet capture network")
     squares = scene.get("squares")
     square = scene.get("square_size_m")
     if squares is None:
@@ -192,6 +198,51 @@ def intrinsics_sigma_from_calibration(meta: dict, sensor: str) -> tuple[float, f
     return v if all(np.isfinite(x) and x > 0 for x in v) else None
 
 
+def load_internal_calibrations(folder, rig: Rig, *, option: str = "--internal") -> tuple[dict, dict]:
+    """Every sensor's Kinect calibration from ``folder/<sensor>.yaml`` (``kinectnet calibrate
+    internal``), each checked to be that sensor's: the file's own sensor name, and its serial where
+    both it and the rig give one, must match the sensor it is used for.
+
+    Returns
+    -------
+    kinects : dict
+        sensor → KinectModel.
+    sigma : dict
+        (sensor, "rgb") → (σ_fx, σ_fy, σ_cx, σ_cy) px of the colour intrinsics, where the file has them.
+
+    Raises
+    ------
+    CalibrationFileError
+        ``folder`` is not a folder, a sensor's file is missing or unreadable, or it is another
+        sensor's (names the file, the sensor and what it says).
+    """
+    from calib.calibration_files import load_kinect_calibration
+    from calib.errors import CalibrationFileError
+    folder = Path(folder)
+    if not folder.is_dir():
+        what = "a file" if folder.exists() else "missing"
+        raise CalibrationFileError(f"{option} {folder} is {what}; expected the folder of <sensor>.yaml Kinect "
+                                   f"calibrations that kinectnet calibrate internal writes")
+    kinects, sigma = {}, {}
+    for s in rig.names:
+        f = folder / f"{s}.yaml"
+        if not f.is_file():
+            raise CalibrationFileError(f"sensor {s}: no Kinect calibration {f} in {option} {folder} "
+                                       f"(expected <sensor>.yaml from kinectnet calibrate internal)")
+        kinects[s], meta = load_kinect_calibration(f)
+        name, serial, want = meta.get("name"), meta.get("serial"), rig.sensor(s).serial
+        if name is not None and name != s:
+            raise CalibrationFileError(f"sensor {s}: {f} is the calibration of sensor {name!r}, not of {s} "
+                                       f"(its 'name'); give each sensor its own file")
+        if serial is not None and want is not None and serial != want:
+            raise CalibrationFileError(f"sensor {s}: {f} is the calibration of the Kinect with serial {serial}, "
+                                       f"but the rig maps {s} to serial {want}; give each sensor its own file")
+        sig = intrinsics_sigma_from_calibration(meta, s)
+        if sig is not None:
+            sigma[(s, "rgb")] = sig
+    return kinects, sigma
+
+
 def calibrated_rig(rig: Rig, kinects: dict, cal: NetworkCalibration, name: str | None = None) -> Rig:
     """The rig file's content: every sensor's Kinect model (with its colour camera as the
     joint solve refined it, when it did) and its joint-solve pose with its covariance; the
@@ -221,22 +272,22 @@ class NetworkRun:
 
 def run_network(views, kinects: dict, reference: str, pattern_size, square_size_m: float, rig: Rig,
                 truth: Rig | None = None, out=None, overwrite: bool = False, intrinsics_sigma: dict | None = None,
-                paper_max_tried: int = 10, progress=None) -> NetworkRun:
+                paper_max_tried: int = 10, progress=None, inputs=()) -> NetworkRun:
     """Calibrate and (when ``out`` is given) write the rig calibration YAML atomically; an
-    existing file is replaced only with ``overwrite`` and is untouched on any failure."""
-    from calib.errors import OutputError
+    existing file is replaced only with ``overwrite``, only if kinectnet wrote it and it is not
+    one of ``inputs`` (:func:`calib.output_policy.check_file_target`), and is untouched on any
+    failure."""
+    from calib.output_policy import check_file_target
     from calib.rig_yaml import save_rig
     t0 = time.perf_counter()
     if out is not None:
         out = Path(out)
-        if out.is_dir():
-            raise OutputError(f"output {out} is a folder, expected a rig .yaml file path")
-        if out.exists() and not overwrite:
-            raise OutputError(f"output {out} exists; pass --overwrite to replace it")
+        check_file_target(out, overwrite=overwrite, what="rig calibration file", inputs=inputs)
     cal = calibrate_network(views, kinects, reference, pattern_size, square_size_m,
                             intrinsics_sigma=intrinsics_sigma, paper_max_tried=paper_max_tried, progress=progress)
     result = calibrated_rig(rig, kinects, cal)
     if out is not None:
+        check_file_target(out, overwrite=overwrite, what="rig calibration file", inputs=inputs)  # it may have appeared
         save_rig(result, out)
     return NetworkRun(cal, result, truth, out, time.perf_counter() - t0)
 

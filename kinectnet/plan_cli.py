@@ -12,8 +12,9 @@ import sys
 __all__ = ["add_plan_parser"]
 
 
-def add_plan_parser(sub, positive_int, positive_float) -> None:
+def add_plan_parser(sub) -> None:
     """Add ``plan`` (and ``plan search``) to the command line's sub-parsers."""
+    from kinectnet.arg_types import positive_float, positive_int, seed
     from sim.layout import OVERLAP_WANTED_M, SAMPLE_SPACING_M, WORKING_RANGE_M
     pl = sub.add_parser(
         "plan", help="plan a sensor layout: coverage, ranges, overlaps, calibratable pairs, interference, "
@@ -36,7 +37,7 @@ def add_plan_parser(sub, positive_int, positive_float) -> None:
     pl.add_argument("--trials", type=positive_int, default=3, help="analysis: noise trials of the predicted errors")
     pl.add_argument("--no-predict", action="store_true",
                     help="analysis: skip the predicted errors (≈ 5 s to set up, then ≈ 3 s a trial)")
-    pl.add_argument("--seed", type=int, default=0, help="seeds the prediction and the search")
+    pl.add_argument("--seed", type=seed, default=0, help="seeds the prediction and the search")
     # search
     pl.add_argument("--sensors", type=int, help="search: the sensor budget (≥ 2)")
     pl.add_argument("--height", nargs="+", type=positive_float, default=[1.0], metavar="M",
@@ -59,7 +60,7 @@ def add_plan_parser(sub, positive_int, positive_float) -> None:
                     help="search: a layout to compare the winner with (default: paper; 'none' to skip)")
     pl.add_argument("--confirm", action="store_true",
                     help="search: render the winner's (and the compared layout's) scan with the full simulation")
-    pl.add_argument("--overwrite", action="store_true", help="write into --out even if it holds a plan")
+    pl.add_argument("--overwrite", action="store_true", help="replace --out if it holds an earlier plan (a folder kinectnet wrote, holding nothing else)")
     pl.set_defaults(func=_cmd_plan)
 
 
@@ -68,13 +69,17 @@ def _progress(total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="step", file=sys.stderr, leave=False, dynamic_ncols=True)
 
 
-def _check_out(args):
+def _inputs(args) -> list:
+    """The plan's input files (a rig or layout file, a vehicle mesh): never replaced by --out."""
     from pathlib import Path
+    return [p for p in (args.rig, args.vehicle, args.compare) if p and Path(p).exists()]
 
-    from calib.errors import KinectnetError
-    if args.out and not args.overwrite and (Path(args.out) / "report.md").exists():
-        raise KinectnetError(f"output folder '{args.out}' already holds a plan (report.md); pass --overwrite to "
-                             f"replace it or choose another --out")
+
+def _check_out(args):
+    """The output policy (calib.output_policy) before the work, not after it."""
+    if args.out:
+        from calib.output_policy import check_folder_target
+        check_folder_target(args.out, overwrite=args.overwrite, inputs=_inputs(args), kind="plan")
 
 
 def _cmd_plan(args) -> int:
@@ -106,7 +111,7 @@ def _cmd_plan(args) -> int:
             bar.close()
             print(format_prediction(pred))
     if args.out:
-        paths = write_plan(args.out, an, pred)
+        paths = write_plan(args.out, an, pred, overwrite=args.overwrite, inputs=_inputs(args))
         print(f"plan written to {args.out}: " + ", ".join(p.name for p in paths.values()))
     return 0
 
@@ -167,6 +172,6 @@ def _cmd_plan_search(args) -> int:
     text = format_search(result, best, baseline, confirmed, confirmed_base) + "\n" + format_analysis(best)
     print(text)
     if args.out:
-        paths = write_search(args.out, result, best, text)
+        paths = write_search(args.out, result, best, text, overwrite=args.overwrite, inputs=_inputs(args))
         print(f"search written to {args.out}: " + ", ".join(p.name for p in paths.values()))
     return 0 if result.best.feasible else 1

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.atomic import atomic_write_text, ensure_writable_dir
+from calib.atomic import atomic_write_text
+from calib.output_folder import PartialFolderWriter
 from sim.layout import LayoutAnalysis
 
 __all__ = ["format_analysis", "format_prediction", "format_search", "write_plan", "write_search"]
@@ -155,40 +156,61 @@ def _json_default(o):
     raise TypeError(type(o).__name__)
 
 
-def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True) -> dict:
-    """Write ``plan.json``, ``report.md`` and (``figures``) the PNGs into folder ``out``;
-    returns {what: path}."""
-    out = ensure_writable_dir(Path(out))
-    paths = {}
-    text = format_analysis(an) + ("\n" + format_prediction(prediction) if prediction is not None else "")
-    if figures:
-        pics = _figures(an, out)
-        text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
-        paths.update({p.stem: p for p in pics})
-    summary = {"analysis": an.summary(), "prediction": None if prediction is None else prediction.summary()}
-    paths["plan.json"] = atomic_write_text(out / "plan.json", json.dumps(_finite(summary), indent=2,
-                                                                        default=_json_default, allow_nan=False))
-    paths["report.md"] = atomic_write_text(out / "report.md", text)
-    return paths
+class _PlanFolderWriter(PartialFolderWriter):
+    """A plan's folder, put in place whole (:mod:`calib.output_folder`)."""
+
+    _what = "output folder"
+    _folder = "output folder"
+    _a_what = "a plan folder"
+    _writer = "plan writer"
+    _kind = "plan"
 
 
-def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool = True) -> dict:
-    """Write the search's outcome into ``out``: ``layout.yaml`` (mounts), ``rig.yaml`` (the full
-    rig file, nominal Kinects), ``search.json`` (every candidate ranked), ``report.md`` and the
-    best layout's pictures."""
+def _written(w: _PlanFolderWriter, paths: dict) -> dict:
+    """The paths as they are once the folder is in place."""
+    return {k: w.path / p.name for k, p in paths.items()}
+
+
+def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True, *, overwrite: bool = False,
+               inputs=()) -> dict:
+    """Write ``plan.json``, ``report.md`` and (``figures``) the PNGs as the folder ``out``, put in
+    place whole (an existing one replaced only with ``overwrite``, under the output policy,
+    :mod:`calib.output_policy`); returns {what: path}."""
+    with _PlanFolderWriter(out, overwrite=overwrite, inputs=inputs) as w:
+        tmp = w.partial_path
+        paths = {}
+        text = format_analysis(an) + ("\n" + format_prediction(prediction) if prediction is not None else "")
+        if figures:
+            pics = _figures(an, tmp)
+            text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
+            paths.update({p.stem: p for p in pics})
+        summary = {"analysis": an.summary(), "prediction": None if prediction is None else prediction.summary()}
+        paths["plan.json"] = atomic_write_text(tmp / "plan.json", json.dumps(_finite(summary), indent=2,
+                                                                            default=_json_default, allow_nan=False))
+        paths["report.md"] = atomic_write_text(tmp / "report.md", text)
+    return _written(w, paths)
+
+
+def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool = True, *,
+                 overwrite: bool = False, inputs=()) -> dict:
+    """Write the search's outcome as the folder ``out`` (put in place whole, as :func:`write_plan`):
+    ``layout.yaml`` (mounts), ``rig.yaml`` (the full rig file, nominal Kinects), ``search.json``
+    (every candidate ranked), ``report.md`` and the best layout's pictures."""
     from calib.rig_yaml import save_rig
     from scenes.layout_file import save_layout
-    out = ensure_writable_dir(Path(out))
-    paths = {"layout.yaml": save_layout(out / "layout.yaml", analysis.rig),
-             "rig.yaml": save_rig(analysis.rig, out / "rig.yaml")}
-    if figures:
-        pics = _figures(analysis, out)
-        text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
-        paths.update({p.stem: p for p in pics})
-    ranked = [{"index": r.index, "coverage": r.coverage, "feasible": r.feasible, "penalty": r.penalty,
-               "violations": list(r.violations), "genes": [list(g) for g in r.genes]} for r in result.ranked]
-    paths["search.json"] = atomic_write_text(out / "search.json", json.dumps(_finite(
-        {"evaluated": result.evaluated, "seconds": result.seconds, "generations": result.generations,
-         "best_analysis": analysis.summary(), "ranked": ranked}), indent=2, default=_json_default, allow_nan=False))
-    paths["report.md"] = atomic_write_text(out / "report.md", text)
-    return paths
+    with _PlanFolderWriter(out, overwrite=overwrite, inputs=inputs) as w:
+        tmp = w.partial_path
+        paths = {"layout.yaml": save_layout(tmp / "layout.yaml", analysis.rig),
+                 "rig.yaml": save_rig(analysis.rig, tmp / "rig.yaml")}
+        if figures:
+            pics = _figures(analysis, tmp)
+            text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
+            paths.update({p.stem: p for p in pics})
+        ranked = [{"index": r.index, "coverage": r.coverage, "feasible": r.feasible, "penalty": r.penalty,
+                   "violations": list(r.violations), "genes": [list(g) for g in r.genes]} for r in result.ranked]
+        paths["search.json"] = atomic_write_text(tmp / "search.json", json.dumps(_finite(
+            {"evaluated": result.evaluated, "seconds": result.seconds, "generations": result.generations,
+             "best_analysis": analysis.summary(), "ranked": ranked}), indent=2, default=_json_default,
+            allow_nan=False))
+        paths["report.md"] = atomic_write_text(tmp / "report.md", text)
+    return _written(w, paths)

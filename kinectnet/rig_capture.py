@@ -19,7 +19,9 @@ moves boards in a simulation):
 Every frame is written as it arrives. When a capture stops half-way — a device unplugged or
 stalled, the operator stopping it, a view that cannot be had, Ctrl-C — the frames captured before
 are kept: the folder is closed with what it has (``frames.yaml``'s ``scene.interrupted`` says
-what happened) and :class:`CaptureInterrupted` names it (Ctrl-C goes on as itself).
+what happened) and :class:`CaptureInterrupted` names it (Ctrl-C goes on as itself). It is put at
+the output path only if nothing is there; an earlier capture there (``--overwrite``) stays as it
+was, and the interrupted one is kept beside it as ``<name>.interrupted``.
 """
 from __future__ import annotations
 
@@ -245,12 +247,20 @@ class _Session:
             return False
         # whatever stopped it — a device lost, the operator's "q", a board not found, Ctrl-C —
         # the frames already captured are kept: a technician's twenty minutes are not thrown away
+        # — as a new folder: never in place of an earlier capture at the same path (--overwrite
+        # replaces one only with a complete capture)
         why = " ".join(str(exc).split()) or exc_type.__name__
         self.w.scene = dict(self.w.scene or {}, interrupted=why)
-        path = self.w.close()
+        path = self.w.close_beside("interrupted")
+        beside = "" if path == self.out else f" (beside {self.out}, which is unchanged)"
+        self.saved = path
         if issubclass(exc_type, KinectnetError):
             raise CaptureInterrupted(f"{why} — the {len(self.w.frames)} frames captured before it are saved in "
-                                     f"{path} (frames.yaml says where it stopped)", path, len(self.w.frames)) from exc
+                                     f"{path}{beside} (frames.yaml says where it stopped)", path,
+                                     len(self.w.frames)) from exc
+        if exc is not None:     # what the command line says on Ctrl-C (kinectnet.cli.main)
+            exc.kinectnet_note = (f"the {len(self.w.frames)} frames captured before it are saved in {path}{beside} "
+                                  f"(frames.yaml says where it stopped)")
         return False
 
 

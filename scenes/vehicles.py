@@ -626,6 +626,23 @@ def vehicle_truth(spec: VehicleSpec, T_world_vehicle: np.ndarray | None = None) 
     return VehicleTruth(spec.name, spec.height, spec.length, spec.width, spec.wheelbase, c)
 
 
+#: A vehicle's length (its longest side), metres: outside this a mesh's units are not metres.
+VEHICLE_LENGTH_RANGE_M = (0.3, 40.0)
+
+
+def _check_vehicle_units(path: Path, ext: np.ndarray) -> None:
+    """Refuse a mesh whose size says it is not in metres (a car in millimetres is 4300 m long,
+    and sampling it at centimetres would take hundreds of GiB)."""
+    size = float(np.max(ext))
+    lo, hi = VEHICLE_LENGTH_RANGE_M
+    if not np.isfinite(size) or not lo <= size <= hi:
+        dims = " × ".join(f"{e:.4g}" for e in ext)
+        hint = ("; if it is in millimetres, scale it by 0.001" if size > hi * 10 else
+                "; if it is in centimetres, scale it by 0.01" if size > hi else "")
+        raise ModelError(f"vehicle mesh file '{path}' is {dims} units (x, y, z): expected metres, a vehicle "
+                         f"{lo:g}–{hi:g} m long{hint}")
+
+
 def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None = None,
                       name: str | None = None) -> tuple[SceneObject, MeshDimensions]:
     """Load a vehicle mesh (OBJ, PLY, GLB, STL… anything trimesh reads) as one scene object.
@@ -650,8 +667,8 @@ def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None
     Raises
     ------
     ModelError
-        The file is missing, cannot be read as a mesh, or holds no triangles (the message names
-        the file).
+        The file is missing, cannot be read as a mesh, holds no triangles, or is not in metres
+        (its longest side outside :data:`VEHICLE_LENGTH_RANGE_M`; the message names the file).
     """
     import trimesh
 
@@ -668,6 +685,7 @@ def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None
         raise ModelError(f"vehicle mesh file '{p}' holds no triangles (expected a triangle mesh, "
                          f"found {len(verts)} vertices and {len(faces)} faces)")
     ext = verts.max(0) - verts.min(0)
+    _check_vehicle_units(p, ext)
     obj = SceneObject(name or p.stem, TriangleMesh(verts, faces), material, _check_pose(T))
     return obj, MeshDimensions(float(ext[0]), float(ext[1]), float(ext[2]))
 

@@ -45,6 +45,7 @@ def mitsuba():
         path = _find_libllvm()
         if path:
             os.environ["DRJIT_LIBLLVM_PATH"] = path
+            os.environ["KINECTNET_LIBLLVM_FOUND"] = path   # ours, not the user's (kinectnet doctor tells them apart)
     import mitsuba as mi
     if _VARIANT is None:
         try:

@@ -132,7 +132,9 @@ def test_ros_camera_info_has_the_ros_layout(tmp_path, k2):
     text = path.read_text()
     data = yaml.safe_load(text)
     assert list(data) == ROS_LAYOUT
-    assert text.startswith("image_width: 640\nimage_height: 480\ncamera_name: K2_ir\n"
+    # a comment first (kinectnet's mark, calib.output_policy), then ROS's own layout
+    assert text.startswith("# kinectnet camera_info (ROS camera_calibration_parsers format)\n"
+                           "image_width: 640\nimage_height: 480\ncamera_name: K2_ir\n"
                            "camera_matrix:\n  rows: 3\n  cols: 3\n  data: [")
     assert data["distortion_model"] == "plumb_bob"
     shapes = {"camera_matrix": (3, 3), "distortion_coefficients": (1, 5),

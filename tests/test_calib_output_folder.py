@@ -1,11 +1,12 @@
-"""hardware.partial_folder: a folder put in place whole or not at all, with a minimal writer."""
+"""calib.output_folder: a folder put in place whole or not at all, with a minimal writer."""
 import os
 from pathlib import Path
 
 import pytest
 
 from calib.errors import OutputError
-from hardware.partial_folder import PartialFolderWriter
+from calib.output_folder import PartialFolderWriter
+from calib.output_policy import MARKER, read_marker
 
 
 class NotesWriter(PartialFolderWriter):
@@ -35,7 +36,8 @@ def test_writes_the_folder_whole_and_leaves_nothing_beside_it(tmp_path):
     out = tmp_path / "deep" / "notes"
     with NotesWriter(out) as w:
         assert w.partial_path.name.startswith(".notes.partial-") and not out.exists()
-    assert sorted(os.listdir(out)) == ["a.txt", "b.txt"] and w.partial_path is None
+    assert sorted(os.listdir(out)) == ["a.txt", "b.txt", MARKER] and w.partial_path is None
+    assert read_marker(out)["files"] == {"a.txt": 1, "b.txt": 1} and read_marker(out)["kind"] == "output"
     assert os.listdir(tmp_path / "deep") == ["notes"]
 
 
@@ -53,13 +55,34 @@ def test_an_existing_folder_is_refused_or_replaced_only_when_complete(tmp_path):
     (out / "old.txt").write_text("old")
     with pytest.raises(OutputError, match=r"notes folder .* exists and is not empty \(1 entries\)"):
         NotesWriter(out).open()
+    with pytest.raises(OutputError, match=r"--overwrite: notes folder .* is not a folder kinectnet wrote"):
+        NotesWriter(out, overwrite=True).open()       # someone else's folder: never replaced
+    assert os.listdir(out) == ["old.txt"]
+    out.rename(tmp_path / "theirs")
+    with NotesWriter(out):
+        pass
     with pytest.raises(KeyboardInterrupt):
         with NotesWriter(out, overwrite=True, fail="finish"):
             pass
-    assert os.listdir(out) == ["old.txt"]
+    assert sorted(os.listdir(out)) == ["a.txt", "b.txt", MARKER]
+    (out / "a.txt").write_text("edited")              # a file kinectnet wrote, edited: still ours
     with NotesWriter(out, overwrite=True):
         pass
-    assert sorted(os.listdir(out)) == ["a.txt", "b.txt"] and os.listdir(tmp_path) == ["notes"]
+    assert (out / "a.txt").read_text() == "a" and sorted(os.listdir(tmp_path)) == ["notes", "theirs"]
+
+
+def test_close_beside_keeps_an_interrupted_folder_next_to_an_earlier_one(tmp_path):
+    out = tmp_path / "notes"
+    w = NotesWriter(out)
+    w.open()
+    assert w.close_beside() == out                    # nothing there: in place
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for n, name in enumerate(["notes.interrupted", "notes.interrupted-2"]):
+        w = NotesWriter(out, overwrite=True)
+        w.open()
+        assert w.close_beside() == tmp_path / name
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before, "the earlier folder is untouched"
+    assert sorted(os.listdir(tmp_path)) == ["notes", "notes.interrupted", "notes.interrupted-2"]
 
 
 def test_messages_use_the_writers_words(tmp_path):

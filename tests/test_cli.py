@@ -13,16 +13,11 @@ import yaml
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import save_rig
 from calib.transforms import look_at
+from calib.output_policy import MARKER
 from hardware.capture_folder import INDEX_NAME, RIG_NAME, read_capture_folder
 from kinectnet.cli import main
 from scenes.paper_rig import paper_kinect
-
-
-def error_line(capsys) -> str:
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.startswith("kinectnet")]
-    assert len(lines) == 1, err
-    return lines[0]
+from tests.cli_errors import error_line
 
 
 def nothing_written(tmp_path: Path, out: Path) -> bool:
@@ -33,7 +28,7 @@ def test_render_one_view(tmp_path, capsys):
     out = tmp_path / "cap"
     assert main(["render", "--sensor", "K1", "--views", "1", "--seed", "3", "--out", str(out)]) == 0
     assert "wrote 2 frames" in capsys.readouterr().out
-    assert sorted(os.listdir(out)) == ["K1", INDEX_NAME, RIG_NAME]
+    assert sorted(os.listdir(out)) == ["K1", INDEX_NAME, MARKER, RIG_NAME]
     index = yaml.safe_load((out / INDEX_NAME).read_text())
     assert index["scene"]["kind"] == "board" and len(index["frames"]) == 2
     lamp, proj = index["frames"]

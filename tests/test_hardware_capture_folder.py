@@ -12,6 +12,7 @@ from calib.errors import OutputError, RigFileError
 from calib.kinect import KinectModel
 from calib.rig import Rig, RigSensor
 from calib.transforms import make_T
+from calib.output_policy import MARKER, read_marker
 from hardware.capture_folder import (INDEX_NAME, RIG_NAME, BoardTruth, CaptureWriter, FrameTruth,
                                      read_capture_folder)
 from hardware.errors import CaptureFolderError
@@ -68,8 +69,11 @@ def test_round_trip_gives_identical_arrays_and_index(tmp_path):
     rig = small_rig()
     out = tmp_path / "cap"
     (f0, a0, truth), (f1, a1) = write_two(out, rig)
-    assert sorted(os.listdir(out)) == ["K0", "K1", INDEX_NAME, RIG_NAME]
+    assert sorted(os.listdir(out)) == ["K0", "K1", INDEX_NAME, MARKER, RIG_NAME]
     assert leftovers(tmp_path) == []
+    # the marker lists every file the writer wrote (what --overwrite may later replace)
+    assert set(read_marker(out)["files"]) == {p.relative_to(out).as_posix() for p in out.rglob("*")
+                                              if p.is_file() and p.name != MARKER}
 
     c = read_capture_folder(out)
     assert c.rig.names == ["K0", "K1"] and c.rig.kinect("K0").ir == rig.kinect("K0").ir
@@ -132,14 +136,23 @@ def test_refuses_non_empty_folder_unless_overwrite(tmp_path):
     out = tmp_path / "cap"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    with pytest.raises(OutputError, match="not empty") as e:
+    with pytest.raises(OutputError, match="not empty.*pass --overwrite") as e:
         write_two(out, small_rig())
     assert str(out) in str(e.value)
     assert os.listdir(out) == ["keep.txt"] and leftovers(tmp_path) == []
+    # --overwrite replaces only a folder kinectnet wrote (issue 20: it emptied this one)
+    with pytest.raises(OutputError, match="not a folder kinectnet wrote"):
+        write_two(out, small_rig(), overwrite=True)
+    assert os.listdir(out) == ["keep.txt"] and leftovers(tmp_path) == []
 
-    write_two(out, small_rig(), overwrite=True)
-    assert "keep.txt" not in os.listdir(out) and INDEX_NAME in os.listdir(out)
-    assert leftovers(tmp_path) == []
+    new = tmp_path / "cap2"
+    write_two(new, small_rig())
+    write_two(new, small_rig(), overwrite=True)           # an earlier capture: replaced
+    assert INDEX_NAME in os.listdir(new) and leftovers(tmp_path) == []
+    (new / "K0" / "notes.txt").write_text("mine")        # …but not once it holds something of the user's
+    with pytest.raises(OutputError, match=r"holds 1 entry kinectnet did not write \(K0/notes.txt\)"):
+        write_two(new, small_rig(), overwrite=True)
+    assert (new / "K0" / "notes.txt").read_text() == "mine"
 
 
 def test_empty_existing_folder_is_used(tmp_path):

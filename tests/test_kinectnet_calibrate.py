@@ -21,10 +21,12 @@ import yaml
 import kinectnet.calibrate as kc
 from calib.calibration_files import load_kinect_calibration, load_ros_camera_info
 from calib.errors import ModelError, OutputError
+from calib.output_policy import MARKER
 from calib.rig_yaml import load_rig
 from hardware.capture_folder import INDEX_NAME, read_capture_folder
 from kinectnet.cli import main
 from scenes.paper_rig import TABLE2, paper_kinect
+from tests.cli_errors import error_line
 
 VIEWS = 16
 SENSORS = ("K0", "K1")
@@ -33,13 +35,6 @@ FOCAL_PCT = 1.0
 PRINCIPAL_PX = 3.0
 T_MM = 2.0
 R_DEG = 0.2
-
-
-def error_line(capsys) -> str:
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.startswith("kinectnet")]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def no_output(out: Path) -> bool:
@@ -205,7 +200,7 @@ def test_image_without_board_is_a_named_skip(capture, tmp_path, capsys):
     assert f["id"] in s["ir"]["views_rejected"] and s["T_rgb_ir"]["pairs"] == VIEWS - 1
     assert sorted(p.name for p in out.iterdir()) == sorted(
         ["K1.yaml", "K1_ir.yaml", "K1_rgb.yaml", "K1_ir_opencv.yml", "K1_rgb_opencv.yml", "rig.yaml",
-         kc.REPORT_MD, kc.REPORT_JSON])
+         kc.REPORT_MD, kc.REPORT_JSON, MARKER])
 
 
 def test_capture_without_truth(capture, tmp_path, capsys):
@@ -236,21 +231,25 @@ def test_existing_files_are_kept_without_overwrite(calibrated, capture, capsys):
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     assert main(["calibrate", "internal", str(capture), "--out", str(out), "--sensor", "K1"]) == 2
     line = error_line(capsys)
-    assert "already holds" in line and "K1" in line
+    assert "exists and is not empty" in line and "pass --overwrite" in line
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    # the capture's own folder (or one holding it) is never the output, even with --overwrite
+    assert main(["calibrate", "internal", str(capture), "--out", str(capture.parent), "--overwrite"]) == 2
+    assert "holds this run's input" in error_line(capsys) and (capture / "frames.yaml").is_file()
 
 
-def test_failure_part_way_writes_nothing(capture, tmp_path, capsys, monkeypatch):
+def test_failure_part_way_writes_nothing(calibrated, capture, tmp_path, capsys, monkeypatch):
     out = tmp_path / "cal"
-    out.mkdir()
-    (out / "K1.yaml").write_text("an earlier calibration\n")
+    shutil.copytree(calibrated[0], out)               # an earlier calibration, kinectnet's
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
 
     def fail(*args, **kwargs):
         raise OutputError("disk full (simulated)")
     monkeypatch.setattr(kc, "save_rig", fail)  # after the sensor files, before the reports
     assert main(["calibrate", "internal", str(capture), "--out", str(out), "--sensor", "K1", "--overwrite"]) == 2
     assert "disk full" in error_line(capsys)
-    assert os.listdir(out) == ["K1.yaml"] and (out / "K1.yaml").read_text() == "an earlier calibration\n"
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(os.listdir(tmp_path)) == ["cal"], "no partial folder left beside it"
     new = tmp_path / "new"
     assert main(["calibrate", "internal", str(capture), "--out", str(new), "--sensor", "K1"]) == 2
     assert not new.exists()  # the folder it made is gone too
@@ -300,6 +299,28 @@ def test_intrinsics_from_png_files(png_sets, tmp_path, capsys):
     assert rejected == [["rejected", str(d / "blank.png"), "board", "not", "found"]]
     # 8- and 16-bit copies of one set calibrate alike (16-bit data is not cut to its low byte).
     assert abs(results["ir8"].fx - results["ir16"].fx) < 0.5
+    # issue 20: an existing file is replaced only with --overwrite (and only one kinectnet wrote)
+    out = tmp_path / "ir8.yaml"
+    before = out.read_bytes()
+    argv = ["calibrate", "intrinsics", *sets["ir8"][:8], "--corners", "8x6", "--square-mm", "36", "--out", str(out)]
+    assert main(argv) == 2
+    assert "exists; refusing to replace it: pass --overwrite" in error_line(capsys) and out.read_bytes() == before
+    assert main([*argv, "--overwrite"]) == 0 and out.read_bytes() != before
+    capsys.readouterr()
+
+
+def test_intrinsics_refuses_ir_and_colour_images_mixed(png_sets, tmp_path, capsys):
+    """Issue 20, case 8: one camera was calibrated from both (fx between IR's and colour's)."""
+    d, sets = png_sets
+    assert [kc.image_kind(kc.read_image(p)) for p in (sets["ir16"][0], sets["ir8"][0], sets["rgb"][0])] == [
+        "IR or grey", "IR or grey", "colour"]
+    out = tmp_path / "cam.yaml"
+    assert main(["calibrate", "intrinsics", *sets["ir16"][:6], *sets["rgb"][:4], "--corners", "8x6",
+                 "--square-mm", "36", "--out", str(out)]) == 2
+    line = error_line(capsys)
+    assert ("the images are of more than one camera: 6 IR or grey (" in line and "; 4 colour (" in line
+            and "calibrate each camera from its own images" in line), line
+    assert not out.exists()
 
 
 def test_intrinsics_names_what_is_wrong(png_sets, tmp_path, capsys):

@@ -23,26 +23,39 @@ class Stop(Exception):
     pass
 
 
+def box_mesh(folder) -> str:
+    """A plain mesh, no named parts (issue 20: the demo failed on one): a 4.0 × 1.7 × 1.5 m box."""
+    import trimesh
+    path = folder / "box.obj"
+    trimesh.creation.box(extents=(4.0, 1.7, 1.5)).export(path)
+    return str(path)
+
+
 @pytest.fixture(scope="module")
 def interrupted_then_resumed(tmp_path_factory):
-    out = tmp_path_factory.mktemp("experiment") / "run"
+    base = tmp_path_factory.mktemp("experiment")
+    out = base / "run"
+    vehicles = ("car", box_mesh(base))
 
     def stop_at_scan(p):
         if p.stage == "scan_car":
             raise Stop()
 
     with pytest.raises(Stop):
-        run_experiment(out, vehicles=("car",), settings=SMALL, progress=stop_at_scan)
+        run_experiment(out, vehicles=vehicles, settings=SMALL, progress=stop_at_scan)
     after_stop = {p.relative_to(out): p.read_bytes() for p in (out / "calibration").rglob("*") if p.is_file()}
     stages_after_stop = json.loads((out / STAGES_FILE).read_text())["done"]
-    res = run_experiment(out, vehicles=("car",), settings=SMALL, resume=True)
-    return out, res, after_stop, stages_after_stop
+    # a user's files in the run's folder survive every resume (issue 20)
+    (out / "notes.txt").write_text("mine")
+    (out / "calibration" / "mine.txt").write_text("mine too")
+    res = run_experiment(out, vehicles=vehicles, settings=SMALL, resume=True)
+    return out, res, after_stop, stages_after_stop, vehicles
 
 
 def test_an_interrupted_run_keeps_its_finished_stages_and_resumes(interrupted_then_resumed):
     from calib.calibration_files import load_kinect_calibration
     from calib.rig_yaml import load_rig
-    out, res, after_stop, stages = interrupted_then_resumed
+    out, res, after_stop, stages, _ = interrupted_then_resumed
     assert list(stages) == FINISHED_BEFORE_STOP
     # what was written before the stop is whole and readable, and no partial file was left
     assert load_rig(out / "calibration" / "rig_exact.yaml").reference == "K1"
@@ -51,13 +64,47 @@ def test_an_interrupted_run_keeps_its_finished_stages_and_resumes(interrupted_th
     assert not [p for p in out.rglob("*") if "partial" in p.name or p.name.startswith(".")]
     # the resumed run reused them untouched and did the rest
     assert res.stages_reused == FINISHED_BEFORE_STOP
-    assert res.stages_run == ["scan_car", "fusion_car", "report"]
+    assert res.stages_run == ["scan_car", "fusion_car", "scan_box", "fusion_box", "report"]
     for rel, data in after_stop.items():
         assert (out / rel).read_bytes() == data, rel
+    assert (out / "notes.txt").read_text() == "mine" and (out / "calibration" / "mine.txt").read_text() == "mine too"
+
+
+def test_resume_runs_again_a_stage_whose_file_is_gone_and_keeps_the_users_files(interrupted_then_resumed, capsys):
+    """Issue 20: --resume trusted stages.json; now a stage counts as done only if every file it
+    recorded is there, unchanged. The box's cloud deleted: its fusion and the report run again,
+    nothing before them; --overwrite refuses the folder while it holds the user's notes."""
+    out, _, _, _, vehicles = interrupted_then_resumed
+    (out / "box.ply").unlink()
+    said = []
+    res = run_experiment(out, vehicles=vehicles, settings=SMALL, resume=True, progress=said.append)
+    assert res.stages_run == ["fusion_box", "report"] and (out / "box.ply").is_file()
+    why = next(p.message for p in said if p.stage == "fusion_box" and "again" in p.message)
+    assert "box.ply is missing" in why, why
+    assert (out / "notes.txt").read_text() == "mine"
+    box = vehicles[1]
+    assert main(["demo", "--quick", "--vehicle", "car", "--vehicle", box, "--seed", str(SMALL.seed),
+                 "--overwrite", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "kinectnet did not write (calibration/mine.txt, notes.txt)" in err, err
+    assert (out / "notes.txt").read_text() == "mine" and (out / "report.md").is_file()
+
+
+def test_a_mesh_without_named_parts_is_scanned_fused_and_measured(interrupted_then_resumed):
+    """Issue 20: a plain mesh (no glass, tyres or lamps named) failed after the scan; now those
+    parts are absent and the report says so, and the box is measured like the car."""
+    out, _, _, _, _ = interrupted_then_resumed
+    r = json.loads((out / "results.json").read_text())
+    assert r["parts_absent"]["box"] == ["windshield", "side windows", "rear window", "lamps", "tyres", "body"]
+    assert r["parts_absent"]["car"] == []
+    box = r["table3"]["exact"]["box"]
+    assert box["height"]["truth_mm"] == pytest.approx(1500.0) and box["wheelbase"]["truth_mm"] is None
+    assert box["height"]["error_pct"] < 3.0 and box["length"]["error_pct"] < 3.0, box
+    assert "the mesh names no windshield" in (out / "report.md").read_text()
 
 
 def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
-    out, res, _, _ = interrupted_then_resumed
+    out, res, _, _, _ = interrupted_then_resumed
     r = json.loads((out / "results.json").read_text())
     assert set(r["table1"]) == {"K0", "K1", "K2", "K3", "K4"}
     for s, c in r["render_check"]["sensors"].items():   # the renders' corners against their truth
@@ -110,7 +157,7 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
 
 def test_files_and_report(interrupted_then_resumed):
     from fusion.open3d_backend import open3d
-    out, res, _, _ = interrupted_then_resumed
+    out, res, _, _, _ = interrupted_then_resumed
     pcd = open3d().io.read_point_cloud(str(out / "car.ply"))
     assert len(pcd.points) > 50000 and pcd.has_colors()
     assert (out / "car_paper.ply").is_file()
@@ -163,7 +210,7 @@ def test_bad_names_files_and_folders(tmp_path, capsys):
     other = tmp_path / "mine"
     other.mkdir()
     (other / "thesis.tex").write_text("keep me")
-    with pytest.raises(OutputError, match="not a kinectnet experiment folder"):
+    with pytest.raises(OutputError, match="not a folder kinectnet wrote"):
         run_experiment(other, settings=SMALL, overwrite=True)
     with pytest.raises(OutputError, match="exists and is not empty"):
         run_experiment(other, settings=SMALL)

@@ -10,13 +10,7 @@ import pytest
 
 from kinectnet.cli import main
 from scenes.rigs import get_rig
-
-
-def error_line(capsys) -> str:
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.startswith("kinectnet")]
-    assert len(lines) == 1, err
-    return lines[0]
+from tests.cli_errors import error_line
 
 
 def test_plan_analyses_the_papers_layout_and_writes_its_report(tmp_path, capsys):
@@ -35,6 +29,11 @@ def test_plan_analyses_the_papers_layout_and_writes_its_report(tmp_path, capsys)
     # a second run into the same folder needs --overwrite
     assert main(["plan", "--rig", "paper", "--no-predict", "--out", str(out)]) == 2
     assert "--overwrite" in error_line(capsys)
+    # with it, the earlier plan (kinectnet's, nothing else in it) is replaced whole
+    assert main(["plan", "--rig", "paper", "--vehicle", "car", "--no-predict", "--spacing", "0.08",
+                 "--out", str(out), "--overwrite"]) == 0
+    assert json.loads((out / "plan.json").read_text())["analysis"] != plan["analysis"]
+    assert sorted(p.name for p in out.parent.iterdir()) == ["plan"]
 
 
 def test_plan_with_predicted_errors_prints_them(capsys):

@@ -1,0 +1,63 @@
+"""Argument types of the command line: each turns a bad value into a usage error (argparse's
+``ArgumentTypeError``: one line, exit 2) that says what was expected and what was found."""
+from __future__ import annotations
+
+import argparse
+
+from calib.errors import ModelError
+
+__all__ = ["streams", "positive_int", "positive_float", "seed", "corners"]
+
+
+def streams(text: str):
+    """A comma-separated list of streams (:func:`kinectnet.scenarios.parse_streams`)."""
+    from kinectnet.scenarios import parse_streams
+    try:
+        return parse_streams(text)
+    except ModelError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("streams: ")) from None
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, found {v}")
+    return v
+
+
+#: NumPy's generators take seeds in [0, 2**64): a larger or negative one is refused here, not
+#: as a traceback from deep inside a render.
+SEED_MAX = 2 ** 63 - 1
+
+
+def seed(text: str) -> int:
+    """A seed: an integer 0 ≤ seed < 2⁶³."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a seed, an integer ≥ 0, found {text!r}") from None
+    if not 0 <= v <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"expected a seed, an integer from 0 to 2**63 - 1, found {v}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, found {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, found {text}")
+    return v
+
+
+def corners(text: str) -> tuple[int, int]:
+    """Inner corners ``CxR`` (:func:`kinectnet.calibrate.parse_corners`)."""
+    from kinectnet.calibrate import parse_corners
+    try:
+        return parse_corners(text)
+    except ModelError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("board corners: ")) from None
