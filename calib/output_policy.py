@@ -128,12 +128,13 @@ def check_name_length(path, what: str = "output") -> None:
     limit = name_max - TEMP_NAME_EXTRA
     for part in p.parts:
         if len(part.encode()) > limit:
-            raise OutputError(f"{what} {path}: the name {part[:24]}… is {len(part.encode())} bytes long; at most "
+            # the name, not the whole path, first: a path of 300 characters would hide the reason
+            raise OutputError(f"{what} name too long: {part[:24]}… is {len(part.encode())} bytes long; at most "
                               f"{limit} fit (the file system allows {name_max}, and kinectnet's temporary name "
                               f"beside it adds {TEMP_NAME_EXTRA}): choose a shorter name")
     if len(str(p).encode()) + TEMP_NAME_EXTRA > path_max:
-        raise OutputError(f"{what} {path}: the path is {len(str(p).encode())} bytes long; at most "
-                          f"{path_max - TEMP_NAME_EXTRA} fit: choose a shorter path")
+        raise OutputError(f"{what} path too long: {len(str(p).encode())} bytes; at most "
+                          f"{path_max - TEMP_NAME_EXTRA} fit: choose a shorter path ({str(p)[:40]}…)")
 
 
 def _is_within(inner: Path, outer: Path) -> bool:

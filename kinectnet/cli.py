@@ -253,7 +253,8 @@ def _cmd_render_network(args) -> int:
 
 
 def _cmd_calibrate_network(args) -> int:
-    from kinectnet.network import format_network_report, load_internal_calibrations, read_network_views, run_network
+    from kinectnet.network import (check_internal_folder, format_network_report, load_internal_calibrations,
+                                   read_network_views, run_network)
 
     def progress(message: str) -> None:
         print(f"calibrate: {message}", file=sys.stderr, flush=True)
@@ -261,6 +262,8 @@ def _cmd_calibrate_network(args) -> int:
     from calib.output_policy import check_file_target
     check_file_target(args.out, overwrite=args.overwrite, what="rig calibration file",  # before any work
                       inputs=[args.capture, args.internal])
+    if args.internal:
+        check_internal_folder(args.internal)
     views, cap, (pattern, square) = read_network_views(args.capture)
     rig = cap.rig
     reference = args.reference or rig.reference

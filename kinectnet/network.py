@@ -198,6 +198,23 @@ def intrinsics_sigma_from_calibration(meta: dict, sensor: str) -> tuple[float, f
     return v if all(np.isfinite(x) and x > 0 for x in v) else None
 
 
+def check_internal_folder(folder, option: str = "--internal") -> Path:
+    """``folder`` as a Path, if it is a folder (of ``kinectnet calibrate internal``'s files).
+
+    Raises
+    ------
+    CalibrationFileError
+        It is a file or missing (names the option).
+    """
+    from calib.errors import CalibrationFileError
+    folder = Path(folder)
+    if not folder.is_dir():
+        what = "a file" if folder.exists() else "missing"
+        raise CalibrationFileError(f"{option} {folder} is {what}; expected the folder of <sensor>.yaml Kinect "
+                                   f"calibrations that kinectnet calibrate internal writes")
+    return folder
+
+
 def load_internal_calibrations(folder, rig: Rig, *, option: str = "--internal") -> tuple[dict, dict]:
     """Every sensor's Kinect calibration from ``folder/<sensor>.yaml`` (``kinectnet calibrate
     internal``), each checked to be that sensor's: the file's own sensor name, and its serial where
@@ -218,11 +235,7 @@ def load_internal_calibrations(folder, rig: Rig, *, option: str = "--internal") 
     """
     from calib.calibration_files import load_kinect_calibration
     from calib.errors import CalibrationFileError
-    folder = Path(folder)
-    if not folder.is_dir():
-        what = "a file" if folder.exists() else "missing"
-        raise CalibrationFileError(f"{option} {folder} is {what}; expected the folder of <sensor>.yaml Kinect "
-                                   f"calibrations that kinectnet calibrate internal writes")
+    folder = check_internal_folder(folder, option)
     kinects, sigma = {}, {}
     for s in rig.names:
         f = folder / f"{s}.yaml"

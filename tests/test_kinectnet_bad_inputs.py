@@ -196,7 +196,7 @@ def test_11_a_board_capture_is_not_a_network_capture(tmp_path, capsys):
     assert "this capture has no network placements (its scene is 'board'" in error_line(capsys)
     assert main(["calibrate", "network", str(board), "--internal", str(board / "rig.yaml"),
                  "--out", str(tmp_path / "rig.yaml")]) == 2
-    assert "no network placements" in error_line(capsys)   # the capture is checked first
+    assert f"--internal {board / 'rig.yaml'} is a file; expected the folder" in error_line(capsys)
     # the rig file a capture holds is its input: never replaced by --out
     assert main(["calibrate", "network", str(board), "--out", str(board / "rig.yaml"), "--overwrite"]) == 2
     assert "is this run's input" in error_line(capsys)
