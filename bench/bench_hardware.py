@@ -21,7 +21,17 @@ sensor) and network (``--per-pair`` placements per overlapping pair) — once on
 devices and once on the same devices behind emulated USB Kinects and the PyUSB driver; prints
 whether every frame and the calibrations are identical, and the times.
 
-Run: ``python bench/bench_hardware.py [--frames N] [--repeats N] [--end-to-end [--views N] [--per-pair N]]``.
+``--streaming``: the driver against emulated Kinects on the wall clock (issue 15): each device
+sends a microframe every 125 µs whether or not a transfer is queued (a packet that finds none is
+lost, as on a real bus), the driver keeps 16 transfers × 16 packets queued per stream. Per case:
+frames the driver assembled whole, incomplete frames, packets lost on the bus for want of a
+queued transfer, corrupt frames (delivered but not what was sent), and the process's CPU seconds
+per stream per second (the emulated devices' own work included). The reader before issue 15 —
+one synchronous 128-packet transfer at a time, parsed between reads — runs in the same process
+as the baseline.
+
+Run: ``python bench/bench_hardware.py [--frames N] [--repeats N] [--end-to-end [--views N] [--per-pair N]]
+[--streaming [--seconds S]]``.
 """
 from __future__ import annotations
 
@@ -163,6 +173,48 @@ def end_to_end(views: int, per_pair: int) -> None:
               f"{1000 * et:10.2f} mm {er:7.3f}°")
 
 
+def streaming_case(title, n_devices, seconds, switching=False, loss=0.0, latency_s=0.0, jitter_s=0.0) -> None:
+    from hardware.emulated_rig import streaming_rig
+    from hardware.stream_check import stream_check
+    rig = streaming_rig(n_devices, loss_rate=loss, host_latency_s=latency_s, host_jitter_s=jitter_s)
+    try:
+        c0 = time.process_time()
+        reps = stream_check(rig.drivers, ("depth", "rgb_bayer"), seconds, expected=rig.expected,
+                            switching={rig.names[-1]: 1.0} if switching else None)
+        cpu = time.process_time() - c0
+    finally:
+        rig.close()
+    whole = sum(r.frames_whole for r in reps)
+    inc = sum(r.frames_incomplete for r in reps)
+    corrupt = sum(r.corrupt or 0 for r in reps)
+    streams = 2 * n_devices
+    print(f"| {title} | {100 * whole / max(whole + inc, 1):.2f} % ({whole}/{whole + inc}) | {inc} | "
+          f"{sum(rig.lost_no_transfer().values())} | {corrupt} | {cpu / seconds / streams:.3f} |")
+
+
+def streaming(seconds: float) -> None:
+    from hardware.emulated_rig import single_transfer_reader, streaming_rig
+    print(f"streaming on the wall clock, {seconds:g} s per case, depth + colour per device")
+    print("| case | frames whole | incomplete | packets lost on the bus | corrupt | CPU s per stream-second |")
+    print("|---|---|---|---|---|---|")
+    streaming_case("2 Kinects", 2, seconds)
+    streaming_case("3 Kinects, the third switching colour ↔ IR every 1 s", 3, seconds, switching=True)
+    streaming_case("2 Kinects, 1 % of packets lost on the wire", 2, seconds, loss=0.01)
+    streaming_case("2 Kinects, host latency 2 ms ± 1 ms", 2, seconds, latency_s=0.002, jitter_s=0.001)
+    rig = streaming_rig(1)
+    t = min(seconds, 4.0)
+    try:
+        c0 = time.process_time()
+        r = single_transfer_reader(rig, "depth", t)
+        cpu = time.process_time() - c0
+    finally:
+        rig.close()
+    n = r["whole"] + r["incomplete"]
+    print(f"| before issue 15: 1 × 128-packet synchronous transfer, 1 Kinect, depth, {t:g} s | "
+          f"{100 * r['whole'] / max(n, 1):.2f} % ({r['whole']}/{n}) | {r['incomplete']} | {r['lost_bus']} | – | "
+          f"{cpu / t:.3f} |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=300)
@@ -170,7 +222,12 @@ def main(argv=None) -> int:
     ap.add_argument("--end-to-end", action="store_true")
     ap.add_argument("--views", type=int, default=12)
     ap.add_argument("--per-pair", type=int, default=3)
+    ap.add_argument("--streaming", action="store_true", help="only the wall-clock streaming table")
+    ap.add_argument("--seconds", type=float, default=10.0, help="--streaming: seconds per case")
     a = ap.parse_args(argv)
+    if a.streaming:
+        streaming(a.seconds)
+        return 0
     print(f"host side of the USB driver, frames per second ({a.frames} frames, median of {a.repeats})")
     cols = ("copy", "unpack", "reassemble", "reassemble + unpack", "driver via emulator")
     print(f"  {'stream':10}" + "".join(f"{c:>22}" for c in cols) + f"{'copy / (re+unpack)':>22}")

@@ -39,6 +39,7 @@ from hardware.errors import (DeviceBusyError, DeviceDisconnected, DeviceError, D
 from hardware.protocol import (ISO_SLOT_BYTES, LAYOUTS, LED_CODES, PID_CAMERA, PID_CAMERA_K4W,
                                PID_MOTOR, VID_MICROSOFT, DepthParameters, MotorRequest, Opcode, Reg, decode_reply,
                                encode_command, model_of)
+from hardware.iso_transport import PACKETS, TRANSFERS, async_transport
 from hardware.reassembly import FrameAssembler
 
 __all__ = ["list_kinects", "KinectUSB", "UDEV_HINT", "default_backend"]
@@ -47,7 +48,7 @@ UDEV_HINT = ('on Linux, allow your user to use it with a udev rule, e.g. a file 
              '/etc/udev/rules.d/51-kinect.rules holding SUBSYSTEM=="usb", ATTR{idVendor}=="045e", '
              'ATTR{idProduct}=="02ae", MODE="0666" (and the same for 02b0, the motor), then unplug and '
              'replug the Kinect')
-TRANSFER_SLOTS = 128          # packets per iso transfer: 16 ms of microframes, a few per frame
+COMPLETION_BACKLOG_S = 1.0    # completed transfers the parser may fall behind by, in seconds of microframes
 # Whole frames a stream keeps for read_frame. One: a capture wants the freshest frame, and a
 # frame the reader holds back is one it has not yet received from the device, so what
 # read_frame returns after the host changed something (started another projector) was exposed
@@ -114,7 +115,8 @@ def _hub_path(dev) -> tuple:
 
 
 class _Reader(threading.Thread):
-    """One stream's reader: iso transfers → packets → whole frames → the queue."""
+    """One stream's reader: transfers kept queued (:mod:`hardware.iso_transport`), their copies
+    parsed here, off the submission path → packets → whole frames → the queue."""
 
     def __init__(self, kinect: "KinectUSB", stream: str):
         super().__init__(name=f"kinect-{kinect.serial}-{stream}", daemon=True)
@@ -122,42 +124,91 @@ class _Reader(threading.Thread):
         self.layout = LAYOUTS[stream]
         self.assembler = FrameAssembler(self.layout, kinect.counters[stream])
         self.frames: queue.Queue = queue.Queue(kinect.queue_frames)
+        # completed transfers not parsed yet: a second of them; beyond, they are dropped and
+        # counted (their packets show as lost: the frames they were in are never delivered)
+        self.transport = async_transport(kinect._camera, self.layout.endpoint, kinect.iso_transfers,
+                                         kinect.iso_packets)
+        paced = self.transport.paced_by_host
+        self.completions: queue.Queue = queue.Queue(
+            2 if paced else int(COMPLETION_BACKLOG_S / (kinect.iso_packets * 125e-6)))
+        self.completions_dropped = 0
+        self.frames_replaced = 0          # whole frames nobody read before a newer one came
         self.stop_flag = threading.Event()
         self.error: Exception | None = None
         self.delivered = 0
 
-    def run(self) -> None:
-        from hardware.packing import unpack_10bit, unpack_11bit
-        buf = array.array("B", bytes(TRANSFER_SLOTS * ISO_SLOT_BYTES))
-        view, zero = memoryview(buf), bytes(len(buf))
-        shape = STREAMS[self.stream].shape
-        try:
-            while not self.stop_flag.is_set():
-                view[:] = zero                      # the slots no packet filled must read as empty
+    def begin(self) -> None:
+        """Queue the transfers and start parsing (before the stream's registers are written)."""
+        self.start()
+        self.transport.start(self._enqueue)
+
+    def end(self) -> None:
+        self.stop_flag.set()            # first: nothing waits on a queue while the transfers come back
+        self.transport.stop()
+        self.join(timeout=2.0)
+
+    def _enqueue(self, c) -> None:     # on the transport's event thread: quick, never blocks
+        if self.transport.paced_by_host:
+            # an emulator on demand: parsed here, and a full frame queue makes this thread wait,
+            # which is how the host paces it (the next transfer is filled only then: the device
+            # has read no frame beyond the one queued and the one waiting to be)
+            if self.error is None and not self.stop_flag.is_set():
                 try:
-                    self.kinect._camera.read(self.layout.endpoint, buf, timeout=self.kinect.transfer_timeout_ms)
-                except usb.core.USBTimeoutError:
+                    self._handle(c)
+                except Exception as e:
+                    self.error = e
+            return
+        try:
+            self.completions.put_nowait(c)
+        except queue.Full:
+            self.completions_dropped += 1
+
+    def _put(self, item) -> None:
+        """The freshest frames: a full queue gives up its oldest frame for this one (on demand,
+        the reader waits instead, and so does the emulated device)."""
+        if self.transport.paced_by_host:
+            while not self.stop_flag.is_set():
+                try:
+                    self.frames.put(item, timeout=0.1)
+                    return
+                except queue.Full:
                     continue
-                except usb.core.USBError as e:
-                    if _usb_errno(e) == errno.ETIMEDOUT:
-                        continue
-                    raise
-                for f in self.assembler.feed(buf):
-                    if self.stream == "depth":
-                        data = unpack_11bit(f.data, shape)
-                    elif self.stream == "ir":
-                        data = unpack_10bit(f.data, shape)
-                    else:
-                        data = np.frombuffer(f.data, np.uint8).reshape(shape).copy()
-                    item = (data, f.timestamp, time.monotonic())
-                    while not self.stop_flag.is_set():
-                        try:
-                            self.frames.put(item, timeout=0.1)
-                            break
-                        except queue.Full:
-                            continue
-        except usb.core.USBError as e:
-            self.error = e
+            return
+        while True:
+            try:
+                self.frames.put_nowait(item)
+                return
+            except queue.Full:
+                try:
+                    self.frames.get_nowait()
+                    self.frames_replaced += 1
+                except queue.Empty:
+                    pass
+
+    def _handle(self, c) -> None:
+        """One completed transfer: its packets into frames, whole frames unpacked and queued."""
+        from hardware.packing import unpack_10bit, unpack_11bit
+        if c.status == "no_device":
+            raise usb.core.USBError("No such device (it may have been disconnected)",
+                                    error_code=-errno.ENODEV, errno=errno.ENODEV)
+        shape = STREAMS[self.stream].shape
+        for f in self.assembler.feed(c.data):
+            if self.stream == "depth":
+                data = unpack_11bit(f.data, shape)
+            elif self.stream == "ir":
+                data = unpack_10bit(f.data, shape)
+            else:
+                data = np.frombuffer(f.data, np.uint8).reshape(shape).copy()
+            self._put((data, f.timestamp, time.monotonic()))
+
+    def run(self) -> None:
+        try:
+            while not (self.stop_flag.is_set() and self.completions.empty()):
+                try:
+                    c = self.completions.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                self._handle(c)
         except Exception as e:           # handed to read_frame, which raises it there
             self.error = e
 
@@ -177,13 +228,18 @@ class KinectUSB(Device):
         Timeout of one iso transfer (a stall shows as :class:`FrameTimeout` after
         ``read_frame``'s own timeout).
     queue_frames : int
-        Whole frames each stream holds for ``read_frame`` (:data:`QUEUE_FRAMES`); while the
-        queue is full the reader waits and the device's frames are lost (and counted).
+        Whole frames each stream holds for ``read_frame`` (:data:`QUEUE_FRAMES`); a frame that
+        finds the queue full takes the place of the oldest (counted: ``frames_replaced``).
+    iso_transfers, iso_packets : int
+        Isochronous transfers kept queued per stream, and packets in each
+        (:mod:`hardware.iso_transport`: libfreenect's 16 × 16).
     """
 
     def __init__(self, serial: str | None = None, backend=None, sensor: str | None = None,
-                 transfer_timeout_ms: int = 100, queue_frames: int = QUEUE_FRAMES):
+                 transfer_timeout_ms: int = 100, queue_frames: int = QUEUE_FRAMES, iso_transfers: int = TRANSFERS,
+                 iso_packets: int = PACKETS):
         self.queue_frames = int(queue_frames)
+        self.iso_transfers, self.iso_packets = int(iso_transfers), int(iso_packets)
         self._backend = default_backend() if backend is None else backend
         cams = _find(self._backend, (PID_CAMERA, PID_CAMERA_K4W))
         if not cams:
@@ -303,13 +359,13 @@ class KinectUSB(Device):
         try:
             if stream == "depth":
                 self._readers[stream] = reader
-                reader.start()                     # the iso reads run before the stream starts
+                reader.begin()                     # the transfers are queued before the stream starts
                 for reg, v in ((Reg.PROJECTOR_CYCLE, 0), (Reg.DEPTH_STREAM, 0), (Reg.DEPTH_FORMAT, 3),
                                (Reg.DEPTH_RES, 1), (Reg.DEPTH_FPS, 30), (Reg.DEPTH_STREAM, 2), (Reg.DEPTH_MIRROR, 0)):
                     self.write_register(reg, v)
             else:
                 self._readers[stream] = reader
-                reader.start()
+                reader.begin()
                 if stream == "rgb_bayer":
                     regs = ((Reg.VIDEO_FORMAT, 0), (Reg.VIDEO_RES, 1), (Reg.VIDEO_FPS, 30), (Reg.VIDEO_STREAM, 1),
                             (Reg.VIDEO_MIRROR, 0))
@@ -325,8 +381,7 @@ class KinectUSB(Device):
     def _stop_reader(self, stream: str) -> None:
         r = self._readers.pop(stream, None)
         if r is not None:
-            r.stop_flag.set()
-            r.join(timeout=2.0)
+            r.end()
 
     def _stop(self, stream: str) -> None:
         try:

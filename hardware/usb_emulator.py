@@ -38,7 +38,7 @@ from hardware.protocol import (BCD_1414, EP_DEPTH, EP_VIDEO, HEADER_BYTES, ISO_S
                                PID_CAMERA, PID_MOTOR, VID_MICROSOFT, WMAXPACKETSIZE, DepthParameters,
                                MotorRequest, Opcode, Reg, decode_command, encode_reply, pack_packet_header)
 
-__all__ = ["Faults", "EmulatedKinect", "EmulatorBackend", "ArrayDevice", "TICKS_PER_S"]
+__all__ = ["Faults", "EmulatedKinect", "EmulatorBackend", "EmulatedIsoTransport", "ArrayDevice", "TICKS_PER_S"]
 
 TICKS_PER_S = 60_000_000          # the device timestamp's clock (a convention of this emulator)
 MICROFRAME_S = 125e-6
@@ -144,13 +144,65 @@ class _Stream:
         self.pending: deque[bytes] = deque()   # packets of the current frame still to send
         self.idle = 0                      # empty microframes before the next frame
         self.sent = 0
+        self._packed_cache: dict = {}
 
-    def _next_frame(self) -> None:
+    def _packed(self, data: np.ndarray) -> bytes:
+        """The frame in its wire format; the last few are kept (a source that plays a short
+        cycle of frames, as the wall-clock emulator's does, is packed once per frame)."""
         from hardware.packing import pack_10bit, pack_11bit
-        frame = self.kinect.source.read_frame(self.name)
-        data = frame.data
+        hit = self._packed_cache.get(id(data))
+        if hit is not None and hit[0] is data:
+            return hit[1]
         packed = pack_11bit(data) if self.name == "depth" else pack_10bit(data) if self.name == "ir" \
             else np.ascontiguousarray(data, dtype=np.uint8).tobytes()
+        if len(self._packed_cache) >= 8:
+            self._packed_cache.pop(next(iter(self._packed_cache)))
+        self._packed_cache[id(data)] = (data, packed)
+        return packed
+
+    # -- the wall clock: frames made ahead, the bus keeps time ------------------------------------------
+    def start_producer(self) -> None:
+        """Wall clock: read the source on a thread of its own, at most at the frame rate; the
+        bus sends the newest frame read each frame period (the same one again while the next is
+        not ready: a renderer is slower than 30 frames a second, the bus is not)."""
+        self.latest = None
+        self._producing = threading.Event()
+        self._producing.set()
+        self._producer = threading.Thread(target=self._produce, name=f"emulated-{self.name}-frames", daemon=True)
+        self._producer.start()
+
+    def stop_producer(self) -> None:
+        p = getattr(self, "_producer", None)
+        if p is not None:
+            self._producing.clear()
+            p.join(timeout=5.0)
+            self._producer = None
+
+    def _produce(self) -> None:
+        next_t = time.monotonic()
+        while self._producing.is_set():
+            try:
+                data = self.kinect.source.read_frame(self.name).data
+            except Exception as e:          # the source failed: the stream goes quiet, and says why
+                self.producer_error = e
+                return
+            self._packed(data)              # packed here, off the bus's thread
+            self.latest = data
+            next_t = max(next_t + FRAME_PERIOD_S, time.monotonic() - FRAME_PERIOD_S)
+            wait = next_t - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+
+    def _next_frame(self) -> None:
+        if self.kinect.clock == "wall":
+            data = self.latest
+            if data is None:                # nothing made yet: this frame period is empty
+                self.idle = int(round(FRAME_PERIOD_S / MICROFRAME_S))
+                self.kinect.clock_s += FRAME_PERIOD_S
+                return
+        else:
+            data = self.kinect.source.read_frame(self.name).data
+        packed = self._packed(data)
         L = self.layout
         t0 = int(round(self.kinect.clock_s * TICKS_PER_S))
         pkts = []
@@ -174,11 +226,37 @@ class _Stream:
                 self.idle -= 1
                 return None
             self._next_frame()
+            if not self.pending:
+                self.idle -= 1
+                return None
         pkt = bytearray(self.pending.popleft())
         pkt[5] = self.seq & 0xFF
         self.seq += 1
         self.sent += 1
         return bytes(pkt)
+
+
+class _EmuTransfer:
+    """One isochronous transfer queued on an emulated endpoint: ``packets`` slots of 1920 bytes,
+    filled a microframe each; ``on_done(self)`` when full (or cancelled, or the device gone)."""
+
+    __slots__ = ("packets", "buffer", "lengths", "pos", "status", "on_done", "owner", "done_at")
+
+    def __init__(self, packets: int, on_done, owner=None):
+        self.packets = packets
+        self.buffer = bytearray(packets * ISO_SLOT_BYTES)
+        self.lengths = [0] * packets
+        self.pos = 0
+        self.status = "queued"
+        self.on_done = on_done
+        self.owner = owner
+        self.done_at = 0.0
+
+    def reset(self) -> None:
+        self.buffer[:] = bytes(len(self.buffer))
+        self.lengths = [0] * self.packets
+        self.pos = 0
+        self.status = "queued"
 
 
 class EmulatedKinect:
@@ -204,11 +282,20 @@ class EmulatedKinect:
     keep_frames : bool
         Keep every frame streamed (``sent_frames[stream][timestamp]``, the timestamp of its
         end-of-frame packet, which the host's frame carries): what a test compares with.
+    clock : ``"demand"`` or ``"wall"``
+        ``demand``: the next packet is made when the host reads (bit-exact unit tests; nothing
+        is ever lost between reads). ``wall``: a bus thread sends a microframe every 125 µs
+        whether or not the host has a transfer queued; a packet that finds none is lost and
+        counted (``lost_no_transfer``), as on a real bus.
+    host_latency_s, host_jitter_s : float
+        Wall clock only: how late (mean, and uniform ± jitter) a completed transfer reaches the
+        host's completion callback, as an interrupt and libusb's event handling would deliver it.
     """
 
     def __init__(self, source: Device, serial: str | None = None, depth_parameters: DepthParameters | None = None,
                  faults: Faults | None = None, bus: int = 1, hub_port: int = 1, reply_polls: int = 1,
-                 realtime: bool = False, keep_frames: bool = False):
+                 realtime: bool = False, keep_frames: bool = False, clock: str = "demand",
+                 host_latency_s: float = 0.0, host_jitter_s: float = 0.0):
         self.source = source
         self.keep_frames = keep_frames
         self.sent_frames: dict[str, dict] = {}      # keep_frames: stream → {timestamp: frame array}
@@ -239,6 +326,14 @@ class EmulatedKinect:
         self.led = "green"
         self.lock = threading.RLock()
         self._t_read = None
+        if clock not in ("demand", "wall"):
+            raise ValueError(f"emulated Kinect: clock must be 'demand' or 'wall', found {clock!r}")
+        self.clock = clock
+        self.host_latency_s, self.host_jitter_s = float(host_latency_s), float(host_jitter_s)
+        self.queued: dict[int, deque] = {EP_DEPTH: deque(), EP_VIDEO: deque()}
+        self.lost_no_transfer: dict[int, int] = {EP_DEPTH: 0, EP_VIDEO: 0}   # packets with no transfer queued
+        self._bus: threading.Thread | None = None
+        self._bus_stop = threading.Event()
 
     # -- camera: control -------------------------------------------------------------------------
     def _check_plugged(self) -> None:
@@ -296,43 +391,62 @@ class EmulatedKinect:
         self._src()
         old = self.streams[ep]
         if old is not None and (name is None or old.name != name):
+            old.stop_producer()
             self.source.stop(old.name)
             self.streams[ep] = None
         if name is not None and self.streams[ep] is None:
             self.source.start(name)
             self.streams[ep] = _Stream(name, self)
+            if self.clock == "wall":
+                self.streams[ep].start_producer()
+                self._start_bus()
 
     # -- camera: isochronous reads -----------------------------------------------------------------
+    def _packet(self, stream: "_Stream | None") -> tuple[bytes | None, bool]:
+        """The next microframe's packet on a stream, with the faults applied: (packet or None,
+        stalled). Raises ENODEV once unplugged."""
+        if stream is None:
+            return None, False
+        f = self.faults
+        if f.stall_after is not None and stream.sent >= f.stall_after:
+            return None, True                     # a stalled device: empty microframes
+        if f.unplug_after is not None and self.packets_sent >= f.unplug_after:
+            self.unplugged = True
+            raise _usb_error(errno.ENODEV, "No such device (it may have been disconnected)")
+        if f.seq_jump_after is not None and stream.sent == f.seq_jump_after:
+            stream.seq += f.seq_jump
+        pkt = stream.next_slot()
+        if pkt is None:
+            return None, False
+        self.packets_sent += 1
+        if f.loss_rate and self.rng.random() < f.loss_rate:
+            return None, False                    # lost on the way: the slot stays empty
+        if f.bad_magic_rate and self.rng.random() < f.bad_magic_rate:
+            pkt = b"XX" + pkt[2:]
+        return pkt, False
+
     def iso_read(self, ep: int, buff, timeout_ms: int) -> int:
         """Fill ``buff`` (an array('B')) with packets at the 1920-byte stride; return the sum of
-        the packets' lengths, as PyUSB's libusb1 backend does."""
+        the packets' lengths, as PyUSB's libusb1 backend does. On the wall clock: one transfer
+        queued until its microframes have passed (the packets sent before it was queued, and
+        after it completed, are lost)."""
+        if self.clock == "wall":
+            return self._iso_read_wall(ep, buff, timeout_ms)
         with self.lock:
             self._check_plugged()
             n = len(buff) // ISO_SLOT_BYTES
             stream = self.streams.get(ep)
             total = 0
             view = memoryview(buff).cast("B")
-            f = self.faults
             stalled = False
             for i in range(n):
                 if stream is None:
                     break
-                if f.stall_after is not None and stream.sent >= f.stall_after:
-                    stalled = True                    # a stalled device: empty microframes
+                pkt, stalled = self._packet(stream)
+                if stalled:
                     break
-                if f.unplug_after is not None and self.packets_sent >= f.unplug_after:
-                    self.unplugged = True
-                    raise _usb_error(errno.ENODEV, "No such device (it may have been disconnected)")
-                if f.seq_jump_after is not None and stream.sent == f.seq_jump_after:
-                    stream.seq += f.seq_jump
-                pkt = stream.next_slot()
                 if pkt is None:
                     continue
-                self.packets_sent += 1
-                if f.loss_rate and self.rng.random() < f.loss_rate:
-                    continue                          # lost on the way: the slot stays empty
-                if f.bad_magic_rate and self.rng.random() < f.bad_magic_rate:
-                    pkt = b"XX" + pkt[2:]
                 view[i * ISO_SLOT_BYTES:i * ISO_SLOT_BYTES + len(pkt)] = pkt
                 total += len(pkt)
             if stalled and total == 0:
@@ -344,6 +458,97 @@ class EmulatedKinect:
                     time.sleep(due - now)
                 self._t_read = max(due, now)
             return total
+
+    # -- the wall clock: the bus, and transfers queued on it ---------------------------------------------
+    def queue_transfer(self, ep: int, xfer: "_EmuTransfer") -> None:
+        """Queue a transfer on an endpoint (the host controller's queue); the bus fills it one
+        packet a microframe and hands it back through ``xfer.on_done``."""
+        with self.lock:
+            self._check_plugged()
+            self.queued[ep].append(xfer)
+            self._start_bus()
+
+    def cancel_transfer(self, ep: int, xfer: "_EmuTransfer") -> None:
+        with self.lock:
+            if xfer in self.queued[ep]:
+                self.queued[ep].remove(xfer)
+                xfer.status = "cancelled"
+                xfer.on_done(xfer)
+
+    def _start_bus(self) -> None:
+        if self._bus is None or not self._bus.is_alive():
+            self._bus_stop.clear()
+            self._bus = threading.Thread(target=self._run_bus, name=f"emulated-bus-{self.serial}", daemon=True)
+            self._bus.start()
+
+    def stop_bus(self) -> None:
+        """Stop the wall clock's thread (it starts again with the next transfer)."""
+        self._bus_stop.set()
+        if self._bus is not None:
+            self._bus.join(timeout=2.0)
+
+    def _run_bus(self) -> None:
+        t0 = time.monotonic()
+        done = 0
+        while not self._bus_stop.is_set():
+            due = int((time.monotonic() - t0) / MICROFRAME_S)
+            if due <= done:
+                time.sleep(0.0005)
+                continue
+            with self.lock:
+                # every microframe that has passed, with the transfers queued now: a host
+                # controller fills them while the host's threads are busy, so the microframes
+                # a late bus thread catches up on land as they would have
+                for _ in range(due - done):
+                    self._microframe()
+                    if self.unplugged:
+                        break
+            done = due
+            if self.unplugged:
+                return
+            if not any(self.queued.values()) and not any(self.streams.values()):
+                return                     # nothing queued, nothing streaming: the bus is idle
+
+    def _microframe(self) -> None:
+        for ep in (EP_DEPTH, EP_VIDEO):
+            stream = self.streams.get(ep)
+            q = self.queued[ep]
+            try:
+                pkt, _ = self._packet(stream)
+            except usb.core.USBError:
+                for ep2, q2 in self.queued.items():      # unplugged: every queued transfer fails
+                    while q2:
+                        x = q2.popleft()
+                        x.status = "no_device"
+                        x.on_done(x)
+                return
+            if not q:
+                if pkt is not None:
+                    self.lost_no_transfer[ep] += 1      # sent, and nothing queued to land in
+                continue
+            x = q[0]
+            if pkt is not None:
+                off = x.pos * ISO_SLOT_BYTES
+                x.buffer[off:off + len(pkt)] = pkt
+                x.lengths[x.pos] = len(pkt)
+            x.pos += 1
+            if x.pos == x.packets:
+                q.popleft()
+                x.status = "completed"
+                x.on_done(x)
+
+    def _iso_read_wall(self, ep: int, buff, timeout_ms: int) -> int:
+        n = len(buff) // ISO_SLOT_BYTES
+        done = threading.Event()
+        x = _EmuTransfer(n, on_done=lambda _x: done.set())
+        self.queue_transfer(ep, x)
+        if not done.wait(timeout=max(timeout_ms / 1000.0, 2 * n * MICROFRAME_S) + 1.0):
+            self.cancel_transfer(ep, x)
+        if x.status == "no_device":
+            raise _usb_error(errno.ENODEV, "No such device (it may have been disconnected)")
+        view = memoryview(buff).cast("B")
+        view[:n * ISO_SLOT_BYTES] = x.buffer[:n * ISO_SLOT_BYTES]
+        return sum(x.lengths)
 
     # -- motor -------------------------------------------------------------------------------------
     def motor_control(self, bm: int, req: int, value: int, index: int, data) -> bytes | int:
@@ -524,9 +729,99 @@ class EmulatorBackend(usb.backend.IBackend):
             data[:n] = array.array("B", r[:n])
         return n
 
+    def async_iso(self, dev_handle, ep: int, transfers: int, packets: int) -> "EmulatedIsoTransport":
+        """The asynchronous isochronous transport the driver uses (:func:`hardware.iso_transport.async_transport`)."""
+        if dev_handle.device.role != "camera":
+            raise _usb_error(errno.EINVAL, "Invalid parameter")
+        if 0 not in dev_handle.claimed:
+            raise _usb_error(errno.EBUSY, "Resource busy (interface not claimed)")
+        return EmulatedIsoTransport(dev_handle.device.kinect, ep, transfers, packets)
+
     def iso_read(self, dev_handle, ep, intf, buff, timeout):
         if dev_handle.device.role != "camera":
             raise _usb_error(errno.EINVAL, "Invalid parameter")
         if intf not in dev_handle.claimed:
             raise _usb_error(errno.EBUSY, "Resource busy (interface not claimed)")
         return dev_handle.device.kinect.iso_read(ep, buff, timeout)
+
+
+# --- the host's side of the wall clock: asynchronous transfers -----------------------------------------
+from hardware.iso_transport import IsoTransport  # noqa: E402  (the driver's transport interface)
+
+
+class EmulatedIsoTransport(IsoTransport):
+    """:class:`hardware.iso_transport.IsoTransport` on an emulated Kinect running on the wall
+    clock: transfers are queued on the device's endpoint, filled by its bus thread, and handed
+    back on this transport's event thread (after the device's ``host_latency_s`` ± ``host_jitter_s``),
+    where the base class resubmits them — as libusb's event thread does for a real device."""
+
+    def __init__(self, kinect: EmulatedKinect, endpoint: int, transfers: int, packets: int):
+        super().__init__(endpoint, transfers, packets)
+        self.kinect = kinect
+        # on demand, a transfer is filled when the host's event thread takes it, and the host
+        # may make that thread wait (it paces the device): nothing is lost, bit-exact tests
+        self.paced_by_host = kinect.clock == "demand"
+        self._done: deque = deque()
+        self._ready = threading.Condition()
+        self._rng = np.random.default_rng(kinect.faults.seed + endpoint)
+
+    def _make(self, index: int):
+        from hardware.iso_transport import _Transfer
+        t = _Transfer(index)
+        t.handle = _EmuTransfer(self.packets, self._on_done, owner=t)
+        return t
+
+    def _on_done(self, x: _EmuTransfer) -> None:       # on the bus thread: hand it to the host
+        k = self.kinect
+        x.done_at = time.monotonic() + k.host_latency_s + (
+            k.host_jitter_s * (2 * self._rng.random() - 1) if k.host_jitter_s else 0.0)
+        with self._ready:
+            self._done.append(x)
+            self._ready.notify()
+
+    def _submit(self, t) -> None:
+        t.handle.reset()
+        if self.paced_by_host:
+            self.kinect._check_plugged()
+            with self._ready:
+                self._done.append(t.handle)        # filled when the event thread takes it
+                self._ready.notify()
+            return
+        self.kinect.queue_transfer(self.endpoint, t.handle)
+
+    def _cancel(self, t) -> None:
+        if self.paced_by_host:
+            with self._ready:
+                if t.handle in self._done:
+                    self._done.remove(t.handle)
+                else:
+                    return
+            t.handle.status = "cancelled"
+            self._completed(t, b"", (), "cancelled")
+            return
+        self.kinect.cancel_transfer(self.endpoint, t.handle)
+
+    def _fill_on_demand(self, x: _EmuTransfer) -> None:
+        buf = array.array("B", bytes(len(x.buffer)))
+        try:
+            self.kinect.iso_read(self.endpoint, buf, 100)
+            x.status = "completed"
+        except usb.core.USBError:
+            x.status = "no_device"
+        x.buffer[:] = buf.tobytes()
+
+    def _run_events(self) -> None:
+        while not (self._stopping.is_set() and self.counters.in_flight <= 0):
+            with self._ready:
+                if not self._done:
+                    self._ready.wait(timeout=0.05)
+                    continue
+                x = self._done.popleft()
+            if self.paced_by_host:
+                self._fill_on_demand(x)
+            else:
+                wait = x.done_at - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+            data = bytes(x.buffer)                  # the copy; the buffer is reset on resubmission
+            self._completed(x.owner, data, tuple(x.lengths), x.status)

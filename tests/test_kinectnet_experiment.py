@@ -99,7 +99,9 @@ def test_a_mesh_without_named_parts_is_scanned_fused_and_measured(interrupted_th
     assert r["parts_absent"]["car"] == []
     box = r["table3"]["exact"]["box"]
     assert box["height"]["truth_mm"] == pytest.approx(1500.0) and box["wheelbase"]["truth_mm"] is None
-    assert box["height"]["error_pct"] < 3.0 and box["length"]["error_pct"] < 3.0, box
+    # 7 seeds (bench/seed_spread.py, offsets 0–6): height 1.33–2.04 % (its flat top, 1.5 m up, is
+    # out of sight of sensors 1 m high: the height comes from the side's top edge), length 0.10–0.44 %
+    assert box["height"]["error_pct"] < 3.0 and box["length"]["error_pct"] < 1.0, box
     assert "the mesh names no windshield" in (out / "report.md").read_text()
 
 
