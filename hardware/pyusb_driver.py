@@ -9,12 +9,13 @@ libusb) and, in the tests, the emulated one (:class:`hardware.usb_emulator.Emula
   camera's interface 0 (detaching a kernel driver first), reads the firmware's depth parameters
   (fixed parameters and const shift: :attr:`KinectUSB.depth_parameters`, used for raw → mm by
   :meth:`KinectUSB.depth_mm`), and finds its motor (the motor device behind the same hub).
-  Each started stream has a reader thread: large iso transfers into a zeroed buffer, each
-  1920-byte slot parsed by its own header (:class:`hardware.reassembly.FrameAssembler`), whole
-  frames unpacked (:mod:`hardware.packing`) into a queue (one frame deep by default: the
-  freshest). A frame with a lost or bad packet is counted (``counters[stream].frames_incomplete``)
-  and never delivered. While the queue is full the reader waits: the device's packets are then
-  lost and counted, not silently skipped.
+  Each started stream keeps 16 isochronous transfers × 16 packets queued, resubmitted from their
+  completion callbacks (:mod:`hardware.iso_transport`: a host controller moves iso data only
+  while a transfer is queued), and has a reader thread that parses the completed copies, each
+  1920-byte slot by its own header (:class:`hardware.reassembly.FrameAssembler`), and unpacks
+  whole frames (:mod:`hardware.packing`) into a queue (one frame deep by default: the freshest,
+  a newer frame taking the place of one nobody read). A frame with a lost or bad packet is
+  counted (``counters[stream].frames_incomplete``) and never delivered.
 
 Errors say what to do: no Kinect (cable, power adapter, ``lsusb``), permission denied (udev
 rule), busy (another program has it), unplugged mid-stream (frames delivered before are kept by
