@@ -173,20 +173,7 @@ class PartialFolderWriter:
             The writer is not open, a write fails, or the target cannot be replaced (then an
             existing folder is unchanged and the partial folder is removed).
         """
-        self._require_open()
-        try:
-            self._finish(self.partial_path)
-            write_marker(self.partial_path, self._kind, **self.marker_info)
-            target = self._target()
-            self._check_target(target)  # it may have appeared while the folder was filled
-            swap_into_place(self.partial_path, target, self._what)
-        except BaseException:
-            self.abort()
-            raise
-        self.partial_path = None
-        self._created_parents = []  # they hold the folder now: never remove them
-        self._closed = True
-        return self.path
+        return self._put_partial(self._checked_target)
 
     def close_beside(self, label: str = "interrupted") -> Path:
         """Keep what was written so far: at the target if it is missing or empty, else under a
@@ -197,29 +184,38 @@ class PartialFolderWriter:
         Path
             Where the folder now is.
         """
+        def beside(target: Path) -> Path:
+            if not (target.exists() or target.is_symlink()) or (target.is_dir() and not os.listdir(target)):
+                return target
+            n = 1
+            while True:
+                alt = target.parent / (f"{target.name}.{label}" + (f"-{n}" if n > 1 else ""))
+                if not (alt.exists() or alt.is_symlink()):
+                    return alt
+                n += 1
+        return self._put_partial(beside)
+
+    def _checked_target(self, target: Path) -> Path:
+        self._check_target(target)  # it may have appeared while the folder was filled
+        return target
+
+    def _put_partial(self, where) -> Path:
+        """Finish the folder, mark it, and rename it to ``where(target)``; the path as the caller
+        names it (relative where the writer's path is). Any failure aborts the writer."""
         self._require_open()
         try:
             self._finish(self.partial_path)
             write_marker(self.partial_path, self._kind, **self.marker_info)
             target = self._target()
-            if (target.exists() or target.is_symlink()) and not (target.is_dir() and not os.listdir(target)):
-                n = 1
-                while True:
-                    alt = target.parent / (f"{target.name}.{label}" + (f"-{n}" if n > 1 else ""))
-                    if not (alt.exists() or alt.is_symlink()):
-                        break
-                    n += 1
-                target, where = alt, self.path.parent / alt.name
-            else:
-                where = self.path
-            swap_into_place(self.partial_path, target, self._what)
+            dest = where(target)
+            swap_into_place(self.partial_path, dest, self._what)
         except BaseException:
             self.abort()
             raise
         self.partial_path = None
-        self._created_parents = []
+        self._created_parents = []  # they hold the folder now: never remove them
         self._closed = True
-        return where
+        return self.path if dest == target else self.path.parent / dest.name
 
     def _require_open(self) -> None:
         if self.partial_path is None:

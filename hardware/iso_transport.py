@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 from hardware.protocol import ISO_SLOT_BYTES
@@ -68,7 +68,6 @@ class IsoCounters:
     failed: int = 0            # completed with an error status
     resubmit_errors: int = 0   # resubmission refused (the device gone)
     in_flight: int = 0
-    min_in_flight: int | None = None     # the fewest queued at a completion (before resubmitting)
 
 
 @dataclass
@@ -76,7 +75,6 @@ class _Transfer:
     index: int
     buffer: object = None
     handle: object = None     # the subclass's own (a libusb transfer, an emulated one)
-    extra: dict = field(default_factory=dict)
 
 
 class IsoTransport:
@@ -156,11 +154,9 @@ class IsoTransport:
         copy on. ``data`` must already be a copy: the buffer is reused at once."""
         with self._all_back:
             self.counters.in_flight -= 1
-            c = self.counters
-            c.min_in_flight = c.in_flight if c.min_in_flight is None else min(c.min_in_flight, c.in_flight)
-            c.completed += 1
+            self.counters.completed += 1
             if status != "completed":
-                c.failed += 1
+                self.counters.failed += 1
             index, self._index = self._index, self._index + 1
             self._all_back.notify_all()
         if status in ("completed", "error") and not self._stopping.is_set():

@@ -47,6 +47,7 @@ from calib.errors import KinectnetError, ModelError, OutputError
 from calib.output_policy import (MARKER, check_folder_target, check_name_length, digests, read_marker,
                                  swap_into_place, verify_files, write_marker)
 from calib.rig import Rig
+from kinectnet.experiment_progress import Progress
 
 __all__ = ["ExperimentSettings", "FULL", "QUICK", "VehicleChoice", "resolve_vehicle", "Progress",
            "ExperimentError", "VehicleNotVisibleError", "check_vehicle_visible", "ExperimentResult", "run_experiment",
@@ -151,16 +152,6 @@ def resolve_vehicle(choice: str) -> VehicleChoice:
     T = make_T(np.eye(3), [-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
     return VehicleChoice(p.stem, (obj.moved(T),),
                          {"height": dims.height_m * 1000, "length": dims.length_m * 1000, "wheelbase": None}, str(p))
-
-
-@dataclass(frozen=True)
-class Progress:
-    """One progress report: ``stage`` with ``done`` of ``total`` steps (total 0: a message)."""
-
-    stage: str
-    done: int
-    total: int
-    message: str = ""
 
 
 # --- the folder and its stages ------------------------------------------------------------------

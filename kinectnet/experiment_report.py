@@ -271,7 +271,7 @@ def _md_block(lines: list[str]) -> str:
 def write_report(ctx) -> None:
     """Write ``results.json`` and ``report.md`` (with the rig and reprojection pictures)."""
     from calib.atomic import atomic_write_text
-    from kinectnet.experiment_stages import write_json
+    from kinectnet.json_files import write_json
     res = build_results(ctx)
     pics = _pictures(ctx, res)
     res["figures"] = pics | {f"{v.name}_{k}": f"figures/{v.name}_{k}.png" for v in ctx.vehicles

@@ -15,10 +15,10 @@ from typing import Callable
 
 import numpy as np
 
-from calib.atomic import atomic_write_text
 from calib.errors import KinectnetError
 from calib.rig import Rig, RigSensor
-from kinectnet.experiment import Progress
+from kinectnet.experiment_progress import Progress
+from kinectnet.json_files import write_json
 
 __all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
            "floor_calibration", "scan", "fusion", "report", "pose_errors"]
@@ -78,26 +78,6 @@ class Context:
         """The rig's overlap graph, as the network stages found it (``network.json``): found
         once, a few seconds of pose sampling, not again by every later stage."""
         return [tuple(p) for p in json.loads(self.network_json.read_text())["overlap_pairs"]]
-
-
-def _finite(doc):
-    """NaN → None throughout (JSON has no NaN), numpy scalars and arrays → Python."""
-    if isinstance(doc, dict):
-        return {k: _finite(v) for k, v in doc.items()}
-    if isinstance(doc, (list, tuple)):
-        return [_finite(v) for v in doc]
-    if isinstance(doc, np.ndarray):
-        return _finite(doc.tolist())
-    if isinstance(doc, np.generic):
-        doc = doc.item()
-    if isinstance(doc, float) and not np.isfinite(doc):
-        return None
-    return doc
-
-
-def write_json(path: Path, doc) -> Path:
-    """Write ``doc`` as JSON atomically, NaN as null."""
-    return atomic_write_text(path, json.dumps(_finite(doc), indent=2, allow_nan=False) + "\n")
 
 
 def pose_errors(T, T_true) -> dict:
