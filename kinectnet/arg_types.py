@@ -6,7 +6,7 @@ import argparse
 
 from calib.errors import ModelError
 
-__all__ = ["streams", "positive_int", "positive_float", "seed", "corners"]
+__all__ = ["streams", "positive_int", "positive_float", "seed", "corners", "file_inputs"]
 
 
 def streams(text: str):
@@ -61,3 +61,10 @@ def corners(text: str) -> tuple[int, int]:
         return parse_corners(text)
     except ModelError as e:
         raise argparse.ArgumentTypeError(str(e).removeprefix("board corners: ")) from None
+
+
+def file_inputs(*values) -> list:
+    """Those of ``values`` that name existing files or folders (a rig file, a mesh; not 'paper' or
+    'car'): the run's inputs, which its output may never replace (:mod:`calib.output_policy`)."""
+    from pathlib import Path
+    return [v for v in values if v is not None and Path(str(v)).exists()]

@@ -30,7 +30,7 @@ EXIT_INTERRUPTED = 130
 
 # argument types: kinectnet.arg_types (argparse turns ArgumentTypeError into a usage error, exit 2)
 from kinectnet.arg_types import corners as _corners, positive_float as _positive_float, positive_int as _positive_int
-from kinectnet.arg_types import seed as _seed, streams as _streams
+from kinectnet.arg_types import file_inputs as _file_inputs, seed as _seed, streams as _streams
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -396,12 +396,6 @@ def _cmd_devices(args) -> int:
     for d in found:
         print(d.describe() + ("   (serial unreadable: permissions?)" if d.serial == "?" else ""))
     return 0
-
-
-def _file_inputs(*values) -> list:
-    """The values that name existing files or folders (a rig file, not 'paper'): the run's inputs."""
-    from pathlib import Path
-    return [v for v in values if v is not None and Path(str(v)).exists()]
 
 
 def _check_capture_flags(args) -> None:

@@ -371,9 +371,8 @@ def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: Exper
                          f"rename the mesh files")
     for v in chosen:  # before anything is written or rendered
         check_vehicle_visible(rig_obj, v)
-    inputs = [v.source for v in chosen if v.source != "built-in"]
-    if not isinstance(rig, Rig) and Path(str(rig)).exists():
-        inputs.append(rig)
+    from kinectnet.arg_types import file_inputs
+    inputs = file_inputs(*(v.source for v in chosen if v.source != "built-in"), None if isinstance(rig, Rig) else rig)
     work = _prepare_out(out, overwrite, resume, inputs)
     meta = {"rig": rig_obj.name, "vehicles": names, "settings": asdict(settings)}
     stages = _Stages(work, meta)

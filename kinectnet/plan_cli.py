@@ -71,8 +71,8 @@ def _progress(total: int, desc: str):
 
 def _inputs(args) -> list:
     """The plan's input files (a rig or layout file, a vehicle mesh): never replaced by --out."""
-    from pathlib import Path
-    return [p for p in (args.rig, args.vehicle, args.compare) if p and Path(p).exists()]
+    from kinectnet.arg_types import file_inputs
+    return file_inputs(args.rig, args.vehicle, args.compare)
 
 
 def _check_out(args):
