@@ -3,7 +3,8 @@
 A host controller moves isochronous data only while a transfer is queued on the endpoint; the
 device sends a packet every 125 µs microframe regardless, and one that finds no transfer is gone
 (``shared/notes/kinect-v1-usb.md``, "Keep transfers queued"). So a stream keeps ``transfers``
-transfers of ``packets`` packets queued (libfreenect: 16 × 16 on Linux) and resubmits each the
+transfers of ``packets`` packets queued (:data:`TRANSFERS` × :data:`PACKETS`: 32 × 32; libfreenect,
+in C, 16 × 16) and resubmits each the
 moment it completes, from the completion callback, before anything else is done with its data:
 the copy is handed to a queue, and parsing and unpacking happen on another thread
 (:class:`hardware.pyusb_driver.KinectUSB`'s reader).
@@ -35,8 +36,13 @@ from hardware.protocol import ISO_SLOT_BYTES
 __all__ = ["IsoCompletion", "IsoCounters", "IsoTransport", "LibusbIsoTransport", "TRANSFERS", "PACKETS",
            "async_transport"]
 
-TRANSFERS = 16          # queued per stream (libfreenect's NUM_XFERS on Linux)
-PACKETS = 16            # packets per transfer (its PKTS_PER_XFER): 2 ms of microframes each
+# Queued per stream, and packets in each: 128 ms of microframes. libfreenect, in C, queues 16 × 16
+# (32 ms); a Python host's completion callbacks need the GIL, and on a loaded machine (the test
+# suite's other worker rendering on the other core) its threads wait tens of milliseconds for it:
+# measured with the wall-clock emulator under that load, 16 × 16 lost 121–526 packets in 10 s
+# (frames 99.3–99.7 % whole), 32 × 32 none.
+TRANSFERS = 32
+PACKETS = 32
 
 
 @dataclass(frozen=True)

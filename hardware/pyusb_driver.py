@@ -9,7 +9,7 @@ libusb) and, in the tests, the emulated one (:class:`hardware.usb_emulator.Emula
   camera's interface 0 (detaching a kernel driver first), reads the firmware's depth parameters
   (fixed parameters and const shift: :attr:`KinectUSB.depth_parameters`, used for raw → mm by
   :meth:`KinectUSB.depth_mm`), and finds its motor (the motor device behind the same hub).
-  Each started stream keeps 16 isochronous transfers × 16 packets queued, resubmitted from their
+  Each started stream keeps 32 isochronous transfers × 32 packets queued, resubmitted from their
   completion callbacks (:mod:`hardware.iso_transport`: a host controller moves iso data only
   while a transfer is queued), and has a reader thread that parses the completed copies, each
   1920-byte slot by its own header (:class:`hardware.reassembly.FrameAssembler`), and unpacks
@@ -233,7 +233,7 @@ class KinectUSB(Device):
         finds the queue full takes the place of the oldest (counted: ``frames_replaced``).
     iso_transfers, iso_packets : int
         Isochronous transfers kept queued per stream, and packets in each
-        (:mod:`hardware.iso_transport`: libfreenect's 16 × 16).
+        (:mod:`hardware.iso_transport`: 32 × 32; libfreenect's, in C, 16 × 16).
     """
 
     def __init__(self, serial: str | None = None, backend=None, sensor: str | None = None,

@@ -42,6 +42,7 @@ __all__ = ["Faults", "EmulatedKinect", "EmulatorBackend", "EmulatedIsoTransport"
 
 TICKS_PER_S = 60_000_000          # the device timestamp's clock (a convention of this emulator)
 MICROFRAME_S = 125e-6
+BUS_BATCH_MICROFRAMES = 8         # the wall-clock bus sends its microframes a millisecond at a time
 FRAME_PERIOD_S = 1 / 30
 LANGID_EN_US = 0x0409
 
@@ -425,11 +426,13 @@ class EmulatedKinect:
             pkt = b"XX" + pkt[2:]
         return pkt, False
 
-    def iso_read(self, ep: int, buff, timeout_ms: int) -> int:
+    def iso_read(self, ep: int, buff, timeout_ms: int, stop_at_eof: bool = False) -> int:
         """Fill ``buff`` (an array('B')) with packets at the 1920-byte stride; return the sum of
         the packets' lengths, as PyUSB's libusb1 backend does. On the wall clock: one transfer
         queued until its microframes have passed (the packets sent before it was queued, and
-        after it completed, are lost)."""
+        after it completed, are lost). ``stop_at_eof`` (on demand): the rest of the transfer
+        stays empty after a frame's last packet, so no later frame is read from the source
+        before the host asks for more."""
         if self.clock == "wall":
             return self._iso_read_wall(ep, buff, timeout_ms)
         with self.lock:
@@ -449,6 +452,8 @@ class EmulatedKinect:
                     continue
                 view[i * ISO_SLOT_BYTES:i * ISO_SLOT_BYTES + len(pkt)] = pkt
                 total += len(pkt)
+                if stop_at_eof and pkt[3] == stream.layout.eof:
+                    break
             if stalled and total == 0:
                 time.sleep(n * MICROFRAME_S)          # the transfer lasts its microframes, and is empty
             if self.realtime:
@@ -492,8 +497,11 @@ class EmulatedKinect:
         done = 0
         while not self._bus_stop.is_set():
             due = int((time.monotonic() - t0) / MICROFRAME_S)
-            if due <= done:
-                time.sleep(0.0005)
+            if due < done + BUS_BATCH_MICROFRAMES:
+                # the microframes since the last batch are sent together (a host controller fills
+                # the transfers queued meanwhile): waking every 125 µs would only take the GIL
+                # from the host's threads, which a real device never does
+                time.sleep((done + BUS_BATCH_MICROFRAMES - due) * MICROFRAME_S)
                 continue
             with self.lock:
                 # every microframe that has passed, with the transfers queued now: a host
@@ -802,13 +810,11 @@ class EmulatedIsoTransport(IsoTransport):
         self.kinect.cancel_transfer(self.endpoint, t.handle)
 
     def _fill_on_demand(self, x: _EmuTransfer) -> None:
-        buf = array.array("B", bytes(len(x.buffer)))
         try:
-            self.kinect.iso_read(self.endpoint, buf, 100)
+            self.kinect.iso_read(self.endpoint, x.buffer, 100, stop_at_eof=True)   # into the zeroed buffer itself
             x.status = "completed"
         except usb.core.USBError:
             x.status = "no_device"
-        x.buffer[:] = buf.tobytes()
 
     def _run_events(self) -> None:
         while not (self._stopping.is_set() and self.counters.in_flight <= 0):
