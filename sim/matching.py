@@ -60,6 +60,19 @@ class MatcherSettings:
         Connected regions smaller than ``speckle_window_px`` pixels whose shift differs from
         their surroundings by more than ``speckle_range_px`` are dropped as mismatches
         (``cv2.filterSpeckles``); 0 disables.
+    local_gain_px, local_gain_floor : int, float
+        Before matching, each pixel is divided by the mean of its ``local_gain_px``² neighbourhood
+        plus ``local_gain_floor`` (image units), and the block matcher reads that image as it is
+        (no second per-window normalisation): the pattern's contrast, not the surface's
+        reflectance, is matched, so a window that straddles a printed edge (paper and toner,
+        16 : 1) weighs the dots on both sides alike. Without it a window's ZNCC is dominated by
+        the reflectance step, which correlates with whatever reference window has more dots on
+        its bright side: the exact integer ZNCC search puts 34–44 % of the toner pixels of a
+        square-on board more than 1.5 px off, 0.1–0.6 % with a 3 × 3 gain (5 × 5: 1–5 %; a
+        local z-score, a dot envelope, a Kuwahara mean or binarising are all worse). A real
+        Kinect's depth shows no trace of the squares (``docs/fidelity.md``). The floor keeps
+        pure noise from being raised to the pattern's contrast. 0 disables (the default until
+        issue 16's correction lands with its re-measured figures; 3 is the candidate).
     """
 
     window_px: int = 9
@@ -72,6 +85,8 @@ class MatcherSettings:
     min_signal: float = 2.0
     signal_window_px: int = 5
     speckle_range_px: float = 1.0
+    local_gain_px: int = 0
+    local_gain_floor: float = 2.0
 
     @property
     def pad_px(self) -> int:
@@ -88,6 +103,18 @@ def _moments(img: np.ndarray, k: int, floor: float):
     mu = _box(f, k)
     var = np.maximum(_box(f * f, k) - mu * mu, 0.0) + floor * floor
     return f, mu, np.sqrt(var)
+
+
+def _local_gain(img: np.ndarray, k: int, floor: float) -> np.ndarray:
+    """``img`` (float32) over its k × k local mean plus ``floor``, in units of 100."""
+    f = img.astype(np.float32)
+    mu = cv2.boxFilter(f, cv2.CV_32F, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE)
+    return f * (np.float32(100.0) / (mu + np.float32(floor)))
+
+
+def _gain_u8(g: np.ndarray) -> np.ndarray:
+    """A local-gain image (mean 100, dots up to ≈ 400) as the block matcher's 8-bit input."""
+    return np.clip(g * np.float32(0.6), 0, 255).astype(np.uint8)
 
 
 def _to_u8(f: np.ndarray, mu: np.ndarray, sd: np.ndarray) -> np.ndarray:
@@ -115,8 +142,10 @@ class PS1080Matcher:
         self.settings, self.depth, self.camera = settings, depth, camera
         self.pad = s.pad_px
         k = s.window_px
+        if s.local_gain_px > 0:
+            reference = _local_gain(reference, s.local_gain_px, s.local_gain_floor)
         self.ref, ref_mu, ref_sd = _moments(reference, k, s.noise_floor)
-        self.ref_u8 = _to_u8(self.ref, ref_mu, ref_sd)
+        self.ref_u8 = _to_u8(self.ref, ref_mu, ref_sd) if s.local_gain_px == 0 else _gain_u8(self.ref)
         self._ref_padded = np.pad(self.ref, k // 2)
         self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
         self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))
@@ -229,10 +258,14 @@ class PS1080Matcher:
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        signal = img
+        if s.local_gain_px > 0:
+            img = _local_gain(img, s.local_gain_px, s.local_gain_floor)
         _, mu, sd = _moments(img, k, s.noise_floor)
         # the block matcher needs only as much reference as its search reaches past the image
         pl, pr = self._bm_pad
-        u8 = cv2.copyMakeBorder(_to_u8(img, mu, sd), 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
+        u8 = _to_u8(img, mu, sd) if s.local_gain_px == 0 else _gain_u8(img)
+        u8 = cv2.copyMakeBorder(u8, 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
         disp = self.bm.compute(u8, self._ref_u8_bm)[:, pl:pl + img.shape[1]]
         searched = disp >= self.min_shift * 16
         k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
@@ -242,7 +275,7 @@ class PS1080Matcher:
             sh, score = self._shiftable(sh, score, s.shiftable_px, self.min_shift - 2)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
         # grazing surfaces), however well a window reaching into lit surroundings matches.
-        _, _, sd_local = _moments(img, s.signal_window_px, 0.0)
+        _, _, sd_local = _moments(signal, s.signal_window_px, 0.0)
         ok = (score >= s.min_zncc) & (sd_local >= s.min_signal)
         sh = np.where(ok, sh, np.float32(np.nan))
         if s.speckle_window_px > 0:

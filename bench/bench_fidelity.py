@@ -1,0 +1,139 @@
+"""The simulator held against real Kinect v1 board views, the same figures on both (issue 16).
+
+    python bench/bench_fidelity.py [--real DIR] [--seeds 3] [--per-view]
+
+For every view of the real subset (``bench/fetch_real_kinect.py``; DIR defaults to
+``$KINECTNET_REAL_KINECT_DIR``) the board's pose in the depth camera is known from its colour
+corners; the same board (9 × 7 squares of 40 mm, on an A3 sheet) is rendered at that pose in
+front of the paper rig's first sensor, a wall 1 m behind it (at least 3.5 m away), ``--seeds``
+renders per view. :func:`kinectnet.fidelity.view_figures` computes the figures of both, and the
+table prints them per distance band: real, the simulator with its default settings, and the
+candidate correction of issue 16 item 3 (``CANDIDATE``: a local gain ahead of the matching, a
+brighter projector), which is not the default until the suite's figures are re-derived with it. A last line gives the plane-fit σ of a flat matte wall 2.67 m away (the distance
+real units are quoted at), over the noise model.
+
+Each render column is computed in this process, so the two simulator columns are compared on
+the same machine.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from calib.transforms import make_T  # noqa: E402
+from hardware.herrera_set import read_herrera_set  # noqa: E402
+from kinectnet.fidelity import (BoardDepthView, band_table, format_table, pattern_rect,  # noqa: E402
+                                view_figures, views_from_herrera_set)
+from kinectnet.scenarios import _wall_facing  # noqa: E402
+from scenes.geometry import floor  # noqa: E402
+from scenes.materials import MATTE_WHITE  # noqa: E402
+from scenes.rigs import get_rig  # noqa: E402
+from scenes.scene import Scene  # noqa: E402
+from scenes.targets import Checkerboard  # noqa: E402
+from sim.matching import MatcherSettings  # noqa: E402
+from sim.renderer import KinectRenderer, RenderSettings  # noqa: E402
+
+BOARD = Checkerboard(squares=(9, 7), square_size_m=0.04)
+WALL_M = 2.67
+# Issue 16's candidate correction (not yet the default: the suite's figures are re-derived first).
+# A 3 × 3 local gain ahead of the matching (sim.matching.MatcherSettings.local_gain_px) and a
+# projector 4.3 × as bright (1500 counts, the sensitivity at which 5 %-reflectance toner keeps its
+# depth to ≈ 3 m, as Herrera's farthest view does).
+CANDIDATE = RenderSettings(projector_power=1500.0, matcher=MatcherSettings(local_gain_px=3))
+
+
+def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views, seeds: int, tag: str):
+    """Board depth views rendered at the real views' board poses (``seeds`` per pose)."""
+    k = renderer.kinect
+    prect = pattern_rect(BOARD.squares, BOARD.square_size_m)
+    out = []
+    for v in real_views:
+        T_ir_board = v.T_cam_board
+        d = v.distance_m
+        scene = Scene((BOARD.scene_object(T_world_ir @ T_ir_board), floor(),
+                       _wall_facing(T_world_ir, max(3.5, d + 1.0))), ())
+        for s in range(seeds):
+            f = renderer.render(scene, T_world_ir, ("depth",), seed=1000 * s + 7)
+            z = k.depth.z_from_raw(k.undo_depth_offset(f.raw_depth))
+            sheet = BOARD.sheet_m
+            cx, cy = (prect[0] + prect[1]) / 2, (prect[2] + prect[3]) / 2
+            out.append(BoardDepthView(f"{tag}:{v.name}/{s}", z, k.ir, T_ir_board, prect,
+                                      (cx - sheet[0] / 2, cx + sheet[0] / 2, cy - sheet[1] / 2, cy + sheet[1] / 2)))
+    return out
+
+
+def wall_sigma_ratio(renderer: KinectRenderer, T_world_ir: np.ndarray, seeds: int) -> float:
+    """Median over seeds of the plane-fit σ of a flat matte wall, its centre at ``WALL_M`` on
+    the axis, over the model. The wall is turned 25° about the image's vertical: square to the
+    axis, every pixel would fall on one 11-bit step (≈ 2 cm there) and σ would be the
+    quantisation's, not the noise's."""
+    from calib.transforms import R_from_rotvec
+    from scenes.geometry import wall
+    k = renderer.kinect
+    R_ir_wall = R_from_rotvec([0.0, np.radians(25.0), 0.0])
+    centre = np.array([0.0, 0.0, WALL_M])
+    n_world = T_world_ir[:3, :3] @ (R_ir_wall @ [0.0, 0.0, -1.0])
+    scene = Scene((wall(T_world_ir[:3, :3] @ centre + T_world_ir[:3, 3], n_world, 6.0, 6.0,
+                        material=MATTE_WHITE, name="plane"),), ())
+    # a 'board' 1.2 × 0.9 m in the wall's plane, centred on the axis: its interior (70 %) is the
+    # wall's middle
+    T = make_T(R_ir_wall, centre - R_ir_wall @ [0.6, 0.45, 0.0])
+    ratios = []
+    for s in range(seeds):
+        f = renderer.render(scene, T_world_ir, ("depth",), seed=500 + s)
+        z = k.depth.z_from_raw(k.undo_depth_offset(f.raw_depth))
+        view = BoardDepthView(f"wall/{s}", z, k.ir, T, (0.0, 1.2, 0.0, 0.9))
+        ratios.append(view_figures(view).plane_sigma_ratio)
+    return float(np.median(ratios))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--real", type=Path, default=os.environ.get("KINECTNET_REAL_KINECT_DIR"),
+                    help="the real subset (default: $KINECTNET_REAL_KINECT_DIR)")
+    ap.add_argument("--seeds", type=int, default=3, help="renders per real view and column (default: 3)")
+    ap.add_argument("--no-candidate", action="store_true", help="leave out the candidate correction's column")
+    ap.add_argument("--per-view", action="store_true", help="also print each view's figures")
+    args = ap.parse_args(argv)
+    if args.real is None:
+        ap.error("no real subset: pass --real DIR or set KINECTNET_REAL_KINECT_DIR (bench/fetch_real_kinect.py)")
+    real, skipped = views_from_herrera_set(read_herrera_set(args.real))
+    for s in skipped:
+        print(f"skipped {s.name}: {s.reason}", file=sys.stderr)
+    rig = get_rig("paper")
+    T_world_ir = rig.T_world_sensor("K1")
+    columns = {"real": band_table([view_figures(v) for v in real])}
+    per_view = {"real": [view_figures(v) for v in real]}
+    runs = [("sim now", RenderSettings())] + ([] if args.no_candidate else [("sim candidate", CANDIDATE)])
+    walls = {}
+    for name, settings in runs:
+        t0 = time.perf_counter()
+        r = KinectRenderer(rig.kinect("K1"), settings, "K1")
+        figs = [view_figures(v) for v in rendered_views(r, T_world_ir, real, args.seeds, name)]
+        columns[name] = band_table(figs)
+        per_view[name] = figs
+        walls[name] = wall_sigma_ratio(r, T_world_ir, args.seeds)
+        print(f"{name}: {len(figs)} renders in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    print(format_table(columns))
+    print()
+    print(f"flat matte wall at {WALL_M} m, plane-fit σ / 1.425e-3·z², median of {args.seeds} renders: "
+          + ", ".join(f"{n} {w:.2f}" for n, w in walls.items()))
+    if args.per_view:
+        for name, figs in per_view.items():
+            print(f"\n{name}:")
+            for f in figs:
+                print(f"  {f.name:28s} z {f.distance_m:.2f} m  share {f.interior_share:.3f}  "
+                      f"|err| {f.median_plane_error_mm:5.1f} mm  σ/model {f.plane_sigma_ratio:.2f}  "
+                      f"edge {f.edge_offset_px:+.2f} px")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,53 @@
+"""The matcher's local gain (``MatcherSettings.local_gain_px``, issue 16 item 3): a printed
+board's toner squares keep their depth when the light they return suffices.
+
+The scene isolates the matching from the sensor's sensitivity: a 9 × 7-square, 40 mm board
+square-on at 1.75 m under a projector bright enough (3000 counts) that a board printed all in
+toner gets depth everywhere; what is left to lose is what a window straddling a printed edge
+(paper and toner, 16 : 1 in the near-IR) does to the correlation.
+"""
+import numpy as np
+import pytest
+
+from calib.transforms import make_T
+from kinectnet.scenarios import board_scene_objects
+from scenes.scene import Scene
+from scenes.targets import Checkerboard
+from sim.matching import MatcherSettings
+from sim.renderer import KinectRenderer, RenderSettings
+from tests import seeds
+
+BOARD = Checkerboard(squares=(9, 7), square_size_m=0.04)
+DISTANCE_M = 1.75
+# Share of the inner toner squares' pixels (edges included) with depth within 0.5 px of the truth.
+# Measured over seeds 1, 2, 3: 0.959–0.970 with the gain; 0.783–0.787 without it (the guard,
+# broken on purpose: local_gain_px=0 fails this bound).
+MIN_TONER_SHARE = 0.93
+
+
+def _toner_share(local_gain_px: int, seed: int, k1) -> float:
+    from scenes.rigs import get_rig
+    paper_rig = get_rig("paper")
+    settings = RenderSettings(projector_power=3000.0, matcher=MatcherSettings(local_gain_px=local_gain_px))
+    r = KinectRenderer(k1, settings, "K1")
+    Tw = paper_rig.T_world_sensor("K1")
+    T_ir_board = make_T(np.eye(3), [-BOARD.center_m[0], -BOARD.center_m[1], DISTANCE_M])
+    f = r.render(Scene(board_scene_objects(Tw, Tw @ T_ir_board, BOARD), ()), Tw, ("depth",), seed=seed)
+    d = r.matcher.depth
+    disp = d.disparity_from_raw(k1.undo_depth_offset(f.raw_depth).astype(np.float64))
+    d_true = d.disparity_from_z(f.z_true.astype(np.float64))
+    # board coordinates of each IR pixel's ray on the board plane (square-on: z = DISTANCE_M)
+    ray = k1.ir.normalized_from_pixels(k1.ir.pixel_grid().reshape(-1, 2))
+    q = BOARD.square_size_m
+    ix = np.floor((ray[:, 0] * DISTANCE_M + BOARD.center_m[0] + q) / q).reshape(d_true.shape)
+    iy = np.floor((ray[:, 1] * DISTANCE_M + BOARD.center_m[1] + q) / q).reshape(d_true.shape)
+    toner = (ix >= 1) & (ix <= 7) & (iy >= 1) & (iy <= 5) & ((ix + iy) % 2 == 0)
+    good = np.abs(disp - d_true) <= 0.5
+    return float(np.mean(good[toner]))
+
+
+@pytest.mark.parametrize("seed", [1])
+def test_toner_squares_keep_their_depth_with_the_local_gain(seed, k1):
+    share = _toner_share(3, seeds.seed(seed), k1)
+    assert share >= MIN_TONER_SHARE, (f"{share:.3f} of the toner squares' pixels have depth within 0.5 px "
+                                      f"of the truth, expected ≥ {MIN_TONER_SHARE}")
