@@ -175,18 +175,8 @@ class ViewFigures:
 def _board_coordinates(view: BoardDepthView):
     """Per pixel: z where its ray meets the board plane, and the meeting point's board-frame
     (x, y); NaN where the ray misses the plane (parallel, or behind the camera)."""
-    cam = view.camera
-    rays = cam.rays(cam.pixel_grid(), undistort=True, normalize=False)     # (H, W, 3), z = 1
-    R, t = view.T_cam_board[:3, :3], view.T_cam_board[:3, 3]
-    n = R[:, 2]
-    denom = rays @ n
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = float(n @ t) / denom            # ray parameter = z, since the rays have z = 1
-    s = np.where(np.isfinite(s) & (s > 0), s, np.nan)
-    pts = rays * s[..., None] - t
-    xb = pts @ R[:, 0]
-    yb = pts @ R[:, 1]
-    return s, xb, yb, rays
+    from calib.depth_calibration import board_plane_depth
+    return board_plane_depth(view.camera, view.T_cam_board)
 
 
 def _robust_plane_sigma(points: np.ndarray, z: np.ndarray, rays: np.ndarray, err: np.ndarray) -> float:
