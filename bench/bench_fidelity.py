@@ -43,10 +43,11 @@ from sim.renderer import KinectRenderer, RenderSettings  # noqa: E402
 BOARD = Checkerboard(squares=(9, 7), square_size_m=0.04)
 WALL_M = 2.67
 # Issue 16's candidate correction (not yet the default: the suite's figures are re-derived first).
-# A 3 × 3 local gain ahead of the matching (sim.matching.MatcherSettings.local_gain_px) and a
+# The matcher's surface-aware local gain (sim.matching.MatcherSettings.local_gain_radius_px), a
 # projector 4.3 × as bright (1500 counts, the sensitivity at which 5 %-reflectance toner keeps its
-# depth to ≈ 3 m, as Herrera's farthest view does).
-CANDIDATE = RenderSettings(projector_power=1500.0, matcher=MatcherSettings(local_gain_px=3))
+# depth to ≈ 3 m, as Herrera's farthest view does), and for every scene the 0.2 glow under the
+# dots that the paper's method needs to see the board in the projector-on IR image.
+CANDIDATE = RenderSettings(projector_power=1500.0, pattern_haze=0.2, matcher=MatcherSettings(local_gain_radius_px=2))
 
 
 def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views, seeds: int, tag: str):

@@ -33,7 +33,8 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.errors import ImageInputError, ModelError, NotEnoughViewsError
-from calib.kinect import RAW_INVALID, DepthModel
+from calib.kinect import DISTORTION_D_REF_KDU as D_REF_KDU
+from calib.kinect import RAW_INVALID, DepthModel, DisparityDistortion, distortion_terms
 
 __all__ = ["BoardDepthObservation", "DepthCalibration", "board_plane_depth", "observation_from_view",
            "calibrate_depth", "MIN_PIXELS_PER_VIEW", "MIN_INVERSE_DEPTH_SPAN"]
@@ -43,7 +44,6 @@ MIN_PIXELS_PER_VIEW = 200
 #: dc0 and dc1 separate only when the views' boards lie at different distances: the spread
 #: (max − min) of the views' 1/z must reach this (1/m): 0.25 is e.g. 1.0 m and 1.33 m.
 MIN_INVERSE_DEPTH_SPAN = 0.25
-D_REF_KDU = 600.0
 _REJECT_SIGMAS = 4.0
 
 
@@ -160,16 +160,6 @@ def observation_from_view(name: str, raw: np.ndarray, camera: CameraModel, T_cam
                                  (camera.width, camera.height))
 
 
-def _poly_terms(uv: np.ndarray, size: tuple[int, int], degree: int) -> np.ndarray:
-    """(N, T) monomials x^i·y^j, 0 < i + j ≤ degree, of the pixels' coordinates scaled to
-    [−1, 1]. No constant: a distortion even over the image is the depth model's own dc0 and dc1
-    (with α1 small, β·exp(−α1·(d − 600)) ≈ β − α1·β·(d − 600) is a change of both)."""
-    w, h = size
-    x = (uv[:, 0] - (w - 1) / 2) / ((w - 1) / 2)
-    y = (uv[:, 1] - (h - 1) / 2) / ((h - 1) / 2)
-    return np.stack([x ** i * y ** j for i in range(degree + 1) for j in range(degree + 1 - i) if i + j > 0], 1)
-
-
 @dataclass(frozen=True)
 class DepthCalibration:
     """A unit's fitted depth model, its disparity distortion, and how well they are known.
@@ -183,7 +173,7 @@ class DepthCalibration:
     distortion_degree : int
         Degree of β's polynomial; −1 when no distortion was fitted.
     beta_coefficients : (T,) float64
-        β(u, v) = Σ c_k · x^i y^j (kdu at d = 600), the monomials of :func:`_poly_terms`.
+        β(u, v) = Σ c_k · x^i y^j (kdu at d = 600), the monomials of :func:`calib.kinect.distortion_terms`.
     alpha1 : float
         Decay of the distortion with d (1/kdu).
     residual_kdu : float
@@ -217,18 +207,24 @@ class DepthCalibration:
         """The raw encoding's disparity offset (kdu)."""
         return -float(self.dc[0]) / float(self.dc[1])
 
+    @property
+    def distortion(self) -> DisparityDistortion | None:
+        """The fitted distortion as the depth model holds it; None without one."""
+        if self.distortion_degree < 1:
+            return None
+        return DisparityDistortion(self.distortion_degree, tuple(self.beta_coefficients), self.alpha1,
+                                   self.image_size)
+
     def depth_model(self, base: DepthModel) -> DepthModel:
-        """``base`` (its focal, range and offset) with this fit's f·b and doff."""
+        """``base`` (its focal, range and offset) with this fit's f·b, doff and distortion."""
         return DepthModel(focal_px=base.focal_px, baseline_m=self.fb / base.focal_px, doff=self.doff,
                           reference_distance_m=base.reference_distance_m, min_range_m=base.min_range_m,
-                          max_range_m=base.max_range_m, offset_px=base.offset_px)
+                          max_range_m=base.max_range_m, offset_px=base.offset_px, distortion=self.distortion)
 
     def beta_at(self, uv: np.ndarray) -> np.ndarray:
         """β (kdu at d = 600) at pixels (N, 2); zeros without a fitted distortion."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        if self.distortion_degree < 0:
-            return np.zeros(len(uv))
-        return _poly_terms(uv, self.image_size, self.distortion_degree) @ self.beta_coefficients
+        return np.zeros(len(uv)) if self.distortion is None else self.distortion.beta_at(uv)
 
     def corrected_disparity(self, raw: np.ndarray) -> np.ndarray:
         """d + β(u, v)·exp(−α1·(d − 600)) (H, W) float64 of a raw image, NaN for no data."""
@@ -238,11 +234,7 @@ class DepthCalibration:
             raise ImageInputError(f"depth image of shape {r.shape} does not match the calibration's "
                                   f"{self.image_size[1]} × {self.image_size[0]} (rows × cols)")
         d = np.where(r < RAW_INVALID, r.astype(np.float64), np.nan)
-        if self.distortion_degree < 0:
-            return d
-        vv, uu = np.mgrid[0:h, 0:w]
-        beta = self.beta_at(np.stack([uu.ravel(), vv.ravel()], 1)).reshape(h, w)
-        return d + beta * np.exp(-self.alpha1 * (d - D_REF_KDU))
+        return d if self.distortion is None else self.distortion.corrected(d)
 
     def z_from_raw(self, raw: np.ndarray) -> np.ndarray:
         """z (m) of a raw image with this calibration; NaN for no data and z ≤ 0."""
@@ -279,7 +271,7 @@ def _fit(obs: Sequence[BoardDepthObservation], degree: int):
     dc, sig, keep0 = _robust_lstsq(A0, inv_z, abs(dc[1]), keep0, rounds=4)
     if degree < 0:
         return dc, np.zeros(0), 0.0, float(sig), int(keep0.sum())
-    P = np.concatenate([_poly_terms(o.uv, obs[0].image_size, degree) for o in obs])
+    P = np.concatenate([distortion_terms(o.uv, obs[0].image_size, degree) for o in obs])
     scale = abs(dc[1])
 
     def solve(a1):

@@ -25,6 +25,79 @@ from calib.transforms import check_T, invert_T, make_T
 
 RAW_INVALID = 2047
 RAW_MAX_VALID = 2046
+#: The disparity at which a distortion's β is stated (kdu, ≈ 1.3 m on a typical unit).
+DISTORTION_D_REF_KDU = 600.0
+
+
+def distortion_terms(uv: np.ndarray, image_size: tuple[int, int], degree: int) -> np.ndarray:
+    """(N, T) monomials x^i·y^j, 0 < i + j ≤ ``degree``, of pixels (N, 2) with their coordinates
+    scaled to [−1, 1] over an image of ``image_size`` (width, height). No constant term: a
+    distortion even over the image is a change of the depth model's own doff and f·b."""
+    w, h = image_size
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    x = (uv[:, 0] - (w - 1) / 2) / ((w - 1) / 2)
+    y = (uv[:, 1] - (h - 1) / 2) / ((h - 1) / 2)
+    return np.stack([x ** i * y ** j for i in range(degree + 1) for j in range(degree + 1 - i) if i + j > 0], 1)
+
+
+@dataclass(frozen=True, eq=False)
+class DisparityDistortion:
+    """A unit's fixed disparity distortion (Herrera et al. 2012's model with a smooth map): the
+    chip's raw value d at pixel (u, v) is corrected to d + β(u, v)·exp(−α1·(d − 600)), and the
+    corrected value follows the depth model. β is a polynomial (:func:`distortion_terms`).
+
+    Parameters
+    ----------
+    degree : int
+        Degree of β's polynomial (≥ 1).
+    beta : sequence of float
+        Its coefficients (kdu at d = 600), in :func:`distortion_terms`' order.
+    alpha1 : float
+        Decay with d (1/kdu).
+    image_size : (int, int)
+        (width, height) of the depth image on the IR camera's grid (the (5, 4) px offset undone).
+    """
+
+    degree: int
+    beta: tuple
+    alpha1: float
+    image_size: tuple[int, int] = (640, 480)
+
+    def __post_init__(self):
+        beta = tuple(float(b) for b in np.asarray(self.beta, dtype=np.float64).ravel())
+        n = (self.degree + 1) * (self.degree + 2) // 2 - 1
+        if self.degree < 1 or len(beta) != n:
+            raise ModelError(f"disparity distortion of degree {self.degree} needs {n} coefficients, found {len(beta)}"
+                             if self.degree >= 1 else f"disparity distortion degree must be ≥ 1, found {self.degree}")
+        if not (np.all(np.isfinite(beta)) and np.isfinite(self.alpha1)):
+            raise ModelError(f"disparity distortion: coefficients must be finite, found {beta}, α1 {self.alpha1}")
+        object.__setattr__(self, "beta", beta)
+        object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
+
+    def beta_at(self, uv: np.ndarray) -> np.ndarray:
+        """β (kdu at d = 600) at pixels (N, 2)."""
+        return distortion_terms(uv, self.image_size, self.degree) @ np.asarray(self.beta)
+
+    def beta_map(self) -> np.ndarray:
+        """β over the whole image, (height, width) float64 (made once)."""
+        m = self.__dict__.get("_map")
+        if m is None:
+            w, h = self.image_size
+            vv, uu = np.mgrid[0:h, 0:w]
+            m = self.beta_at(np.stack([uu.ravel(), vv.ravel()], 1)).reshape(h, w)
+            object.__setattr__(self, "_map", m)
+        return m
+
+    def corrected(self, raw: np.ndarray) -> np.ndarray:
+        """d + β·exp(−α1·(d − 600)) (float64) of a raw image of ``image_size``; NaN stays NaN."""
+        d = np.asarray(raw, dtype=np.float64)
+        w, h = self.image_size
+        if d.shape != (h, w):
+            from calib.errors import ImageInputError
+            raise ImageInputError(f"the depth model's disparity distortion is for {w} × {h} depth images "
+                                  f"(IR-aligned), found an array of shape {d.shape}")
+        with np.errstate(over="ignore", invalid="ignore"):
+            return d + self.beta_map() * np.exp(-self.alpha1 * (d - DISTORTION_D_REF_KDU))
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +119,9 @@ class DepthModel:
     offset_px : (float, float)
         Shift (dx, dy) of the IR image relative to the depth image, paper Eq. 2:
         depth(x, y) = depth_o(x − dx, y − dy). (5, 4) on the Kinect v1.
+    distortion : DisparityDistortion, optional
+        The unit's calibrated disparity distortion (``calib.depth_calibration``); applied by
+        :meth:`z_from_raw` to whole IR-aligned depth images. None: none (the factory model).
     """
 
     focal_px: float = 580.0
@@ -55,6 +131,7 @@ class DepthModel:
     min_range_m: float = 0.5
     max_range_m: float = 4.0
     offset_px: tuple[float, float] = (5.0, 4.0)
+    distortion: DisparityDistortion | None = None
 
     def __post_init__(self):
         if not (self.focal_px > 0 and self.baseline_m > 0):
@@ -110,9 +187,15 @@ class DepthModel:
             return np.where(d > 0, self.fb / d, np.nan)
 
     def z_from_raw(self, raw) -> np.ndarray:
-        """Depth z (m, float64) of raw values; NaN for 2047 (no data)."""
+        """Depth z (m, float64) of raw values; NaN for 2047 (no data). With a
+        :attr:`distortion`, ``raw`` must be a whole IR-aligned depth image (the distortion is a
+        function of the pixel), and its correction is applied first."""
         r = np.asarray(raw)
-        return np.where(r < RAW_INVALID, self.z_from_raw_float(r), np.nan)
+        valid = r < RAW_INVALID
+        if self.distortion is not None:
+            d = self.distortion.corrected(np.where(valid, r, np.nan))
+            return np.where(valid, self.z_from_raw_float(d), np.nan)
+        return np.where(valid, self.z_from_raw_float(r), np.nan)
 
     def quantization_step_m(self, z_m):
         """Distance (m) between neighbouring raw levels at depth z: ≈ z² / (8·f·b)."""

@@ -64,7 +64,7 @@ from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.camera import CameraModel
 from calib import yaml_checks as yc
 from calib.errors import ModelError, RigFileError
-from calib.kinect import DepthModel, KinectModel
+from calib.kinect import DepthModel, DisparityDistortion, KinectModel
 from calib.rig import POSE_COVARIANCE_ORDER, Rig, RigSensor, pose_covariance_problem
 from calib.transforms import check_T, make_T, quaternion_from_R, R_from_quaternion
 
@@ -88,7 +88,7 @@ SIGMA_ATOL = 1e-9
 
 _CAMERA_KEYS = ("width", "height", "fx_px", "fy_px", "cx_px", "cy_px", "distortion_k1_k2_p1_p2_k3")
 _DEPTH_KEYS = ("focal_px", "baseline_m", "doff", "reference_distance_m", "min_range_m",
-               "max_range_m", "offset_px")
+               "max_range_m", "offset_px", "distortion")
 _KINECT_REQUIRED = ("ir", "rgb", "T_rgb_ir")
 _KINECT_OPTIONAL = ("depth",)
 _SENSOR_EXTRA = ("serial", "T_ref_sensor", "T_ref_sensor_sigma", "T_ref_sensor_covariance")
@@ -207,7 +207,32 @@ def depth_to_dict(depth: DepthModel) -> dict:
         "doff": float(depth.doff), "reference_distance_m": float(depth.reference_distance_m),
         "min_range_m": float(depth.min_range_m), "max_range_m": float(depth.max_range_m),
         "offset_px": yc.floats(depth.offset_px),
+        **({} if depth.distortion is None else {"distortion": {
+            "degree": int(depth.distortion.degree), "beta_kdu": yc.floats(depth.distortion.beta),
+            "alpha1_per_kdu": float(depth.distortion.alpha1),
+            "image_size": [int(v) for v in depth.distortion.image_size]}}),
     }
+
+
+def distortion_from_dict(d, source: str, key: str) -> DisparityDistortion:
+    """Read a depth model's ``distortion`` block (:class:`calib.kinect.DisparityDistortion`).
+
+    Raises
+    ------
+    RigFileError
+        Missing or unknown keys, wrong types, a coefficient count that is not the degree's.
+    """
+    d = yc.mapping(d, source, key, "disparity distortion: degree, beta_kdu, alpha1_per_kdu, image_size")
+    yc.check_keys(d, source, key, ("degree", "beta_kdu", "alpha1_per_kdu"), ("image_size",))
+    degree = yc.integer(d["degree"], source, yc.join(key, "degree"))
+    n = (degree + 1) * (degree + 2) // 2 - 1
+    beta = yc.numbers(d["beta_kdu"], max(n, 0), source, yc.join(key, "beta_kdu"))
+    alpha1 = yc.number(d["alpha1_per_kdu"], source, yc.join(key, "alpha1_per_kdu"))
+    size = tuple(int(v) for v in yc.numbers(d.get("image_size", [640, 480]), 2, source, yc.join(key, "image_size")))
+    try:
+        return DisparityDistortion(degree, tuple(beta), alpha1, size)
+    except ModelError as e:
+        raise yc.err(source, key, str(e)) from e
 
 
 def depth_from_dict(d, source: str = "<dict>", key: str = "depth",
@@ -229,6 +254,8 @@ def depth_from_dict(d, source: str = "<dict>", key: str = "depth",
             continue
         if k == "offset_px":
             args[k] = tuple(yc.numbers(d[k], 2, source, yc.join(key, k)))
+        elif k == "distortion":
+            args[k] = distortion_from_dict(d[k], source, yc.join(key, k))
         else:
             args[k] = yc.number(d[k], source, yc.join(key, k))
     if "focal_px" not in args and default_focal_px is not None:

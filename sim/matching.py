@@ -60,19 +60,23 @@ class MatcherSettings:
         Connected regions smaller than ``speckle_window_px`` pixels whose shift differs from
         their surroundings by more than ``speckle_range_px`` are dropped as mismatches
         (``cv2.filterSpeckles``); 0 disables.
-    local_gain_px, local_gain_floor : int, float
-        Before matching, each pixel is divided by the mean of its ``local_gain_px``² neighbourhood
-        plus ``local_gain_floor`` (image units), and the block matcher reads that image as it is
-        (no second per-window normalisation): the pattern's contrast, not the surface's
-        reflectance, is matched, so a window that straddles a printed edge (paper and toner,
-        16 : 1) weighs the dots on both sides alike. Without it a window's ZNCC is dominated by
-        the reflectance step, which correlates with whatever reference window has more dots on
-        its bright side: the exact integer ZNCC search puts 34–44 % of the toner pixels of a
-        square-on board more than 1.5 px off, 0.1–0.6 % with a 3 × 3 gain (5 × 5: 1–5 %; a
-        local z-score, a dot envelope, a Kuwahara mean or binarising are all worse). A real
-        Kinect's depth shows no trace of the squares (``docs/fidelity.md``). The floor keeps
-        pure noise from being raised to the pattern's contrast. 0 disables (the default until
-        issue 16's correction lands with its re-measured figures; 3 is the candidate).
+    local_gain_radius_px, local_gain_floor, local_gain_tolerance : int, float, float
+        Before matching, each pixel is divided by its surface's local brightness plus
+        ``local_gain_floor`` (image units): the mean over the (2r + 1)² window of the pixels on
+        the same surface as the centre (:func:`_local_gain`; ``local_gain_tolerance`` tells
+        surfaces apart, in log units of the 5 × 5 median), and the block matcher reads that
+        image as it is (no second per-window normalisation). The pattern's contrast, not the
+        surface's reflectance, is then matched, so a window that straddles a printed edge (paper
+        and toner, 16 : 1) weighs the dots on both sides alike. Without it a window's ZNCC is
+        dominated by the reflectance step, which correlates with whatever reference window has
+        more dots on its bright side: the exact integer ZNCC search puts 34–44 % of the toner
+        pixels of a square-on board more than 1.5 px off at no haze, 11–28 % under a 0.2 glow
+        with a plain 3 × 3 mean, 0.1–2 % with this one (radius 2–3; a local z-score, a dot
+        envelope, a Kuwahara or median mean, a morphological opening, binarising and a dot-peak
+        map are all worse). A real Kinect's depth shows no trace of the squares
+        (``docs/fidelity.md``). The floor keeps pure noise from being raised to the pattern's
+        contrast. 0 disables (the default until issue 16's correction lands with its re-measured
+        figures; 2 is the candidate).
     """
 
     window_px: int = 9
@@ -85,8 +89,9 @@ class MatcherSettings:
     min_signal: float = 2.0
     signal_window_px: int = 5
     speckle_range_px: float = 1.0
-    local_gain_px: int = 0
+    local_gain_radius_px: int = 0
     local_gain_floor: float = 2.0
+    local_gain_tolerance: float = 0.5
 
     @property
     def pad_px(self) -> int:
@@ -105,11 +110,33 @@ def _moments(img: np.ndarray, k: int, floor: float):
     return f, mu, np.sqrt(var)
 
 
-def _local_gain(img: np.ndarray, k: int, floor: float) -> np.ndarray:
-    """``img`` (float32) over its k × k local mean plus ``floor``, in units of 100."""
-    f = img.astype(np.float32)
-    mu = cv2.boxFilter(f, cv2.CV_32F, (k, k), normalize=True, borderType=cv2.BORDER_REPLICATE)
-    return f * (np.float32(100.0) / (mu + np.float32(floor)))
+def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0.5) -> np.ndarray:
+    """``img`` (float32) over its surface's local brightness plus ``floor``, in units of 100.
+
+    The local brightness is the mean over the (2·radius + 1)² window of the pixels that lie on
+    the same surface as the centre, told apart by a guide that does not see the dots: the 5 × 5
+    median (dots cover about a quarter of any window, so the median is the light under and
+    between them — the projector's glow and the lamps — times the surface's reflectance, with the
+    printed edges kept sharp). A neighbour is on the centre's surface when its guide is within a
+    factor e^``tolerance`` of the centre's (paper : toner is 8–16 : 1; the dots' own effect on the
+    median well under 1.6 : 1). A cross (joint) filter with a box kernel: a plain box mean mixes
+    the two sides of a printed edge into ridges the correlation locks onto.
+    """
+    f = np.ascontiguousarray(img, dtype=np.float32)
+    guide = np.log(cv2.medianBlur(f, 5) + np.float32(floor))
+    h, w = f.shape
+    r = int(radius)
+    pf = cv2.copyMakeBorder(f, r, r, r, r, cv2.BORDER_REPLICATE)
+    pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
+    num = np.zeros_like(f)
+    den = np.zeros_like(f)
+    tol = np.float32(tolerance)
+    for dy in range(2 * r + 1):
+        for dx in range(2 * r + 1):
+            same = np.abs(pg[dy:dy + h, dx:dx + w] - guide) < tol
+            num += np.where(same, pf[dy:dy + h, dx:dx + w], np.float32(0.0))
+            den += same
+    return f * (np.float32(100.0) / (num / den + np.float32(floor)))
 
 
 def _gain_u8(g: np.ndarray) -> np.ndarray:
@@ -142,10 +169,10 @@ class PS1080Matcher:
         self.settings, self.depth, self.camera = settings, depth, camera
         self.pad = s.pad_px
         k = s.window_px
-        if s.local_gain_px > 0:
-            reference = _local_gain(reference, s.local_gain_px, s.local_gain_floor)
+        if s.local_gain_radius_px > 0:
+            reference = _local_gain(reference, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
         self.ref, ref_mu, ref_sd = _moments(reference, k, s.noise_floor)
-        self.ref_u8 = _to_u8(self.ref, ref_mu, ref_sd) if s.local_gain_px == 0 else _gain_u8(self.ref)
+        self.ref_u8 = _to_u8(self.ref, ref_mu, ref_sd) if s.local_gain_radius_px == 0 else _gain_u8(self.ref)
         self._ref_padded = np.pad(self.ref, k // 2)
         self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
         self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))
@@ -259,12 +286,12 @@ class PS1080Matcher:
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         signal = img
-        if s.local_gain_px > 0:
-            img = _local_gain(img, s.local_gain_px, s.local_gain_floor)
+        if s.local_gain_radius_px > 0:
+            img = _local_gain(img, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
         _, mu, sd = _moments(img, k, s.noise_floor)
         # the block matcher needs only as much reference as its search reaches past the image
         pl, pr = self._bm_pad
-        u8 = _to_u8(img, mu, sd) if s.local_gain_px == 0 else _gain_u8(img)
+        u8 = _to_u8(img, mu, sd) if s.local_gain_radius_px == 0 else _gain_u8(img)
         u8 = cv2.copyMakeBorder(u8, 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
         disp = self.bm.compute(u8, self._ref_u8_bm)[:, pl:pl + img.shape[1]]
         searched = disp >= self.min_shift * 16

@@ -178,3 +178,41 @@ def test_views_at_one_distance_cannot_separate_dc0_from_dc1():
 def test_too_few_views():
     with pytest.raises(NotEnoughViewsError, match="2 board view"):
         calibrate_depth(_synthetic(seeds.seed(0), dists=(0.8, 2.5)), 3)
+
+
+# --- the calibration in the depth model and the rig YAML ---------------------------------------
+def test_the_fitted_model_and_distortion_go_into_the_depth_model_and_the_rig_yaml():
+    """The depth model made from a fit gives the fit's z on a whole image, and the rig YAML's
+    depth block keeps it (to its written digits)."""
+    import yaml
+    from calib.kinect import DepthModel
+    from calib.rig_yaml import depth_from_dict, depth_to_dict
+    c = calibrate_depth(_synthetic(seeds.seed(0)), 3, bootstrap=0)
+    dm = c.depth_model(DepthModel(focal_px=585.0))
+    rng = seeds.rng(1)
+    img = rng.integers(480, 1000, (480, 640)).astype(np.uint16)
+    img[::7, ::5] = 2047
+    z_fit, z_dm = c.z_from_raw(img), dm.z_from_raw(img)
+    assert np.array_equal(np.isnan(z_fit), img == 2047)
+    assert np.nanmax(np.abs(z_dm / z_fit - 1)) < 1e-12
+    back = depth_from_dict(yaml.safe_load(yaml.safe_dump(depth_to_dict(dm))), "rig.yaml", "sensors.K1.depth")
+    assert back.distortion is not None and back.distortion.degree == 3
+    assert np.nanmax(np.abs(back.z_from_raw(img) / z_dm - 1)) < 1e-9
+    without = DepthModel(focal_px=585.0)
+    assert "distortion" not in depth_to_dict(without)                 # the factory model writes none
+
+
+def test_a_distorted_model_needs_the_whole_image():
+    from calib.kinect import DepthModel
+    c = calibrate_depth(_synthetic(seeds.seed(0)), 3, bootstrap=0)
+    dm = c.depth_model(DepthModel())
+    with pytest.raises(ImageInputError, match=r"640 × 480 depth images.*\(3,\)"):
+        dm.z_from_raw(np.array([600, 700, 800]))
+
+
+def test_a_distortion_block_with_the_wrong_coefficient_count_names_the_key():
+    from calib.errors import RigFileError
+    from calib.rig_yaml import depth_from_dict
+    block = {"distortion": {"degree": 3, "beta_kdu": [0.1, 0.2, 0.3, 0.4, 0.5], "alpha1_per_kdu": 0.003}}
+    with pytest.raises(RigFileError, match=r"sensors\.K2\.depth\.distortion\.beta_kdu.*9 numbers.*list of 5"):
+        depth_from_dict(block, "rig.yaml", "sensors.K2.depth")

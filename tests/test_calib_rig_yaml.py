@@ -604,3 +604,14 @@ def test_rig_reference_covariance_zero_or_none(rig):
     C = random_covariance(np.random.default_rng(3))
     r = rig.with_sensor(_replace(rig.sensor("K0"), pose_covariance=C)).with_sensor(_replace(rig.sensor("K2")))
     assert np.array_equal(r.sensor("K0").pose_covariance, C) and r.sensor("K2").pose_covariance is None
+
+
+def test_docs_depth_distortion_snippet_loads():
+    """The depth block with a calibrated disparity distortion, as docs/rig-yaml.md shows it."""
+    from calib.rig_yaml import depth_from_dict
+    blocks = [b for b in re.findall(r"```yaml\n(.*?)```", DOCS.read_text(), re.S) if "alpha1_per_kdu" in b]
+    assert blocks, "docs/rig-yaml.md shows a depth distortion in a yaml snippet"
+    snippet = yaml.safe_load("\n".join(line[4:] for line in blocks[0].splitlines()))
+    depth = depth_from_dict(snippet["depth"], "docs", "depth")
+    assert depth.distortion.degree == 3 and len(depth.distortion.beta) == 9
+    assert depth.distortion.alpha1 == 0.0029 and depth.doff == 1093.4

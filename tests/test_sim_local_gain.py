@@ -1,10 +1,11 @@
-"""The matcher's local gain (``MatcherSettings.local_gain_px``, issue 16 item 3): a printed
+"""The matcher's local gain (``MatcherSettings.local_gain_radius_px``, issue 16 item 3): a printed
 board's toner squares keep their depth when the light they return suffices.
 
 The scene isolates the matching from the sensor's sensitivity: a 9 × 7-square, 40 mm board
 square-on at 1.75 m under a projector bright enough (3000 counts) that a board printed all in
-toner gets depth everywhere; what is left to lose is what a window straddling a printed edge
-(paper and toner, 16 : 1 in the near-IR) does to the correlation.
+toner gets depth everywhere, with the projector's glow under the dots (haze 0.2); what is left to
+lose is what a window straddling a printed edge (paper and toner, 16 : 1 in the near-IR) does to
+the correlation.
 """
 import numpy as np
 import pytest
@@ -19,16 +20,20 @@ from tests import seeds
 
 BOARD = Checkerboard(squares=(9, 7), square_size_m=0.04)
 DISTANCE_M = 1.75
+#: the projector's glow under the dots: the paper's method needs it to see the board in the
+#: projector-on IR image, and it is what makes a printed edge hardest for the correlation
+HAZE = 0.2
 # Share of the inner toner squares' pixels (edges included) with depth within 0.5 px of the truth.
-# Measured over seeds 1, 2, 3: 0.959–0.970 with the gain; 0.783–0.787 without it (the guard,
-# broken on purpose: local_gain_px=0 fails this bound).
-MIN_TONER_SHARE = 0.93
+# Measured over seeds 1, 2, 3: 0.966–0.978 with the gain (radius 2); 0.489–0.500 without it (the
+# guard, broken on purpose: local_gain_radius_px=0 fails this bound).
+MIN_TONER_SHARE = 0.94
 
 
-def _toner_share(local_gain_px: int, seed: int, k1) -> float:
+def _toner_share(local_gain_radius_px: int, seed: int, k1) -> float:
     from scenes.rigs import get_rig
     paper_rig = get_rig("paper")
-    settings = RenderSettings(projector_power=3000.0, matcher=MatcherSettings(local_gain_px=local_gain_px))
+    settings = RenderSettings(projector_power=3000.0, pattern_haze=HAZE,
+                              matcher=MatcherSettings(local_gain_radius_px=local_gain_radius_px))
     r = KinectRenderer(k1, settings, "K1")
     Tw = paper_rig.T_world_sensor("K1")
     T_ir_board = make_T(np.eye(3), [-BOARD.center_m[0], -BOARD.center_m[1], DISTANCE_M])
@@ -48,6 +53,6 @@ def _toner_share(local_gain_px: int, seed: int, k1) -> float:
 
 @pytest.mark.parametrize("seed", [1])
 def test_toner_squares_keep_their_depth_with_the_local_gain(seed, k1):
-    share = _toner_share(3, seeds.seed(seed), k1)
+    share = _toner_share(2, seeds.seed(seed), k1)
     assert share >= MIN_TONER_SHARE, (f"{share:.3f} of the toner squares' pixels have depth within 0.5 px "
                                       f"of the truth, expected ≥ {MIN_TONER_SHARE}")
