@@ -256,8 +256,9 @@ def _robust_lstsq(A: np.ndarray, y: np.ndarray, scale: float, keep: np.ndarray, 
     return p, sig, keep
 
 
-def _fit(obs: Sequence[BoardDepthObservation], degree: int):
-    """One fit: (dc, beta coefficients, alpha1, residual σ kdu, pixels kept).
+def _fit(obs: Sequence[BoardDepthObservation], degree: int, alpha1: float | None = None):
+    """One fit: (dc, beta coefficients, alpha1, residual σ kdu, pixels kept); ``alpha1`` given:
+    that decay, no search.
 
     For a fixed α1 the model is linear: 1/z = dc0 + dc1·d + Σ_k (dc1·c_k)·m_k(u, v)·e(d), with
     e(d) = exp(−α1·(d − 600)); so α1 is found by a bounded scalar search over linear fits,
@@ -283,8 +284,9 @@ def _fit(obs: Sequence[BoardDepthObservation], degree: int):
         p, s, k = solve(a1)
         return s
 
-    best = minimize_scalar(cost, bounds=(0.0, 0.012), method="bounded", options={"xatol": 5e-5})
-    a1 = float(best.x)
+    if alpha1 is None:
+        alpha1 = minimize_scalar(cost, bounds=(0.0, 0.012), method="bounded", options={"xatol": 5e-5}).x
+    a1 = float(alpha1)
     p, sig, keep = solve(a1)
     return p[:2].copy(), p[2:] / p[1], a1, float(sig), int(keep.sum())
 
@@ -300,7 +302,8 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
     distortion_degree : int
         Degree of the distortion polynomial β(u, v) (module docstring); −1: the depth model only.
     bootstrap : int
-        Resamplings of the views (with replacement) behind ``dc_sigma``; 0: none (σ NaN).
+        Resamplings of the views (with replacement) behind ``dc_sigma`` (each with the full fit's
+        α1); 0: none (σ NaN).
     seed : int
         Seeds the bootstrap.
 
@@ -338,7 +341,9 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
             sample = [obs[i] for i in pick]
             if len({obs[i].name for i in pick}) < need or np.ptp([1 / o.distance_m for o in sample]) < MIN_INVERSE_DEPTH_SPAN / 2:
                 continue
-            draws.append(_fit(sample, distortion_degree)[0])
+            # the decay kept at the full fit's: the bootstrap is for dc, and 25 searches a draw
+            # would make it the calibration's slowest part
+            draws.append(_fit(sample, distortion_degree, alpha1=a1 if distortion_degree >= 0 else None)[0])
         if len(draws) >= 10:
             dc_sigma = np.std(np.array(draws), axis=0, ddof=1)
     return DepthCalibration(dc, dc_sigma, distortion_degree, beta, a1, sig, tuple(o.name for o in obs), n,

@@ -561,6 +561,12 @@ class SensorCalibration:
         run's seed and the sensor's index in the rig.
     seconds : float
         Loading the images and calibrating.
+    depth : DepthCalibration or None
+        The unit's depth model fitted to the projector-lit frames with raw depth of the pairs'
+        views (:func:`calibrate_sensor_depth`); None when the capture has none, or too few or too
+        alike to calibrate it (the model is then the capture rig's).
+    depth_skipped : dict of str → str
+        Depth frames left out, and why (``"calibration"``: why there is no depth calibration).
     """
 
     sensor: str
@@ -569,6 +575,8 @@ class SensorCalibration:
     truth: KinectModel | None
     seed: list[int]
     seconds: float
+    depth: "DepthCalibration | None" = None
+    depth_skipped: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -603,6 +611,73 @@ class _InternalFolderWriter(PartialFolderWriter):
     _a_what = "an internal calibration folder"
     _writer = "calibration writer"
     _kind = "internal calibration"
+
+
+#: Degree of the disparity distortion fitted with a unit's depth model (calib.depth_calibration).
+DEPTH_DISTORTION_DEGREE = 3
+#: Bootstrap draws behind the depth model's σ.
+DEPTH_BOOTSTRAP = 30
+
+
+def depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> dict[str, CaptureFrame]:
+    """Per pair name, the first frame of the same view with raw depth (projector lit), for the
+    pairs whose view has one."""
+    by_view: dict[int, CaptureFrame] = {}
+    for f in capture.frames_of(pairs.sensor):
+        if f.view is not None and "depth_raw" in f.files and f.ir_projector is not False:
+            by_view.setdefault(f.view, f)
+    return {name: by_view[ir.view] for name, (ir, _) in pairs.pairs.items()
+            if ir.view is not None and ir.view in by_view}
+
+
+def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: InternalCalibration, board: Board,
+                           seed: Sequence[int] = (0,)):
+    """Fit one unit's depth model (and its disparity distortion) to the raw depth of its board
+    views (issue 16): the board's pose in each view from the lamp-lit IR corners and the
+    calibrated IR camera, the board interior's raw depth from the projector-lit frame of the same
+    view (the board does not move between the two), :func:`calib.depth_calibration.calibrate_depth`.
+
+    Returns
+    -------
+    (DepthCalibration or None, dict of str → str)
+        The fit, None when no pair's view has a frame with raw depth or the views cannot make
+        one; and the depth frames left out with why — a frame whose board has too few pixels
+        with depth, or whose view's board was not found — and, when there is no fit although
+        there are depth frames, why under ``"calibration"`` (fewer than 3 usable views, or boards
+        at too similar distances to tell dc0 from dc1: the message names the views' distances).
+        A depth image of the wrong size is an error (a bad capture, not a bad view).
+    """
+    from calib.depth_calibration import calibrate_depth, observation_from_view
+    from calib.internal import board_poses
+    from kinectnet.fidelity import INTERIOR_SCALE, pattern_rect
+    frames = depth_frames_of(capture, pairs)
+    if not frames:
+        return None, {}
+    k = cal.kinect
+    obj = board_object_points(board.pattern_size, board.square_size_m)
+    poses = board_poses(cal.ir_views, k.ir, obj, {})   # every pose by PnP with the final IR camera
+    squares = (board.pattern_size[0] + 1, board.pattern_size[1] + 1)
+    x0, x1, y0, y1 = pattern_rect(squares, board.square_size_m)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    hx, hy = (x1 - x0) / 2 * INTERIOR_SCALE, (y1 - y0) / 2 * INTERIOR_SCALE
+    obs, skipped = [], {}
+    for name, f in frames.items():
+        if name not in poses:
+            skipped[f.id] = "the board was not found in the view's lamp-lit IR image"
+            continue
+        raw = k.undo_depth_offset(capture.load(f, "depth_raw"))
+        try:
+            obs.append(observation_from_view(f"sensor {pairs.sensor} frame {f.id}", raw, k.ir, poses[name],
+                                             (cx - hx, cx + hx, cy - hy, cy + hy), step_px=4))
+        except ImageInputError as e:
+            if "pixels with depth" not in str(e):
+                raise
+            skipped[f.id] = str(e)
+    try:
+        return calibrate_depth(obs, DEPTH_DISTORTION_DEGREE, bootstrap=DEPTH_BOOTSTRAP, seed=list(seed)), skipped
+    except (NotEnoughViewsError, ModelError) as e:
+        skipped["calibration"] = f"depth model not calibrated: {e}"
+        return None, skipped
 
 
 def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, mode: str = "robust",
@@ -695,8 +770,14 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
             raise CalibrationFailedError(f"sensor {p.sensor}: OpenCV's calibration failed on {len(p.pairs)} pairs "
                                          f"({_cv_reason(e)}); are the views all alike?") from e
         del ir, rgb
+        depth, depth_skipped = calibrate_sensor_depth(capture, p, cal, board, seq)
+        if progress is not None and "calibration" in depth_skipped:
+            progress(f"{p.sensor}: {depth_skipped['calibration']}")
+        if depth is not None:
+            from dataclasses import replace as _replace
+            cal = _replace(cal, kinect=_replace(cal.kinect, depth=depth.depth_model(cal.kinect.depth)))
         done.append(SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,
-                                      time.perf_counter() - ts))
+                                      time.perf_counter() - ts, depth, depth_skipped))
     run = InternalRun(capture.path, out, mode, int(seed), board, rig, capture.source, done, skipped,
                       [out / n for n in names])
     run.total_s = time.perf_counter() - t0
@@ -821,8 +902,27 @@ def sensor_summary(sc: SensorCalibration) -> dict:
         "ir": _intrinsics_dict(cal.ir, k.ir, cal.ir_views, None if truth is None else truth.ir),
         "rgb": _intrinsics_dict(cal.rgb, k.rgb, cal.rgb_views, None if truth is None else truth.rgb),
         "T_rgb_ir": t,
+        "depth": _depth_dict(sc),
+        "depth_skipped": dict(sc.depth_skipped),
         "has_truth": truth is not None,
     }
+
+
+def _depth_dict(sc: SensorCalibration) -> dict | None:
+    """The unit's fitted depth model (None without depth frames), with the truth's beside it."""
+    d = sc.depth
+    if d is None:
+        return None
+    out = {"dc": [float(v) for v in d.dc], "dc_sigma": [_f(v) for v in d.dc_sigma], "fb_px_m": float(d.fb),
+           "doff_kdu": float(d.doff), "distortion_degree": int(d.distortion_degree),
+           "alpha1_per_kdu": float(d.alpha1), "residual_kdu": float(d.residual_kdu), "views": len(d.views),
+           "pixels": int(d.pixels), "truth": None, "error_percent": None}
+    if sc.truth is not None:
+        t = sc.truth.depth
+        tdc = [t.doff / (8 * t.fb), -1 / (8 * t.fb)]
+        out["truth"] = {"dc": tdc, "fb_px_m": float(t.fb), "doff_kdu": float(t.doff)}
+        out["error_percent"] = [100 * (float(a) / b - 1) for a, b in zip(d.dc, tdc)]
+    return out
 
 
 def internal_report_dict(run: InternalRun) -> dict:
@@ -958,6 +1058,18 @@ def _tables(report: dict) -> list[_Table]:
         out.append(_Table("Accuracy against the truth: T_rgb_ir",
                           ["sensor", "estimate", "error mm", "error deg", "goals"], rows,
                           f"goals: ≤ {g['translation_mm']} mm, ≤ {g['rotation_deg']}°"))
+    depth = [(s["sensor"], s["depth"]) for s in sensors if s.get("depth")]
+    if depth:
+        rows = []
+        for name, d in depth:
+            err = d["error_percent"]
+            rows.append([name, f"{d['dc'][0]:.5f} ± {_num(d['dc_sigma'][0], 5)}",
+                         f"{d['dc'][1]:.7f} ± {_num(d['dc_sigma'][1], 7)}", _num(d["fb_px_m"], 3),
+                         _num(d["doff_kdu"], 1), _num(d["residual_kdu"], 2), str(d["views"]),
+                         "—" if err is None else f"{err[0]:+.3f} %, {err[1]:+.3f} %"])
+        out.append(_Table("Depth model (1/z = dc0 + dc1·d) and disparity distortion, from the projector-lit views",
+                          ["sensor", "dc0", "dc1", "f·b px·m", "doff", "residual kdu", "views", "vs truth"], rows,
+                          "calib.depth_calibration; the distortion's coefficients are in each sensor's YAML"))
     return out
 
 

@@ -195,8 +195,10 @@ def build_parser() -> argparse.ArgumentParser:
                          description="The internal calibration of paper §3.1 for every sensor of a capture "
                                      "folder: each sensor's lamp-lit IR images paired with the colour images of "
                                      "the same views, both cameras by Zhang's method, T_rgb_ir by Eq. 1 and its "
-                                     "refinement. Writes per sensor a Kinect calibration YAML, ROS camera_info and "
-                                     "OpenCV files, a rig YAML of the estimated sensors, internal_report.md and "
+                                     "refinement; where the same views also have a projector-lit frame with raw "
+                                     "depth (kinectnet render --streams ir_lamps,rgb,depth), each unit's depth "
+                                     "model and disparity distortion too (calib.depth_calibration). Writes per "
+                                     "sensor a Kinect calibration YAML, ROS camera_info and OpenCV files, a rig YAML of the estimated sensors, internal_report.md and "
                                      "internal_report.json; prints Tables 1 and 2 in the paper's layout, with the "
                                      "truth and the error beside each estimate when the capture is a render.")
     cn.add_argument("capture", metavar="CAPTURE_DIR",
