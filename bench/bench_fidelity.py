@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from calib.transforms import make_T  # noqa: E402
 from hardware.herrera_set import read_herrera_set  # noqa: E402
 from kinectnet.fidelity import (BoardDepthView, band_table, format_table, pattern_rect,  # noqa: E402
-                                view_figures, views_from_herrera_set)
+                                sheet_rect, view_figures, views_from_herrera_set)
 from kinectnet.scenarios import _wall_facing  # noqa: E402
 from scenes.geometry import floor  # noqa: E402
 from scenes.materials import MATTE_WHITE  # noqa: E402
@@ -54,6 +54,7 @@ def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views,
     """Board depth views rendered at the real views' board poses (``seeds`` per pose)."""
     k = renderer.kinect
     prect = pattern_rect(BOARD.squares, BOARD.square_size_m)
+    srect = sheet_rect(prect, BOARD.sheet_m)
     out = []
     for v in real_views:
         T_ir_board = v.T_cam_board
@@ -63,10 +64,7 @@ def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views,
         for s in range(seeds):
             f = renderer.render(scene, T_world_ir, ("depth",), seed=1000 * s + 7)
             z = k.depth.z_from_raw(k.undo_depth_offset(f.raw_depth))
-            sheet = BOARD.sheet_m
-            cx, cy = (prect[0] + prect[1]) / 2, (prect[2] + prect[3]) / 2
-            out.append(BoardDepthView(f"{tag}:{v.name}/{s}", z, k.ir, T_ir_board, prect,
-                                      (cx - sheet[0] / 2, cx + sheet[0] / 2, cy - sheet[1] / 2, cy + sheet[1] / 2)))
+            out.append(BoardDepthView(f"{tag}:{v.name}/{s}", z, k.ir, T_ir_board, prect, srect))
     return out
 
 

@@ -60,7 +60,8 @@ from calib.kinect import DepthModel
 from calib.transforms import invert_T, make_T, R_from_rotvec
 
 __all__ = ["BANDS_M", "INTERIOR_SCALE", "BoardDepthView", "ViewFigures", "BandFigures", "view_figures",
-           "band_table", "format_table", "views_from_herrera_set", "views_from_capture_folder", "pattern_rect"]
+           "band_table", "format_table", "views_from_herrera_set", "views_from_capture_folder", "pattern_rect",
+           "sheet_rect"]
 
 BANDS_M: tuple[tuple[float, float], ...] = ((0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 2.5), (2.5, 3.5))
 INTERIOR_SCALE = 0.7
@@ -80,7 +81,7 @@ def pattern_rect(squares: Sequence[int], square_size_m: float) -> tuple[float, f
     return (-s, (nx - 1) * s, -s, (ny - 1) * s)
 
 
-def _sheet_rect(pattern: tuple[float, float, float, float], sheet_m) -> tuple[float, float, float, float] | None:
+def sheet_rect(pattern: tuple[float, float, float, float], sheet_m) -> tuple[float, float, float, float] | None:
     """The sheet's rectangle, centred on the pattern (as scenes.targets.Checkerboard lays it)."""
     if sheet_m is None:
         return None
@@ -417,7 +418,7 @@ def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.0
     T_depth_rgb = invert_T(cal.T_rgb_depth)
     squares = (pattern_size[0] + 1, pattern_size[1] + 1)
     prect = pattern_rect(squares, square_size_m)
-    srect = _sheet_rect(prect, sheet_m)
+    srect = sheet_rect(prect, sheet_m)
     wanted = None if view_ids is None else set(view_ids)
     views, skipped = [], []
     for v in hset.views:
@@ -471,5 +472,5 @@ def views_from_capture_folder(folder, sheet_m="default"):
         b = f.truth.board
         prect = pattern_rect(b.squares, b.square_size_m)
         T = invert_T(f.truth.T_world_ir) @ b.T_world_board
-        views.append(BoardDepthView(name, z, k.ir, T, prect, _sheet_rect(prect, sheet_m)))
+        views.append(BoardDepthView(name, z, k.ir, T, prect, sheet_rect(prect, sheet_m)))
     return views, skipped
