@@ -28,23 +28,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calib.depth_calibration import calibrate_depth, observation_from_view  # noqa: E402
 from hardware.herrera_set import read_herrera_set  # noqa: E402
-from kinectnet.fidelity import BoardDepthView, band_table, format_table, view_figures, views_from_herrera_set  # noqa: E402
+from calib.kinect import DepthModel  # noqa: E402
+from kinectnet.fidelity import (BoardDepthView, band_table, format_table, interior_rect, view_figures,  # noqa: E402
+                                views_from_herrera_set)
 
 #: libfreenect's nominal depth model, 1/z = dc0 + dc1·d (its raw_to_mm: 1 / (−0.0030711·d + 3.3309)).
 LIBFREENECT_DC = (3.3309495161, -0.0030711016)
-
-
-def _interior(rect, scale=0.7):
-    x0, x1, y0, y1 = rect
-    cx, cy, hx, hy = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 2 * scale, (y1 - y0) / 2 * scale
-    return (cx - hx, cx + hx, cy - hy, cy + hy)
-
-
-def _z_dc(raw, dc):
-    d = np.where(raw < 2047, raw.astype(np.float64), np.nan)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = dc[0] + dc[1] * d
-        return np.where(inv > 0, 1.0 / inv, np.nan)
 
 
 def main(argv=None) -> int:
@@ -62,7 +51,7 @@ def main(argv=None) -> int:
     for s in skipped:
         print(f"skipped {s.name}: {s.reason}", file=sys.stderr)
     raws = {v.name: hs.view(v.name.split(":", 1)[1]).raw() for v in views}
-    obs = [observation_from_view(v.name, raws[v.name], cal.depth_camera, v.T_cam_board, _interior(v.pattern_rect_m))
+    obs = [observation_from_view(v.name, raws[v.name], cal.depth_camera, v.T_cam_board, interior_rect(v.pattern_rect_m))
            for v in views]
     pub = np.asarray(cal.dc, dtype=np.float64)
     print(f"{len(views)} views, {', '.join(f'{o.distance_m:.2f}' for o in obs)} m; published dc = "
@@ -89,12 +78,13 @@ def main(argv=None) -> int:
         z_fit = float(fits[args.degree].z_from_raw(centre)[h // 2, w // 2])
         print(f"  d = {d:4d} kdu: published {z_pub:.3f} m, fit {z_fit:.3f} m, {100 * (z_fit / z_pub - 1):+.2f} %")
     # leave-one-out board-plane error
+    libfreenect = DepthModel.from_dc(*LIBFREENECT_DC, cal.depth_camera.fx, min_range_m=0.4, max_range_m=10.0)
     columns = {"libfreenect nominal": [], "published, no map": [], "published with map": [],
                "fit, model only (LOO)": [], "fit with distortion (LOO)": []}
     for i, v in enumerate(views):
         raw = raws[v.name]
         rest = obs[:i] + obs[i + 1:]
-        zs = {"libfreenect nominal": _z_dc(raw, LIBFREENECT_DC),
+        zs = {"libfreenect nominal": libfreenect.z_from_raw(raw),
               "published, no map": cal.z_from_raw(raw, undistort=False),
               "published with map": cal.z_from_raw(raw, undistort=True),
               "fit, model only (LOO)": calibrate_depth(rest, -1, bootstrap=0).z_from_raw(raw),

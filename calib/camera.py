@@ -206,6 +206,17 @@ class CameraModel:
             d /= np.linalg.norm(d, axis=-1, keepdims=True)
         return d
 
+    def pixel_rays(self) -> np.ndarray:
+        """The undistorted rays (height, width, 3) float64 of every pixel centre, scaled to z = 1:
+        ``rays(pixel_grid(), normalize=False)``, made once per camera (undistorting 300 000 pixels
+        takes ≈ 0.2 s) and read-only."""
+        r = self.__dict__.get("_pixel_rays")
+        if r is None:
+            r = self.rays(self.pixel_grid(), undistort=True, normalize=False)
+            r.setflags(write=False)
+            object.__setattr__(self, "_pixel_rays", r)
+        return r
+
     def backproject(self, uv: np.ndarray, z: np.ndarray, undistort: bool = True) -> np.ndarray:
         """Points (..., 3) in the camera frame at depth ``z`` (..., metres along the optical axis)
         seen at pixels ``uv`` (..., 2)."""

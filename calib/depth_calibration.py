@@ -66,7 +66,7 @@ def board_plane_depth(camera: CameraModel, T_cam_board: np.ndarray):
     rays : (H, W, 3) float64
         Each pixel's undistorted ray scaled to z = 1.
     """
-    rays = camera.rays(camera.pixel_grid(), undistort=True, normalize=False)
+    rays = camera.pixel_rays()
     T = np.asarray(T_cam_board, dtype=np.float64)
     R, t = T[:3, :3], T[:3, 3]
     n = R[:, 2]
@@ -170,12 +170,9 @@ class DepthCalibration:
         (dc0 (1/m), dc1 (1/(m·kdu))): 1/z = dc0 + dc1·d.
     dc_sigma : (2,) float64
         1σ of ``dc`` from the bootstrap over views.
-    distortion_degree : int
-        Degree of β's polynomial; −1 when no distortion was fitted.
-    beta_coefficients : (T,) float64
-        β(u, v) = Σ c_k · x^i y^j (kdu at d = 600), the monomials of :func:`calib.kinect.distortion_terms`.
-    alpha1 : float
-        Decay of the distortion with d (1/kdu).
+    distortion : DisparityDistortion or None
+        The fitted disparity distortion (β, α1), as a depth model holds it; None when none was
+        fitted (``distortion_degree`` −1).
     residual_kdu : float
         Robust σ (1.4826·MAD) of the kept residuals (kdu).
     views : tuple of str
@@ -188,9 +185,7 @@ class DepthCalibration:
 
     dc: np.ndarray
     dc_sigma: np.ndarray
-    distortion_degree: int
-    beta_coefficients: np.ndarray
-    alpha1: float
+    distortion: DisparityDistortion | None
     residual_kdu: float
     views: tuple[str, ...]
     pixels: int
@@ -208,12 +203,14 @@ class DepthCalibration:
         return -float(self.dc[0]) / float(self.dc[1])
 
     @property
-    def distortion(self) -> DisparityDistortion | None:
-        """The fitted distortion as the depth model holds it; None without one."""
-        if self.distortion_degree < 1:
-            return None
-        return DisparityDistortion(self.distortion_degree, tuple(self.beta_coefficients), self.alpha1,
-                                   self.image_size)
+    def distortion_degree(self) -> int:
+        """Degree of β's polynomial; −1 when no distortion was fitted."""
+        return -1 if self.distortion is None else self.distortion.degree
+
+    @property
+    def alpha1(self) -> float:
+        """Decay of the distortion with d (1/kdu); 0 without one."""
+        return 0.0 if self.distortion is None else self.distortion.alpha1
 
     def depth_model(self, base: DepthModel) -> DepthModel:
         """``base`` (its focal, range and offset) with this fit's f·b, doff and distortion."""
@@ -343,8 +340,10 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
                 continue
             # the decay kept at the full fit's: the bootstrap is for dc, and 25 searches a draw
             # would make it the calibration's slowest part
-            draws.append(_fit(sample, distortion_degree, alpha1=a1 if distortion_degree >= 0 else None)[0])
+            draws.append(_fit(sample, distortion_degree, alpha1=a1)[0])
         if len(draws) >= 10:
             dc_sigma = np.std(np.array(draws), axis=0, ddof=1)
-    return DepthCalibration(dc, dc_sigma, distortion_degree, beta, a1, sig, tuple(o.name for o in obs), n,
-                            obs[0].image_size, bootstrap)
+    distortion = (None if distortion_degree < 1 else
+                  DisparityDistortion(distortion_degree, tuple(beta), a1, obs[0].image_size))
+    return DepthCalibration(dc, dc_sigma, distortion, sig, tuple(o.name for o in obs), n, obs[0].image_size,
+                            bootstrap)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from calib.camera import CameraModel
-from calib.errors import ModelError
+from calib.errors import ImageInputError, ModelError
 from calib.transforms import check_T, invert_T, make_T
 
 RAW_INVALID = 2047
@@ -65,7 +65,7 @@ class DisparityDistortion:
 
     def __post_init__(self):
         beta = tuple(float(b) for b in np.asarray(self.beta, dtype=np.float64).ravel())
-        n = (self.degree + 1) * (self.degree + 2) // 2 - 1
+        n = self.coefficient_count(self.degree)
         if self.degree < 1 or len(beta) != n:
             raise ModelError(f"disparity distortion of degree {self.degree} needs {n} coefficients, found {len(beta)}"
                              if self.degree >= 1 else f"disparity distortion degree must be ≥ 1, found {self.degree}")
@@ -73,6 +73,11 @@ class DisparityDistortion:
             raise ModelError(f"disparity distortion: coefficients must be finite, found {beta}, α1 {self.alpha1}")
         object.__setattr__(self, "beta", beta)
         object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
+
+    @staticmethod
+    def coefficient_count(degree: int) -> int:
+        """Coefficients of a β of this degree: the monomials with 0 < i + j ≤ degree."""
+        return (degree + 1) * (degree + 2) // 2 - 1
 
     def beta_at(self, uv: np.ndarray) -> np.ndarray:
         """β (kdu at d = 600) at pixels (N, 2)."""
@@ -93,7 +98,6 @@ class DisparityDistortion:
         d = np.asarray(raw, dtype=np.float64)
         w, h = self.image_size
         if d.shape != (h, w):
-            from calib.errors import ImageInputError
             raise ImageInputError(f"the depth model's disparity distortion is for {w} × {h} depth images "
                                   f"(IR-aligned), found an array of shape {d.shape}")
         with np.errstate(over="ignore", invalid="ignore"):
@@ -148,6 +152,19 @@ class DepthModel:
     def fb(self) -> float:
         """focal × baseline (px·m): disparity d = fb / z."""
         return self.focal_px * self.baseline_m
+
+    @property
+    def dc(self) -> tuple[float, float]:
+        """The model as (dc0, dc1) of 1/z = dc0 + dc1·raw (Herrera's and libfreenect's form):
+        dc0 = doff / (8·f·b), dc1 = −1 / (8·f·b)."""
+        return (self.doff / (8.0 * self.fb), -1.0 / (8.0 * self.fb))
+
+    @classmethod
+    def from_dc(cls, dc0: float, dc1: float, focal_px: float, **kwargs) -> "DepthModel":
+        """The model of 1/z = dc0 + dc1·raw for a camera of focal ``focal_px``: f·b = −1 / (8·dc1),
+        doff = −dc0 / dc1; ``kwargs``: the other parameters."""
+        fb = -1.0 / (8.0 * float(dc1))
+        return cls(focal_px=focal_px, baseline_m=fb / focal_px, doff=-float(dc0) / float(dc1), **kwargs)
 
     def disparity_from_z(self, z_m):
         """Disparity (px) of a point at depth ``z_m`` (metres, along the optical axis)."""

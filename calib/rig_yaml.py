@@ -225,7 +225,7 @@ def distortion_from_dict(d, source: str, key: str) -> DisparityDistortion:
     d = yc.mapping(d, source, key, "disparity distortion: degree, beta_kdu, alpha1_per_kdu, image_size")
     yc.check_keys(d, source, key, ("degree", "beta_kdu", "alpha1_per_kdu"), ("image_size",))
     degree = yc.integer(d["degree"], source, yc.join(key, "degree"))
-    n = (degree + 1) * (degree + 2) // 2 - 1
+    n = DisparityDistortion.coefficient_count(degree)
     beta = yc.numbers(d["beta_kdu"], max(n, 0), source, yc.join(key, "beta_kdu"))
     alpha1 = yc.number(d["alpha1_per_kdu"], source, yc.join(key, "alpha1_per_kdu"))
     size = tuple(int(v) for v in yc.numbers(d.get("image_size", [640, 480]), 2, source, yc.join(key, "image_size")))

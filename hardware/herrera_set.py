@@ -142,10 +142,8 @@ class HerreraCalibration:
         """The published ``dc`` as a :class:`calib.kinect.DepthModel` (without the disparity
         distortion): f = dK's fx, f·b = −1 / (8·dc1), doff = −dc0 / dc1. Its ``offset_px`` is
         (0, 0): ``dK`` is the disparity image's own camera."""
-        dc0, dc1 = (float(v) for v in self.dc)
-        fb = -1.0 / (8.0 * dc1)
-        return DepthModel(focal_px=self.depth_camera.fx, baseline_m=fb / self.depth_camera.fx, doff=-dc0 / dc1,
-                          min_range_m=min_range_m, max_range_m=max_range_m, offset_px=(0.0, 0.0))
+        return DepthModel.from_dc(self.dc[0], self.dc[1], self.depth_camera.fx, min_range_m=min_range_m,
+                                  max_range_m=max_range_m, offset_px=(0.0, 0.0))
 
 
 @dataclass(frozen=True, eq=False)

@@ -38,7 +38,7 @@ import math
 import os
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -649,7 +649,7 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
     """
     from calib.depth_calibration import calibrate_depth, observation_from_view
     from calib.internal import board_poses
-    from kinectnet.fidelity import INTERIOR_SCALE, pattern_rect
+    from kinectnet.fidelity import interior_rect, pattern_rect
     frames = depth_frames_of(capture, pairs)
     if not frames:
         return None, {}
@@ -657,9 +657,7 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
     obj = board_object_points(board.pattern_size, board.square_size_m)
     poses = board_poses(cal.ir_views, k.ir, obj, {})   # every pose by PnP with the final IR camera
     squares = (board.pattern_size[0] + 1, board.pattern_size[1] + 1)
-    x0, x1, y0, y1 = pattern_rect(squares, board.square_size_m)
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    hx, hy = (x1 - x0) / 2 * INTERIOR_SCALE, (y1 - y0) / 2 * INTERIOR_SCALE
+    region = interior_rect(pattern_rect(squares, board.square_size_m))
     obs, skipped = [], {}
     for name, f in frames.items():
         if name not in poses:
@@ -667,8 +665,8 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
             continue
         raw = k.undo_depth_offset(capture.load(f, "depth_raw"))
         try:
-            obs.append(observation_from_view(f"sensor {pairs.sensor} frame {f.id}", raw, k.ir, poses[name],
-                                             (cx - hx, cx + hx, cy - hy, cy + hy), step_px=4))
+            obs.append(observation_from_view(f"sensor {pairs.sensor} frame {f.id}", raw, k.ir, poses[name], region,
+                                             step_px=4))
         except ImageInputError as e:
             if "pixels with depth" not in str(e):
                 raise
@@ -774,8 +772,7 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         if progress is not None and "calibration" in depth_skipped:
             progress(f"{p.sensor}: {depth_skipped['calibration']}")
         if depth is not None:
-            from dataclasses import replace as _replace
-            cal = _replace(cal, kinect=_replace(cal.kinect, depth=depth.depth_model(cal.kinect.depth)))
+            cal = replace(cal, kinect=replace(cal.kinect, depth=depth.depth_model(cal.kinect.depth)))
         done.append(SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,
                                       time.perf_counter() - ts, depth, depth_skipped))
     run = InternalRun(capture.path, out, mode, int(seed), board, rig, capture.source, done, skipped,
@@ -919,7 +916,7 @@ def _depth_dict(sc: SensorCalibration) -> dict | None:
            "pixels": int(d.pixels), "truth": None, "error_percent": None}
     if sc.truth is not None:
         t = sc.truth.depth
-        tdc = [t.doff / (8 * t.fb), -1 / (8 * t.fb)]
+        tdc = list(t.dc)
         out["truth"] = {"dc": tdc, "fb_px_m": float(t.fb), "doff_kdu": float(t.doff)}
         out["error_percent"] = [100 * (float(a) / b - 1) for a, b in zip(d.dc, tdc)]
     return out

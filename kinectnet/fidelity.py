@@ -61,7 +61,7 @@ from calib.transforms import invert_T, make_T, R_from_rotvec
 
 __all__ = ["BANDS_M", "INTERIOR_SCALE", "BoardDepthView", "ViewFigures", "BandFigures", "view_figures",
            "band_table", "format_table", "views_from_herrera_set", "views_from_capture_folder", "pattern_rect",
-           "sheet_rect"]
+           "sheet_rect", "interior_rect"]
 
 BANDS_M: tuple[tuple[float, float], ...] = ((0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 2.5), (2.5, 3.5))
 INTERIOR_SCALE = 0.7
@@ -79,6 +79,15 @@ def pattern_rect(squares: Sequence[int], square_size_m: float) -> tuple[float, f
     nx, ny = int(squares[0]), int(squares[1])
     s = float(square_size_m)
     return (-s, (nx - 1) * s, -s, (ny - 1) * s)
+
+
+def interior_rect(pattern: tuple[float, float, float, float],
+                  scale: float = INTERIOR_SCALE) -> tuple[float, float, float, float]:
+    """The pattern's rectangle shrunk about its centre to ``scale`` of its side lengths: the
+    board interior of figure (a), clear of the sheet's edge (board frame, metres)."""
+    x0, x1, y0, y1 = pattern
+    cx, cy, hx, hy = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) / 2 * scale, (y1 - y0) / 2 * scale
+    return (cx - hx, cx + hx, cy - hy, cy + hy)
 
 
 def sheet_rect(pattern: tuple[float, float, float, float], sheet_m) -> tuple[float, float, float, float] | None:
@@ -235,11 +244,9 @@ def view_figures(view: BoardDepthView, interior_scale: float = INTERIOR_SCALE,
         raise ModelError(f"edge_band_px must be ≥ 1, found {edge_band_px}")
     z_board, xb, yb, rays = _board_coordinates(view)
     z = view.z
-    x0, x1, y0, y1 = view.pattern_rect_m
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    hx, hy = (x1 - x0) / 2 * interior_scale, (y1 - y0) / 2 * interior_scale
+    x0, x1, y0, y1 = interior_rect(view.pattern_rect_m, interior_scale)
     with np.errstate(invalid="ignore"):
-        interior = (np.abs(xb - cx) <= hx) & (np.abs(yb - cy) <= hy)
+        interior = (xb >= x0) & (xb <= x1) & (yb >= y0) & (yb <= y1)
     n_int = int(interior.sum())
     has = interior & np.isfinite(z)
     share = float(has.sum() / n_int) if n_int else math.nan

@@ -171,8 +171,8 @@ class PS1080Matcher:
         k = s.window_px
         if s.local_gain_radius_px > 0:
             reference = _local_gain(reference, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
-        self.ref, ref_mu, ref_sd = _moments(reference, k, s.noise_floor)
-        self.ref_u8 = _to_u8(self.ref, ref_mu, ref_sd) if s.local_gain_radius_px == 0 else _gain_u8(self.ref)
+        self.ref = np.asarray(reference).astype(np.float32)
+        self.ref_u8 = self._bm_u8(self.ref)
         self._ref_padded = np.pad(self.ref, k // 2)
         self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
         self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))
@@ -209,6 +209,15 @@ class PS1080Matcher:
         else:
             self._rect_maps = self._back = None
         self._inside = cv2.erode(border, np.ones((k, k), np.uint8)).astype(bool)
+
+    def _bm_u8(self, img: np.ndarray) -> np.ndarray:
+        """The block matcher's 8-bit input of a (float32) image: normalised per window, or, after
+        the local gain (already a normalisation), as it is."""
+        s = self.settings
+        if s.local_gain_radius_px > 0:
+            return _gain_u8(img)
+        _, mu, sd = _moments(img, s.window_px, s.noise_floor)
+        return _to_u8(img, mu, sd)
 
     def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift and its score (both (H, W) float32) from the integer search.
@@ -281,18 +290,15 @@ class PS1080Matcher:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
         ZNCC (H, W) of the match (−1: none), both in the IR image's own pixel grid."""
         s = self.settings
-        k = s.window_px
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         signal = img
         if s.local_gain_radius_px > 0:
             img = _local_gain(img, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
-        _, mu, sd = _moments(img, k, s.noise_floor)
         # the block matcher needs only as much reference as its search reaches past the image
         pl, pr = self._bm_pad
-        u8 = _to_u8(img, mu, sd) if s.local_gain_radius_px == 0 else _gain_u8(img)
-        u8 = cv2.copyMakeBorder(u8, 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
+        u8 = cv2.copyMakeBorder(self._bm_u8(img), 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
         disp = self.bm.compute(u8, self._ref_u8_bm)[:, pl:pl + img.shape[1]]
         searched = disp >= self.min_shift * 16
         k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
