@@ -25,8 +25,9 @@ DISTANCE_M = 1.75
 HAZE = 0.2
 # Share of the inner toner squares' pixels (edges included) with depth within 0.5 px of the truth.
 # Measured over seeds 1, 2, 3: 0.966–0.978 with the gain (radius 2); 0.489–0.500 without it (the
-# guard, broken on purpose: local_gain_radius_px=0 fails this bound).
-MIN_TONER_SHARE = 0.94
+# guard, broken on purpose: local_gain_radius_px=0 fails this bound). The bound sits 4× the seeds'
+# spread below the lowest (another CPU's float results move the matching a little).
+MIN_TONER_SHARE = 0.92
 
 
 def _toner_share(local_gain_radius_px: int, seed: int, k1) -> float:
