@@ -7,10 +7,11 @@ For every view of the real subset (``bench/fetch_real_kinect.py``; DIR defaults 
 corners; the same board (9 × 7 squares of 40 mm, on an A3 sheet) is rendered at that pose in
 front of the paper rig's first sensor, a wall 1 m behind it (at least 3.5 m away), ``--seeds``
 renders per view. :func:`kinectnet.fidelity.view_figures` computes the figures of both, and the
-table prints them per distance band: real, the simulator with its default settings, and the
-candidate correction of issue 16 item 3 (``CANDIDATE``: a local gain ahead of the matching, a
-brighter projector), which is not the default until the suite's figures are re-derived with it. A last line gives the plane-fit σ of a flat matte wall 2.67 m away (the distance
-real units are quoted at), over the noise model.
+table prints them per distance band: real, the simulator as it was before issue 16
+(``BEFORE_ISSUE_16``: a 350-count projector with the camera's old gain and noise, no glow
+outside network captures, no local gain, speckle shape 20, toner at 0.05) and the simulator
+now (its defaults). A last line gives the plane-fit σ of a flat matte wall 2.67 m away (the
+distance real units are quoted at), over the noise model.
 
 Each render column is computed in this process, so the two simulator columns are compared on
 the same machine.
@@ -18,6 +19,7 @@ the same machine.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -33,33 +35,35 @@ from kinectnet.fidelity import (BoardDepthView, band_table, format_table, patter
                                 sheet_rect, view_figures, views_from_herrera_set)
 from kinectnet.scenarios import _wall_facing  # noqa: E402
 from scenes.geometry import floor  # noqa: E402
-from scenes.materials import MATTE_WHITE  # noqa: E402
+from scenes.materials import MATTE_WHITE, TONER  # noqa: E402
 from scenes.rigs import get_rig  # noqa: E402
 from scenes.scene import Scene  # noqa: E402
 from scenes.targets import Checkerboard  # noqa: E402
 from sim.matching import MatcherSettings  # noqa: E402
+from sim.noise import DetectorNoise  # noqa: E402
 from sim.renderer import KinectRenderer, RenderSettings  # noqa: E402
 
 BOARD = Checkerboard(squares=(9, 7), square_size_m=0.04)
 WALL_M = 2.67
-# Issue 16's candidate correction (not yet the default: the suite's figures are re-derived first).
-# The matcher's surface-aware local gain (sim.matching.MatcherSettings.local_gain_radius_px), a
-# projector 4.3 × as bright (1500 counts, the sensitivity at which 5 %-reflectance toner keeps its
-# depth to ≈ 3 m, as Herrera's farthest view does), and for every scene the 0.2 glow under the
-# dots that the paper's method needs to see the board in the projector-on IR image.
-CANDIDATE = RenderSettings(projector_power=1500.0, pattern_haze=0.2, matcher=MatcherSettings(local_gain_radius_px=2))
+#: The simulated sensor before issue 16 (its defaults then), kept to show what moved.
+BEFORE_ISSUE_16 = RenderSettings(
+    projector_power=350.0, pattern_haze=0.0,
+    ir_noise=DetectorNoise(speckle_shape=20.0, shot_gain=0.6, read_sigma=1.5),
+    matcher=MatcherSettings(local_gain_radius_px=0, min_signal=2.0, noise_floor=2.0, local_gain_floor=2.0))
+BOARD_BEFORE_ISSUE_16 = dataclasses.replace(BOARD, ink=dataclasses.replace(TONER, nir_albedo=0.05))
 
 
-def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views, seeds: int, tag: str):
+def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views, seeds: int, tag: str,
+                   board: Checkerboard = BOARD):
     """Board depth views rendered at the real views' board poses (``seeds`` per pose)."""
     k = renderer.kinect
-    prect = pattern_rect(BOARD.squares, BOARD.square_size_m)
-    srect = sheet_rect(prect, BOARD.sheet_m)
+    prect = pattern_rect(board.squares, board.square_size_m)
+    srect = sheet_rect(prect, board.sheet_m)
     out = []
     for v in real_views:
         T_ir_board = v.T_cam_board
         d = v.distance_m
-        scene = Scene((BOARD.scene_object(T_world_ir @ T_ir_board), floor(),
+        scene = Scene((board.scene_object(T_world_ir @ T_ir_board), floor(),
                        _wall_facing(T_world_ir, max(3.5, d + 1.0))), ())
         for s in range(seeds):
             f = renderer.render(scene, T_world_ir, ("depth",), seed=1000 * s + 7)
@@ -98,7 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--real", type=Path, default=os.environ.get("KINECTNET_REAL_KINECT_DIR"),
                     help="the real subset (default: $KINECTNET_REAL_KINECT_DIR)")
     ap.add_argument("--seeds", type=int, default=3, help="renders per real view and column (default: 3)")
-    ap.add_argument("--no-candidate", action="store_true", help="leave out the candidate correction's column")
+    ap.add_argument("--no-before", action="store_true", help="leave out the column of the sensor before issue 16")
     ap.add_argument("--per-view", action="store_true", help="also print each view's figures")
     args = ap.parse_args(argv)
     if args.real is None:
@@ -110,12 +114,13 @@ def main(argv=None) -> int:
     T_world_ir = rig.T_world_sensor("K1")
     columns = {"real": band_table([view_figures(v) for v in real])}
     per_view = {"real": [view_figures(v) for v in real]}
-    runs = [("sim now", RenderSettings())] + ([] if args.no_candidate else [("sim candidate", CANDIDATE)])
+    runs = ([] if args.no_before else [("sim before", BEFORE_ISSUE_16, BOARD_BEFORE_ISSUE_16)]) + \
+        [("sim now", RenderSettings(), BOARD)]
     walls = {}
-    for name, settings in runs:
+    for name, settings, board in runs:
         t0 = time.perf_counter()
         r = KinectRenderer(rig.kinect("K1"), settings, "K1")
-        figs = [view_figures(v) for v in rendered_views(r, T_world_ir, real, args.seeds, name)]
+        figs = [view_figures(v) for v in rendered_views(r, T_world_ir, real, args.seeds, name, board)]
         columns[name] = band_table(figs)
         per_view[name] = figs
         walls[name] = wall_sigma_ratio(r, T_world_ir, args.seeds)

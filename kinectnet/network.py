@@ -42,13 +42,6 @@ NETWORK_STREAMS = ("ir_projector", "depth", "rgb")
 PLACEMENT_TILT_DEG = 35.0
 
 
-def _network_settings():
-    from sim.renderer import RenderSettings
-    # The projector's diffuse glow under the dots (sim.pattern.make_dot_pattern's haze): what
-    # keeps the board's squares visible after the paper's median filter (its Fig. 3b).
-    return RenderSettings(pattern_haze=0.2)
-
-
 _OVERLAPS: dict[bytes, list] = {}
 
 
@@ -107,8 +100,8 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
     KinectnetError
         A pair where too few placements could be kept (names the pair).
     """
-    from sim.renderer import KinectRenderer
-    settings = settings or _network_settings()
+    from sim.renderer import KinectRenderer, RenderSettings
+    settings = settings or RenderSettings()
     pairs = list(pairs) if pairs is not None else overlap_pairs(rig, board)
     renderers = {s: KinectRenderer(rig.kinect(s), settings, name=s) for s in rig.names}
     rng = np.random.default_rng(seed)

@@ -50,9 +50,11 @@ class Material:
 
 
 # A3 laser-printer paper and carbon toner: toner absorbs at 830 nm as in the visible, so the
-# board is as clear in the lamp-lit IR image as in colour (paper §3.1.1, Fig. 1c–d).
+# board is as clear in the lamp-lit IR image as in colour (paper §3.1.1, Fig. 1c–d). 0.10: an
+# optical density of 0.9 against the paper (office prints measure 1.0–1.5 in the visible; carbon
+# black absorbs a little less at 830 nm, and a solid toner area is not a perfect film).
 PAPER = Material("paper", nir_albedo=0.80, rgb_albedo=(0.82, 0.82, 0.80))
-TONER = Material("toner", nir_albedo=0.05, rgb_albedo=(0.04, 0.04, 0.04))
+TONER = Material("toner", nir_albedo=0.10, rgb_albedo=(0.04, 0.04, 0.04))
 MATTE_WHITE = Material("matte_white", nir_albedo=0.75, rgb_albedo=(0.75, 0.75, 0.75))
 FOAM_BOARD = Material("foam_board", nir_albedo=0.85, rgb_albedo=(0.85, 0.85, 0.83))
 CONCRETE = Material("concrete", nir_albedo=0.35, rgb_albedo=(0.30, 0.29, 0.27))
@@ -65,13 +67,11 @@ GREY_CARD = Material("grey_card", nir_albedo=0.45, rgb_albedo=(0.18, 0.18, 0.18)
 CAR_PAINT = Material("car_paint", nir_albedo=0.55, rgb_albedo=(0.10, 0.18, 0.45), specular=0.30, shininess=80.0)
 VAN_PAINT = Material("van_paint", nir_albedo=0.78, rgb_albedo=(0.80, 0.80, 0.78), specular=0.25, shininess=60.0)
 # Carbon-black filled tyre rubber absorbs in the visible and the near-IR alike (≈ 5–8 % for new
-# rubber; a used sidewall's dust and bloom add a few per cent). The paper's Kinects reconstruct
-# the tyres at 2.2–2.6 m (§4.4), but this simulator's detection limit was set on calibration
-# boards (RenderSettings.projector_power, MatcherSettings.min_signal), and at 0.06 only ≈ 1 % of
-# tyre pixels get depth there. The near-IR albedo is therefore calibrated to the paper's
-# observation: 0.20 gives ≈ 73 % of tyre pixels depth at the paper's layout (3.3× the signal of
-# 0.06), tests/test_scenes_vehicles.py. Visible: black.
-RUBBER = Material("rubber", nir_albedo=0.20, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
+# rubber; a used sidewall's dust and bloom add a few per cent): 0.07. The paper's Kinects
+# reconstruct the tyres at 2.2–2.6 m (§4.4); so does the simulated one, whose sensitivity was
+# set on real data (issue 16: toner keeps its depth at 3 m, docs/fidelity.md): ≈ 83 % of tyre
+# pixels with depth at the paper's layout (tests/test_scenes_vehicles.py). Visible: black.
+RUBBER = Material("rubber", nir_albedo=0.07, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
 # Clear soda-lime glass passes ≈ 90 % of 830 nm light; the rest is ≈ 4 % Fresnel reflection per
 # face, which is a mirror's (specular, deflected: the lobe below is for the colour camera's
 # highlights; sim.kernels gives the IR a mirror, whose glint of the projector is a point), and
@@ -84,18 +84,20 @@ GLASS = Material("glass", nir_albedo=0.005, rgb_albedo=(0.05, 0.06, 0.07), specu
 # mainly in the visible). Through it and back the IR keeps 0.55² ≈ 30 % of what a dark cabin
 # returns, so the pane's own diffuse scatter dominates and the IR ray stops at the pane
 # (transmission < sim.raycast.IR_PASS_TRANSMISSION). That scatter (the dyed interlayer's haze,
-# dust) is a few per cent: at the rig's 2–3 m it is at the sensor's detection limit, so the pane
-# is partly captured, as the van's rear window in paper §4.4. Calibrated like RUBBER to the
-# paper's observation against this simulator's detection limit: 0.14 (≈ 16 % of the pane from
-# K4, tests/test_scenes_vehicles.py; 0.05 gives ≈ 0.1 %).
-TINTED_GLASS = Material("tinted_glass", nir_albedo=0.14, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
+# dust) is a few per cent, 0.03: at the rig's 2–3 m near the sensor's detection limit, so the
+# pane is partly captured (≈ 31 % from K4, tests/test_scenes_vehicles.py), as the van's rear
+# window in paper §4.4.
+TINTED_GLASS = Material("tinted_glass", nir_albedo=0.03, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
                         shininess=400.0, nir_transmission=0.55)
 # What the IR meets behind a clear window: the cabin. Its trim (carbon-black plastics, dark
 # fabrics) reflects ≈ 3–5 % at 830 nm, 0.5–1.5 m behind the pane, and much of the light that
 # enters leaves by the far windows. scenes.vehicles puts it as a panel just inside each pane
-# (the body is a closed solid, so the cabin cannot be carved out of it): at the pane's
-# distance it returns ≈ 1 %, too little for depth.
-CABIN = Material("cabin", nir_albedo=0.01, rgb_albedo=(0.02, 0.02, 0.02))
+# (the body is a closed solid, so the cabin cannot be carved out of it), so its albedo stands for
+# what comes back at the pane's distance: 4 % × (2.5 / 3.5)² for the extra metre × 0.6² through a
+# laminated green windshield and back (its iron absorbs broadly around 1 µm; clear side glass
+# passes more) × about a half for the light that leaves by the far windows ≈ 0.5 % — too little
+# for depth.
+CABIN = Material("cabin", nir_albedo=0.005, rgb_albedo=(0.02, 0.02, 0.02))
 # Lamp lenses: clear polycarbonate passes ≈ 90 % of 830 nm light; red rear-lamp lenses too (red
 # colourants are transparent beyond ≈ 650 nm). Their colour stands for lens and reflector
 # together, as the colour camera sees them.

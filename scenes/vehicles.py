@@ -19,7 +19,7 @@ A real window lets the projector's light into a dark cabin, and a lamp lens onto
 reflector that sends it along the lamp's axis; neither comes back. The body here is a closed
 solid (its height, length and wheelbase are exact and tested), so the cabin cannot be carved out
 of it; instead a thin panel just inside each pane, half-way between pane and paint and a seal's
-width larger than the pane, stands for the cabin (``<name>_cabin``, CABIN: ≈ 1 % back) and one
+width larger than the pane, stands for the cabin (``<name>_cabin``, CABIN: ≈ 0.5 % back) and one
 inside each lens for the reflector (``<name>_lamp_reflectors``). In colour the panes hide them but
 for the rim, which reads as the black seal around a window and the bezel around a lamp.
 """

@@ -75,22 +75,25 @@ class MatcherSettings:
         envelope, a Kuwahara or median mean, a morphological opening, binarising and a dot-peak
         map are all worse). A real Kinect's depth shows no trace of the squares
         (``docs/fidelity.md``). The floor keeps pure noise from being raised to the pattern's
-        contrast. 0 disables (the default until issue 16's correction lands with its re-measured
-        figures; 2 is the candidate).
+        contrast. 0 disables.
+
+    The thresholds in image units (``noise_floor``, ``min_signal``, ``local_gain_floor``) are set
+    against the IR camera's noise (``sim.noise.IR_NOISE``: read σ 0.45 counts): each is about
+    1.3 × the read noise, so they scale with the camera's gain, not with the scene.
     """
 
     window_px: int = 9
     search_px: int = 80
     min_zncc: float = 0.3
-    noise_floor: float = 2.0
+    noise_floor: float = 0.6
     rectify: bool = True
     speckle_window_px: int = 60
     shiftable_px: int = 1
-    min_signal: float = 2.0
+    min_signal: float = 0.6
     signal_window_px: int = 5
     speckle_range_px: float = 1.0
-    local_gain_radius_px: int = 0
-    local_gain_floor: float = 2.0
+    local_gain_radius_px: int = 2
+    local_gain_floor: float = 0.6
     local_gain_tolerance: float = 0.5
 
     @property
@@ -122,7 +125,8 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     median well under 1.6 : 1). A cross (joint) filter with a box kernel: a plain box mean mixes
     the two sides of a printed edge into ridges the correlation locks onto.
     """
-    f = np.ascontiguousarray(img, dtype=np.float32)
+    # the rectifying remap's cubic kernel undershoots beside bright dots: no light is negative
+    f = np.maximum(np.ascontiguousarray(img, dtype=np.float32), np.float32(0.0))
     guide = np.log(cv2.medianBlur(f, 5) + np.float32(floor))
     h, w = f.shape
     r = int(radius)
@@ -130,12 +134,16 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
     num = np.zeros_like(f)
     den = np.zeros_like(f)
-    tol = np.float32(tolerance)
+    one = np.ones_like(f)
+    diff = np.empty_like(f)
+    tol = float(tolerance)
+    # masked in-place adds: this runs on every projector-on frame (≈ 1.7 × numpy's where-sums)
     for dy in range(2 * r + 1):
         for dx in range(2 * r + 1):
-            same = np.abs(pg[dy:dy + h, dx:dx + w] - guide) < tol
-            num += np.where(same, pf[dy:dy + h, dx:dx + w], np.float32(0.0))
-            den += same
+            cv2.absdiff(pg[dy:dy + h, dx:dx + w], guide, dst=diff)
+            same = (diff < tol).view(np.uint8)
+            cv2.add(num, pf[dy:dy + h, dx:dx + w], dst=num, mask=same)
+            cv2.add(den, one, dst=den, mask=same)
     return f * (np.float32(100.0) / (num / den + np.float32(floor)))
 
 

@@ -1,10 +1,17 @@
 """Detector noise of the IR and colour cameras.
 
 Laser light speckles: the projector's part of the IR image is multiplied by a unit-mean Gamma
-variate per pixel (Landau et al. 2016 fit I·Gamma(4.54, 0.196) to the Kinect; our shape is
-chosen so the depth noise that results from matching matches Khoshelham's σ_z ≈ 1.425e-3·z²).
-Lamp and room light do not speckle. Then photon (shot) noise with variance ``shot_gain``·value
-and read noise of std ``read_sigma`` (image units), as on any CMOS sensor.
+variate per pixel (Landau et al. 2016 fit I·Gamma(4.54, 0.196) to a Kinect's IR intensities,
+which mixes the dots' own spread with the speckle; our shape is chosen so the depth noise that
+results from matching, with the projector's glow under the dots, matches the plane-fit σ of a
+real unit on a flat wall: shape 60 gives 1.20 × Khoshelham's σ_z ≈ 1.425e-3·z² at 2.67 m, the
+real unit 1.02 ×, docs/fidelity.md). Lamp and room light do not speckle. Then photon (shot)
+noise with variance ``shot_gain``·value and read noise of std ``read_sigma`` (image units), as
+on any CMOS sensor. The IR camera's gain sets both together with ``RenderSettings.projector_power``
+(counts per unit of light): a lower gain gives fewer counts and proportionally less noise, so
+a surface's signal-to-noise ratio, and with it what gets depth, is the camera's, while the
+10-bit stream keeps its headroom (issue 16: 450 counts with read σ 0.45 and shot gain 0.18 see
+what 1500 counts with 1.5 and 0.6 see, without saturating at 0.6 m).
 """
 from __future__ import annotations
 
@@ -53,5 +60,5 @@ class DetectorNoise:
         return v + sigma * rng.standard_normal(v.shape, dtype=np.float32)
 
 
-IR_NOISE = DetectorNoise(speckle_shape=20.0, shot_gain=0.6, read_sigma=1.5)
+IR_NOISE = DetectorNoise(speckle_shape=60.0, shot_gain=0.18, read_sigma=0.45)
 RGB_NOISE = DetectorNoise(speckle_shape=0.0, shot_gain=0.08, read_sigma=0.6)

@@ -44,7 +44,11 @@ class RenderSettings:
     blur_sigma_px : float
         Gaussian optics blur of both cameras (px).
     projector_power : float
-        10-bit counts a white surface facing the projector at 1 m returns on a unit dot.
+        10-bit counts a white surface facing the projector at 1 m returns on a unit dot. 450
+        with the camera's gain and noise (``sim.noise.IR_NOISE``) set together on real data
+        (issue 16, ``docs/fidelity.md``): a real unit keeps the depth of a toner square (10 %)
+        at 3 m, and its 10-bit stream does not saturate on white paper at 0.6 m (here ≈ 1 % of
+        the pixels at the dots' peaks).
     lamp_exposure : float
         Lamp-lit IR: the 99.5th percentile of the image is exposed to this many counts (the
         operator sets lamps and gain so the board is bright but not clipped).
@@ -57,24 +61,24 @@ class RenderSettings:
         Seed of the projector's dot pattern (a Kinect's pattern is fixed; all units share one).
     pattern_haze : float
         Diffuse projector light between the dots, relative to a dot's peak
-        (:func:`sim.pattern.make_dot_pattern`). 0 by default: at 0.1 depth edges move by about a
-        pixel. External calibration renders with it (``kinectnet.network``): it is what keeps the
-        board's squares visible under the dots after the paper's 3×3 median filter, as in the
-        paper's Fig. 3.
+        (:func:`sim.pattern.make_dot_pattern`): 0.2 for every scene — one projector, one glow.
+        It is what keeps a board's squares visible under the dots after the paper's 3 × 3
+        median filter at 2–3 m, as in the paper's Fig. 3 (at 0 the paper's method finds the
+        board at 0.7–1.3 m only).
     """
 
     projector_samples: int = 1
     lamp_samples: int = 4
     rgb_samples: int = 4
     blur_sigma_px: float = 0.45
-    projector_power: float = 350.0
+    projector_power: float = 450.0
     lamp_exposure: float = 800.0
     rgb_exposure: float = 0.85
     ir_noise: DetectorNoise = IR_NOISE
     rgb_noise: DetectorNoise = RGB_NOISE
     matcher: MatcherSettings = field(default_factory=MatcherSettings)
     pattern_seed: int = 0
-    pattern_haze: float = 0.0
+    pattern_haze: float = 0.2
 
 
 @dataclass

@@ -93,7 +93,8 @@ def rendered_unit():
         o = observation_from_view(f"K1/{i}", unit.undo_depth_offset(f.raw_depth), unit.ir, T_ir_b,
                                   (cx - hx, cx + hx, cy - hy, cy + hy))
         obs.append(o)
-        noise.append(o.raw - true.raw_from_z(o.z_board).astype(np.float64))   # against the true model
+        # against the true model, unquantised: the floor holds the 11-bit step as the fit's residual does
+        noise.append(o.raw - (true.doff - 8.0 * true.disparity_from_z(o.z_board)))
     res = np.concatenate(noise)
     floor = 1.4826 * np.median(np.abs(res - np.median(res)))
     tdc = np.array([true.doff / (8 * true.fb), -1 / (8 * true.fb)])

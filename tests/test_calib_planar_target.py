@@ -7,13 +7,17 @@ a degree; the turn lets the edge fits resolve sub-pixel positions), a room wall 
 Tolerances, where a reader sees them:
 - EXACT_DEPTH_TOL_MM: with a perfect depth silhouette (the true surface through the chip's own
   raw quantisation) and the calibrated (true) model, width and height within 1 mm;
-- EDGE_TOL_PX: from the simulated PS1080's raw depth, about a pixel per edge (2.4 px at 60 cm
-  ≈ 2.4–2.5 mm): the chip's correlation window lends depth to pixels just outside the target
-  and loses some just inside, a bias no depth-only measurement can undo. Over 11 seeds × 5
-  sensors (bench/seed_spread.py) the worst width or height error is 1.90 px (K3; the test's own
-  seed 1.80 px); the bound was 2 px;
-- ROLL_TOL_DEG: the target's turn about the optical axis from the depth edges: worst 0.25° over
-  11 seeds × 5 sensors (the test's own seed 0.11°); the bound was 0.3°;
+- EDGE_TOL_PX: from the simulated PS1080's raw depth, under two pixels per edge (5 px at 60 cm
+  ≈ 5 mm): the chip's correlation window lends depth to pixels just outside the target and
+  loses some just inside, a bias no depth-only measurement can undo. With issue 16's sensor (the
+  projector's glow under the dots, the surface-aware gain) the target comes out narrower: over
+  7 seeds × 5 sensors (bench/seed_spread.py) the width −1.7 … −3.9 mm (K0 the worst: the edges
+  along the matching direction, where the glow's brightness step at the target's outline meets
+  the projector's shadow on one side), the height within 1.2 mm; before it the worst was 1.90 px.
+  Real Kinects: the paper (§4.2, Fig. 6) finds the calibrated size "approximately the same" as
+  the target; Herrera's set has no outline to measure the edge on (docs/fidelity.md);
+- ROLL_TOL_DEG: the target's turn about the optical axis from the depth edges: worst 0.31° over
+  7 seeds × 5 sensors (0.25° before issue 16's sensor);
 - DIFF_TOL_MM: the change from calibrated to OpenNI-default intrinsics is what the two lens
   models predict for the target's edges, within 0.3 mm.
 """
@@ -34,8 +38,8 @@ from tests import seeds
 DISTANCE_M = 0.60
 ROLL_DEG = 2.0
 EXACT_DEPTH_TOL_MM = 1.0
-EDGE_TOL_PX = 2.4
-ROLL_TOL_DEG = 0.32
+EDGE_TOL_PX = 5.0
+ROLL_TOL_DEG = 0.4
 DIFF_TOL_MM = 0.3
 TARGET = PlanarTarget()
 

@@ -170,9 +170,10 @@ def test_points_hidden_from_the_rgb_camera_get_no_colour(renderer_k1, k1):
     hidden = wall_pts & hidden_from_rgb(P_true)
     visible = wall_pts & ~hidden
     assert hidden.sum() > 500, f"only {hidden.sum()} hidden wall points with depth: scene broken"
-    # 11 seeds (bench/seed_spread.py): 98.78–99.73 % of ≈ 2200 hidden points, the test's own
-    # 99.60 %; the bound was 99 %, which seed offset 1 missed
-    assert (~on.has_colour[hidden]).mean() >= 0.98, \
+    # 7 seeds (bench/seed_spread.py): 97.2–98.6 % of ≈ 2650 hidden points (issue 16's sensor:
+    # the post's depth edge is a pixel narrower, so a few more of the wall points beside it fall
+    # outside the post's z-buffer footprint; 98.8–99.7 % of ≈ 2200 before)
+    assert (~on.has_colour[hidden]).mean() >= 0.96, \
         f"{on.has_colour[hidden].mean():.1%} of the hidden wall points still got a colour"
     assert on.has_colour[visible].mean() >= 0.99 and on.has_colour[post_pts].mean() >= 0.99
     # without the z-buffer they take the post's colour (blue), not the wall's

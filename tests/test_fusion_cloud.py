@@ -62,7 +62,9 @@ def test_body_points_lie_within_3_sigma_of_the_true_body(vehicle):
     world = transform_points(sc.rig.T_world_ref, pts)
     label, dist, names = nearest_object(world, sc.scene)
     body = label == names.index(f"{vehicle}_body")
-    assert body.sum() > 0.8 * len(pts), "most of what the sensors see is the body"
+    # the body 67 % (car) / 76 % (van) of the points with issue 16's sensor (it sees more of the
+    # floor and the tyres than the old one, which gave > 80 %): a scene that lost its body fails
+    assert body.sum() > 0.6 * len(pts), f"most of what the sensors see is the body: {body.mean():.1%}"
     within = np.mean(dist[body] <= 3.0 * DepthModel.sigma_z_m(z[body]))
     assert within >= BODY_WITHIN_3SIGMA, f"{vehicle}: {100 * within:.1f} % of body points within 3σ(z)"
 

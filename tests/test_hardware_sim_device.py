@@ -21,9 +21,9 @@ SEED = seeds.seed(3)
 LEVEL_TOL_COUNTS = ACCEL_NOISE_MAX_COUNTS + 1
 TILT_TOL_DEG = 0.5
 # 3×3 median residual, relative to the image mean: the dot pattern is made of isolated bright
-# dots the median removes (measured ≈ 0.35 on the car); lamp light is smooth, only noise is left
-# (measured ≈ 0.04).
-DOTS_MIN_MEDIAN_RESIDUAL = 0.2
+# dots the median removes (measured ≈ 0.19 on the car, the projector's glow under the dots
+# included; 0.35 without it); lamp light is smooth, only noise is left (measured ≈ 0.04).
+DOTS_MIN_MEDIAN_RESIDUAL = 0.12
 NO_DOTS_MAX_MEDIAN_RESIDUAL = 0.08
 # The device's lamp-lit IR (rows 0–479) against the renderer's 480-row ir_lamps of the same scene
 # and seed: their noise draws differ (488 rows drawn), so compare 7×7 box means, relative to

@@ -10,6 +10,7 @@ from kinectnet.cli import main
 from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVisibleError, check_vehicle_visible,
                                   resolve_vehicle, run_experiment)
 from tests import seeds
+from tests.test_scenes_vehicles import GLASS_MAX_DEPTH
 
 pytestmark = pytest.mark.slow
 
@@ -140,12 +141,19 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
             assert e["error_pct"] is None, (d, e)
         else:
             assert e["error_pct"] == pytest.approx(100 * abs(e["model_mm"] - e["truth_mm"]) / e["truth_mm"])
-    assert any(paper[d]["model_mm"] is not None for d in ("height", "length", "wheelbase")), paper
+    # with 2 placements per pair the paper's method may calibrate too few sensors, or too coarsely,
+    # for the car to be measured at all (with issue 16's sensor it found no board with depth in
+    # both views of (K1, K0) here): then the run says which sensors and why, rather than a number
+    fused = r["fused"]["paper"]["car"]
+    if all(paper[d]["model_mm"] is None for d in ("height", "length", "wheelbase")):
+        assert fused["measurement_error"] and isinstance(fused["sensors_missing"], list), fused
     i = r["interference"]["car"]
     assert i["all_on_lost_fraction"] >= 0.05                        # every projector on: ≥ 5 % lost
-    assert i["slotted_lost_fraction"] <= 0.005                      # this run's slots: ≤ 0.5 %
+    # this run's slots: ≤ 2 % (the slot partners' glow reaches a little of each other's view;
+    # 0.00 % in the full run, ≈ 1 % in this small one, 0.5 % was the bound before issue 16's glow)
+    assert i["slotted_lost_fraction"] <= 0.02, i
     parts = r["depth_on_parts"]["car"]
-    assert parts["windshield"] <= 0.005 and parts["side windows"] <= 0.005
+    assert parts["windshield"] <= GLASS_MAX_DEPTH and parts["side windows"] <= GLASS_MAX_DEPTH, parts
     assert parts["tyres"] >= 0.5
     # rough calibration: ≥ 85 % (11 seeds, bench/seed_spread.py: 88.4–96.1 %, the test's own 91.7 %;
     # the full run's issue-5 figure is ≥ 95 %)

@@ -13,6 +13,7 @@ from scenes.paper_rig import paper_rig
 from scenes.scene import Scene
 from scenes.vehicles import CAR, scan_scene
 from tests import seeds as test_seeds
+from tests.test_scenes_vehicles import GLASS_MAX_DEPTH
 
 PAPER_SLOTS = (("K0", "K2"), ("K1", "K3", "K4"))
 # Depth lost in the sensors' overlap regions (pixels another projector lights), pooled over
@@ -20,10 +21,12 @@ PAPER_SLOTS = (("K0", "K2"), ("K1", "K3", "K4"))
 ALL_ON_MIN_LOST = 0.05       # the issue's figure (measured on the car ≈ 20 %, van ≈ 18 %)
 ALL_ON_MIN_LOST_EACH = 0.03  # every sensor loses some (measured 7–54 %)
 # The paper's slots keep neighbours apart, but non-neighbours K1 and K3 / K4 of the second slot
-# still light a little of each other's view from 4–5 m: measured ≈ 0.7 % of the regions' depth
-# (K3, K4: 6–7 % of theirs), ≈ 0.6 % of whole frames' — not the ≤ 0.5 % hoped for.
-SLOTTED_MAX_LOST = 0.01
-SLOTTED_MAX_SHARE_OF_ALL_ON = 0.1
+# still light a little of each other's view from 4–5 m, and with issue 16's sensor each projector
+# lights it with its glow too (the diffuse light under its dots, which speckles and adds its
+# shot noise to the other's pattern): 2.75–2.94 % of the regions' depth over 4 seeds (0.7 %
+# before the glow), 14–15 % of what every projector on loses.
+SLOTTED_MAX_LOST = 0.04
+SLOTTED_MAX_SHARE_OF_ALL_ON = 0.2
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +66,7 @@ def test_the_papers_slots_keep_almost_all_of_it(paper):
 def test_depth_fraction_on_the_vehicle(paper):
     rig, _, res, _ = paper
     px, glass = depth_fraction(res.alone, rig, ("car_windshield", "car_window_", "car_rear_window"))
-    assert px > 50000 and glass <= 0.005           # clear glass: no depth (tests/test_scenes_vehicles.py)
+    assert px > 50000 and glass <= GLASS_MAX_DEPTH  # clear glass: no depth but its rim (tests/test_scenes_vehicles.py)
     px_body, body = depth_fraction(res.alone, rig, "car_body")
     assert px_body > 300000 and body > 0.75
     # all on, the body keeps less of its depth than alone

@@ -286,13 +286,17 @@ def test_behind_every_pane_and_lens_the_ir_meets_the_dark_cabin_or_a_reflector(s
 
 # --- what the paper's rig gets in depth (paper §4.4): rendered once per module -----------------
 # The default sensor: no depth on clear glass, lamps mostly missing, tyres reconstructed and the
-# tinted pane partly captured, as the paper says (RUBBER's and TINTED_GLASS's near-IR albedos are
-# calibrated to that against the simulator's detection limit: scenes/materials.py).
-GLASS_MAX_DEPTH = 0.005     # windshield, side windows, the car's rear window: fraction of their pixels with depth
-LAMP_MAX_DEPTH = 0.20       # lamp lenses, mostly missing (measured ≈ 8 %: their edges take the paint's depth)
-BODY_MIN_DEPTH = 0.75       # the painted body, pooled over K0–K4 (measured ≈ 83 %)
-TYRE_MIN_DEPTH = 0.60       # tyre pixels with depth, K0–K2 (measured ≈ 73 %; rubber at 0.06 in the near-IR: ≈ 1 %)
-TINTED_DEPTH = (0.05, 0.60)  # the van's tinted rear window from K4 (measured ≈ 16 %; at 0.05 in the near-IR: ≈ 0.1 %)
+# tinted pane partly captured, as the paper says (the materials at their physical near-IR albedos,
+# the sensor's sensitivity set on real data: scenes/materials.py, docs/fidelity.md).
+# Clear glass: what has depth there is the rim, where the correlation window lends the paint's
+# depth to pixels on the pane (the windshield 0.47–0.80 % over 7 seeds, 0.59 % with no light
+# back from the cabin at all; the rear window, more rim for its area, 1.00–1.32 %; before issue
+# 16's sensor 0.1–0.3 %).
+GLASS_MAX_DEPTH = 0.02      # windshield, side windows, the car's rear window: fraction of their pixels with depth
+LAMP_MAX_DEPTH = 0.20       # lamp lenses, mostly missing (their edges take the paint's depth)
+BODY_MIN_DEPTH = 0.75       # the painted body, pooled over K0–K4
+TYRE_MIN_DEPTH = 0.60       # tyre pixels with depth, K0–K2 (measured ≈ 83 %; rubber at 0.02 in the near-IR: far fewer)
+TINTED_DEPTH = (0.05, 0.60)  # the van's tinted rear window from K4 (measured ≈ 31 %)
 
 
 def _depth_frames(spec, sensors):

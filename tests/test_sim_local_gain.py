@@ -2,11 +2,14 @@
 board's toner squares keep their depth when the light they return suffices.
 
 The scene isolates the matching from the sensor's sensitivity: a 9 × 7-square, 40 mm board
-square-on at 1.75 m under a projector bright enough (3000 counts) that a board printed all in
-toner gets depth everywhere, with the projector's glow under the dots (haze 0.2); what is left to
-lose is what a window straddling a printed edge (paper and toner, 16 : 1 in the near-IR) does to
-the correlation.
+square-on at 1.75 m before the default sensor, where a board printed all in toner gets depth
+almost everywhere (0.989 of it), with the projector's glow under the dots (the default 0.2, which
+the paper's method needs to see the board in the projector-on IR image, and which makes a
+printed edge hardest for the correlation); what is left to lose is what a window straddling a
+printed edge (paper and toner, 8 : 1 in the near-IR) does to the correlation.
 """
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -14,27 +17,23 @@ from calib.transforms import make_T
 from kinectnet.scenarios import board_scene_objects
 from scenes.scene import Scene
 from scenes.targets import Checkerboard
-from sim.matching import MatcherSettings
 from sim.renderer import KinectRenderer, RenderSettings
 from tests import seeds
 
 BOARD = Checkerboard(squares=(9, 7), square_size_m=0.04)
 DISTANCE_M = 1.75
-#: the projector's glow under the dots: the paper's method needs it to see the board in the
-#: projector-on IR image, and it is what makes a printed edge hardest for the correlation
-HAZE = 0.2
 # Share of the inner toner squares' pixels (edges included) with depth within 0.5 px of the truth.
-# Measured over seeds 1, 2, 3: 0.966–0.978 with the gain (radius 2); 0.489–0.500 without it (the
+# Measured over seeds 1, 2, 3: 0.986–0.993 with the gain (radius 2); 0.665–0.678 without it (the
 # guard, broken on purpose: local_gain_radius_px=0 fails this bound). The bound sits 4× the seeds'
 # spread below the lowest (another CPU's float results move the matching a little).
-MIN_TONER_SHARE = 0.92
+MIN_TONER_SHARE = 0.95
 
 
 def _toner_share(local_gain_radius_px: int, seed: int, k1) -> float:
     from scenes.rigs import get_rig
     paper_rig = get_rig("paper")
-    settings = RenderSettings(projector_power=3000.0, pattern_haze=HAZE,
-                              matcher=MatcherSettings(local_gain_radius_px=local_gain_radius_px))
+    base = RenderSettings()
+    settings = dataclasses.replace(base, matcher=dataclasses.replace(base.matcher, local_gain_radius_px=local_gain_radius_px))
     r = KinectRenderer(k1, settings, "K1")
     Tw = paper_rig.T_world_sensor("K1")
     T_ir_board = make_T(np.eye(3), [-BOARD.center_m[0], -BOARD.center_m[1], DISTANCE_M])

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from sim.matching import PS1080Matcher
+from sim.noise import IR_NOISE
 from tests import seeds
 
 
@@ -30,7 +31,8 @@ def test_recovers_a_uniform_shift(ref_and_matcher, shift):
 
 def test_no_pattern_no_data(ref_and_matcher):
     _, m, pin = ref_and_matcher
-    flat = seeds.rng(0).normal(20, 1.5, (pin.height, pin.width))
+    # a dim flat field: the camera's read noise and no pattern
+    flat = seeds.rng(0).normal(6.0, IR_NOISE.read_sigma, (pin.height, pin.width))
     sh, _ = m.shift(flat)
     assert np.isfinite(sh).mean() < 0.01
 
