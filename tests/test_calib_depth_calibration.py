@@ -102,13 +102,15 @@ def rendered_unit():
 
 
 def test_renders_recover_the_units_depth_model(rendered_unit):
-    """On renders of a unit 2 % off the nominal model. Over seeds 0–2 (views and noise):
-    dc within 0.04–0.13 % (a bias of −0.04 to −0.1 %: the simulator's sub-pixel matching),
-    bootstrap σ 0.09–0.21 %; the residual within 1.0× the noise floor (the true model's). Bounds:
-    0.25 %, the error within 3σ, the residual ≤ 1.2× the floor."""
+    """On renders of a unit 2 % off the nominal model. Over seeds 0–2 (views and noise), with
+    issue 16's sensor: dc within 0.003–0.038 %, bootstrap σ 0.02–0.03 %, the residual 0.99–1.00 ×
+    the noise floor (the true model's); before it 0.04–0.13 %, σ 0.09–0.21 %. Bounds: 0.25 %, the
+    error within 3σ, the residual ≤ 1.2× the floor."""
     obs, tdc, floor = rendered_unit
     c = calibrate_depth(obs, 3, bootstrap=20)
     rel = np.abs(c.dc / tdc - 1)
+    print(f"\ndc error {100 * (c.dc / tdc - 1)} %, bootstrap σ {100 * c.dc_sigma / np.abs(tdc)} %, "
+          f"residual {c.residual_kdu:.2f} kdu, noise floor {floor:.2f} kdu")
     assert np.all(rel < 2.5e-3), f"dc {c.dc}, true {tdc}: {rel * 100} %"
     assert np.all(np.abs(c.dc - tdc) <= 3 * c.dc_sigma + 1e-4 * np.abs(tdc)), (c.dc, tdc, c.dc_sigma)
     assert c.residual_kdu <= 1.2 * floor, f"residual {c.residual_kdu:.2f} kdu, noise floor {floor:.2f} kdu"

@@ -40,6 +40,7 @@ def test_the_depth_model_is_calibrated_against_the_truth(calibrated):
     (k1,) = [s for s in report["sensors"] if s["sensor"] == "K1"]
     d = k1["depth"]
     assert d is not None and d["views"] >= 12, d
+    print(f"\nK1 depth model from {d['views']} views: error {d['error_percent']} %")
     assert np.all(np.abs(d["error_percent"]) < DC_PCT), d
     assert "Depth model" in text
 
