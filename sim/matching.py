@@ -67,7 +67,7 @@ class MatcherSettings:
         surfaces apart, in log units of the 5 × 5 median), and the block matcher reads that
         image as it is (no second per-window normalisation). The pattern's contrast, not the
         surface's reflectance, is then matched, so a window that straddles a printed edge (paper
-        and toner, 16 : 1) weighs the dots on both sides alike. Without it a window's ZNCC is
+        and toner, 8 : 1) weighs the dots on both sides alike. Without it a window's ZNCC is
         dominated by the reflectance step, which correlates with whatever reference window has
         more dots on its bright side: the exact integer ZNCC search puts 34–44 % of the toner
         pixels of a square-on board more than 1.5 px off at no haze, 11–28 % under a 0.2 glow
