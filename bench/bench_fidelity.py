@@ -33,7 +33,7 @@ from calib.transforms import make_T  # noqa: E402
 from hardware.herrera_set import read_herrera_set  # noqa: E402
 from kinectnet.fidelity import (BoardDepthView, band_table, format_table, pattern_rect,  # noqa: E402
                                 sheet_rect, view_figures, views_from_herrera_set)
-from kinectnet.scenarios import _wall_facing  # noqa: E402
+from kinectnet.scenarios import wall_facing  # noqa: E402
 from scenes.geometry import floor  # noqa: E402
 from scenes.materials import MATTE_WHITE, TONER  # noqa: E402
 from scenes.rigs import get_rig  # noqa: E402
@@ -64,7 +64,7 @@ def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views,
         T_ir_board = v.T_cam_board
         d = v.distance_m
         scene = Scene((board.scene_object(T_world_ir @ T_ir_board), floor(),
-                       _wall_facing(T_world_ir, max(3.5, d + 1.0))), ())
+                       wall_facing(T_world_ir, max(3.5, d + 1.0))), ())
         for s in range(seeds):
             f = renderer.render(scene, T_world_ir, ("depth",), seed=1000 * s + 7)
             z = k.depth.z_from_raw(k.undo_depth_offset(f.raw_depth))

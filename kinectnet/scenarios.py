@@ -39,7 +39,7 @@ if TYPE_CHECKING:  # the renderer is imported when first needed: planning a run 
 
 __all__ = [
     "STREAMS", "WALL_DISTANCE_M", "FLOOR_CLEARANCE_M", "parse_streams", "frames_of_view",
-    "board_world_poses", "board_scene_objects", "plane_scene_objects", "View", "Shot",
+    "board_world_poses", "board_scene_objects", "plane_scene_objects", "wall_facing", "View", "Shot",
     "Scenario", "SCENARIOS", "BoardScenario", "PlaneScenario", "FloorScenario", "make_scenario", "frame_seed",
     "plan_shots", "ShotRenderer",
 ]
@@ -120,7 +120,9 @@ def board_world_poses(rig: Rig, sensor: str, n: int, rng: np.random.Generator,
                          f"looking down?")
 
 
-def _wall_facing(T_world_ir: np.ndarray, distance_m: float, material=None, name: str = "wall") -> SceneObject:
+def wall_facing(T_world_ir: np.ndarray, distance_m: float, material=None, name: str = "wall") -> SceneObject:
+    """A wall square to the sensor's optical axis, ``distance_m`` along it, large enough to fill
+    the view."""
     axis = T_world_ir[:3, 2]
     # 4·d on a side covers ±63° around the axis, beyond any Kinect lens.
     size = 4.0 * distance_m + 1.0
@@ -131,14 +133,14 @@ def board_scene_objects(T_world_ir: np.ndarray, T_world_board: np.ndarray, board
                         wall_distance_m: float = WALL_DISTANCE_M) -> tuple[SceneObject, ...]:
     """The board, the floor and a wall ``wall_distance_m`` along the sensor's optical axis,
     square to it."""
-    return (board.scene_object(T_world_board), floor(), _wall_facing(T_world_ir, wall_distance_m))
+    return (board.scene_object(T_world_board), floor(), wall_facing(T_world_ir, wall_distance_m))
 
 
 def plane_scene_objects(T_world_ir: np.ndarray, distance_m: float) -> tuple[SceneObject, ...]:
     """A matte white wall square to the optical axis at z = ``distance_m`` (for depth checks)."""
     if not distance_m > 0:
         raise ModelError(f"plane distance must be positive metres, found {distance_m}")
-    return (_wall_facing(T_world_ir, distance_m, MATTE_WHITE, "plane"),)
+    return (wall_facing(T_world_ir, distance_m, MATTE_WHITE, "plane"),)
 
 
 @dataclass(frozen=True, eq=False)

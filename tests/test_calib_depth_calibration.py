@@ -68,7 +68,7 @@ def rendered_unit():
     board views at 0.7–3.0 m tilted up to 20°, poses from the truth."""
     from calib.kinect import DepthModel
     from calib.transforms import R_from_rotvec, make_T
-    from kinectnet.fidelity import pattern_rect
+    from kinectnet.fidelity import interior_rect, pattern_rect
     from kinectnet.scenarios import board_scene_objects
     from scenes.rigs import get_rig
     from scenes.scene import Scene
@@ -82,16 +82,14 @@ def rendered_unit():
     unit = dataclasses.replace(k, depth=true)
     r = KinectRenderer(unit, name="K1")
     board = Checkerboard()
-    x0, x1, y0, y1 = pattern_rect(board.squares, board.square_size_m)
-    cx, cy, hx, hy = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) * 0.35, (y1 - y0) * 0.35
+    region = interior_rect(pattern_rect(board.squares, board.square_size_m))
     rng = seeds.rng(0)
     obs, noise = [], []
     for i, dist in enumerate((0.7, 0.9, 1.2, 1.5, 1.9, 2.4, 3.0)):
         R = R_from_rotvec(np.radians([rng.uniform(-20, 20), rng.uniform(-20, 20), 0.0]))
         T_ir_b = make_T(R, np.array([0.0, 0.0, dist]) - R @ board.center_m)
         f = r.render(Scene(board_scene_objects(Tw, Tw @ T_ir_b, board), ()), Tw, ("depth",), seed=seeds.seed(100 + i))
-        o = observation_from_view(f"K1/{i}", unit.undo_depth_offset(f.raw_depth), unit.ir, T_ir_b,
-                                  (cx - hx, cx + hx, cy - hy, cy + hy))
+        o = observation_from_view(f"K1/{i}", unit.undo_depth_offset(f.raw_depth), unit.ir, T_ir_b, region)
         obs.append(o)
         # against the true model, unquantised: the floor holds the 11-bit step as the fit's residual does
         noise.append(o.raw - (true.doff - 8.0 * true.disparity_from_z(o.z_board)))
@@ -129,16 +127,14 @@ def test_real_subset_gives_the_published_model():
     (bound 1 %); with the distortion, z at the image centre within 0.27 % of the published model
     (with its per-pixel map) up to 1.8 m (bound 0.5 %)."""
     from hardware.herrera_set import read_herrera_set
-    from kinectnet.fidelity import views_from_herrera_set
+    from kinectnet.fidelity import interior_rect, views_from_herrera_set
     hs = read_herrera_set(REAL_DIR)
     cal = hs.calibration
     views, _ = views_from_herrera_set(hs)
     obs = []
     for v in views:
-        x0, x1, y0, y1 = v.pattern_rect_m
-        cx, cy, hx, hy = (x0 + x1) / 2, (y0 + y1) / 2, (x1 - x0) * 0.35, (y1 - y0) * 0.35
         obs.append(observation_from_view(v.name, hs.view(v.name.split(":", 1)[1]).raw(), cal.depth_camera,
-                                         v.T_cam_board, (cx - hx, cx + hx, cy - hy, cy + hy)))
+                                         v.T_cam_board, interior_rect(v.pattern_rect_m)))
     alone = calibrate_depth(obs, -1, bootstrap=0)
     assert np.all(np.abs(alone.dc / np.asarray(cal.dc) - 1) < 0.01), (alone.dc, cal.dc)
     full = calibrate_depth(obs, 3, bootstrap=0)
