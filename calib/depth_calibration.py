@@ -37,7 +37,8 @@ from calib.kinect import DISTORTION_D_REF_KDU as D_REF_KDU
 from calib.kinect import RAW_INVALID, DepthModel, DisparityDistortion, distortion_terms
 
 __all__ = ["BoardDepthObservation", "DepthCalibration", "board_plane_depth", "observation_from_view",
-           "calibrate_depth", "MIN_PIXELS_PER_VIEW", "MIN_INVERSE_DEPTH_SPAN"]
+           "calibrate_depth", "select_distortion_degree", "MIN_PIXELS_PER_VIEW", "MIN_INVERSE_DEPTH_SPAN",
+           "AUTO_DEGREES", "AUTO_MIN_GAIN"]
 
 #: A view contributes only with at least this many board pixels with depth.
 MIN_PIXELS_PER_VIEW = 200
@@ -181,6 +182,9 @@ class DepthCalibration:
         Pixels kept after rejection.
     bootstrap : int
         Resamplings behind ``dc_sigma``.
+    held_out_kdu : dict of int → float, optional
+        With ``distortion_degree="auto"``: per degree tried (−1: none), the held-out residual
+        (kdu, RMS over views of each left-out view's RMS) that chose the degree.
     """
 
     dc: np.ndarray
@@ -191,6 +195,7 @@ class DepthCalibration:
     pixels: int
     image_size: tuple[int, int]
     bootstrap: int = 0
+    held_out_kdu: dict | None = None
 
     @property
     def fb(self) -> float:
@@ -288,7 +293,58 @@ def _fit(obs: Sequence[BoardDepthObservation], degree: int, alpha1: float | None
     return p[:2].copy(), p[2:] / p[1], a1, float(sig), int(keep.sum())
 
 
-def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_degree: int = 3,
+#: Degrees of the distortion polynomial ``distortion_degree="auto"`` chooses among (−1: none).
+AUTO_DEGREES = (-1, 1, 2, 3)
+#: A higher degree is chosen only when it lowers the held-out residual by more than this share.
+AUTO_MIN_GAIN = 0.03
+
+
+def _held_out_rms(o: BoardDepthObservation, dc, beta, a1: float, degree: int) -> float:
+    """RMS residual (kdu) of one view's pixels under a fit it was not part of (4σ outliers of
+    the view, wrong matches at its edges, left out as the fit leaves them out)."""
+    d = o.raw.astype(np.float64)
+    if degree >= 1:
+        d = d + (distortion_terms(o.uv, o.image_size, degree) @ beta) * np.exp(-a1 * (d - D_REF_KDU))
+    r = (1.0 / o.z_board - (dc[0] + dc[1] * d)) / abs(dc[1])
+    mad = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    keep = np.abs(r - np.median(r)) <= _REJECT_SIGMAS * max(mad, 1e-6)
+    return float(np.sqrt(np.mean(r[keep] ** 2)))
+
+
+def select_distortion_degree(observations: Sequence[BoardDepthObservation], degrees=AUTO_DEGREES):
+    """The distortion degree the views support, by leaving each view out in turn.
+
+    A polynomial β fitted where the boards lay is extrapolated to the rest of the image: on a
+    unit with little distortion, a degree-3 fit to ten views put up to 30–45 mm into the image
+    corners at 2.5 m. Each degree is fitted without one view and judged on that view (a board
+    elsewhere in the image, at another distance); the lowest degree within
+    :data:`AUTO_MIN_GAIN` of the best wins.
+
+    Returns
+    -------
+    (int, dict of int → float)
+        The degree (−1: no distortion) and each degree's held-out residual (kdu).
+    """
+    obs = list(observations)
+    scores = {}
+    for degree in degrees:
+        per_view = []
+        for i, o in enumerate(obs):
+            rest = obs[:i] + obs[i + 1:]
+            inv = [1.0 / r.distance_m for r in rest]
+            if len(rest) < 3 or np.ptp(inv) < MIN_INVERSE_DEPTH_SPAN / 2:
+                continue
+            dc, beta, a1, _, _ = _fit(rest, degree)
+            per_view.append(_held_out_rms(o, dc, beta, a1, degree))
+        if per_view:
+            scores[int(degree)] = float(np.sqrt(np.mean(np.square(per_view))))
+    if not scores:
+        return -1, scores
+    best = min(scores.values())
+    return min(d for d, v in scores.items() if v <= best * (1.0 + AUTO_MIN_GAIN)), scores
+
+
+def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_degree: int | str = 3,
                     bootstrap: int = 100, seed: int = 0) -> DepthCalibration:
     """Fit a unit's depth model (and its disparity distortion) to board views with depth.
 
@@ -296,8 +352,9 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
     ----------
     observations : sequence of BoardDepthObservation
         One per view, all of the same depth camera.
-    distortion_degree : int
-        Degree of the distortion polynomial β(u, v) (module docstring); −1: the depth model only.
+    distortion_degree : int or "auto"
+        Degree of the distortion polynomial β(u, v) (module docstring); −1: the depth model only;
+        ``"auto"``: the degree the views support (:func:`select_distortion_degree`).
     bootstrap : int
         Resamplings of the views (with replacement) behind ``dc_sigma`` (each with the full fit's
         α1); 0: none (σ NaN).
@@ -314,7 +371,10 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
         from depth images of different sizes.
     """
     obs = list(observations)
-    need = 3 if distortion_degree >= 0 else 2
+    auto = distortion_degree == "auto"
+    if not auto and not isinstance(distortion_degree, (int, np.integer)):
+        raise ModelError(f"depth calibration: distortion_degree must be an integer or 'auto', found {distortion_degree!r}")
+    need = 3 if auto or distortion_degree >= 0 else 2
     if len(obs) < need:
         raise NotEnoughViewsError(f"depth calibration: {len(obs)} board view(s) with depth, expected at least {need}")
     sizes = {o.image_size for o in obs}
@@ -328,6 +388,9 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
         raise ModelError(f"depth calibration: the boards lie at too similar distances to separate dc0 from dc1 "
                          f"(1/z spreads over {span:.3f} 1/m, expected ≥ {MIN_INVERSE_DEPTH_SPAN}; e.g. one view "
                          f"at 1 m and one at 1.33 m or farther): {dist}")
+    held_out = None
+    if auto:
+        distortion_degree, held_out = select_distortion_degree(obs)
     dc, beta, a1, sig, n = _fit(obs, distortion_degree)
     dc_sigma = np.full(2, math.nan)
     if bootstrap > 0:
@@ -346,4 +409,4 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
     distortion = (None if distortion_degree < 1 else
                   DisparityDistortion(distortion_degree, tuple(beta), a1, obs[0].image_size))
     return DepthCalibration(dc, dc_sigma, distortion, sig, tuple(o.name for o in obs), n, obs[0].image_size,
-                            bootstrap)
+                            bootstrap, held_out)

@@ -48,18 +48,26 @@ def check_pairs(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[str, np
                             f"{len(only_rgb)} RGB without IR ({show(only_rgb)})")
 
 
-def board_poses(views: BoardViews, camera, object_points: np.ndarray, known: dict) -> dict:
-    """The board's pose (4, 4) in every view where it was found: ``known`` ones as given, the
-    others by ``cv2.solvePnP`` through the calibrated camera."""
+def board_pose(corners: np.ndarray, camera, object_points: np.ndarray) -> np.ndarray | None:
+    """The board's pose T_cam_board (4, 4) from its detected corners (N, 2) px through a
+    calibrated camera (``cv2.solvePnP``); None if PnP fails."""
     import cv2
     from calib.transforms import R_from_rotvec, make_T
+    ok, r, t = cv2.solvePnP(object_points, np.asarray(corners, dtype=np.float64).reshape(-1, 1, 2), camera.K,
+                            camera.dist, flags=cv2.SOLVEPNP_ITERATIVE)
+    return make_T(R_from_rotvec(r.ravel()), t.ravel()) if ok else None
+
+
+def board_poses(views: BoardViews, camera, object_points: np.ndarray, known: dict) -> dict:
+    """The board's pose (4, 4) in every view where it was found: ``known`` ones as given, the
+    others by :func:`board_pose` through the calibrated camera."""
     out = dict(known)
     for name, c in views.corners.items():
         if name in out:
             continue
-        ok, r, t = cv2.solvePnP(object_points, c.reshape(-1, 1, 2), camera.K, camera.dist, flags=cv2.SOLVEPNP_ITERATIVE)
-        if ok:
-            out[name] = make_T(R_from_rotvec(r.ravel()), t.ravel())
+        T = board_pose(c, camera, object_points)
+        if T is not None:
+            out[name] = T
     return out
 
 

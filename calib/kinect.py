@@ -103,6 +103,17 @@ class DisparityDistortion:
         with np.errstate(over="ignore", invalid="ignore"):
             return d + self.beta_map() * np.exp(-self.alpha1 * (d - DISTORTION_D_REF_KDU))
 
+    def distorted(self, ideal: np.ndarray, iterations: int = 4) -> np.ndarray:
+        """The chip's raw value (float64) whose :meth:`corrected` value is ``ideal`` (a raw image
+        of ``image_size`` that follows the depth model): what a unit with this distortion
+        reports (the simulator's side). Fixed-point iterations: the correction changes by
+        α1·β ≈ 0.01 kdu per kdu, so each one gains two digits. NaN stays NaN."""
+        t = np.asarray(ideal, dtype=np.float64)
+        d = t.copy()
+        for _ in range(iterations):
+            d = t - (self.corrected(d) - d)
+        return d
+
 
 @dataclass(frozen=True, eq=False)
 class DepthModel:

@@ -50,7 +50,7 @@ from scenes.paper_rig import table2_from_T_rgb_ir
 from calib.atomic import atomic_write_text
 from calib.calibration_files import save_kinect_calibration_set, save_ros_camera_info
 from calib.camera import CameraModel
-from calib.corners import board_object_points, to_gray_u8
+from calib.corners import board_object_points, find_board_corners, to_gray_u8
 from calib.errors import ImageInputError, ImageSetError, KinectnetError, ModelError, NotEnoughViewsError
 from calib.evaluation import camera_errors, transform_errors
 from calib.internal import InternalCalibration, calibrate_internal
@@ -509,7 +509,7 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
         rgbs = [f for f in fs if has_rgb(f)]
         if irs and not rgbs:
             ir_alone.append(_frame_desc(irs[0]))
-        elif rgbs and not irs:
+        elif rgbs and not irs and not all(_is_depth_view(f) for f in fs):
             rgb_alone.append(_frame_desc(rgbs[0]))
         if not (irs and rgbs):
             continue
@@ -526,7 +526,7 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
             out.unused[f.id] = why
     for f in frames:
         if not any(f is a or f is b for a, b in out.pairs.values()) and f.id not in out.unused:
-            if not is_lamp_ir(f) and not has_rgb(f):
+            if not is_lamp_ir(f) and not has_rgb(f) and "depth_raw" not in f.files:
                 out.unused[f.id] = "projector-lit IR" if "ir" in f.files else "no lamp-lit IR or colour image"
     if ir_alone or rgb_alone:
         raise ImageSetError(
@@ -536,6 +536,11 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
             f"in capture folder {capture.path}")
     out.has_truth = all(a.truth is not None and b.truth is not None for a, b in out.pairs.values())
     return out
+
+
+def _is_depth_view(f: CaptureFrame) -> bool:
+    """A depth view of ``kinectnet capture internal``: raw depth (and colour), no IR image."""
+    return "depth_raw" in f.files and "ir" not in f.files
 
 
 def _load_rgb(capture: CaptureFolder, f: CaptureFrame) -> np.ndarray:
@@ -613,8 +618,10 @@ class _InternalFolderWriter(PartialFolderWriter):
     _kind = "internal calibration"
 
 
-#: Degree of the disparity distortion fitted with a unit's depth model (calib.depth_calibration).
-DEPTH_DISTORTION_DEGREE = 3
+#: Degree of the disparity distortion fitted with a unit's depth model: the one the views
+#: support, none to 3 (calib.depth_calibration.select_distortion_degree): a polynomial the views
+#: do not hold up bends the depth of the image regions no board covered.
+DEPTH_DISTORTION_DEGREE = "auto"
 #: Bootstrap draws behind the depth model's σ.
 DEPTH_BOOTSTRAP = 30
 
@@ -622,50 +629,81 @@ DEPTH_BOOTSTRAP = 30
 def depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> dict[str, CaptureFrame]:
     """Per pair name, the first frame of the same view with raw depth (projector lit), for the
     pairs whose view has one."""
-    by_view: dict[int, CaptureFrame] = {}
-    for f in capture.frames_of(pairs.sensor):
-        if f.view is not None and "depth_raw" in f.files and f.ir_projector is not False:
-            by_view.setdefault(f.view, f)
+    by_view = _depth_frames_by_view(capture, pairs.sensor)
     return {name: by_view[ir.view] for name, (ir, _) in pairs.pairs.items()
             if ir.view is not None and ir.view in by_view}
+
+
+def colour_depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> list[CaptureFrame]:
+    """The frames with raw depth and a colour image whose view has no lamp-lit IR pair: the
+    depth views of ``kinectnet capture internal`` (the board's pose comes from the colour image)."""
+    paired = {ir.view for ir, _ in pairs.pairs.values() if ir.view is not None}
+    return [f for v, f in _depth_frames_by_view(capture, pairs.sensor).items()
+            if v not in paired and _is_depth_view(f) and ("rgb" in f.files or "rgb_bayer" in f.files)]
+
+
+def _depth_frames_by_view(capture: CaptureFolder, sensor: str) -> dict[int, CaptureFrame]:
+    by_view: dict[int, CaptureFrame] = {}
+    for f in capture.frames_of(sensor):
+        if f.view is not None and "depth_raw" in f.files and f.ir_projector is not False:
+            by_view.setdefault(f.view, f)
+    return by_view
 
 
 def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: InternalCalibration, board: Board,
                            seed: Sequence[int] = (0,)):
     """Fit one unit's depth model (and its disparity distortion) to the raw depth of its board
-    views (issue 16): the board's pose in each view from the lamp-lit IR corners and the
-    calibrated IR camera, the board interior's raw depth from the projector-lit frame of the same
-    view (the board does not move between the two), :func:`calib.depth_calibration.calibrate_depth`.
+    views (issue 16) with :func:`calib.depth_calibration.calibrate_depth`. Two kinds of view:
+
+    - a projector-lit frame of a view that also has a lamp-lit IR frame (a render: the board does
+      not move between the two): the board's pose from the IR corners through the calibrated IR
+      camera;
+    - a depth view of ``kinectnet capture internal`` (raw depth and colour, no IR: the projector
+      of a Kinect 1414 cannot be switched off, so its lamp-lit frames cannot have depth): the
+      pose from the colour corners through the calibrated colour camera and T_ir_rgb.
 
     Returns
     -------
     (DepthCalibration or None, dict of str → str)
-        The fit, None when no pair's view has a frame with raw depth or the views cannot make
-        one; and the depth frames left out with why — a frame whose board has too few pixels
-        with depth, or whose view's board was not found — and, when there is no fit although
-        there are depth frames, why under ``"calibration"`` (fewer than 3 usable views, or boards
-        at too similar distances to tell dc0 from dc1: the message names the views' distances).
+        The fit, None when no view has a frame with raw depth or the views cannot make one; and
+        the depth frames left out with why — a frame whose board has too few pixels with depth,
+        or whose board was not found — and, when there is no fit although there are depth
+        frames, why under ``"calibration"`` (fewer than 3 usable views, or boards at too similar
+        distances to tell dc0 from dc1: the message names the views' distances).
         A depth image of the wrong size is an error (a bad capture, not a bad view).
     """
     from calib.depth_calibration import calibrate_depth, observation_from_view
-    from calib.internal import board_poses
+    from calib.internal import board_pose, board_poses
     from kinectnet.fidelity import interior_rect, pattern_rect
     frames = depth_frames_of(capture, pairs)
-    if not frames:
+    colour_frames = colour_depth_frames_of(capture, pairs)
+    if not frames and not colour_frames:
         return None, {}
     k = cal.kinect
     obj = board_object_points(board.pattern_size, board.square_size_m)
     poses = board_poses(cal.ir_views, k.ir, obj, {})   # every pose by PnP with the final IR camera
     squares = (board.pattern_size[0] + 1, board.pattern_size[1] + 1)
     region = interior_rect(pattern_rect(squares, board.square_size_m))
-    obs, skipped = [], {}
+    views: list[tuple[CaptureFrame, np.ndarray]] = []
+    skipped = {}
     for name, f in frames.items():
         if name not in poses:
             skipped[f.id] = "the board was not found in the view's lamp-lit IR image"
-            continue
+        else:
+            views.append((f, poses[name]))
+    for f in colour_frames:
+        corners = find_board_corners(_load_rgb(capture, f), board.pattern_size)
+        T_rgb_board = None if corners is None else board_pose(corners, k.rgb, obj)
+        if T_rgb_board is None:
+            skipped[f.id] = (f"no {board.pattern_size[0]}×{board.pattern_size[1]} board found in the colour image "
+                             f"(the depth view's board pose comes from it)")
+        else:
+            views.append((f, k.T_ir_rgb @ T_rgb_board))
+    obs = []
+    for f, T_ir_board in views:
         raw = k.undo_depth_offset(capture.load(f, "depth_raw"))
         try:
-            obs.append(observation_from_view(f"sensor {pairs.sensor} frame {f.id}", raw, k.ir, poses[name], region,
+            obs.append(observation_from_view(f"sensor {pairs.sensor} frame {f.id}", raw, k.ir, T_ir_board, region,
                                              step_px=4))
         except ImageInputError as e:
             if "pixels with depth" not in str(e):

@@ -123,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--rig", required=True, help="rig YAML file (sensors with their serials), or 'paper' with --simulate")
     cp.add_argument("--out", required=True, metavar="DIR", help="capture folder to write")
     cp.add_argument("--views", type=_positive_int, default=None, help="internal: views to accept per sensor (default: 20)")
+    cp.add_argument("--depth-views", type=_count, default=None, metavar="N",
+                    help="internal: after the lamp-lit views, depth views per sensor with the projector uncovered, "
+                         "the board from 0.7 m to 3 m, for the unit's depth model (default: 10; 0: none)")
     cp.add_argument("--per-pair", type=_positive_int, default=None, help="network: placements per pair (default: 4)")
     cp.add_argument("--sensor", action="extend", nargs="+", metavar="NAME", help="internal, floor: only these sensors")
     cp.add_argument("--frames", type=_positive_int, default=None,
@@ -442,7 +445,8 @@ def _check_capture_flags(args) -> None:
     """Refuse the flags that do not apply to ``capture <what>`` or to a real rig: a flag that
     would be ignored silently is a mistake the technician should hear about."""
     from scenes.vehicles import VEHICLES
-    only = {"--views": (args.views, ("internal",)), "--per-pair": (args.per_pair, ("network",)),
+    only = {"--views": (args.views, ("internal",)), "--depth-views": (args.depth_views, ("internal",)),
+            "--per-pair": (args.per_pair, ("network",)),
             "--sensor": (args.sensor, ("internal", "floor")), "--frames": (args.frames, ("floor",))}
     for flag, (value, what) in only.items():
         if value is not None and args.what not in what:
@@ -527,8 +531,10 @@ def _cmd_capture(args) -> int:
         for d in devices.values():
             d.open()
         if args.what == "internal":
+            depth_views = rc.DEPTH_VIEWS if args.depth_views is None else args.depth_views
             path = rc.capture_internal(devices, rig, args.out, args.views or 20, operator, sensors=args.sensor,
-                                       overwrite=args.overwrite, source=source, progress=progress)
+                                       overwrite=args.overwrite, source=source, progress=progress,
+                                       depth_views=depth_views)
         elif args.what == "network":
             path = rc.capture_network(devices, rig, args.out, pairs, args.per_pair or 4, operator,
                                       overwrite=args.overwrite, source=source, progress=progress)

@@ -50,14 +50,14 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
-import cv2
 import numpy as np
 
 from calib.camera import CameraModel
 from calib.corners import board_object_points, find_board_corners
-from calib.errors import ImageInputError, KinectnetError, ModelError
+from calib.errors import ImageInputError, ModelError
+from calib.internal import board_pose
 from calib.kinect import DepthModel
-from calib.transforms import invert_T, make_T, R_from_rotvec
+from calib.transforms import invert_T
 
 __all__ = ["BANDS_M", "INTERIOR_SCALE", "BoardDepthView", "ViewFigures", "BandFigures", "view_figures",
            "band_table", "format_table", "views_from_herrera_set", "views_from_capture_folder", "pattern_rect",
@@ -388,15 +388,6 @@ class SkippedView:
     reason: str
 
 
-def _pose_from_corners(corners: np.ndarray, pattern_size, square_size_m: float, camera: CameraModel) -> np.ndarray:
-    obj = board_object_points(pattern_size, square_size_m)
-    ok, rvec, tvec = cv2.solvePnP(obj, corners.reshape(-1, 1, 2), camera.K, camera.dist,
-                                  flags=cv2.SOLVEPNP_ITERATIVE)
-    if not ok:
-        raise KinectnetError("solvePnP failed")
-    return make_T(R_from_rotvec(rvec.ravel()), tvec.ravel())
-
-
 def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.04,
                            undistort_disparity: bool = True, sheet_m=None,
                            view_ids: Iterable[str] | None = None):
@@ -440,7 +431,10 @@ def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.0
             skipped.append(SkippedView(name, f"board of {pattern_size[0]}×{pattern_size[1]} inner corners not "
                                              f"found in {v.colour_path.name}"))
             continue
-        T_rgb_board = _pose_from_corners(corners, pattern_size, square_size_m, cal.rgb)
+        T_rgb_board = board_pose(corners, cal.rgb, board_object_points(pattern_size, square_size_m))
+        if T_rgb_board is None:
+            skipped.append(SkippedView(name, f"the board's pose could not be solved from {v.colour_path.name}'s corners"))
+            continue
         z = cal.z_from_raw(v.raw(), undistort=undistort_disparity)
         views.append(BoardDepthView(name, z, cal.depth_camera, T_depth_rgb @ T_rgb_board, prect, srect))
     return views, skipped

@@ -11,6 +11,9 @@ moves boards in a simulation):
 - :func:`capture_internal` (paper §3.1.1): sensor by sensor, the operator covers the projector
   and lights the lamps; for each view the board is moved, the lamp-lit IR and the colour image
   are grabbed, and the view is accepted only if the board is found in both; until enough views.
+  Then, the projector uncovered, the depth views (issue 16): the board at distances spread over
+  the working range, raw depth and colour of each, kept when the colour image shows the board and
+  the depth covers it — what ``kinectnet calibrate internal`` fits the unit's depth model to.
 - :func:`capture_network` (§4.3): for each overlapping pair, board placements that both sensors
   see, both projectors on: projector-on IR, raw depth and colour of each.
 - :func:`capture_scan` (§4.4): the time slots one after another — start the slot's devices, a
@@ -31,6 +34,7 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from calib.corners import find_board_corners
@@ -43,9 +47,48 @@ from hardware.errors import DeviceError, DuplicateSerialError, NoDeviceError
 
 __all__ = ["Operator", "ConsoleOperator", "CaptureAborted", "CaptureInterrupted", "rig_serials", "open_rig_devices",
            "grab", "capture_internal", "capture_network", "capture_scan", "capture_floor", "rig_with_device_depth",
-           "rig_with_device_serials", "IR_ROWS", "FLOOR_FRAMES", "EMPTY_BAY"]
+           "rig_with_device_serials", "IR_ROWS", "FLOOR_FRAMES", "EMPTY_BAY", "DEPTH_VIEWS", "DEPTH_VIEW_RANGE_M",
+           "DEPTH_VIEW_MIN_SHARE", "depth_view_distance_m", "board_depth_share"]
 
 IR_ROWS = 480        # the IR camera model's rows: the wire's 488-row IR frame is cut to them
+#: Depth views of ``capture internal`` span this range of board distances, near to far (m): the
+#: depth model's two terms are told apart by the spread of 1/z (calib.depth_calibration), and the
+#: Kinect returns depth on a board from ≈ 0.6 m to beyond 3 m.
+DEPTH_VIEW_RANGE_M = (0.7, 3.0)
+#: Depth views per sensor ``kinectnet capture internal`` takes by default (≥ 3 make a depth model;
+#: 10 give its two terms to ≈ 0.1 % and the distortion's map, ``docs/fidelity.md``).
+DEPTH_VIEWS = 10
+#: A depth view is kept when at least this share of the board's area in the depth image has depth.
+DEPTH_VIEW_MIN_SHARE = 0.6
+
+
+def depth_view_distance_m(view: int, wanted: int, span=DEPTH_VIEW_RANGE_M) -> tuple[float, float]:
+    """The board distance (lo, hi) in metres asked for depth view ``view`` of ``wanted``: the
+    range cut into ``wanted`` equal steps of 1/z (the depth model is linear in 1/z), nearest first."""
+    if not 0 <= view < wanted:
+        raise ValueError(f"depth view {view} of {wanted}")
+    a, b = 1.0 / span[0], 1.0 / span[1]
+    step = (a - b) / wanted
+    return 1.0 / (a - step * view), 1.0 / (a - step * (view + 1))
+
+
+def board_depth_share(raw: np.ndarray, corners_rgb: np.ndarray, offset_px=(5, 4)) -> float:
+    """Share of the board's inner-corner hull in a raw depth image (480, 640) that has depth.
+
+    The hull is taken from the colour image's corners: the colour camera sits 2.5 cm beside the
+    IR camera with a focal 10 % shorter, so at ≥ 0.7 m the hull shrunk to 80 % about its centre
+    and moved by the depth image's (5, 4) px offset lies on the board in the depth image too —
+    enough to tell a board with depth from one without (the calibration then measures the
+    board's pixels exactly, through the calibrated cameras)."""
+    c = np.asarray(corners_rgb, dtype=np.float64).reshape(-1, 2)
+    centre = c.mean(axis=0)
+    hull = cv2.convexHull(((c - centre) * 0.8 + centre + np.asarray(offset_px)).astype(np.float32))
+    mask = np.zeros(raw.shape[:2], np.uint8)
+    cv2.fillConvexPoly(mask, np.rint(hull).astype(np.int32), 1)
+    inside = mask.astype(bool)
+    if not inside.any():
+        return 0.0
+    return float(np.mean(raw[inside] < 2047))
 
 
 class CaptureAborted(KinectnetError):
@@ -76,6 +119,13 @@ class Operator:
     def place_board(self, sensors: tuple, view: int, wanted: int, attempt: int) -> None:
         """Put (move) the board where every one of ``sensors`` sees it whole, then hold it still."""
 
+    def place_board_for_depth(self, sensor: str, view: int, wanted: int, attempt: int) -> None:
+        """Depth view ``view`` of ``wanted``: the board where ``sensor`` sees it whole, at the
+        view's share of the distance range (near to far: :func:`depth_view_distance_m`), facing
+        the sensor within ≈ 30°, held still (the projector uncovered). By default as
+        :meth:`place_board`."""
+        self.place_board((sensor,), view, wanted, attempt)
+
     def clear_bay(self, what: str) -> None:
         """Get the bay ready for ``what`` (e.g. "the scan of the vehicle")."""
 
@@ -105,6 +155,11 @@ class ConsoleOperator(Operator):
         self._wait(f"view {view + 1}/{wanted}: move the board to a new place where {who} see"
                    f"{'s' if len(sensors) == 1 else ''} it whole, tilted a little, and hold it still"
                    + (f" (try {attempt + 1})" if attempt else ""))
+
+    def place_board_for_depth(self, sensor, view, wanted, attempt):
+        lo, hi = depth_view_distance_m(view, wanted)
+        self._wait(f"{sensor} depth view {view + 1}/{wanted}: move the board {lo:.1f}–{hi:.1f} m from it, whole in "
+                   f"view, facing it (tilted under 30°), and hold it still" + (f" (try {attempt + 1})" if attempt else ""))
 
     def clear_bay(self, what):
         self._wait(f"ready for {what}: nothing but what should be captured in view of the sensors")
@@ -349,8 +404,9 @@ def _check_devices(devices: Mapping, sensors) -> None:
 
 def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, operator: Operator, *,
                      sensors=None, board: Checkerboard = PAPER_BOARD, max_attempts: int = 5,
-                     overwrite: bool = False, source: str = "kinect", progress=None) -> Path:
-    """The internal calibration's captures (paper §3.1.1), ``views`` accepted views per sensor.
+                     overwrite: bool = False, source: str = "kinect", progress=None, depth_views: int = 0) -> Path:
+    """The internal calibration's captures (paper §3.1.1), ``views`` accepted views per sensor,
+    then ``depth_views`` projector-lit depth views per sensor.
 
     Parameters
     ----------
@@ -366,6 +422,14 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
     max_attempts : int
         Tries per view before giving up on the sensor (raises).
     progress : callable (sensor, accepted, wanted, message), optional
+    depth_views : int
+        After the lamp-lit views and the projector uncovered, board views for the unit's depth
+        model (issue 16; the paper has none): raw depth and colour, the board at distances
+        spread over :data:`DEPTH_VIEW_RANGE_M` (:meth:`Operator.place_board_for_depth`), kept
+        when the board is found in the colour image and at least :data:`DEPTH_VIEW_MIN_SHARE` of
+        it has depth. Their views are numbered on after the lamp-lit ones (``views`` …), with no
+        IR image; ``kinectnet calibrate internal`` takes each one's board pose from its colour
+        corners. 0: none (≥ 3 at distinct distances are needed for a depth model; 10 is good).
 
     Raises
     ------
@@ -401,7 +465,33 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
                     raise KinectnetError(f"{s}: view {v + 1}: the board was not found in both images in "
                                          f"{max_attempts} tries; is it lit, whole in view, within 0.5–2.5 m?")
             operator.finish_internal(s, dev)
+            for v in range(depth_views):
+                _capture_depth_view(w, s, dev, v, depth_views, views + v, pattern, operator, max_attempts, progress)
     return Path(out)
+
+
+def _capture_depth_view(w: CaptureWriter, s: str, dev: Device, v: int, wanted: int, view_id: int, pattern,
+                        operator: Operator, max_attempts: int, progress) -> None:
+    """One accepted depth view of :func:`capture_internal` (raises after ``max_attempts`` refusals)."""
+    for attempt in range(max_attempts):
+        operator.place_board_for_depth(s, v, wanted, attempt)
+        fr = grab(dev, ("depth", "rgb_bayer"))
+        rgb = _demosaic(fr["rgb_bayer"].data)
+        corners = find_board_corners(rgb, pattern)
+        share = None if corners is None else board_depth_share(fr["depth"].data, corners)
+        if share is not None and share >= DEPTH_VIEW_MIN_SHARE:
+            _add(w, s, fr, view_id, lamps=False, device=dev, rgb=rgb)
+            if progress:
+                progress(s, v + 1, wanted, "depth view accepted")
+            return
+        lo, hi = depth_view_distance_m(v, wanted)
+        why = (f"no {pattern[0]}×{pattern[1]} board in the colour image" if share is None else
+               f"depth on only {share:.0%} of the board (at least {DEPTH_VIEW_MIN_SHARE:.0%} wanted): is the "
+               f"projector uncovered, the board {lo:.1f}–{hi:.1f} m away and facing the sensor?")
+        operator.tell(f"{s}: depth view {v + 1} not accepted: {why}")
+    raise KinectnetError(f"{s}: depth view {v + 1}: not accepted in {max_attempts} tries (board in the colour "
+                         f"image with depth over it); is the projector uncovered, the board whole in view, "
+                         f"{depth_view_distance_m(v, wanted)[0]:.1f}–{depth_view_distance_m(v, wanted)[1]:.1f} m away?")
 
 
 def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pair: int, operator: Operator, *,

@@ -12,10 +12,12 @@ and moves the board to poses drawn by the same samplers the renders use (a senso
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from calib.rig import Rig
-from kinectnet.rig_capture import Operator
+from kinectnet.rig_capture import Operator, depth_view_distance_m
 from scenes.geometry import floor
 from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD, Checkerboard
@@ -118,6 +120,12 @@ class SimulatedOperator(Operator):
             from kinectnet.pair_views import pair_board_poses
             T = pair_board_poses(self.rig, sensors[0], sensors[1], 1, self.rng, self.board)[0]
             self._set(Scene((self.board.scene_object(T), floor()), ()))
+
+    def place_board_for_depth(self, sensor, view, wanted, attempt):
+        from kinectnet.scenarios import BoardScenario
+        ranges = dataclasses.replace(BoardScenario().ranges, distance_m=depth_view_distance_m(view, wanted), tilt_deg=30.0)
+        v = BoardScenario(self.board, ranges=ranges).views(self.rig, sensor, 1, self.rng)[0]
+        self._set(Scene(v.objects, ()))
 
     def clear_bay(self, what):
         self._set(self.scan if self.scan is not None else Scene((floor(),), ()))

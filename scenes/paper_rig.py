@@ -129,3 +129,29 @@ def paper_rig() -> Rig:
     T_ref_world = invert_T(T_world_ref)
     sensors = [RigSensor(n, paper_kinect(n), T_ref_world @ T_world_sensor_layout(n)) for n in SENSOR_NAMES]
     return Rig(tuple(sensors), REFERENCE, T_world_ref, name="paper")
+
+
+# --- a unit whose depth is not the nominal one (issue 16 item 5) ------------------------------------
+#: How a real unit's depth differs from the nominal model f·b = f_IR · 0.075 m, doff 1090: Herrera,
+#: Kannala and Heikkilä's published unit (dc = (3.1216, −0.002855): f·b 43.78 px·m, doff 1093.4, with
+#: its IR focal ≈ 584 px: f·b 0.1 % under nominal, doff +3.4 kdu — 2.4 % of depth at 2.5 m) and a
+#: disparity distortion of its map's magnitude: a bowl with a tilt, ≈ 2 kdu at the corners at
+#: d = 600 kdu, fading with α1 = 0.0029 / kdu.
+REAL_UNIT_FB_SCALE = 0.999
+REAL_UNIT_DOFF_SHIFT_KDU = 3.4
+#: β = 1.5·(x² + y²) − 0.6·x + 0.3·y in ``calib.kinect.distortion_terms``' order (y, y², x, xy, x²).
+REAL_UNIT_BETA_KDU = (0.3, 1.5, -0.6, 0.0, 1.5)
+REAL_UNIT_ALPHA1 = 0.0029
+
+
+def real_unit_kinect(name: str) -> KinectModel:
+    """Sensor ``name``'s model (:func:`paper_kinect`) with a depth model that differs from the
+    nominal one as a real unit's does (the ``REAL_UNIT_*`` constants): what a depth calibration
+    has to find. The paper rig's own units stay nominal."""
+    import dataclasses
+    from calib.kinect import DisparityDistortion
+    k = paper_kinect(name)
+    d = k.depth
+    depth = dataclasses.replace(d, baseline_m=d.baseline_m * REAL_UNIT_FB_SCALE, doff=d.doff + REAL_UNIT_DOFF_SHIFT_KDU,
+                                distortion=DisparityDistortion(2, REAL_UNIT_BETA_KDU, REAL_UNIT_ALPHA1))
+    return k.with_(depth=depth)

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
-from calib.kinect import KinectModel
+from calib.kinect import RAW_INVALID, RAW_MAX_VALID, KinectModel
 from calib.transforms import make_T
 from scenes.geometry import Rectangle, SceneObject
 from scenes.materials import Material
@@ -353,8 +353,19 @@ class KinectRenderer:
 
     def render_depth(self, ir_projector: np.ndarray) -> np.ndarray:
         """Raw depth (480, 640) uint16 from a projector-on IR image, as the sensor outputs it:
-        correlated against the reference, 11-bit, with the (5, 4) px offset of paper Eq. 2."""
-        return self.kinect.apply_depth_offset(self.matcher.raw(ir_projector))
+        correlated against the reference, 11-bit, with the (5, 4) px offset of paper Eq. 2; a unit
+        with a disparity distortion (``DepthModel.distortion``) reports the distorted values, which
+        its model's correction undoes."""
+        raw = self.matcher.raw(ir_projector)
+        dist = self.kinect.depth.distortion
+        if dist is not None:
+            valid = raw < RAW_INVALID
+            d = np.rint(dist.distorted(np.where(valid, raw, np.nan)))
+            lo, hi = self.kinect.depth.raw_range()
+            with np.errstate(invalid="ignore"):
+                ok = valid & (d >= max(lo, 0)) & (d <= min(hi, RAW_MAX_VALID))
+            raw = np.where(ok, d, RAW_INVALID).astype(np.uint16)
+        return self.kinect.apply_depth_offset(raw)
 
     # --- RGB ------------------------------------------------------------------------------
     def render_rgb(self, scene: Scene, T_world_ir: np.ndarray, rng: np.random.Generator | None = None,

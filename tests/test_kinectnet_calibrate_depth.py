@@ -1,10 +1,12 @@
 """``kinectnet calibrate internal`` on a capture with projector-lit depth frames: each unit's depth
 model is calibrated with its intrinsics (issue 16 item 5) and written into its files.
 
-The capture: sensor K1 of the paper's rig, 16 views at 0.6–2.5 m, each a lamp-lit IR + colour
-frame and a projector-lit depth frame of the same board pose (``kinectnet render --streams
-ir_lamps,rgb,depth``). The board's pose comes from the calibrated IR camera and the lamp-lit
-corners, not from the truth.
+The capture: sensor K1 of the paper's rig as a real unit (``scenes.paper_rig.real_unit_kinect``:
+Herrera's unit's depth model, 2.4 % of depth off the nominal one at 2.5 m, and a disparity
+distortion of its magnitude), 16 views at 0.6–2.5 m, each a lamp-lit IR + colour frame and a
+projector-lit depth frame of the same board pose (``kinectnet render --streams
+ir_lamps,rgb,depth`` of a rig file holding that unit). The board's pose comes from the calibrated
+IR camera and the lamp-lit corners, not from the truth.
 """
 import contextlib
 import io
@@ -14,17 +16,31 @@ import numpy as np
 import pytest
 
 from calib.calibration_files import load_kinect_calibration
+from calib.rig import Rig, RigSensor
+from calib.rig_yaml import save_rig
 from kinectnet.cli import main
+from scenes.paper_rig import paper_kinect, paper_rig, real_unit_kinect
 
-# Over seeds 2, 3, 4 of the render: dc within 0.002–0.14 % of the truth (bootstrap σ ≈ 0.1 %); bound
-# with margin (≈ 3σ).
-DC_PCT = 0.3
+# Over seeds 2, 3, 4 of the render: dc −0.12 … −0.27 % of the truth (the calibrated IR focal's error
+# carries into the boards' distances; seed 4 fits no distortion, its bowl goes into dc); ≈ 2 × the widest.
+DC_PCT = 0.6
+# z of the whole image at 2.5 m against the unit's truth, mm: the nominal model +59 (95th percentile
+# of |error| 64.5); calibrated, over seeds 2–4, median −0.1 … +3.7, 95th percentile 9.3–10.8.
+NOMINAL_MIN_MM, CALIBRATED_MEDIAN_MM, CALIBRATED_P95_MM = 40.0, 10.0, 25.0
+
+
+def real_unit_rig() -> Rig:
+    full = paper_rig()
+    return Rig((RigSensor("K1", real_unit_kinect("K1"), full.sensor("K1").T_ref_sensor),), "K1", full.T_world_ref,
+               name="real-unit")
 
 
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory):
     cap = tmp_path_factory.mktemp("capture") / "cap"
-    assert main(["render", "--rig", "paper", "--sensor", "K1", "--views", "16", "--seed", "2",
+    rig_file = tmp_path_factory.mktemp("rig") / "rig.yaml"
+    save_rig(real_unit_rig(), rig_file)
+    assert main(["render", "--rig", str(rig_file), "--sensor", "K1", "--views", "16", "--seed", "2",
                  "--streams", "ir_lamps,rgb,depth", "--out", str(cap)]) == 0
     out = tmp_path_factory.mktemp("cal") / "cal"
     buf = io.StringIO()
@@ -50,9 +66,29 @@ def test_the_calibrated_depth_model_is_in_the_sensor_file(calibrated):
     report = json.loads((out / "internal_report.json").read_text())
     (k1,) = [s for s in report["sensors"] if s["sensor"] == "K1"]
     kinect, _ = load_kinect_calibration(out / "K1.yaml")
-    assert kinect.depth.distortion is not None and kinect.depth.distortion.degree == 3
+    assert kinect.depth.distortion is not None and kinect.depth.distortion.degree == k1["depth"]["distortion_degree"]
     assert kinect.depth.fb == pytest.approx(k1["depth"]["fb_px_m"], rel=1e-9)
     assert kinect.depth.doff == pytest.approx(k1["depth"]["doff_kdu"], rel=1e-9)
+
+
+def test_the_calibrated_model_takes_the_units_depth_error_away(calibrated):
+    """Over the whole image at 2.5 m, z of the unit's own raw values through the nominal model
+    (what the pipeline has without a depth calibration) and through the calibrated one, against
+    the unit's truth."""
+    out, _, _ = calibrated
+    kinect, _ = load_kinect_calibration(out / "K1.yaml")
+    fitted = json.loads((out / "internal_report.json").read_text())["sensors"][0]["depth"]
+    assert kinect.depth.doff == pytest.approx(fitted["doff_kdu"], rel=1e-9)   # the fit, not the capture rig's
+    true = real_unit_kinect("K1").depth
+    chip = np.rint(true.distortion.distorted(np.full((480, 640), float(true.raw_from_z(2.5)))))
+    z_true = true.z_from_raw(chip)
+    nominal = (paper_kinect("K1").depth.z_from_raw(chip) - z_true) * 1000
+    calib = (kinect.depth.z_from_raw(chip) - z_true) * 1000
+    print(f"\nK1 at 2.5 m, error mm: nominal median {np.median(nominal):+.1f}; calibrated median "
+          f"{np.median(calib):+.1f}, 95th percentile of |error| {np.percentile(np.abs(calib), 95):.1f}")
+    assert np.median(nominal) > NOMINAL_MIN_MM
+    assert abs(np.median(calib)) < CALIBRATED_MEDIAN_MM
+    assert np.percentile(np.abs(calib), 95) < CALIBRATED_P95_MM
 
 
 def test_views_that_cannot_separate_dc0_from_dc1_leave_the_model_and_say_why(calibrated, tmp_path, monkeypatch):
@@ -70,4 +106,5 @@ def test_views_that_cannot_separate_dc0_from_dc1_leave_the_model_and_say_why(cal
     assert report["sensors"][0]["depth"] is None
     assert "too similar distances" in report["sensors"][0]["depth_skipped"]["calibration"]
     kinect, _ = load_kinect_calibration(tmp_path / "cal" / "K1.yaml")
-    assert kinect.depth.distortion is None
+    rig_depth = real_unit_kinect("K1").depth        # the capture rig's, as it wrote it
+    assert kinect.depth.doff == pytest.approx(rig_depth.doff) and kinect.depth.distortion.beta == rig_depth.distortion.beta

@@ -8,6 +8,8 @@ placements), once with the simulated devices and once with the same devices behi
 Kinects and the PyUSB driver. Every frame is bit-identical, hence so is the calibration (bench/
 bench_hardware.py --end-to-end runs all five sensors).
 """
+import re
+
 import numpy as np
 import pytest
 
@@ -176,3 +178,59 @@ def test_kinectnet_devices_says_plainly_when_there_are_none(monkeypatch, capsys)
     out = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in out] == ["A00366A08793039A", "B00367707435043B"]
     assert "model 1414" in out[0] and "bus 001" in out[0]
+
+
+#: dc0, dc1 of K1 from 16 lamp-lit + 8 depth views through the colour poses: −0.09 … +0.17 % of
+#: the truth over seeds 0–5 (the calibrated colour focal's error carries into the board's
+#: distance); the bound is ≈ 3 × the widest.
+DEPTH_VIEWS_DC_TOL = 0.005
+
+
+def test_capture_internal_takes_depth_views_that_calibrate_the_depth_model(tmp_path):
+    from kinectnet.calibrate import run_internal
+    from kinectnet.rig_capture import depth_view_distance_m
+    rig = two_sensor_rig()
+    sims = simulated_rig(rig, seed=1)
+    op = SimulatedOperator(sims, rig, seed=101)
+    with sims["K1"]:
+        capture_internal(sims, rig, tmp_path / "internal", 16, op, sensors=["K1"], depth_views=8)
+    cap = read_capture_folder(tmp_path / "internal")
+    depth = [f for f in cap.frames if "depth_raw" in f.files]
+    assert [f.view for f in depth] == list(range(16, 24))           # numbered on after the lamp-lit views
+    assert all("ir" not in f.files and "rgb" in f.files and not f.lamps for f in depth)
+    # the boards stand near to far as asked (the board's median depth: a capture has no truth)
+    from calib.corners import find_board_corners
+    k = rig.kinect("K1")
+    for i, f in enumerate(depth):
+        c = find_board_corners(cap.load(f, "rgb"), (8, 6)).reshape(-1, 2)
+        u0, v0 = np.rint(c.min(axis=0)).astype(int)
+        u1, v1 = np.rint(c.max(axis=0)).astype(int)
+        zi = np.nanmedian(k.depth.z_from_raw(cap.load(f, "depth_raw"))[v0:v1, u0:u1])
+        lo, hi = depth_view_distance_m(i, 8)
+        assert lo - 0.15 <= zi <= hi + 0.15, (i, zi, lo, hi)
+    run = run_internal(tmp_path / "internal", tmp_path / "cal", sensors=["K1"])
+    d = run.sensors[0].depth
+    assert d is not None and len(d.views) == 8, run.sensors[0].depth_skipped
+    rel = np.asarray(d.dc) / np.asarray(rig.kinect("K1").depth.dc) - 1
+    print(f"depth views: dc {np.round(rel * 100, 3)} % of the truth, bootstrap σ "
+          f"{np.round(np.asarray(d.dc_sigma) / np.abs(d.dc) * 100, 3)} %, residual {d.residual_kdu:.2f} kdu")
+    assert np.all(np.abs(rel) < DEPTH_VIEWS_DC_TOL), rel
+    k1, _ = load_kinect_calibration(tmp_path / "cal" / "K1.yaml")
+    assert np.allclose(k1.depth.dc, d.dc) and (k1.depth.distortion is None) == (d.distortion is None)
+
+
+def test_a_depth_view_without_depth_is_refused_and_says_why(tmp_path):
+    from calib.errors import KinectnetError
+    rig = two_sensor_rig()
+    sims = simulated_rig(rig, seed=1)
+
+    class Forgetful(SimulatedOperator):        # leaves the projector covered for the depth views
+        def finish_internal(self, sensor, device):
+            self.sims[sensor].set_lamps(False)
+
+    op = Forgetful(sims, rig, seed=101)
+    with sims["K1"], pytest.raises(KinectnetError, match=r"K1: depth view 1: not accepted in 2 tries .* is the "
+                                                          r"projector uncovered"):
+        capture_internal(sims, rig, tmp_path / "internal", 12, op, sensors=["K1"], depth_views=3, max_attempts=2)
+    assert any(re.search(r"K1: depth view 1 not accepted: depth on only 0% of the board \(at least 60% wanted\)", m)
+               for m in op.messages), op.messages

@@ -48,12 +48,13 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "hardware.md"
 #: The car's error bounds with SMALL_COUNTS: the worst of 5 seeds with ≈ 30 % to spare (module docstring).
 HEIGHT_PCT, LENGTH_PCT, WHEELBASE_PCT = 0.7, 1.0, 1.2
 #: The counts the suite runs the path with (the experiment test's smallest run) and the demo's quick ones.
-SMALL_COUNTS = {"--views": 12, "--per-pair": 2, "--frames": 2, "--paper-tries": 0, "--draws": 10}
-QUICK_COUNTS = {"--views": QUICK.internal_views, "--per-pair": QUICK.per_pair, "--frames": QUICK.floor_frames,
-                "--paper-tries": QUICK.paper_tries, "--draws": 30}
+SMALL_COUNTS = {"--views": 12, "--depth-views": 3, "--per-pair": 2, "--frames": 2, "--paper-tries": 0,
+                "--draws": 10}
+QUICK_COUNTS = {"--views": QUICK.internal_views, "--depth-views": 3, "--per-pair": QUICK.per_pair,
+                "--frames": QUICK.floor_frames, "--paper-tries": QUICK.paper_tries, "--draws": 30}
 #: Where each count goes.
-COUNT_OF = {"capture internal": "--views", "capture network": "--per-pair", "capture floor": "--frames",
-            "calibrate network": "--paper-tries", "fuse": "--draws"}
+COUNT_OF = {"capture internal": ("--views", "--depth-views"), "capture network": ("--per-pair",),
+            "capture floor": ("--frames",), "calibrate network": ("--paper-tries",), "fuse": ("--draws",)}
 
 
 def documented_commands() -> list[list[str]]:
@@ -90,8 +91,7 @@ def simulated(argv: list[str], root: Path, counts: dict = SMALL_COUNTS, seed: in
             continue
         out.append(str(root / a) if "/" in a else a)
         i += 1
-    flag = COUNT_OF.get(" ".join(argv[:2])) or COUNT_OF.get(argv[0])
-    if flag:
+    for flag in COUNT_OF.get(" ".join(argv[:2])) or COUNT_OF.get(argv[0]) or ():
         out += [flag, str(counts[flag])]
     return out
 
