@@ -73,7 +73,8 @@ def test_2_demo_overwrite_never_replaces_a_capture(small_capture, capsys):
 def test_3_an_interrupted_capture_is_kept_beside_the_earlier_one(tmp_path, capsys, monkeypatch):
     from kinectnet import sim_rig
     out = tmp_path / "internal"
-    argv = ["capture", "internal", "--rig", "paper", "--simulate", "--sensor", "K1", "--views", "3", "--out", str(out)]
+    argv = ["capture", "internal", "--rig", "paper", "--simulate", "--sensor", "K1", "--views", "3", "--depth-views", "0",
+            "--out", str(out)]
     assert main(argv) == 0
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     real = sim_rig.SimulatedOperator.place_board
