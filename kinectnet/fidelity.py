@@ -189,14 +189,22 @@ def _board_coordinates(view: BoardDepthView):
     return board_plane_depth(view.camera, view.T_cam_board)
 
 
+#: f·b (px·m) of a Kinect v1 near enough for the size of its raw steps at a depth (z² / (8·f·b)).
+_TYPICAL_FB = 43.5
+
+
 def _robust_plane_sigma(points: np.ndarray, z: np.ndarray, rays: np.ndarray, err: np.ndarray) -> float:
     """σ (m) of z about the least-squares plane through ``points`` (N, 3), rejecting residuals
     beyond 4 robust σ (1.4826·MAD): stray pixels at a hole's edge, or the wall seen through a
     hole, would otherwise stand for noise. The first rejection uses ``err`` (N,), z minus the
-    known board plane, so that outliers cannot tilt the first fit."""
+    known board plane, so that outliers cannot tilt the first fit. The robust σ is taken no
+    smaller than one raw step at the points' depth: beyond ≈ 2.5 m most residuals of a board
+    square to the sensor fall on one or two levels, their MAD reads ≈ 0, and a 4-MAD cut would
+    keep a single level and read σ 0."""
+    step = float(np.median(z)) ** 2 / (8.0 * _TYPICAL_FB)
     med = np.median(err)
-    mad = 1.4826 * np.median(np.abs(err - med))
-    keep = np.abs(err - med) <= 4.0 * mad if mad > 0 else np.ones(len(points), bool)
+    mad = max(1.4826 * np.median(np.abs(err - med)), step)
+    keep = np.abs(err - med) <= 4.0 * mad
     if keep.sum() < 3:
         return math.nan
     res = None
@@ -207,9 +215,7 @@ def _robust_plane_sigma(points: np.ndarray, z: np.ndarray, rays: np.ndarray, err
         with np.errstate(divide="ignore", invalid="ignore"):
             z_fit = (nrm @ c) / (rays @ nrm)
         res = z - z_fit
-        mad = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
-        if not mad > 0:
-            break
+        mad = max(1.4826 * np.median(np.abs(res[keep] - np.median(res[keep]))), step)
         keep = np.abs(res - np.median(res[keep])) <= 4.0 * mad
         if keep.sum() < 3:
             return math.nan

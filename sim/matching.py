@@ -76,6 +76,22 @@ class MatcherSettings:
         map are all worse). A real Kinect's depth shows no trace of the squares
         (``docs/fidelity.md``). The floor keeps pure noise from being raised to the pattern's
         contrast. 0 disables.
+    albedo_passes, albedo_radius_px, albedo_research : int, int, bool
+        Passes that match again with the surface's reflectance divided out (needs the local
+        gain): each pixel's reflectance is estimated from the live image over the reference
+        pattern at the shift just matched (:meth:`PS1080Matcher._albedo`), the image divided by
+        it, then gained and matched again where the reflectance varies within a window. The
+        local gain alone normalises the two sides of a printed edge over different pixel sets,
+        unlike the reference's full windows, and the window's correlation carries that step: on
+        the paper board turned 35° at 2.5 m (36 mm squares ≈ 7 px: every 9 px window straddles
+        edges) the disparity errs by 0.165 / 0.156 px RMS on toner / paper pixels against
+        0.080 / 0.077 on the same sheet unprinted (3 seeds); with no noise at all 0.129 against
+        0.056, and dividing by the true reflectance gives 0.059 — all of the excess is the
+        reflectance under the dots. One pass: 0.121 / 0.119; two: 0.109 / 0.101, with 0.97–0.98
+        of the pixels matched (0.91 with none). A real Kinect's depth shows no trace of the
+        squares (``docs/fidelity.md``). ``albedo_radius_px``: the same-surface window of the
+        estimate; ``albedo_research``: each pass runs the integer search again (False: the
+        sub-pixel step only, around the last peak). 0 passes: the single-pass matcher.
 
     The thresholds in image units (``noise_floor``, ``min_signal``, ``local_gain_floor``) are set
     against the IR camera's noise (``sim.noise.IR_NOISE``: read σ 0.45 counts): each is about
@@ -95,6 +111,9 @@ class MatcherSettings:
     local_gain_radius_px: int = 2
     local_gain_floor: float = 0.6
     local_gain_tolerance: float = 0.5
+    albedo_passes: int = 0
+    albedo_radius_px: int = 3
+    albedo_research: bool = True
 
     @property
     def pad_px(self) -> int:
@@ -113,6 +132,30 @@ def _moments(img: np.ndarray, k: int, floor: float):
     return f, mu, np.sqrt(var)
 
 
+def _same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float) -> list:
+    """Mean of each of ``values`` (float32 images) over the (2·radius + 1)² window of the pixels
+    whose ``guide`` is within ``tolerance`` of the centre's (the same surface): a cross (joint)
+    filter with a box kernel."""
+    h, w = guide.shape
+    r = int(radius)
+    pv = [cv2.copyMakeBorder(v, r, r, r, r, cv2.BORDER_REPLICATE) for v in values]
+    pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
+    nums = [np.zeros_like(guide) for _ in values]
+    den = np.zeros_like(guide)
+    one = np.ones_like(guide)
+    diff = np.empty_like(guide)
+    tol = float(tolerance)
+    # masked in-place adds: this runs on every projector-on frame (≈ 1.7 × numpy's where-sums)
+    for dy in range(2 * r + 1):
+        for dx in range(2 * r + 1):
+            cv2.absdiff(pg[dy:dy + h, dx:dx + w], guide, dst=diff)
+            same = (diff < tol).view(np.uint8)
+            for num, p in zip(nums, pv):
+                cv2.add(num, p[dy:dy + h, dx:dx + w], dst=num, mask=same)
+            cv2.add(den, one, dst=den, mask=same)
+    return [num / den for num in nums]
+
+
 def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0.5) -> np.ndarray:
     """``img`` (float32) over its surface's local brightness plus ``floor``, in units of 100.
 
@@ -128,23 +171,17 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     # the rectifying remap's cubic kernel undershoots beside bright dots: no light is negative
     f = np.maximum(np.ascontiguousarray(img, dtype=np.float32), np.float32(0.0))
     guide = np.log(cv2.medianBlur(f, 5) + np.float32(floor))
-    h, w = f.shape
-    r = int(radius)
-    pf = cv2.copyMakeBorder(f, r, r, r, r, cv2.BORDER_REPLICATE)
-    pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
-    num = np.zeros_like(f)
-    den = np.zeros_like(f)
-    one = np.ones_like(f)
-    diff = np.empty_like(f)
-    tol = float(tolerance)
-    # masked in-place adds: this runs on every projector-on frame (≈ 1.7 × numpy's where-sums)
-    for dy in range(2 * r + 1):
-        for dx in range(2 * r + 1):
-            cv2.absdiff(pg[dy:dy + h, dx:dx + w], guide, dst=diff)
-            same = (diff < tol).view(np.uint8)
-            cv2.add(num, pf[dy:dy + h, dx:dx + w], dst=num, mask=same)
-            cv2.add(den, one, dst=den, mask=same)
-    return f * (np.float32(100.0) / (num / den + np.float32(floor)))
+    (mean,) = _same_surface_means([f], guide, radius, tolerance)
+    return f * (np.float32(100.0) / (mean + np.float32(floor)))
+
+
+#: The local gain's floor on an image with its reflectance divided out (reference units, where
+#: the pattern's dots are tens to hundreds): the camera's noise floor is already held by the
+#: acceptance tests on the live image, so here only a guard against 0 / 0.
+ALBEDO_GAIN_FLOOR = 1e-3
+#: Reflectance estimates below this (relative to the reference plane's) are taken as this: a
+#: pixel that returns nothing of the pattern is not raised to it.
+ALBEDO_MIN = 1e-3
 
 
 def _gain_u8(g: np.ndarray) -> np.ndarray:
@@ -177,6 +214,8 @@ class PS1080Matcher:
         self.settings, self.depth, self.camera = settings, depth, camera
         self.pad = s.pad_px
         k = s.window_px
+        # the pattern itself, for the reflectance estimate of the albedo passes
+        self._ref_signal = np.maximum(np.asarray(reference, dtype=np.float32), np.float32(0.0))
         if s.local_gain_radius_px > 0:
             reference = _local_gain(reference, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
         self.ref = np.asarray(reference).astype(np.float32)
@@ -235,7 +274,8 @@ class PS1080Matcher:
         overlap, so a window row costs 13 reference reads, not 45); a climb of one step where
         the block matcher's SAD optimum sits beside the ZNCC peak; a three-point Gaussian fit
         on the peak (the dots are Gaussian, so is their correlation peak; a parabola would lock
-        to integers). Score −1 where there is no peak or ``want`` is False.
+        to integers). Score −1 where there is no peak, shift NaN and score −1 where ``want`` is
+        False (only the wanted pixels are computed).
         """
         mi = mitsuba()
         import drjit as dr
@@ -246,10 +286,15 @@ class PS1080Matcher:
         # window sums in units of the reference's mean keep float32 exact enough
         L = mi.Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
         R = self._ref_dev
-        idx = dr.arange(mi.Int32, h * w)
+        sel = np.flatnonzero(want.ravel()).astype(np.int32)
+        sh_out = np.full(h * w, np.nan, dtype=np.float32)
+        score_out = np.full(h * w, -1.0, dtype=np.float32)
+        if sel.size == 0:
+            return sh_out.reshape(h, w), score_out.reshape(h, w)
+        idx = mi.Int32(sel)
         y = idx // w
         x = idx - y * w
-        kk = mi.Int32(np.ascontiguousarray(k0.ravel(), dtype=np.int32))
+        kk = mi.Int32(np.ascontiguousarray(k0.ravel()[sel], dtype=np.int32))
         offs = (-2, -1, 0, 1, 2)
         sl, sll = mi.Float(0.0), mi.Float(0.0)
         sr = [mi.Float(0.0) for _ in offs]
@@ -278,7 +323,7 @@ class PS1080Matcher:
             mr = sr[j] / n
             vr = dr.maximum(srr[j] / n - mr * mr, 0.0) + floor2
             c.append((slr[j] / n - ml * mr) * dr.rsqrt(vl * vr))
-        active = mi.Bool(np.ascontiguousarray(want.ravel()))
+        active = mi.Bool(np.ones(sel.size, dtype=bool))
         up = active & (c[3] > c[2]) & (c[3] >= c[1]) & (kk < self.max_shift)
         down = active & ~up & (c[1] > c[2]) & (kk > self.min_shift)
         cm = dr.select(up, c[2], dr.select(down, c[0], c[1]))
@@ -292,7 +337,9 @@ class PS1080Matcher:
         peak = active & (c0 >= cm) & (c0 >= cp)
         score = dr.select(peak, c0, -1.0)
         dr.eval(sh, score)
-        return sh.numpy().reshape(h, w), score.numpy().reshape(h, w)
+        sh_out[sel] = sh.numpy()
+        score_out[sel] = score.numpy()
+        return sh_out.reshape(h, w), score_out.reshape(h, w)
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
@@ -302,16 +349,53 @@ class PS1080Matcher:
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         signal = img
-        if s.local_gain_radius_px > 0:
+        gain = s.local_gain_radius_px > 0
+        if gain:
             img = _local_gain(img, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
-        # the block matcher needs only as much reference as its search reaches past the image
+        k0, want = self._integer_search(img)
+        sh, score, peaks = self._refine(img, k0, want, signal)
+        for _ in range(s.albedo_passes if gain else 0):
+            # match again with the reflectance divided out, where it varies within a window (or
+            # is unknown: no match yet); elsewhere the division changes nothing
+            albedo = self._albedo(signal, sh)
+            known = np.isfinite(albedo)
+            flat = (np.maximum(signal, 0.0) / np.maximum(np.where(known, albedo, 1.0), ALBEDO_MIN)).astype(np.float32)
+            img = np.where(known, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance),
+                           img).astype(np.float32)
+            again = want & self._reflectance_varies(albedo)
+            if s.albedo_research:
+                k0, want_all = self._integer_search(img)
+                again &= want_all
+            else:
+                k0 = np.where(np.isfinite(peaks[0]), np.rint(peaks[0]), k0).astype(np.int32)
+            sh, score, peaks = self._refine(img, k0, again, signal, prior=peaks)
+        if self._back is not None:
+            sh = self._to_ir_grid(sh)
+            score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
+        return sh, score
+
+    def _integer_search(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The block matcher's integer shift k0 (H, W) int32 of the (gained) pinhole-grid image,
+        and where it is one to refine (searched, window inside the covered image)."""
         pl, pr = self._bm_pad
+        # the block matcher needs only as much reference as its search reaches past the image
         u8 = cv2.copyMakeBorder(self._bm_u8(img), 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
         disp = self.bm.compute(u8, self._ref_u8_bm)[:, pl:pl + img.shape[1]]
         searched = disp >= self.min_shift * 16
         k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
-        want = searched & self._inside
+        return k0, searched & self._inside
+
+    def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, signal: np.ndarray, prior=None):
+        """Sub-pixel shift (NaN: no data) and score in the pinhole grid from the integer search:
+        the ZNCC peak, shiftable windows, the acceptance tests and the speckle filter. With
+        ``prior`` (a previous pass's peaks, see below) only the ``want`` pixels' peaks are found
+        again, the others kept. Returns (shift, score, peaks): ``peaks`` the (shift, score) of
+        each pixel's own window before the shiftable windows."""
+        s = self.settings
         sh, score = self._match_kernel(img, k0, want)
+        if prior is not None:
+            sh, score = np.where(want, sh, prior[0]), np.where(want, score, prior[1])
+        peaks = (sh, score)
         if s.shiftable_px > 0:
             sh, score = self._shiftable(sh, score, s.shiftable_px, self.min_shift - 2)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
@@ -324,10 +408,44 @@ class PS1080Matcher:
             fixed = np.where(ok, np.rint((sh - self.min_shift + 1) * 16), 0).astype(np.int16)
             cv2.filterSpeckles(fixed, 0, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
             sh[fixed == 0] = np.nan
-        if self._back is not None:
-            sh = self._to_ir_grid(sh)
-            score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
-        return sh, score
+        return sh, score, peaks
+
+    def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
+        """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
+        reflectances more than e^``local_gain_tolerance`` apart or one not known."""
+        s = self.settings
+        known = np.isfinite(albedo)
+        la = np.log(np.maximum(np.where(known, albedo, ALBEDO_MIN), ALBEDO_MIN)).astype(np.float32)
+        reach = np.ones((s.window_px + 2 * s.shiftable_px,) * 2, np.uint8)
+        # the spread among the known pixels only: the unknown ones take the highest and lowest
+        # value in turn, so they add nothing to it
+        hi = cv2.dilate(np.where(known, la, np.float32(-1e9)), reach)
+        lo = cv2.erode(np.where(known, la, np.float32(1e9)), reach)
+        some_known = cv2.dilate(known.astype(np.uint8), reach).astype(bool)
+        some_unknown = cv2.dilate((~known).astype(np.uint8), reach).astype(bool)
+        # a window whose pixels are all unknown is unchanged (its image is the last pass's), so
+        # its match would be too
+        return some_known & ((hi - lo > s.local_gain_tolerance) | some_unknown)
+
+    def _albedo(self, signal: np.ndarray, sh: np.ndarray) -> np.ndarray:
+        """Each pinhole-grid pixel's reflectance relative to the reference plane's (float32; NaN
+        where ``sh`` is NaN): the live image over the reference pattern R at the matched shift,
+        as the least-squares gain Σ I·R / Σ R² over the pixels of the same surface in a
+        (2·albedo_radius_px + 1)² window, the surface told by each pixel's own ratio I / R (a
+        printed edge is then where the print is, not where a median's majority puts it)."""
+        s = self.settings
+        h, w = sh.shape
+        ok = np.isfinite(sh)
+        mx = np.where(ok, np.arange(w, dtype=np.float32)[None, :] + np.float32(self.pad) - sh,
+                      np.float32(-1e4)).astype(np.float32)
+        my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).astype(np.float32)
+        ref = cv2.remap(self._ref_signal, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        live = np.maximum(signal, np.float32(0.0))
+        fl = np.float32(s.local_gain_floor)
+        guide = np.log((live + fl) / (ref + fl))
+        ir_sum, rr_sum = _same_surface_means([live * ref, ref * ref], guide, s.albedo_radius_px,
+                                             s.local_gain_tolerance)
+        return np.where(ok, ir_sum / (rr_sum + fl * fl), np.float32(np.nan)).astype(np.float32)
 
     @staticmethod
     def _shiftable(sh: np.ndarray, score: np.ndarray, r: int, base: float):
