@@ -24,6 +24,9 @@ from calib.errors import ImageInputError, ModelError
 from calib.transforms import check_T, invert_T, make_T
 
 RAW_INVALID = 2047
+#: The factory depth model's projector–camera baseline (m) and raw offset (ROS, libfreenect).
+NOMINAL_BASELINE_M = 0.075
+NOMINAL_DOFF = 1090.0
 RAW_MAX_VALID = 2046
 #: The disparity at which a distortion's β is stated (kdu, ≈ 1.3 m on a typical unit).
 DISTORTION_D_REF_KDU = 600.0
@@ -140,8 +143,8 @@ class DepthModel:
     """
 
     focal_px: float = 580.0
-    baseline_m: float = 0.075
-    doff: float = 1090.0
+    baseline_m: float = NOMINAL_BASELINE_M
+    doff: float = NOMINAL_DOFF
     reference_distance_m: float = 1.2
     min_range_m: float = 0.5
     max_range_m: float = 4.0
@@ -176,6 +179,13 @@ class DepthModel:
         doff = −dc0 / dc1; ``kwargs``: the other parameters."""
         fb = -1.0 / (8.0 * float(dc1))
         return cls(focal_px=focal_px, baseline_m=fb / focal_px, doff=-float(dc0) / float(dc1), **kwargs)
+
+    def nominal(self) -> "DepthModel":
+        """The factory model of a unit with this focal length and range: baseline 0.075 m, doff
+        1090, no disparity distortion — what the pipeline has for a unit before its depth is
+        calibrated (``calib.depth_calibration``)."""
+        import dataclasses
+        return dataclasses.replace(self, baseline_m=NOMINAL_BASELINE_M, doff=NOMINAL_DOFF, distortion=None)
 
     def disparity_from_z(self, z_m):
         """Disparity (px) of a point at depth ``z_m`` (metres, along the optical axis)."""

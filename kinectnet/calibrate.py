@@ -718,7 +718,8 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
 
 def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, mode: str = "robust",
                  seed: int = 0, pattern_size: tuple[int, int] | None = None, square_size_m: float | None = None,
-                 overwrite: bool = False, progress: Callable[[str], None] | None = None) -> InternalRun:
+                 overwrite: bool = False, progress: Callable[[str], None] | None = None,
+                 truth_rig: Rig | None = None) -> InternalRun:
     """Calibrate every sensor of a capture folder (paper §3.1) and write the results.
 
     Parameters
@@ -741,6 +742,10 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         Replace files of those names already in ``out_dir``.
     progress : callable, optional
         ``progress(message)`` as each sensor starts.
+    truth_rig : Rig, optional
+        The rendered units' true models, where the capture's ``rig.yaml`` holds what the pipeline
+        starts from instead (the experiment: factory depth models); the report's truth. Default:
+        the capture's rig.
 
     Raises
     ------
@@ -797,11 +802,11 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         ts = time.perf_counter()
         ir = {n: capture.load(a, "ir") for n, (a, _) in p.pairs.items()}
         rgb = {n: _load_rgb(capture, b) for n, (_, b) in p.pairs.items()}
-        truth = rig.kinect(p.sensor)
+        truth = (truth_rig or rig).kinect(p.sensor)
         seq = [int(seed), rig.names.index(p.sensor)]
         try:
             cal = calibrate_internal(ir, rgb, board.pattern_size, board.square_size_m, sensor=p.sensor, mode=mode,
-                                     depth=truth.depth, rng=np.random.default_rng(seq))
+                                     depth=rig.kinect(p.sensor).depth, rng=np.random.default_rng(seq))
         except cv2.error as e:
             raise CalibrationFailedError(f"sensor {p.sensor}: OpenCV's calibration failed on {len(p.pairs)} pairs "
                                          f"({_cv_reason(e)}); are the views all alike?") from e

@@ -81,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--out", required=True, metavar="DIR", help="the run's folder")
     m.add_argument("--quick", action="store_true",
                    help="fewer views (16 per sensor, 3 placements per pair, no mesh): about 2–3 minutes")
-    m.add_argument("--rig", default="paper", help="'paper' (built in), 'ring', or a rig YAML file (default: paper)")
+    m.add_argument("--rig", default="paper", help="'paper' (built in), 'paper-real-units' (the same with units whose depth differs from the factory model), 'ring', or a rig YAML file (default: paper)")
     m.add_argument("--vehicle", action="append", metavar="NAME|FILE",
                    help="car, van (the paper's) or a mesh file (OBJ/PLY/GLB/STL, x along the length, z up, metres); "
                         "repeat for several (default: car and van)")
@@ -90,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="board views per sensor for the internal calibration (default: 100; 16 with --quick)")
     m.add_argument("--per-pair", type=_positive_int, metavar="N",
                    help="board placements per overlapping pair (default: 16; 3 with --quick)")
+    m.add_argument("--depth-views", type=_count, default=None, metavar="N",
+                   help="of each sensor's internal views, N spread over distance also with a projector-lit depth frame: each "
+                        "unit's depth model calibrated, and Table 3 also without it (default: 0; try it with "
+                        "--rig paper-real-units, whose units differ from the factory model as real ones do)")
     m.add_argument("--no-icp", action="store_true", help="skip the ICP refinement")
     m.add_argument("--no-mesh", action="store_true", help="skip the TSDF mesh")
     g = m.add_mutually_exclusive_group()
@@ -393,6 +397,8 @@ def _cmd_demo(args) -> int:
         changes["internal_views"] = args.internal_views
     if args.per_pair:
         changes["per_pair"] = args.per_pair
+    if args.depth_views is not None:
+        changes["depth_views"] = args.depth_views
     if args.no_icp:
         changes["icp"] = False
     if args.no_mesh:

@@ -84,6 +84,12 @@ class ExperimentSettings:
         Run the optional ICP refinement / TSDF mesh on the exact method's fusion.
     keep_internal_capture : bool
         Keep the internal calibration's capture folder (≈ 1 MB per view) after calibrating.
+    depth_views : int
+        Of each sensor's internal views, this many (spread evenly over the boards' 1/z) also get
+        a projector-lit depth frame, from which ``calibrate internal`` fits the unit's depth model (issue 16; the
+        paper has none). With any, the fusion also runs with the exact method's poses and the
+        units' nominal depth models (``exact_nominal_depth``: Table 3 without the depth
+        calibration). 0: none.
     """
 
     internal_views: int = 100
@@ -94,12 +100,16 @@ class ExperimentSettings:
     icp: bool = True
     mesh: bool = True
     keep_internal_capture: bool = False
+    depth_views: int = 0
 
     def __post_init__(self):
         for k in ("internal_views", "per_pair", "paper_tries", "floor_frames"):
             v = getattr(self, k)
             if int(v) != v or v < 1:
                 raise ModelError(f"experiment settings: {k} must be a positive integer, found {v!r}")
+        if int(self.depth_views) != self.depth_views or not 0 <= self.depth_views <= self.internal_views:
+            raise ModelError(f"experiment settings: depth_views must be an integer from 0 to internal_views "
+                             f"({self.internal_views}), found {self.depth_views!r}")
         if self.internal_views < 12:
             raise ModelError(f"experiment settings: internal_views must be ≥ 12 (the robust internal "
                              f"calibration's minimum, with margin for views it rejects), found {self.internal_views}")

@@ -163,11 +163,12 @@ def table3_text(res: dict) -> list[str]:
     vehicles = list(res["vehicles"])
     header = ["", *[f"{v} {d}" for v in vehicles for d in DIMENSIONS]]
     rows = [["truth"] + [_n(res["vehicles"][v]["truth_mm"].get(d), 0) for v in vehicles for d in DIMENSIONS]]
-    for method in ("exact", "exact_icp", "paper"):
+    for method in ("exact", "exact_icp", "exact_nominal_depth", "paper"):
         t = res["table3"].get(method)
         if not t:
             continue
-        label = {"exact": "exact method", "exact_icp": "exact + ICP", "paper": "paper's method"}[method]
+        label = {"exact": "exact method", "exact_icp": "exact + ICP",
+                 "exact_nominal_depth": "exact, depth not calibrated", "paper": "paper's method"}[method]
         rows.append([f"{label}: model"] + [_n(t.get(v, {}).get(d, {}).get("model_mm"), 1) for v in vehicles for d in DIMENSIONS])
         rows.append([f"{label}: error %"] + [_n(t.get(v, {}).get(d, {}).get("error_pct"), 2) for v in vehicles for d in DIMENSIONS])
     pt = res["paper_table3"]

@@ -105,16 +105,23 @@ def internal_capture(ctx: Context) -> None:
     from kinectnet.scenarios import BoardScenario, ShotRenderer, plan_shots
 
     scenario = BoardScenario()
-    shots = plan_shots(ctx.rig, ctx.rig.names, ctx.settings.internal_views, ctx.settings.seed, ("ir_lamps", "rgb"),
-                       scenario)
+    nd = ctx.settings.depth_views
+    streams = ("ir_lamps", "rgb", "depth") if nd else ("ir_lamps", "rgb")
+    shots = plan_shots(ctx.rig, ctx.rig.names, ctx.settings.internal_views, ctx.settings.seed, streams, scenario)
+    if nd:
+        depth_views = _spread_in_inverse_depth(shots, nd)
+        shots = [s for s in shots if "depth" not in s.streams or s.view in depth_views[s.sensor]]
     renderer = ShotRenderer(ctx.rig)
     checks = {s: {"ir": [], "rgb": []} for s in ctx.rig.names}
-    with CaptureWriter(ctx.internal_capture_dir, ctx.rig, overwrite=True, scene=scenario.describe()) as w:
+    # the capture's rig holds the units' factory depth models, as a real capture's would: the
+    # pipeline learns a unit's own depth only from its depth views
+    with CaptureWriter(ctx.internal_capture_dir, nominal_depth_rig(ctx.rig), overwrite=True,
+                       scene=scenario.describe()) as w:
         for i, shot in enumerate(shots):
             frame, _ = renderer.render(shot)
             entry = w.add_kinect_frame(frame.replaced(z_true=None), seed=shot.seed, view=shot.view,
                                        board=shot.board, T_world_board=shot.T_world_board)
-            if shot.view < RENDER_CHECK_VIEWS:
+            if shot.view < RENDER_CHECK_VIEWS and "ir_lamps" in shot.streams:
                 truth = entry.truth.board
                 checks[shot.sensor]["ir"].append(corner_accuracy(frame.ir, truth.corners_ir_px, shot.board.pattern_size))
                 checks[shot.sensor]["rgb"].append(corner_accuracy(frame.rgb, truth.corners_rgb_px, shot.board.pattern_size))
@@ -126,11 +133,35 @@ def internal_capture(ctx: Context) -> None:
                         for cam, rs in c.items()} for s, c in checks.items()}})
 
 
+def _spread_in_inverse_depth(shots, n: int) -> dict[str, set]:
+    """Per sensor, the ``n`` views whose boards spread most evenly over 1/z (the depth model is
+    linear in it; the first views may all stand at one distance): the views sorted by their
+    board's distance, every (V − 1)/(n − 1)-th."""
+    out = {}
+    for sensor in dict.fromkeys(s.sensor for s in shots):
+        dist = {}
+        for s in shots:
+            if s.sensor == sensor and s.T_world_board is not None:
+                dist[s.view] = float((np.linalg.inv(s.T_world_ir) @ s.T_world_board)[2, 3])
+        order = sorted(dist, key=lambda v: 1.0 / dist[v])
+        picks = np.unique(np.rint(np.linspace(0, len(order) - 1, min(n, len(order)))).astype(int))
+        out[sensor] = {order[i] for i in picks}
+    return out
+
+
+def nominal_depth_rig(rig: Rig) -> Rig:
+    """``rig`` with every unit's depth model the factory one (:meth:`calib.kinect.DepthModel.nominal`)."""
+    out = rig
+    for s in rig:
+        out = out.with_sensor(dataclasses.replace(s, kinect=s.kinect.with_(depth=s.kinect.depth.nominal())))
+    return out
+
+
 def internal_calibration(ctx: Context) -> None:
     """``kinectnet calibrate internal`` on the internal capture (robust mode)."""
     from kinectnet.calibrate import run_internal
     run_internal(ctx.internal_capture_dir, ctx.internal_dir, seed=ctx.settings.seed, overwrite=True,
-                 progress=lambda m: ctx.progress("internal_calibration", m))
+                 progress=lambda m: ctx.progress("internal_calibration", m), truth_rig=ctx.rig)
     if not ctx.settings.keep_internal_capture:
         shutil.rmtree(ctx.internal_capture_dir, ignore_errors=True)
 
@@ -172,7 +203,7 @@ def paper_rig_from(cal, kinects: dict, rig: Rig) -> tuple[Rig, list[str]]:
 
 def network_calibration(ctx: Context) -> None:
     """Both methods on the network capture; the rigs and their figures."""
-    from calib.rig_yaml import save_rig
+    from calib.rig_yaml import load_rig, save_rig
     from kinectnet.network import read_network_views, run_network
     views, cap, (pattern, square) = read_network_views(ctx.network_capture_dir)
     kinects, isig = _internal_models(ctx)
@@ -183,6 +214,9 @@ def network_calibration(ctx: Context) -> None:
     cal = run.calibration
     paper, missing = paper_rig_from(cal, kinects, ctx.rig)
     save_rig(paper, ctx.rig_file("paper"))
+    if ctx.settings.depth_views:
+        # the exact poses with the units' factory depth: Table 3 without the depth calibration
+        save_rig(nominal_depth_rig(load_rig(ctx.rig_file("exact"))), ctx.rig_file("exact_nominal_depth"))
     ref = cal.reference
     doc = {"reference": ref, "overlap_pairs": [list(p) for p in cap.scene["pairs"]], "pairs": {}, "sensors": {},
            "paper_uncalibrated": missing,
@@ -207,9 +241,13 @@ def network_calibration(ctx: Context) -> None:
 
 
 def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
-    """``{"exact": Rig, "paper": Rig}`` as the network stage wrote them."""
+    """``{"exact": Rig, "paper": Rig}`` as the network stage wrote them, and
+    ``"exact_nominal_depth"`` where it wrote one (``settings.depth_views``)."""
     from calib.rig_yaml import load_rig
-    return {m: load_rig(ctx.rig_file(m)) for m in ("exact", "paper")}
+    out = {m: load_rig(ctx.rig_file(m)) for m in ("exact", "paper")}
+    if ctx.settings.depth_views and ctx.rig_file("exact_nominal_depth").is_file():
+        out["exact_nominal_depth"] = load_rig(ctx.rig_file("exact_nominal_depth"))
+    return out
 
 
 # --- 4½: the floor of the empty bay -----------------------------------------------------------------

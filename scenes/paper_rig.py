@@ -134,7 +134,7 @@ def paper_rig() -> Rig:
 # --- a unit whose depth is not the nominal one (issue 16 item 5) ------------------------------------
 #: How a real unit's depth differs from the nominal model f·b = f_IR · 0.075 m, doff 1090: Herrera,
 #: Kannala and Heikkilä's published unit (dc = (3.1216, −0.002855): f·b 43.78 px·m, doff 1093.4, with
-#: its IR focal ≈ 584 px: f·b 0.1 % under nominal, doff +3.4 kdu — 2.4 % of depth at 2.5 m) and a
+#: its IR focal ≈ 584 px: f·b 0.1 % under nominal, doff +3.4 kdu — ≈ 2.5 % of depth at 2.5 m) and a
 #: disparity distortion of its map's magnitude: a bowl with a tilt, ≈ 2 kdu at the corners at
 #: d = 600 kdu, fading with α1 = 0.0029 / kdu.
 REAL_UNIT_FB_SCALE = 0.999
@@ -144,14 +144,32 @@ REAL_UNIT_BETA_KDU = (0.3, 1.5, -0.6, 0.0, 1.5)
 REAL_UNIT_ALPHA1 = 0.0029
 
 
-def real_unit_kinect(name: str) -> KinectModel:
+#: Per sensor of :func:`real_units_rig`: (f·b scale, doff shift kdu, distortion scale) around
+#: Herrera's unit — illustrative of its magnitude (0.5–2.6 % of depth at 2.5 m), not a measured
+#: spread of many units.
+REAL_UNITS = {"K0": (0.998, 2.1, 0.8), "K1": (REAL_UNIT_FB_SCALE, REAL_UNIT_DOFF_SHIFT_KDU, 1.0),
+              "K2": (1.003, -1.5, 1.2), "K3": (0.997, 0.8, 0.7), "K4": (1.002, -2.6, 1.1)}
+
+
+def real_unit_kinect(name: str, fb_scale: float = REAL_UNIT_FB_SCALE, doff_shift_kdu: float = REAL_UNIT_DOFF_SHIFT_KDU,
+                     distortion_scale: float = 1.0) -> KinectModel:
     """Sensor ``name``'s model (:func:`paper_kinect`) with a depth model that differs from the
-    nominal one as a real unit's does (the ``REAL_UNIT_*`` constants): what a depth calibration
-    has to find. The paper rig's own units stay nominal."""
+    nominal one as a real unit's does (by default Herrera's unit, the ``REAL_UNIT_*``
+    constants; ``distortion_scale`` scales its distortion map): what a depth calibration has to
+    find. The paper rig's own units stay nominal."""
     import dataclasses
     from calib.kinect import DisparityDistortion
     k = paper_kinect(name)
     d = k.depth
-    depth = dataclasses.replace(d, baseline_m=d.baseline_m * REAL_UNIT_FB_SCALE, doff=d.doff + REAL_UNIT_DOFF_SHIFT_KDU,
-                                distortion=DisparityDistortion(2, REAL_UNIT_BETA_KDU, REAL_UNIT_ALPHA1))
+    beta = tuple(distortion_scale * b for b in REAL_UNIT_BETA_KDU)
+    depth = dataclasses.replace(d, baseline_m=d.baseline_m * fb_scale, doff=d.doff + doff_shift_kdu,
+                                distortion=DisparityDistortion(2, beta, REAL_UNIT_ALPHA1))
     return k.with_(depth=depth)
+
+
+def real_units_rig() -> Rig:
+    """The paper's rig with units whose depth differs from nominal (:data:`REAL_UNITS`): the
+    built-in rig ``paper-real-units``, for the depth calibration's effect on Table 3."""
+    rig = paper_rig()
+    sensors = [RigSensor(s.name, real_unit_kinect(s.name, *REAL_UNITS[s.name]), s.T_ref_sensor) for s in rig]
+    return Rig(tuple(sensors), rig.reference, rig.T_world_ref, name="paper-real-units")

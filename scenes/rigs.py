@@ -7,7 +7,7 @@ from pathlib import Path
 from calib.errors import RigFileError
 from calib.rig import Rig
 
-BUILT_IN = ("paper", "ring")
+BUILT_IN = ("paper", "paper-real-units", "ring")
 
 
 def get_rig(name_or_path: str | Path) -> Rig:
@@ -23,6 +23,9 @@ def get_rig(name_or_path: str | Path) -> Rig:
     if s == "paper":
         from scenes.paper_rig import paper_rig
         return paper_rig()
+    if s == "paper-real-units":
+        from scenes.paper_rig import real_units_rig
+        return real_units_rig()
     if s == "ring":
         from scenes.ring_rig import ring_rig
         return ring_rig()

@@ -2,7 +2,7 @@
 model is calibrated with its intrinsics (issue 16 item 5) and written into its files.
 
 The capture: sensor K1 of the paper's rig as a real unit (``scenes.paper_rig.real_unit_kinect``:
-Herrera's unit's depth model, 2.4 % of depth off the nominal one at 2.5 m, and a disparity
+Herrera's unit's depth model, ≈ 2.5 % of depth off the nominal one at 2.5 m, and a disparity
 distortion of its magnitude), 16 views at 0.6–2.5 m, each a lamp-lit IR + colour frame and a
 projector-lit depth frame of the same board pose (``kinectnet render --streams
 ir_lamps,rgb,depth`` of a rig file holding that unit). The board's pose comes from the calibrated
