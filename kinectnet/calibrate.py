@@ -956,7 +956,9 @@ def _depth_dict(sc: SensorCalibration) -> dict | None:
     out = {"dc": [float(v) for v in d.dc], "dc_sigma": [_f(v) for v in d.dc_sigma], "fb_px_m": float(d.fb),
            "doff_kdu": float(d.doff), "distortion_degree": int(d.distortion_degree),
            "alpha1_per_kdu": float(d.alpha1), "residual_kdu": float(d.residual_kdu), "views": len(d.views),
-           "pixels": int(d.pixels), "truth": None, "error_percent": None}
+           "pixels": int(d.pixels), "truth": None, "error_percent": None,
+           # the distortion degree's choice: each degree's residual on the views it was not fitted to
+           "held_out_kdu": None if d.held_out_kdu is None else {str(k): float(v) for k, v in d.held_out_kdu.items()}}
     if sc.truth is not None:
         t = sc.truth.depth
         tdc = list(t.dc)
@@ -1103,13 +1105,19 @@ def _tables(report: dict) -> list[_Table]:
         rows = []
         for name, d in depth:
             err = d["error_percent"]
+            held = d.get("held_out_kdu") or {}
+            degree = "none" if d["distortion_degree"] < 1 else str(d["distortion_degree"])
+            choice = degree + (" (" + ", ".join(f"{'none' if int(k) < 1 else k}: {v:.2f}" for k, v in held.items()) + ")"
+                               if held else "")
             rows.append([name, f"{d['dc'][0]:.5f} ± {_num(d['dc_sigma'][0], 5)}",
                          f"{d['dc'][1]:.7f} ± {_num(d['dc_sigma'][1], 7)}", _num(d["fb_px_m"], 3),
-                         _num(d["doff_kdu"], 1), _num(d["residual_kdu"], 2), str(d["views"]),
+                         _num(d["doff_kdu"], 1), _num(d["residual_kdu"], 2), choice, str(d["views"]),
                          "—" if err is None else f"{err[0]:+.3f} %, {err[1]:+.3f} %"])
         out.append(_Table("Depth model (1/z = dc0 + dc1·d) and disparity distortion, from the projector-lit views",
-                          ["sensor", "dc0", "dc1", "f·b px·m", "doff", "residual kdu", "views", "vs truth"], rows,
-                          "calib.depth_calibration; the distortion's coefficients are in each sensor's YAML"))
+                          ["sensor", "dc0", "dc1", "f·b px·m", "doff", "residual kdu",
+                           "distortion degree (held-out kdu)", "views", "vs truth"], rows,
+                          "calib.depth_calibration; the degree is the one the views support, each degree judged on "
+                          "the views it was not fitted to; the distortion's coefficients are in each sensor's YAML"))
     return out
 
 
