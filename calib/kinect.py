@@ -202,7 +202,12 @@ class DepthModel:
         """11-bit raw values (uint16) from disparity (px), rounded to 1/8 px as the chip does;
         2047 where the result is out of range or the input is NaN."""
         d = np.asarray(d_px, dtype=np.float64)
-        raw = np.rint(self.doff - 8.0 * d)
+        return self.encode_raw(self.doff - 8.0 * d)
+
+    def encode_raw(self, raw) -> np.ndarray:
+        """Raw values (float, any shape) as the chip outputs them: rounded to whole codes,
+        uint16, 2047 where NaN or outside the working range."""
+        raw = np.rint(np.asarray(raw, dtype=np.float64))
         lo, hi = self.raw_range()
         with np.errstate(invalid="ignore"):
             # z grows with raw, so the working range is a range of raw codes

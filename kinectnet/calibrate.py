@@ -484,11 +484,8 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
     def is_lamp_ir(f):
         return "ir" in f.files and f.ir_projector is False
 
-    def has_rgb(f):
-        return "rgb" in f.files or "rgb_bayer" in f.files
-
     n_lamp = sum(map(is_lamp_ir, frames))
-    n_rgb = sum(map(has_rgb, frames))
+    n_rgb = sum(map(_has_rgb, frames))
     if not n_lamp:
         n_proj = sum(1 for f in frames if "ir" in f.files)
         raise CaptureFolderError(
@@ -506,7 +503,7 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
     ir_alone, rgb_alone = [], []
     for fs in views.values():
         irs = [f for f in fs if is_lamp_ir(f)]
-        rgbs = [f for f in fs if has_rgb(f)]
+        rgbs = [f for f in fs if _has_rgb(f)]
         if irs and not rgbs:
             ir_alone.append(_frame_desc(irs[0]))
         elif rgbs and not irs and not all(_is_depth_view(f) for f in fs):
@@ -514,19 +511,19 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
         if not (irs and rgbs):
             continue
         ir = irs[0]
-        rgb = ir if has_rgb(ir) else sorted(rgbs, key=lambda f: not f.lamps)[0]  # lamp-lit colour first
+        rgb = ir if _has_rgb(ir) else sorted(rgbs, key=lambda f: not f.lamps)[0]  # lamp-lit colour first
         name = ir.id if rgb is ir else f"{ir.id}+{rgb.id}"
         out.pairs[name] = (ir, rgb)
         for f in fs:
             if f is ir or f is rgb:
                 continue
             why = ("a second lamp-lit IR frame of a view already paired" if is_lamp_ir(f) else
-                   "a second colour frame of a view already paired" if has_rgb(f) else
+                   "a second colour frame of a view already paired" if _has_rgb(f) else
                    "no lamp-lit IR or colour image" if "ir" not in f.files else "projector-lit IR")
             out.unused[f.id] = why
     for f in frames:
         if not any(f is a or f is b for a, b in out.pairs.values()) and f.id not in out.unused:
-            if not is_lamp_ir(f) and not has_rgb(f) and "depth_raw" not in f.files:
+            if not is_lamp_ir(f) and not _has_rgb(f) and "depth_raw" not in f.files:
                 out.unused[f.id] = "projector-lit IR" if "ir" in f.files else "no lamp-lit IR or colour image"
     if ir_alone or rgb_alone:
         raise ImageSetError(
@@ -536,6 +533,10 @@ def pair_frames(capture: CaptureFolder, sensor: str) -> SensorPairs:
             f"in capture folder {capture.path}")
     out.has_truth = all(a.truth is not None and b.truth is not None for a, b in out.pairs.values())
     return out
+
+
+def _has_rgb(f: CaptureFrame) -> bool:
+    return "rgb" in f.files or "rgb_bayer" in f.files
 
 
 def _is_depth_view(f: CaptureFrame) -> bool:
@@ -626,28 +627,19 @@ DEPTH_DISTORTION_DEGREE = "auto"
 DEPTH_BOOTSTRAP = 30
 
 
-def depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> dict[str, CaptureFrame]:
-    """Per pair name, the first frame of the same view with raw depth (projector lit), for the
-    pairs whose view has one."""
-    by_view = _depth_frames_by_view(capture, pairs.sensor)
-    return {name: by_view[ir.view] for name, (ir, _) in pairs.pairs.items()
-            if ir.view is not None and ir.view in by_view}
-
-
-def colour_depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> list[CaptureFrame]:
-    """The frames with raw depth and a colour image whose view has no lamp-lit IR pair: the
-    depth views of ``kinectnet capture internal`` (the board's pose comes from the colour image)."""
-    paired = {ir.view for ir, _ in pairs.pairs.values() if ir.view is not None}
-    return [f for v, f in _depth_frames_by_view(capture, pairs.sensor).items()
-            if v not in paired and _is_depth_view(f) and ("rgb" in f.files or "rgb_bayer" in f.files)]
-
-
-def _depth_frames_by_view(capture: CaptureFolder, sensor: str) -> dict[int, CaptureFrame]:
+def depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> tuple[dict[str, CaptureFrame], list[CaptureFrame]]:
+    """A sensor's frames with raw depth (projector lit), the first of each view: (per pair name,
+    the one of the pair's view; the depth views of ``kinectnet capture internal``, raw depth and
+    colour in a view with no lamp-lit IR pair, whose board pose comes from the colour image)."""
     by_view: dict[int, CaptureFrame] = {}
-    for f in capture.frames_of(sensor):
+    for f in capture.frames_of(pairs.sensor):
         if f.view is not None and "depth_raw" in f.files and f.ir_projector is not False:
             by_view.setdefault(f.view, f)
-    return by_view
+    paired = {name: by_view[ir.view] for name, (ir, _) in pairs.pairs.items()
+              if ir.view is not None and ir.view in by_view}
+    views = {ir.view for ir, _ in pairs.pairs.values()}
+    colour = [f for v, f in by_view.items() if v not in views and _is_depth_view(f) and _has_rgb(f)]
+    return paired, colour
 
 
 def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: InternalCalibration, board: Board,
@@ -675,8 +667,7 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
     from calib.depth_calibration import calibrate_depth, observation_from_view
     from calib.internal import board_pose, board_poses
     from kinectnet.fidelity import interior_rect, pattern_rect
-    frames = depth_frames_of(capture, pairs)
-    colour_frames = colour_depth_frames_of(capture, pairs)
+    frames, colour_frames = depth_frames_of(capture, pairs)
     if not frames and not colour_frames:
         return None, {}
     k = cal.kinect

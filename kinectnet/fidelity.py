@@ -189,10 +189,6 @@ def _board_coordinates(view: BoardDepthView):
     return board_plane_depth(view.camera, view.T_cam_board)
 
 
-#: f·b (px·m) of a Kinect v1 near enough for the size of its raw steps at a depth (z² / (8·f·b)).
-_TYPICAL_FB = 43.5
-
-
 def _robust_plane_sigma(points: np.ndarray, z: np.ndarray, rays: np.ndarray, err: np.ndarray) -> float:
     """σ (m) of z about the least-squares plane through ``points`` (N, 3), rejecting residuals
     beyond 4 robust σ (1.4826·MAD): stray pixels at a hole's edge, or the wall seen through a
@@ -201,7 +197,8 @@ def _robust_plane_sigma(points: np.ndarray, z: np.ndarray, rays: np.ndarray, err
     smaller than one raw step at the points' depth: beyond ≈ 2.5 m most residuals of a board
     square to the sensor fall on one or two levels, their MAD reads ≈ 0, and a 4-MAD cut would
     keep a single level and read σ 0."""
-    step = float(np.median(z)) ** 2 / (8.0 * _TYPICAL_FB)
+    # the factory model's f·b is near enough any unit's for the size of a step
+    step = float(DepthModel().quantization_step_m(np.median(z)))
     med = np.median(err)
     mad = max(1.4826 * np.median(np.abs(err - med)), step)
     keep = np.abs(err - med) <= 4.0 * mad

@@ -466,32 +466,34 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
                                          f"{max_attempts} tries; is it lit, whole in view, within 0.5–2.5 m?")
             operator.finish_internal(s, dev)
             for v in range(depth_views):
-                _capture_depth_view(w, s, dev, v, depth_views, views + v, pattern, operator, max_attempts, progress)
+                _capture_depth_view(w, s, dev, v, depth_views, views + v, pattern, rig.kinect(s).depth.offset_px,
+                                    operator, max_attempts, progress)
     return Path(out)
 
 
 def _capture_depth_view(w: CaptureWriter, s: str, dev: Device, v: int, wanted: int, view_id: int, pattern,
-                        operator: Operator, max_attempts: int, progress) -> None:
-    """One accepted depth view of :func:`capture_internal` (raises after ``max_attempts`` refusals)."""
+                        offset_px, operator: Operator, max_attempts: int, progress) -> None:
+    """One accepted depth view of :func:`capture_internal` (raises after ``max_attempts`` refusals);
+    ``offset_px``: the sensor's depth image offset."""
+    lo, hi = depth_view_distance_m(v, wanted)
     for attempt in range(max_attempts):
         operator.place_board_for_depth(s, v, wanted, attempt)
         fr = grab(dev, ("depth", "rgb_bayer"))
         rgb = _demosaic(fr["rgb_bayer"].data)
         corners = find_board_corners(rgb, pattern)
-        share = None if corners is None else board_depth_share(fr["depth"].data, corners)
+        share = None if corners is None else board_depth_share(fr["depth"].data, corners, offset_px)
         if share is not None and share >= DEPTH_VIEW_MIN_SHARE:
             _add(w, s, fr, view_id, lamps=False, device=dev, rgb=rgb)
             if progress:
                 progress(s, v + 1, wanted, "depth view accepted")
             return
-        lo, hi = depth_view_distance_m(v, wanted)
         why = (f"no {pattern[0]}×{pattern[1]} board in the colour image" if share is None else
                f"depth on only {share:.0%} of the board (at least {DEPTH_VIEW_MIN_SHARE:.0%} wanted): is the "
                f"projector uncovered, the board {lo:.1f}–{hi:.1f} m away and facing the sensor?")
         operator.tell(f"{s}: depth view {v + 1} not accepted: {why}")
     raise KinectnetError(f"{s}: depth view {v + 1}: not accepted in {max_attempts} tries (board in the colour "
                          f"image with depth over it); is the projector uncovered, the board whole in view, "
-                         f"{depth_view_distance_m(v, wanted)[0]:.1f}–{depth_view_distance_m(v, wanted)[1]:.1f} m away?")
+                         f"{lo:.1f}–{hi:.1f} m away?")
 
 
 def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pair: int, operator: Operator, *,

@@ -76,7 +76,7 @@ class MatcherSettings:
         map are all worse). A real Kinect's depth shows no trace of the squares
         (``docs/fidelity.md``). The floor keeps pure noise from being raised to the pattern's
         contrast. 0 disables.
-    albedo_passes, albedo_radius_px, albedo_research : int, int, bool
+    albedo_passes, albedo_radius_px : int, int
         Passes that match again with the surface's reflectance divided out (needs the local
         gain): each pixel's reflectance is estimated from the live image over the reference
         pattern at the shift just matched (:meth:`PS1080Matcher._albedo`), the image divided by
@@ -89,9 +89,10 @@ class MatcherSettings:
         0.056, and dividing by the true reflectance gives 0.059 — all of the excess is the
         reflectance under the dots. One pass: 0.121 / 0.119; two: 0.109 / 0.101, with 0.97–0.98
         of the pixels matched (0.91 with none). A real Kinect's depth shows no trace of the
-        squares (``docs/fidelity.md``). ``albedo_radius_px``: the same-surface window of the
-        estimate; ``albedo_research``: each pass runs the integer search again (False: the
-        sub-pixel step only, around the last peak). 0 passes: the single-pass matcher.
+        squares (``docs/fidelity.md``). Each pass runs the integer search again (the sub-pixel
+        step alone, around the last peak, kept 0.92 of the pixels instead of 0.97–0.98).
+        ``albedo_radius_px``: the same-surface window of the estimate. 0 passes: the
+        single-pass matcher.
 
     The thresholds in image units (``noise_floor``, ``min_signal``, ``local_gain_floor``) are set
     against the IR camera's noise (``sim.noise.IR_NOISE``: read σ 0.45 counts): each is about
@@ -113,7 +114,6 @@ class MatcherSettings:
     local_gain_tolerance: float = 0.5
     albedo_passes: int = 0
     albedo_radius_px: int = 3
-    albedo_research: bool = True
 
     @property
     def pad_px(self) -> int:
@@ -215,7 +215,8 @@ class PS1080Matcher:
         self.pad = s.pad_px
         k = s.window_px
         # the pattern itself, for the reflectance estimate of the albedo passes
-        self._ref_signal = np.maximum(np.asarray(reference, dtype=np.float32), np.float32(0.0))
+        self._ref_signal = (np.maximum(np.asarray(reference, dtype=np.float32), np.float32(0.0))
+                            if s.albedo_passes > 0 else None)
         if s.local_gain_radius_px > 0:
             reference = _local_gain(reference, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
         self.ref = np.asarray(reference).astype(np.float32)
@@ -352,23 +353,22 @@ class PS1080Matcher:
         gain = s.local_gain_radius_px > 0
         if gain:
             img = _local_gain(img, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
+        # how much of the pattern each pixel itself returns: the same in every pass
+        _, _, sd_local = _moments(signal, s.signal_window_px, 0.0)
         k0, want = self._integer_search(img)
-        sh, score, peaks = self._refine(img, k0, want, signal)
+        sh, score, peaks = self._refine(img, k0, want, sd_local)
+        live = np.maximum(signal, np.float32(0.0)) if gain and s.albedo_passes else None
         for _ in range(s.albedo_passes if gain else 0):
             # match again with the reflectance divided out, where it varies within a window (or
             # is unknown: no match yet); elsewhere the division changes nothing
-            albedo = self._albedo(signal, sh)
+            albedo = self._albedo(live, sh)
             known = np.isfinite(albedo)
-            flat = (np.maximum(signal, 0.0) / np.maximum(np.where(known, albedo, 1.0), ALBEDO_MIN)).astype(np.float32)
+            flat = (live / np.maximum(np.where(known, albedo, 1.0), ALBEDO_MIN)).astype(np.float32)
             img = np.where(known, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance),
                            img).astype(np.float32)
-            again = want & self._reflectance_varies(albedo)
-            if s.albedo_research:
-                k0, want_all = self._integer_search(img)
-                again &= want_all
-            else:
-                k0 = np.where(np.isfinite(peaks[0]), np.rint(peaks[0]), k0).astype(np.int32)
-            sh, score, peaks = self._refine(img, k0, again, signal, prior=peaks)
+            k0, searched = self._integer_search(img)
+            again = want & searched & self._reflectance_varies(albedo)
+            sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks)
         if self._back is not None:
             sh = self._to_ir_grid(sh)
             score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
@@ -385,9 +385,10 @@ class PS1080Matcher:
         k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
         return k0, searched & self._inside
 
-    def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, signal: np.ndarray, prior=None):
+    def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, sd_local: np.ndarray, prior=None):
         """Sub-pixel shift (NaN: no data) and score in the pinhole grid from the integer search:
-        the ZNCC peak, shiftable windows, the acceptance tests and the speckle filter. With
+        the ZNCC peak, shiftable windows, the acceptance tests (``sd_local``: the live image's
+        std over each pixel's ``signal_window_px`` window) and the speckle filter. With
         ``prior`` (a previous pass's peaks, see below) only the ``want`` pixels' peaks are found
         again, the others kept. Returns (shift, score, peaks): ``peaks`` the (shift, score) of
         each pixel's own window before the shiftable windows."""
@@ -400,7 +401,6 @@ class PS1080Matcher:
             sh, score = self._shiftable(sh, score, s.shiftable_px, self.min_shift - 2)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
         # grazing surfaces), however well a window reaching into lit surroundings matches.
-        _, _, sd_local = _moments(signal, s.signal_window_px, 0.0)
         ok = (score >= s.min_zncc) & (sd_local >= s.min_signal)
         sh = np.where(ok, sh, np.float32(np.nan))
         if s.speckle_window_px > 0:
@@ -427,12 +427,13 @@ class PS1080Matcher:
         # its match would be too
         return some_known & ((hi - lo > s.local_gain_tolerance) | some_unknown)
 
-    def _albedo(self, signal: np.ndarray, sh: np.ndarray) -> np.ndarray:
+    def _albedo(self, live: np.ndarray, sh: np.ndarray) -> np.ndarray:
         """Each pinhole-grid pixel's reflectance relative to the reference plane's (float32; NaN
         where ``sh`` is NaN): the live image over the reference pattern R at the matched shift,
         as the least-squares gain Σ I·R / Σ R² over the pixels of the same surface in a
         (2·albedo_radius_px + 1)² window, the surface told by each pixel's own ratio I / R (a
-        printed edge is then where the print is, not where a median's majority puts it)."""
+        printed edge is then where the print is, not where a median's majority puts it).
+        ``live``: the rectified live image, clipped at 0."""
         s = self.settings
         h, w = sh.shape
         ok = np.isfinite(sh)
@@ -440,7 +441,6 @@ class PS1080Matcher:
                       np.float32(-1e4)).astype(np.float32)
         my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).astype(np.float32)
         ref = cv2.remap(self._ref_signal, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        live = np.maximum(signal, np.float32(0.0))
         fl = np.float32(s.local_gain_floor)
         guide = np.log((live + fl) / (ref + fl))
         ir_sum, rr_sum = _same_surface_means([live * ref, ref * ref], guide, s.albedo_radius_px,

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
-from calib.kinect import RAW_INVALID, RAW_MAX_VALID, KinectModel
+from calib.kinect import RAW_INVALID, KinectModel
 from calib.transforms import make_T
 from scenes.geometry import Rectangle, SceneObject
 from scenes.materials import Material
@@ -357,14 +357,9 @@ class KinectRenderer:
         with a disparity distortion (``DepthModel.distortion``) reports the distorted values, which
         its model's correction undoes."""
         raw = self.matcher.raw(ir_projector)
-        dist = self.kinect.depth.distortion
-        if dist is not None:
-            valid = raw < RAW_INVALID
-            d = np.rint(dist.distorted(np.where(valid, raw, np.nan)))
-            lo, hi = self.kinect.depth.raw_range()
-            with np.errstate(invalid="ignore"):
-                ok = valid & (d >= max(lo, 0)) & (d <= min(hi, RAW_MAX_VALID))
-            raw = np.where(ok, d, RAW_INVALID).astype(np.uint16)
+        depth = self.kinect.depth
+        if depth.distortion is not None:
+            raw = depth.encode_raw(depth.distortion.distorted(np.where(raw < RAW_INVALID, raw, np.nan)))
         return self.kinect.apply_depth_offset(raw)
 
     # --- RGB ------------------------------------------------------------------------------
