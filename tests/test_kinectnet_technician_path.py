@@ -48,9 +48,12 @@ DOCS = Path(__file__).resolve().parents[1] / "docs" / "hardware.md"
 #: The car's error bounds with SMALL_COUNTS: the worst of 5 seeds with ≈ 30 % to spare (module docstring).
 HEIGHT_PCT, LENGTH_PCT, WHEELBASE_PCT = 0.7, 1.0, 1.2
 #: The counts the suite runs the path with (the experiment test's smallest run) and the demo's quick ones.
-SMALL_COUNTS = {"--views": 12, "--depth-views": 3, "--per-pair": 2, "--frames": 2, "--paper-tries": 0,
+#: No depth views: the simulated rig's units are factory ones, so a depth model fitted to a few
+#: views can only add error (3 views put seed 0's car height 0.51 % off, 0.19 % without), and the
+#: bounds below are the spread without; the depth views are tested in test_kinectnet_rig_capture.
+SMALL_COUNTS = {"--views": 12, "--depth-views": 0, "--per-pair": 2, "--frames": 2, "--paper-tries": 0,
                 "--draws": 10}
-QUICK_COUNTS = {"--views": QUICK.internal_views, "--depth-views": 3, "--per-pair": QUICK.per_pair,
+QUICK_COUNTS = {"--views": QUICK.internal_views, "--depth-views": 0, "--per-pair": QUICK.per_pair,
                 "--frames": QUICK.floor_frames, "--paper-tries": QUICK.paper_tries, "--draws": 30}
 #: Where each count goes.
 COUNT_OF = {"capture internal": ("--views", "--depth-views"), "capture network": ("--per-pair",),

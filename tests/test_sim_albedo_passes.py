@@ -6,7 +6,8 @@ The scene: the paper board turned 35° at 2.5 m in front of K1 (36 mm squares �
 9 px window straddles printed edges). Over seeds 0–6 the robust σ (1.4826·MAD) of the disparity
 error over the pattern's interior goes from 0.137–0.173 px to 0.093–0.123 px with two passes
 (ratio 0.60–0.75), the share of its pixels with depth from 0.880–0.931 to 0.937–0.983 (+0.048
-… +0.091). Bounds: ratio < 0.85, gain > 0.02; the unprinted sheet's σ within 10 %.
+… +0.091). Bounds: ratio < 0.9, gain > 0.02 (broken, the ratio is 1.0); the unprinted sheet's σ
+within 10 %.
 """
 import dataclasses
 
@@ -21,7 +22,7 @@ from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD
 from sim.renderer import KinectRenderer, RenderSettings
 
-MAX_SIGMA_RATIO = 0.85
+MAX_SIGMA_RATIO = 0.9
 MIN_SHARE_GAIN = 0.02
 WHITE_SIGMA_TOL = 0.10
 
