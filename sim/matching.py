@@ -344,7 +344,8 @@ class PS1080Matcher:
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
-        ZNCC (H, W) of the match (−1: none), both in the IR image's own pixel grid."""
+        ZNCC (H, W) of the match (−1: none, or not correlated: the pixel returns too little of the
+        pattern), both in the IR image's own pixel grid."""
         s = self.settings
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
@@ -356,6 +357,11 @@ class PS1080Matcher:
         # how much of the pattern each pixel itself returns: the same in every pass
         _, _, sd_local = _moments(signal, s.signal_window_px, 0.0)
         k0, want = self._integer_search(img)
+        # A pixel that returns too little of the pattern is no data whatever its window matches;
+        # its window's match is still wanted where the shiftable step may hand it to a pixel
+        # that does. The others (shadow, sky, beyond the range: half of a vehicle scan's
+        # image) are not correlated at all; the depth is the same bit for bit.
+        want &= self._within_reach(sd_local >= s.min_signal)
         sh, score, peaks = self._refine(img, k0, want, sd_local)
         live = np.maximum(signal, np.float32(0.0)) if gain and s.albedo_passes else None
         for _ in range(s.albedo_passes if gain else 0):
@@ -409,6 +415,13 @@ class PS1080Matcher:
             cv2.filterSpeckles(fixed, 0, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
             sh[fixed == 0] = np.nan
         return sh, score, peaks
+
+    def _within_reach(self, mask: np.ndarray) -> np.ndarray:
+        """``mask`` (H, W) bool grown by the shiftable step's reach (``shiftable_px``)."""
+        r = self.settings.shiftable_px
+        if r <= 0:
+            return mask
+        return cv2.dilate(mask.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)).view(bool)
 
     def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
