@@ -170,7 +170,8 @@ class DepthCalibration:
     dc : (2,) float64
         (dc0 (1/m), dc1 (1/(m·kdu))): 1/z = dc0 + dc1·d.
     dc_sigma : (2,) float64
-        1σ of ``dc`` from the bootstrap over views.
+        1σ of ``dc``: the bootstrap over views (``dc_sigma_views``) and the board distances'
+        common scale (``scale_sigma``) in quadrature.
     distortion : DisparityDistortion or None
         The fitted disparity distortion (β, α1), as a depth model holds it; None when none was
         fitted (``distortion_degree`` −1).
@@ -185,6 +186,11 @@ class DepthCalibration:
     held_out_kdu : dict of int → float, optional
         With ``distortion_degree="auto"``: per degree tried (−1: none), the held-out residual
         (kdu, RMS over views of each left-out view's RMS) that chose the degree.
+    dc_sigma_views : (2,) float64, optional
+        1σ of ``dc`` from the bootstrap over views alone (NaN without one).
+    scale_sigma : float
+        Relative 1σ of the board distances' common scale that ``dc_sigma`` includes (see
+        :func:`calibrate_depth`); 0 where the poses are exact, NaN where it is not known.
     """
 
     dc: np.ndarray
@@ -196,6 +202,8 @@ class DepthCalibration:
     image_size: tuple[int, int]
     bootstrap: int = 0
     held_out_kdu: dict | None = None
+    dc_sigma_views: np.ndarray | None = None
+    scale_sigma: float = 0.0
 
     @property
     def fb(self) -> float:
@@ -345,7 +353,7 @@ def select_distortion_degree(observations: Sequence[BoardDepthObservation], degr
 
 
 def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_degree: int | str = 3,
-                    bootstrap: int = 100, seed: int = 0) -> DepthCalibration:
+                    bootstrap: int = 100, seed: int = 0, scale_sigma: float = 0.0) -> DepthCalibration:
     """Fit a unit's depth model (and its disparity distortion) to board views with depth.
 
     Parameters
@@ -360,6 +368,13 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
         α1); 0: none (σ NaN).
     seed : int
         Seeds the bootstrap.
+    scale_sigma : float
+        Relative 1σ of a scale common to every view's board distance: that of the focal of the
+        camera the board poses come from (a focal 0.2 % long puts every board 0.2 % farther, and
+        dc0 and dc1 both 0.2 % low, since 1/z scales them alike). The bootstrap over views cannot
+        see it; it is added in quadrature to ``dc_sigma``. Calibrated from 16 board views, the
+        IR focal's σ is 0.17–0.24 % and dominates (renders, ``tests/test_kinectnet_calibrate_depth.py``).
+        NaN: not known (a calibration without parameter σs); ``dc_sigma`` is then the views' alone.
 
     Raises
     ------
@@ -406,7 +421,12 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
             draws.append(_fit(sample, distortion_degree, alpha1=a1)[0])
         if len(draws) >= 10:
             dc_sigma = np.std(np.array(draws), axis=0, ddof=1)
+    if not scale_sigma >= 0 and not math.isnan(scale_sigma):
+        raise ModelError(f"depth calibration: scale_sigma must be a relative σ ≥ 0 (NaN: unknown), found {scale_sigma!r}")
+    views_sigma = dc_sigma
+    if not math.isnan(scale_sigma):
+        dc_sigma = np.hypot(views_sigma, np.abs(dc) * scale_sigma)
     distortion = (None if distortion_degree < 1 else
                   DisparityDistortion(distortion_degree, tuple(beta), a1, obs[0].image_size))
     return DepthCalibration(dc, dc_sigma, distortion, sig, tuple(o.name for o in obs), n, obs[0].image_size,
-                            bootstrap, held_out)
+                            bootstrap, held_out, views_sigma, float(scale_sigma))

@@ -642,6 +642,16 @@ def depth_frames_of(capture: CaptureFolder, pairs: SensorPairs) -> tuple[dict[st
     return paired, colour
 
 
+def focal_scale_sigma(result: IntrinsicsResult) -> float:
+    """Relative 1σ of a camera's scale: the mean of σ(fx)/fx and σ(fy)/fy from its calibration's
+    covariance (NaN where the calibration has none, e.g. the paper's protocol). A board pose
+    through that camera is as far off in distance."""
+    if not result.std:
+        return math.nan
+    c = result.camera
+    return 0.5 * (result.std["fx"] / c.fx + result.std["fy"] / c.fy)
+
+
 def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: InternalCalibration, board: Board,
                            seed: Sequence[int] = (0,)):
     """Fit one unit's depth model (and its disparity distortion) to the raw depth of its board
@@ -675,13 +685,15 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
     poses = board_poses(cal.ir_views, k.ir, obj, {})   # every pose by PnP with the final IR camera
     squares = (board.pattern_size[0] + 1, board.pattern_size[1] + 1)
     region = interior_rect(pattern_rect(squares, board.square_size_m))
-    views: list[tuple[CaptureFrame, np.ndarray]] = []
+    # each view's pose is as far off in scale as the focal of the camera it came through
+    ir_scale, rgb_scale = focal_scale_sigma(cal.ir), focal_scale_sigma(cal.rgb)
+    views: list[tuple[CaptureFrame, np.ndarray, float]] = []
     skipped = {}
     for name, f in frames.items():
         if name not in poses:
             skipped[f.id] = "the board was not found in the view's lamp-lit IR image"
         else:
-            views.append((f, poses[name]))
+            views.append((f, poses[name], ir_scale))
     for f in colour_frames:
         corners = find_board_corners(_load_rgb(capture, f), board.pattern_size)
         T_rgb_board = None if corners is None else board_pose(corners, k.rgb, obj)
@@ -689,19 +701,21 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
             skipped[f.id] = (f"no {board.pattern_size[0]}×{board.pattern_size[1]} board found in the colour image "
                              f"(the depth view's board pose comes from it)")
         else:
-            views.append((f, k.T_ir_rgb @ T_rgb_board))
-    obs = []
-    for f, T_ir_board in views:
+            views.append((f, k.T_ir_rgb @ T_rgb_board, rgb_scale))
+    obs, scales = [], []
+    for f, T_ir_board, scale in views:
         raw = k.undo_depth_offset(capture.load(f, "depth_raw"))
         try:
             obs.append(observation_from_view(f"sensor {pairs.sensor} frame {f.id}", raw, k.ir, T_ir_board, region,
                                              step_px=4))
+            scales.append(scale)
         except ImageInputError as e:
             if "pixels with depth" not in str(e):
                 raise
             skipped[f.id] = str(e)
     try:
-        return calibrate_depth(obs, DEPTH_DISTORTION_DEGREE, bootstrap=DEPTH_BOOTSTRAP, seed=list(seed)), skipped
+        return calibrate_depth(obs, DEPTH_DISTORTION_DEGREE, bootstrap=DEPTH_BOOTSTRAP, seed=list(seed),
+                               scale_sigma=float(np.mean(scales)) if scales else 0.0), skipped
     except (NotEnoughViewsError, ModelError) as e:
         skipped["calibration"] = f"depth model not calibrated: {e}"
         return None, skipped
@@ -944,7 +958,11 @@ def _depth_dict(sc: SensorCalibration) -> dict | None:
     d = sc.depth
     if d is None:
         return None
-    out = {"dc": [float(v) for v in d.dc], "dc_sigma": [_f(v) for v in d.dc_sigma], "fb_px_m": float(d.fb),
+    out = {"dc": [float(v) for v in d.dc], "dc_sigma": [_f(v) for v in d.dc_sigma],
+           # dc_sigma's two parts: the views' bootstrap, and the board distances' scale (the pose
+           # camera's focal σ, the larger one from 16 views)
+           "dc_sigma_views": None if d.dc_sigma_views is None else [_f(v) for v in d.dc_sigma_views],
+           "scale_sigma_percent": _f(100 * d.scale_sigma), "fb_px_m": float(d.fb),
            "doff_kdu": float(d.doff), "distortion_degree": int(d.distortion_degree),
            "alpha1_per_kdu": float(d.alpha1), "residual_kdu": float(d.residual_kdu), "views": len(d.views),
            "pixels": int(d.pixels), "truth": None, "error_percent": None,
@@ -1107,7 +1125,10 @@ def _tables(report: dict) -> list[_Table]:
         out.append(_Table("Depth model (1/z = dc0 + dc1·d) and disparity distortion, from the projector-lit views",
                           ["sensor", "dc0", "dc1", "f·b px·m", "doff", "residual kdu",
                            "distortion degree (held-out kdu)", "views", "vs truth"], rows,
-                          "calib.depth_calibration; the degree is the one the views support, each degree judged on "
+                          "calib.depth_calibration; ± 1σ: the views' bootstrap and the boards' distance scale (the "
+                          "focal σ of the camera the board poses come through: "
+                          + ", ".join(f"{n} {_num(d['scale_sigma_percent'], 3)} %" for n, d in depth)
+                          + ") together; the degree is the one the views support, each degree judged on "
                           "the views it was not fitted to; the distortion's coefficients are in each sensor's YAML"))
     return out
 

@@ -52,6 +52,24 @@ def test_recovers_a_known_model_and_distortion(seed):
     assert abs(c.alpha1 / ALPHA1 - 1) < 0.3
 
 
+def test_a_common_distance_scale_is_in_dc_sigma():
+    """Boards whose poses came through a focal 0.2 % long lie 0.2 % too far: dc comes out ≈ 0.2 %
+    low, which the bootstrap over views cannot see (its σ ≈ 0.02 %); given that focal's σ as the
+    scale's, dc_sigma holds it (and keeps the bootstrap's part apart)."""
+    scale = 0.002
+    obs = [dataclasses.replace(o, z_board=o.z_board * (1 + scale)) for o in _synthetic(seeds.seed(0))]
+    plain = calibrate_depth(obs, 3, bootstrap=30)
+    c = calibrate_depth(obs, 3, bootstrap=30, scale_sigma=scale)
+    err = np.abs(c.dc / DC - 1)
+    assert np.all(err > 0.5 * scale) and np.all(np.abs(plain.dc - DC) > 3 * plain.dc_sigma), (err, plain.dc_sigma)
+    np.testing.assert_allclose(c.dc_sigma, np.hypot(plain.dc_sigma, np.abs(c.dc) * scale))
+    np.testing.assert_array_equal(c.dc_sigma_views, plain.dc_sigma)
+    assert np.all(np.abs(c.dc - DC) < 2 * c.dc_sigma) and c.scale_sigma == scale
+    assert np.array_equal(calibrate_depth(obs, 3, bootstrap=30, scale_sigma=float("nan")).dc_sigma, plain.dc_sigma)
+    with pytest.raises(ModelError, match="scale_sigma"):
+        calibrate_depth(obs, 3, bootstrap=0, scale_sigma=-0.1)
+
+
 def test_without_distortion_the_model_alone_takes_the_distortion_into_dc():
     """The same observations fitted with the depth model only: the distortion's depth
     dependence goes into dc (−0.18 % on seed 0, against −0.012 % with the distortion fitted) —

@@ -24,6 +24,9 @@ from scenes.paper_rig import paper_kinect, paper_rig, real_unit_kinect
 # Over seeds 2, 3, 4 of the render: dc −0.12 … −0.27 % of the truth (the calibrated IR focal's error
 # carries into the boards' distances; seed 4 fits no distortion, its bowl goes into dc); ≈ 2 × the widest.
 DC_PCT = 0.6
+# The reported σ of dc (the views' bootstrap and the IR focal's σ, 0.10–0.23 % from 16 views) against
+# the error, seeds 2–6: 0.42–1.09 σ (the bootstrap alone: 0.046–0.094 %, seed 2's error 3.2 of those).
+DC_SIGMAS = 2.5
 # z of the whole image at 2.5 m against the unit's truth, mm: the nominal model +59 (95th percentile
 # of |error| 64.5); calibrated, over seeds 2–4, median −0.1 … +3.7, 95th percentile 9.3–10.8.
 NOMINAL_MIN_MM, CALIBRATED_MEDIAN_MM, CALIBRATED_P95_MM = 40.0, 10.0, 25.0
@@ -59,6 +62,19 @@ def test_the_depth_model_is_calibrated_against_the_truth(calibrated):
     print(f"\nK1 depth model from {d['views']} views: error {d['error_percent']} %")
     assert np.all(np.abs(d["error_percent"]) < DC_PCT), d
     assert "Depth model" in text
+
+
+def test_the_reported_uncertainty_covers_the_error(calibrated):
+    """dc's σ holds the board distances' scale: the IR focal's σ, which the bootstrap over views
+    cannot see and which, from 16 views, is larger than the views' own spread."""
+    out, text, _ = calibrated
+    (k1,) = json.loads((out / "internal_report.json").read_text())["sensors"]
+    d = k1["depth"]
+    rel_sigma = 100 * np.abs(np.array(d["dc_sigma"]) / np.array(d["dc"]))
+    print(f"\nK1 dc error {d['error_percent']} %, σ {rel_sigma} % (scale {d['scale_sigma_percent']:.3f} %)")
+    assert d["scale_sigma_percent"] > 0
+    assert np.all(np.abs(d["error_percent"]) <= DC_SIGMAS * rel_sigma), (d["error_percent"], rel_sigma)
+    assert "boards' distance scale" in text
 
 
 def test_the_calibrated_depth_model_is_in_the_sensor_file(calibrated):
