@@ -10,9 +10,9 @@ renders per view. :func:`kinectnet.fidelity.view_figures` computes the figures o
 table prints them per distance band: real, the simulator as it was before issue 16
 (``BEFORE_ISSUE_16``: a 350-count projector with the camera's old gain and noise, no glow
 outside network captures, no local gain, speckle shape 20, toner at 0.05) and the simulator
-now (its defaults), and with ``--albedo-passes N`` also the simulator with the matcher's albedo
-passes (``MatcherSettings.albedo_passes``: the reflectance divided out, not yet the default for
-their cost). A last line gives the plane-fit σ of a flat matte wall 2.67 m away (the
+now (its defaults: one albedo pass, ``MatcherSettings.albedo_passes``, the reflectance divided
+out), and with ``--albedo-passes N`` also the simulator with N of them (0: the matcher without
+them). A last line gives the plane-fit σ of a flat matte wall 2.67 m away (the
 distance real units are quoted at), over the noise model.
 
 Each render column is computed in this process, so the two simulator columns are compared on
@@ -106,8 +106,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=3, help="renders per real view and column (default: 3)")
     ap.add_argument("--no-before", action="store_true", help="leave out the column of the sensor before issue 16")
     ap.add_argument("--per-view", action="store_true", help="also print each view's figures")
-    ap.add_argument("--albedo-passes", type=int, default=0, metavar="N",
-                    help="add a column with N albedo passes in the matcher (default: 0, no column)")
+    ap.add_argument("--albedo-passes", type=int, default=None, metavar="N",
+                    help="add a column with N albedo passes in the matcher (0: without them; default: no column)")
     args = ap.parse_args(argv)
     if args.real is None:
         ap.error("no real subset: pass --real DIR or set KINECTNET_REAL_KINECT_DIR (bench/fetch_real_kinect.py)")
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
     per_view = {"real": [view_figures(v) for v in real]}
     runs = ([] if args.no_before else [("sim before", BEFORE_ISSUE_16, BOARD_BEFORE_ISSUE_16)]) + \
         [("sim now", RenderSettings(), BOARD)]
-    if args.albedo_passes > 0:
+    if args.albedo_passes is not None:
         now = RenderSettings()
         runs.append((f"albedo passes {args.albedo_passes}",
                      dataclasses.replace(now, matcher=dataclasses.replace(now.matcher, albedo_passes=args.albedo_passes)),

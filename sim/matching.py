@@ -80,7 +80,10 @@ class MatcherSettings:
         Passes that match again with the surface's reflectance divided out (needs the local
         gain): each pixel's reflectance is estimated from the live image over the reference
         pattern at the shift just matched (:meth:`PS1080Matcher._albedo`), the image divided by
-        it, then gained and matched again where the reflectance varies within a window. The
+        it where the pixel has a match, then gained and matched again where the reflectance
+        varies within a window (found on a plain box estimate, a pixel without a match — a toner
+        square that lost its depth — taken at its nearest matched neighbour's shift; the pass
+        then works in the boxes around those windows, on a board view the board). The
         local gain alone normalises the two sides of a printed edge over different pixel sets,
         unlike the reference's full windows, and the window's correlation carries that step: on
         the paper board turned 35° at 2.5 m (36 mm squares ≈ 7 px: every 9 px window straddles
@@ -89,10 +92,12 @@ class MatcherSettings:
         0.056, and dividing by the true reflectance gives 0.059 — all of the excess is the
         reflectance under the dots. One pass: 0.121 / 0.119; two: 0.109 / 0.101, with 0.97–0.98
         of the pixels matched (0.91 with none). A real Kinect's depth shows no trace of the
-        squares (``docs/fidelity.md``). Each pass runs the integer search again (the sub-pixel
-        step alone, around the last peak, kept 0.92 of the pixels instead of 0.97–0.98).
-        ``albedo_radius_px``: the same-surface window of the estimate. 0 passes: the
-        single-pass matcher.
+        squares (``docs/fidelity.md``): against Herrera's real views one pass brings the board's
+        plane-fit σ within × 1.3 of the real one in 4 of 5 distance bands (1 of 5 without) and its
+        interior with depth to 0.986–1.000 (0.935–0.999), at ≈ 40 ms a board frame. Each pass
+        runs the integer search again (the sub-pixel step alone, around the last peak, kept 0.92
+        of the pixels instead of 0.97–0.98). ``albedo_radius_px``: the same-surface window of
+        the estimate. 0 passes: the single-pass matcher.
 
     The thresholds in image units (``noise_floor``, ``min_signal``, ``local_gain_floor``) are set
     against the IR camera's noise (``sim.noise.IR_NOISE``: read σ 0.45 counts): each is about
@@ -112,7 +117,7 @@ class MatcherSettings:
     local_gain_radius_px: int = 2
     local_gain_floor: float = 0.6
     local_gain_tolerance: float = 0.5
-    albedo_passes: int = 0
+    albedo_passes: int = 1
     albedo_radius_px: int = 3
 
     @property
@@ -352,8 +357,10 @@ class PS1080Matcher:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         signal = img
         gain = s.local_gain_radius_px > 0
+        passes = s.albedo_passes if gain else 0
         if gain:
-            img = _local_gain(img, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
+            live = np.maximum(signal, np.float32(0.0))
+            img = _local_gain(live, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
         # how much of the pattern each pixel itself returns: the same in every pass
         _, _, sd_local = _moments(signal, s.signal_window_px, 0.0)
         k0, want = self._integer_search(img)
@@ -363,33 +370,119 @@ class PS1080Matcher:
         # image) are not correlated at all; the depth is the same bit for bit.
         want &= self._within_reach(sd_local >= s.min_signal)
         sh, score, peaks = self._refine(img, k0, want, sd_local)
-        live = np.maximum(signal, np.float32(0.0)) if gain and s.albedo_passes else None
-        for _ in range(s.albedo_passes if gain else 0):
-            # match again with the reflectance divided out, where it varies within a window (or
-            # is unknown: no match yet); elsewhere the division changes nothing
-            albedo = self._albedo(live, sh)
-            known = np.isfinite(albedo)
-            flat = (live / np.maximum(np.where(known, albedo, 1.0), ALBEDO_MIN)).astype(np.float32)
-            img = np.where(known, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance),
-                           img).astype(np.float32)
-            k0, searched = self._integer_search(img)
-            again = want & searched & self._reflectance_varies(albedo)
-            sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks)
+        for _ in range(passes):
+            # Only windows over a printed or painted edge can change: found on a cheap estimate
+            # of the reflectance, the pass works in the box around them (on a board view, the
+            # board), with a margin that keeps every wanted window's inputs whole.
+            filled = self._nearest_known(sh)
+            if filled is None:
+                break
+            ref = self._ref_at(filled)
+            edges = want & self._reflectance_varies(self._box_albedo(live, ref))
+            boxes = self._boxes_around(edges)
+            if not boxes:
+                break
+            sh, score, peaks, img = self._albedo_pass(live, ref, img, edges, boxes, sd_local, peaks, np.isfinite(sh))
         if self._back is not None:
             sh = self._to_ir_grid(sh)
             score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
         return sh, score
 
-    def _integer_search(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    #: Pixels kept between the albedo passes' box and the windows they match again: a window
+    #: (4) and the shiftable step (1) read the re-gained image, whose gain (2) and guide (2) read
+    #: the reflectance-flattened image, whose estimate reads 3 more; the block matcher's
+    #: prefilter 1. 16 ≥ 13.
+    PASS_MARGIN_PX = 16
+
+    def _boxes_around(self, mask: np.ndarray) -> list[tuple[int, int, int, int]]:
+        """Boxes (y0, y1, x0, x1) that together hold every pixel of ``mask`` at least
+        :attr:`PASS_MARGIN_PX` from their edges (or at the image's edge): one per band of rows
+        that ``mask`` occupies (bands closer than two margins are one), spanning that band's
+        columns. Empty where ``mask`` is."""
+        m = self.PASS_MARGIN_PX
+        h, w = mask.shape
+        rows = mask.any(1)
+        # a band's rows, grown by the margin on each side; overlapping bands merge
+        grown = np.convolve(rows.astype(np.int32), np.ones(2 * m + 1, np.int32), mode="same") > 0
+        edges = np.flatnonzero(np.diff(np.r_[0, grown.astype(np.int8), 0]))
+        boxes = []
+        for y0, y1 in zip(edges[::2], edges[1::2]):
+            cols = np.flatnonzero(mask[y0:y1].any(0))
+            boxes.append((int(y0), int(y1), max(int(cols[0]) - m, 0), min(int(cols[-1]) + 1 + m, w)))
+        return boxes
+
+    def _albedo_pass(self, live, ref, img, edges, boxes, sd_local, peaks, matched):
+        """One albedo pass (``MatcherSettings.albedo_passes``) in each of ``boxes`` (y0, y1, x0,
+        x1): the reflectance (:meth:`_albedo`, against ``ref``, the reference at each pixel's
+        shift) divided out where the pixel is ``matched``, the image gained and searched again,
+        and the windows in ``edges`` whose reflectance varies matched again. Returns (shift,
+        score, peaks, image)."""
+        s = self.settings
+        img = img.copy()
+        k0 = np.zeros(img.shape, np.int32)
+        again = np.zeros_like(edges)
+        for box in boxes:
+            y0, y1, x0, x1 = box
+            ys, xs = slice(y0, y1), slice(x0, x1)
+            albedo = self._albedo(live[ys, xs], ref[ys, xs])
+            # A pixel without a match keeps its last image: its albedo, at its neighbour's shift,
+            # may be another surface's (beyond a roof's edge, the background; dividing by it made
+            # flying pixels 40 mm above a van's roof); a toner square's pixels are matched again
+            # from the windows they share with the paper around them.
+            m = matched[ys, xs]
+            flat = (live[ys, xs] / np.maximum(np.where(m, albedo, np.float32(1.0)), ALBEDO_MIN)).astype(np.float32)
+            img[ys, xs] = np.where(m, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance),
+                                   img[ys, xs])
+            k0[ys, xs], searched = self._integer_search(img[ys, xs], box)
+            again[ys, xs] |= edges[ys, xs] & searched & self._reflectance_varies(albedo)
+        sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks)
+        return sh, score, peaks, img
+
+    @staticmethod
+    def _nearest_known(sh: np.ndarray) -> np.ndarray | None:
+        """``sh`` with each NaN replaced by the nearest matched pixel's shift (None where nothing
+        matched): a pixel that lost its match (a toner square) has its neighbours' surface and
+        so, to within a pixel, their shift."""
+        known = np.isfinite(sh)
+        if not known.any():
+            return None
+        if known.all():
+            return sh
+        # labels number the known pixels in raster order, each unknown one takes its nearest's
+        _, label = cv2.distanceTransformWithLabels((~known).view(np.uint8), cv2.DIST_L2, 3,
+                                                   labelType=cv2.DIST_LABEL_PIXEL)
+        return sh[known][label - 1]
+
+    def _ref_at(self, sh: np.ndarray) -> np.ndarray:
+        """The reference pattern (its signal, not gained) at each pinhole-grid pixel's shift
+        ``sh`` (H, W) px (no NaN): what the pixel would see on the reference plane."""
+        h, w = sh.shape
+        mx = (np.arange(w, dtype=np.float32)[None, :] + np.float32(self.pad) - sh).astype(np.float32)
+        my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).astype(np.float32)
+        return cv2.remap(self._ref_signal, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+    def _box_albedo(self, live: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """A cheap reflectance estimate (float32): Σ I·R / Σ R² over the plain
+        (2·albedo_radius_px + 1)² window, which blurs printed edges but finds them."""
+        s = self.settings
+        k = 2 * s.albedo_radius_px + 1
+        fl = np.float32(s.local_gain_floor)
+        return _box(live * ref, k) / (_box(ref * ref, k) + fl * fl)
+
+    def _integer_search(self, img: np.ndarray, box=None) -> tuple[np.ndarray, np.ndarray]:
         """The block matcher's integer shift k0 (H, W) int32 of the (gained) pinhole-grid image,
-        and where it is one to refine (searched, window inside the covered image)."""
+        and where it is one to refine (searched, window inside the covered image). With ``box``
+        (y0, y1, x0, x1), ``img`` is that part of the image and so are the results."""
         pl, pr = self._bm_pad
+        y0, y1, x0, x1 = box if box is not None else (0, img.shape[0], 0, img.shape[1])
+        ref = (self._ref_u8_bm if box is None else
+               np.ascontiguousarray(self._ref_u8_bm[y0:y1, x0:x1 + pl + pr]))
         # the block matcher needs only as much reference as its search reaches past the image
         u8 = cv2.copyMakeBorder(self._bm_u8(img), 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
-        disp = self.bm.compute(u8, self._ref_u8_bm)[:, pl:pl + img.shape[1]]
+        disp = self.bm.compute(u8, ref)[:, pl:pl + img.shape[1]]
         searched = disp >= self.min_shift * 16
         k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
-        return k0, searched & self._inside
+        return k0, searched & self._inside[y0:y1, x0:x1]
 
     def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, sd_local: np.ndarray, prior=None):
         """Sub-pixel shift (NaN: no data) and score in the pinhole grid from the integer search:
@@ -425,40 +518,25 @@ class PS1080Matcher:
 
     def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
-        reflectances more than e^``local_gain_tolerance`` apart or one not known."""
+        reflectances (``albedo``, float32 > 0) more than e^``local_gain_tolerance`` apart."""
         s = self.settings
-        known = np.isfinite(albedo)
-        la = np.log(np.maximum(np.where(known, albedo, ALBEDO_MIN), ALBEDO_MIN)).astype(np.float32)
         reach = np.ones((s.window_px + 2 * s.shiftable_px,) * 2, np.uint8)
-        # the spread among the known pixels only: the unknown ones take the highest and lowest
-        # value in turn, so they add nothing to it
-        hi = cv2.dilate(np.where(known, la, np.float32(-1e9)), reach)
-        lo = cv2.erode(np.where(known, la, np.float32(1e9)), reach)
-        some_known = cv2.dilate(known.astype(np.uint8), reach).astype(bool)
-        some_unknown = cv2.dilate((~known).astype(np.uint8), reach).astype(bool)
-        # a window whose pixels are all unknown is unchanged (its image is the last pass's), so
-        # its match would be too
-        return some_known & ((hi - lo > s.local_gain_tolerance) | some_unknown)
+        la = np.log(np.maximum(albedo, np.float32(ALBEDO_MIN)))
+        return cv2.dilate(la, reach) - cv2.erode(la, reach) > s.local_gain_tolerance
 
-    def _albedo(self, live: np.ndarray, sh: np.ndarray) -> np.ndarray:
-        """Each pinhole-grid pixel's reflectance relative to the reference plane's (float32; NaN
-        where ``sh`` is NaN): the live image over the reference pattern R at the matched shift,
-        as the least-squares gain Σ I·R / Σ R² over the pixels of the same surface in a
-        (2·albedo_radius_px + 1)² window, the surface told by each pixel's own ratio I / R (a
-        printed edge is then where the print is, not where a median's majority puts it).
-        ``live``: the rectified live image, clipped at 0."""
+    def _albedo(self, live: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Each pinhole-grid pixel's reflectance relative to the reference plane's (float32): the
+        live image ``live`` (rectified, clipped at 0) over the reference pattern ``ref`` at the
+        pixel's shift (:meth:`_ref_at`), as the least-squares gain Σ I·R / Σ R² over the pixels
+        of the same surface in a (2·albedo_radius_px + 1)² window, the surface told by each
+        pixel's own ratio I / R (a printed edge is then where the print is, not where a median's
+        majority puts it). Both images may be the same box of the image."""
         s = self.settings
-        h, w = sh.shape
-        ok = np.isfinite(sh)
-        mx = np.where(ok, np.arange(w, dtype=np.float32)[None, :] + np.float32(self.pad) - sh,
-                      np.float32(-1e4)).astype(np.float32)
-        my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).astype(np.float32)
-        ref = cv2.remap(self._ref_signal, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         fl = np.float32(s.local_gain_floor)
         guide = np.log((live + fl) / (ref + fl))
         ir_sum, rr_sum = _same_surface_means([live * ref, ref * ref], guide, s.albedo_radius_px,
                                              s.local_gain_tolerance)
-        return np.where(ok, ir_sum / (rr_sum + fl * fl), np.float32(np.nan)).astype(np.float32)
+        return (ir_sum / (rr_sum + fl * fl)).astype(np.float32)
 
     @staticmethod
     def _shiftable(sh: np.ndarray, score: np.ndarray, r: int, base: float):
