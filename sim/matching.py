@@ -82,8 +82,9 @@ class MatcherSettings:
         pattern at the shift just matched (:meth:`PS1080Matcher._albedo`), the image divided by
         it where the pixel has a match, then gained and matched again where the reflectance
         varies within a window (found on a plain box estimate, a pixel without a match — a toner
-        square that lost its depth — taken at its nearest matched neighbour's shift; the pass
-        then works in the boxes around those windows, on a board view the board). The
+        square that lost its depth — taken at its nearest matched neighbour's shift; only
+        windows on one surface, not across a depth edge; the pass then works in the boxes around
+        those windows, on a board view the board). The
         local gain alone normalises the two sides of a printed edge over different pixel sets,
         unlike the reference's full windows, and the window's correlation carries that step: on
         the paper board turned 35° at 2.5 m (36 mm squares ≈ 7 px: every 9 px window straddles
@@ -378,7 +379,8 @@ class PS1080Matcher:
             if filled is None:
                 break
             ref = self._ref_at(filled)
-            edges = want & self._reflectance_varies(self._box_albedo(live, ref))
+            edges = (want & self._reflectance_varies(self._box_albedo(live, ref))
+                     & self._one_surface(filled, np.isfinite(sh)))
             boxes = self._boxes_around(edges)
             if not boxes:
                 break
@@ -515,6 +517,35 @@ class PS1080Matcher:
         if r <= 0:
             return mask
         return cv2.dilate(mask.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)).view(bool)
+
+    #: A window whose shifts (the last pass's, the nearest matched one's where it had none)
+    #: spread over more than this (px) straddles a depth edge, not just a print: a board turned
+    #: 60° at 1 m spreads ≈ 1.4 px over a window and its shiftable reach.
+    ONE_SURFACE_SPREAD_PX = 2.0
+    #: A patch without a match up to this many pixels (4-connected) is a hole in the surface
+    #: around it — a toner square that lost its depth (36 mm squares are ≈ 50 px at 2.5 m,
+    #: ≈ 1200 px at 0.6 m; a checkerboard's squares touch only at their corners); a larger one
+    #: is another surface, or none (beyond a roof's edge).
+    HOLE_MAX_PX = 1500
+
+    def _one_surface(self, filled: np.ndarray, matched: np.ndarray) -> np.ndarray:
+        """Pixels (H, W) bool whose window and shiftable reach lie on one surface: no pixel of
+        a patch without a match larger than :attr:`HOLE_MAX_PX`, and shifts ``filled`` (the
+        nearest matched one's where ``matched`` is False) spread over at most
+        :attr:`ONE_SURFACE_SPREAD_PX`. The albedo pass leaves the others as they were: at a
+        roof's edge against the floor behind, a window with both sides' reflectance divided out
+        weighs the two surfaces alike and put points between them, above the roof."""
+        s = self.settings
+        reach = np.ones((s.window_px + 2 * s.shiftable_px,) * 2, np.uint8)
+        f = filled.astype(np.float32)
+        one = cv2.dilate(f, reach) - cv2.erode(f, reach) <= self.ONE_SURFACE_SPREAD_PX
+        n, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
+        big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] > self.HOLE_MAX_PX)
+        big = big[big > 0]            # label 0: the matched pixels
+        if big.size:
+            elsewhere = np.isin(labels, big).view(np.uint8)
+            one &= ~cv2.dilate(elsewhere, reach).view(bool)
+        return one
 
     def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds

@@ -170,12 +170,12 @@ def test_points_hidden_from_the_rgb_camera_get_no_colour(renderer_k1, k1):
     hidden = wall_pts & hidden_from_rgb(P_true)
     visible = wall_pts & ~hidden
     assert hidden.sum() > 500, f"only {hidden.sum()} hidden wall points with depth: scene broken"
-    # 7 seeds (KINECTNET_SEED_OFFSET 0–6): 95.4–96.5 % of ≈ 2680 hidden points with the albedo
-    # pass (the wall beside the post keeps more depth, and the strip right at the post's outline
-    # in the colour image falls outside its z-buffer footprint); 97.2–98.6 % of ≈ 2650 without
-    # it, 98.8–99.7 % of ≈ 2200 before issue 16's sensor. The part missed, 4.6 % at worst, with
-    # 25 % to spare: 94 %
-    assert (~on.has_colour[hidden]).mean() >= 0.94, \
+    # 7 seeds (KINECTNET_SEED_OFFSET 0–6): 97.2–98.6 % of ≈ 2650 hidden points (issue 16's sensor:
+    # the post's depth edge is a pixel narrower, so a few more of the wall points beside it fall
+    # outside the post's z-buffer footprint; 98.8–99.7 % of ≈ 2200 before). The albedo pass
+    # leaves the post's depth edge alone (a window across it is not on one surface): the same
+    # 97.2–98.6 % (95.4–96.5 % when it did not)
+    assert (~on.has_colour[hidden]).mean() >= 0.96, \
         f"{on.has_colour[hidden].mean():.1%} of the hidden wall points still got a colour"
     assert on.has_colour[visible].mean() >= 0.99 and on.has_colour[post_pts].mean() >= 0.99
     # without the z-buffer they take the post's colour (blue), not the wall's
