@@ -1,13 +1,13 @@
-"""sim.matching's albedo passes (``MatcherSettings.albedo_passes``, an option, issue 16 item 3):
+"""sim.matching's albedo pass (``MatcherSettings.albedo_passes``, one by default, issue 16 item 3):
 matching again with each pixel's reflectance divided out takes a printed board's extra
-disparity error away, and leaves an unprinted one as it was.
+disparity error away, leaves an unprinted one as it was, and leaves windows across a depth edge
+alone.
 
 The scene: the paper board turned 35° at 2.5 m in front of K1 (36 mm squares ≈ 7 px: every
 9 px window straddles printed edges). Over seeds 0–6 the robust σ (1.4826·MAD) of the disparity
-error over the pattern's interior goes from 0.137–0.173 px to 0.093–0.123 px with two passes
-(ratio 0.60–0.75), the share of its pixels with depth from 0.880–0.931 to 0.937–0.983 (+0.048
-… +0.091). Bounds: ratio < 0.9, gain > 0.02 (broken, the ratio is 1.0); the unprinted sheet's σ
-within 10 %.
+error over the pattern's interior falls to 0.66–0.78 of the pass-free matcher's with the default
+one pass (0.58–0.76 with two), and the share of its pixels with depth rises by 0.032–0.079.
+Bounds: ratio < 0.9, gain > 0.02 (broken, the ratio is 1.0); the unprinted sheet's σ within 10 %.
 """
 import dataclasses
 
@@ -20,16 +20,19 @@ from scenes.materials import PAPER
 from scenes.rigs import get_rig
 from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD
+from sim.matching import MatcherSettings
 from sim.renderer import KinectRenderer, RenderSettings
+from tests import seeds
 
 MAX_SIGMA_RATIO = 0.9
 MIN_SHARE_GAIN = 0.02
 WHITE_SIGMA_TOL = 0.10
+EDGE_SAME_MIN = 0.85
 
 
 def _errors(board, seed):
-    """(robust σ px, share with depth) of the interior's disparity error, without and with two
-    albedo passes, on one rendered IR image."""
+    """(robust σ px, share with depth) of the interior's disparity error, without the albedo pass
+    and with the default's, on one rendered IR image."""
     rig = get_rig("paper")
     k, Tw = rig.kinect("K1"), rig.T_world_sensor("K1")
     R = R_from_rotvec([0, np.radians(35), 0])
@@ -43,7 +46,7 @@ def _errors(board, seed):
     base = RenderSettings()
     out = []
     ir = z = None
-    for passes in (0, 2):
+    for passes in (0, MatcherSettings().albedo_passes):
         r = KinectRenderer(k, dataclasses.replace(base, matcher=dataclasses.replace(base.matcher, albedo_passes=passes)),
                            "K1")
         if ir is None:
@@ -56,7 +59,7 @@ def _errors(board, seed):
 
 
 @pytest.mark.parametrize("seed", [0, 3])
-def test_two_albedo_passes_take_the_printed_boards_extra_error_away(seed):
+def test_the_albedo_pass_takes_the_printed_boards_extra_error_away(seed):
     (s0, f0), (s2, f2) = _errors(PAPER_BOARD, seed)
     print(f"\nseed {seed}: robust σ {s0:.3f} → {s2:.3f} px (× {s2 / s0:.2f}), with depth {f0:.3f} → {f2:.3f}")
     assert s2 < MAX_SIGMA_RATIO * s0
@@ -66,3 +69,43 @@ def test_two_albedo_passes_take_the_printed_boards_extra_error_away(seed):
 def test_an_unprinted_sheet_is_matched_as_before():
     (s0, f0), (s2, f2) = _errors(dataclasses.replace(PAPER_BOARD, ink=PAPER), 0)
     assert abs(s2 / s0 - 1) < WHITE_SIGMA_TOL and f2 >= f0 - 0.005, (s0, s2, f0, f2)
+
+
+def _depth_edge_band(disparity: np.ndarray, reach: int = 9, step_px: float = 4.0) -> np.ndarray:
+    """Pixels (H, W) bool whose reach × reach neighbourhood spans a step of more than ``step_px``
+    in the true disparity (a depth edge, not a slope: the floor's grazing view spreads < 1 px).
+    With 9: the edge lies in the reach (window and shiftable step, 11 × 11) of the pixel and of
+    each neighbour whose window the shiftable step may give it, so none of them is matched again."""
+    import cv2
+    d = np.nan_to_num(disparity.astype(np.float32), nan=0.0)
+    k = np.ones((reach, reach), np.uint8)
+    return cv2.dilate(d, k) - cv2.erode(d, k) > step_px
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_pass_leaves_windows_across_a_depth_edge_alone(seed):
+    """The board 1.5 m away before the board scene's wall (3.5 m): its outline is a printed and a depth edge at
+    once. A window across it, both sides' reflectance divided out, would weigh the two surfaces
+    alike and put points between them (flying pixels 30 mm above a van's roof); the pass leaves
+    such windows as they were. In the band along the outline the depth is the pass-free
+    matcher's on 0.950–0.960 of the pixels (seeds 0 and 3 at offsets 0–3; the rest beside the
+    board's projector shadow, a patch without a match small enough to count as a hole), and on
+    0.10–0.13 with windows across the edge matched again; on the board's print it changes.
+    Bound 0.85."""
+    rig = get_rig("paper")
+    k, Tw = rig.kinect("K1"), rig.T_world_sensor("K1")
+    board = PAPER_BOARD
+    T = make_T(np.eye(3), np.array([0, 0, 1.5]) - board.center_m)
+    scene = Scene(board_scene_objects(Tw, Tw @ T, board), ())
+    base = RenderSettings()
+    rend = [KinectRenderer(k, dataclasses.replace(base, matcher=dataclasses.replace(base.matcher, albedo_passes=n)), "K1")
+            for n in (0, 1)]
+    ir, z = rend[0].render_ir(scene, Tw, True, (), np.random.default_rng(seeds.seed(seed)))
+    d0, d1 = (r.matcher.disparity(ir) for r in rend)
+    band = _depth_edge_band(rend[0].matcher.depth.disparity_from_z(z.astype(np.float64)))
+    same = (d0 == d1) | (np.isnan(d0) & np.isnan(d1))
+    print(f"\nseed {seed}: {band.sum()} band pixels, the same in {same[band].mean():.4f}; "
+          f"changed elsewhere {(~same[~band]).sum()}")
+    assert band.sum() > 1000
+    assert same[band].mean() >= EDGE_SAME_MIN
+    assert (~same[~band]).sum() > 1000
