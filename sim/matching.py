@@ -372,25 +372,25 @@ class PS1080Matcher:
         want &= self._within_reach(sd_local >= s.min_signal)
         sh, score, peaks = self._refine(img, k0, want, sd_local)
         for _ in range(passes):
-            # Only windows over a printed or painted edge can change: found on a cheap estimate
-            # of the reflectance, the pass works in the box around them (on a board view, the
-            # board), with a margin that keeps every wanted window's inputs whole.
+            # Only windows on one surface over a printed or painted edge can change: found on a
+            # cheap estimate of the reflectance, the pass works in the bands of rows around them
+            # (on a board view, the board), with a margin that keeps their inputs whole.
+            matched = np.isfinite(sh)
             filled = self._nearest_known(sh)
             if filled is None:
                 break
             ref = self._ref_at(filled)
-            edges = (want & self._reflectance_varies(self._box_albedo(live, ref))
-                     & self._one_surface(filled, np.isfinite(sh)))
+            edges = want & self._reflectance_varies(self._box_albedo(live, ref)) & self._one_surface(filled, matched)
             boxes = self._boxes_around(edges)
             if not boxes:
                 break
-            sh, score, peaks, img = self._albedo_pass(live, ref, img, edges, boxes, sd_local, peaks, np.isfinite(sh))
+            sh, score, peaks, img = self._albedo_pass(live, ref, img, edges, boxes, sd_local, peaks, matched)
         if self._back is not None:
             sh = self._to_ir_grid(sh)
             score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
         return sh, score
 
-    #: Pixels kept between the albedo passes' box and the windows they match again: a window
+    #: Pixels kept between an albedo pass's box and the windows it matches again: a window
     #: (4) and the shiftable step (1) read the re-gained image, whose gain (2) and guide (2) read
     #: the reflectance-flattened image, whose estimate reads 3 more; the block matcher's
     #: prefilter 1. 16 ≥ 13.
@@ -539,7 +539,7 @@ class PS1080Matcher:
         reach = np.ones((s.window_px + 2 * s.shiftable_px,) * 2, np.uint8)
         f = filled.astype(np.float32)
         one = cv2.dilate(f, reach) - cv2.erode(f, reach) <= self.ONE_SURFACE_SPREAD_PX
-        n, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
+        _, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
         big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] > self.HOLE_MAX_PX)
         big = big[big > 0]            # label 0: the matched pixels
         if big.size:
