@@ -184,8 +184,7 @@ class DepthModel:
         """The factory model of a unit with this focal length and range: baseline 0.075 m, doff
         1090, no disparity distortion — what the pipeline has for a unit before its depth is
         calibrated (``calib.depth_calibration``)."""
-        import dataclasses
-        return dataclasses.replace(self, baseline_m=NOMINAL_BASELINE_M, doff=NOMINAL_DOFF, distortion=None)
+        return replace(self, baseline_m=NOMINAL_BASELINE_M, doff=NOMINAL_DOFF, distortion=None)
 
     def disparity_from_z(self, z_m):
         """Disparity (px) of a point at depth ``z_m`` (metres, along the optical axis)."""

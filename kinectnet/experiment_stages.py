@@ -141,8 +141,8 @@ def _spread_in_inverse_depth(shots, n: int) -> dict[str, set]:
     for sensor in dict.fromkeys(s.sensor for s in shots):
         dist = {}
         for s in shots:
-            if s.sensor == sensor and s.T_world_board is not None:
-                dist[s.view] = float((np.linalg.inv(s.T_world_ir) @ s.T_world_board)[2, 3])
+            if s.sensor == sensor and s.T_ir_board is not None:
+                dist[s.view] = float(s.T_ir_board[2, 3])
         order = sorted(dist, key=lambda v: 1.0 / dist[v])
         picks = np.unique(np.rint(np.linspace(0, len(order) - 1, min(n, len(order)))).astype(int))
         out[sensor] = {order[i] for i in picks}

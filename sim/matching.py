@@ -263,6 +263,8 @@ class PS1080Matcher:
         else:
             self._rect_maps = self._back = None
         self._inside = cv2.erode(border, np.ones((k, k), np.uint8)).astype(bool)
+        # a window and the windows the shiftable step may give its pixel: what a pixel's match reads
+        self._reach = np.ones((k + 2 * s.shiftable_px,) * 2, np.uint8)
 
     def _bm_u8(self, img: np.ndarray) -> np.ndarray:
         """The block matcher's 8-bit input of a (float32) image: normalised per window, or, after
@@ -535,8 +537,7 @@ class PS1080Matcher:
         :attr:`ONE_SURFACE_SPREAD_PX`. The albedo pass leaves the others as they were: at a
         roof's edge against the floor behind, a window with both sides' reflectance divided out
         weighs the two surfaces alike and put points between them, above the roof."""
-        s = self.settings
-        reach = np.ones((s.window_px + 2 * s.shiftable_px,) * 2, np.uint8)
+        reach = self._reach
         f = filled.astype(np.float32)
         one = cv2.dilate(f, reach) - cv2.erode(f, reach) <= self.ONE_SURFACE_SPREAD_PX
         _, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
@@ -551,7 +552,7 @@ class PS1080Matcher:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
         reflectances (``albedo``, float32 > 0) more than e^``local_gain_tolerance`` apart."""
         s = self.settings
-        reach = np.ones((s.window_px + 2 * s.shiftable_px,) * 2, np.uint8)
+        reach = self._reach
         la = np.log(np.maximum(albedo, np.float32(ALBEDO_MIN)))
         return cv2.dilate(la, reach) - cv2.erode(la, reach) > s.local_gain_tolerance
 

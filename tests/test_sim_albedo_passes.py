@@ -11,6 +11,7 @@ Bounds: ratio < 0.9, gain > 0.02 (broken, the ratio is 1.0); the unprinted sheet
 """
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 
@@ -76,7 +77,6 @@ def _depth_edge_band(disparity: np.ndarray, reach: int = 9, step_px: float = 4.0
     in the true disparity (a depth edge, not a slope: the floor's grazing view spreads < 1 px).
     With 9: the edge lies in the reach (window and shiftable step, 11 × 11) of the pixel and of
     each neighbour whose window the shiftable step may give it, so none of them is matched again."""
-    import cv2
     d = np.nan_to_num(disparity.astype(np.float32), nan=0.0)
     k = np.ones((reach, reach), np.uint8)
     return cv2.dilate(d, k) - cv2.erode(d, k) > step_px
