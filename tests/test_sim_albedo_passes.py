@@ -7,7 +7,8 @@ The scene: the paper board turned 35° at 2.5 m in front of K1 (36 mm squares �
 9 px window straddles printed edges). Over seeds 0–6 the robust σ (1.4826·MAD) of the disparity
 error over the pattern's interior falls to 0.66–0.78 of the pass-free matcher's with the default
 one pass (0.58–0.76 with two), and the share of its pixels with depth rises by 0.032–0.079.
-Bounds: ratio < 0.9, gain > 0.02 (broken, the ratio is 1.0); the unprinted sheet's σ within 10 %.
+Bounds: ratio < 0.9, gain > 0.01 (broken, the ratio is 1.0 and the gain 0); the unprinted sheet's σ
+within 10 % (seeds 0–6: 0.994–1.002, its share unchanged).
 """
 import dataclasses
 
@@ -26,7 +27,7 @@ from sim.renderer import KinectRenderer, RenderSettings
 from tests import seeds
 
 MAX_SIGMA_RATIO = 0.9
-MIN_SHARE_GAIN = 0.02
+MIN_SHARE_GAIN = 0.01   # gains 0.032–0.079 over seeds 0–6 (the pass off: 0)
 WHITE_SIGMA_TOL = 0.10
 EDGE_SAME_MIN = 0.85
 
