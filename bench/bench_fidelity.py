@@ -6,7 +6,8 @@ For every view of the real subset (``bench/fetch_real_kinect.py``; DIR defaults 
 ``$KINECTNET_REAL_KINECT_DIR``) the board's pose in the depth camera is known from its colour
 corners; the same board (9 × 7 squares of 40 mm, on an A3 sheet) is rendered at that pose in
 front of the paper rig's first sensor, a wall 1 m behind it (at least 3.5 m away), ``--seeds``
-renders per view. :func:`kinectnet.fidelity.view_figures` computes the figures of both, and the
+renders per view. :func:`kinectnet.fidelity.view_figures` computes the figures of both (figure
+(e): the paper's board normal and centre from the depth at its corners), and the
 table prints them per distance band: real, the simulator as it was before issue 16
 (``BEFORE_ISSUE_16``: a 350-count projector with the camera's old gain and noise, no glow
 outside network captures, no local gain, speckle shape 20, toner at 0.05) and the simulator
@@ -70,7 +71,8 @@ def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views,
         for s in range(seeds):
             f = renderer.render(scene, T_world_ir, ("depth",), seed=1000 * s + 7)
             z = k.depth.z_from_raw(k.undo_depth_offset(f.raw_depth))
-            out.append(BoardDepthView(f"{tag}:{v.name}/{s}", z, k.ir, T_ir_board, prect, srect))
+            out.append(BoardDepthView(f"{tag}:{v.name}/{s}", z, k.ir, T_ir_board, prect, srect,
+                                      pattern_size=board.pattern_size))
     return out
 
 

@@ -28,12 +28,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from calib.camera import CameraModel
 from calib.corners import canonical_order, find_board_corners
 from calib.errors import BoardNotFoundError, ImageInputError
-from calib.kinect import KinectModel
+from calib.kinect import DepthModel, KinectModel
 from calib.transforms import make_T, quaternion_from_R
 
-__all__ = ["Plane", "BoardFrame", "ir_to_u8", "board_points_3d", "odr_plane", "plane_frame_paper",
+__all__ = ["Plane", "BoardFrame", "ir_to_u8", "board_points_3d", "corners_3d_from_depth", "odr_plane", "plane_frame_paper",
            "R_eq14", "relative_pose_paper_normals", "relative_pose_paper_frame", "twist_about_deg"]
 
 
@@ -135,7 +136,7 @@ def _local_z(z: np.ndarray, uv: np.ndarray, radii: tuple[int, ...], min_pixels: 
     return out
 
 
-def _board_region_points(z: np.ndarray, uv: np.ndarray, kinect: KinectModel,
+def _board_region_points(z: np.ndarray, uv: np.ndarray, camera: CameraModel,
                          margin_px: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The valid depth pixels within ``margin_px`` of the corners' convex hull: their rows,
     columns (K,) and back-projected points (K, 3) in the IR frame (m)."""
@@ -145,24 +146,24 @@ def _board_region_points(z: np.ndarray, uv: np.ndarray, kinect: KinectModel,
     mask = cv2.dilate(mask, np.ones((2 * margin_px + 1, 2 * margin_px + 1), np.uint8)).astype(bool)
     with np.errstate(invalid="ignore"):
         v, u = np.nonzero(mask & np.isfinite(z) & (z > 0))
-    P = kinect.ir.backproject(np.stack([u, v], 1).astype(np.float64), z[v, u], undistort=True) if len(v) \
+    P = camera.backproject(np.stack([u, v], 1).astype(np.float64), z[v, u], undistort=True) if len(v) \
         else np.zeros((0, 3))
     return v, u, P
 
 
-def _z_on_board_plane(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, margin_px: int) -> np.ndarray:
+def _z_on_board_plane(z: np.ndarray, uv: np.ndarray, camera: CameraModel, margin_px: int) -> np.ndarray:
     """z (N,) where each corner's ray meets the total-least-squares plane of the valid depth
     pixels within ``margin_px`` of the corners' hull (NaN if fewer than 50 pixels)."""
-    _, _, P = _board_region_points(z, uv, kinect, margin_px)
+    _, _, P = _board_region_points(z, uv, camera, margin_px)
     if len(P) < 50:
         return np.full(len(uv), np.nan)
     pl = odr_plane(P)
-    rays = kinect.ir.backproject(np.asarray(uv, np.float64), np.ones(len(uv)), undistort=True)  # z = 1
+    rays = camera.backproject(np.asarray(uv, np.float64), np.ones(len(uv)), undistort=True)  # z = 1
     with np.errstate(divide="ignore", invalid="ignore"):
         return (pl.normal @ pl.centroid) / (rays @ pl.normal)
 
 
-def _gate_wrong_matches(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, margin_px: int,
+def _gate_wrong_matches(z: np.ndarray, uv: np.ndarray, camera: CameraModel, margin_px: int,
                         iterations: int = 300) -> np.ndarray:
     """z with the depth decoder's wrong matches on the board set to NaN (not in the paper).
 
@@ -173,10 +174,10 @@ def _gate_wrong_matches(z: np.ndarray, uv: np.ndarray, kinect: KinectModel, marg
     0.3 m of the camera centre are refused — they would contain whole rays of wrong depths); pixels further than
     max(1 cm, 4·σ_z) from it are dropped. Only a gate: each corner's depth is still its own
     local fit (:func:`_local_z`)."""
-    v, u, P = _board_region_points(z, uv, kinect, margin_px)
+    v, u, P = _board_region_points(z, uv, camera, margin_px)
     if len(v) < 3:
         return z
-    tol = max(0.01, 4.0 * float(kinect.depth.sigma_z_m(np.median(P[:, 2]))))
+    tol = max(0.01, 4.0 * float(DepthModel.sigma_z_m(np.median(P[:, 2]))))
     rng = np.random.default_rng(0)
     best, best_n = None, -1
     for _ in range(iterations):
@@ -239,14 +240,50 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
     from calib.registration import _check_raw  # same checks as depth_points
     raw = kinect.undo_depth_offset(_check_raw(raw_o, kinect))
     z = kinect.depth.z_from_raw(raw)
-    z = _gate_wrong_matches(z, uv, kinect, max(depth_radii_px))
+    return corners_3d_from_depth(z, uv, cam, pattern_size, where, depth_radii_px, max_filled), uv
+
+
+def corners_3d_from_depth(z: np.ndarray, uv: np.ndarray, camera: CameraModel, pattern_size: tuple[int, int],
+                          where: str = "", depth_radii_px: tuple[int, ...] = (4, 8, 12, 16),
+                          max_filled: float = 0.25) -> np.ndarray:
+    """The board's corners in 3D (the depth step of :func:`board_points_3d`, Eqs. 3–5), from
+    their pixels and a depth image on the same camera's grid.
+
+    Wrong matches are gated out by a RANSAC plane of the board region, z at each corner is the
+    robust median of the valid pixels around it (the first radius of ``depth_radii_px`` with
+    enough), up to ``max_filled`` of the corners without depth take it from the plane of the
+    board's depth pixels, and each corner is back-projected along its undistorted ray.
+    :mod:`kinectnet.fidelity` runs this same step on real and rendered views of known pose.
+
+    Parameters
+    ----------
+    z : (H, W) float
+        Depth (m) along the camera's optical axis; NaN or ≤ 0 = no data.
+    uv : (N, 2) float
+        The corners' pixels (canonical order), px.
+    camera : CameraModel
+        The camera of ``z``'s grid (its distortion undone on back-projection).
+    pattern_size : (int, int)
+        Inner corners (columns, rows), for the message naming corners without depth.
+    where : str
+        Appended to "depth image" in messages (e.g. " of sensor K1").
+
+    Returns
+    -------
+    (N, 3) float64, the corners in the camera frame (m).
+
+    Raises
+    ------
+    ImageInputError : some corners have no depth around them (names how many and which).
+    """
+    z = _gate_wrong_matches(z, uv, camera, max(depth_radii_px))
     zc = _local_z(z, uv, depth_radii_px)
     bad = np.flatnonzero(~np.isfinite(zc) | (zc <= 0))
     if 0 < len(bad) <= max_filled * len(uv):
         # The paper's §1: missing depth "can be approximated by filtering or interpolation". A
         # corner with no depth near it (a black square, the other projector's dots) takes the z
         # where its ray meets the plane of the board's (gated) depth pixels.
-        zp = _z_on_board_plane(z, uv, kinect, max(depth_radii_px))
+        zp = _z_on_board_plane(z, uv, camera, max(depth_radii_px))
         zc[bad] = zp[bad]
         bad = np.flatnonzero(~np.isfinite(zc) | (zc <= 0))
     if len(bad):
@@ -255,7 +292,7 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
         more = f" and {len(bad) - 12} more" if len(bad) > 12 else ""
         raise ImageInputError(f"depth image{where}: {len(bad)} of {len(uv)} board corners have no depth "
                               f"(2047) within {max(depth_radii_px)} px: {which}{more}")
-    return cam.backproject(uv, zc, undistort=True), uv
+    return camera.backproject(uv, zc, undistort=True)
 
 
 # --- step 2: the plane of Eq. 9 -------------------------------------------------------------

@@ -22,7 +22,17 @@ From it, :func:`view_figures` computes
     outline with depth on the board plane ends; the median over the side's stretches
     (``edge_offsets_px``) and over all sides. A silhouette grown by k px on every side gives k
     on every side; one shifted by k px along the image x gives −k on one side, +k on the
-    other and 0 on the two others. Holes inside the silhouette do not count (that is (a)).
+    other and 0 on the two others. Holes inside the silhouette do not count (that is (a));
+(e) ``paper_normal_error_deg`` and ``paper_centre_error_mm``: the depth step of the paper's
+    external calibration (§3.2) on this view — every inner corner's z from the depth around
+    its true pixel (:func:`calib.external_plane.corners_3d_from_depth`, the code
+    :func:`calib.external_plane.board_points_3d` runs after finding the corners), the board's
+    normal and centre from those points (Fig. 4a, :func:`calib.external_plane.plane_frame_paper`)
+    — against the normal and centre of the known pose. A pair's relative pose by that method
+    carries both views' normal errors into its rotation, and its rotation error times the
+    board's distance into its translation. The corners are the pattern's (origin at the
+    first inner corner, :func:`pattern_corners`); NaN when one falls outside the image or too
+    many have no depth, or for a view without ``pattern_size``.
 
 The view's *distance* is the z of the pattern's centre. :func:`band_table` collects the views'
 figures per band (:data:`BANDS_M`), :func:`format_table` prints real against simulated.
@@ -61,7 +71,7 @@ from calib.transforms import invert_T
 
 __all__ = ["BANDS_M", "INTERIOR_SCALE", "BoardDepthView", "ViewFigures", "BandFigures", "view_figures",
            "band_table", "format_table", "views_from_herrera_set", "views_from_capture_folder", "pattern_rect",
-           "sheet_rect", "interior_rect"]
+           "pattern_corners", "sheet_rect", "interior_rect"]
 
 BANDS_M: tuple[tuple[float, float], ...] = ((0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 2.5), (2.5, 3.5))
 INTERIOR_SCALE = 0.7
@@ -119,6 +129,9 @@ class BoardDepthView:
         The sheet's physical outline (metres), None when unknown (no edge figure).
     sigma_z_m : callable
         Depth noise model z (m) → σ (m), for ``plane_sigma_ratio``.
+    pattern_size : (int, int) or None
+        The checkerboard's inner corners (columns, rows) within ``pattern_rect_m``, for figure
+        (e); None for a plain plane (no figure (e)).
     """
 
     name: str
@@ -128,6 +141,7 @@ class BoardDepthView:
     pattern_rect_m: tuple[float, float, float, float]
     sheet_rect_m: tuple[float, float, float, float] | None = None
     sigma_z_m: Callable = DepthModel.sigma_z_m
+    pattern_size: tuple[int, int] | None = None
 
     def __post_init__(self):
         z = np.asarray(self.z, dtype=np.float64)
@@ -139,6 +153,8 @@ class BoardDepthView:
         if T.shape != (4, 4):
             raise ModelError(f"{self.name}: T_cam_board must be 4×4, found shape {T.shape}")
         object.__setattr__(self, "T_cam_board", T)
+        if self.pattern_size is not None:
+            pattern_corners(self.pattern_rect_m, self.pattern_size)  # raises if they disagree
 
     @property
     def distance_m(self) -> float:
@@ -180,6 +196,46 @@ class ViewFigures:
     plane_sigma_ratio: float
     edge_offset_px: float = math.nan
     edge_offsets_px: tuple = (math.nan,) * 4
+    paper_normal_error_deg: float = math.nan
+    paper_centre_error_mm: float = math.nan
+
+
+def pattern_corners(pattern: tuple[float, float, float, float], pattern_size: tuple[int, int]) -> np.ndarray:
+    """The inner corners (N, 3), board frame (metres, canonical order: x fastest) of the
+    checkerboard whose printed rectangle is ``pattern`` (:func:`pattern_rect`) and whose inner
+    corners are ``pattern_size`` (columns, rows): the first at the origin, one square in from
+    the rectangle's corner."""
+    x0, x1, y0, y1 = (float(v) for v in pattern)
+    nx, ny = int(pattern_size[0]), int(pattern_size[1])
+    s = (x1 - x0) / (nx + 1)
+    if not (s > 0 and math.isclose(-x0, s, rel_tol=1e-6) and math.isclose(y1 - y0, (ny + 1) * s, rel_tol=1e-6)):
+        raise ModelError(f"a pattern of {nx}×{ny} inner corners spans {nx + 1}×{ny + 1} squares from one square "
+                         f"before its first corner; its rectangle (x {x0:g}…{x1:g}, y {y0:g}…{y1:g} m) does not")
+    return board_object_points((nx, ny), s)
+
+
+def _paper_frame_errors(view: BoardDepthView) -> tuple[float, float]:
+    """Figure (e): (normal error in degrees, centre error in mm) of the paper's board frame
+    from this view's depth at the true corner pixels; NaN where it cannot be made."""
+    from calib.external_plane import corners_3d_from_depth, plane_frame_paper
+    if view.pattern_size is None:
+        return math.nan, math.nan
+    size = view.pattern_size
+    obj = pattern_corners(view.pattern_rect_m, size)
+    P_true = obj @ view.T_cam_board[:3, :3].T + view.T_cam_board[:3, 3]
+    if (P_true[:, 2] <= 0).any():
+        return math.nan, math.nan
+    uv = view.camera.project(P_true)
+    cam = view.camera
+    if not ((uv >= 0) & (uv <= [cam.width - 1, cam.height - 1])).all():
+        return math.nan, math.nan
+    try:
+        P = corners_3d_from_depth(view.z, uv, cam, size, f" of {view.name}")
+    except ImageInputError:
+        return math.nan, math.nan
+    est, true = plane_frame_paper(P, size), plane_frame_paper(P_true, size)
+    angle = math.degrees(math.acos(float(np.clip(est.n @ true.n, -1.0, 1.0))))
+    return angle, float(np.linalg.norm(est.O - true.O) * 1000)
 
 
 def _board_coordinates(view: BoardDepthView):
@@ -265,7 +321,9 @@ def view_figures(view: BoardDepthView, interior_scale: float = INTERIOR_SCALE,
     else:
         med_abs = med_signed = sig_mm = ratio = math.nan
     edge, per_side = _edge_offsets(view, z_board, xb, yb, edge_band_px)
-    return ViewFigures(view.name, dist, n_int, share, med_abs, med_signed, sig_mm, ratio, edge, per_side)
+    normal_deg, centre_mm = _paper_frame_errors(view)
+    return ViewFigures(view.name, dist, n_int, share, med_abs, med_signed, sig_mm, ratio, edge, per_side,
+                       normal_deg, centre_mm)
 
 
 def _edge_offsets(view: BoardDepthView, z_board, xb, yb, band: int):
@@ -334,6 +392,8 @@ class BandFigures:
     plane_sigma_mm: float
     plane_sigma_ratio: float
     edge_offset_px: float
+    paper_normal_error_deg: float = math.nan
+    paper_centre_error_mm: float = math.nan
 
 
 def _nanmedian(v) -> float:
@@ -355,7 +415,9 @@ def band_table(figures: Iterable[ViewFigures], bands=BANDS_M) -> list[BandFigure
                                _nanmedian(f.signed_plane_error_mm for f in fs),
                                _nanmedian(f.plane_sigma_mm for f in fs),
                                _nanmedian(f.plane_sigma_ratio for f in fs),
-                               _nanmedian(f.edge_offset_px for f in fs)))
+                               _nanmedian(f.edge_offset_px for f in fs),
+                               _nanmedian(f.paper_normal_error_deg for f in fs),
+                               _nanmedian(f.paper_centre_error_mm for f in fs)))
     return out
 
 
@@ -367,7 +429,9 @@ def format_table(columns: dict[str, list[BandFigures]]) -> str:
             ("median z − board plane, mm", "signed_plane_error_mm", "{:+.1f}"),
             ("plane-fit σ, mm", "plane_sigma_mm", "{:.2f}"),
             ("plane-fit σ / 1.425e-3·z²", "plane_sigma_ratio", "{:.2f}"),
-            ("depth edge offset outside the sheet, px", "edge_offset_px", "{:+.2f}")]
+            ("depth edge offset outside the sheet, px", "edge_offset_px", "{:+.2f}"),
+            ("paper's board normal from depth, error °", "paper_normal_error_deg", "{:.2f}"),
+            ("paper's board centre from depth, error mm", "paper_centre_error_mm", "{:.1f}")]
     lines = ["| figure | band, m | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
     n_bands = len(next(iter(columns.values()))) if columns else 0
     for label, attr, fmt in rows:
@@ -439,7 +503,8 @@ def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.0
             skipped.append(SkippedView(name, f"the board's pose could not be solved from {v.colour_path.name}'s corners"))
             continue
         z = cal.z_from_raw(v.raw(), undistort=undistort_disparity)
-        views.append(BoardDepthView(name, z, cal.depth_camera, T_depth_rgb @ T_rgb_board, prect, srect))
+        views.append(BoardDepthView(name, z, cal.depth_camera, T_depth_rgb @ T_rgb_board, prect, srect,
+                                    pattern_size=tuple(pattern_size)))
     return views, skipped
 
 
@@ -476,5 +541,6 @@ def views_from_capture_folder(folder, sheet_m="default"):
         b = f.truth.board
         prect = pattern_rect(b.squares, b.square_size_m)
         T = invert_T(f.truth.T_world_ir) @ b.T_world_board
-        views.append(BoardDepthView(name, z, k.ir, T, prect, sheet_rect(prect, sheet_m)))
+        views.append(BoardDepthView(name, z, k.ir, T, prect, sheet_rect(prect, sheet_m),
+                                    pattern_size=(b.squares[0] - 1, b.squares[1] - 1)))
     return views, skipped

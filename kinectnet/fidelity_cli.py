@@ -18,11 +18,13 @@ def add_fidelity_parser(sub) -> None:
     from kinectnet.arg_types import positive_float, positive_int
     p = sub.add_parser(
         "fidelity", help="depth on a checkerboard per distance band: interior with depth, board-plane error, "
-                         "plane σ, depth edge offset; real image sets against renders",
+                         "plane σ, depth edge offset, the paper's board frame from depth; real image sets against renders",
         description="Compute, per distance band (0.5–1, 1–1.5, 1.5–2, 2–2.5, 2.5–3.5 m), from board views with "
                     "a known board pose: the share of the board interior (the pattern shrunk to 70 %) with depth, "
-                    "the median |z − board plane|, the plane-fit σ, and the depth edge's offset at the sheet's "
-                    "outline; print them as a Markdown table, one column per source.")
+                    "the median |z − board plane|, the plane-fit σ, the depth edge's offset at the sheet's "
+                    "outline, and the error of the board's normal and centre that the paper's external "
+                    "calibration takes from the depth at its corners; print them as a Markdown table, one "
+                    "column per source.")
     p.add_argument("--real", metavar="DIR", action="append", default=[],
                    help="image set in Herrera's toolbox layout (NNNN-d.pgm, NNNN-c1.jpg, small_set.yml)")
     p.add_argument("--sim", metavar="CAPTURE", action="append", default=[],
@@ -66,10 +68,11 @@ def _cmd_fidelity(args) -> int:
     print(format_table(columns))
     if args.per_view:
         print()
-        print("| view | z, m | interior with depth | median abs err, mm | median err, mm | σ, mm | σ / model | edge, px |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| view | z, m | interior with depth | median abs err, mm | median err, mm | σ, mm | σ / model | edge, px "
+              "| paper normal, ° | paper centre, mm |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for f in per_view:
             print(f"| {f.name} | {f.distance_m:.2f} | {f.interior_share:.3f} | {f.median_plane_error_mm:.1f} | "
                   f"{f.signed_plane_error_mm:+.1f} | {f.plane_sigma_mm:.2f} | {f.plane_sigma_ratio:.2f} | "
-                  f"{f.edge_offset_px:+.2f} |")
+                  f"{f.edge_offset_px:+.2f} | {f.paper_normal_error_deg:.2f} | {f.paper_centre_error_mm:.1f} |")
     return 0

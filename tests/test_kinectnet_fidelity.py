@@ -89,6 +89,50 @@ def test_plane_sigma_ignores_a_few_stray_pixels():
     assert f.plane_sigma_mm == pytest.approx(2.0, rel=0.03)
 
 
+def _plane_depth(T):
+    """z (480, 640) of the board plane of pose T seen through CAM."""
+    n, d = T[:3, 2], T[:3, 2] @ T[:3, 3]
+    rays = np.stack([(U - 319.5) / F, (V - 239.5) / F, np.ones_like(U, float)], -1)
+    return d / (rays @ n)
+
+
+def _tilted_pose(deg, at_m=1.6):
+    R = R_from_axis_angle([0, 1, 0], np.radians(deg))
+    return make_T(R, np.array([0, 0, at_m]) - R @ np.array([0.14, 0.10, 0.0]))
+
+
+def test_paper_frame_from_exact_depth_is_the_pose():
+    T = _tilted_pose(35)
+    f = view_figures(BoardDepthView("exact", _plane_depth(T), CAM, T, PATTERN, pattern_size=(8, 6)))
+    # each corner's z is the median of the window around its *rounded* pixel: on a 35° plane at
+    # 1.6 m the plane rises 2.2 mm per pixel, so up to 1.1 mm per corner (measured: 0.05°, 0.32 mm)
+    assert f.paper_normal_error_deg < 0.15
+    assert f.paper_centre_error_mm < 1.0
+
+
+@pytest.mark.parametrize("extra_deg", [2.0, 5.0])
+def test_paper_frame_error_is_the_depth_planes_own_tilt(extra_deg):
+    # depth of a plane turned ``extra_deg`` further about the board's centre line (the board's
+    # y axis through its centre): the paper's normal from it is off by exactly that angle, its
+    # centre by nothing (the turn's axis passes through it)
+    T, T_depth = _tilted_pose(30), _tilted_pose(30 + extra_deg)
+    f = view_figures(BoardDepthView("turned", _plane_depth(T_depth), CAM, T, PATTERN, pattern_size=(8, 6)))
+    assert f.paper_normal_error_deg == pytest.approx(extra_deg, abs=0.05)
+    assert f.paper_centre_error_mm < 1.0
+
+
+def test_paper_frame_needs_a_pattern_and_its_corners_in_view():
+    T = _tilted_pose(20)
+    z = _plane_depth(T)
+    assert math.isnan(view_figures(BoardDepthView("plain", z, CAM, T, PATTERN)).paper_normal_error_deg)
+    z_holed = z.copy()
+    z_holed[:, 300:] = np.nan                          # half the corners without any depth near them
+    f = view_figures(BoardDepthView("holed", z_holed, CAM, T, PATTERN, pattern_size=(8, 6)))
+    assert math.isnan(f.paper_normal_error_deg) and math.isnan(f.paper_centre_error_mm)
+    with pytest.raises(ModelError, match="7×6 inner corners"):
+        BoardDepthView("wrong", z, CAM, T, PATTERN, pattern_size=(7, 6))
+
+
 @pytest.mark.parametrize("k", [0, 1, 3, 5])
 def test_edge_offset_of_a_silhouette_grown_by_k_px(k):
     f = view_figures(front_view(silhouette(grow=k)))
@@ -166,6 +210,9 @@ def test_real_board_has_depth_over_its_interior():
         # board plane from colour corners + published calibration: within a few cm
         assert f.median_plane_error_mm < 40
         assert 0.5 < f.plane_sigma_ratio < 3
+        # the paper's board normal from this depth against the colour pose's (0.30° at 0.63 m,
+        # 1.16° at 1.92 m measured; 3.5–7.7° at 2.4–3.1 m, docs/fidelity.md)
+        assert f.paper_normal_error_deg < 3.0 and f.paper_centre_error_mm < 20
 
 
 def test_capture_folder_path_undoes_the_depth_offset(tmp_path):
