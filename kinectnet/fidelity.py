@@ -67,7 +67,7 @@ from calib.corners import board_object_points, find_board_corners
 from calib.errors import ImageInputError, ModelError
 from calib.internal import board_pose
 from calib.kinect import DepthModel
-from calib.transforms import invert_T
+from calib.transforms import invert_T, transform_points
 
 __all__ = ["BANDS_M", "INTERIOR_SCALE", "BoardDepthView", "ViewFigures", "BandFigures", "view_figures",
            "band_table", "format_table", "views_from_herrera_set", "views_from_capture_folder", "pattern_rect",
@@ -220,13 +220,11 @@ def _paper_frame_errors(view: BoardDepthView) -> tuple[float, float]:
     from calib.external_plane import corners_3d_from_depth, plane_frame_paper
     if view.pattern_size is None:
         return math.nan, math.nan
-    size = view.pattern_size
-    obj = pattern_corners(view.pattern_rect_m, size)
-    P_true = obj @ view.T_cam_board[:3, :3].T + view.T_cam_board[:3, 3]
+    size, cam = view.pattern_size, view.camera
+    P_true = transform_points(view.T_cam_board, pattern_corners(view.pattern_rect_m, size))
     if (P_true[:, 2] <= 0).any():
         return math.nan, math.nan
-    uv = view.camera.project(P_true)
-    cam = view.camera
+    uv = cam.project(P_true)
     if not ((uv >= 0) & (uv <= [cam.width - 1, cam.height - 1])).all():
         return math.nan, math.nan
     try:
