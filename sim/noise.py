@@ -3,9 +3,10 @@
 Laser light speckles: the projector's part of the IR image is multiplied by a unit-mean Gamma
 variate per pixel (Landau et al. 2016 fit I·Gamma(4.54, 0.196) to a Kinect's IR intensities,
 which mixes the dots' own spread with the speckle; our shape is chosen so the depth noise that
-results from matching, with the projector's glow under the dots, matches the plane-fit σ of a
-real unit on a flat wall: shape 60 gives 1.20 × Khoshelham's σ_z ≈ 1.425e-3·z² at 2.67 m, the
-real unit 1.02 ×, docs/fidelity.md). Lamp and room light do not speckle. Then photon (shot)
+results from matching, with the projector's glow under the dots and the matcher's albedo pass,
+matches the plane-fit σ of a real unit on a flat wall: shape 300 gives 1.02 × Khoshelham's
+σ_z ≈ 1.425e-3·z² at 2.67 m, the real unit 1.02 × — 60, chosen before the albedo pass, gave
+1.20 ×; docs/fidelity.md). Lamp and room light do not speckle. Then photon (shot)
 noise with variance ``shot_gain``·value and read noise of std ``read_sigma`` (image units), as
 on any CMOS sensor. The IR camera's gain sets both together with ``RenderSettings.projector_power``
 (counts per unit of light): a lower gain gives fewer counts and proportionally less noise, so
@@ -60,5 +61,5 @@ class DetectorNoise:
         return v + sigma * rng.standard_normal(v.shape, dtype=np.float32)
 
 
-IR_NOISE = DetectorNoise(speckle_shape=60.0, shot_gain=0.18, read_sigma=0.45)
+IR_NOISE = DetectorNoise(speckle_shape=300.0, shot_gain=0.18, read_sigma=0.45)
 RGB_NOISE = DetectorNoise(speckle_shape=0.0, shot_gain=0.08, read_sigma=0.6)
