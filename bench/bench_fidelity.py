@@ -1,12 +1,14 @@
 """The simulator held against real Kinect v1 board views, the same figures on both (issue 16).
 
-    python bench/bench_fidelity.py [--real DIR] [--seeds 3] [--per-view]
+    python bench/bench_fidelity.py [--real DIR ...] [--seeds 3] [--per-view]
 
 For every view of the real subset (``bench/fetch_real_kinect.py``; DIR defaults to
-``$KINECTNET_REAL_KINECT_DIR``) the board's pose in the depth camera is known from its colour
-corners; the same board (9 × 7 squares of 40 mm, on an A3 sheet) is rendered at that pose in
-front of the paper rig's first sensor, a wall 1 m behind it (at least 3.5 m away), ``--seeds``
-renders per view. :func:`kinectnet.fidelity.view_figures` computes the figures of both (figure
+``$KINECTNET_REAL_KINECT_DIR``; ``--real`` repeated takes several units, each its own column) the
+board's pose in the depth camera is known from its colour corners; the same board (the set's
+squares — 9 × 7 of 40 mm in the sample set — on an A3 sheet, or a larger one where A3 is too
+small: :func:`board_for`) is rendered at that pose in front of the paper rig's first sensor, a
+wall 1 m behind it (at least 3.5 m away), ``--seeds`` renders per view; the simulator's
+columns hold the renders of every set's views. :func:`kinectnet.fidelity.view_figures` computes the figures of both (figure
 (e): the paper's board normal and centre from the depth at its corners), and the
 table prints them per distance band: real, the simulator as it was before issue 16
 (``BEFORE_ISSUE_16``: a 350-count projector with the camera's old gain and noise, no glow
@@ -56,6 +58,22 @@ BEFORE_ISSUE_16 = RenderSettings(
 BOARD_BEFORE_ISSUE_16 = dataclasses.replace(BOARD, ink=dataclasses.replace(TONER, nir_albedo=0.05))
 
 
+def board_for(hset) -> Checkerboard:
+    """The board of a real set as the renders print it: its squares (the set's
+    ``depth_results.mat``, else the sample set's 9 × 7 of 40 mm) on A3, or on a sheet 30 mm
+    (across) and 8.5 mm (along) larger than the pattern where A3 is too small — the sets' own
+    sheets are not published."""
+    (nx, ny), s = hset.board if hset.board is not None else ((8, 6), 0.04)
+    w, h = (nx + 1) * s, (ny + 1) * s
+    return Checkerboard(squares=(nx + 1, ny + 1), square_size_m=s,
+                        sheet_m=(max(BOARD.sheet_m[0], w + 0.06), max(BOARD.sheet_m[1], h + 0.017)))
+
+
+def board_before(board: Checkerboard) -> Checkerboard:
+    """That board with the toner of the sensor before issue 16."""
+    return dataclasses.replace(board, ink=BOARD_BEFORE_ISSUE_16.ink)
+
+
 def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views, seeds: int, tag: str,
                    board: Checkerboard = BOARD):
     """Board depth views rendered at the real views' board poses (``seeds`` per pose)."""
@@ -103,8 +121,9 @@ def wall_sigma_ratio(renderer: KinectRenderer, T_world_ir: np.ndarray, seeds: in
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--real", type=Path, default=os.environ.get("KINECTNET_REAL_KINECT_DIR"),
-                    help="the real subset (default: $KINECTNET_REAL_KINECT_DIR)")
+    ap.add_argument("--real", type=Path, action="append", default=None, metavar="DIR",
+                    help="a real set (bench/fetch_real_kinect.py --set ...); repeat for several units, each "
+                         "rendered at its own poses with its own board (default: $KINECTNET_REAL_KINECT_DIR)")
     ap.add_argument("--seeds", type=int, default=3, help="renders per real view and column (default: 3)")
     ap.add_argument("--no-before", action="store_true", help="leave out the column of the sensor before issue 16")
     ap.add_argument("--per-view", action="store_true", help="also print each view's figures")
@@ -112,14 +131,22 @@ def main(argv=None) -> int:
                     help="add a column with N albedo passes in the matcher (0: without them; default: no column)")
     args = ap.parse_args(argv)
     if args.real is None:
-        ap.error("no real subset: pass --real DIR or set KINECTNET_REAL_KINECT_DIR (bench/fetch_real_kinect.py)")
-    real, skipped = views_from_herrera_set(read_herrera_set(args.real))
-    for s in skipped:
-        print(f"skipped {s.name}: {s.reason}", file=sys.stderr)
+        env = os.environ.get("KINECTNET_REAL_KINECT_DIR")
+        if not env:
+            ap.error("no real subset: pass --real DIR or set KINECTNET_REAL_KINECT_DIR (bench/fetch_real_kinect.py)")
+        args.real = [Path(env)]
+    sets = []                                     # (name, its views, the board rendered for them)
+    for d in args.real:
+        hset = read_herrera_set(d)
+        views, skipped = views_from_herrera_set(hset)
+        for s in skipped:
+            print(f"skipped {s.name}: {s.reason}", file=sys.stderr)
+        name = "real" if len(args.real) == 1 else f"real {Path(d).name}"
+        sets.append((name, views, board_for(hset)))
     rig = get_rig("paper")
     T_world_ir = rig.T_world_sensor("K1")
-    columns = {"real": band_table([view_figures(v) for v in real])}
-    per_view = {"real": [view_figures(v) for v in real]}
+    columns = {name: band_table([view_figures(v) for v in views]) for name, views, _ in sets}
+    per_view = {name: [view_figures(v) for v in views] for name, views, _ in sets}
     runs = ([] if args.no_before else [("sim before", BEFORE_ISSUE_16, BOARD_BEFORE_ISSUE_16)]) + \
         [("sim now", RenderSettings(), BOARD)]
     if args.albedo_passes is not None:
@@ -131,7 +158,9 @@ def main(argv=None) -> int:
     for name, settings, board in runs:
         t0 = time.perf_counter()
         r = KinectRenderer(rig.kinect("K1"), settings, "K1")
-        figs = [view_figures(v) for v in rendered_views(r, T_world_ir, real, args.seeds, name, board)]
+        figs = [view_figures(v) for _, views, set_board in sets
+                for v in rendered_views(r, T_world_ir, views, args.seeds, name,
+                                        board_before(set_board) if board is BOARD_BEFORE_ISSUE_16 else set_board)]
         columns[name] = band_table(figs)
         per_view[name] = figs
         walls[name] = wall_sigma_ratio(r, T_world_ir, args.seeds)

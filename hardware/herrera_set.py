@@ -5,13 +5,18 @@ calibration of the colour and depth cameras.
 Layout (the toolbox's sample set ``dataset_original``, or a subset of it, see
 ``bench/fetch_real_kinect.py``)::
 
-    <folder>/small_set.yml     the joint calibration, OpenCV FileStorage YAML 1.0 (below)
+    <folder>/small_set.yml     the joint calibration, OpenCV FileStorage YAML 1.0 (below), or
+    <folder>/depth_results.mat the toolbox's own result file (Matlab 5: ``final_calib`` with the
+                               same fields without the "1", ``rsize``, and the board's corner grid
+                               ``rgb_grid_x``: the sets the toolbox's users calibrated themselves)
     <folder>/NNNN-c1.jpg       view NNNN: the Kinect's colour image (1280 × 1024 in the sample set)
     <folder>/NNNN-d.pgm        view NNNN: raw 11-bit disparity, 640 × 480, 16-bit PGM, 2047 = no data
     <folder>/NNNN-c2.jpg       view NNNN: an external camera's image (not read here)
 
 A view needs its ``-d.pgm``; its ``-c1.jpg`` is optional (views without colour have no board pose
-from colour corners). The calibration file is ``small_set.yml`` unless another name is given.
+from colour corners). The calibration file is ``small_set.yml`` unless another name is given, and
+``depth_results.mat`` where there is no ``small_set.yml``; the ``.mat`` also gives the board
+(``HerreraSet.board``: its inner corners and square size, from the corner grid).
 
 The toolbox's model, as its Matlab code and ``doc/doc_2_1.pdf`` define it:
 
@@ -54,10 +59,11 @@ from calib.transforms import make_T
 from hardware.errors import RecordingError
 from hardware.recording import detect_pgm_byte_order
 
-__all__ = ["CALIBRATION_NAME", "DEPTH_SHAPE", "HerreraCalibration", "HerreraView", "HerreraSet",
-           "read_herrera_set", "load_herrera_calibration", "read_disparity_pgm"]
+__all__ = ["CALIBRATION_NAME", "RESULTS_NAME", "DEPTH_SHAPE", "HerreraCalibration", "HerreraView", "HerreraSet",
+           "read_herrera_set", "load_herrera_calibration", "load_herrera_results", "read_disparity_pgm"]
 
 CALIBRATION_NAME = "small_set.yml"
+RESULTS_NAME = "depth_results.mat"
 DEPTH_SHAPE = (480, 640)     # (rows, cols) of the Kinect v1 disparity image
 _VIEW_FILE = re.compile(r"(\d+)-(d\.pgm|c1\.jpg)")
 
@@ -196,11 +202,15 @@ class HerreraSet:
     calibration : HerreraCalibration
     views : tuple of HerreraView
         In the order of their numbers.
+    board : ((int, int), float) or None
+        The checkerboard's inner corners (columns, rows) and square (m), where the calibration
+        file records it (``depth_results.mat``); None otherwise (the sample set's is 8 × 6, 40 mm).
     """
 
     path: Path
     calibration: HerreraCalibration
     views: tuple[HerreraView, ...]
+    board: tuple[tuple[int, int], float] | None = None
 
     def view(self, view_id: str) -> HerreraView:
         for v in self.views:
@@ -343,6 +353,11 @@ def load_herrera_calibration(path) -> HerreraCalibration:
         dc_beta = _fs_matrix(fs, "dc_beta", source, DEPTH_SHAPE)
     finally:
         fs.release()
+    return _calibration(source, rsize, rK, rkc, dK, dkc, dR, dt, dc, dc_alpha, dc_beta)
+
+
+def _calibration(source, rsize, rK, rkc, dK, dkc, dR, dt, dc, dc_alpha, dc_beta) -> HerreraCalibration:
+    """The checks both file formats share, then the calibration."""
     if np.any(dkc != 0):
         raise CalibrationFileError(f"{source}: dkc: expected zeros (no depth-camera distortion); found "
                                    f"{dkc.tolist()}: the toolbox applies dkc from pixels to rays, the inverse of "
@@ -364,6 +379,73 @@ def load_herrera_calibration(path) -> HerreraCalibration:
     return HerreraCalibration(rgb, depth_camera, make_T(u @ vt, dt), dc, dc_alpha, dc_beta, source)
 
 
+_MAT_FIELDS = {"rK": (3, 3), "rkc": (5,), "dK": (3, 3), "dkc": (5,), "dR": (3, 3), "dt": (3,), "dc": (2,),
+               "dc_alpha": (2,), "dc_beta": DEPTH_SHAPE}
+
+
+def load_herrera_results(path) -> tuple[HerreraCalibration, tuple[tuple[int, int], float] | None]:
+    """Read the toolbox's result file (``depth_results.mat``, Matlab 5): the joint calibration
+    ``final_calib`` and the board (inner corners, square in m) from the corner grid
+    ``rgb_grid_x`` (None when the grid is not a regular one).
+
+    Raises
+    ------
+    CalibrationFileError
+        Missing or unreadable file, no ``final_calib`` or ``rsize``, a field of the wrong size,
+        or the values :func:`load_herrera_calibration` refuses.
+    """
+    import scipy.io
+    path = Path(path)
+    source = str(path)
+    if not path.is_file():
+        raise CalibrationFileError(f"{source}: missing; expected the toolbox's result file ({RESULTS_NAME}, Matlab 5)")
+    try:
+        m = scipy.io.loadmat(source, squeeze_me=True, struct_as_record=False)
+    except (ValueError, TypeError, OSError, NotImplementedError, scipy.io.matlab.MatReadError) as e:
+        raise CalibrationFileError(f"{source}: not a Matlab 5 file the toolbox writes ({e})") from e
+    if "final_calib" not in m or "rsize" not in m:
+        raise CalibrationFileError(f"{source}: expected the toolbox's 'final_calib' and 'rsize', found "
+                                   f"{sorted(k for k in m if not k.startswith('__'))}")
+    c = m["final_calib"]
+    vals = {}
+    for key, shape in _MAT_FIELDS.items():
+        if not hasattr(c, key):
+            raise CalibrationFileError(f"{source}: final_calib has no '{key}'; expected {sorted(_MAT_FIELDS)}")
+        try:
+            v = np.asarray(getattr(c, key), dtype=np.float64)
+        except (TypeError, ValueError):
+            v = np.zeros(0)
+        if v.shape != shape or not np.all(np.isfinite(v)):
+            raise CalibrationFileError(f"{source}: final_calib.{key}: expected {' × '.join(map(str, shape))} finite "
+                                       f"numbers, found shape {v.shape}")
+        vals[key] = v
+    rsize = np.asarray(m["rsize"], dtype=np.float64).ravel()
+    if rsize.size < 2:
+        raise CalibrationFileError(f"{source}: rsize: expected (rows, cols[, channels]), found {rsize.tolist()}")
+    cal = _calibration(source, rsize, vals["rK"], vals["rkc"], vals["dK"], vals["dkc"], vals["dR"], vals["dt"],
+                       vals["dc"], vals["dc_alpha"], vals["dc_beta"])
+    return cal, _board_from_grid(m.get("rgb_grid_x"))
+
+
+def _board_from_grid(grid) -> tuple[tuple[int, int], float] | None:
+    """(inner corners (cols, rows), square m) of the toolbox's corner grid of one view, (3, N) in
+    the board frame (x fastest), when it is a regular grid; else None."""
+    g = grid[0] if isinstance(grid, np.ndarray) and grid.dtype == object and grid.size else grid
+    try:
+        g = np.asarray(g, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if g.ndim != 2 or g.shape[0] < 2 or g.shape[1] < 4:
+        return None
+    xs, ys = np.unique(np.round(g[0], 6)), np.unique(np.round(g[1], 6))
+    if len(xs) < 2 or len(ys) < 2 or len(xs) * len(ys) != g.shape[1]:
+        return None
+    s = float(xs[1] - xs[0])
+    if not (s > 0 and np.allclose(np.diff(xs), s, atol=1e-5) and np.allclose(np.diff(ys), s, atol=1e-5)):
+        return None
+    return (len(xs), len(ys)), s
+
+
 def read_herrera_set(path, calibration_name: str = CALIBRATION_NAME) -> HerreraSet:
     """Read the index of an image set in the toolbox's layout (images are decoded on demand).
 
@@ -373,7 +455,8 @@ def read_herrera_set(path, calibration_name: str = CALIBRATION_NAME) -> HerreraS
         The folder (e.g. a clone's ``dataset_original``, or the subset
         ``bench/fetch_real_kinect.py`` writes).
     calibration_name : str
-        The calibration file's name in the folder.
+        The calibration file's name in the folder; with the default, a folder without it is read
+        with its ``depth_results.mat`` (:func:`load_herrera_results`) instead.
 
     Raises
     ------
@@ -398,9 +481,15 @@ def read_herrera_set(path, calibration_name: str = CALIBRATION_NAME) -> HerreraS
                             f"{names if names else 'an empty folder'}"
                             f"{' (a kinectnet capture folder: use read_capture_folder)' if (path / 'frames.yaml').exists() else ''}")
     cal_path = path / calibration_name
-    if not cal_path.is_file():
+    board = None
+    if cal_path.is_file():
+        cal = load_herrera_calibration(cal_path)
+    elif calibration_name == CALIBRATION_NAME and (path / RESULTS_NAME).is_file():
+        cal, board = load_herrera_results(path / RESULTS_NAME)
+    else:
         raise ImageSetError(f"{path}: {len(depth)} views but no calibration file: expected {calibration_name} "
-                            f"(the toolbox's joint calibration) beside them")
-    cal = load_herrera_calibration(cal_path)
+                            f"(the toolbox's joint calibration)"
+                            f"{f' or {RESULTS_NAME} (its result file)' if calibration_name == CALIBRATION_NAME else ''}"
+                            f" beside them")
     views = tuple(HerreraView(k, depth[k], colour.get(k)) for k in sorted(depth, key=lambda s: (len(s), s)))
-    return HerreraSet(path, cal, views)
+    return HerreraSet(path, cal, views, board)

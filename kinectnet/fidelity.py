@@ -453,7 +453,7 @@ class SkippedView:
     reason: str
 
 
-def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.04,
+def views_from_herrera_set(hset, pattern_size=None, square_size_m: float | None = None,
                            undistort_disparity: bool = True, sheet_m=None,
                            view_ids: Iterable[str] | None = None):
     """Board depth views of a real image set in Herrera's layout.
@@ -461,10 +461,11 @@ def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.0
     Parameters
     ----------
     hset : hardware.herrera_set.HerreraSet
-    pattern_size : (int, int)
-        Inner corners (columns, rows): (8, 6) in the sample set.
-    square_size_m : float
-        0.04 in the sample set.
+    pattern_size : (int, int), optional
+        Inner corners (columns, rows); default: the set's board (``HerreraSet.board``, from its
+        ``depth_results.mat``), else the sample set's (8, 6).
+    square_size_m : float, optional
+        Default: the set's board's, else the sample set's 0.04.
     undistort_disparity : bool
         z with the published disparity distortion correction (module docstring).
     sheet_m : (float, float), optional
@@ -478,6 +479,9 @@ def views_from_herrera_set(hset, pattern_size=(8, 6), square_size_m: float = 0.0
         Views without a colour image or whose board OpenCV does not find are skipped, with why.
     """
     cal = hset.calibration
+    known_size, known_square = hset.board if hset.board is not None else ((8, 6), 0.04)
+    pattern_size = tuple(known_size if pattern_size is None else pattern_size)
+    square_size_m = float(known_square if square_size_m is None else square_size_m)
     T_depth_rgb = invert_T(cal.T_rgb_depth)
     squares = (pattern_size[0] + 1, pattern_size[1] + 1)
     prect = pattern_rect(squares, square_size_m)

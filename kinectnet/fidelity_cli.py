@@ -29,9 +29,10 @@ def add_fidelity_parser(sub) -> None:
                    help="image set in Herrera's toolbox layout (NNNN-d.pgm, NNNN-c1.jpg, small_set.yml)")
     p.add_argument("--sim", metavar="CAPTURE", action="append", default=[],
                    help="capture folder with board truth (kinectnet render --scene board)")
-    p.add_argument("--corners", nargs=2, type=positive_int, default=(8, 6), metavar=("COLS", "ROWS"),
-                   help="real sets: inner corners of the board (default: 8 6)")
-    p.add_argument("--square-mm", type=positive_float, default=40.0, help="real sets: square size, mm (default: 40)")
+    p.add_argument("--corners", nargs=2, type=positive_int, default=None, metavar=("COLS", "ROWS"),
+                   help="real sets: inner corners of the board (default: the set's depth_results.mat, else 8 6)")
+    p.add_argument("--square-mm", type=positive_float, default=None,
+                   help="real sets: square size, mm (default: the set's depth_results.mat, else 40)")
     p.add_argument("--sheet-mm", nargs=2, type=positive_float, default=None, metavar=("W", "H"),
                    help="real sets: the board's size, mm, centred on the pattern, for the edge offset "
                         "(default: unknown, no edge figure)")
@@ -55,8 +56,10 @@ def _cmd_fidelity(args) -> int:
     for kind, path in sources:
         if kind == "real":
             sheet = None if args.sheet_mm is None else (args.sheet_mm[0] / 1000, args.sheet_mm[1] / 1000)
-            views, skipped = views_from_herrera_set(read_herrera_set(path), tuple(args.corners),
-                                                    args.square_mm / 1000, not args.no_undistort, sheet)
+            views, skipped = views_from_herrera_set(read_herrera_set(path),
+                                                    None if args.corners is None else tuple(args.corners),
+                                                    None if args.square_mm is None else args.square_mm / 1000,
+                                                    not args.no_undistort, sheet)
         else:
             views, skipped = views_from_capture_folder(read_capture_folder(path))
         for s in skipped:

@@ -13,8 +13,8 @@ import pytest
 
 from calib.errors import CalibrationFileError, ImageInputError, ImageSetError
 from calib.kinect import RAW_INVALID
-from hardware.herrera_set import (CALIBRATION_NAME, load_herrera_calibration, read_disparity_pgm,
-                                  read_herrera_set)
+from hardware.herrera_set import (CALIBRATION_NAME, RESULTS_NAME, load_herrera_calibration, load_herrera_results,
+                                  read_disparity_pgm, read_herrera_set)
 
 # The published values of the sample set (small_set.yml), used as the synthetic calibration.
 RK = np.array([[1060.268187, 0, 619.704982], [0, 1053.029167, 513.689000], [0, 0, 1]])
@@ -149,6 +149,64 @@ def test_set_without_calibration_file(tmp_path):
     make_set(tmp_path / "s", n=1)
     (tmp_path / "s" / CALIBRATION_NAME).unlink()
     with pytest.raises(ImageSetError, match=r"no calibration file.*small_set\.yml"):
+        read_herrera_set(tmp_path / "s")
+
+
+def write_results(path, *, drop=(), dc=DC, grid=(10, 7, 0.04), beta=None):
+    """A depth_results.mat as the toolbox's Matlab code saves it: the struct final_calib, rsize,
+    and per view the board's corner grid rgb_grid_x (3, N), x fastest."""
+    import scipy.io
+    fields = {"rK": RK, "rkc": RKC, "rR": np.eye(3), "rt": np.zeros(3), "dK": DK, "dkc": np.zeros(5), "dR": DR,
+              "dt": DT, "dc": np.asarray(dc, float), "dc_alpha": ALPHA,
+              "dc_beta": np.zeros((480, 640)) if beta is None else beta}
+    nx, ny, sq = grid
+    xx, yy = np.meshgrid(np.arange(nx) * sq, np.arange(ny) * sq)
+    g = np.stack([xx.ravel(), yy.ravel(), np.zeros(nx * ny)])
+    grids = np.empty(2, dtype=object)
+    grids[0], grids[1] = g, g
+    content = {"final_calib": {k: v for k, v in fields.items() if k not in drop},
+               "rsize": np.array([COLOUR_SIZE[1], COLOUR_SIZE[0], 3], float), "rgb_grid_x": grids}
+    scipy.io.savemat(str(path), content)
+    return path
+
+
+def test_reads_the_toolboxs_result_file_with_its_board(tmp_path):
+    make_set(tmp_path / "s", n=2)
+    (tmp_path / "s" / CALIBRATION_NAME).unlink()
+    write_results(tmp_path / "s" / RESULTS_NAME)
+    s = read_herrera_set(tmp_path / "s")
+    assert s.board == ((10, 7), pytest.approx(0.04))
+    yml = load_herrera_calibration(write_calibration(tmp_path / "ref.yml"))
+    # the same calibration through either file (the YAML's float32 rounding aside)
+    np.testing.assert_allclose(s.calibration.rgb.K, yml.rgb.K, rtol=1e-6)
+    np.testing.assert_allclose(s.calibration.T_rgb_depth, yml.T_rgb_depth, atol=1e-6)
+    np.testing.assert_allclose(s.calibration.dc, yml.dc, rtol=1e-6)
+    raw = s.views[0].raw()
+    np.testing.assert_allclose(s.calibration.z_from_raw(raw), yml.z_from_raw(raw), rtol=1e-5, equal_nan=True)
+    # with small_set.yml beside it, that one is read (and it records no board)
+    write_calibration(tmp_path / "s" / CALIBRATION_NAME)
+    assert read_herrera_set(tmp_path / "s").board is None
+
+
+def test_malformed_result_file_names_file_and_field(tmp_path):
+    with pytest.raises(CalibrationFileError, match=r"final_calib has no 'dc_beta'"):
+        load_herrera_results(write_results(tmp_path / "a.mat", drop=("dc_beta",)))
+    with pytest.raises(CalibrationFileError, match=r"a\.mat: final_calib\.dc: expected 2 finite"):
+        load_herrera_results(write_results(tmp_path / "a.mat", dc=[3.1, -0.0028, 1.0]))
+    with pytest.raises(CalibrationFileError, match=r"dc: expected dc0 > 0 and dc1 < 0"):
+        load_herrera_results(write_results(tmp_path / "b.mat", dc=[3.1, 0.0028]))
+    (tmp_path / "c.mat").write_bytes(b"not matlab at all")
+    with pytest.raises(CalibrationFileError, match=r"c\.mat: not a Matlab 5 file"):
+        load_herrera_results(tmp_path / "c.mat")
+    # an irregular grid: no board, not an error
+    _, board = load_herrera_results(write_results(tmp_path / "d.mat", grid=(1, 7, 0.04)))
+    assert board is None
+
+
+def test_set_with_neither_calibration_file_names_both(tmp_path):
+    make_set(tmp_path / "s", n=1)
+    (tmp_path / "s" / CALIBRATION_NAME).unlink()
+    with pytest.raises(ImageSetError, match=r"small_set\.yml.*or depth_results\.mat"):
         read_herrera_set(tmp_path / "s")
 
 

@@ -259,6 +259,7 @@ def test_fidelity_command_needs_a_source():
     ap = argparse.ArgumentParser()
     add_fidelity_parser(ap.add_subparsers())
     args = ap.parse_args(["fidelity", "--square-mm", "36"])
-    assert args.square_mm == 36 and args.corners == (8, 6)
+    # the board's corners default to the set's own (its depth_results.mat), else 8 × 6
+    assert args.square_mm == 36 and args.corners is None
     with pytest.raises(ModelError, match="nothing to measure"):
         args.func(args)
