@@ -8,8 +8,9 @@ board's pose in the depth camera is known from its colour corners; the same boar
 squares — 9 × 7 of 40 mm in the sample set — on an A3 sheet, or a larger one where A3 is too
 small: :func:`board_for`) is rendered at that pose in front of the paper rig's first sensor, a
 wall 1 m behind it (at least 3.5 m away), ``--seeds`` renders per view; the simulator's
-columns hold the renders of every set's views. :func:`kinectnet.fidelity.view_figures` computes the figures of both (figure
-(e): the paper's board normal and centre from the depth at its corners), and the
+columns hold the renders of every set's views. :func:`kinectnet.fidelity.view_figures` computes
+the figures of both (figure (e): the paper's board normal and centre from the depth at its
+corners), and the
 table prints them per distance band: real, the simulator as it was before issue 16
 (``BEFORE_ISSUE_16``: a 350-count projector with the camera's old gain and noise, no glow
 outside network captures, no local gain, speckle shape 20, toner at 0.05) and the simulator
@@ -60,9 +61,9 @@ BOARD_BEFORE_ISSUE_16 = dataclasses.replace(BOARD, ink=dataclasses.replace(TONER
 
 def board_for(hset) -> Checkerboard:
     """The board of a real set as the renders print it: its squares (the set's
-    ``depth_results.mat``, else the sample set's 9 × 7 of 40 mm) on A3, or on a sheet 30 mm
-    (across) and 8.5 mm (along) larger than the pattern where A3 is too small — the sets' own
-    sheets are not published."""
+    ``depth_results.mat``, else the sample set's 9 × 7 of 40 mm) on A3, or where A3 is too small
+    on a sheet with A3's margins around that pattern (30 mm at the sides, 8.5 mm top and bottom)
+    — the sets' own sheets are not published."""
     (nx, ny), s = hset.board if hset.board is not None else ((8, 6), 0.04)
     w, h = (nx + 1) * s, (ny + 1) * s
     return Checkerboard(squares=(nx + 1, ny + 1), square_size_m=s,
