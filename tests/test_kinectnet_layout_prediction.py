@@ -27,8 +27,11 @@ TRIALS = 3          # prediction trials per vehicle (≈ 3 s each after a shared
 #: van's height (0.40), where a full scan's error is several times the predicted. So issue 7's
 #: factor 2 is not met; the bounds hold the worst seed with 25 % to spare (issue 19 calibrates the
 #: prediction's intervals against full simulations). With issue 16's sensor (4 seeds): 0.18–1.94,
-#: the car's wheelbase the lowest, the van's height the highest.
-FACTOR_LOW, FACTOR_HIGH = 0.14, 2.5
+#: the car's wheelbase the lowest, the van's height the highest. With its speckle re-chosen on a
+#: real wall (shape 300, 11 seeds): 0.14–4.47 — the full scans' van height is now 0.2–0.9 × the
+#: prediction's (the prediction's σ(z) unchanged, the scans' noise lower), the car's wheelbase
+#: still the lowest; the bounds hold the worst seed with 25 % to spare (were 0.14, 2.5).
+FACTOR_LOW, FACTOR_HIGH = 0.11, 5.6
 
 
 @functools.lru_cache(maxsize=None)
