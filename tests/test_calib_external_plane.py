@@ -115,9 +115,10 @@ PAIR_MM, PAIR_DEG = 30.0, 1.5   # a loose bound for one board placement, paper's
 
 
 @pytest.mark.xfail(strict=True, reason="issue 16 item 4, not yet: on rendered pairs at 2.4-2.9 m, both projectors "
-                   "on, the paper's method is 228-1047 mm, 5-19 deg off per placement. Real depth does not allow "
-                   "30 mm / 1.5 deg there either: on three real units the paper's board normal from depth is "
-                   "1.2-3.7 deg off at 2-2.5 m, 6 deg at 2.5-3.5 m on one (docs/fidelity.md, figure (e)). Strict: when it starts to pass, remove this mark.")
+                   "on, the paper's method is 228-1047 mm, 5-19 deg off per placement. Per view with one projector "
+                   "the renders are within three real units' spread (board normal from depth 0.85-3.7 deg at "
+                   "2-2.5 m on real units, 1.1 deg rendered: docs/fidelity.md, figure (e)); the excess is the "
+                   "other projector's, unchecked against real data. Strict: when it starts to pass, remove this mark.")
 # (K2, K3), the far pair at 3.3 m, is left out: none of its 6 candidate placements gives the board
 # with depth in both sensors on these renders, so it skipped after 28 s of failed board searches.
 @pytest.mark.parametrize("a,b,seed", [("K1", "K0", 0)])
