@@ -36,8 +36,9 @@ AXIS_TOL_DEG = 0.36
 # Floor points within this of the true floor. A floor point is one of a 5 cm cell whose points span
 # < 8 cm in height (fusion.floor.FLAT_CELL_M) on the floor plane, so up to 8 cm above it plus the
 # depth noise and the calibrated floor's tilt: 11 seeds 63–91 mm (bench/seed_spread.py; speckle
-# shape 60 too: 90.5 mm on offset 4, which 0.085 failed); was 0.085, 0.05 before that
-FLOOR_POINTS_TOL_M = 0.115
+# shape 60 too: 90.5 mm on offset 4, which 0.085 failed); 0.12 is a third above the worst; was
+# 0.085, 0.05 before that
+FLOOR_POINTS_TOL_M = 0.12
 
 
 @pytest.fixture(scope="module", params=["car", "van"])

@@ -30,8 +30,8 @@ TRIALS = 3          # prediction trials per vehicle (≈ 3 s each after a shared
 #: the car's wheelbase the lowest, the van's height the highest. With its speckle re-chosen on a
 #: real wall (shape 300, 11 seeds): 0.14–4.47 — the full scans' van height is now 0.2–0.9 × the
 #: prediction's (the prediction's σ(z) unchanged, the scans' noise lower), the car's wheelbase
-#: still the lowest; the bounds hold the worst seed with 25 % to spare (were 0.14, 2.5).
-FACTOR_LOW, FACTOR_HIGH = 0.11, 5.6
+#: still the lowest; the bounds hold the worst seed with a third or more to spare (were 0.14, 2.5).
+FACTOR_LOW, FACTOR_HIGH = 0.1, 6.0
 
 
 @functools.lru_cache(maxsize=None)

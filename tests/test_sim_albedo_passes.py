@@ -4,11 +4,13 @@ disparity error away, leaves an unprinted one as it was, and leaves windows acro
 alone.
 
 The scene: the paper board turned 35° at 2.5 m in front of K1 (36 mm squares ≈ 7 px: every
-9 px window straddles printed edges). Over seeds 0–6 the robust σ (1.4826·MAD) of the disparity
-error over the pattern's interior falls to 0.66–0.78 of the pass-free matcher's with the default
-one pass (0.58–0.76 with two), and the share of its pixels with depth rises by 0.032–0.079.
-Bounds: ratio < 0.9, gain > 0.01 (broken, the ratio is 1.0 and the gain 0); the unprinted sheet's σ
-within 10 % (seeds 0–6: 0.994–1.002, its share unchanged).
+9 px window straddles printed edges). Over seeds 0–10 (speckle shape 300) the robust σ
+(1.4826·MAD) of the disparity error over the pattern's interior falls to 0.58–0.82 of the
+pass-free matcher's with the default one pass, and the share of its pixels with depth rises by
+0.016–0.074 (at speckle shape 60, seeds 0–6: 0.66–0.78 and 0.032–0.079). Bounds: ratio < 0.95,
+gain > 0.005 — between the worst seed and a broken pass, whose ratio is exactly 1.0 and gain 0
+(the same image matched the same way); the unprinted sheet's σ within 10 % (seeds 0–10: 1.000,
+its share unchanged; 0.994–1.002 at shape 60).
 """
 import dataclasses
 
@@ -26,8 +28,8 @@ from sim.matching import MatcherSettings
 from sim.renderer import KinectRenderer, RenderSettings
 from tests import seeds
 
-MAX_SIGMA_RATIO = 0.9
-MIN_SHARE_GAIN = 0.01   # gains 0.032–0.079 over seeds 0–6 (the pass off: 0)
+MAX_SIGMA_RATIO = 0.95  # 0.58–0.82 over seeds 0–10; a broken pass 1.0 exactly
+MIN_SHARE_GAIN = 0.005  # gains 0.016–0.074 over seeds 0–10; a broken pass 0 exactly
 WHITE_SIGMA_TOL = 0.10
 EDGE_SAME_MIN = 0.85
 
@@ -52,7 +54,7 @@ def _errors(board, seed):
         r = KinectRenderer(k, dataclasses.replace(base, matcher=dataclasses.replace(base.matcher, albedo_passes=passes)),
                            "K1")
         if ir is None:
-            ir, z = r.render_ir(scene, Tw, True, (), np.random.default_rng(seed))
+            ir, z = r.render_ir(scene, Tw, True, (), np.random.default_rng(seeds.seed(seed)))
         d = r.matcher.disparity(ir).ravel()
         e = (d - r.matcher.depth.disparity_from_z(z.astype(np.float64)).ravel())[inside & np.isfinite(z.ravel())]
         ok = np.isfinite(e)

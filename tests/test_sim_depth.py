@@ -72,7 +72,7 @@ def test_depth_offset_is_5_4_px(renderer_k1, k1):
 @pytest.mark.parametrize("z_box,z_wall,lamps", [(1.2, 2.0, False), (1.2, 2.0, True), (0.9, 2.5, False), (1.5, 2.2, False)])
 def test_projector_shadow_band(renderer_k1, k1, z_box, z_wall, lamps):
     """A box before a wall leaves 2047 on the side away from the projector (−x: the projector
-    is 7.5 cm along +x), f·b·(1/z_box − 1/z_wall) px wide, ± 2.8 px."""
+    is 7.5 cm along +x), f·b·(1/z_box − 1/z_wall) px wide, ± 3 px."""
     f = renderer_k1.render(box_scene(z_box, z_wall, lamps), np.eye(4), streams=("depth",), seed=seeds.seed(2))
     raw = k1.undo_depth_offset(f.raw_depth)
     z = k1.depth.z_from_raw(raw)
@@ -94,8 +94,8 @@ def test_projector_shadow_band(renderer_k1, k1, z_box, z_wall, lamps):
     width = float(np.median(widths))
     # the median of 40 rows' whole-pixel widths against the analytic one: 11 seeds
     # (bench/seed_spread.py) 0.25–2.25 px off over the four cases (speckle shape 300; 0.15–1.75
-    # px at 60), the test's own ≤ 1.65 px; was 2.2 px
-    assert abs(width - expected) <= 2.8, f"shadow band {width} px, expected {expected:.1f} ± 2.8 px"
+    # px at 60), the test's own ≤ 1.65 px; 3 px is a third above the worst (was 2.2 px)
+    assert abs(width - expected) <= 3.0, f"shadow band {width} px, expected {expected:.1f} ± 3 px"
     # the side toward the projector has no shadow, only the no-data strip of a depth edge, where
     # the 9×9 window straddles both surfaces (at most half a window, 4 px, plus the shiftable 1:
     # the matcher's own bound, which 11 seeds reach and never pass — 1–5 px)
