@@ -56,7 +56,8 @@ BEFORE_ISSUE_16 = RenderSettings(
     projector_power=350.0, pattern_haze=0.0,
     ir_noise=DetectorNoise(speckle_shape=20.0, shot_gain=0.6, read_sigma=1.5),
     matcher=MatcherSettings(local_gain_radius_px=0, min_signal=2.0, noise_floor=2.0, local_gain_floor=2.0))
-BOARD_BEFORE_ISSUE_16 = dataclasses.replace(BOARD, ink=dataclasses.replace(TONER, nir_albedo=0.05))
+#: The toner of the sensor before issue 16 (its near-IR albedo then).
+TONER_BEFORE_ISSUE_16 = dataclasses.replace(TONER, nir_albedo=0.05)
 
 
 def board_for(hset) -> Checkerboard:
@@ -64,7 +65,7 @@ def board_for(hset) -> Checkerboard:
     ``depth_results.mat``, else the sample set's 9 × 7 of 40 mm) on A3, or where A3 is too small
     on a sheet with A3's margins around that pattern (30 mm at the sides, 8.5 mm top and bottom)
     — the sets' own sheets are not published."""
-    (nx, ny), s = hset.board if hset.board is not None else ((8, 6), 0.04)
+    (nx, ny), s = hset.board_or_sample
     w, h = (nx + 1) * s, (ny + 1) * s
     return Checkerboard(squares=(nx + 1, ny + 1), square_size_m=s,
                         sheet_m=(max(BOARD.sheet_m[0], w + 0.06), max(BOARD.sheet_m[1], h + 0.017)))
@@ -72,7 +73,12 @@ def board_for(hset) -> Checkerboard:
 
 def board_before(board: Checkerboard) -> Checkerboard:
     """That board with the toner of the sensor before issue 16."""
-    return dataclasses.replace(board, ink=BOARD_BEFORE_ISSUE_16.ink)
+    return dataclasses.replace(board, ink=TONER_BEFORE_ISSUE_16)
+
+
+def as_printed(board: Checkerboard) -> Checkerboard:
+    """That board as it is (the simulator now)."""
+    return board
 
 
 def rendered_views(renderer: KinectRenderer, T_world_ir: np.ndarray, real_views, seeds: int, tag: str,
@@ -146,22 +152,22 @@ def main(argv=None) -> int:
         sets.append((name, views, board_for(hset)))
     rig = get_rig("paper")
     T_world_ir = rig.T_world_sensor("K1")
-    columns = {name: band_table([view_figures(v) for v in views]) for name, views, _ in sets}
     per_view = {name: [view_figures(v) for v in views] for name, views, _ in sets}
-    runs = ([] if args.no_before else [("sim before", BEFORE_ISSUE_16, BOARD_BEFORE_ISSUE_16)]) + \
-        [("sim now", RenderSettings(), BOARD)]
+    columns = {name: band_table(figs) for name, figs in per_view.items()}
+    # (column, sensor settings, the board each set's views are rendered with)
+    runs = ([] if args.no_before else [("sim before", BEFORE_ISSUE_16, board_before)]) + \
+        [("sim now", RenderSettings(), as_printed)]
     if args.albedo_passes is not None:
         now = RenderSettings()
         runs.append((f"albedo passes {args.albedo_passes}",
                      dataclasses.replace(now, matcher=dataclasses.replace(now.matcher, albedo_passes=args.albedo_passes)),
-                     BOARD))
+                     as_printed))
     walls = {}
-    for name, settings, board in runs:
+    for name, settings, board_of in runs:
         t0 = time.perf_counter()
         r = KinectRenderer(rig.kinect("K1"), settings, "K1")
         figs = [view_figures(v) for _, views, set_board in sets
-                for v in rendered_views(r, T_world_ir, views, args.seeds, name,
-                                        board_before(set_board) if board is BOARD_BEFORE_ISSUE_16 else set_board)]
+                for v in rendered_views(r, T_world_ir, views, args.seeds, name, board_of(set_board))]
         columns[name] = band_table(figs)
         per_view[name] = figs
         walls[name] = wall_sigma_ratio(r, T_world_ir, args.seeds)

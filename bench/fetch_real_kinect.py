@@ -192,8 +192,6 @@ SETS: dict[str, RealSet] = {
         "the Kinect's colour image, 640 × 480; a checkerboard of 8 × 5 inner corners, 45 mm squares",
         Path("~/.cache/kinectnet/herrera-pjinkim02")),
 }
-# the sample set's, under the names the rest of the project (and older notes) use
-VIEWS, BLOBS = _ORIGINAL_VIEWS, _ORIGINAL_BLOBS
 README_TITLE = "# Real Kinect v1 views (a subset of"
 
 

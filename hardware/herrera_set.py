@@ -59,11 +59,14 @@ from calib.transforms import make_T
 from hardware.errors import RecordingError
 from hardware.recording import detect_pgm_byte_order
 
-__all__ = ["CALIBRATION_NAME", "RESULTS_NAME", "DEPTH_SHAPE", "HerreraCalibration", "HerreraView", "HerreraSet",
+__all__ = ["CALIBRATION_NAME", "RESULTS_NAME", "SAMPLE_SET_BOARD", "DEPTH_SHAPE", "HerreraCalibration", "HerreraView", "HerreraSet",
            "read_herrera_set", "load_herrera_calibration", "load_herrera_results", "read_disparity_pgm"]
 
 CALIBRATION_NAME = "small_set.yml"
 RESULTS_NAME = "depth_results.mat"
+#: The toolbox's sample set's board, which its small_set.yml does not record: 8 × 6 inner
+#: corners, 40 mm squares.
+SAMPLE_SET_BOARD: tuple[tuple[int, int], float] = ((8, 6), 0.04)
 DEPTH_SHAPE = (480, 640)     # (rows, cols) of the Kinect v1 disparity image
 _VIEW_FILE = re.compile(r"(\d+)-(d\.pgm|c1\.jpg)")
 
@@ -204,13 +207,19 @@ class HerreraSet:
         In the order of their numbers.
     board : ((int, int), float) or None
         The checkerboard's inner corners (columns, rows) and square (m), where the calibration
-        file records it (``depth_results.mat``); None otherwise (the sample set's is 8 × 6, 40 mm).
+        file records it (``depth_results.mat``); None otherwise (the sample set's is
+        :data:`SAMPLE_SET_BOARD`: :attr:`board_or_sample`).
     """
 
     path: Path
     calibration: HerreraCalibration
     views: tuple[HerreraView, ...]
     board: tuple[tuple[int, int], float] | None = None
+
+    @property
+    def board_or_sample(self) -> tuple[tuple[int, int], float]:
+        """:attr:`board`, or the sample set's where the set does not record one."""
+        return self.board if self.board is not None else SAMPLE_SET_BOARD
 
     def view(self, view_id: str) -> HerreraView:
         for v in self.views:

@@ -479,7 +479,7 @@ def views_from_herrera_set(hset, pattern_size=None, square_size_m: float | None 
         Views without a colour image or whose board OpenCV does not find are skipped, with why.
     """
     cal = hset.calibration
-    known_size, known_square = hset.board if hset.board is not None else ((8, 6), 0.04)
+    known_size, known_square = hset.board_or_sample
     pattern_size = tuple(known_size if pattern_size is None else pattern_size)
     square_size_m = float(known_square if square_size_m is None else square_size_m)
     T_depth_rgb = invert_T(cal.T_rgb_depth)
