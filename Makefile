@@ -29,7 +29,7 @@ demo: setup
 # their number of tests, and a long one started last leaves the other worker idle). Then the
 # real-time streaming checks alone: they measure a host that streams, and beside the other
 # worker's renders a slower machine's host starved (93–95 % of frames whole, three times).
-STREAMING_TESTS := tests/test_hardware_streaming.py
+STREAMING_TESTS := tests/hardware/test_streaming.py
 test: setup
 	$(PY) -m ruff check .
 	$(PY) -m pytest -n 2 --dist loadfile --no-loadscope-reorder --ignore=$(STREAMING_TESTS); a=$$?; \

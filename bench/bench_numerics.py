@@ -4,7 +4,7 @@ Each row runs in a process of its own with one library given other code than the
 (``calib.cpu_dispatch``) — the code another machine of the project's kind would run — and
 compares with the pinned row: the fixed scene's fingerprint (``sim.numerics_fingerprint``:
 pixels and corners) and two figures the suite asserts against bounds, the empty bay's floor tilt
-(3 depth frames per sensor, tests/test_fusion_floor_file.py's seeds) and the car's height
+(3 depth frames per sensor, tests/fusion/test_floor_file.py's seeds) and the car's height
 measured from it (tests/fusion_scans.py's scan). The rows:
 
 * ``pinned``: what every machine with AVX2 runs (the default);

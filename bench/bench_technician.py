@@ -5,7 +5,7 @@ suite's smallest (``--small``). Prints each command's seconds and the measured c
 
     .venv/bin/python bench/bench_technician.py [--small] [--out DIR]
 
-The commands are the test's (tests/test_kinectnet_technician_path.py: read from the
+The commands are the test's (tests/kinectnet/test_technician_path.py: read from the
 documentation's block, in its order), so what is timed is what is documented.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from kinectnet.cli import main  # noqa: E402
-from tests.test_kinectnet_technician_path import (QUICK_COUNTS, SMALL_COUNTS, documented_commands,  # noqa: E402
+from tests.kinectnet.test_technician_path import (QUICK_COUNTS, SMALL_COUNTS, documented_commands,  # noqa: E402
                                                   simulated)
 
 

@@ -12,7 +12,7 @@ must reach a floor (``≥ 0.95``), how much of the part it may miss (``1 − 0.9
 misses; and the bound each tolerance would need (the worst seed with 25 % to spare).
 
     .venv/bin/python bench/seed_spread.py                      # 11 offsets (0 = the suite's seeds)
-    .venv/bin/python bench/seed_spread.py --offsets 0-10 --modules tests/test_fusion_floor_file.py
+    .venv/bin/python bench/seed_spread.py --offsets 0-10 --modules tests/fusion/test_floor_file.py
     .venv/bin/python bench/seed_spread.py --tabulate out/seed_spread    # the table again, no runs
 
 Writes ``OUT/offset-K/margins-*.jsonl`` (the raw records), ``OUT/spread.json`` and
@@ -38,29 +38,29 @@ ROOT = Path(__file__).resolve().parents[1]
 #: sampled poses or placements, Monte-Carlo draws). The others assert exact or deterministic
 #: results, which no seed moves.
 STATISTICAL_MODULES = (
-    "tests/test_calib_board_network.py",
-    "tests/test_calib_corners.py",
-    "tests/test_calib_external_plane.py",
-    "tests/test_calib_internal.py",
-    "tests/test_calib_intrinsics.py",
-    "tests/test_calib_planar_target.py",
-    "tests/test_calib_registration.py",
-    "tests/test_fusion_cloud.py",
-    "tests/test_fusion_floor_file.py",
-    "tests/test_fusion_icp.py",
-    "tests/test_fusion_measure.py",
-    "tests/test_fusion_mesh.py",
-    "tests/test_hardware_sim_device.py",
-    "tests/test_planner_prediction.py",
-    "tests/test_kinectnet_network.py",
-    "tests/test_kinectnet_network_uncertainty.py",
-    "tests/test_kinectnet_scan_capture.py",
-    "tests/test_scenes_vehicles.py",
-    "tests/test_sim_bayer_noise.py",
-    "tests/test_sim_depth.py",
-    "tests/test_sim_geometry.py",
-    "tests/test_sim_interference.py",
-    "tests/test_sim_matching.py",
+    "tests/calib/test_board_network.py",
+    "tests/calib/test_corners.py",
+    "tests/calib/test_external_plane.py",
+    "tests/calib/test_internal.py",
+    "tests/calib/test_intrinsics.py",
+    "tests/calib/test_planar_target.py",
+    "tests/calib/test_registration.py",
+    "tests/fusion/test_cloud.py",
+    "tests/fusion/test_floor_file.py",
+    "tests/fusion/test_icp.py",
+    "tests/fusion/test_measure.py",
+    "tests/fusion/test_mesh.py",
+    "tests/hardware/test_sim_device.py",
+    "tests/planner/test_prediction.py",
+    "tests/kinectnet/test_network.py",
+    "tests/kinectnet/test_network_uncertainty.py",
+    "tests/kinectnet/test_scan_capture.py",
+    "tests/scenes/test_vehicles.py",
+    "tests/sim/test_bayer_noise.py",
+    "tests/sim/test_depth.py",
+    "tests/sim/test_geometry.py",
+    "tests/sim/test_interference.py",
+    "tests/sim/test_matching.py",
 )
 
 HEADROOM = 1.25     # a bound should hold the worst seed with this factor to spare

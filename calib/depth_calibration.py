@@ -373,7 +373,7 @@ def calibrate_depth(observations: Sequence[BoardDepthObservation], distortion_de
         camera the board poses come from (a focal 0.2 % long puts every board 0.2 % farther, and
         dc0 and dc1 both 0.2 % low, since 1/z scales them alike). The bootstrap over views cannot
         see it; it is added in quadrature to ``dc_sigma``. Calibrated from 16 board views, the
-        IR focal's σ is 0.17–0.24 % and dominates (renders, ``tests/test_kinectnet_calibrate_depth.py``).
+        IR focal's σ is 0.17–0.24 % and dominates (renders, ``tests/kinectnet/test_calibrate_depth.py``).
         NaN: not known (a calibration without parameter σs); ``dc_sigma`` is then the views' alone.
 
     Raises

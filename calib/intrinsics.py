@@ -10,7 +10,7 @@ Two modes:
   result carries each parameter's standard deviation from the solve's covariance. Using all
   views constrains the distortion over the whole image; choosing the least-RMS subset, as the
   paper does, favours easy views and says nothing about accuracy. Against the simulator's truth
-  the robust mode is the more accurate (see ``tests/test_calib_internal.py`` and
+  the robust mode is the more accurate (see ``tests/calib/test_internal.py`` and
   ``bench/bench_internal.py``).
 
 Distortion is OpenCV's five coefficients k1 k2 p1 p2 k3, as in the paper's Table 1.

@@ -7,7 +7,7 @@ say what each frame should be (an emulated device keeps what it sent) — any fr
 differs from it (corrupt). A device can also switch its video stream between IR and colour as it
 goes (they share an endpoint), the hardest case for the transfers.
 
-The streaming figures (``bench/bench_hardware.py``, ``tests/test_hardware_streaming.py``) come
+The streaming figures (``bench/bench_hardware.py``, ``tests/hardware/test_streaming.py``) come
 from here; on a real rig it tells a technician whether the host controller and the cables keep
 up before a capture relies on them.
 """

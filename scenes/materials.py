@@ -70,7 +70,7 @@ VAN_PAINT = Material("van_paint", nir_albedo=0.78, rgb_albedo=(0.80, 0.80, 0.78)
 # rubber; a used sidewall's dust and bloom add a few per cent): 0.07. The paper's Kinects
 # reconstruct the tyres at 2.2–2.6 m (§4.4); so does the simulated one, whose sensitivity was
 # set on real data (toner keeps its depth at 3 m, docs/fidelity.md): ≈ 83 % of tyre
-# pixels with depth at the paper's layout (tests/test_scenes_vehicles.py). Visible: black.
+# pixels with depth at the paper's layout (tests/scenes/test_vehicles.py). Visible: black.
 RUBBER = Material("rubber", nir_albedo=0.07, rgb_albedo=(0.03, 0.03, 0.03), specular=0.02, shininess=10.0)
 # Clear soda-lime glass passes ≈ 90 % of 830 nm light; the rest is ≈ 4 % Fresnel reflection per
 # face, which is a mirror's (specular, deflected: the lobe below is for the colour camera's
@@ -85,7 +85,7 @@ GLASS = Material("glass", nir_albedo=0.005, rgb_albedo=(0.05, 0.06, 0.07), specu
 # returns, so the pane's own diffuse scatter dominates and the IR ray stops at the pane
 # (transmission < sim.raycast.IR_PASS_TRANSMISSION). That scatter (the dyed interlayer's haze,
 # dust) is a few per cent, 0.03: at the rig's 2–3 m near the sensor's detection limit, so the
-# pane is partly captured (≈ 31 % from K4, tests/test_scenes_vehicles.py), as the van's rear
+# pane is partly captured (≈ 31 % from K4, tests/scenes/test_vehicles.py), as the van's rear
 # window in paper §4.4.
 TINTED_GLASS = Material("tinted_glass", nir_albedo=0.03, rgb_albedo=(0.02, 0.02, 0.025), specular=0.9,
                         shininess=400.0, nir_transmission=0.55)

@@ -2,7 +2,7 @@
 the numerics this machine computes with.
 
 With the libraries pinned to one instruction set (``calib.cpu_dispatch``), every machine with
-AVX2 renders these frames bit for bit alike. ``tests/test_sim_numerics_fingerprint.py`` compares
+AVX2 renders these frames bit for bit alike. ``tests/sim/test_numerics_fingerprint.py`` compares
 the fingerprint with the one stored in ``tests/data/numerics_fingerprint.json``, so a change in
 the numerics — a library update, a pin that did not take, a new CPU target — fails there, by
 name, rather than as a tolerance missed somewhere else; ``bench/bench_numerics.py`` prints it on

@@ -3,7 +3,7 @@
 Frames: Mitsuba's own camera frame (x left, y up, z forward) never enters. The renderer makes
 its rays itself in the OpenCV optical frame (x right, y down, z forward) from each camera's lens
 model and hands Mitsuba world-space rays only, so there is no conversion to get wrong;
-tests/test_sim_geometry.py pins it with a projected point and with board corners.
+tests/sim/test_geometry.py pins it with a projected point and with board corners.
 
 Mitsuba (LLVM backend) does all the geometry: camera rays, and shadow rays toward the projector
 and the lamps. Lighting is done by ``sim.kernels`` on the hits. Each camera pixel's rays are made
@@ -198,7 +198,7 @@ def _interpolate_map(nm: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Bilinear interpolation (and linear extrapolation half a pixel past the border) of the
     pixel-centre map (H, W, 2) at pixel positions (..., 2). The map is smooth: the rays it gives
     are within 0.002 px of the exact lens model (at worst at the border, where it extrapolates;
-    tests/test_sim_raycast.py), far below anything a pixel can show."""
+    tests/sim/test_raycast.py), far below anything a pixel can show."""
     h, w = nm.shape[:2]
     x0 = np.clip(np.floor(uv[..., 0]).astype(np.int64), 0, w - 2)
     y0 = np.clip(np.floor(uv[..., 1]).astype(np.int64), 0, h - 2)

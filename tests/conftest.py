@@ -25,14 +25,14 @@ from tests.seeds import seed_offset  # noqa: E402
 #: sent to the workers first: `--dist loadfile` hands out whole modules in collection order, and
 #: a long one that starts last keeps one worker busy while the other has nothing left to do.
 #: (The real-time streaming checks run after, alone: the Makefile's `test`.)
-SLOW_FIRST = ("tests/test_kinectnet_network.py",              # ≈ 300
-              "tests/test_kinectnet_technician_path.py",      # ≈ 170
-              "tests/test_kinectnet_experiment.py",           # ≈ 180
-              "tests/test_calib_internal.py",                 # ≈ 150
-              "tests/test_kinectnet_network_uncertainty.py",  # ≈ 90
-              "tests/test_planner_prediction.py",    # ≈ 80
-              "tests/test_kinectnet_rig_capture.py",          # ≈ 70
-              "tests/test_planner_search.py")          # ≈ 50
+SLOW_FIRST = ("tests/kinectnet/test_network.py",              # ≈ 300
+              "tests/kinectnet/test_technician_path.py",      # ≈ 170
+              "tests/kinectnet/test_experiment.py",           # ≈ 180
+              "tests/calib/test_internal.py",                 # ≈ 150
+              "tests/kinectnet/test_network_uncertainty.py",  # ≈ 90
+              "tests/planner/test_prediction.py",    # ≈ 80
+              "tests/kinectnet/test_rig_capture.py",          # ≈ 70
+              "tests/planner/test_search.py")          # ≈ 50
 
 
 def pytest_collection_modifyitems(session, config, items):

@@ -1,5 +1,5 @@
 """libfreenect's fakenect, both ends, written from its rules for the interop tests
-(``tests/test_hardware_fakenect.py``). Nothing here calls or copies :mod:`hardware.recording`:
+(``tests/hardware/test_fakenect.py``). Nothing here calls or copies :mod:`hardware.recording`:
 it is a second, independent reading of the same format, so a test that passes through both
 pins the format rather than one implementation agreeing with itself.
 

@@ -19,7 +19,7 @@ import pytest
 
 from sim.numerics_fingerprint import compare, fingerprint, isa_class, stored_fingerprint_file
 
-STORED = stored_fingerprint_file(Path(__file__).parent / "data")
+STORED = stored_fingerprint_file(Path(__file__).parents[1] / "data")
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ calibration of a rendered capture folder, run through the command line in-proces
 The capture: sensors K0 and K1 of the paper's rig, 16 views each, lamp-lit IR + RGB
 (``kinectnet render --streams ir_lamps,rgb``), rendered once for the module. Sixteen views
 calibrate less tightly than the issue's hundred, so the accuracy bounds here are looser than
-issue 3's (those are checked on 100 views in tests/test_calib_internal.py):
+issue 3's (those are checked on 100 views in tests/calib/test_internal.py):
 """
 import contextlib
 import io

@@ -1,6 +1,6 @@
 """Network calibration on a ring (issue 4): its joint solve is surer than the chain at the far
 sensor, both are honest about it, and the loop is reported. (The paper rig's honest uncertainties:
-tests/test_kinectnet_network.py, on its capture.)"""
+tests/kinectnet/test_network.py, on its capture.)"""
 import numpy as np
 import pytest
 

@@ -18,7 +18,7 @@ from calib.rig_yaml import (
 )
 from calib.transforms import R_from_rotvec, look_at, make_T, pose_error
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "rig-yaml.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "rig-yaml.md"
 QUATERNION_FORM_TOL = 1e-15  # quaternion-form round trip of a transform entry (m, dimensionless)
 
 

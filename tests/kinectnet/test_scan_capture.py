@@ -13,7 +13,7 @@ from scenes.paper_rig import paper_rig
 from scenes.scene import Scene
 from scenes.vehicles import CAR, scan_scene
 from tests import seeds as test_seeds
-from tests.test_scenes_vehicles import GLASS_MAX_DEPTH
+from tests.scenes.test_vehicles import GLASS_MAX_DEPTH
 
 PAPER_SLOTS = (("K0", "K2"), ("K1", "K3", "K4"))
 # Depth lost in the sensors' overlap regions (pixels another projector lights), pooled over
@@ -66,7 +66,7 @@ def test_the_papers_slots_keep_almost_all_of_it(paper):
 def test_depth_fraction_on_the_vehicle(paper):
     rig, _, res, _ = paper
     px, glass = depth_fraction(res.alone, rig, ("car_windshield", "car_window_", "car_rear_window"))
-    assert px > 50000 and glass <= GLASS_MAX_DEPTH  # clear glass: no depth but its rim (tests/test_scenes_vehicles.py)
+    assert px > 50000 and glass <= GLASS_MAX_DEPTH  # clear glass: no depth but its rim (tests/scenes/test_vehicles.py)
     px_body, body = depth_fraction(res.alone, rig, "car_body")
     assert px_body > 300000 and body > 0.75
     # all on, the body keeps less of its depth than alone

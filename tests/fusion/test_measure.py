@@ -2,7 +2,7 @@
 
 Rendered scans of the paper's car and van (Table 3 dimensions) fused with the true rig; the
 measurement sees only the cloud, and its floor is the scan's own (a few hundred floor points:
-the empty bay's floor, tests/test_fusion_floor_file.py, is what the experiment measures from).
+the empty bay's floor, tests/fusion/test_floor_file.py, is what the experiment measures from).
 Each tolerance is the worst of 11 seeds (bench/seed_spread.py: the car's and the van's noise)
 with 25 % to spare; the range over the seeds, and the test's own seed, beside it:
 - height: car ≤ 0.95 % (0.03–0.76 %, own 0.05 %), van ≤ 0.4 % (0.00–0.31 %, own 0.11 %). Issue

@@ -10,7 +10,7 @@ from kinectnet.cli import main
 from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVisibleError, check_vehicle_visible,
                                   resolve_vehicle, run_experiment)
 from tests import seeds
-from tests.test_scenes_vehicles import GLASS_MAX_DEPTH
+from tests.scenes.test_vehicles import GLASS_MAX_DEPTH
 
 pytestmark = pytest.mark.slow
 
@@ -132,7 +132,7 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
         assert e["error_pct"] < 3.0, (d, e)
     # the paper's method's figures are this run's own, computed like the exact method's (the
     # paper's real-hardware Table 3 beside them is checked against the paper's text in
-    # tests/test_kinectnet_experiment_report.py)
+    # tests/kinectnet/test_experiment_report.py)
     paper = r["table3"]["paper"]["car"]
     for d in ("height", "length", "wheelbase"):
         e = paper[d]

@@ -2,7 +2,7 @@
 recorded is there and unchanged, --overwrite replaces a run only once the new one is complete,
 stages.json of the wrong shape is refused. The stages are stand-ins that write small files the way
 the real ones do (the internal calibration removes the capture it calibrated from): what is under
-test is the bookkeeping; tests/test_kinectnet_experiment.py runs the real stages."""
+test is the bookkeeping; tests/kinectnet/test_experiment.py runs the real stages."""
 import json
 
 import pytest

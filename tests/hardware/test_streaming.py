@@ -6,7 +6,7 @@ or this test could not fail. The figures with CPU time: bench/bench_hardware.py 
 
 Real time: `make test` runs this module alone, after the others (a host that streams, not one
 whose other core renders: beside the suite's other worker a slower machine's host kept 93–95 %
-of frames whole). Run it alone too: `pytest tests/test_hardware_streaming.py`."""
+of frames whole). Run it alone too: `pytest tests/hardware/test_streaming.py`."""
 import pytest
 
 from hardware.emulated_rig import single_transfer_reader, streaming_rig

@@ -1,9 +1,9 @@
 """Issue 20's catalogue: each bad input or fault that lost data, passed silently or gave a
 traceback, tried again through the command line — one line, exit 2 (130 for Ctrl-C), naming what
 was expected and what was found, and nothing of the user's lost. (The resume cases are in
-tests/test_kinectnet_experiment_resume.py and tests/test_kinectnet_experiment.py, the IR/colour
-mix in tests/test_kinectnet_calibrate.py, every command's --overwrite against a foreign file in
-tests/test_calib_output_policy.py.)"""
+tests/kinectnet/test_experiment_resume.py and tests/kinectnet/test_experiment.py, the IR/colour
+mix in tests/kinectnet/test_calibrate.py, every command's --overwrite against a foreign file in
+tests/calib/test_output_policy.py.)"""
 import os
 import subprocess
 import sys
@@ -19,7 +19,7 @@ from kinectnet.network import load_internal_calibrations
 from scenes.paper_rig import paper_rig
 from tests.cli_errors import error_line
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def users_folder(path: Path) -> dict:
@@ -97,8 +97,8 @@ def test_3_an_interrupted_capture_is_kept_beside_the_earlier_one(tmp_path, capsy
     assert len(saved.frames) == 2 and saved.scene["interrupted"] == "KeyboardInterrupt"
 
 
-# --- 5: calibrate intrinsics overwrote a file without asking: tests/test_calib_output_policy.py and
-# test_kinectnet_calibrate.py::test_intrinsics_from_png_files
+# --- 5: calibrate intrinsics overwrote a file without asking: tests/calib/test_output_policy.py and
+# tests/kinectnet/test_calibrate.py::test_intrinsics_from_png_files
 
 # --- 6: an unknown vehicle scanned nothing, exit 0 ----------------------------------------------------
 def test_6_unknown_vehicles_are_refused_everywhere(tmp_path, capsys):

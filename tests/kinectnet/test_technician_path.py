@@ -5,7 +5,7 @@ The commands are read from the documentation's block, in its order, and run as w
 what a simulated rig needs: ``--rig myrig.yaml`` (the rig that maps sensors to Kinects) becomes
 ``--rig paper --simulate --usb`` (the simulated world's true rig, reached through USB), and
 smaller counts take the place of the real rig's: the experiment test's smallest run (12 views
-per sensor, 2 placements per pair, 2 floor frames, 10 pose draws; tests/test_kinectnet_experiment.py
+per sensor, 2 placements per pair, 2 floor frames, 10 pose draws; tests/kinectnet/test_experiment.py
 ``SMALL``; the paper's method left out, ``--paper-tries 0``), so that the suite keeps within its
 10 minutes. ``bench/bench_technician.py`` runs the same commands with the demo's quick settings
 (16, 3, 3, 30 draws) and times each.
@@ -16,7 +16,7 @@ the wall-clock capture's frames are those of ``--simulate``, so a seed gives one
 0.27 / 0.04 / 0.49 / 0.08 / 0.89 %. The demo's quick-settings bounds (height 0.5 %, length and
 wheelbase 1 %) are not met by these counts on every seed (the height on 1 of 5: the car's top
 is measured a few mm low at its silhouette and two floor frames move the plane by millimetres,
-tests/test_fusion_floor_file.py: 0.14–0.54 % with the true poses), so the test asserts the worst
+tests/fusion/test_floor_file.py: 0.14–0.54 % with the true poses), so the test asserts the worst
 seen with ≈ 30 % to spare: height 0.7 %, length 1.0 %, wheelbase 1.2 %. Three quick-settings runs
 gave height 0.29–0.42 %, length 0.39–0.47 %, wheelbase 0.26–0.31 %.
 
@@ -43,7 +43,7 @@ from kinectnet.experiment import QUICK, resolve_vehicle
 from tests import seeds
 from tests.cli_errors import error_line
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "hardware.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "hardware.md"
 #: The car's error bounds with SMALL_COUNTS: the worst of 5 seeds with ≈ 30 % to spare (module docstring).
 HEIGHT_PCT, LENGTH_PCT, WHEELBASE_PCT = 0.7, 1.0, 1.2
 #: The counts the suite runs the path with (the experiment test's smallest run) and the demo's quick ones.

@@ -1,5 +1,5 @@
 """kinectnet.fuse: the pieces of the uncertainty, on numbers with known answers (the whole command
-runs in tests/test_kinectnet_technician_path.py)."""
+runs in tests/kinectnet/test_technician_path.py)."""
 from types import SimpleNamespace
 
 import numpy as np
