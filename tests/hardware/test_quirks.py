@@ -13,7 +13,6 @@
 """
 import dataclasses
 import logging
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -149,18 +148,6 @@ def test_a_1473_without_its_audio_device_keeps_the_zero_serial_and_says_so(frame
         assert "no audio device" in k.describe()
         k.start("depth")
         whole_frames(k, emu, "depth", 1)
-
-
-def test_an_audio_serial_is_never_borrowed_from_another_kinect():
-    # no port numbers (a platform that gives none): a hub cannot pair them, and with two cameras
-    # on the bus the only audio device could be either's — libfreenect would lend it to both
-    from hardware.pyusb_driver import _sibling
-    cam1, cam2 = (SimpleNamespace(bus=1, address=a, port_numbers=None) for a in (4, 7))
-    audio = SimpleNamespace(bus=1, address=5, port_numbers=None)
-    assert _sibling(cam1, [audio], [cam1, cam2]) is None and _sibling(cam2, [audio], [cam1, cam2]) is None
-    assert _sibling(cam1, [audio], [cam1]) is audio                    # alone, it is the camera's
-    hubbed = SimpleNamespace(bus=1, address=6, port_numbers=(2, 2))
-    assert _sibling(SimpleNamespace(bus=1, address=8, port_numbers=(2, 3)), [audio, hubbed], [cam1, cam2]) is hubbed
 
 
 # --- 4. one serial, two Kinects -----------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""The PyUSB driver against the emulated Kinect: the protocol in the loop, faults and all.
+"""hardware.pyusb_driver: the PyUSB driver against the emulated Kinect: the protocol in the loop, faults and all.
 
 What the issue asks, measured here:
 - 300 frames of each stream reassembled bit-exactly equal to what the emulated device sent (the
@@ -8,18 +8,15 @@ What the issue asks, measured here:
 - permission denied / busy / no device: each a message saying what to do.
 """
 import struct
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from calib.kinect import DepthModel
-from hardware.device import StreamCounters
 from hardware.errors import (DeviceBusyError, DeviceDisconnected, DeviceError, DevicePermissionError, FrameTimeout,
-                             NoDeviceError, ProtocolError, StreamError)
-from hardware.protocol import (LAYOUTS, DepthParameters, Opcode, decode_command, decode_reply, encode_command,
-                               encode_reply, pack_packet_header, parse_packet_headers)
+                             NoDeviceError, StreamError)
+from hardware.protocol import Opcode
 from hardware.pyusb_driver import KinectUSB, list_kinects
-from hardware.reassembly import FrameAssembler
 from hardware.usb_emulator import ArrayDevice, EmulatedKinect, EmulatorBackend, Faults
 
 N_FRAMES = 300
@@ -47,98 +44,6 @@ def rendered():
 def emulated(frames, serial="A00366A08793039A", **kw):
     emu = EmulatedKinect(ArrayDevice(frames, serial=serial), keep_frames=True, **kw)
     return emu, EmulatorBackend([emu])
-
-
-# --- protocol ------------------------------------------------------------------------------------------
-def test_commands_and_replies_round_trip_and_are_checked():
-    cmd = encode_command(Opcode.WRITE_REGISTER, 7, struct.pack("<2H", 0x06, 2))
-    assert cmd[:2] == b"GM" and struct.unpack_from("<HHH", cmd, 2) == (2, Opcode.WRITE_REGISTER, 7)
-    hdr, payload = decode_command(cmd)
-    assert (hdr.cmd, hdr.tag, payload) == (Opcode.WRITE_REGISTER, 7, struct.pack("<2H", 0x06, 2))
-    reply = encode_reply(Opcode.WRITE_REGISTER, 7, b"\x00\x00")
-    assert decode_reply(reply, Opcode.WRITE_REGISTER, 7) == b"\x00\x00"
-    with pytest.raises(ProtocolError, match="tag 8: it answers command 0x03 tag 7"):
-        decode_reply(reply, Opcode.WRITE_REGISTER, 8)
-    with pytest.raises(ProtocolError, match="magic b'XB'"):
-        decode_reply(b"XB" + reply[2:], Opcode.WRITE_REGISTER, 7)
-    with pytest.raises(ProtocolError, match="even number of bytes"):
-        encode_command(Opcode.READ_REGISTER, 0, b"\x01")
-
-
-def test_packet_headers_parse_as_the_notes_say():
-    h = pack_packet_header(0x75, 300, 1144, 0xDEADBEEF)
-    assert h[:2] == b"RB" and h[3] == 0x75 and h[5] == 300 % 256
-    assert h[6:8] == (1144).to_bytes(2, "big") and h[8:12] == (0xDEADBEEF).to_bytes(4, "little")
-    p = parse_packet_headers(np.frombuffer(h, np.uint8)[None])
-    assert p["magic_ok"][0] and p["flag"][0] == 0x75 and p["seq"][0] == 44 and p["size"][0] == 1144
-    assert p["timestamp"][0] == 0xDEADBEEF
-    assert [LAYOUTS[s].packets for s in ("depth", "ir", "rgb_bayer")] == [242, 205, 162]
-    assert [LAYOUTS[s].last_payload_bytes for s in ("depth", "ir", "rgb_bayer")] == [1132, 1168, 12]
-
-
-def test_the_firmware_depth_formula_reproduces_the_depth_model():
-    """libfreenect's raw → mm with the parameters the emulator reports equals the sensor's own
-    inverse-disparity model (to float32 rounding of the parameters: < 0.01 mm within 4 m)."""
-    m = DepthModel(focal_px=585.3, baseline_m=0.0748, doff=1092.5)
-    p = DepthParameters.from_depth_model(m.focal_px, m.baseline_m, m.doff)
-    b = bytearray(8)
-    struct.pack_into("<H", b, 2, p.const_shift)
-    p32 = DepthParameters.from_replies(p.fixed_params_payload(), bytes(b))   # through float32, as on the wire
-    lo, hi = m.raw_range()
-    raw = np.arange(lo, hi + 1)
-    np.testing.assert_allclose(p32.raw_to_mm(raw), 1000 * m.z_from_raw(raw), atol=0.01)
-    assert np.isnan(p32.raw_to_mm(2047))
-    fb, doff = p32.depth_model_terms()
-    assert fb == pytest.approx(m.fb, rel=1e-6) and doff == pytest.approx(m.doff, abs=1e-3)
-
-
-# --- reassembly ------------------------------------------------------------------------------------------
-def _packets(frame_bytes: bytes, layout, seq0=0, ts=1000):
-    out = []
-    for k in range(layout.packets):
-        pay = frame_bytes[k * layout.payload_bytes:(k + 1) * layout.payload_bytes]
-        flag = layout.sof if k == 0 else layout.eof if k == layout.packets - 1 else layout.mof
-        out.append(pack_packet_header(flag, seq0 + k, 12 + len(pay), ts + k) + pay)
-    return out
-
-
-def _slots(pkts):
-    buf = bytearray(1920 * len(pkts))
-    for i, p in enumerate(pkts):
-        buf[i * 1920:i * 1920 + len(p)] = p
-    return bytes(buf)
-
-
-def test_reassembly_drops_frames_with_lost_or_bad_packets_and_counts_them():
-    L = LAYOUTS["rgb_bayer"]
-    rng = np.random.default_rng(1)
-    frames = [rng.integers(0, 256, L.frame_bytes, dtype=np.uint8).tobytes() for _ in range(5)]
-    pkts = []
-    for i, f in enumerate(frames):
-        pkts += _packets(f, L, seq0=i * L.packets, ts=10_000 * i)
-    del pkts[1 * L.packets + 40]                              # frame 1: a packet lost
-    bad = bytearray(pkts[3 * L.packets - 1 + 7])              # frame 3: bad magic (index shifted by the deletion)
-    bad[:2] = b"XX"
-    pkts[3 * L.packets - 1 + 7] = bytes(bad)
-    c = StreamCounters()
-    got = FrameAssembler(L, c).feed(_slots(pkts))
-    assert [g.data for g in got] == [frames[0], frames[2], frames[4]]
-    assert [g.timestamp for g in got] == [10_000 * i + L.packets - 1 for i in (0, 2, 4)]
-    # the bad packet, dropped, also leaves a gap in the sequence: lost 2 (one of them the bad one)
-    assert (c.frames, c.frames_incomplete, c.packets_lost, c.packets_bad) == (3, 2, 2, 1)
-
-
-def test_reassembly_resyncs_after_a_long_gap_and_waits_for_a_start():
-    L = LAYOUTS["rgb_bayer"]
-    f = bytes(range(256)) * (L.frame_bytes // 256)
-    head = _packets(f, L, 0)[100:]                     # joins mid-frame: skipped up to a start
-    b = _packets(f, L, 2 * L.packets)
-    b = b[:60] + b[110:]                               # 50 lost mid-frame: > 5, resync
-    c = StreamCounters()
-    got = FrameAssembler(L, c).feed(_slots(head + _packets(f, L, L.packets) + b + _packets(f, L, 3 * L.packets)))
-    assert [g.data for g in got] == [f, f]
-    assert [g.timestamp for g in got] == [1000 + L.packets - 1] * 2
-    assert (c.frames, c.frames_incomplete, c.packets_lost) == (2, 1, 50)
 
 
 # --- the driver against the emulated device ----------------------------------------------------------------
@@ -281,3 +186,16 @@ def test_a_stream_being_stopped_is_not_running_to_a_reader_on_another_thread(ren
         monkeypatch.setattr(type(k), "_stop", stop)
         k.stop("depth")
     assert seen == {"running": False, "read": StreamError}
+
+
+# --- a camera's audio device (its serial) -----------------------------------------------------------------
+def test_an_audio_serial_is_never_borrowed_from_another_kinect():
+    # no port numbers (a platform that gives none): a hub cannot pair them, and with two cameras
+    # on the bus the only audio device could be either's — libfreenect would lend it to both
+    from hardware.pyusb_driver import _sibling
+    cam1, cam2 = (SimpleNamespace(bus=1, address=a, port_numbers=None) for a in (4, 7))
+    audio = SimpleNamespace(bus=1, address=5, port_numbers=None)
+    assert _sibling(cam1, [audio], [cam1, cam2]) is None and _sibling(cam2, [audio], [cam1, cam2]) is None
+    assert _sibling(cam1, [audio], [cam1]) is audio                    # alone, it is the camera's
+    hubbed = SimpleNamespace(bus=1, address=6, port_numbers=(2, 2))
+    assert _sibling(SimpleNamespace(bus=1, address=8, port_numbers=(2, 3)), [audio, hubbed], [cam1, cam2]) is hubbed
