@@ -2,9 +2,29 @@
 import numpy as np
 import pytest
 
+from calib.errors import ArgumentError
 from hardware.errors import RecordingError
-from hardware.recording import detect_pgm_byte_order, read_recording
+from hardware.recording import detect_pgm_byte_order, file_name, read_recording
+from hardware.recording.names import _parse_name
 from tests.hardware.recording.conftest import _fakenect_folder
+
+
+# --- file names -----------------------------------------------------------------------------------
+def test_file_names_are_fakenects_and_parse_back():
+    """Notes §7: d-<time>-<n>.pgm, r-….ppm, a-….dump (and our i-….pgm): host time %f, the device's
+    timestamp in full."""
+    names = [file_name(k, 1700000000.5, 4294967295) for k in "drai"]
+    assert names == ["d-1700000000.500000-4294967295.pgm", "r-1700000000.500000-4294967295.ppm",
+                     "a-1700000000.500000-4294967295.dump", "i-1700000000.500000-4294967295.pgm"]
+    for name, stream in zip(names, ("depth", "rgb_bayer", None, "ir")):
+        kind, host_time, ts = _parse_name(name, "INDEX.txt line 1")
+        assert (kind.stream, host_time, ts) == (stream, 1700000000.5, 4294967295)
+
+
+def test_a_timestamp_beyond_32_bits_is_refused_naming_the_line():
+    with pytest.raises(RecordingError, match=r"INDEX\.txt line 3: 'd-1\.000000-4294967296\.pgm': the device "
+                                             r"timestamp must fit 32 bits \(≤ 4294967295\), found 4294967296"):
+        _parse_name("d-1.000000-4294967296.pgm", "INDEX.txt line 3")
 
 
 # --- byte order ---------------------------------------------------------------------------------
@@ -21,6 +41,13 @@ def test_byte_order_rule():
     v[:3] = 4000
     bo = detect_pgm_byte_order(v.astype(">u2").tobytes(), 2047, default="little")
     assert (bo.order, bo.over_big, bo.ambiguous) == ("big", 3, False)
+
+
+def test_odd_sample_bytes_and_an_unknown_default_are_refused():
+    with pytest.raises(RecordingError, match="16-bit samples: expected an even number of bytes, found 3"):
+        detect_pgm_byte_order(b"\x00\x01\x02", 2047)
+    with pytest.raises(ArgumentError, match="default: expected 'big' or 'little', found 'native'"):
+        detect_pgm_byte_order(b"\x00\x01", 2047, default="native")
 
 
 # --- PNM headers ----------------------------------------------------------------------------------
