@@ -1,10 +1,12 @@
 """hardware.iso_transport: the life cycle IsoTransport keeps — every transfer queued at start, each
 resubmitted on completion before its copy is passed on, failures counted, stop cancelling and
 waiting for all to come back — played by a transport whose completions the test hands out."""
+from types import SimpleNamespace
+
 import pytest
 
 from calib.errors import ArgumentError
-from hardware.iso_transport import PACKETS, TRANSFERS, IsoTransport
+from hardware.iso_transport import PACKETS, TRANSFERS, IsoTransport, async_transport
 
 
 class Scripted(IsoTransport):
@@ -83,3 +85,12 @@ def test_a_transport_needs_a_transfer_and_a_packet():
         Scripted(transfers=0, packets=32)
     with pytest.raises(ArgumentError, match="found 4, 0"):
         Scripted(transfers=4, packets=0)
+
+
+def test_a_pyusb_backend_without_asynchronous_iso_transfers_is_named():
+    class OpenUSBLike:
+        pass
+    dev = SimpleNamespace(_ctx=SimpleNamespace(backend=OpenUSBLike()))
+    with pytest.raises(NotImplementedError, match=r"PyUSB backend OpenUSBLike has no asynchronous isochronous "
+                                                  r"transfers; the Kinect's streams need libusb-1\.0"):
+        async_transport(dev, 0x82)
