@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import usb.core
 
+from hardware.emulated_rig import cycle_frames
 from hardware.packing import pack_10bit, pack_11bit
 from hardware.protocol import (EP_DEPTH, EP_VIDEO, LAYOUTS, Opcode, Reg, decode_reply, encode_command,
                                parse_packet_headers)
@@ -22,10 +23,7 @@ PERIOD = 267        # microframes (125 µs) of a frame period (1/30 s), rounded
 @pytest.fixture(scope="module")
 def frames():
     """Two distinct frames of each stream (random values in each stream's range)."""
-    rng = np.random.default_rng(16)
-    return {"depth": [rng.integers(0, 2047, (480, 640)).astype(np.uint16) for _ in range(2)],
-            "ir": [rng.integers(0, 1024, (488, 640)).astype(np.uint16) for _ in range(2)],
-            "rgb_bayer": [rng.integers(0, 256, (480, 640)).astype(np.uint8) for _ in range(2)]}
+    return cycle_frames(16, n=2)
 
 
 def command(emu, cmd, tag, *words):
