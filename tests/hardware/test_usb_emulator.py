@@ -8,6 +8,7 @@ import struct
 import numpy as np
 import pytest
 import usb.core
+import usb.util
 
 from hardware.emulated_rig import cycle_frames
 from hardware.packing import pack_10bit, pack_11bit
