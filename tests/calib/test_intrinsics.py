@@ -1,14 +1,13 @@
-"""Corner numbering, Zhang calibration modes, Eq. 1 combination, and their bad input."""
+"""Corner numbering, Zhang calibration modes, and their bad input (Eq. 1: test_extrinsics_rgb_ir.py)."""
 import numpy as np
 import pytest
 
 from calib.corners import board_object_points, canonical_order
 from calib.errors import ImageSetError, NotEnoughViewsError
 from calib.evaluation import camera_errors
-from calib.extrinsics_rgb_ir import combine_pairs, rotation_mean
 from calib.intrinsics import BoardViews, calibrate_intrinsics, detect_board_views
 from calib.internal import check_pairs
-from calib.transforms import R_from_euler_xyz_deg, make_T, rotation_angle_deg, transform_points
+from calib.transforms import rotation_angle_deg, transform_points
 from scenes.board_poses import sample_board_poses
 from scenes.paper_rig import paper_kinect
 from scenes.targets import PAPER_BOARD
@@ -91,18 +90,3 @@ def test_unpaired_ir_and_rgb_sets_are_refused():
     img = np.zeros((4, 4), np.uint8)
     with pytest.raises(ImageSetError, match=r"sensor K4.*1 IR without RGB \(v2\).*1 RGB without IR \(v9\)"):
         check_pairs({"v1": img, "v2": img}, {"v1": img, "v9": img}, "K4")
-
-
-def test_rotation_mean_and_robust_combination():
-    rng = seeds.rng(0)
-    R0 = R_from_euler_xyz_deg(3, -2, 10)
-    Rs = [R0 @ R_from_euler_xyz_deg(*rng.normal(0, 0.05, 3)) for _ in range(50)]
-    # 50 rotations 0.05° apart per axis: the mean's error over 11 seeds (bench/seed_spread.py)
-    # 0.002–0.022°, the test's own 0.018°; was < 0.02°
-    assert rotation_angle_deg(rotation_mean(np.stack(Rs)), R0) < 0.03
-    per_pair = {f"p{i}": make_T(R, [0.025, 0, 0] + rng.normal(0, 1e-4, 3)) for i, R in enumerate(Rs)}
-    per_pair["bad"] = make_T(R0 @ R_from_euler_xyz_deg(0, 0, 180), [0.3, 0.1, 0])  # a flipped board
-    T, rejected, spread_mm, spread_deg = combine_pairs(per_pair)
-    assert rejected == ["bad"]
-    assert rotation_angle_deg(T, R0) < 0.03 and np.linalg.norm(T[:3, 3] - [0.025, 0, 0]) < 1e-4
-    assert spread_mm < 0.5 and spread_deg < 0.2

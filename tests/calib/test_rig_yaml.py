@@ -10,13 +10,14 @@ import yaml
 
 from calib.camera import CameraModel
 from calib.errors import OutputError, RigFileError
-from calib.kinect import DepthModel, KinectModel
-from calib.rig import Rig, RigSensor
+from calib.kinect import KinectModel
+from calib.rig import Rig
 from calib.rig_yaml import (
     camera_from_dict, camera_to_dict, kinect_from_dict, kinect_to_dict, load_rig, rig_from_dict,
     rig_to_dict, save_rig, transform_from_dict, transform_to_dict,
 )
-from calib.transforms import R_from_rotvec, look_at, make_T, pose_error
+from calib.transforms import R_from_rotvec, make_T, pose_error
+from tests.calib.conftest import random_covariance
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "rig-yaml.md"
 QUATERNION_FORM_TOL = 1e-15  # quaternion-form round trip of a transform entry (m, dimensionless)
@@ -28,32 +29,6 @@ def _bits(x) -> np.ndarray:
 
 def assert_bit_exact(a, b, what):
     assert np.array_equal(_bits(a), _bits(b)), f"{what}: not bit-identical float64: {a!r} vs {b!r}"
-
-
-def make_camera(rng, fx):
-    """A camera with full-mantissa random values, so that any loss of precision shows."""
-    return CameraModel(640, 480, fx + rng.uniform(-3, 3), fx + rng.uniform(-3, 3),
-                       319.5 + rng.uniform(-8, 8), 239.5 + rng.uniform(-8, 8),
-                       [rng.uniform(-0.2, 0.2), rng.uniform(-0.6, 0.6), rng.uniform(-2e-3, 2e-3),
-                        rng.uniform(-2e-3, 2e-3), rng.uniform(-1, 1)])
-
-
-@pytest.fixture
-def rig():
-    rng = np.random.default_rng(2024)
-    sensors = []
-    poses = {"K0": look_at([-1.7, 0.4, 0.3], [0.2, 3.1, -0.9]),
-             "K1": np.eye(4),
-             "K2": make_T(R_from_rotvec([0.3, -1.1, 0.2]), [2.2, -0.3, 0.05])}
-    for i, (name, T) in enumerate(poses.items()):
-        kin = KinectModel(
-            ir=make_camera(rng, 584.0), rgb=make_camera(rng, 522.0),
-            T_rgb_ir=make_T(R_from_rotvec(rng.normal(0, 0.003, 3)), [-0.025 + rng.normal(0, 1e-3), 1e-4, -3e-4]),
-            depth=DepthModel(focal_px=580.0 + rng.uniform(-4, 4), baseline_m=0.075 + rng.normal(0, 1e-4),
-                             doff=1090.0 + rng.uniform(-5, 5), reference_distance_m=1.2,
-                             min_range_m=0.5, max_range_m=4.0, offset_px=(5.0, 4.0 + 0.25 * i)))
-        sensors.append(RigSensor(name, kin, T, serial=None if i == 1 else f"A00{i}36{i}A0860204{i}A"))
-    return Rig(tuple(sensors), reference="K1", T_world_ref=look_at([0, -3.0, 1.5], [0.1, 2.0, 0.8]), name="test-rig")
 
 
 def assert_rigs_bit_exact(a: Rig, b: Rig):
@@ -379,18 +354,9 @@ def test_interrupted_save_leaves_old_file(rig, tmp_path, monkeypatch):
 
 from dataclasses import replace as _replace  # noqa: E402
 
-from calib.errors import ModelError  # noqa: E402
-
 SIGMA_FILE_RTOL = 1e-6  # T_ref_sensor_sigma vs sqrt(diag(covariance)), relative (+ 1e-9 absolute)
 COV = "sensors.K2.T_ref_sensor_covariance"
 SIG = "sensors.K2.T_ref_sensor_sigma"
-
-
-def random_covariance(rng, rank=6):
-    """A full-mantissa PSD covariance, ~1 mrad and ~mm, exactly symmetric."""
-    A = rng.normal(size=(6, rank)) * np.array([1e-3, 2e-3, 5e-4, 1e-3, 3e-3, 2e-3])[:, None]
-    C = A @ A.T
-    return 0.5 * (C + C.T)  # addition commutes: bit-exact symmetry whatever BLAS did
 
 
 @pytest.fixture
@@ -437,15 +403,6 @@ def test_rig_without_covariance_writes_neither_key(rig, tmp_path):
     d = rig_to_dict(one)
     assert [n for n, s in d["sensors"].items() if "T_ref_sensor_covariance" in s] == ["K2"]
     assert [n for n, s in d["sensors"].items() if "T_ref_sensor_sigma" in s] == ["K2"]
-
-
-def test_pose_sigma_units(rig):
-    C = np.diag([1e-6, 4e-6, 2.25e-6, 1e-6, 2.25e-6, 4e-6])  # 1, 2, 1.5 mrad; 1, 1.5, 2 mm
-    s = _replace(rig.sensor("K2"), pose_covariance=C)
-    rot_deg, t_mm = s.pose_sigma()
-    assert np.allclose(rot_deg, [0.057295779513082325, 0.11459155902616465, 0.08594366926962348], rtol=1e-12, atol=0)
-    assert np.allclose(t_mm, [1.0, 1.5, 2.0], rtol=1e-12, atol=0)
-    assert rig.sensor("K2").pose_sigma() is None
 
 
 def test_hand_rounded_sigma_is_accepted(rig):
@@ -555,62 +512,6 @@ def test_malformed_covariance_in_file(rig_cov, tmp_path, mutate, key, fragment):
     assert msg.startswith(f"{path}: "), f"message names the file: {msg}"
     assert f": {key}:" in msg, f"message names the key path {key!r}: {msg}"
     assert fragment in msg, f"message says {fragment!r}: {msg}"
-
-
-def test_rig_sensor_covariance_validation(rig):
-    s = rig.sensor("K2")
-    C = random_covariance(np.random.default_rng(5))
-    bad = {
-        "shape": (np.eye(3), "expected a 6×6 matrix, found shape (3, 3)"),
-        "nan": (np.where(np.eye(6) > 0, np.nan, 0.0), "finite"),
-        "inf": (np.diag([np.inf] + [1.0] * 5), "finite"),
-        "non-symmetric": (C + np.triu(np.full((6, 6), 1e-11 * np.abs(C).max()), 1), "symmetric"),
-        "negative definite": (-C, "positive semi-definite"),
-        "indefinite": (np.diag([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, -1e-12]), "positive semi-definite"),
-    }
-    for what, (M, fragment) in bad.items():
-        with pytest.raises(ModelError) as e:
-            _replace(s, pose_covariance=M)
-        assert str(e.value).startswith("sensor K2: pose_covariance: "), f"{what}: names the sensor: {e.value}"
-        assert fragment in str(e.value), f"{what}: says {fragment!r}: {e.value}"
-    with pytest.raises(ModelError, match="sensor K0: pose_covariance"):
-        RigSensor("K0", s.kinect, pose_covariance=[[1.0, 2.0]])
-
-
-def test_rig_sensor_covariance_accepts_rounding_and_copies(rig):
-    s = rig.sensor("K2")
-    # rank-deficient (a direction the calibration cannot see): eigenvalues a few ulp below zero pass
-    Z = random_covariance(np.random.default_rng(11), rank=2)
-    w = np.linalg.eigvalsh(Z)
-    assert abs(w[0]) < 1e-15 * w[-1], "singular to rounding, as the case needs"
-    assert np.array_equal(_replace(s, pose_covariance=Z).pose_covariance, Z)
-    # asymmetry below 1e-12 relative passes (stored as given), above it fails (see the test above)
-    C = random_covariance(np.random.default_rng(11))
-    A = C.copy()
-    A[0, 1] += 1e-13 * np.abs(C).max()
-    assert np.array_equal(_replace(s, pose_covariance=A).pose_covariance, A)
-    # stored as a float64 copy: later changes to the caller's array do not reach the sensor
-    ints = np.diag([1, 1, 1, 0, 0, 0])
-    t = _replace(s, pose_covariance=ints)
-    assert t.pose_covariance.dtype == np.float64
-    ints[0, 0] = 7
-    M = C.copy()
-    u = _replace(s, pose_covariance=M)
-    M[0, 0] = 1.0
-    assert t.pose_covariance[0, 0] == 1.0 and u.pose_covariance[0, 0] == C[0, 0]
-    assert s.pose_covariance is None, "replace made a new sensor; the old one is unchanged"
-
-
-def test_rig_reference_covariance_zero_or_none(rig):
-    ref = rig.sensor("K1")
-    zero = rig.with_sensor(_replace(ref, pose_covariance=np.zeros((6, 6))))
-    assert zero.sensor("K1").pose_sigma()[1].tolist() == [0.0] * 3
-    with pytest.raises(ModelError, match="reference sensor 'K1'.*pose_covariance must be None or zero"):
-        rig.with_sensor(_replace(ref, pose_covariance=np.eye(6) * 1e-8))
-    # with_sensor keeps the others' covariances
-    C = random_covariance(np.random.default_rng(3))
-    r = rig.with_sensor(_replace(rig.sensor("K0"), pose_covariance=C)).with_sensor(_replace(rig.sensor("K2")))
-    assert np.array_equal(r.sensor("K0").pose_covariance, C) and r.sensor("K2").pose_covariance is None
 
 
 def test_docs_depth_distortion_snippet_loads():

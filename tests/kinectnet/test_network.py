@@ -3,7 +3,7 @@ overlaps are (2–3.3 m), both methods side by side; honest uncertainties over e
 calibrations; bad input; the command line. One capture of the paper's rig (PER_PAIR placements
 per pair, rendered once) serves every test here: the whole for the accuracy, disjoint subsets of
 it for the uncertainties and the smaller cases. (The ring's loop:
-tests/kinectnet/test_network_uncertainty.py.)"""
+tests/calib/test_network_calibration.py.)"""
 import numpy as np
 import pytest
 

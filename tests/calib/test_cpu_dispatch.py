@@ -1,0 +1,80 @@
+"""The pinning of the libraries' CPU dispatch, on a staged environment (the variables, which
+libraries are loaded, the CPU's flags): each unset variable set, the user's left alone, a loaded
+library reported, ``native`` and other CPUs left unpinned; the thread count's variable checked."""
+import sys
+
+import pytest
+
+from calib import cpu_dispatch
+from calib.errors import SettingError
+
+VARS = ("NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "OPENCV_CPU_DISABLE", "OPENBLAS_NUM_THREADS",
+        cpu_dispatch.NATIVE_ENV, cpu_dispatch.THREADS_ENV)
+
+
+@pytest.fixture
+def fresh(monkeypatch):
+    """No pinning done yet, none of its variables set, an x86-64 CPU with AVX-512, NumPy and
+    OpenCV not loaded (their entries out of sys.modules for the test: the pinning reads only that)."""
+    monkeypatch.setattr(cpu_dispatch, "_state", {})
+    for v in VARS:
+        monkeypatch.setenv(v, "x")       # recorded as unset before, so put back unset after
+        monkeypatch.delenv(v)
+    monkeypatch.setattr(cpu_dispatch.platform, "machine", lambda: "x86_64")
+    monkeypatch.setattr(cpu_dispatch, "cpu_flags", lambda: {"avx2", "fma", "avx512f"})
+    for m in ("numpy", "cv2"):
+        monkeypatch.delitem(sys.modules, m, raising=False)
+    return monkeypatch
+
+
+def test_each_unset_variable_is_set_and_the_users_own_is_left(fresh):
+    fresh.setenv("OPENBLAS_CORETYPE", "Zen")
+    state = cpu_dispatch.pin_library_dispatch()
+    assert state == {"numpy": "pinned", "openblas": "set in the environment", "opencv": "pinned"}
+    env = cpu_dispatch.os.environ
+    assert env["NPY_DISABLE_CPU_FEATURES"] == "X86_V4 AVX512_ICL AVX512_SPR"
+    assert env["OPENBLAS_CORETYPE"] == "Zen"
+    assert env["OPENCV_CPU_DISABLE"] == "AVX512F,AVX512-SKX,AVX512-CLX,AVX512-ICL,AVX512-COMMON"
+    # idempotent: a second call reports the first's states and changes nothing
+    fresh.delenv("NPY_DISABLE_CPU_FEATURES")
+    assert cpu_dispatch.pin_library_dispatch() == state and "NPY_DISABLE_CPU_FEATURES" not in env
+
+
+def test_a_loaded_library_keeps_its_choice_and_a_cpu_without_avx512_leaves_opencv_alone(fresh):
+    fresh.setitem(sys.modules, "numpy", sys)          # "loaded": any module object stands in
+    fresh.setattr(cpu_dispatch, "cpu_flags", lambda: {"avx2", "fma"})
+    state = cpu_dispatch.pin_library_dispatch()
+    assert state == {"numpy": "already imported", "openblas": "already imported", "opencv": "pinned"}
+    env = cpu_dispatch.os.environ
+    assert not {"NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "OPENCV_CPU_DISABLE"} & set(env)
+    assert cpu_dispatch.dispatch_report()["env"] == {}
+
+
+@pytest.mark.parametrize("native, machine", [(" Native ", "x86_64"), ("", "aarch64")])
+def test_native_or_another_cpu_pins_nothing(fresh, native, machine):
+    fresh.setenv(cpu_dispatch.NATIVE_ENV, native)
+    fresh.setattr(cpu_dispatch.platform, "machine", lambda: machine)
+    assert not cpu_dispatch.pinned()
+    assert cpu_dispatch.pin_library_dispatch() == {"numpy": "native", "openblas": "native", "opencv": "native"}
+    assert not {"NPY_DISABLE_CPU_FEATURES", "OPENBLAS_CORETYPE", "OPENCV_CPU_DISABLE"} & set(cpu_dispatch.os.environ)
+
+
+def test_the_thread_count_reaches_openblas_before_numpy_loads(fresh):
+    fresh.setenv(cpu_dispatch.THREADS_ENV, " 3 ")
+    assert cpu_dispatch.thread_limit() == 3
+    cpu_dispatch.pin_library_dispatch()
+    assert cpu_dispatch.os.environ["OPENBLAS_NUM_THREADS"] == "3"
+
+
+@pytest.mark.parametrize("text", ["0", "-2", "two", "1.5"])
+def test_a_thread_count_that_is_not_a_whole_number_from_1_is_refused_naming_the_variable(fresh, text):
+    fresh.setenv(cpu_dispatch.THREADS_ENV, text)
+    with pytest.raises(SettingError, match=rf"KINECTNET_THREADS: expected a whole number of threads ≥ 1, "
+                                           rf"found '{text}'"):
+        cpu_dispatch.thread_limit()
+
+
+def test_no_thread_count_leaves_the_libraries_their_own(fresh):
+    assert cpu_dispatch.thread_limit() is None
+    fresh.setenv(cpu_dispatch.THREADS_ENV, "  ")
+    assert cpu_dispatch.thread_limit() is None
