@@ -14,6 +14,10 @@ Errors of ours (``KinectnetError``: a bad rig file, an unknown sensor, an output
 cannot be written, a sensor that sees nothing) are printed as one line, ``kinectnet: error: …``,
 on stderr, with exit status 2; so are usage errors (argparse). ``doctor`` exits 1 when a
 required check fails. Ctrl-C exits 130; the capture writer has then removed its partial folder.
+
+Each command imports what it runs inside its own function, on purpose: building the parser loads
+neither Mitsuba/Dr.Jit nor Open3D nor PyUSB, so ``kinectnet doctor`` starts on a machine where one
+of them cannot load (the libLLVM and libusb traps it diagnoses) and ``--help`` does not wait for them.
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import sys
 import time
 
 from calib.errors import KinectnetError, ModelError
+from calib.progress import Progress, ProgressCallback, notify
 # argument types (argparse turns ArgumentTypeError into a usage error, exit 2)
 from kinectnet.arg_types import corners as _corners, positive_float as _positive_float, positive_int as _positive_int
 from kinectnet.arg_types import file_inputs as _file_inputs, seed as _seed, streams as _streams
@@ -288,6 +293,13 @@ def _progress_bar(total: int, desc: str, unit: str = "frame"):
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True)
 
 
+def _say(command: str) -> ProgressCallback:
+    """A progress callback that prints each report's message on stderr (``<command>: <message>``)."""
+    def progress(p: Progress) -> None:
+        print(f"{command}: {p.message}", file=sys.stderr, flush=True)
+    return progress
+
+
 def _cmd_render_network(args) -> int:
     from kinectnet.network import overlap_pairs, render_placements, write_network_capture
     from scenes.rigs import get_rig
@@ -297,14 +309,14 @@ def _cmd_render_network(args) -> int:
     if args.sensor:
         raise ModelError("--scene network renders every overlapping pair of the rig; --sensor does not apply")
     _check_distance(args, rig, rig.names)
-    from calib.output_policy import check_folder_target
-    check_folder_target(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig),  # before the renders
-                        kind="capture")
+    from calib.output_policy import prepare_out_dir
+    prepare_out_dir(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig),  # before the renders
+                    marker_kind="capture")
     pairs = overlap_pairs(rig)
     bar = _progress_bar(len(pairs) * args.views, "render", unit="placement")
     try:
         placements = render_placements(rig, args.views, args.seed, pairs=pairs,
-                                       progress=lambda msg: bar.update(1))
+                                       progress=lambda p: bar.update(1))
     finally:
         bar.close()
     write_network_capture(args.out, rig, placements, overwrite=args.overwrite, inputs=_file_inputs(args.rig))
@@ -319,8 +331,7 @@ def _cmd_calibrate_network(args) -> int:
     from kinectnet.network import (check_internal_folder, format_network_report, load_internal_calibrations,
                                    read_network_views, run_network)
 
-    def progress(message: str) -> None:
-        print(f"calibrate: {message}", file=sys.stderr, flush=True)
+    progress = _say("calibrate")
 
     from calib.output_policy import check_file_target
     check_file_target(args.out, overwrite=args.overwrite, what="rig calibration file",  # before any work
@@ -335,12 +346,12 @@ def _cmd_calibrate_network(args) -> int:
         kinects, isig = load_internal_calibrations(args.internal, rig)
         if args.fix_intrinsics:
             isig = {}
-        progress(f"internal calibration from {args.internal}"
-                 + (f"; colour intrinsics refined under their 1σ for {', '.join(g[0] for g in isig)}" if isig else ""))
+        notify(progress, "calibrate", message=f"internal calibration from {args.internal}"
+               + (f"; colour intrinsics refined under their 1σ for {', '.join(g[0] for g in isig)}" if isig else ""))
     else:
         kinects, isig = {s: rig.kinect(s) for s in rig.names}, {}
-        progress(f"internal calibration: the models in {args.capture}/rig.yaml"
-                 + (" (the truth: this capture is a render)" if cap.source == "render" else ""))
+        notify(progress, "calibrate", message=f"internal calibration: the models in {args.capture}/rig.yaml"
+               + (" (the truth: this capture is a render)" if cap.source == "render" else ""))
     truth = rig if cap.source == "render" else None
     run = run_network(views, kinects, reference, pattern, square, rig, truth=truth, out=args.out,
                       overwrite=args.overwrite, intrinsics_sigma=isig or None, paper_max_tried=args.paper_tries,
@@ -422,7 +433,7 @@ def _cmd_demo(args) -> int:
     settings = dataclasses.replace(settings, **changes)
     bars = {}
 
-    def progress(p):
+    def progress(p: Progress) -> None:
         if p.total:
             bar = bars.get(p.stage)
             if bar is None:
@@ -519,11 +530,11 @@ def _cmd_capture(args) -> int:
     rig = get_rig(args.rig)
     for s in args.sensor or ():
         rig.sensor(s)  # an unknown name fails here, before any device is opened
-    from calib.output_policy import check_folder_target
+    from calib.output_policy import prepare_out_dir
     replays = [folder for _, folder in args.replay or ()]
-    check_folder_target(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig, *replays),
-                        # before the devices
-                        kind="capture")
+    prepare_out_dir(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig, *replays),
+                    # before the devices
+                    marker_kind="capture")
     pairs = overlap_pairs(rig) if args.what in ("network", "scan") else []
     needed = (list(dict.fromkeys(args.sensor)) if args.sensor else rig.names) if args.what in ("internal", "floor") \
         else sorted({s for p in pairs for s in p}) if args.what == "network" else rig.names
@@ -538,7 +549,8 @@ def _cmd_capture(args) -> int:
         devices = emulated_rig(sims, clock="wall")[0] if args.usb else sims
         if args.what == "scan":
             vehicle = resolve_vehicle(args.vehicle or "car")
-            scene = {"kind": "vehicle", "vehicle": vehicle.name, "source": vehicle.source, "truth_mm": vehicle.truth}
+            scene = {"kind": "vehicle", "vehicle": vehicle.name, "source": vehicle.source,
+                     "truth_mm": vehicle.truth.by_dimension()}
         operator = SimulatedOperator(sims, rig, seed=seed,
                                      scan_scene=scan_scene(list(vehicle.objects)) if args.what == "scan" else None)
         source = "render"
@@ -547,8 +559,8 @@ def _cmd_capture(args) -> int:
     else:
         devices, operator, source = rc.open_rig_devices(rig), rc.ConsoleOperator(), "kinect"
 
-    def progress(who, done, total, message):
-        print(f"capture: {who}: {done}/{total} {message}", file=sys.stderr, flush=True)
+    def progress(p: Progress) -> None:    # p.stage: the sensor, pair or slot
+        print(f"capture: {p.stage}: {p.done}/{p.total} {p.message}", file=sys.stderr, flush=True)
 
     try:
         for d in devices.values():
@@ -578,11 +590,8 @@ def _cmd_fuse(args) -> int:
     from kinectnet.fuse import run_fuse
     from kinectnet.fuse_report import measurement_lines
 
-    def progress(message: str) -> None:
-        print(f"fuse: {message}", file=sys.stderr, flush=True)
-
     run = run_fuse(args.scan, args.rig, args.floor, args.out, mesh=not args.no_mesh, draws=args.draws,
-                   seed=args.seed, overwrite=args.overwrite, progress=progress)
+                   seed=args.seed, overwrite=args.overwrite, progress=_say("fuse"))
     print("\n".join(measurement_lines(run.measurement)))
     print(f"wrote {args.out} ({', '.join(run.files[:3])}, … {len(run.files)} files) in {run.seconds:.1f} s")
     return 0
@@ -611,12 +620,11 @@ def _cmd_calibrate_intrinsics(args) -> int:
 def _cmd_calibrate_internal(args) -> int:
     from kinectnet.calibrate import format_internal_report, run_internal
 
-    def progress(message: str) -> None:
-        print(f"calibrate: {message}", file=sys.stderr, flush=True)
+    progress = _say("calibrate")
 
-    from calib.output_policy import check_folder_target
-    check_folder_target(args.out, overwrite=args.overwrite, inputs=[args.capture],  # before reading the capture
-                        kind="internal calibration")
+    from calib.output_policy import prepare_out_dir
+    prepare_out_dir(args.out, overwrite=args.overwrite, inputs=[args.capture],  # before reading the capture
+                    marker_kind="internal calibration")
     run = run_internal(args.capture, args.out, sensors=args.sensor, mode=args.mode, seed=args.seed,
                        pattern_size=args.corners,
                        square_size_m=None if args.square_mm is None else args.square_mm / 1000.0,

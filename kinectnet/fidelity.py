@@ -67,6 +67,7 @@ from calib.corners import board_object_points, find_board_corners
 from calib.errors import ImageInputError, ModelError
 from calib.internal import board_pose
 from calib.kinect import DepthModel
+from calib.tables import MISSING, Table
 from calib.transforms import invert_T, transform_points
 
 __all__ = ["BANDS_M", "INTERIOR_SCALE", "BoardDepthView", "ViewFigures", "BandFigures", "view_figures",
@@ -430,7 +431,7 @@ def format_table(columns: dict[str, list[BandFigures]]) -> str:
             ("depth edge offset outside the sheet, px", "edge_offset_px", "{:+.2f}"),
             ("paper's board normal from depth, error °", "paper_normal_error_deg", "{:.2f}"),
             ("paper's board centre from depth, error mm", "paper_centre_error_mm", "{:.1f}")]
-    lines = ["| figure | band, m | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+    table = Table("", ["figure", "band, m", *names])
     n_bands = len(next(iter(columns.values()))) if columns else 0
     for label, attr, fmt in rows:
         for b in range(n_bands):
@@ -438,9 +439,10 @@ def format_table(columns: dict[str, list[BandFigures]]) -> str:
             for nm in names:
                 bf = columns[nm][b]
                 v = getattr(bf, attr)
-                cells.append("—" if not np.isfinite(v) else f"{fmt.format(v)} ({bf.views})")
+                cells.append(MISSING if not np.isfinite(v) else f"{fmt.format(v)} ({bf.views})")
             lo, hi = columns[names[0]][b].band_m
-            lines.append(f"| {label} | {lo:g}–{hi:g} | " + " | ".join(cells) + " |")
+            table.rows.append([label, f"{lo:g}–{hi:g}", *cells])
+    lines = table.markdown()
     return "\n".join(lines)
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.rig import Rig
+from calib.tables import Table, num
 
 __all__ = ["measurement_doc", "write_fusion_report", "measurement_lines"]
 
@@ -73,23 +74,18 @@ def measurement_doc(name: str, m, cloud, rig: Rig, cap, floor, spread: dict | No
             "mesh": mesh}
 
 
-def _f(v, digits: int = 1) -> str:
-    return "–" if v is None else f"{v:.{digits}f}"
-
-
 def measurement_lines(doc: dict) -> list[str]:
     """The measurement as a fixed-width table (what the command prints and the report shows)."""
     dims = doc["dimensions"]
     truth = any("truth_mm" in d for d in dims.values())
-    head = f"{'':<10} {'measured mm':>12} {'±1σ mm':>8}" + (f" {'truth mm':>9} {'error mm':>9} {'error %':>8}"
-                                                            if truth else "")
-    lines = [head]
+    table = Table("", ["", "measured mm", "±1σ mm"] + (["truth mm", "error mm", "error %"] if truth else []))
     for q in QUANTITIES:
         d = dims[q]
-        row = f"{q:<10} {_f(d['mm']):>12} {_f(d['sigma_mm']):>8}"
+        row = [q, num(d["mm"]), num(d["sigma_mm"])]
         if truth:
-            row += f" {_f(d.get('truth_mm')):>9} {_f(d.get('error_mm')):>9} {_f(d.get('error_pct'), 2):>8}"
-        lines.append(row)
+            row += [num(d.get("truth_mm")), num(d.get("error_mm")), num(d.get("error_pct"), 2)]
+        table.rows.append(row)
+    lines = table.text()
     u = doc["uncertainty"]
     lines.append("±1σ: " + (f"from the rig's pose covariance, {u['draws']} draws"
                              + (f" ({len(u['failed_draws'])} measured nothing)" if u["failed_draws"] else "")

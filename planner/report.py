@@ -13,6 +13,7 @@ import numpy as np
 
 from calib.atomic import atomic_write_json, atomic_write_text
 from calib.output_folder import PartialFolderWriter
+from calib.tables import Table
 from planner.analysis import LayoutAnalysis
 
 __all__ = ["format_analysis", "format_prediction", "format_search", "write_plan", "write_search"]
@@ -31,31 +32,29 @@ def format_analysis(an: LayoutAnalysis) -> str:
          f"**Coverage: {100 * an.coverage:.1f} %** of the surface is seen within range by at least one sensor. "
          "By face:",
          "",
-         "| face | seen |", "|---|---|"]
-    L += [f"| {f} | {100 * v:.1f} % |" for f, v in an.coverage_by_face.items()]
+         *Table("", ["face", "seen"], [[f, f"{100 * v:.1f} %"] for f, v in an.coverage_by_face.items()]).markdown()]
     A = vg.area_m2
     counts = [float(A[an.count == k].sum() / A.sum()) for k in range(4)] + [float(A[an.count >= 4].sum() / A.sum())]
     L += ["", "Seen by 0 / 1 / 2 / 3 / ≥ 4 sensors: " + " / ".join(f"{100 * c:.1f} %" for c in counts) + ".", "",
-          "**Sensors** (depth z along each optical axis; median and share by depth pixels):", "",
-          "| sensor | position (m) | nearest | median | farthest | readings in range | surface seen in range | only "
-          "it sees | median σ(z) |",
-          "|---|---|---|---|---|---|---|---|---|"]
-    for n, r in an.sensors.items():
-        pos = ", ".join(f"{v:.2f}" for v in r.position_m)
-        L.append(f"| {n} | ({pos}) | {r.z_min_m:.2f} m | {r.z_median_m:.2f} m | {r.z_max_m:.2f} m | "
-                 f"{100 * r.in_range_share:.0f} % | {r.area_in_range_m2:.2f} m² ({100 * r.coverage:.1f} %) | "
-                 f"{r.only_here_m2:.2f} m² | {r.sigma_z_median_mm:.1f} mm |")
+          "**Sensors** (depth z along each optical axis; median and share by depth pixels):", ""]
+    rows = [[n, "(" + ", ".join(f"{v:.2f}" for v in r.position_m) + ")", f"{r.z_min_m:.2f} m", f"{r.z_median_m:.2f} m",
+             f"{r.z_max_m:.2f} m", f"{100 * r.in_range_share:.0f} %",
+             f"{r.area_in_range_m2:.2f} m² ({100 * r.coverage:.1f} %)", f"{r.only_here_m2:.2f} m²",
+             f"{r.sigma_z_median_mm:.1f} mm"] for n, r in an.sensors.items()]
+    L += Table("", ["sensor", "position (m)", "nearest", "median", "farthest", "readings in range",
+                    "surface seen in range", "only it sees", "median σ(z)"], rows).markdown()
     L += ["", f"**Overlaps** between neighbours (surface both see within range; size = its extent along its "
-              f"longest horizontal direction; wanted {lo:g}–{hi:g} m) and where the board can stand:", "",
-          "| pair | overlap size | area | board positions | calibratable | calibrated |", "|---|---|---|---|---|---|"]
+              f"longest horizontal direction; wanted {lo:g}–{hi:g} m) and where the board can stand:", ""]
     tree = {frozenset(p) for p in an.calibration_pairs}
+    rows = []
     for (a, b) in an.neighbour_pairs:
         o, bp = an.overlaps[(a, b)], an.boards[(a, b)]
         ok = "yes" if bp.calibratable else f"no: {bp.why_not}"
         mark = ("yes" + ("" if lo <= o.size_m <= hi else " (size outside the wanted band)")) \
             if frozenset((a, b)) in tree else ""
-        L.append(f"| ({a}, {b}) | {o.size_m:.2f} m | {o.area_m2:.2f} m² | {len(bp.centres)} of {bp.tried} | {ok} | "
-                 f"{mark} |")
+        rows.append([f"({a}, {b})", f"{o.size_m:.2f} m", f"{o.area_m2:.2f} m²", f"{len(bp.centres)} of {bp.tried}",
+                     ok, mark])
+    L += Table("", ["pair", "overlap size", "area", "board positions", "calibratable", "calibrated"], rows).markdown()
     L += ["", "Calibration tree from the reference " + an.rig.reference + ": "
           + (", ".join(f"({a}, {b})" for a, b in an.calibration_pairs) or "none")
           + (f"; **not linked: {an.unlinked}**" if an.unlinked else "") + ".", ""]
@@ -79,13 +78,11 @@ def format_prediction(pred) -> str:
     how = ("true sensor poses (the sensors' part alone)" if pred.link_sigma is None else
            f"a calibration error of {pred.link_sigma.translation_mm:g} mm and {pred.link_sigma.rotation_deg:g}° "
            f"(1σ) per calibrated pair")
-    L = [f"**Predicted measurement errors** ({pred.trials} trials of the σ(z) scan; {how}):", "",
-         "| dimension | truth | RMS error | mean (bias) | spread (1σ) | failed |", "|---|---|---|---|---|---|"]
-    for q in pred.quantities.values():
-        fail = f"{q.failed}: {q.why_failed}" if q.failed else "0"
-        L.append(f"| {q.name} | {q.truth_mm:.0f} mm | {q.rms_mm:.1f} mm ({q.rms_percent:.2f} %) | {q.mean_mm:+.1f} mm "
-                 f"| "
-                 f"{q.sd_mm:.1f} mm | {fail} |")
+    L = [f"**Predicted measurement errors** ({pred.trials} trials of the σ(z) scan; {how}):", ""]
+    rows = [[q.name, f"{q.truth_mm:.0f} mm", f"{q.rms_mm:.1f} mm ({q.rms_percent:.2f} %)", f"{q.mean_mm:+.1f} mm",
+             f"{q.sd_mm:.1f} mm", f"{q.failed}: {q.why_failed}" if q.failed else "0"]
+            for q in pred.quantities.values()]
+    L += Table("", ["dimension", "truth", "RMS error", "mean (bias)", "spread (1σ)", "failed"], rows).markdown()
     return "\n".join(L) + "\n"
 
 
@@ -108,10 +105,9 @@ def format_search(result, analysis: LayoutAnalysis | None = None, baseline: Layo
     else:
         L.append(f"**No layout met every constraint.** The nearest, candidate {b.index} "
                  f"(coverage {100 * b.coverage:.2f} %), breaks: " + "; ".join(b.violations))
-    L += ["", "| sensor | position (m) | yaw | pitch |", "|---|---|---|---|"]
-    for m in result.mounts():
-        L.append(f"| {m.name} | ({', '.join(f'{v:.2f}' for v in m.position_m)}) | {m.yaw_deg:.1f}° | "
-                 f"{m.pitch_deg:.1f}° |")
+    L += [""] + Table("", ["sensor", "position (m)", "yaw", "pitch"],
+                      [[m.name, f"({', '.join(f'{v:.2f}' for v in m.position_m)})", f"{m.yaw_deg:.1f}°",
+                        f"{m.pitch_deg:.1f}°"] for m in result.mounts()]).markdown()
     L += ["", "Calibrated pairs and their overlaps: "
           + ", ".join(f"({a}, {bb}) {s:.2f} m" for a, bb, s in b.tree_overlaps_m)
           + (". Time slots: " + " then ".join("[" + ", ".join(s) + "]" for s in analysis.slots)

@@ -4,8 +4,6 @@
 from __future__ import annotations
 
 import math
-import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,7 @@ from calib.camera import CameraModel
 from calib.evaluation import camera_errors, transform_errors
 from calib.internal import InternalCalibration
 from calib.intrinsics import IntrinsicsResult
+from calib.tables import Table, num
 from kinectnet.calibrate.inputs import GOALS, PAPER_TRIALS, PAPER_VIEWS, _show
 from kinectnet.calibrate.results import InternalRun, SensorCalibration
 from scenes.paper_rig import table2_from_T_rgb_ir
@@ -161,29 +160,13 @@ def internal_report_dict(run: InternalRun) -> dict:
 
 
 # --- formatting -------------------------------------------------------------------------------------
-@dataclass
-class _Table:
-    title: str
-    header: list[str]
-    rows: list[list[str]]
-    note: str = ""
-
-
-def _num(v, digits: int, sign: bool = False) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    if round(v, digits) == 0:
-        v = 0.0  # not "-0.0000"
-    return f"{v:+.{digits}f}" if sign else f"{v:.{digits}f}"
-
-
 def _verdict(value, goal) -> str:
     if value is None:
         return ""
     return "ok" if abs(value) <= goal else "OVER"
 
 
-def _tables(report: dict) -> list[_Table]:
+def _tables(report: dict) -> list[Table]:
     sensors = report["sensors"]
     truth_any = any(s["has_truth"] for s in sensors)
     out = []
@@ -192,15 +175,15 @@ def _tables(report: dict) -> list[_Table]:
         for s in sensors:
             c = s[cam]
             e = c["estimate"]
-            rows.append([s["sensor"], *(_num(e[p], 2) for p in ("fx", "fy", "cx", "cy")), _num(c["rms_px"], 3)])
+            rows.append([s["sensor"], *(num(e[p], 2) for p in ("fx", "fy", "cx", "cy")), num(c["rms_px"], 3)])
             if c["std"]:
-                rows.append([f"{s['sensor']} ±1σ", *(_num(c["std"].get(p), 2) for p in ("fx", "fy", "cx", "cy")), ""])
+                rows.append([f"{s['sensor']} ±1σ", *(num(c["std"].get(p), 2) for p in ("fx", "fy", "cx", "cy")), ""])
             if c["truth"]:
                 t = c["truth"]
-                rows.append([f"{s['sensor']} truth", *(_num(t[p], 2) for p in ("fx", "fy", "cx", "cy")), ""])
-                rows.append([f"{s['sensor']} error", *(_num(e[p] - t[p], 2, True) for p in ("fx", "fy", "cx", "cy")),
+                rows.append([f"{s['sensor']} truth", *(num(t[p], 2) for p in ("fx", "fy", "cx", "cy")), ""])
+                rows.append([f"{s['sensor']} error", *(num(e[p] - t[p], 2, True) for p in ("fx", "fy", "cx", "cy")),
                              ""])
-        out.append(_Table(f"Intrinsic parameters of {camname} camera in pixels",
+        out.append(Table(f"Intrinsic parameters of {camname} camera in pixels",
                           ["sensor", f"f_x {camname}", f"f_y {camname}", f"O_x {camname}", f"O_y {camname}", "Error"],
                           rows))
     for cam, camname in (("ir", "IR"), ("rgb", "RGB")):
@@ -209,24 +192,24 @@ def _tables(report: dict) -> list[_Table]:
         for s in sensors:
             c = s[cam]
             e = c["estimate"]
-            rows.append([s["sensor"], *(_num(e[p], 4) for p in ks), _num(c["rms_px"], 3)])
+            rows.append([s["sensor"], *(num(e[p], 4) for p in ks), num(c["rms_px"], 3)])
             if c["std"]:
-                rows.append([f"{s['sensor']} ±1σ", *(_num(c["std"].get(p), 4) for p in ks), ""])
+                rows.append([f"{s['sensor']} ±1σ", *(num(c["std"].get(p), 4) for p in ks), ""])
             if c["truth"]:
                 t = c["truth"]
-                rows.append([f"{s['sensor']} truth", *(_num(t[p], 4) for p in ks), ""])
-                rows.append([f"{s['sensor']} error", *(_num(e[p] - t[p], 4, True) for p in ks), ""])
-        out.append(_Table(f"Distortion parameters of {camname} camera",
+                rows.append([f"{s['sensor']} truth", *(num(t[p], 4) for p in ks), ""])
+                rows.append([f"{s['sensor']} error", *(num(e[p] - t[p], 4, True) for p in ks), ""])
+        out.append(Table(f"Distortion parameters of {camname} camera",
                           ["sensor", *(f"{k[0]}_{k[1]} {camname}" for k in ks), "Error"], rows))
     rows = []
     t2 = ("Tx_cm", "Ty_cm", "Tz_cm", "Rx_deg", "Ry_deg", "Rz_deg")
     for s in sensors:
         t = s["T_rgb_ir"]
-        rows.append([s["sensor"], *(_num(t["estimate"]["table2"][p], 4) for p in t2)])
+        rows.append([s["sensor"], *(num(t["estimate"]["table2"][p], 4) for p in t2)])
         if t["truth"]:
-            rows.append([f"{s['sensor']} truth", *(_num(t["truth"]["table2"][p], 4) for p in t2)])
-            rows.append([f"{s['sensor']} error", *(_num(t["errors"]["table2"][p], 4, True) for p in t2)])
-    out.append(_Table("Translation (cm) and rotation (degree) between RGB and IR",
+            rows.append([f"{s['sensor']} truth", *(num(t["truth"]["table2"][p], 4) for p in t2)])
+            rows.append([f"{s['sensor']} error", *(num(t["errors"]["table2"][p], 4, True) for p in t2)])
+    out.append(Table("Translation (cm) and rotation (degree) between RGB and IR",
                       ["sensor", "T_x", "T_y", "T_z", "R_x", "R_y", "R_z"], rows,
                       "T: the RGB camera's position in the IR frame (T_ir_rgb); R = Rz·Ry·Rx of T_ir_rgb"))
     if truth_any:
@@ -241,10 +224,10 @@ def _tables(report: dict) -> list[_Table]:
                          _verdict(e["cx_px"], g["principal_px"]), _verdict(e["cy_px"], g["principal_px"]),
                          _verdict(e["distortion_px"], g["distortion_px"]),
                          _verdict(e.get("distortion_seen_px"), g["distortion_px"])]
-                rows.append([s["sensor"], camname, _num(e["fx_pct"], 3, True), _num(e["fy_pct"], 3, True),
-                             _num(e["cx_px"], 2, True), _num(e["cy_px"], 2, True), _num(e["distortion_px"], 3),
-                             _num(e.get("distortion_seen_px"), 3), "OVER" if "OVER" in worst else "ok"])
-        out.append(_Table("Accuracy against the truth: intrinsics",
+                rows.append([s["sensor"], camname, num(e["fx_pct"], 3, True), num(e["fy_pct"], 3, True),
+                             num(e["cx_px"], 2, True), num(e["cy_px"], 2, True), num(e["distortion_px"], 3),
+                             num(e.get("distortion_seen_px"), 3), "OVER" if "OVER" in worst else "ok"])
+        out.append(Table("Accuracy against the truth: intrinsics",
                           ["sensor", "camera", "f_x %", "f_y %", "O_x px", "O_y px", "dist. px (image)",
                            "dist. px (seen)", "goals"], rows,
                           f"goals: |f| ≤ {g['focal_pct']} %, |O| ≤ {g['principal_px']} px, distortion effect ≤ "
@@ -264,9 +247,9 @@ def _tables(report: dict) -> list[_Table]:
                 e = t["errors"][n]
                 label = labels[n] + (f" (= {labels[t['final_stage']]})" if n == "final" else "")
                 ok = e["translation_mm"] <= g["translation_mm"] and e["rotation_deg"] <= g["rotation_deg"]
-                rows.append([s["sensor"], label, _num(e["translation_mm"], 3), _num(e["rotation_deg"], 4),
+                rows.append([s["sensor"], label, num(e["translation_mm"], 3), num(e["rotation_deg"], 4),
                              "ok" if ok else "OVER"])
-        out.append(_Table("Accuracy against the truth: T_rgb_ir",
+        out.append(Table("Accuracy against the truth: T_rgb_ir",
                           ["sensor", "estimate", "error mm", "error deg", "goals"], rows,
                           f"goals: ≤ {g['translation_mm']} mm, ≤ {g['rotation_deg']}°"))
     depth = [(s["sensor"], s["depth"]) for s in sensors if s.get("depth")]
@@ -279,16 +262,16 @@ def _tables(report: dict) -> list[_Table]:
             choice = degree + (" (" + ", ".join(f"{'none' if int(k) < 1 else k}: {v:.2f}" for k,
                                                 v in held.items()) + ")"
                                if held else "")
-            rows.append([name, f"{d['dc'][0]:.5f} ± {_num(d['dc_sigma'][0], 5)}",
-                         f"{d['dc'][1]:.7f} ± {_num(d['dc_sigma'][1], 7)}", _num(d["fb_px_m"], 3),
-                         _num(d["doff_kdu"], 1), _num(d["residual_kdu"], 2), choice, str(d["views"]),
+            rows.append([name, f"{d['dc'][0]:.5f} ± {num(d['dc_sigma'][0], 5)}",
+                         f"{d['dc'][1]:.7f} ± {num(d['dc_sigma'][1], 7)}", num(d["fb_px_m"], 3),
+                         num(d["doff_kdu"], 1), num(d["residual_kdu"], 2), choice, str(d["views"]),
                          "—" if err is None else f"{err[0]:+.3f} %, {err[1]:+.3f} %"])
-        out.append(_Table("Depth model (1/z = dc0 + dc1·d) and disparity distortion, from the projector-lit views",
+        out.append(Table("Depth model (1/z = dc0 + dc1·d) and disparity distortion, from the projector-lit views",
                           ["sensor", "dc0", "dc1", "f·b px·m", "doff", "residual kdu",
                            "distortion degree (held-out kdu)", "views", "vs truth"], rows,
                           "calib.depth_calibration; ± 1σ: the views' bootstrap and the boards' distance scale (the "
                           "focal σ of the camera the board poses come through: "
-                          + ", ".join(f"{n} {_num(d['scale_sigma_percent'], 3)} %" for n, d in depth)
+                          + ", ".join(f"{n} {num(d['scale_sigma_percent'], 3)} %" for n, d in depth)
                           + ") together; the degree is the one the views support, each degree judged on "
                           "the views it was not fitted to; the distortion's coefficients are in each sensor's YAML"))
     return out
@@ -298,17 +281,17 @@ def _views_lines(report: dict) -> list[str]:
     lines = []
     for s in report["sensors"]:
         ir, rgb, t = s["ir"], s["rgb"], s["T_rgb_ir"]
-        joint = (f", joint refinement on {t['joint_pairs']} pairs (RMS {_num(t['joint_rms_px'], 3)} px)"
+        joint = (f", joint refinement on {t['joint_pairs']} pairs (RMS {num(t['joint_rms_px'], 3)} px)"
                  if t["joint_pairs"] is not None else "")
         where = " in both cameras' kept trials" if s["mode"] == "paper" else ""
         lines.append(f"{s['sensor']}: {s['pairs']} pairs; IR {len(ir['views_used'])} views used, "
                      f"{len(ir['views_rejected'])} rejected; RGB {len(rgb['views_used'])} used, "
-                     f"{len(rgb['views_rejected'])} rejected; {_num(s['seconds'], 1)} s")
-        lines.append(f"  T_rgb_ir from the {t['pairs']} pairs{where}: Eq. 1 spread {_num(t['eq1_spread_mm'], 2)} mm / "
+                     f"{len(rgb['views_rejected'])} rejected; {num(s['seconds'], 1)} s")
+        lines.append(f"  T_rgb_ir from the {t['pairs']} pairs{where}: Eq. 1 spread {num(t['eq1_spread_mm'], 2)} mm / "
                      f""
                      f""
-                     f"{_num(t['eq1_spread_deg'], 3)}°, {len(t['eq1_rejected'])} outlier pair(s) dropped; "
-                     f"refined (intrinsics fixed) RMS {_num(t['refined_rms_px'], 3)} px{joint}")
+                     f"{num(t['eq1_spread_deg'], 3)}°, {len(t['eq1_rejected'])} outlier pair(s) dropped; "
+                     f"refined (intrinsics fixed) RMS {num(t['refined_rms_px'], 3)} px{joint}")
         for n, why in s["skipped_views"].items():
             lines.append(f"  skipped {n}: {why}")
         if t["eq1_rejected"]:
@@ -348,24 +331,6 @@ def _heading(report: dict) -> list[str]:
     return lines
 
 
-def _text_table(t: _Table) -> list[str]:
-    cols = list(zip(*([t.header] + t.rows)))
-    widths = [max(len(x) for x in c) for c in cols]
-    # A column of numbers is right-aligned, header included; the names on the left are not.
-    left = [i == 0 or not all(_looks_numeric(x) for x in c[1:]) for i, c in enumerate(cols)]
-
-    def line(cells):
-        return "  ".join(c.ljust(w) if lft else c.rjust(w) for c, w, lft in zip(cells, widths, left)).rstrip()
-    out = [t.title, line(t.header)] + [line(r) for r in t.rows]
-    if t.note:
-        out.append(f"({t.note})")
-    return out
-
-
-def _looks_numeric(s: str) -> bool:
-    return bool(re.fullmatch(r"[+-]?[\d.]+|–|", s))
-
-
 def format_internal_report(run: InternalRun, report: dict | None = None) -> str:
     """Tables 1 and 2 in the paper's layout (truth and error rows under each sensor for a
     render), the accuracy against the truth, the views used and skipped, the paper mode's
@@ -374,25 +339,12 @@ def format_internal_report(run: InternalRun, report: dict | None = None) -> str:
     tables = _tables(report)
     lines = _heading(report) + ["", "TABLE 1: Internal intrinsic calibration of embedded sensors"]
     for t in tables[:4]:
-        lines += [""] + _text_table(t)
-    lines += ["", "TABLE 2: Internal extrinsic calibration of embedded sensors", ""] + _text_table(tables[4])
+        lines += [""] + t.text()
+    lines += ["", "TABLE 2: Internal extrinsic calibration of embedded sensors", ""] + tables[4].text()
     for t in tables[5:]:
-        lines += [""] + _text_table(t)
+        lines += [""] + t.text()
     lines += ["", "Views"] + _views_lines(report)
     return "\n".join(lines)
-
-
-def _md_table(t: _Table) -> list[str]:
-    def esc(c):
-        return c.replace("|", "\\|").strip() or " "
-    cols = list(zip(*([t.header] + t.rows)))
-    left = [i == 0 or not all(_looks_numeric(x) for x in c[1:]) for i, c in enumerate(cols)]
-    out = [f"**{t.title}**", "", "| " + " | ".join(esc(h) for h in t.header) + " |",
-           "|" + "|".join("---" if lft else "---:" for lft in left) + "|"]
-    out += ["| " + " | ".join(esc(c) for c in r) + " |" for r in t.rows]
-    if t.note:
-        out += ["", f"_{t.note}_"]
-    return out
 
 
 def internal_report_markdown(run: InternalRun, report: dict | None = None) -> str:
@@ -402,12 +354,12 @@ def internal_report_markdown(run: InternalRun, report: dict | None = None) -> st
     lines = ["# Internal calibration report", ""] + [f"- {ln}" for ln in _heading(report)]
     lines += ["", "## Table 1: Internal intrinsic calibration of embedded sensors", ""]
     for t in tables[:4]:
-        lines += _md_table(t) + [""]
-    lines += ["## Table 2: Internal extrinsic calibration of embedded sensors", ""] + _md_table(tables[4]) + [""]
+        lines += t.markdown() + [""]
+    lines += ["## Table 2: Internal extrinsic calibration of embedded sensors", ""] + tables[4].markdown() + [""]
     if tables[5:]:
         lines += ["## Accuracy against the truth", ""]
         for t in tables[5:]:
-            lines += _md_table(t) + [""]
+            lines += t.markdown() + [""]
     lines += ["## Views", ""] + [f"- {ln.strip()}" if not ln.startswith("  ") else f"  - {ln.strip()}"
                                  for ln in _views_lines(report)]
     lines += ["", f"Files: {', '.join(Path(p).name for p in report['files'])}. {report['poses']}.", ""]

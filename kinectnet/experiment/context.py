@@ -8,29 +8,20 @@ imports the one that calls it.
 """
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from calib.errors import ModelError
+from calib.progress import Progress, ProgressCallback, within
 from calib.rig import Rig
 from calib.transforms import make_T
+from kinectnet.experiment.records import NetworkRecord, VehicleTruth, read_record
 from scenes.vehicles import VEHICLES, build_vehicle, load_vehicle_mesh, vehicle_truth
 
 __all__ = ["Progress", "ExperimentSettings", "FULL", "QUICK", "VehicleChoice", "resolve_vehicle", "Context"]
-
-
-@dataclass(frozen=True)
-class Progress:
-    """One progress report: ``stage`` with ``done`` of ``total`` steps (total 0: a message)."""
-
-    stage: str
-    done: int
-    total: int
-    message: str = ""
 
 
 @dataclass(frozen=True)
@@ -94,14 +85,14 @@ class VehicleChoice:
 
     name : str                      output names (``<name>.ply``)
     objects : tuple of SceneObject  in the world (standing on the floor)
-    truth : dict                    true dimensions, mm: ``height``, ``length``, ``wheelbase``
-                                    (None where unknown, e.g. a loaded mesh's wheelbase)
+    truth : VehicleTruth            true height, length, wheelbase in mm (NaN where unknown,
+                                    e.g. a loaded mesh's wheelbase)
     source : str                    ``built-in`` or the mesh file
     """
 
     name: str
     objects: tuple
-    truth: dict
+    truth: VehicleTruth
     source: str
 
 
@@ -118,7 +109,7 @@ def resolve_vehicle(choice: str) -> VehicleChoice:
         spec = VEHICLES[choice]
         t = vehicle_truth(spec)
         return VehicleChoice(choice, tuple(build_vehicle(spec)),
-                             {"height": t.height_mm, "length": t.length_mm, "wheelbase": t.wheelbase_mm}, "built-in")
+                             VehicleTruth(t.height_mm, t.length_mm, t.wheelbase_mm), "built-in")
     p = Path(choice)
     if not p.exists() and p.suffix == "":
         raise ModelError(f"unknown vehicle '{choice}': expected one of {sorted(VEHICLES)} or a mesh file "
@@ -128,7 +119,7 @@ def resolve_vehicle(choice: str) -> VehicleChoice:
     lo, hi = V.min(0), V.max(0)
     T = make_T(np.eye(3), [-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
     return VehicleChoice(p.stem, (obj.moved(T),),
-                         {"height": dims.height_m * 1000, "length": dims.length_m * 1000, "wheelbase": None}, str(p))
+                         VehicleTruth(dims.height_m * 1000, dims.length_m * 1000, math.nan), str(p))
 
 
 @dataclass
@@ -139,7 +130,7 @@ class Context:
     rig: Rig
     settings: ExperimentSettings
     vehicles: list[VehicleChoice]
-    note: Callable
+    note: ProgressCallback
     stage_seconds: dict = field(default_factory=dict)
     total_seconds: float = float("nan")
 
@@ -178,10 +169,16 @@ class Context:
         return self.out / "figures"
 
     def progress(self, stage: str, message: str = "", done: int = 0, total: int = 0) -> None:
+        """Report the stage's own step (``total`` 0: a message)."""
         self.note(Progress(stage, done, total, message))
+
+    def reporter(self, stage: str, start: int = 0, total: int | None = None, prefix: str = "") -> ProgressCallback:
+        """The callback a library function of ``stage`` reports through: its reports under the
+        stage's name, its steps those after ``start`` of ``total`` (:func:`calib.progress.within`)."""
+        return within(self.note, start, total, stage=stage, prefix=prefix)
 
     @property
     def overlap_pairs(self) -> list[tuple[str, str]]:
         """The rig's overlap graph, as the network stages found it (``network.json``): found
         once, a few seconds of pose sampling, not again by every later stage."""
-        return [tuple(p) for p in json.loads(self.network_json.read_text())["overlap_pairs"]]
+        return [tuple(p) for p in read_record(NetworkRecord, self.network_json).overlap_pairs]

@@ -6,16 +6,17 @@ the report of the whole run.
 """
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 
 from calib.atomic import atomic_write_json as write_json
 from calib.atomic import atomic_write_text
+from calib.tables import Table, num
 from kinectnet import figures
+from kinectnet.experiment.records import (DIMENSIONS, FloorRecord, FusionRecord, NetworkRecord, RenderCheck,
+                                          ScanRecord, read_internal_report, read_record, table1_from_internal,
+                                          table2_from_internal)
 from scenes.paper_rig import TABLE1_IR, TABLE1_RGB
 
 __all__ = ["PAPER_TABLE3", "build_results", "write_report", "format_tables", "table3_text"]
@@ -25,89 +26,65 @@ PAPER_TABLE3 = {
     "car": {"height": (1460, 1471, 0.75), "length": (4300, 4391, 2.11), "wheelbase": (2550, 2603, 2.07)},
     "van": {"height": (1748, 1764, 0.91), "length": (5093, 5206, 2.21), "wheelbase": (3030, 3101, 2.34)},
 }
-DIMENSIONS = ("height", "length", "wheelbase")
 #: The issue's bounds for the exact method (% of the true dimension).
 EXACT_GOALS_PCT = {"height": 0.3, "length": 0.5, "wheelbase": 0.5}
-
-
-def _load(path: Path):
-    return json.loads(path.read_text()) if path.is_file() else None
 
 
 def _paper_table1() -> dict:
     return {s: {"ir": TABLE1_IR[s][4], "rgb": TABLE1_RGB[s][4]} for s in TABLE1_IR}
 
 
+def _json(record):
+    return None if record is None else record.to_json()
+
+
 def build_results(ctx) -> dict:
-    """Every number of the run as one JSON-safe dict (``results.json``)."""
-    internal = _load(ctx.internal_dir / "internal_report.json") or {"sensors": []}
+    """Every number of the run as one JSON-safe dict (``results.json``), from the records the
+    stages wrote (:mod:`kinectnet.experiment.records`) and ``calibrate internal``'s report."""
+    internal = read_internal_report(ctx.internal_dir / "internal_report.json")
     paper_rms = _paper_table1() if ctx.rig.name == "paper" else {}
-    table1, table2 = {}, {}
-    for s in internal["sensors"]:
-        name = s["sensor"]
-        table1[name] = {}
-        for cam in ("ir", "rgb"):
-            c = s[cam]
-            keep = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
-            table1[name][cam] = {
-                "estimate": {k: c["estimate"][k] for k in keep},
-                "truth": None if c["truth"] is None else {k: c["truth"][k] for k in keep},
-                "error": None if c["errors"] is None else {k: c["errors"].get({"cx": "cx_px", "cy": "cy_px"}.get(k, k))
-                                                           for k in keep},
-                "rms_px": c["rms_px"], "views_used": len(c["views_used"]),
-                "paper_rms_px": paper_rms.get(name, {}).get(cam)}
-        t = s["T_rgb_ir"]
-        table2[name] = {"estimate": t["estimate"]["table2"], "truth": t["truth"] and t["truth"]["table2"],
-                        "error": t["errors"] and t["errors"]["table2"],
-                        "error_mm_deg": t["errors"] and t["errors"]["final"]}
+    table1 = {s: r.to_json() for s, r in table1_from_internal(internal, paper_rms).items()}
+    table2 = {s: r.to_json() for s, r in table2_from_internal(internal).items()}
     table3, surface, icp, interference, parts, mesh, schedule, fused = {}, {}, {}, {}, {}, {}, {}, {}
     parts_absent = {}
     for v in ctx.vehicles:
-        f = _load(ctx.out / f"fusion_{v.name}.json") or {}
-        for method, m in f.get("methods", {}).items():
-            table3.setdefault(method, {})[v.name] = {d: m["dimensions"][d] for d in DIMENSIONS}
-            fused.setdefault(method, {})[v.name] = {k: m[k] for k in ("ply", "points", "sensors", "sensors_missing")}
-            fused[method][v.name]["measurement_error"] = m.get("error")
-            fused[method][v.name]["wheelbase_from_tyres"] = m.get("wheelbase_from_tyres")
-            fused[method][v.name]["floor"] = m.get("floor")
-        surface[v.name] = f.get("surface")
-        icp[v.name] = f.get("icp")
-        mesh[v.name] = f.get("mesh")
-        sc = _load(ctx.out / f"scan_{v.name}.json") or {}
-        interference[v.name] = sc.get("interference")
-        parts[v.name] = sc.get("depth_on_parts")
-        parts_absent[v.name] = sc.get("parts_absent") or []
-        schedule[v.name] = sc.get("schedule")
+        f = read_record(FusionRecord, ctx.out / f"fusion_{v.name}.json")
+        for method, m in (f.methods if f else {}).items():
+            table3.setdefault(method, {})[v.name] = {d: m.dimensions[d].to_json() for d in DIMENSIONS}
+            fused.setdefault(method, {})[v.name] = {
+                "ply": m.ply, "points": m.points, "sensors": m.sensors, "sensors_missing": m.sensors_missing,
+                "measurement_error": m.error, "wheelbase_from_tyres": _json(m.wheelbase_from_tyres), "floor": m.floor}
+        surface[v.name] = _json(f and f.surface)
+        icp[v.name] = _json(f and f.icp)
+        mesh[v.name] = _json(f and f.mesh)
+        sc = read_record(ScanRecord, ctx.out / f"scan_{v.name}.json")
+        interference[v.name] = _json(sc and sc.interference)
+        parts[v.name] = sc.depth_on_parts_fraction if sc else None
+        parts_absent[v.name] = sc.parts_absent if sc else []
+        schedule[v.name] = _json(sc and sc.schedule)
     return {
         "kinectnet_results": 1,
-        "render_check": _load(ctx.out / "render_check.json"),
+        "render_check": _json(read_record(RenderCheck, ctx.out / "render_check.json")),
         "rig": ctx.rig.name, "reference": ctx.rig.reference,
-        "vehicles": {v.name: {"source": v.source, "truth_mm": v.truth} for v in ctx.vehicles},
+        "vehicles": {v.name: {"source": v.source, "truth": v.truth.to_json()} for v in ctx.vehicles},
         "settings": asdict(ctx.settings),
         "seconds": ctx.total_seconds, "stage_seconds": ctx.stage_seconds,
         "table1": table1, "table2": table2,
-        "network": _load(ctx.network_json),
-        "floor": _load(ctx.out / "floor.json"),
+        "network": _json(read_record(NetworkRecord, ctx.network_json)),
+        "floor": _json(read_record(FloorRecord, ctx.out / "floor.json")),
         "table3": table3,
         "paper_table3": {v: {d: dict(zip(("truth_mm", "model_mm", "error_pct"), x)) for d, x in dims.items()}
                          for v, dims in PAPER_TABLE3.items()},
         "exact_goals_pct": EXACT_GOALS_PCT,
         "fused": fused, "surface": surface, "icp": icp, "mesh": mesh,
-        "interference": interference, "depth_on_parts": parts, "parts_absent": parts_absent, "schedule": schedule,
+        "interference": interference, "depth_on_parts_fraction": parts, "parts_absent": parts_absent,
+        "schedule": schedule,
     }
 
 
 # --- text ----------------------------------------------------------------------------------------
-def _n(v, digits=1, sign=False) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "—"
-    return f"{v:+.{digits}f}" if sign else f"{v:.{digits}f}"
-
-
-def _grid(header: list[str], rows: list[list[str]]) -> list[str]:
-    w = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
-    line = lambda r: "  ".join(c.ljust(w[i]) if i == 0 else c.rjust(w[i]) for i, c in enumerate(r))  # noqa: E731
-    return [line(header), "  ".join("-" * x for x in w)] + [line(r) for r in rows]
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    return Table("", header, rows).text(rule=True)
 
 
 def table1_text(res: dict) -> list[str]:
@@ -118,10 +95,11 @@ def table1_text(res: dict) -> list[str]:
             c = t[cam]
             e = c["estimate"]
             er = c["error"] or {}
-            rows.append([s] + [f"{_n(e[k], 1)} ({_n(er.get(k), 2, True)})" for k in ("fx", "fy", "cx", "cy")]
-                        + [_n(c["rms_px"], 3), _n(c["paper_rms_px"], 3)])
+            rows.append([s] + [f"{num(e[k], 1)} ({num(er.get(k), 2, True)})"
+                               for k in ("fx_px", "fy_px", "cx_px", "cy_px")]
+                        + [num(c["rms_px"], 3), num(c["paper_rms_px"], 3)])
         out += [f"Table 1 — {label} camera intrinsics (px): estimate (error against the truth)"]
-        out += _grid(["sensor", "f_x", "f_y", "O_x", "O_y", "RMS px", "paper RMS px"], rows) + [""]
+        out += _table(["sensor", "f_x", "f_y", "O_x", "O_y", "RMS px", "paper RMS px"], rows) + [""]
     return out
 
 
@@ -129,24 +107,24 @@ def render_check_text(res: dict) -> list[str]:
     rc = res.get("render_check")
     if not rc:
         return []
-    rows = [[s, f"{c['ir']['found']}/{c['ir']['images']}", _n(c["ir"]["rms_px"], 3), str(c["ir"]["over_1px"]),
-             f"{c['rgb']['found']}/{c['rgb']['images']}", _n(c["rgb"]["rms_px"], 3), str(c["rgb"]["over_1px"])]
+    rows = [[s, f"{c['ir']['found']}/{c['ir']['images']}", num(c["ir"]["rms_px"], 3), str(c["ir"]["over_1px"]),
+             f"{c['rgb']['found']}/{c['rgb']['images']}", num(c["rgb"]["rms_px"], 3), str(c["rgb"]["over_1px"])]
             for s, c in rc["sensors"].items()]
     return ([f"The renders against their truth: board corners found by OpenCV in the first {rc['views_per_sensor']} "
              f"views per sensor, RMS distance from the true corners (px)"]
-            + _grid(["sensor", "IR found", "IR RMS", "IR >1 px", "RGB found", "RGB RMS", "RGB >1 px"], rows) + [""])
+            + _table(["sensor", "IR found", "IR RMS", "IR >1 px", "RGB found", "RGB RMS", "RGB >1 px"], rows) + [""])
 
 
 def table2_text(res: dict) -> list[str]:
     rows = []
     for s, t in res["table2"].items():
         e, er = t["estimate"], t["error"] or {}
-        rows.append([s] + [f"{_n(e[k], 3 if k.endswith('cm') else 4)} "
-                           f"({_n(er.get(k), 3 if k.endswith('cm') else 4, True)})"
+        rows.append([s] + [f"{num(e[k], 3 if k.endswith('cm') else 4)} "
+                           f"({num(er.get(k), 3 if k.endswith('cm') else 4, True)})"
                            for k in ("Tx_cm", "Ty_cm", "Tz_cm", "Rx_deg", "Ry_deg", "Rz_deg")]
-                    + [_n((t["error_mm_deg"] or {}).get("translation_mm"), 2)])
+                    + [num((t["error_mm_deg"] or {}).get("translation_mm"), 2)])
     return (["Table 2 — RGB↔IR extrinsics: estimate (error), translation cm, rotation degrees"]
-            + _grid(["sensor", "T_x", "T_y", "T_z", "R_x", "R_y", "R_z", "|Δt| mm"], rows) + [""])
+            + _table(["sensor", "T_x", "T_y", "T_z", "R_x", "R_y", "R_z", "|Δt| mm"], rows) + [""])
 
 
 def network_text(res: dict) -> list[str]:
@@ -156,34 +134,34 @@ def network_text(res: dict) -> list[str]:
     rows = []
     for s, d in net["sensors"].items():
         ex, pa = d["exact"], d["paper"]
-        rows.append([s, f"{_n(ex['translation_mm'], 2)} mm {_n(ex['rotation_deg'], 3)}°",
-                     f"{_n(ex['sigma_mm'], 2)} mm", f"{_n(pa['translation_mm'], 1)} mm {_n(pa['rotation_deg'], 2)}°",
+        rows.append([s, f"{num(ex['translation_mm'], 2)} mm {num(ex['rotation_deg'], 3)}°",
+                     f"{num(ex['sigma_mm'], 2)} mm", f"{num(pa['translation_mm'], 1)} mm {num(pa['rotation_deg'], 2)}°",
                      d["chain"]])
     return ([f"Network calibration — every sensor's pose in {net['reference']}'s frame, error against the truth"]
-            + _grid(["sensor", "exact method", "exact 1σ", "paper's method", "chain"], rows) + [""])
+            + _table(["sensor", "exact method", "exact 1σ", "paper's method", "chain"], rows) + [""])
 
 
 def table3_text(res: dict) -> list[str]:
     out = ["Table 3 — reconstruction compared with the truth (mm; error %)"]
     vehicles = list(res["vehicles"])
     header = ["", *[f"{v} {d}" for v in vehicles for d in DIMENSIONS]]
-    rows = [["truth"] + [_n(res["vehicles"][v]["truth_mm"].get(d), 0) for v in vehicles for d in DIMENSIONS]]
+    rows = [["truth"] + [num(res["vehicles"][v]["truth"][f"{d}_mm"], 0) for v in vehicles for d in DIMENSIONS]]
     for method in ("exact", "exact_icp", "exact_nominal_depth", "paper"):
         t = res["table3"].get(method)
         if not t:
             continue
         label = {"exact": "exact method", "exact_icp": "exact + ICP",
                  "exact_nominal_depth": "exact, depth not calibrated", "paper": "paper's method"}[method]
-        rows.append([f"{label}: model"] + [_n(t.get(v, {}).get(d, {}).get("model_mm"),
+        rows.append([f"{label}: model"] + [num(t.get(v, {}).get(d, {}).get("model_mm"),
                                               1) for v in vehicles for d in DIMENSIONS])
-        rows.append([f"{label}: error %"] + [_n(t.get(v, {}).get(d, {}).get("error_pct"),
+        rows.append([f"{label}: error %"] + [num(t.get(v, {}).get(d, {}).get("error_pct"),
                                                 2) for v in vehicles for d in DIMENSIONS])
     pt = res["paper_table3"]
-    rows.append(["paper (real Kinects): model"] + [_n(pt[v][d]["model_mm"],
+    rows.append(["paper (real Kinects): model"] + [num(pt[v][d]["model_mm"],
                                                       0) if v in pt else "—" for v in vehicles for d in DIMENSIONS])
-    rows.append(["paper (real Kinects): error %"] + [_n(pt[v][d]["error_pct"],
+    rows.append(["paper (real Kinects): error %"] + [num(pt[v][d]["error_pct"],
                                                         2) if v in pt else "—" for v in vehicles for d in DIMENSIONS])
-    return out + _grid(header, rows) + [""]
+    return out + _table(header, rows) + [""]
 
 
 def _pct(v):
@@ -200,8 +178,8 @@ def floor_text(res: dict) -> list[str]:
                        f"measured from their own floor points")
         else:
             out.append(f"floor ({method} method): {m['points']} points of the empty bay, {f['frames_per_sensor']} "
-                       f"depth frames per sensor; against the true floor it is tilted {_n(m['tilt_error_deg'], 2)}° "
-                       f"and {_n(abs(m['offset_error_at_origin_mm']), 1)} mm "
+                       f"depth frames per sensor; against the true floor it is tilted {num(m['tilt_error_deg'], 2)}° "
+                       f"and {num(abs(m['offset_error_at_origin_mm']), 1)} mm "
                        f"{'below' if m['offset_error_at_origin_mm'] > 0 else 'above'} it at the bay's centre")
     return out + ([""] if out else [])
 
@@ -210,7 +188,7 @@ def extras_text(res: dict) -> list[str]:
     out = []
     for v in res["vehicles"]:
         i = res["interference"].get(v) or {}
-        g = res["depth_on_parts"].get(v) or {}
+        g = res["depth_on_parts_fraction"].get(v) or {}
         s = res["surface"].get(v) or {}
         c = res["icp"].get(v) or {}
         bits = []
@@ -218,18 +196,18 @@ def extras_text(res: dict) -> list[str]:
             sc = res["schedule"].get(v) or {}
             slots = " / ".join(",".join(x["sensors"]) for x in sc.get("slots", []))
             bits.append(f"depth lost in the overlap regions: every projector on "
-                        f"{_n(_pct(i.get('all_on_lost_fraction')), 1)} %, "
-                        f"in this run's slots ({slots}) {_n(_pct(i.get('slotted_lost_fraction')), 2)} %, in the "
+                        f"{num(_pct(i.get('all_on_lost_fraction')), 1)} %, "
+                        f"in this run's slots ({slots}) {num(_pct(i.get('slotted_lost_fraction')), 2)} %, in the "
                         f"paper's "
-                        f"slots {_n(_pct(i.get('paper_slots_lost_fraction')), 2)} %")
+                        f"slots {num(_pct(i.get('paper_slots_lost_fraction')), 2)} %")
         if g:
-            bits.append("share of pixels with depth: " + ", ".join(f"{k} {_n(_pct(x), 1)} %" for k, x in g.items()))
+            bits.append("share of pixels with depth: " + ", ".join(f"{k} {num(_pct(x), 1)} %" for k, x in g.items()))
         gone = (res.get("parts_absent") or {}).get(v) or []
         if gone:
             bits.append(f"the mesh names no {', '.join(gone)} (objects named {v}_windshield, {v}_tyre_… and so on): "
                         f"those parts are absent from the scene and from these figures")
         if s:
-            bits.append(f"body points within 3σ(z) of the true surface {_n(_pct(s.get('within_3sigma_fraction')), 1)} "
+            bits.append(f"body points within 3σ(z) of the true surface {num(_pct(s.get('within_3sigma_fraction')), 1)} "
                         f""
                         f"%")
         if c:
@@ -238,8 +216,8 @@ def extras_text(res: dict) -> list[str]:
             f = per.get(v) or {}
             t = f.get("wheelbase_from_tyres") or {}
             if t.get("model_mm") is not None:
-                bits.append(f"{method} method: wheelbase from the tyres' outlines {_n(t['model_mm'], 1)} mm "
-                            f"({_n(t.get('error_pct'), 2)} %)")
+                bits.append(f"{method} method: wheelbase from the tyres' outlines {num(t['model_mm'], 1)} mm "
+                            f"({num(t.get('error_pct'), 2)} %)")
             if f.get("sensors_missing"):
                 bits.append(f"{method} method: sensors without calibration, left out of its cloud: "
                             f"{', '.join(f['sensors_missing'])}")
@@ -293,7 +271,7 @@ def write_report(ctx) -> None:
           f"Rig `{res['rig']}` (reference {res['reference']}), vehicles {', '.join(res['vehicles'])}; "
           f"{ctx.settings.internal_views} board views per sensor for the internal calibration, "
           f"{ctx.settings.per_pair} placements per overlapping pair for the network calibration, seed "
-          f"{ctx.settings.seed}. Whole run: {_n(res['seconds'], 0)} s "
+          f"{ctx.settings.seed}. Whole run: {num(res['seconds'], 0)} s "
           f"({', '.join(f'{k} {v:.0f} s' for k, v in res['stage_seconds'].items())}).", "",
           "## The rig", "", f"![rig from above]({pics['rig']})", "",
           "Fields of view within the paper's working range (0.8–3 m), coloured by time slot; dashed: the "

@@ -12,9 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.atomic import atomic_write_json as write_json
 from calib.errors import KinectnetError
-from calib.evaluation import pose_error
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import load_rig, save_rig
 from calib.transforms import transform_points
@@ -30,6 +28,11 @@ from kinectnet.accuracy import corner_accuracy, OUTLIER_PX, pooled_rms
 from kinectnet.acquisition import time_slots
 from kinectnet.calibrate import run_internal
 from kinectnet.experiment.context import Context
+from kinectnet.experiment.records import (DIMENSIONS, CornerCheck, DepthLosses, Dimension, ExactPoseError, FloorFit,
+                                          FloorRecord, FusedMethod, FusionRecord, IcpPair, IcpPoseErrors, IcpRecord,
+                                          InterferenceRecord, LoopRecord, MeshRecord, NetworkRecord, PairRecord,
+                                          PaperPairError, PoseError, RenderCheck, ScanRecord, ScheduleRecord,
+                                          SensorPoseRecord, SlotTime, SurfaceRecord, VehicleTruth, write_record)
 from kinectnet.experiment.report import write_report
 from kinectnet.network import (load_internal_calibrations, overlap_pairs, read_network_views, render_placements,
                                run_network, write_network_capture)
@@ -41,15 +44,7 @@ from scenes.vehicles import scan_scene
 from sim.interference import depth_loss, InterferenceReport
 
 __all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
-           "floor_calibration", "scan", "fusion", "report", "pose_errors"]
-
-
-def pose_errors(T, T_true) -> dict:
-    """{"translation_mm", "rotation_deg"} of an estimated pose against the truth (None: no estimate)."""
-    if T is None:
-        return {"translation_mm": None, "rotation_deg": None}
-    dt, dr = pose_error(T, T_true)
-    return {"translation_mm": 1000 * float(dt), "rotation_deg": float(dr)}
+           "floor_calibration", "scan", "fusion", "report"]
 
 
 # --- 1–2: internal calibration -------------------------------------------------------------------
@@ -88,11 +83,11 @@ def internal_capture(ctx: Context) -> None:
                 checks[shot.sensor]["rgb"].append(corner_accuracy(frame.rgb, truth.corners_rgb_px,
                                                                   shot.board.pattern_size))
             ctx.progress("internal_capture", f"{shot.sensor} view {shot.view + 1}", i + 1, len(shots))
-    write_json(ctx.out / "render_check.json", {
-        "views_per_sensor": min(RENDER_CHECK_VIEWS, ctx.settings.internal_views),
-        "sensors": {s: {cam: {"found": sum(r.found for r in rs), "images": len(rs), "rms_px": pooled_rms(rs),
-                              "over_1px": sum(r.n_outliers(OUTLIER_PX) for r in rs)}
-                        for cam, rs in c.items()} for s, c in checks.items()}})
+    write_record(ctx.out / "render_check.json", RenderCheck(
+        min(RENDER_CHECK_VIEWS, ctx.settings.internal_views),
+        {s: {cam: CornerCheck(sum(r.found for r in rs), len(rs), pooled_rms(rs), sum(r.n_outliers(OUTLIER_PX)
+                                                                                  for r in rs))
+             for cam, rs in c.items()} for s, c in checks.items()}))
 
 
 def _spread_in_inverse_depth(shots, n: int) -> dict[str, set]:
@@ -122,7 +117,7 @@ def nominal_depth_rig(rig: Rig) -> Rig:
 def internal_calibration(ctx: Context) -> None:
     """``kinectnet calibrate internal`` on the internal capture (robust mode)."""
     run_internal(ctx.internal_capture_dir, ctx.internal_dir, seed=ctx.settings.seed, overwrite=True,
-                 progress=lambda m: ctx.progress("internal_calibration", m), truth_rig=ctx.rig)
+                 progress=ctx.reporter("internal_calibration"), truth_rig=ctx.rig)
     if not ctx.settings.keep_internal_capture:
         shutil.rmtree(ctx.internal_capture_dir, ignore_errors=True)
 
@@ -136,14 +131,8 @@ def _internal_models(ctx: Context) -> tuple[dict, dict]:
 def network_capture(ctx: Context) -> None:
     """Board placements in every overlap (``kinectnet render --scene network``)."""
     pairs = overlap_pairs(ctx.rig)
-    total = len(pairs) * ctx.settings.per_pair
-    count = [0]
-
-    def step(message):
-        count[0] += 1
-        ctx.progress("network_capture", message, count[0], total)
-
-    placements = render_placements(ctx.rig, ctx.settings.per_pair, ctx.settings.seed, pairs=pairs, progress=step)
+    placements = render_placements(ctx.rig, ctx.settings.per_pair, ctx.settings.seed, pairs=pairs,
+                                   progress=ctx.reporter("network_capture"))
     write_network_capture(ctx.network_capture_dir, ctx.rig, placements, overwrite=True)
 
 
@@ -167,7 +156,7 @@ def network_calibration(ctx: Context) -> None:
     run = run_network(views, kinects, ctx.rig.reference, pattern, square, ctx.rig, truth=ctx.rig,
                       out=ctx.rig_file("exact"), overwrite=True, intrinsics_sigma=isig or None,
                       paper_max_tried=ctx.settings.paper_tries,
-                      progress=lambda m: ctx.progress("network_calibration", m))
+                      progress=ctx.reporter("network_calibration"))
     cal = run.calibration
     paper, missing = paper_rig_from(cal, kinects, ctx.rig)
     save_rig(paper, ctx.rig_file("paper"))
@@ -175,26 +164,30 @@ def network_calibration(ctx: Context) -> None:
         # the exact poses with the units' factory depth: Table 3 without the depth calibration
         save_rig(nominal_depth_rig(load_rig(ctx.rig_file("exact"))), ctx.rig_file("exact_nominal_depth"))
     ref = cal.reference
-    doc = {"reference": ref, "overlap_pairs": [list(p) for p in cap.scene["pairs"]], "pairs": {}, "sensors": {},
-           "paper_uncalibrated": missing,
-           "loops": [{"cycle": list(L.cycle), "translation_mm": L.translation_mm, "rotation_deg": L.rotation_deg}
-                     for L in cal.loops],
-           "corner_noise_px": cal.joint.sigma_px.get("rgb"), "seconds": run.seconds}
+    pairs, sensors = {}, {}
     for (a, b), pp in cal.pairs.items():
         T_true = ctx.rig.T_a_b(a, b)
-        doc["pairs"][f"{a}-{b}"] = {
-            "placements": len(cal.pair_placements[(a, b)]),
-            "exact": pose_errors(pp.T_a_b, T_true),
-            "paper": pose_errors(cal.paper[(a, b)].T_frame, T_true) | {
-                "placements_used": len(cal.paper[(a, b)].per_placement)}}
+        paper_pair = cal.paper[(a, b)]
+        pairs[f"{a}-{b}"] = PairRecord(len(cal.pair_placements[(a, b)]), PoseError.of(pp.T_a_b, T_true),
+                                       PaperPairError(*_pose(paper_pair.T_frame, T_true),
+                                                      placements_used=len(paper_pair.per_placement)))
     for s in ctx.rig.names:
         T_true = ctx.rig.T_a_b(ref, s)
         rd, tm = cal.joint.sigma(s)
-        doc["sensors"][s] = {"exact": pose_errors(cal.joint.T_ref_sensor[s], T_true) | {
-                                 "sigma_mm": float(np.linalg.norm(tm)), "sigma_deg": float(np.linalg.norm(rd))},
-                             "paper": pose_errors(np.eye(4) if s == ref else cal.paper_chain_T.get(s), T_true),
-                             "chain": " → ".join(cal.chain_paths[s])}
-    write_json(ctx.network_json, doc)
+        sensors[s] = SensorPoseRecord(
+            ExactPoseError(*_pose(cal.joint.T_ref_sensor[s], T_true), sigma_mm=float(np.linalg.norm(tm)),
+                           sigma_deg=float(np.linalg.norm(rd))),
+            PoseError.of(np.eye(4) if s == ref else cal.paper_chain_T.get(s), T_true), " → ".join(cal.chain_paths[s]))
+    write_record(ctx.network_json, NetworkRecord(
+        ref, [list(p) for p in cap.scene["pairs"]], pairs, sensors, missing,
+        [LoopRecord(list(L.cycle), L.translation_mm, L.rotation_deg) for L in cal.loops],
+        cal.joint.sigma_px.get("rgb"), run.seconds))
+
+
+def _pose(T, T_true) -> tuple[float, float]:
+    """(translation mm, rotation °) of ``T`` against ``T_true`` (NaN, NaN: no estimate)."""
+    e = PoseError.of(T, T_true)
+    return e.translation_mm, e.rotation_deg
 
 
 def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
@@ -225,18 +218,18 @@ def floor_calibration(ctx: Context) -> None:
         for k in range(n):
             cap = capture_alone(rig, scene, streams=("depth",), seed=_floor_seed(ctx.settings.seed, k),
                                 renderers=renderers,
-                                progress=lambda d, t, m, k=k: ctx.progress(stage, f"empty bay, frame {k + 1}/{n}: {m}",
-                                                                           k * t + d, n * t))
+                                progress=ctx.reporter(stage, k * len(rig), n * len(rig),
+                                                      prefix=f"empty bay, frame {k + 1}/{n}: "))
             for s, f in cap.frames.items():
                 w.add_kinect_frame(f, seed=cap.seeds[s], view=k)
                 frames[s].append(f.raw_depth)
-    doc = {"frames_per_sensor": n, "methods": {}}
+    fits = {}
     for method, rig_m in calibrated_rigs(ctx).items():
         usable = {s: v for s, v in frames.items() if s in rig_m.names}
         try:
             fc = calibrate_floor(usable, rig_m)
         except KinectnetError as e:     # the scans are then measured from their own floor points
-            doc["methods"][method] = {"error": " ".join(str(e).split())}
+            fits[method] = FloorFit(error=" ".join(str(e).split()))
             ctx.floor_file(method).unlink(missing_ok=True)
             continue
         save_floor(fc, ctx.floor_file(method))
@@ -245,13 +238,13 @@ def floor_calibration(ctx: Context) -> None:
         T = rig.T_world_sensor(rig.reference)
         n_true = T[:3, :3].T @ np.array([0.0, 0.0, 1.0])
         origin = transform_points(np.linalg.inv(T), np.zeros((1, 3)))
-        doc["methods"][method] = {
-            "file": ctx.floor_file(method).name, "points": fc.plane.inliers, "floor_points": fc.floor_points,
-            "rms_mm": 1000 * fc.plane.rms_m,
-            "tilt_error_deg": float(np.degrees(np.arccos(np.clip(fc.plane.normal @ n_true, -1.0, 1.0)))),
+        fits[method] = FloorFit(
+            ctx.floor_file(method).name, int(fc.plane.inliers), {k: int(v) for k, v in fc.floor_points.items()},
+            rms_mm=1000 * fc.plane.rms_m,
+            tilt_error_deg=float(np.degrees(np.arccos(np.clip(fc.plane.normal @ n_true, -1.0, 1.0)))),
             # > 0: the true floor lies above the plane (heights come out that much too large)
-            "offset_error_at_origin_mm": 1000 * float(fc.plane.distance(origin)[0])}
-    write_json(ctx.out / "floor.json", doc)
+            offset_error_at_origin_mm=1000 * float(fc.plane.distance(origin)[0]))
+    write_record(ctx.out / "floor.json", FloorRecord(n, fits))
 
 
 def calibrated_floor(ctx: Context, method: str):
@@ -290,16 +283,17 @@ def scan(ctx: Context, vehicle) -> None:
     paper_slots = time_slots(rig.names, edges)
     n = len(rig)
     loss = measured_interference(rig, scene, seed=seed, renderers=renderers,
-                                 progress=lambda d, t, m: ctx.progress(stage, m, d, t + 4 * n))
+                                 progress=ctx.reporter(stage, 0, n * n + 4 * n))
     slots = interference_slots(rig, edges, loss)
     si = scan_interference(rig, scene, slots, edges=edges, streams=("depth", "rgb"), seed=seed, renderers=renderers,
-                           progress=lambda d, t, m: ctx.progress(stage, m, n * n + d, n * n + 4 * n))
+                           progress=ctx.reporter(stage, n * n, n * n + 4 * n))
     paper_cap = capture_scan(rig, scene, paper_slots, edges=edges, streams=("depth",), seed=seed, renderers=renderers,
-                             progress=lambda d, t, m: ctx.progress(stage, m, n * n + 3 * n + d, n * n + 4 * n))
+                             progress=ctx.reporter(stage, n * n + 3 * n, n * n + 4 * n))
     paper_rep = InterferenceReport(tuple(depth_loss(rig.kinect(s), si.alone.frames[s].raw_depth,
                                                     paper_cap.frames[s].raw_depth, si.regions[s], s)
                                          for s in rig.names))
-    desc = {"kind": "vehicle", "vehicle": vehicle.name, "source": vehicle.source, "truth_mm": vehicle.truth}
+    desc = {"kind": "vehicle", "vehicle": vehicle.name, "source": vehicle.source,
+            "truth_mm": vehicle.truth.by_dimension()}
     _write_scan(ctx.scan_dir(vehicle.name), rig, si.slotted_capture, desc | {"slots": [list(x) for x in slots]})
     _write_scan(ctx.scan_dir(vehicle.name, all_on=True), rig, si.all_on_capture, desc | {"all_on": True})
     parts, absent = {}, []
@@ -312,57 +306,28 @@ def scan(ctx: Context, vehicle) -> None:
         if px:
             parts[part] = frac
     sched = si.slotted_capture.schedule
-
-    def losses(rep):
-        return {"lost_fraction": rep.lost_fraction, "region_px": rep.region_px,
-                "per_sensor": {d.sensor: {"region_px": d.region_px, "valid_alone_px": d.valid_alone_px,
-                                          "lost_px": d.lost_px, "moved_px": d.moved_px}
-                               for d in rep.losses},
-                "table": rep.table()}
-
-    doc = {"vehicle": vehicle.name, "slots": [list(x) for x in slots], "paper_slots": [list(x) for x in paper_slots],
-           "interference": {"all_on_lost_fraction": si.all_on.lost_fraction,
-                            "slotted_lost_fraction": si.slotted.lost_fraction,
-                            "paper_slots_lost_fraction": paper_rep.lost_fraction,
-                            "slotted_whole_frame_lost_fraction": si.slotted_frame.lost_fraction,
-                            "pair_loss": {f"{b} by {a}": f for (a, b), f in loss.items()},
-                            "interfering_pairs": [list(p) for p in interference_pairs(loss)],
-                            "all_on": losses(si.all_on), "slotted": losses(si.slotted),
-                            "paper_slots": losses(paper_rep)},
-           "depth_on_parts": parts, "parts_absent": absent,
-           "schedule": {"total_s": sched.total_s,
-                        "slots": [{"sensors": list(x), "capture_window_s": list(sched.capture_window(i))}
-                                  for i, x in enumerate(slots)]}}
-    write_json(ctx.out / f"scan_{vehicle.name}.json", doc)
+    interference = InterferenceRecord(
+        si.all_on.lost_fraction, si.slotted.lost_fraction, paper_rep.lost_fraction, si.slotted_frame.lost_fraction,
+        {f"{b} by {a}": f for (a, b), f in loss.items()}, [list(p) for p in interference_pairs(loss)],
+        DepthLosses.of(si.all_on), DepthLosses.of(si.slotted), DepthLosses.of(paper_rep))
+    schedule = ScheduleRecord(sched.total_s, [SlotTime(list(x), [float(t) for t in sched.capture_window(i)])
+                                              for i, x in enumerate(slots)])
+    write_record(ctx.out / f"scan_{vehicle.name}.json", ScanRecord(
+        vehicle.name, [list(x) for x in slots], [list(x) for x in paper_slots], interference, parts, absent, schedule))
 
 
 
 # --- 6: fusion and measurement ---------------------------------------------------------------------
-def _dimensions(m, truth: dict) -> dict:
-    """Table 3's three entries: truth, model, error % (truth None → error None)."""
-    out = {}
-    for d, v in (("height", m.height_mm), ("length", m.length_mm), ("wheelbase", m.wheelbase_mm)):
-        t = truth.get(d)
-        out[d] = {"truth_mm": t, "model_mm": float(v) if np.isfinite(v) else None,
-                  "error_pct": None if t is None or not np.isfinite(v) else float(100 * abs(v - t) / t)}
-    return out
-
-
-def _measure(cloud, truth: dict, floor=None) -> tuple[object, dict]:
+def _measure(cloud, truth: VehicleTruth, floor=None) -> tuple[object, dict[str, Dimension], Dimension | None,
+                                                               str | None]:
+    """The vehicle measured from ``cloud``: (the measurement or None, Table 3's entries, the
+    wheelbase from the tyres' outlines, what could not be measured)."""
     try:
         m = measure_vehicle(cloud, require_wheelbase=False, floor=floor)
     except MeasurementError as e:
-        return None, {"error": " ".join(str(e).split()),
-                      "dimensions": {d: {"truth_mm": truth.get(d), "model_mm": None, "error_pct": None}
-                                     for d in ("height", "length", "wheelbase")}}
-    wb = truth.get("wheelbase")
-    tyres = {"model_mm": m.tyre_wheelbase_mm, "truth_mm": wb,
-             "error_pct": None if wb is None or not np.isfinite(m.tyre_wheelbase_mm)
-             else float(100 * abs(m.tyre_wheelbase_mm - wb) / wb)}
-    out = {"dimensions": _dimensions(m, truth), "wheelbase_from_tyres": tyres}
-    if m.notes:
-        out["error"] = "; ".join(m.notes)
-    return m, out
+        return None, {d: Dimension.of(None, truth.mm(d)) for d in DIMENSIONS}, None, " ".join(str(e).split())
+    dims = {d: Dimension.of(getattr(m, f"{d}_mm"), truth.mm(d)) for d in DIMENSIONS}
+    return m, dims, Dimension.of(m.tyre_wheelbase_mm, truth.mm("wheelbase")), "; ".join(m.notes) or None
 
 
 def fusion(ctx: Context, vehicle) -> None:
@@ -371,8 +336,7 @@ def fusion(ctx: Context, vehicle) -> None:
     stage = f"fusion_{vehicle.name}"
     cap = read_capture_folder(ctx.scan_dir(vehicle.name))
     frames = {f.sensor: (cap.load(f, "depth_raw"), cap.load(f, "rgb")) for f in cap.frames}
-    doc = {"vehicle": vehicle.name, "methods": {}}
-    kept = {}
+    methods, kept = {}, {}
     for method, rig in calibrated_rigs(ctx).items():
         ctx.progress(stage, f"fusing with the {method} method's calibration")
         usable = {s: fr for s, fr in frames.items() if s in rig.names}
@@ -381,22 +345,18 @@ def fusion(ctx: Context, vehicle) -> None:
         ply = ctx.out / (f"{vehicle.name}.ply" if method == "exact" else f"{vehicle.name}_{method}.ply")
         write_fused_ply(ply, cloud)
         floor = calibrated_floor(ctx, method)
-        m, entry = _measure(cloud, vehicle.truth, floor)
-        doc["methods"][method] = entry | {"floor": "empty bay" if floor is not None else "the scan's own",
-                                          "ply": ply.name, "points": len(cloud), "sensors": list(cloud.sensor_names),
-                                          "sensors_missing": missing}
+        m, dims, tyres, error = _measure(cloud, vehicle.truth, floor)
+        methods[method] = FusedMethod(dims, "empty bay" if floor is not None else "the scan's own", ply.name,
+                                      len(cloud), list(cloud.sensor_names), missing, tyres, error)
         kept[method] = (cloud, m)
     cloud, m = kept["exact"]
     body = next((o.name for o in vehicle.objects if o.name.endswith("_body")), vehicle.objects[0].name)
     truth_objects = scan_scene(list(vehicle.objects)).objects
     agree = surface_agreement(cloud.points, cloud.z_sensor_m, ctx.rig.T_world_sensor(ctx.rig.reference),
                               truth_objects, body)
-    doc["surface"] = {"object": body, "points": agree.points, "within_3sigma": agree.within,
-                      "within_3sigma_fraction": agree.fraction, "median_mm": agree.median_mm, "p95_mm": agree.p95_mm}
-    if ctx.settings.icp:
-        doc["icp"] = _icp(ctx, cloud, vehicle, stage, truth_objects, body)
-    if ctx.settings.mesh:
-        doc["mesh"] = _mesh(ctx, cloud, vehicle, stage)
+    surface = SurfaceRecord(body, int(agree.points), int(agree.within), agree.fraction, agree.median_mm, agree.p95_mm)
+    icp = _icp(ctx, cloud, vehicle, stage, truth_objects, body) if ctx.settings.icp else None
+    mesh = _mesh(ctx, cloud, vehicle, stage) if ctx.settings.mesh else None
     if m is not None:
         P = m.uwh[m.vehicle_mask]
         figures.fused_views(P, cloud.colours[m.vehicle_mask], ctx.figures / f"{vehicle.name}_fused.png",
@@ -406,10 +366,10 @@ def fusion(ctx: Context, vehicle) -> None:
                                  wheel_centres_xz=[(w.u_m, w.h_m) for w in m.wheels],
                                  wheel_radii_m=[w.radius_m for w in m.wheels],
                                  title=f"{vehicle.name}: measured from the fused cloud")
-    write_json(ctx.out / f"fusion_{vehicle.name}.json", doc)
+    write_record(ctx.out / f"fusion_{vehicle.name}.json", FusionRecord(vehicle.name, methods, surface, icp, mesh))
 
 
-def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> dict:
+def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> IcpRecord:
     """ICP on the exact method's cloud along the overlap graph (the paper tried it: "did not
     significantly improve the registration"), with its effect on the poses' errors, on the
     surface agreement and on Table 3."""
@@ -418,27 +378,23 @@ def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> 
     icp = refine_poses_icp(cloud, ctx.overlap_pairs)
     moved = icp.cloud
     agree = surface_agreement(moved.points, moved.z_sensor_m, ctx.rig.T_world_sensor(ref), truth_objects, body)
-    _, measured = _measure(moved, vehicle.truth, calibrated_floor(ctx, "exact"))
-    return {"helped": bool(icp.helped), "verdict": icp.verdict,
-            "pairs": [{"target": p.target, "source": p.source, "status": p.status, "overlap_points": p.overlap_points,
-                       "median_before_mm": p.median_before_mm, "median_after_mm": p.median_after_mm,
-                       "rms_before_mm": p.rms_before_mm, "rms_after_mm": p.rms_after_mm,
-                       "translation_mm": p.translation_mm, "rotation_deg": p.rotation_deg, "message": p.message}
-                      for p in icp.pairs],
-            "pose_errors": {s: {"before": pose_errors(cloud.T_ref_sensor[s], ctx.rig.T_a_b(ref, s)),
-                                "after": pose_errors(icp.T_ref_sensor[s], ctx.rig.T_a_b(ref, s))}
-                            for s in cloud.sensor_names},
-            "within_3sigma_fraction_after": agree.fraction,
-            "dimensions_after": measured["dimensions"]}
+    _, dims_after, _, _ = _measure(moved, vehicle.truth, calibrated_floor(ctx, "exact"))
+    return IcpRecord(
+        bool(icp.helped), icp.verdict,
+        [IcpPair(p.target, p.source, p.status, int(p.overlap_points), p.median_before_mm, p.median_after_mm,
+                 p.rms_before_mm, p.rms_after_mm, p.translation_mm, p.rotation_deg, p.message) for p in icp.pairs],
+        {s: IcpPoseErrors(PoseError.of(cloud.T_ref_sensor[s], ctx.rig.T_a_b(ref, s)),
+                          PoseError.of(icp.T_ref_sensor[s], ctx.rig.T_a_b(ref, s))) for s in cloud.sensor_names},
+        agree.fraction, dims_after)
 
 
-def _mesh(ctx: Context, cloud, vehicle, stage: str) -> dict:
+def _mesh(ctx: Context, cloud, vehicle, stage: str) -> MeshRecord:
     """The optional TSDF mesh of the exact method's cloud: ``<vehicle>_mesh.ply``."""
     ctx.progress(stage, "TSDF mesh")
     mesh = tsdf_mesh(cloud, load_rig(ctx.rig_file("exact")))
     path = ctx.out / f"{vehicle.name}_mesh.ply"
     write_mesh_ply(path, mesh)
-    return {"ply": path.name, "vertices": len(mesh.vertices), "triangles": len(mesh.faces), "voxel_m": TSDF_VOXEL_M}
+    return MeshRecord(path.name, len(mesh.vertices), len(mesh.faces), TSDF_VOXEL_M)
 
 
 def report(ctx: Context) -> None:

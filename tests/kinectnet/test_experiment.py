@@ -1,6 +1,7 @@
 """The whole experiment (issue 5's `make demo`), small: one run interrupted half-way, then resumed;
 its files, its results.json schema, its figures; bad input before any work."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -115,7 +116,7 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
             assert c[cam]["found"] >= 8 and c[cam]["rms_px"] < 0.3, (s, cam, c[cam])
     for s, t in r["table1"].items():
         for cam in ("ir", "rgb"):
-            assert abs(t[cam]["error"]["fx"]) < 6.0, (s, cam)        # px, 12 views (11 seeds: ≤ 4.5 px)
+            assert abs(t[cam]["error"]["fx_px"]) < 6.0, (s, cam)        # px, 12 views (11 seeds: ≤ 4.5 px)
             assert t[cam]["paper_rms_px"] > 0.1
     for s, t in r["table2"].items():
         assert abs(t["error"]["Tx_cm"]) < 0.5, s                      # cm
@@ -152,7 +153,7 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
     # this run's slots: ≤ 2 % (the slot partners' glow reaches a little of each other's view;
     # 0.00 % in the full run, ≈ 1 % in this small one, 0.5 % was the bound before issue 16's glow)
     assert i["slotted_lost_fraction"] <= 0.02, i
-    parts = r["depth_on_parts"]["car"]
+    parts = r["depth_on_parts_fraction"]["car"]
     assert parts["windshield"] <= GLASS_MAX_DEPTH and parts["side windows"] <= GLASS_MAX_DEPTH, parts
     assert parts["tyres"] >= 0.5
     # rough calibration: ≥ 85 % (11 seeds, bench/seed_spread.py: 88.4–96.1 %, the test's own 91.7 %;
@@ -244,9 +245,9 @@ def test_a_users_mesh_vehicle_is_measured_and_placed_on_the_floor(tmp_path):
     path = tmp_path / "my_van.ply"
     mesh.export(path)
     choice = resolve_vehicle(str(path))
-    assert choice.name == "my_van" and choice.truth["wheelbase"] is None
-    assert choice.truth["height"] == pytest.approx(1748.0, abs=0.01)     # mm, from the mesh's extent
-    assert choice.truth["length"] == pytest.approx(5093.0, abs=0.01)
+    assert choice.name == "my_van" and math.isnan(choice.truth.wheelbase_mm)
+    assert choice.truth.height_mm == pytest.approx(1748.0, abs=0.01)     # mm, from the mesh's extent
+    assert choice.truth.length_mm == pytest.approx(5093.0, abs=0.01)
     placed = np.asarray(choice.objects[0].shape.vertices) @ choice.objects[0].T_world_obj[:3, :3].T \
         + choice.objects[0].T_world_obj[:3, 3]
     assert placed[:, 2].min() == pytest.approx(0.0, abs=1e-9)            # on the floor
