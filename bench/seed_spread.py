@@ -58,11 +58,11 @@ STATISTICAL_MODULES = (
     "tests/kinectnet/test_network.py",
     "tests/kinectnet/test_scan_capture.py",
     "tests/scenes/test_vehicles.py",
-    "tests/sim/test_bayer_noise.py",
     "tests/sim/test_depth.py",
     "tests/sim/test_geometry.py",
     "tests/sim/test_interference.py",
     "tests/sim/test_matching.py",
+    "tests/sim/test_noise.py",
 )
 
 HEADROOM = 1.25     # a bound should hold the worst seed with this factor to spare

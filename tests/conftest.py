@@ -17,7 +17,7 @@ import calib  # noqa: E402,F401  (before NumPy: it pins the libraries' CPU dispa
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from scenes.paper_rig import paper_kinect  # noqa: E402
+from scenes.paper_rig import paper_kinect, paper_rig  # noqa: E402
 from tests.seeds import seed_offset  # noqa: E402
 
 
@@ -77,6 +77,14 @@ def pytest_runtest_makereport(item, call):
 @pytest.fixture(scope="session")
 def k1():
     return paper_kinect("K1")
+
+
+@pytest.fixture(scope="session")
+def paper_overlaps():
+    """The paper's rig and its overlap graph (found once: ≈ 6 s of board draws)."""
+    from kinectnet.network import overlap_pairs
+    rig = paper_rig()
+    return rig, overlap_pairs(rig)
 
 
 @pytest.fixture(scope="session")

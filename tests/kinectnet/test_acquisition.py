@@ -1,47 +1,9 @@
-"""Time slots from the overlap graph (paper §4.4) and their timing."""
+"""The time slots' timing (the slots themselves: tests/sim/test_time_slots.py)."""
 import pytest
 
-from kinectnet.acquisition import DeviceTiming, SlotError, check_slots, slot_schedule, time_slots
+from kinectnet.acquisition import DeviceTiming, slot_schedule
 from kinectnet.network import overlap_pairs
 from scenes.paper_rig import paper_rig
-
-
-@pytest.fixture(scope="module")
-def paper():
-    """The paper's rig and its overlap graph (found once: ≈ 6 s of board draws)."""
-    rig = paper_rig()
-    return rig, overlap_pairs(rig)
-
-
-def test_paper_rig_gets_the_papers_slots(paper):
-    rig, edges = paper
-    slots = time_slots(rig.names, edges)
-    assert slots == [["K0", "K2"], ["K1", "K3", "K4"]]  # "K0 and K2 ... Then, sensors K1, K3 and K4"
-    check_slots(slots, rig.names, edges)
-
-
-def test_ring_of_six_needs_two_slots_and_a_triangle_three():
-    from scenes.ring_rig import ring_rig
-    rig = ring_rig()
-    edges = overlap_pairs(rig)
-    slots = time_slots(rig.names, edges)
-    assert slots == [["R0", "R2", "R4"], ["R1", "R3", "R5"]]
-    check_slots(slots, rig.names, edges)
-    tri = time_slots(["A", "B", "C", "D"], [("A", "B"), ("B", "C"), ("C", "A")])
-    assert len(tri) == 3 and sorted(sum(tri, [])) == ["A", "B", "C", "D"]
-    check_slots(tri, ["A", "B", "C", "D"], [("A", "B"), ("B", "C"), ("C", "A")])
-
-
-@pytest.mark.parametrize("slots, match", [
-    ([["K0", "K1"], ["K2", "K3", "K4"]], r"slot 1 \['K0', 'K1'\]: sensors K0 and K1 overlap"),
-    ([["K0", "K2"], ["K1", "K3"]], r"sensors \['K4'\] are in no slot"),
-    ([["K0", "K2"], ["K1", "K3", "K4", "K0"]], r"sensor K0 is in slot 1 and in slot 2"),
-    ([["K0", "K9"], ["K1", "K3", "K4", "K2"]], r"slot 1 names sensor 'K9'"),
-])
-def test_bad_slots_name_what_is_wrong(slots, match, paper):
-    rig, edges = paper
-    with pytest.raises(SlotError, match=match):
-        check_slots(slots, rig.names, edges)
 
 
 def test_schedule_times_follow_the_device_model():
@@ -64,13 +26,13 @@ def test_device_timing_rejects_bad_ranges():
         DeviceTiming(start_s=(2.0, 1.0))
 
 
-def test_the_overlap_graph_is_kept_per_rig_geometry_not_per_name(paper):
+def test_the_overlap_graph_is_kept_per_rig_geometry_not_per_name(paper_overlaps):
     """overlap_pairs keeps its answer per rig geometry in the process: the same rig made again
     gets it at once, a rig with a sensor turned away gets its own (K4 no longer overlaps K0)."""
     import dataclasses
 
     from calib.transforms import R_from_euler_xyz_deg, make_T
-    rig, pairs = paper
+    rig, pairs = paper_overlaps
     assert overlap_pairs(paper_rig()) == pairs
     s = rig.sensor("K4")
     about = make_T(R_from_euler_xyz_deg(0, 180, 0), [0, 0, 0])

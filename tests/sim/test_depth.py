@@ -1,4 +1,5 @@
-"""Raw depth behaves like a Kinect's: quantisation, noise, the (5, 4) px offset, shadows."""
+"""Raw depth behaves like a Kinect's: quantisation, noise, the (5, 4) px offset, shadows, another
+projector's dots. (The renderer's streams, seeds and refusals: test_renderer.py.)"""
 import numpy as np
 import pytest
 
@@ -7,7 +8,6 @@ from calib.transforms import make_T
 from scenes.geometry import Box, SceneObject, wall
 from scenes.materials import MATTE_WHITE, WALL_PAINT, Material
 from scenes.scene import Scene, lamps_beside
-from sim.errors import NothingInViewError
 from tests.conftest import centroid
 from tests import seeds
 
@@ -101,40 +101,6 @@ def test_projector_shadow_band(renderer_k1, k1, z_box, z_wall, lamps):
     # the 9×9 window straddles both surfaces (at most half a window, 4 px, plus the shiftable 1:
     # the matcher's own bound, which 11 seeds reach and never pass — 1–5 px)
     assert np.median(right) <= 5, f"{np.median(right)} px of no data on the projector's side"
-
-
-def test_same_seed_same_frames(renderer_k1):
-    from scenes.targets import PAPER_BOARD
-    scene = Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [-0.15, -0.1, 1.0])),
-                   wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
-    a = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(11))
-    b = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(11))
-    c = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(12))
-    for name in ("ir", "raw_depth", "bayer", "rgb", "z_true"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert not np.array_equal(a.ir, c.ir) and not np.array_equal(a.bayer, c.bayer)
-    np.testing.assert_array_equal(a.z_true, c.z_true)  # the truth does not depend on noise
-
-
-def test_sensor_that_sees_nothing(renderer_k1):
-    scene = Scene((wall([0, 0, -3.0], [0, 0, 1], 4, 4),))  # behind the camera
-    with pytest.raises(NothingInViewError, match="K1 sees nothing"):
-        renderer_k1.render(scene, np.eye(4), streams=("depth",))
-
-
-def test_unknown_stream(renderer_k1):
-    from sim.errors import RenderRequestError
-    with pytest.raises(RenderRequestError, match="K1: unknown stream"):
-        renderer_k1.render(Scene(), np.eye(4), streams=("thermal",))
-    with pytest.raises(RenderRequestError, match="one IR image"):
-        renderer_k1.render(Scene(), np.eye(4), streams=("ir_lamps", "ir_projector"))
-
-
-def test_frame_flags(renderer_k1):
-    scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 6, 6),))
-    assert renderer_k1.render(scene, np.eye(4), streams=("rgb",)).ir_projector is None
-    assert renderer_k1.render(scene, np.eye(4), streams=("ir_projector",)).ir_projector is True
-    assert renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",)).ir_projector is False
 
 
 def test_another_projector_interferes(renderer_k1, k1):

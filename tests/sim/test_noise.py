@@ -1,22 +1,10 @@
-"""Bayer GRBG layout and the detector noise model."""
+"""The detector noise model: speckle of unit mean and set spread, shot and read noise in
+quadrature, seeded. (The Bayer layout: test_bayer.py.)"""
 import numpy as np
 import pytest
 
-from sim.bayer import demosaic_grbg, mosaic_grbg
-from sim.noise import DetectorNoise
+from sim.noise import DetectorNoise, unit_gamma
 from tests import seeds
-
-
-def test_grbg_layout_and_demosaic():
-    rgb = np.zeros((8, 8, 3), np.uint8)
-    rgb[..., 0], rgb[..., 1], rgb[..., 2] = 200, 100, 30
-    b = mosaic_grbg(rgb)
-    assert b[0, 0] == 100 and b[0, 1] == 200 and b[1, 0] == 30 and b[1, 1] == 100  # G R / B G
-    np.testing.assert_array_equal(demosaic_grbg(b)[2:-2, 2:-2], rgb[2:-2, 2:-2])
-    with pytest.raises(ValueError, match="even"):
-        mosaic_grbg(np.zeros((7, 8, 3)))
-    with pytest.raises(ValueError, match="8-bit Bayer"):
-        demosaic_grbg(np.zeros((8, 8), np.uint16))
 
 
 def test_speckle_is_unit_mean_with_the_set_spread():
@@ -36,3 +24,15 @@ def test_noise_is_seeded():
     a = n.apply(np.ones(100), np.ones(100), seeds.rng(5))
     b = n.apply(np.ones(100), np.ones(100), seeds.rng(5))
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("k", [2.0, 3.0, 300.0])
+def test_unit_gamma_has_mean_1_std_1_over_root_k_and_the_gamma_quantiles(k):
+    """Below k = 3 NumPy's own Gamma; from 3 the Wilson–Hilferty cube, its quantiles within 0.5 %
+    of Gamma(k, 1/k)'s (scipy.stats.gamma gives them)."""
+    from scipy.stats import gamma
+    g = unit_gamma(k, 400_000, seeds.rng(1))
+    assert g.mean() == pytest.approx(1.0, abs=0.005)
+    assert g.std() == pytest.approx(1 / np.sqrt(k), rel=0.01)
+    q = [0.05, 0.25, 0.5, 0.75, 0.95]
+    assert np.allclose(np.quantile(g, q), gamma.ppf(q, k, scale=1 / k), rtol=0.005 + 0.01 / np.sqrt(k))

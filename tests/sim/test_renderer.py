@@ -1,0 +1,103 @@
+"""The renderer's requests and frames: the same seed gives the same frames (and the truth no
+noise), the frame says whether the projector was on and what each IR pixel looks at, a copy
+keeps that truth unmade, and a sensor that sees nothing or a stream it does not have is refused,
+naming the sensor."""
+import numpy as np
+import pytest
+
+from calib.transforms import make_T
+from scenes.geometry import Box, Rectangle, SceneObject, wall
+from scenes.materials import MATTE_WHITE, Material
+from scenes.scene import Scene, lamps_beside
+from sim.errors import NothingInViewError
+from tests import seeds
+
+GLASS = Material("glass", 0.05, (0.1, 0.1, 0.1), nir_transmission=0.9)   # tests/sim/test_raycast.py's pane
+
+
+def test_same_seed_same_frames(renderer_k1):
+    from scenes.targets import PAPER_BOARD
+    scene = Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [-0.15, -0.1, 1.0])),
+                   wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
+    a = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(11))
+    b = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(11))
+    c = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(12))
+    for name in ("ir", "raw_depth", "bayer", "rgb", "z_true"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert not np.array_equal(a.ir, c.ir) and not np.array_equal(a.bayer, c.bayer)
+    np.testing.assert_array_equal(a.z_true, c.z_true)  # the truth does not depend on noise
+
+
+def test_sensor_that_sees_nothing(renderer_k1):
+    scene = Scene((wall([0, 0, -3.0], [0, 0, 1], 4, 4),))  # behind the camera
+    with pytest.raises(NothingInViewError, match="K1 sees nothing"):
+        renderer_k1.render(scene, np.eye(4), streams=("depth",))
+
+
+def test_unknown_stream(renderer_k1):
+    from sim.errors import RenderRequestError
+    with pytest.raises(RenderRequestError, match="K1: unknown stream"):
+        renderer_k1.render(Scene(), np.eye(4), streams=("thermal",))
+    with pytest.raises(RenderRequestError, match="one IR image"):
+        renderer_k1.render(Scene(), np.eye(4), streams=("ir_lamps", "ir_projector"))
+
+
+def test_frame_flags(renderer_k1):
+    scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 6, 6),))
+    assert renderer_k1.render(scene, np.eye(4), streams=("rgb",)).ir_projector is None
+    assert renderer_k1.render(scene, np.eye(4), streams=("ir_projector",)).ir_projector is True
+    assert renderer_k1.render(scene, np.eye(4), streams=("ir_lamps",)).ir_projector is False
+
+
+def test_frame_knows_what_each_ir_pixel_looks_at(renderer_k1, k1):
+    """ir_object names the first surface of each IR pixel-centre ray, glass included; z_true is
+    that of what the IR reaches, behind the pane."""
+    from sim.errors import RenderRequestError
+    centre = np.array([0.2, 0.1, 1.0])
+    sc = Scene((wall([0, 0, 3.0], [0, 0, -1], 8, 8, name="back"),
+                SceneObject("pane", Rectangle(0.3, 0.3), GLASS, make_T(np.eye(3), centre)),
+                SceneObject("box", Box((0.2, 0.2, 0.2)), MATTE_WHITE, make_T(np.eye(3), [-0.4, 0, 1.5]))))
+    f = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=1)
+    assert f.ir_object.shape == (480, 640) and f.ir_object.dtype == np.int16
+    assert f.object_names == ("back", "pane", "box")
+    u, v = k1.ir.project(centre[None])[0]
+    px = (int(round(v)), int(round(u)))
+    assert f.object_names[f.ir_object[px]] == "pane"
+    assert f.z_true[px] == pytest.approx(3.0, abs=1e-4)       # the back wall, through the glass
+    pane = f.object_mask("pane")
+    # a 0.3 m square at 1 m covers ≈ (0.3·f)² pixels (lens distortion and the slant: within 10 %)
+    assert pane.sum() == pytest.approx((0.3 * k1.ir.fx) ** 2, rel=0.1)
+    box = f.object_mask(("box", "tri"))
+    assert not (box & pane).any() and box.sum() > 1000
+    assert (f.ir_object == -1).sum() == 0                     # the back wall fills the view
+    with pytest.raises(RenderRequestError, match="no scene object's name starts with 'car'"):
+        f.object_mask("car")
+
+
+def test_a_frame_copied_without_its_z_truth_keeps_its_object_truth_unmade(renderer_k1):
+    """KinectFrame.replaced copies a frame without casting its lazy ir_object (dataclasses.replace
+    reads every field, and so cast it: 0.15 s a frame in every capture that drops z_true); read
+    later, it is the original's."""
+    sc = Scene((wall([0, 0, 3.0], [0, 0, -1], 8, 8, name="back"),))
+    f = renderer_k1.render(sc, np.eye(4), streams=("depth",), seed=1)
+    g = f.replaced(z_true=None)
+    assert g.z_true is None and f.z_true is not None and g.raw_depth is f.raw_depth
+    assert g.__dict__["ir_object"] is None and g.__dict__["object_truth"] is not None   # not cast yet
+    assert np.array_equal(g.ir_object, f.ir_object) and (g.ir_object == 0).all()
+    with pytest.raises(TypeError, match="no field"):
+        f.replaced(z_truth=None)
+
+
+def test_true_z_of_a_wall_square_on_is_its_distance_at_every_pixel(renderer_k1):
+    """z along the optical axis, not the distance along each ray: 2.5 m everywhere for a wall 2 m
+    beyond the world origin seen from 0.5 m behind it (the corner rays are 1.3 × longer)."""
+    z = renderer_k1.true_z(Scene((wall([0, 0, 2.0], [0, 0, -1], 8, 8),)), make_T(np.eye(3), [0.0, 0.0, -0.5]))
+    assert z.shape == (480, 640) and np.isfinite(z).all()
+    assert np.abs(z - 2.5).max() < 1e-5
+
+
+def test_a_frame_without_object_truth_refuses_an_object_mask_naming_the_sensor():
+    from sim.errors import RenderRequestError
+    from sim.renderer import KinectFrame
+    with pytest.raises(RenderRequestError, match=r"^sensor K7: this frame carries no object truth \(ir_object\)$"):
+        KinectFrame("K7").object_mask("car")
