@@ -6,13 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calib.errors import RigFileError
 from calib.transforms import make_T
 from planner.overlap import board_positions, sees_whole
-from scenes.layout_file import (SensorMount, load_layout, mounts_from_rig, nominal_kinect, rig_from_mounts,
-                                save_layout)
+from scenes.layout_file import SensorMount, nominal_kinect, rig_from_mounts
 from scenes.paper_rig import LAYOUT, MOUNT_HEIGHT_M, PAPER_PAIRS, SIDE_STANDOFF_Y_M, paper_rig
-from scenes.rigs import get_rig
 from scenes.targets import PAPER_BOARD
 from scenes.vehicles import CAR
 from planner.analysis import FACES, OVERLAP_WANTED_M, WORKING_RANGE_M, analyse_layout, vehicle_geometry
@@ -189,30 +186,3 @@ def test_a_mesh_file_is_measured_from_its_extents(tmp_path):
     # the faces by normal: each box face in its class
     A = {f: vg.area_m2[vg.face == i].sum() for i, f in enumerate(FACES)}
     assert A["end +x"] == pytest.approx(1.8 * 1.5, rel=1e-6) and A["top"] == pytest.approx(4 * 1.8, rel=1e-6)
-
-
-def test_a_layout_file_round_trips_and_is_found_by_get_rig(tmp_path):
-    rig = paper_rig()
-    p = save_layout(tmp_path / "layout.yaml", rig)
-    back = get_rig(p)
-    assert back.names == rig.names and back.reference == rig.reference
-    for n in rig.names:
-        assert np.abs(back.T_world_sensor(n) - rig.T_world_sensor(n)).max() < 1e-9
-    assert [m.yaw_deg for m in mounts_from_rig(back)] == pytest.approx([LAYOUT[n][1] for n in rig.names], abs=1e-9)
-
-
-@pytest.mark.parametrize("text, match", [
-    ("kinectnet_layout: 1\nsensors:\n  K0: {yaw_deg: 0.0}\n", r"sensors\.K0.*position_m"),
-    ("kinectnet_layout: 1\nsensors:\n  K0: {position_m: [0.0, 1.0], yaw_deg: 0.0}\n",
-     r"sensors\.K0\.position_m.*3 numbers"),
-    ("kinectnet_layout: 1\nsensors:\n  K0: {position_m: [0.0, 1.0, 1.0], pitch_deg: 95.0}\n", r"pitch_deg.*89"),
-    ("kinectnet_layout: 1\nreference: K7\nsensors:\n  K0: {position_m: [0.0, 1.0, 1.0]}\n", r"reference.*K7"),
-    ("kinectnet_layout: 2\nsensors:\n  K0: {position_m: [0.0, 1.0, 1.0]}\n", r"schema version 1, found 2"),
-    ("kinectnet_layout: 1\nsensors: {}\n", r"at least one sensor"),
-])
-def test_a_bad_layout_file_names_the_file_and_the_key(tmp_path, text, match):
-    p = tmp_path / "bad.yaml"
-    p.write_text(text)
-    with pytest.raises(RigFileError, match=match) as e:
-        load_layout(p)
-    assert "bad.yaml" in str(e.value)

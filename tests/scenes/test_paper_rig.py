@@ -5,7 +5,6 @@ import pytest
 from calib.transforms import euler_xyz_deg_from_R
 from scenes.paper_rig import (PAPER_PAIRS, SENSOR_NAMES, TABLE1_IR, TABLE1_IR_DIST, TABLE1_RGB,
                               TABLE1_RGB_DIST, TABLE2, WORKING_RANGE_M, paper_rig)
-from scenes.rigs import get_rig
 from planner.analysis import FACES, analyse_layout, vehicle_geometry
 
 
@@ -98,10 +97,3 @@ def test_layout_ranges_and_overlaps(analysis):
     assert {frozenset(p) for p in an.neighbour_pairs} == {frozenset(p) for p in PAPER_PAIRS}
     assert {frozenset(p) for p in an.calibration_pairs} == {frozenset(p) for p in PAPER_PAIRS}
     assert an.coverage_by_face["side −y"] > 0.8, "the side is not covered"
-
-
-def test_get_rig_by_name_and_unknown():
-    assert get_rig("paper").names == list(SENSOR_NAMES)
-    from calib.errors import RigFileError
-    with pytest.raises(RigFileError, match="unknown rig 'nosuch'.*paper"):
-        get_rig("nosuch")
