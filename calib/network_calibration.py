@@ -31,6 +31,7 @@ from calib.errors import BoardNotFoundError, ImageInputError
 from calib.external_plane import (board_points_3d, odr_plane, plane_frame_paper, relative_pose_paper_frame,
                                   relative_pose_paper_normals)
 from calib.kinect import KinectModel
+from calib.progress import ProgressCallback, notify
 from calib.pose_chain import (LoopResidual, PairPose, chain_poses, compose_path, fundamental_cycles, loop_residuals,
                               spanning_tree)
 
@@ -214,7 +215,7 @@ def _oriented_edges(edges, sensors, reference) -> list[tuple[str, str]]:
 
 def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pattern_size: tuple[int, int],
                       square_size_m: float, paper_strict: bool = False, intrinsics_sigma: dict | None = None,
-                      paper_max_tried: int = 10, progress=None) -> NetworkCalibration:
+                      paper_max_tried: int = 10, progress: ProgressCallback | None = None) -> NetworkCalibration:
     """Calibrate every sensor's pose in the reference's frame (see the module's docstring).
 
     Parameters
@@ -232,6 +233,9 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
         The internal calibration's uncertainty of the colour cameras: they are then refined
         under that prior in every solve, and the poses' covariances include it
         (:func:`calib.board_network.solve_board_network`).
+    progress : ProgressCallback, optional
+        Messages (:class:`calib.progress.Progress`, stage ``network_calibration``, total 0) as the
+        corners are found, per pair, and before the joint solve.
 
     Raises
     ------
@@ -241,7 +245,9 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
     BoardNotFoundError
         A sensor of a placement missed the board (names pair, placement, sensor).
     """
-    say = progress or (lambda msg: None)
+    def say(message: str) -> None:
+        notify(progress, "network_calibration", message=message)
+
     views = list(views)
     sensors = list(kinects)
     unknown = sorted({v.sensor for v in views} - set(sensors))

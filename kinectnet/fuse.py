@@ -34,6 +34,7 @@ import numpy as np
 
 from calib.errors import ModelError
 from calib.output_folder import PartialFolderWriter
+from calib.progress import ProgressCallback, notify
 from calib.rig import Rig
 from calib.transforms import R_from_rotvec, make_T
 from kinectnet.errors import ScanError
@@ -251,8 +252,11 @@ def _values(m) -> dict:
     return {"height": m.height_mm, "length": m.length_mm, "wheelbase": m.wheelbase_mm}
 
 
-def measurement_spread(cloud, floor: FloorSource, rig: Rig, draws: int, seed: int = 0, progress=None) -> dict:
+def measurement_spread(cloud, floor: FloorSource, rig: Rig, draws: int, seed: int = 0,
+                       progress: ProgressCallback | None = None) -> dict:
     """The 1σ of each dimension over ``draws`` poses drawn from the rig's covariances.
+
+    ``progress`` (:class:`calib.progress.Progress`, stage ``uncertainty``) as each draw starts.
 
     Returns
     -------
@@ -266,8 +270,7 @@ def measurement_spread(cloud, floor: FloorSource, rig: Rig, draws: int, seed: in
     values = {q: [] for q in QUANTITIES}
     failed = []
     for i, poses in enumerate(pose_draws(rig, draws, seed)):
-        if progress:
-            progress(f"uncertainty: draw {i + 1}/{draws}")
+        notify(progress, "uncertainty", i + 1, draws, f"uncertainty: draw {i + 1}/{draws}")
         moved = cloud.with_poses(poses)
         try:
             m = measure_vehicle(moved, require_wheelbase=False, floor=_moved_floor(floor, poses))
@@ -304,7 +307,7 @@ def _name(cap) -> str:
 
 
 def run_fuse(scan, rig_file, floor, out, *, mesh: bool = True, draws: int = DEFAULT_DRAWS, seed: int = 0,
-             overwrite: bool = False, progress=None) -> FuseRun:
+             overwrite: bool = False, progress: ProgressCallback | None = None) -> FuseRun:
     """Fuse a scan capture with a calibrated rig, measure the vehicle from the floor, write it all.
 
     Parameters
@@ -322,7 +325,9 @@ def run_fuse(scan, rig_file, floor, out, *, mesh: bool = True, draws: int = DEFA
         The TSDF mesh (a few seconds).
     draws : int
         Pose draws for the uncertainty (0: none).
-    progress : callable (str), optional
+    progress : ProgressCallback, optional
+        Messages (:class:`calib.progress.Progress`, stage ``fuse``, total 0) as each step starts,
+        and the uncertainty's draws (:func:`measurement_spread`).
 
     Raises
     ------
@@ -340,7 +345,9 @@ def run_fuse(scan, rig_file, floor, out, *, mesh: bool = True, draws: int = DEFA
     from kinectnet.fuse_report import measurement_doc, write_fusion_report
 
     t0 = time.perf_counter()
-    say = progress or (lambda message: None)
+    def say(message: str) -> None:
+        notify(progress, "fuse", message=message)
+
     inputs = [scan, rig_file, floor]
     check_folder_target(out, overwrite=overwrite, inputs=inputs, kind="fusion")    # before the work
     rig = load_rig(rig_file)
@@ -358,7 +365,7 @@ def run_fuse(scan, rig_file, floor, out, *, mesh: bool = True, draws: int = DEFA
     has_cov = [s.name for s in rig if s.pose_covariance is not None and np.any(s.pose_covariance)]
     spread = None
     if draws and has_cov:
-        spread = measurement_spread(cloud, fl, rig, draws, seed, progress=say)
+        spread = measurement_spread(cloud, fl, rig, draws, seed, progress=progress)
     name = _name(cap)
     files = []
     with FusionWriter(out, overwrite=overwrite, inputs=inputs,

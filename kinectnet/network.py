@@ -24,6 +24,7 @@ from calib.board_network import TWO_SIGMA_CHI2_6, mahalanobis2, pose_error_vecto
 from calib.corners import find_board_corners
 from calib.errors import KinectnetError, PlacementError
 from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
+from calib.progress import ProgressCallback, notify
 from calib.rig import Rig, RigSensor
 from calib.transforms import euler_xyz_deg_from_R, pose_error
 from kinectnet.pair_views import pair_board_poses
@@ -90,12 +91,15 @@ class RenderedPlacement:
 
 
 def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboard = PAPER_BOARD,
-                      pairs=None, streams=NETWORK_STREAMS, settings=None, progress=None,
+                      pairs=None, streams=NETWORK_STREAMS, settings=None, progress: ProgressCallback | None = None,
                       max_draws_factor: int = 4) -> list[RenderedPlacement]:
     """Render ``per_pair`` placements for each overlapping pair, both projectors on.
 
     A drawn pose is kept when both sensors find the board in their colour images (if colour is
     rendered); otherwise another is drawn, up to ``max_draws_factor``·``per_pair`` draws.
+
+    ``progress`` (:class:`calib.progress.Progress`, stage ``network_capture``) counts the
+    placements kept, of ``per_pair`` per pair.
 
     Raises
     ------
@@ -132,8 +136,8 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
             if ok:
                 out.append(RenderedPlacement(index, (a, b), T, frames, seeds, corners))
                 kept += 1
-                if progress:
-                    progress(f"pair ({a}, {b}): placement {kept}/{per_pair}")
+                notify(progress, "network_capture", len(out), len(pairs) * per_pair,
+                       f"pair ({a}, {b}): placement {kept}/{per_pair}")
         if kept < per_pair:
             raise PlacementError(f"pair ({a}, {b}): only {kept} of {per_pair} placements had the board found "
                                  f"by both sensors in {len(poses)} drawn poses")
@@ -298,11 +302,11 @@ class NetworkRun:
 
 def run_network(views, kinects: dict, reference: str, pattern_size, square_size_m: float, rig: Rig,
                 truth: Rig | None = None, out=None, overwrite: bool = False, intrinsics_sigma: dict | None = None,
-                paper_max_tried: int = 10, progress=None, inputs=()) -> NetworkRun:
+                paper_max_tried: int = 10, progress: ProgressCallback | None = None, inputs=()) -> NetworkRun:
     """Calibrate and (when ``out`` is given) write the rig calibration YAML atomically; an
     existing file is replaced only with ``overwrite``, only if kinectnet wrote it and it is not
     one of ``inputs`` (:func:`calib.output_policy.check_file_target`), and is untouched on any
-    failure."""
+    failure. ``progress``: :func:`calib.network_calibration.calibrate_network`'s messages."""
     from calib.output_policy import check_file_target
     from calib.rig_yaml import save_rig
     t0 = time.perf_counter()

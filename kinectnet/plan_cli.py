@@ -107,7 +107,7 @@ def _cmd_plan(args) -> int:
         else:
             from planner.prediction import predict_errors
             bar = _progress(args.trials, "predicting errors")
-            pred = predict_errors(an, trials=args.trials, seed=args.seed, progress=lambda i, n: bar.update(1))
+            pred = predict_errors(an, trials=args.trials, seed=args.seed, progress=lambda p: bar.update(1))
             bar.close()
             print(format_prediction(pred))
     if args.out:
@@ -146,7 +146,7 @@ def _cmd_plan_search(args) -> int:
     bar = _progress(evaluations(args.population, args.generations), "searching layouts")
     try:
         result = search_layouts(problem, evaluate, args.population, args.generations, args.seed,
-                                progress=lambda n: bar.update(n))
+                                progress=lambda p: bar.update(p.done - bar.n))
     finally:
         bar.close()
         if client is not None:

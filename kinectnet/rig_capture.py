@@ -39,6 +39,7 @@ import numpy as np
 
 from calib.corners import find_board_corners
 from calib.errors import BoardNotFoundError, KinectnetError
+from calib.progress import ProgressCallback, notify
 from calib.rig import Rig
 from hardware.capture_folder import CaptureWriter
 from scenes.targets import PAPER_BOARD, Checkerboard
@@ -396,7 +397,8 @@ def _check_devices(devices: Mapping, sensors) -> None:
 
 def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, operator: Operator, *,
                      sensors=None, board: Checkerboard = PAPER_BOARD, max_attempts: int = 5,
-                     overwrite: bool = False, source: str = "kinect", progress=None, depth_views: int = 0) -> Path:
+                     overwrite: bool = False, source: str = "kinect", progress: ProgressCallback | None = None,
+                     depth_views: int = 0) -> Path:
     """The internal calibration's captures (paper §3.1.1), ``views`` accepted views per sensor,
     then ``depth_views`` projector-lit depth views per sensor.
 
@@ -413,7 +415,9 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
         The board (the paper's: 9 × 7 squares of 36 mm); written in ``frames.yaml``'s scene.
     max_attempts : int
         Tries per view before giving up on the sensor (raises).
-    progress : callable (sensor, accepted, wanted, message), optional
+    progress : ProgressCallback, optional
+        A :class:`calib.progress.Progress` (stage the sensor: views accepted of those wanted) per
+        view accepted.
     depth_views : int
         After the lamp-lit views and the projector uncovered, board views for the unit's depth
         model (the paper has none): raw depth and colour, the board at distances
@@ -447,8 +451,7 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
                     rgb_ok = find_board_corners(rgb, pattern) is not None
                     if ir_ok and rgb_ok:
                         _add(w, s, fr, v, lamps=True, device=dev, rgb=rgb)
-                        if progress:
-                            progress(s, v + 1, views, "view accepted")
+                        notify(progress, s, v + 1, views, "view accepted")
                         break
                     why = " and ".join(n for n, ok in (("IR", ir_ok), ("colour", rgb_ok)) if not ok)
                     operator.tell(f"{s}: view {v + 1} not accepted: no {pattern[0]}×{pattern[1]} board in the {why} "
@@ -464,7 +467,7 @@ def capture_internal(devices: Mapping[str, Device], rig: Rig, out, views: int, o
 
 
 def _capture_depth_view(w: CaptureWriter, s: str, dev: Device, v: int, wanted: int, view_id: int, pattern,
-                        offset_px, operator: Operator, max_attempts: int, progress) -> None:
+                        offset_px, operator: Operator, max_attempts: int, progress: ProgressCallback | None) -> None:
     """One accepted depth view of :func:`capture_internal` (raises after ``max_attempts`` refusals);
     ``offset_px``: the sensor's depth image offset."""
     lo, hi = depth_view_distance_m(v, wanted)
@@ -476,8 +479,7 @@ def _capture_depth_view(w: CaptureWriter, s: str, dev: Device, v: int, wanted: i
         share = None if corners is None else board_depth_share(fr["depth"].data, corners, offset_px)
         if share is not None and share >= DEPTH_VIEW_MIN_SHARE:
             _add(w, s, fr, view_id, lamps=False, device=dev, rgb=rgb)
-            if progress:
-                progress(s, v + 1, wanted, "depth view accepted")
+            notify(progress, s, v + 1, wanted, "depth view accepted")
             return
         why = (f"no {pattern[0]}×{pattern[1]} board in the colour image" if share is None else
                f"depth on only {share:.0%} of the board (at least {DEPTH_VIEW_MIN_SHARE:.0%} wanted): is the "
@@ -490,10 +492,12 @@ def _capture_depth_view(w: CaptureWriter, s: str, dev: Device, v: int, wanted: i
 
 def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pair: int, operator: Operator, *,
                     board: Checkerboard = PAPER_BOARD, max_attempts: int = 5, overwrite: bool = False,
-                    source: str = "kinect", settle_frames: int = SETTLE_FRAMES, progress=None) -> Path:
+                    source: str = "kinect", settle_frames: int = SETTLE_FRAMES,
+                    progress: ProgressCallback | None = None) -> Path:
     """Board placements in every pair's overlap (§4.3), both projectors on: per placement (a
     ``view``), each sensor's projector-on IR, raw depth and colour. A placement is kept only
-    when both sensors find the board in their colour images.
+    when both sensors find the board in their colour images. ``progress``: a
+    :class:`calib.progress.Progress` (stage the pair, ``K0-K1``) per placement kept.
 
     Raises
     ------
@@ -523,8 +527,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
                         for s in (a, b):
                             _add(w, s, fr[s], view, lamps=False, device=devices[s], rgb=rgb[s])
                         view += 1
-                        if progress:
-                            progress(f"{a}-{b}", k + 1, per_pair, "placement kept")
+                        notify(progress, f"{a}-{b}", k + 1, per_pair, "placement kept")
                         break
                     operator.tell(f"({a}, {b}) placement {k + 1}: the board is not seen by "
                                   f"{' and '.join(s for s in (a, b) if s not in seen)}")
@@ -537,7 +540,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
 def capture_scan(devices: Mapping[str, Device], rig: Rig, out, slots, operator: Operator, *,
                  streams=("depth", "rgb_bayer"), settle_s: float = 0.0, settle_frames: int = SETTLE_FRAMES,
                  overwrite: bool = False,
-                 source: str = "kinect", scene: dict | None = None, progress=None) -> Path:
+                 source: str = "kinect", scene: dict | None = None, progress: ProgressCallback | None = None) -> Path:
     """The scene captured slot by slot (§4.4): the devices of a slot started together, a frame
     of each of ``streams`` from each, stopped, then the next slot.
 
@@ -549,6 +552,8 @@ def capture_scan(devices: Mapping[str, Device], rig: Rig, out, slots, operator: 
         Wait after starting a slot's devices.
     settle_frames : int
         Depth frames dropped per device once the slot's devices all run (:data:`SETTLE_FRAMES`).
+    progress : ProgressCallback, optional
+        A :class:`calib.progress.Progress` (stage ``slot <i>``, the slot's sensors) per slot.
 
     Raises
     ------
@@ -568,8 +573,7 @@ def capture_scan(devices: Mapping[str, Device], rig: Rig, out, slots, operator: 
                     _add(w, s, grab(devices[s], streams), 0, lamps=False, device=devices[s])
             finally:
                 _stop_depth(devices, slot)
-            if progress:
-                progress(f"slot {i + 1}", i + 1, len(slots), ", ".join(slot))
+            notify(progress, f"slot {i + 1}", i + 1, len(slots), ", ".join(slot))
     return Path(out)
 
 
@@ -582,7 +586,7 @@ EMPTY_BAY = "empty bay"
 
 def capture_floor(devices: Mapping[str, Device], rig: Rig, out, frames: int, operator: Operator, *,
                   sensors=None, settle_frames: int = SETTLE_FRAMES, overwrite: bool = False,
-                  source: str = "kinect", progress=None) -> Path:
+                  source: str = "kinect", progress: ProgressCallback | None = None) -> Path:
     """The empty bay's floor: ``frames`` depth frames of each sensor, one sensor at a time.
 
     A sensor alone sees only its own dots, so nothing is lost to interference; the floor is
@@ -603,7 +607,8 @@ def capture_floor(devices: Mapping[str, Device], rig: Rig, out, frames: int, ope
         Default: every sensor of the rig.
     settle_frames : int
         Depth frames dropped after each sensor starts (:data:`SETTLE_FRAMES`).
-    progress : callable (sensor, done, total, message), optional
+    progress : ProgressCallback, optional
+        A :class:`calib.progress.Progress` (stage the sensor) per depth frame kept.
 
     Raises
     ------
@@ -619,8 +624,7 @@ def capture_floor(devices: Mapping[str, Device], rig: Rig, out, frames: int, ope
                 _start_together(devices, (s,), settle_frames)
                 for k in range(frames):
                     _add(w, s, {"depth": devices[s].read_frame("depth")}, k, lamps=False, device=devices[s])
-                    if progress:
-                        progress(s, k + 1, frames, "depth frame")
+                    notify(progress, s, k + 1, frames, "depth frame")
             finally:
                 _stop_depth(devices, (s,))
     return Path(out)

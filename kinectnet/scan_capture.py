@@ -14,10 +14,10 @@ all on differs only by the light of the other projectors.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
+from calib.progress import ProgressCallback, notify, within
 from calib.rig import Rig
 from kinectnet.acquisition import DeviceTiming, SlotError, SlotSchedule, check_slots, slot_schedule, time_slots
 from scenes.scene import Scene
@@ -28,8 +28,6 @@ __all__ = ["SCAN_STREAMS", "ScanCapture", "frame_seed", "scan_renderers", "captu
            "measured_interference", "interference_pairs", "interference_slots"]
 
 SCAN_STREAMS = ("depth", "rgb")
-
-Progress = Callable[[int, int, str], None]
 
 
 def frame_seed(seed: int, index: int) -> int:
@@ -79,7 +77,7 @@ class ScanCapture:
 
 
 def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, timing: DeviceTiming,
-             settings, renderers, progress: Progress | None) -> ScanCapture:
+             settings, renderers, progress: ProgressCallback | None) -> ScanCapture:
     renderers = renderers if renderers is not None else scan_renderers(rig, settings)
     missing = [n for n in rig.names if n not in renderers]
     if missing:
@@ -98,9 +96,8 @@ def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, ti
             frames[n] = renderers[n].render(scene, T[n], streams, seed=seeds[n],
                                             other_projectors=[projectors[m] for m in on[n]])
             done += 1
-            if progress is not None:
-                progress(done, total, f"slot {k + 1}/{len(slots)}: {n}"
-                                      + (f" (with {', '.join(on[n])} on)" if on[n] else " (alone)"))
+            notify(progress, "scan_capture", done, total, f"slot {k + 1}/{len(slots)}: {n}"
+                   + (f" (with {', '.join(on[n])} on)" if on[n] else " (alone)"))
     schedule = slot_schedule(slots, timing, seed=seed)
     return ScanCapture({n: frames[n] for n in rig.names}, tuple(tuple(s) for s in slots), schedule,
                        {n: seeds[n] for n in rig.names}, {n: on[n] for n in rig.names}, all_on)
@@ -108,7 +105,7 @@ def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, ti
 
 def capture_scan(rig: Rig, scene: Scene, slots=None, *, edges=None, streams=SCAN_STREAMS, seed: int = 0,
                  timing: DeviceTiming = DeviceTiming(), settings=None, renderers=None,
-                 progress: Progress | None = None) -> ScanCapture:
+                 progress: ProgressCallback | None = None) -> ScanCapture:
     """Capture the scene slot by slot.
 
     Parameters
@@ -131,8 +128,8 @@ def capture_scan(rig: Rig, scene: Scene, slots=None, *, edges=None, streams=SCAN
         For renderers made here.
     renderers : dict str → KinectRenderer, optional
         Renderers to reuse (:func:`scan_renderers`).
-    progress : callable, optional
-        ``progress(done, total, message)`` after each frame.
+    progress : ProgressCallback, optional
+        A :class:`calib.progress.Progress` (stage ``scan_capture``) after each frame.
 
     Raises
     ------
@@ -151,7 +148,7 @@ def capture_scan(rig: Rig, scene: Scene, slots=None, *, edges=None, streams=SCAN
 
 def capture_all_on(rig: Rig, scene: Scene, *, streams=SCAN_STREAMS, seed: int = 0,
                    timing: DeviceTiming = DeviceTiming(), settings=None, renderers=None,
-                   progress: Progress | None = None) -> ScanCapture:
+                   progress: ProgressCallback | None = None) -> ScanCapture:
     """Capture the scene with every projector on together (one slot holding every sensor):
     what slotted capture avoids. Parameters as :func:`capture_scan`."""
     return _capture(rig, scene, [list(rig.names)], True, streams, seed, timing, settings, renderers, progress)
@@ -159,7 +156,7 @@ def capture_all_on(rig: Rig, scene: Scene, *, streams=SCAN_STREAMS, seed: int = 
 
 def capture_alone(rig: Rig, scene: Scene, *, streams=SCAN_STREAMS, seed: int = 0,
                   timing: DeviceTiming = DeviceTiming(), settings=None, renderers=None,
-                  progress: Progress | None = None) -> ScanCapture:
+                  progress: ProgressCallback | None = None) -> ScanCapture:
     """Capture the scene one sensor at a time (a slot each): no frame has another projector's
     light, the reference interference is measured against. Parameters as :func:`capture_scan`."""
     return _capture(rig, scene, [[n] for n in rig.names], False, streams, seed, timing, settings, renderers,
@@ -222,31 +219,24 @@ class ScanInterference:
 
 
 def scan_interference(rig: Rig, scene: Scene, slots=None, *, edges=None, streams=("depth",), seed: int = 0,
-                      settings=None, renderers=None, progress: Progress | None = None) -> ScanInterference:
+                      settings=None, renderers=None, progress: ProgressCallback | None = None) -> ScanInterference:
     """Capture alone, all on and slotted with the same frame seeds, and measure the depth lost
     in each sensor's overlap region (:func:`sim.interference.overlap_region` with every other
     projector on) against the sensor alone.
 
     Parameters as :func:`capture_scan` (``streams`` default depth only: colour plays no part).
-    ``progress(done, total, message)`` counts the 3·len(rig) frames.
+    ``progress`` (:class:`calib.progress.Progress`, stage ``scan_capture``) counts the 3·len(rig)
+    frames.
     """
     from sim.interference import InterferenceReport, depth_loss, overlap_region
     if "depth" not in tuple(streams):
         raise ScanError(f"scan_interference compares depth: streams must include 'depth', found {tuple(streams)}")
     renderers = renderers if renderers is not None else scan_renderers(rig, settings)
     n = len(rig)
-    stage = [0]
-
-    def sub(done, total, message):
-        if progress is not None:
-            progress(stage[0] * n + done, 3 * n, message)
-
-    kw = dict(streams=streams, seed=seed, renderers=renderers, progress=sub)
-    alone = capture_alone(rig, scene, **kw)
-    stage[0] = 1
-    all_on = capture_all_on(rig, scene, **kw)
-    stage[0] = 2
-    slotted = capture_scan(rig, scene, slots, edges=edges, **kw)
+    kw = dict(streams=streams, seed=seed, renderers=renderers)
+    alone = capture_alone(rig, scene, progress=within(progress, 0, 3 * n), **kw)
+    all_on = capture_all_on(rig, scene, progress=within(progress, n, 3 * n), **kw)
+    slotted = capture_scan(rig, scene, slots, edges=edges, progress=within(progress, 2 * n, 3 * n), **kw)
     T = {s: rig.T_world_sensor(s) for s in rig.names}
     regions = {s: overlap_region(renderers[s], scene, T[s],
                                  [renderers[m].projector(T[m]) for m in rig.names if m != s]) for s in rig.names}
@@ -268,13 +258,16 @@ INTERFERENCE_PAIR_LOSS = 0.0025
 
 
 def measured_interference(rig: Rig, scene: Scene, *, seed: int = 0, settings=None, renderers=None,
-                          progress: Progress | None = None) -> dict[tuple[str, str], float]:
+                          progress: ProgressCallback | None = None) -> dict[tuple[str, str], float]:
     """For every ordered pair (a, b): the share of b's depth (b alone) that b loses when a's
     projector is on too — measured by rendering, same frame seeds (``len(rig)²`` depth frames).
 
     The overlap graph (calibration neighbours) misses sensors whose projectors reach each
     other's views from afar: on the paper's rig K3 and K4 lose 1.4–2 % of their depth to K1 at
     4–5 m, which the paper's slots [[K0, K2], [K1, K3, K4]] put together.
+
+    ``progress`` (:class:`calib.progress.Progress`, stage ``interference``) after each frame with
+    another projector on, counting every frame.
     """
     from calib.kinect import RAW_INVALID
     renderers = renderers if renderers is not None else scan_renderers(rig, settings)
@@ -299,8 +292,8 @@ def measured_interference(rig: Rig, scene: Scene, *, seed: int = 0, settings=Non
                 continue
             out[(a, b)] = float((alone & ~valid((a,))).sum() / n_alone) if n_alone else 0.0
             done += 1
-            if progress is not None:
-                progress(done, total, f"{b} with {a}'s projector on: {100 * out[(a, b)]:.2f} % of its depth lost")
+            notify(progress, "interference", done, total,
+                   f"{b} with {a}'s projector on: {100 * out[(a, b)]:.2f} % of its depth lost")
     return out
 
 

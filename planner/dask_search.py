@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.progress import ProgressCallback, notify
 from calib.rig import Rig
 from planner.analysis import VehicleGeometry
 from planner.errors import SchedulerError
@@ -56,15 +57,16 @@ def connect(address: str):
 
 def dask_evaluator(client, problem: SearchProblem):
     """An evaluator for :func:`planner.search.search_layouts` that runs every candidate of a
-    generation on ``client``'s workers; results in the candidates' order."""
+    generation on ``client``'s workers; results in the candidates' order, ``progress``
+    (:class:`calib.progress.Progress`, stage ``evaluate``) as each completes."""
     from dask.distributed import as_completed
     problem_future = client.scatter(problem, broadcast=True, hash=False)
 
-    def evaluate(cands, progress=None):
+    def evaluate(cands, progress: ProgressCallback | None = None):
         futures = client.map(evaluate_candidate, [problem_future] * len(cands), cands, pure=False)
         if progress is not None:
-            for _ in as_completed(futures):
-                progress(1)
+            for i, _ in enumerate(as_completed(futures)):
+                notify(progress, "evaluate", i + 1, len(cands))
         return client.gather(futures)
     return evaluate
 

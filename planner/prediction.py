@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from calib.kinect import RAW_INVALID
+from calib.progress import ProgressCallback, notify
 from calib.rig import Rig, RigSensor
 from calib.transforms import invert_T, make_T, R_from_rotvec
 from planner.analysis import MAX_INCIDENCE_DEG, MIN_DEPTH_ALBEDO, LayoutAnalysis
@@ -194,7 +195,8 @@ def _perturbed_rig(rig: Rig, tree, sigma: LinkSigma, rng: np.random.Generator) -
 
 
 def predict_errors(an: LayoutAnalysis, trials: int = 3, link_sigma: LinkSigma | None = DEFAULT_LINK_SIGMA,
-                   seed: int = 0, floor_frames: int = FLOOR_FRAMES, progress=None) -> PredictedErrors:
+                   seed: int = 0, floor_frames: int = FLOOR_FRAMES,
+                   progress: ProgressCallback | None = None) -> PredictedErrors:
     """Predict the errors of the vehicle's height, length and wheelbase for the analysed layout.
 
     Parameters
@@ -207,8 +209,8 @@ def predict_errors(an: LayoutAnalysis, trials: int = 3, link_sigma: LinkSigma | 
     link_sigma : LinkSigma or None
         Calibration error per calibrated pair; None: the true poses (the sensors' part alone).
     seed : int
-    progress : callable or None
-        Called with (trial index, trials) after each trial.
+    progress : ProgressCallback or None
+        A :class:`calib.progress.Progress` (stage ``predicting errors``) after each trial.
 
     Returns
     -------
@@ -257,8 +259,7 @@ def predict_errors(an: LayoutAnalysis, trials: int = 3, link_sigma: LinkSigma | 
             elif np.isfinite(truth[q]):
                 failed[q][0] += 1
                 failed[q][1] = failed[q][1] or why
-        if progress is not None:
-            progress(t + 1, trials)
+        notify(progress, "predicting errors", t + 1, trials)
     quantities = {q: QuantityError(q, truth[q], tuple(errors[q]), *failed[q]) for q in QUANTITIES
                   if np.isfinite(truth[q])}
     return PredictedErrors(vg.name, trials, link_sigma, quantities)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from calib.progress import ProgressCallback, notify, within
 from planner.analysis import (OVERLAP_WANTED_M, WORKING_RANGE_M, LayoutAnalysis, VehicleGeometry,
                               analyse_layout, vehicle_geometry)
 from planner.errors import LayoutError
@@ -278,13 +279,14 @@ def evaluate_candidate(problem: SearchProblem, cand: Candidate) -> CandidateResu
 
 
 def serial_evaluator(problem: SearchProblem):
-    """An evaluator that runs the candidates one after another in this process."""
-    def evaluate(cands, progress=None):
+    """An evaluator that runs the candidates one after another in this process:
+    ``evaluate(candidates, progress)``, ``progress`` (:class:`calib.progress.Progress`, stage
+    ``evaluate``) counting the candidates evaluated."""
+    def evaluate(cands, progress: ProgressCallback | None = None):
         out = []
-        for c in cands:
+        for i, c in enumerate(cands):
             out.append(evaluate_candidate(problem, c))
-            if progress is not None:
-                progress(1)
+            notify(progress, "evaluate", i + 1, len(cands))
         return out
     return evaluate
 
@@ -427,19 +429,21 @@ def evaluations(population: int, generations: int) -> int:
 
 
 def search_layouts(problem: SearchProblem, evaluate=None, population: int = 48, generations: int = 12,
-                   seed: int = 0, progress=None) -> SearchResult:
+                   seed: int = 0, progress: ProgressCallback | None = None) -> SearchResult:
     """Search layouts for ``problem`` (module docstring).
 
     Parameters
     ----------
     evaluate : callable or None
-        ``evaluate(candidates, progress) -> results`` in the candidates' order (
-        :func:`serial_evaluator`, or ``planner.dask_search.dask_evaluator``); None: serial.
+        ``evaluate(candidates, progress) -> results`` in the candidates' order, ``progress`` a
+        :data:`calib.progress.ProgressCallback` counting the candidates evaluated
+        (:func:`serial_evaluator`, or ``planner.dask_search.dask_evaluator``); None: serial.
     population, generations : int
         Candidates per generation and generations: :func:`evaluations` evaluations.
     seed : int
-    progress : callable or None
-        Called with the number of candidates just evaluated (for a progress bar).
+    progress : ProgressCallback or None
+        A :class:`calib.progress.Progress` (stage ``search``) after each candidate evaluated, of
+        :func:`evaluations` in all.
     """
     if population < 4 or generations < 1:
         raise LayoutError(f"search: expected a population ≥ 4 and ≥ 1 generation, found {population}, "
@@ -459,8 +463,9 @@ def search_layouts(problem: SearchProblem, evaluate=None, population: int = 48, 
             index += 1
         return out
 
+    total = evaluations(population, generations)
     pop = first_generation(problem, population, rng)
-    results = evaluate(make(pop), progress)
+    results = evaluate(make(pop), within(progress, 0, total, stage="search"))
     everything = list(results)
     history = []
     for gen in range(1, generations + 1):
@@ -479,7 +484,8 @@ def search_layouts(problem: SearchProblem, evaluate=None, population: int = 48, 
             i, j = rng.integers(0, len(ranked), 2)
             parent = ranked[min(i, j)]
             children.append(_mutate(problem, vg, np.asarray(parent.genes), B, rng))
-        results = elite + evaluate(make(children), progress)
+        done = index  # candidates evaluated so far (the elite is not evaluated again)
+        results = elite + evaluate(make(children), within(progress, done, total, stage="search"))
         everything.extend(results[len(elite):])
     ranked_all = sorted(everything, key=lambda r: r.rank_key)
     # the runner-up is another layout, not the winner's twin from an elite copy

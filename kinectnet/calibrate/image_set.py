@@ -8,7 +8,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -18,6 +18,7 @@ from calib.camera import CameraModel
 from calib.corners import board_object_points, to_gray_u8
 from calib.errors import ImageSetError, ModelError, NotEnoughViewsError
 from calib.intrinsics import IntrinsicsResult, calibrate_intrinsics, detect_board_views
+from calib.progress import ProgressCallback, notify
 from kinectnet.calibrate.inputs import (
     _check_mode,
     _cv_reason,
@@ -69,7 +70,7 @@ class ImageCalibration:
 
 def calibrate_image_files(paths: Sequence, pattern_size: tuple[int, int], square_size_m: float, *,
                           mode: str = "robust", seed: int = 0, label: str = "camera",
-                          progress: Callable[[int, int], None] | None = None) -> ImageCalibration:
+                          progress: ProgressCallback | None = None) -> ImageCalibration:
     """Calibrate one camera from image files of a checkerboard.
 
     Parameters
@@ -85,8 +86,9 @@ def calibrate_image_files(paths: Sequence, pattern_size: tuple[int, int], square
         Seeds the paper protocol's random subsets.
     label : str
         Names the camera in messages.
-    progress : callable, optional
-        ``progress(done, total)`` after each image read.
+    progress : ProgressCallback, optional
+        A :class:`calib.progress.Progress` (stage ``read images``, the image's path) after each
+        image read.
 
     Raises
     ------
@@ -122,8 +124,7 @@ def calibrate_image_files(paths: Sequence, pattern_size: tuple[int, int], square
         # Keep the 8-bit grey image the detector works on (what find_board_corners makes of it):
         # a set of 12-megapixel colour photos would otherwise take gigabytes.
         images[n] = to_gray_u8(img)
-        if progress is not None:
-            progress(i + 1, len(names))
+        notify(progress, "read images", i + 1, len(names), str(n))
     if len(kinds) > 1:
         # IR and colour images of one Kinect have the same size: only their content tells them
         # apart, and one camera calibrated from both is neither

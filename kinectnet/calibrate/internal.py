@@ -8,7 +8,7 @@ import math
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Callable, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -21,6 +21,7 @@ from calib.internal import InternalCalibration, calibrate_internal
 from calib.intrinsics import IntrinsicsResult
 from calib.output_folder import PartialFolderWriter
 from calib.output_policy import check_folder_target
+from calib.progress import ProgressCallback, notify
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import save_rig
 from calib.transforms import invert_T
@@ -304,7 +305,7 @@ def calibrate_sensor_depth(capture: CaptureFolder, pairs: SensorPairs, cal: Inte
 
 def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, mode: str = "robust",
                  seed: int = 0, pattern_size: tuple[int, int] | None = None, square_size_m: float | None = None,
-                 overwrite: bool = False, progress: Callable[[str], None] | None = None,
+                 overwrite: bool = False, progress: ProgressCallback | None = None,
                  truth_rig: Rig | None = None) -> InternalRun:
     """Calibrate every sensor of a capture folder (paper §3.1) and write the results.
 
@@ -326,8 +327,9 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         The board; by default from the frames' truth or the capture's scene description.
     overwrite : bool
         Replace files of those names already in ``out_dir``.
-    progress : callable, optional
-        ``progress(message)`` as each sensor starts.
+    progress : ProgressCallback, optional
+        A message (:class:`calib.progress.Progress`, stage ``internal_calibration``, total 0) as
+        each sensor starts, and one where its depth model is not calibrated.
     truth_rig : Rig, optional
         The rendered units' true models, where the capture's ``rig.yaml`` holds what the pipeline
         starts from instead (the experiment: factory depth models); the report's truth. Default:
@@ -383,8 +385,8 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         plans.append(p)
     done = []
     for i, p in enumerate(plans):
-        if progress is not None:
-            progress(f"[{i + 1}/{len(plans)}] {p.sensor}: {len(p.pairs)} pairs, {mode} mode")
+        notify(progress, "internal_calibration", message=f"[{i + 1}/{len(plans)}] {p.sensor}: {len(p.pairs)} pairs, "
+                                                          f"{mode} mode")
         ts = time.perf_counter()
         ir = {n: capture.load(a, "ir") for n, (a, _) in p.pairs.items()}
         rgb = {n: _load_rgb(capture, b) for n, (_, b) in p.pairs.items()}
@@ -398,8 +400,8 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
                                          f"({_cv_reason(e)}); are the views all alike?") from e
         del ir, rgb
         depth, depth_skipped = calibrate_sensor_depth(capture, p, cal, board, seq)
-        if progress is not None and "calibration" in depth_skipped:
-            progress(f"{p.sensor}: {depth_skipped['calibration']}")
+        if "calibration" in depth_skipped:
+            notify(progress, "internal_calibration", message=f"{p.sensor}: {depth_skipped['calibration']}")
         if depth is not None:
             cal = replace(cal, kinect=replace(cal.kinect, depth=depth.depth_model(cal.kinect.depth)))
         done.append(SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,

@@ -38,7 +38,6 @@ import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -46,6 +45,7 @@ from calib.atomic import atomic_write_json, ensure_writable_dir
 from calib.errors import ModelError, OutputError
 from calib.output_policy import (MARKER, check_folder_target, check_name_length, digests, read_marker,
                                  swap_into_place, verify_files, write_marker)
+from calib.progress import ProgressCallback
 from calib.rig import Rig
 from kinectnet.arg_types import file_inputs
 from kinectnet.errors import VehicleNotVisibleError
@@ -237,7 +237,7 @@ class ExperimentResult:
 
 def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: ExperimentSettings = FULL,
                    overwrite: bool = False, resume: bool = False,
-                   progress: Callable[[Progress], None] | None = None) -> ExperimentResult:
+                   progress: ProgressCallback | None = None) -> ExperimentResult:
     """Run the whole experiment into ``out`` (see the module docstring).
 
     Parameters
@@ -253,8 +253,8 @@ def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: Exper
         Replace an earlier run's folder.
     resume : bool
         Go on with an interrupted run in ``out`` (same settings), reusing its finished stages.
-    progress : callable, optional
-        Receives :class:`Progress` reports.
+    progress : ProgressCallback, optional
+        Receives a :class:`Progress` report per step of each stage (stage the stage's name).
 
     Raises
     ------

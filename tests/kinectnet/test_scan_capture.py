@@ -35,7 +35,7 @@ def paper():
     edges = overlap_pairs(rig)
     calls = []
     res = scan_interference(rig, scan_scene(CAR), edges=edges, seed=test_seeds.seed(3),
-                            progress=lambda d, t, m: calls.append((d, t, m)))
+                            progress=lambda p: calls.append((p.done, p.total, p.message)))
     print("\ncar, all projectors on:\n" + res.all_on.table())
     print("car, the paper's slots (same regions):\n" + res.slotted.table())
     print("car, the paper's slots (whole frames):\n" + res.slotted_frame.table())
@@ -133,7 +133,7 @@ def test_bad_slots_are_refused_before_rendering(paper, slots, match):
     rig, edges, _, _ = paper
     calls = []
     with pytest.raises(SlotError, match=match):
-        capture_scan(rig, Scene(), slots, edges=edges, progress=lambda *a: calls.append(a))
+        capture_scan(rig, Scene(), slots, edges=edges, progress=calls.append)
     assert calls == []
 
 
