@@ -18,6 +18,10 @@ The replacement itself happens only once the new output is complete (:func:`swap
 the old folder is moved aside, the new one takes its name, only then is the old one removed), so
 an interrupted run leaves the old output exactly as it was.
 
+:func:`prepare_out_dir` is what every command calls before its work: it applies these rules and
+says which folder to write into (for a resumable run replacing an earlier one, the staging
+folder beside it).
+
 Digests (:func:`file_digest`, :func:`verify_files`) let a resumed run check that what an earlier
 run recorded is still there and unchanged.
 """
@@ -32,12 +36,13 @@ import shutil
 from pathlib import Path
 from typing import Iterable
 
-from calib.atomic import atomic_write_text, fsync_dir
-from calib.errors import OutputError
+from calib.atomic import atomic_write_text, ensure_writable_dir, fsync_dir
+from calib.errors import ModelError, OutputError
 
 __all__ = ["MARKER", "OVERWRITE_FLAG", "FILE_HEADER", "check_folder_target", "check_file_target",
            "check_name_length", "write_marker", "read_marker", "folder_files", "file_digest", "digests",
-           "verify_files", "swap_into_place", "is_kinectnet_file", "marker_path"]
+           "verify_files", "swap_into_place", "is_kinectnet_file", "marker_path", "prepare_out_dir",
+           "staging_dir"]
 
 MARKER = "kinectnet-output.json"
 OVERWRITE_FLAG = "--overwrite"
@@ -294,6 +299,99 @@ def check_file_target(path, *, overwrite: bool, what: str = "output file", input
     if p.is_symlink() or not is_kinectnet_file(p):
         raise OutputError(f"{OVERWRITE_FLAG}: {what} {path} was not written by kinectnet (its first line is not "
                           f"'{FILE_HEADER} …'); kinectnet replaces only its own files: choose another name")
+
+
+# --- the one decision before the work ------------------------------------------------------------
+def staging_dir(out) -> Path:
+    """Where a resumable run that replaces ``out`` is made, beside it, until it is complete."""
+    out = Path(out)
+    return out.parent / f".{out.name}.replacing"
+
+
+def prepare_out_dir(out, *, overwrite: bool, resume: bool = False, marker_kind: str, inputs: Iterable = (),
+                    what: str = "output folder", resume_file: str | None = None) -> Path:
+    """Apply the output policy (module docstring) to ``out`` before any work; return the folder
+    to write into.
+
+    Two kinds of output:
+
+    - one a writer puts in place whole (:class:`calib.output_folder.PartialFolderWriter`: a
+      capture, an internal calibration, a fusion, a plan; ``resume_file`` None): only checked
+      (:func:`check_folder_target`); nothing is created, ``out`` is returned, and the writer
+      checks again when it puts its folder in place;
+    - a run written stage by stage that ``resume`` goes on with (the experiment; ``resume_file``
+      the book it keeps there, ``stages.json``): the folder is created and returned — ``out``
+      itself for a new run and for ``resume``, and for ``overwrite`` of an earlier run the
+      staging folder beside it (:func:`staging_dir`), which the caller puts in place
+      (:func:`swap_into_place`) only once the run is complete; ``resume`` after an interrupted
+      ``overwrite`` goes on in that staging folder.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The output folder (messages name it as given).
+    overwrite : bool
+        ``--overwrite``: replace an earlier output of ``marker_kind`` that kinectnet wrote.
+    resume : bool
+        ``--resume``: go on with an interrupted run (only where ``resume_file`` is given).
+    marker_kind : str
+        The new output's marker kind (:func:`write_marker`); an output of another kind is never
+        replaced.
+    inputs : iterable of paths
+        The run's inputs: never replaced, nor a folder holding one.
+    what : str
+        How messages name the folder.
+    resume_file : str, optional
+        The file an earlier run of a resumable output leaves in its folder.
+
+    Returns
+    -------
+    Path
+        The folder to write into.
+
+    Raises
+    ------
+    ModelError
+        ``overwrite`` and ``resume`` together; ``resume`` of an output that cannot be resumed.
+    OutputError
+        Every refusal of :func:`check_folder_target`, and for ``resume`` a folder without
+        ``resume_file``; each names the folder and the flag.
+    """
+    if resume_file is None:
+        if resume:
+            raise ModelError(f"--resume: a {marker_kind} is written whole or not at all; there is nothing to "
+                             f"resume: run without --resume")
+        check_folder_target(out, overwrite=overwrite, what=what, inputs=inputs, kind=marker_kind)
+        return Path(out)
+    out = Path(out)
+    check_name_length(out, what)
+    if overwrite and resume:
+        raise ModelError("--overwrite and --resume: choose one (--resume goes on with an interrupted run, "
+                         "--overwrite starts a new one in place of an earlier run)")
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output {out} is a file, expected a folder")
+    staging = staging_dir(out)
+    if resume:
+        if (staging / resume_file).is_file():
+            return staging        # an interrupted --overwrite: go on with the new run
+        if not (out / resume_file).is_file():
+            raise OutputError(f"--resume: {out} holds no {resume_file} of an earlier run; run without --resume "
+                              f"to start one")
+        return out
+    if not (out.is_dir() and any(out.iterdir())):
+        ensure_writable_dir(out)
+        return out
+    if not overwrite:
+        raise OutputError(f"{what} {out} exists and is not empty; pass {OVERWRITE_FLAG} to replace a run "
+                          f"kinectnet wrote, or --resume to finish an interrupted one")
+    check_folder_target(out, overwrite=True, what=what, inputs=inputs, kind=marker_kind)
+    if staging.exists():
+        if read_marker(staging) is None:
+            raise OutputError(f"{OVERWRITE_FLAG}: {staging} (where the new run is made) exists and is not "
+                              f"kinectnet's; move it away")
+        shutil.rmtree(staging)     # an earlier replacement, abandoned: the earlier run is still in out
+    ensure_writable_dir(staging)
+    return staging
 
 
 # --- digests --------------------------------------------------------------------------------------

@@ -335,7 +335,7 @@ def run_fuse(scan, rig_file, floor, out, *, mesh: bool = True, draws: int = DEFA
         Bad input (named: which folder, sensor, frame, file), or nothing to measure; nothing is
         written then, and an earlier folder at ``out`` is as it was.
     """
-    from calib.output_policy import check_folder_target
+    from calib.output_policy import prepare_out_dir
     from calib.rig_yaml import load_rig
     from fusion.cloud import fuse_frames, write_fused_ply
     from fusion.errors import MeasurementError
@@ -349,7 +349,7 @@ def run_fuse(scan, rig_file, floor, out, *, mesh: bool = True, draws: int = DEFA
         notify(progress, "fuse", message=message)
 
     inputs = [scan, rig_file, floor]
-    check_folder_target(out, overwrite=overwrite, inputs=inputs, kind="fusion")    # before the work
+    prepare_out_dir(out, overwrite=overwrite, inputs=inputs, marker_kind="fusion")    # before the work
     rig = load_rig(rig_file)
     cap = read_capture_folder(scan)
     frames = scan_frames(cap, rig)

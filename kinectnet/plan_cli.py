@@ -79,8 +79,8 @@ def _inputs(args) -> list:
 def _check_out(args):
     """The output policy (calib.output_policy) before the work, not after it."""
     if args.out:
-        from calib.output_policy import check_folder_target
-        check_folder_target(args.out, overwrite=args.overwrite, inputs=_inputs(args), kind="plan")
+        from calib.output_policy import prepare_out_dir
+        prepare_out_dir(args.out, overwrite=args.overwrite, inputs=_inputs(args), marker_kind="plan")
 
 
 def _cmd_plan(args) -> int:

@@ -20,7 +20,7 @@ from calib.errors import ImageInputError, ImageSetError, ModelError, NotEnoughVi
 from calib.internal import InternalCalibration, calibrate_internal
 from calib.intrinsics import IntrinsicsResult
 from calib.output_folder import PartialFolderWriter
-from calib.output_policy import check_folder_target
+from calib.output_policy import prepare_out_dir
 from calib.progress import ProgressCallback, notify
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import save_rig
@@ -370,8 +370,8 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
                                      f"'{rig.name}' ({', '.join(rig.names)})")
     board = board_of_capture(capture, pattern_size, square_size_m)
     names = _output_names(chosen)
-    check_folder_target(out, overwrite=overwrite, inputs=[capture.path],  # before the work, not after
-                        kind=_InternalFolderWriter._kind)
+    prepare_out_dir(out, overwrite=overwrite, inputs=[capture.path],  # before the work, not after
+                    marker_kind=_InternalFolderWriter._kind)
     need = views_needed(mode)
     plans = []
     for s in chosen:  # every sensor's input is checked before the first is calibrated

@@ -34,17 +34,15 @@ Layout of the folder::
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from calib.atomic import atomic_write_json, ensure_writable_dir
+from calib.atomic import atomic_write_json
 from calib.errors import ModelError, OutputError
-from calib.output_policy import (MARKER, check_folder_target, check_name_length, digests, read_marker,
-                                 swap_into_place, verify_files, write_marker)
+from calib.output_policy import MARKER, digests, prepare_out_dir, swap_into_place, verify_files, write_marker
 from calib.progress import ProgressCallback
 from calib.rig import Rig
 from kinectnet.arg_types import file_inputs
@@ -152,49 +150,6 @@ class _Stages:
         self._write()
 
 
-def _staging(out: Path) -> Path:
-    """Where a run that replaces ``out`` is made, beside it, until it is complete."""
-    return out.parent / f".{out.name}.replacing"
-
-
-def _prepare_out(out: Path, overwrite: bool, resume: bool, inputs=()) -> Path:
-    """Check the output folder before any work; returns the folder the stages write to.
-
-    That is ``out`` itself for a new run and for ``--resume``; for ``--overwrite`` of an earlier
-    run it is a sibling (:func:`_staging`) that takes ``out``'s place only once the new run is
-    complete, so an interrupted replacement leaves the earlier run exactly as it was (and
-    ``--resume`` goes on with the new one)."""
-    check_name_length(out, "output folder")
-    if overwrite and resume:
-        raise ModelError("--overwrite and --resume: choose one (--resume goes on with an interrupted run, "
-                         "--overwrite starts a new one in place of an earlier run)")
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"output {out} is a file, expected a folder")
-    staging = _staging(out)
-    nonempty = out.is_dir() and any(out.iterdir())
-    if resume:
-        if (staging / STAGES_FILE).is_file():
-            return staging        # an interrupted --overwrite: go on with the new run
-        if not (out / STAGES_FILE).is_file():
-            raise OutputError(f"--resume: {out} holds no {STAGES_FILE} of an earlier run; run without --resume "
-                              f"to start one")
-        return out
-    if not nonempty:
-        ensure_writable_dir(out)
-        return out
-    if not overwrite:
-        raise OutputError(f"output folder {out} exists and is not empty; pass --overwrite to replace a run "
-                          f"kinectnet wrote, or --resume to finish an interrupted one")
-    check_folder_target(out, overwrite=True, what="output folder", inputs=inputs, kind="experiment")
-    if staging.exists():
-        if read_marker(staging) is None:
-            raise OutputError(f"--overwrite: {staging} (where the new run is made) exists and is not kinectnet's; "
-                              f"move it away")
-        shutil.rmtree(staging)     # an earlier replacement, abandoned: the earlier run is still in out
-    ensure_writable_dir(staging)
-    return staging
-
-
 def _read_json(path: Path) -> dict:
     return json.loads(path.read_text())
 
@@ -273,7 +228,10 @@ def run_experiment(out, *, rig="paper", vehicles=("car", "van"), settings: Exper
     for v in chosen:  # before anything is written or rendered
         check_vehicle_visible(rig_obj, v)
     inputs = file_inputs(*(v.source for v in chosen if v.source != "built-in"), None if isinstance(rig, Rig) else rig)
-    work = _prepare_out(out, overwrite, resume, inputs)
+    # the folder the stages write to: out itself (new run, --resume), or for --overwrite the staging
+    # folder beside it, put in place only once the run is complete
+    work = prepare_out_dir(out, overwrite=overwrite, resume=resume, marker_kind="experiment", inputs=inputs,
+                           resume_file=STAGES_FILE)
     meta = {"rig": rig_obj.name, "vehicles": names, "settings": asdict(settings)}
     stages = _Stages(work, meta)
     note = progress or (lambda p: None)

@@ -226,3 +226,80 @@ def test_single_file_outputs_keep_a_file_kinectnet_did_not_write(tmp_path, capsy
         assert main(argv + ["--out", str(theirs), *extra]) == 2
         assert says in capsys.readouterr().err
         assert theirs.read_text() == "image_width: 640\n"
+
+
+# --- prepare_out_dir: the one decision every command makes before its work ----------------------
+def test_prepare_out_dir_for_outputs_written_whole(tmp_path):
+    from calib.errors import ModelError
+    from calib.output_policy import prepare_out_dir
+    new = tmp_path / "new"
+    assert prepare_out_dir(new, overwrite=False, marker_kind="capture") == new
+    assert not new.exists()                       # the writer creates it, whole, at the end
+    old = random_output(np.random.default_rng(1), tmp_path / "old", "capture")
+    before = snapshot(old)
+    with pytest.raises(OutputError, match=r"output folder .*old exists and is not empty .* pass --overwrite"):
+        prepare_out_dir(old, overwrite=False, marker_kind="capture")
+    assert prepare_out_dir(old, overwrite=True, marker_kind="capture") == old
+    with pytest.raises(OutputError, match=r"holds kinectnet's capture, not an earlier plan"):
+        prepare_out_dir(old, overwrite=True, marker_kind="plan")
+    (old / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match=r"holds 1 entry kinectnet did not write \(notes.txt\)"):
+        prepare_out_dir(old, overwrite=True, marker_kind="capture")
+    with pytest.raises(ModelError, match="--resume: a capture is written whole"):
+        prepare_out_dir(new, overwrite=False, resume=True, marker_kind="capture")
+    assert snapshot(old) == dict(before, **{"notes.txt": b"mine"}) and not new.exists()
+
+
+def _run_folder(folder: Path, stages: bytes = b"{}") -> Path:
+    """A resumable run's folder as kinectnet leaves it: its book and its marker."""
+    folder.mkdir(parents=True)
+    (folder / "stages.json").write_bytes(stages)
+    write_marker(folder, "experiment", files={"stages.json": len(stages)})
+    return folder
+
+
+def test_prepare_out_dir_for_a_resumable_run(tmp_path):
+    from calib.errors import ModelError
+    from calib.output_policy import prepare_out_dir, staging_dir
+    kw = dict(marker_kind="experiment", resume_file="stages.json")
+    new = tmp_path / "new"
+    assert prepare_out_dir(new, overwrite=False, **kw) == new and new.is_dir()     # new: made, written in place
+    with pytest.raises(OutputError, match=r"--resume: .*new holds no stages.json of an earlier run"):
+        prepare_out_dir(new, overwrite=False, resume=True, **kw)
+    run = _run_folder(tmp_path / "run")
+    before = snapshot(run)
+    assert prepare_out_dir(run, overwrite=False, resume=True, **kw) == run        # resume: in place
+    with pytest.raises(OutputError, match=r"output folder .*run exists and is not empty; pass --overwrite"):
+        prepare_out_dir(run, overwrite=False, **kw)
+    with pytest.raises(ModelError, match="--overwrite and --resume: choose one"):
+        prepare_out_dir(run, overwrite=True, resume=True, **kw)
+    # overwrite of kinectnet's run: a staging folder beside it; the earlier run untouched until the swap
+    work = prepare_out_dir(run, overwrite=True, **kw)
+    assert work == staging_dir(run) == tmp_path / ".run.replacing" and work.is_dir() and not any(work.iterdir())
+    assert snapshot(run) == before
+    # an interrupted overwrite: resume goes on in the staging folder
+    (work / "stages.json").write_text("{}")
+    assert prepare_out_dir(run, overwrite=False, resume=True, **kw) == work
+    # a foreign entry, or another kind, stops the overwrite; nothing is touched
+    (run / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match=r"holds 1 entry kinectnet did not write \(notes.txt\)"):
+        prepare_out_dir(run, overwrite=True, **kw)
+    other = random_output(np.random.default_rng(2), tmp_path / "capture", "capture")
+    with pytest.raises(OutputError, match=r"holds kinectnet's capture, not an earlier experiment"):
+        prepare_out_dir(other, overwrite=True, **kw)
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("mine")
+    with pytest.raises(OutputError, match=r"--overwrite: output folder .*mine is not a folder kinectnet wrote"):
+        prepare_out_dir(foreign, overwrite=True, **kw)
+    assert snapshot(foreign) == {"thesis.tex": b"mine"} and not (tmp_path / ".mine.replacing").exists()
+    # a staging folder that is not kinectnet's is never removed
+    (run / "notes.txt").unlink()
+    assert read_marker(work) is None                  # the interrupted run's staging folder, without marker
+    with pytest.raises(OutputError, match=r"--overwrite: .*\.run\.replacing \(where the new run is made\) exists "
+                                          r"and is not kinectnet's"):
+        prepare_out_dir(run, overwrite=True, **kw)
+    assert (work / "stages.json").is_file()
+    write_marker(work, "experiment", files={"stages.json": 2})    # an abandoned replacement of kinectnet's
+    assert prepare_out_dir(run, overwrite=True, **kw) == work and not any(work.iterdir())
+    assert snapshot(run) == before
