@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.checks import check_image, check_points, check_raw_depth
 from calib.corners import canonical_order, find_board_corners
 from calib.errors import BoardNotFoundError, ImageInputError
 from calib.kinect import DepthModel, KinectModel
@@ -45,9 +46,7 @@ def ir_to_u8(ir_image: np.ndarray) -> np.ndarray:
 
     The projector's dots are the brightest pixels; a plain min–max stretch would let a few of
     them set the scale and squeeze the board into a few grey levels."""
-    img = np.asarray(ir_image)
-    if img.ndim != 2 or img.dtype.kind not in "uif":
-        raise ImageInputError(f"expected a grey IR image (H, W), found shape {img.shape}, dtype {img.dtype}")
+    img = check_image(np.asarray(ir_image), channels=1, what="a grey IR image")
     if img.dtype == np.uint8:
         return img
     f = img.astype(np.float64)
@@ -239,8 +238,8 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
         raise BoardNotFoundError(f"no {pattern_size[0]}×{pattern_size[1]} board found in the "
                                  f"projector-on IR image{where}")
     uv = canonical_order(c, pattern_size)
-    from calib.registration import _check_raw  # same checks as depth_points
-    raw = kinect.undo_depth_offset(_check_raw(raw_o, kinect))
+    raw_o = check_raw_depth(raw_o, (cam.height, cam.width), where=f"sensor {sensor}" if sensor else "")
+    raw = kinect.undo_depth_offset(raw_o)
     z = kinect.depth.z_from_raw(raw)
     return corners_3d_from_depth(z, uv, cam, pattern_size, where, depth_radii_px, max_filled), uv
 
@@ -320,8 +319,8 @@ def odr_plane(points: np.ndarray) -> Plane:
     through the centroid, normal = the right singular vector of the centred points with the
     smallest singular value. (Ordinary least squares on Eq. 10 would minimise the z residuals
     only, biased for a tilted board.)"""
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3 or len(p) < 3:
+    p = check_points(points, what="at least 3 points")
+    if len(p) < 3:
         raise ImageInputError(f"expected at least 3 points (N, 3), found shape {p.shape}")
     c = p.mean(axis=0)
     _, s, vt = np.linalg.svd(p - c, full_matrices=False)
@@ -390,9 +389,7 @@ def plane_frame_paper(points: np.ndarray, pattern_size: tuple[int, int]) -> Boar
     the plane.
     """
     nx, ny = pattern_size
-    p = np.asarray(points, dtype=np.float64)
-    if p.shape != (nx * ny, 3):
-        raise ImageInputError(f"expected {nx * ny} corners (N, 3) for a {nx}×{ny} pattern, found {p.shape}")
+    p = check_points(points, (nx * ny, 3), what=f"the {nx}×{ny} pattern's corners")
     plane = odr_plane(p)
     g = plane.project(p).reshape(ny, nx, 3)
     starts, dirs = [], []

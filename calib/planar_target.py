@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.checks import check_points
 from calib.errors import ImageInputError
 from calib.kinect import KinectModel
 from calib.registration import depth_points
@@ -98,9 +99,7 @@ def fit_plane(points: np.ndarray, min_threshold_m: float = 0.002, k_sigma: float
     ImageInputError
         Fewer than 3 finite points.
     """
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ImageInputError(f"plane fit expects points (N, 3), found shape {p.shape}")
+    p = check_points(points, where="plane fit")
     keep = np.isfinite(p).all(axis=1)
     if keep.sum() < 3:
         raise ImageInputError(f"plane fit needs at least 3 finite points, found {int(keep.sum())}")

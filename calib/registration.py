@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.atomic import atomic_write_bytes
+from calib.checks import check_points, check_raw_depth
 from calib.errors import ImageInputError
-from calib.kinect import RAW_INVALID, KinectModel
+from calib.kinect import KinectModel
 from calib.transforms import transform_points
 
 __all__ = ["ColouredCloud", "depth_points", "colour_points", "registered_cloud", "write_ply",
@@ -44,26 +45,6 @@ def _check_kinect(kinect) -> None:
         raise ImageInputError(f"expected a calib.kinect.KinectModel, found {type(kinect).__name__}")
 
 
-def _check_raw(raw_o, kinect: KinectModel) -> np.ndarray:
-    """The raw depth image as an integer array of the IR camera's size, values 0..2047."""
-    cam = kinect.ir
-    expected = f"raw depth ({cam.height}, {cam.width}) of 11-bit integers (uint16, 2047 = no data)"
-    if not isinstance(raw_o, np.ndarray):
-        raise ImageInputError(f"expected {expected}, found {type(raw_o).__name__}")
-    if raw_o.dtype.kind not in "ui":
-        hint = " (depth in metres or millimetres? pass the sensor's raw values)" if raw_o.dtype.kind == "f" else ""
-        raise ImageInputError(f"expected {expected}, found dtype {raw_o.dtype}{hint}")
-    if raw_o.shape != (cam.height, cam.width):
-        raise ImageInputError(f"expected {expected}, found shape {raw_o.shape}; the IR camera "
-                              f"model is {cam.width}×{cam.height}")
-    if raw_o.size:
-        lo, hi = int(raw_o.min()), int(raw_o.max())
-        if lo < 0 or hi > RAW_INVALID:
-            raise ImageInputError(f"expected {expected}, found values {lo}..{hi}: not 11-bit raw "
-                                  f"depth (millimetres from OpenNI?)")
-    return raw_o
-
-
 def _check_rgb(rgb_image, kinect: KinectModel) -> np.ndarray:
     cam = kinect.rgb
     expected = f"an RGB image ({cam.height}, {cam.width}, 3) (uint8, or float) in R, G, B order"
@@ -76,14 +57,6 @@ def _check_rgb(rgb_image, kinect: KinectModel) -> np.ndarray:
         raise ImageInputError(f"expected {expected}, found shape {rgb_image.shape}{what}; the RGB "
                               f"camera model is {cam.width}×{cam.height}")
     return rgb_image
-
-
-def _check_points(points_ir) -> np.ndarray:
-    p = np.asarray(points_ir)
-    if p.ndim != 2 or p.shape[1] != 3 or p.dtype.kind not in "uif":
-        raise ImageInputError(f"expected points (N, 3) in metres (IR camera frame), found "
-                              f"shape {p.shape}, dtype {p.dtype}")
-    return p.astype(np.float64, copy=False)
 
 
 # --- Eqs. 2–5 -----------------------------------------------------------------------------
@@ -132,7 +105,7 @@ def depth_points(raw_o: np.ndarray, kinect: KinectModel, undistort: bool = True)
         If ``raw_o`` is not an integer image of the IR camera's size with values 0..2047.
     """
     _check_kinect(kinect)
-    raw = kinect.undo_depth_offset(_check_raw(raw_o, kinect))
+    raw = kinect.undo_depth_offset(check_raw_depth(raw_o, (kinect.ir.height, kinect.ir.width)))
     z = kinect.depth.z_from_raw(raw)
     with np.errstate(invalid="ignore"):
         v, u = np.nonzero(np.isfinite(z) & (z > 0))
@@ -243,7 +216,7 @@ def colour_points(points_ir: np.ndarray, rgb_image: np.ndarray, kinect: KinectMo
         camera's size.
     """
     _check_kinect(kinect)
-    p_ir = _check_points(points_ir)
+    p_ir = check_points(points_ir)
     img = _check_rgb(rgb_image, kinect)
     if occlusion_tolerance_m is not None and not (np.isfinite(occlusion_tolerance_m) and occlusion_tolerance_m >= 0):
         raise ImageInputError(f"occlusion_tolerance_m must be a finite length ≥ 0 (m) or None, found "

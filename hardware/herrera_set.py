@@ -53,6 +53,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.checks import check_raw_depth
 from calib.errors import CalibrationFileError, ImageInputError, ImageSetError, ModelError
 from calib.kinect import RAW_INVALID, DepthModel
 from calib.transforms import make_T
@@ -116,7 +117,7 @@ class HerreraCalibration:
             d_k in kdu; NaN where ``raw`` is 2047. Pixels with β = 0 are left as they are
             (the toolbox's rule: β = 0 means "not calibrated").
         """
-        r = _check_raw(raw, DEPTH_SHAPE, "raw disparity")
+        r = check_raw_depth(np.asarray(raw), DEPTH_SHAPE, "raw disparity")
         d = np.where(r < RAW_INVALID, r.astype(np.float64), np.nan)
         a0, a1 = self.dc_alpha
         beta = self.dc_beta
@@ -142,7 +143,7 @@ class HerreraCalibration:
         if undistort:
             d = self.undistorted_disparity(raw)
         else:
-            r = _check_raw(raw, DEPTH_SHAPE, "raw disparity")
+            r = check_raw_depth(np.asarray(raw), DEPTH_SHAPE, "raw disparity")
             d = np.where(r < RAW_INVALID, r.astype(np.float64), np.nan)
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = self.dc[0] + self.dc[1] * d
@@ -237,14 +238,6 @@ class HerreraSet:
 
 
 # --- reading -----------------------------------------------------------------------------------
-def _check_raw(raw, shape, what: str) -> np.ndarray:
-    r = np.asarray(raw)
-    if r.shape != tuple(shape) or not np.issubdtype(r.dtype, np.integer):
-        raise ImageInputError(f"{what}: expected an integer array of shape {tuple(shape)} (the depth camera's "
-                              f"image), found {r.dtype} of shape {r.shape}")
-    return r
-
-
 def _pgm_header(data: bytes, path: Path) -> tuple[int, int, int, int]:
     """(width, height, maxval, offset of the samples) of a binary PGM."""
     m = re.match(rb"P5(?:\s+|#[^\n]*\n)+(\d+)(?:\s+|#[^\n]*\n)+(\d+)(?:\s+|#[^\n]*\n)+(\d+)\s", data[:512])

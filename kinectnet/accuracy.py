@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.checks import check_points
 from calib.corners import find_board_corners
 from calib.kinect import KinectModel
 from calib.transforms import transform_points
@@ -71,10 +72,8 @@ def corner_accuracy(image: np.ndarray, truth_px: np.ndarray, pattern_size: tuple
     CornerResult
         Matched in the order (as given or reversed) that fits better.
     """
-    truth_px = np.asarray(truth_px, dtype=np.float64)
     n = pattern_size[0] * pattern_size[1]
-    if truth_px.shape != (n, 2):
-        raise ValueError(f"truth corners: expected shape ({n}, 2) for pattern {pattern_size}, found {truth_px.shape}")
+    truth_px = check_points(truth_px, (n, 2), what="truth corners", where=f"pattern {pattern_size}")
     found = find_board_corners(image, pattern_size)
     if found is None:
         return CornerResult(False, np.zeros(0))

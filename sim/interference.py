@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.checks import check_raw_depth
+from calib.errors import ImageInputError
 from calib.kinect import RAW_INVALID, KinectModel
 from calib.transforms import invert_T
 from scenes.scene import Scene
@@ -161,12 +163,22 @@ def depth_loss(kinect: KinectModel, raw_alone: np.ndarray, raw_with: np.ndarray,
     region : (480, 640) bool
         On the IR image's grid (:func:`overlap_region`, or all True for the whole frame).
     sensor : str
+
+    Raises
+    ------
+    calib.errors.ImageInputError
+        Raw depth that is not 11-bit integers of the IR camera's size, or a region of another
+        shape; the message names the sensor.
     """
-    a = kinect.undo_depth_offset(np.asarray(raw_alone)).astype(np.int32)
-    b = kinect.undo_depth_offset(np.asarray(raw_with)).astype(np.int32)
+    shape, where = (kinect.ir.height, kinect.ir.width), f"sensor {sensor}" if sensor else ""
+    raw_alone = check_raw_depth(np.asarray(raw_alone), shape, "raw depth alone", where)
+    raw_with = check_raw_depth(np.asarray(raw_with), shape, "raw depth with the others", where)
+    a = kinect.undo_depth_offset(raw_alone).astype(np.int32)
+    b = kinect.undo_depth_offset(raw_with).astype(np.int32)
     region = np.asarray(region, dtype=bool)
     if a.shape != region.shape or b.shape != region.shape:
-        raise ValueError(f"sensor {sensor}: raw depth {a.shape} / {b.shape} and region {region.shape} differ in shape")
+        raise ImageInputError(f"sensor {sensor}: raw depth {a.shape} / {b.shape} and region {region.shape} "
+                              f"differ in shape")
     va, vb = (a != RAW_INVALID) & region, (b != RAW_INVALID) & region
     both = va & vb
     return DepthLoss(sensor, int(region.sum()), int(va.sum()), int((va & ~vb).sum()),
