@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.errors import OutputError
+from calib.errors import ArgumentTypeError, OutputError
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "json_text", "ensure_writable_dir"]
 
@@ -78,7 +78,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
     """
     path = Path(path)
     if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise TypeError(f"atomic_write_bytes needs bytes, got {type(data).__name__}")
+        raise ArgumentTypeError(f"atomic_write_bytes needs bytes, got {type(data).__name__}")
     folder = path.parent
     if path.is_dir():
         raise OutputError(f"cannot write {path}: it is a folder, expected a file path")
@@ -120,7 +120,7 @@ def atomic_write_text(path, text: str, encoding: str = "utf-8") -> Path:
     See :func:`atomic_write_bytes` for the guarantees and the errors.
     """
     if not isinstance(text, str):
-        raise TypeError(f"atomic_write_text needs str, got {type(text).__name__}")
+        raise ArgumentTypeError(f"atomic_write_text needs str, got {type(text).__name__}")
     return atomic_write_bytes(path, text.encode(encoding))
 
 

@@ -65,7 +65,7 @@ import yaml
 
 from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.camera import CameraModel
-from calib.errors import CalibrationFileError, ModelError
+from calib.errors import ArgumentError, ArgumentTypeError, CalibrationFileError, ModelError
 from calib.kinect import KinectModel
 # The rig-file checks (calib.yaml_checks) give the same key paths and wording as rig files.
 from calib import yaml_checks as yc
@@ -166,13 +166,13 @@ def _camera_from_K(K: np.ndarray, width: int, height: int, dist, source: str, ke
 
 def _check_camera(camera, what: str) -> CameraModel:
     if not isinstance(camera, CameraModel):
-        raise TypeError(f"{what} needs a CameraModel, got {type(camera).__name__}")
+        raise ArgumentTypeError(f"{what} needs a CameraModel, got {type(camera).__name__}")
     return camera
 
 
 def _check_optional_str(v, what: str) -> str | None:
     if v is not None and not isinstance(v, str):
-        raise TypeError(f"{what} must be a string or None, got {type(v).__name__}")
+        raise ArgumentTypeError(f"{what} must be a string or None, got {type(v).__name__}")
     return v
 
 
@@ -192,20 +192,20 @@ def _plain(v, key: str):
         out = {}
         for k, x in v.items():
             if not isinstance(k, str):
-                raise TypeError(f"extra: keys must be strings, found {k!r} in {key or 'extra'}")
+                raise ArgumentTypeError(f"extra: keys must be strings, found {k!r} in {key or 'extra'}")
             out[k] = _plain(x, yc.join(key, k))
         return out
     if isinstance(v, (list, tuple)):
         return [_plain(x, f"{key}[{i}]") for i, x in enumerate(v)]
-    raise TypeError(f"extra.{key}: expected numbers, strings, booleans, None, lists, numpy arrays "
-                    f"or mappings, found a {type(v).__name__}")
+    raise ArgumentTypeError(f"extra.{key}: expected numbers, strings, booleans, None, lists, numpy arrays "
+                            f"or mappings, found a {type(v).__name__}")
 
 
 # --- Kinect calibration YAML ------------------------------------------------------------------
 
 def _kinect_text(kinect: KinectModel, name, serial, extra) -> str:
     if not isinstance(kinect, KinectModel):
-        raise TypeError(f"save_kinect_calibration needs a KinectModel, got {type(kinect).__name__}")
+        raise ArgumentTypeError(f"save_kinect_calibration needs a KinectModel, got {type(kinect).__name__}")
     data = {
         "kinectnet_kinect_calibration": KINECT_SCHEMA_VERSION,
         "name": _check_optional_str(name, "name"),
@@ -214,7 +214,7 @@ def _kinect_text(kinect: KinectModel, name, serial, extra) -> str:
     }
     if extra is not None:
         if not isinstance(extra, dict):
-            raise TypeError(f"extra must be a mapping, got {type(extra).__name__}")
+            raise ArgumentTypeError(f"extra must be a mapping, got {type(extra).__name__}")
         data["extra"] = _plain(extra, "")
     return (f"# kinectnet Kinect calibration, schema version {KINECT_SCHEMA_VERSION}: "
             f"see calib/calibration_files.py\n" + _dump(data))
@@ -243,8 +243,8 @@ def save_kinect_calibration(path, kinect: KinectModel, *, name: str | None = Non
 
     Raises
     ------
-    TypeError
-        ``kinect`` is not a KinectModel, or ``name`` / ``serial`` / ``extra`` have wrong types.
+    ArgumentTypeError
+        (a ``TypeError``) ``kinect`` is not a KinectModel, or ``name`` / ``serial`` / ``extra`` have wrong types.
     OutputError
         The folder cannot be created or written; an existing file is then left untouched.
     """
@@ -313,7 +313,7 @@ def _ros_matrix(rows: int, cols: int, values) -> dict:
 def _ros_text(camera: CameraModel, camera_name: str) -> str:
     _check_camera(camera, "save_ros_camera_info")
     if not isinstance(camera_name, str) or not camera_name:
-        raise TypeError(f"camera_name must be a non-empty string, got {camera_name!r}")
+        raise ArgumentTypeError(f"camera_name must be a non-empty string, got {camera_name!r}")
     K = camera.K
     P = np.hstack([K, np.zeros((3, 1))])
     data = {
@@ -346,8 +346,8 @@ def save_ros_camera_info(path, camera: CameraModel, camera_name: str) -> Path:
 
     Raises
     ------
-    TypeError
-        ``camera`` is not a CameraModel or ``camera_name`` is not a non-empty string.
+    ArgumentTypeError
+        (a ``TypeError``) ``camera`` is not a CameraModel or ``camera_name`` is not a non-empty string.
     OutputError
         The file cannot be written; an existing file is then left untouched.
     """
@@ -456,8 +456,8 @@ def save_opencv_camera(path, camera: CameraModel) -> Path:
 
     Raises
     ------
-    TypeError
-        ``camera`` is not a CameraModel.
+    ArgumentTypeError
+        (a ``TypeError``) ``camera`` is not a CameraModel.
     OutputError
         The file cannot be written; an existing file is then left untouched.
     """
@@ -589,16 +589,16 @@ def save_kinect_calibration_set(folder, kinect: KinectModel, name: str, *, seria
 
     Raises
     ------
-    ValueError
-        ``name`` is not usable as a file name (empty, ``.``/``..``, contains a path separator).
-    TypeError, OutputError
+    ArgumentError
+        (a ``ValueError``) ``name`` is not usable as a file name (empty, ``.``/``..``, contains a path separator).
+    ArgumentTypeError, OutputError
         As for the single-file savers.
     """
     if not isinstance(name, str):
-        raise TypeError(f"name must be a string, got {type(name).__name__}")
+        raise ArgumentTypeError(f"name must be a string, got {type(name).__name__}")
     if not name or name in (".", "..") or any(c in name for c in "/\\\0") or name != name.strip():
-        raise ValueError(f"name must be usable as a file name (no path separators, not empty, no "
-                         f"surrounding spaces), found {name!r}")
+        raise ArgumentError(f"name must be usable as a file name (no path separators, not empty, no "
+                            f"surrounding spaces), found {name!r}")
     folder = Path(folder)
     kinect_text = _kinect_text(kinect, name, serial, extra)  # type-checks kinect first
     texts = {

@@ -30,6 +30,8 @@ import os
 import platform
 import sys
 
+from calib.errors import SettingError  # calib.errors imports nothing: no library loads before the pinning
+
 __all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
            "dispatch_report", "thread_limit", "limit_opencv_threads"]
 
@@ -84,8 +86,8 @@ def thread_limit() -> int | None:
 
     Raises
     ------
-    ValueError
-        For anything but a whole number ≥ 1, naming the variable.
+    SettingError
+        (a ``ValueError``) For anything but a whole number ≥ 1, naming the variable.
     """
     text = os.environ.get(THREADS_ENV, "").strip()
     if not text:
@@ -95,7 +97,7 @@ def thread_limit() -> int | None:
     except ValueError:
         n = 0
     if n < 1:
-        raise ValueError(f"{THREADS_ENV}: expected a whole number of threads ≥ 1, found {text!r}")
+        raise SettingError(f"{THREADS_ENV}: expected a whole number of threads ≥ 1, found {text!r}")
     return n
 
 

@@ -60,3 +60,21 @@ class PlacementError(KinectnetError):
     """No board placement meets what was asked (both sensors of a pair seeing it whole, a sheet
     above the floor, the board found): names the pair or sensor and how many draws were tried.
     Between two sensors, it means the pair shares no overlap."""
+
+
+class ArgumentError(KinectnetError, ValueError):
+    """An argument outside the values a function takes (an option not among its choices, a count
+    below 1, a name that cannot be a file name): the message names the argument, what it takes
+    and what was found. A ``ValueError``, as the builtin it replaces."""
+
+
+class ArgumentTypeError(KinectnetError, TypeError):
+    """An argument of the wrong type (a camera model where a Kinect model is needed, text where
+    bytes are): the message names the argument, the type expected and the type found. A
+    ``TypeError``, as the builtin it replaces."""
+
+
+class SettingError(KinectnetError, ValueError):
+    """An environment variable of ours (``KINECTNET_THREADS``, ``KINECTNET_DRJIT_TARGET``) whose
+    value is not what it takes: the message names the variable, the form expected and the value
+    found."""

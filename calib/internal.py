@@ -103,9 +103,9 @@ def calibrate_internal(ir_images: Mapping[str, np.ndarray], rgb_images: Mapping[
     if views is not None:
         seen = {cam: set(v.names) | set(v.missing) for cam, v in (("IR", views.ir_views), ("RGB", views.rgb_views))}
         if seen["IR"] != set(ir_images) or seen["RGB"] != set(rgb_images):
-            raise ValueError(f"sensor {sensor}: the earlier calibration's views are not these images' "
-                             f"({len(seen['IR'])} IR and {len(seen['RGB'])} RGB views, "
-                             f"{len(ir_images)} and {len(rgb_images)} images given)")
+            raise ImageSetError(f"sensor {sensor}: the earlier calibration's views are not these images' "
+                                f"({len(seen['IR'])} IR and {len(seen['RGB'])} RGB views, "
+                                f"{len(ir_images)} and {len(rgb_images)} images given)")
         ir_views, rgb_views = views.ir_views, views.rgb_views
     else:
         ir_views = detect_board_views(ir_images, pattern_size, f"sensor {sensor} IR")

@@ -25,7 +25,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.corners import canonical_order, find_board_corners
-from calib.errors import ImageSetError, NotEnoughViewsError
+from calib.errors import ArgumentError, ImageSetError, NotEnoughViewsError
 from calib.transforms import R_from_rotvec, make_T
 
 PARAMETER_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
@@ -189,7 +189,7 @@ def calibrate_intrinsics(views: BoardViews, object_points: np.ndarray, mode: str
         return IntrinsicsResult(cam, rms, pick, rejected, dict(zip(pick, map(float, per_view))), None, poses,
                                 trials, "paper")
     if mode != "robust":
-        raise ValueError(f"mode must be 'robust' or 'paper', found {mode!r}")
+        raise ArgumentError(f"mode must be 'robust' or 'paper', found {mode!r}")
     _check_enough(views, min_views, "calibration")
     names = views.names
     for _ in range(5):

@@ -63,7 +63,7 @@ import yaml
 from calib.atomic import atomic_write_text, ensure_writable_dir
 from calib.camera import CameraModel
 from calib import yaml_checks as yc
-from calib.errors import ModelError, RigFileError
+from calib.errors import ArgumentError, ModelError, RigFileError
 from calib.kinect import DepthModel, DisparityDistortion, KinectModel
 from calib.rig import POSE_COVARIANCE_ORDER, Rig, RigSensor, pose_covariance_problem
 from calib.transforms import check_T, make_T, quaternion_from_R, R_from_quaternion
@@ -119,7 +119,7 @@ def transform_to_dict(T: np.ndarray, form: str = "matrix") -> dict:
         return {"matrix": [yc.floats(row) for row in T]}
     if form == "quaternion":
         return {"translation_m": yc.floats(T[:3, 3]), "quaternion_wxyz": yc.floats(quaternion_from_R(T[:3, :3]))}
-    raise ValueError(f"transform form must be one of {_TRANSFORM_FORMS}, found {form!r}")
+    raise ArgumentError(f"transform form must be one of {_TRANSFORM_FORMS}, found {form!r}")
 
 
 def transform_from_dict(d, source: str = "<dict>", key: str = "transform") -> np.ndarray:

@@ -14,6 +14,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.optimize import least_squares
 
+from fusion.errors import MeasurementError
+
 __all__ = ["Arch", "wheel_arches", "fit_circle", "tyre_circle"]
 
 ARCH_CELL_M = 0.01           # raster of the side points
@@ -164,8 +166,8 @@ def tyre_circle(u: np.ndarray, w: np.ndarray, h: np.ndarray, arch: Arch) -> tupl
 
     Raises
     ------
-    ValueError
-        Fewer than 12 outline sectors with points.
+    MeasurementError
+        (a ``ValueError``) Fewer than 12 outline sectors with points.
     """
     d = np.hypot(u - arch.u_m, h - arch.h_m)
     sel = (d < arch.radius_m - 0.01) & (w > TYRE_DEPTH_M[0]) & (w < TYRE_DEPTH_M[1]) & (h > TYRE_FLOOR_GAP_M)
@@ -179,8 +181,8 @@ def tyre_circle(u: np.ndarray, w: np.ndarray, h: np.ndarray, arch: Arch) -> tupl
             j = k[np.argmax(r[k])]
             outline.append((du[j], dh[j]))
     if len(outline) < 12:
-        raise ValueError(f"tyre in the arch at u = {arch.u_m:.3f} m: {len(outline)} outline sectors with points, "
-                         f"expected ≥ 12")
+        raise MeasurementError(f"tyre in the arch at u = {arch.u_m:.3f} m: {len(outline)} outline sectors with points, "
+                               f"expected ≥ 12")
     o = np.array(outline)
     cx, cy, rad = fit_circle(o[:, 0], o[:, 1])
     return arch.u_m + cx, arch.h_m + cy, rad, len(o)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from calib.errors import KinectnetError
 
-__all__ = ["FusionInputError", "EmptyCloudError", "MeasurementError"]
+__all__ = ["FusionInputError", "EmptyCloudError", "MeasurementError", "Open3DUnavailableError"]
 
 
 class FusionInputError(KinectnetError, ValueError):
@@ -20,3 +20,7 @@ class EmptyCloudError(KinectnetError, ValueError):
 class MeasurementError(KinectnetError, ValueError):
     """The vehicle cannot be measured from the cloud: no floor plane, no vehicle points above
     it, no tyres found; the message says which step and what it found."""
+
+
+class Open3DUnavailableError(KinectnetError, ImportError):
+    """Open3D (or the libusb it needs) cannot be loaded (:mod:`fusion.open3d_backend`)."""

@@ -14,16 +14,12 @@ from __future__ import annotations
 import ctypes
 import sys
 
-from calib.errors import KinectnetError
+from fusion.errors import Open3DUnavailableError
 
 __all__ = ["Open3DUnavailableError", "load_libusb", "open3d"]
 
 _MODULE = None
 _LIBUSB = None
-
-
-class Open3DUnavailableError(KinectnetError, ImportError):
-    """Open3D (or the libusb it needs) cannot be loaded."""
 
 
 def load_libusb() -> str | None:

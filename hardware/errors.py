@@ -71,9 +71,9 @@ class ProtocolError(DeviceError):
 
 
 class PackingError(KinectnetError, ValueError):
-    """Packed Kinect pixel data (11-bit depth, 10-bit IR) or an array to pack is not what the
-    format needs: the message says what was expected (byte count, shape, dtype, value range)
-    and what was found."""
+    """Packed Kinect pixel data (11-bit depth, 10-bit IR), the packet slots of a transfer, or an
+    array to pack is not what the format needs: the message says what was expected (byte count,
+    shape, dtype, value range) and what was found."""
 
 
 class RecordingError(KinectnetError, ValueError):

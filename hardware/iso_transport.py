@@ -31,6 +31,7 @@ import threading
 from dataclasses import dataclass
 from typing import Callable
 
+from calib.errors import ArgumentError
 from hardware.protocol import ISO_SLOT_BYTES
 
 __all__ = ["IsoCompletion", "IsoCounters", "IsoTransport", "LibusbIsoTransport", "TRANSFERS", "PACKETS",
@@ -104,7 +105,7 @@ class IsoTransport:
 
     def __init__(self, endpoint: int, transfers: int = TRANSFERS, packets: int = PACKETS):
         if transfers < 1 or packets < 1:
-            raise ValueError(f"iso transport: expected ≥ 1 transfers and packets, found {transfers}, {packets}")
+            raise ArgumentError(f"iso transport: expected ≥ 1 transfers and packets, found {transfers}, {packets}")
         self.endpoint = endpoint
         self.n_transfers, self.packets = int(transfers), int(packets)
         self.counters = IsoCounters()

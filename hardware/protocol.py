@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware.errors import ProtocolError
+from hardware.errors import PackingError, ProtocolError
 
 __all__ = ["VID_MICROSOFT", "PID_CAMERA", "PID_CAMERA_K4W", "PID_MOTOR", "PID_AUDIO", "PID_AUDIO_K4W", "AUDIO_PIDS",
            "BCD_1414", "ZERO_SERIAL", "K4W_ALT_SETTING", "FIXED_PARAMS_BYTES_NEWER", "EP_VIDEO", "EP_DEPTH",
@@ -160,7 +160,7 @@ def parse_packet_headers(slots: np.ndarray) -> dict[str, np.ndarray]:
     """
     s = np.asarray(slots, dtype=np.uint8)
     if s.ndim != 2 or s.shape[1] < HEADER_BYTES:
-        raise ValueError(f"expected packet slots (N, ≥{HEADER_BYTES}) uint8, found shape {s.shape}")
+        raise PackingError(f"expected packet slots (N, ≥{HEADER_BYTES}) uint8, found shape {s.shape}")
     h = s[:, :HEADER_BYTES].astype(np.int64)
     return {"magic_ok": (h[:, 0] == 0x52) & (h[:, 1] == 0x42), "flag": h[:, 3], "seq": h[:, 5],
             "size": (h[:, 6] << 8) | h[:, 7],

@@ -45,6 +45,7 @@ import numpy as np
 import usb.backend
 import usb.core
 
+from calib.errors import ArgumentError
 from hardware.device import AccelReading, Device, DeviceInfo, Frame, STREAMS
 from hardware.errors import ProtocolError, StreamError
 from hardware.protocol import (BCD_1414, EP_DEPTH, EP_VIDEO, FIXED_PARAMS_BYTES_1414, FIXED_PARAMS_BYTES_NEWER,
@@ -458,7 +459,7 @@ class EmulatedKinect:
                  host_latency_s: float = 0.0, host_jitter_s: float = 0.0, repeat_frames: bool = True,
                  paced_by=None, model: str = "1414", audio: bool = True, audio_serial: str | None = None):
         if model not in MODELS:
-            raise ValueError(f"emulated Kinect: model must be one of {MODELS}, found {model!r}")
+            raise ArgumentError(f"emulated Kinect: model must be one of {MODELS}, found {model!r}")
         self.source = source
         self.repeat_frames = bool(repeat_frames)
         self.paced_by = paced_by
@@ -500,7 +501,7 @@ class EmulatedKinect:
         self.lock = threading.RLock()
         self._t_read = None
         if clock not in ("demand", "wall"):
-            raise ValueError(f"emulated Kinect: clock must be 'demand' or 'wall', found {clock!r}")
+            raise ArgumentError(f"emulated Kinect: clock must be 'demand' or 'wall', found {clock!r}")
         self.clock = clock
         self.host_latency_s, self.host_jitter_s = float(host_latency_s), float(host_jitter_s)
         self.queued: dict[int, deque] = {EP_DEPTH: deque(), EP_VIDEO: deque()}
@@ -935,7 +936,7 @@ class EmulatorBackend(usb.backend.IBackend):
         """Endpoints of interface 0 in alternate setting ``alt`` (IndexError: no such setting).
         A K4W camera's setting 0 has none: its iso endpoints are in setting 1."""
         if alt not in ((0, K4W_ALT_SETTING) if dev.k4w_camera else (0,)):
-            raise IndexError(f"alternate setting {alt}")
+            raise IndexError(f"alternate setting {alt}")  # builtin: PyUSB's backend contract (core.py catches it)
         if dev.role != "camera" or (dev.k4w_camera and alt != K4W_ALT_SETTING):
             return 0
         return 2
@@ -943,7 +944,7 @@ class EmulatorBackend(usb.backend.IBackend):
     def get_configuration_descriptor(self, dev, config):
         """PyUSB backend interface: configuration 0's descriptor (IndexError for another)."""
         if config != 0:
-            raise IndexError(f"configuration {config}")
+            raise IndexError(f"configuration {config}")  # builtin: PyUSB's backend contract, as libusb1.py
         # every interface descriptor (9 bytes) and endpoint descriptor (7) of every setting
         alts = (0, K4W_ALT_SETTING) if dev.k4w_camera else (0,)
         total = 9 + sum(9 + 7 * self._alt_endpoints(dev, a) for a in alts)
@@ -954,7 +955,7 @@ class EmulatorBackend(usb.backend.IBackend):
     def get_interface_descriptor(self, dev, intf, alt, config):
         """PyUSB backend interface: interface 0's descriptor in alternate setting ``alt``."""
         if intf != 0 or config != 0:
-            raise IndexError(f"interface {intf} alternate setting {alt}")
+            raise IndexError(f"interface {intf} alternate setting {alt}")  # builtin: PyUSB's backend contract
         n = self._alt_endpoints(dev, alt)
         return SimpleNamespace(bLength=9, bDescriptorType=4, bInterfaceNumber=0, bAlternateSetting=alt,
                                bNumEndpoints=n, bInterfaceClass=0xFF, bInterfaceSubClass=0xFF,
@@ -963,7 +964,7 @@ class EmulatorBackend(usb.backend.IBackend):
     def get_endpoint_descriptor(self, dev, ep, intf, alt, config):
         """PyUSB backend interface: endpoint ``ep``'s descriptor (isochronous, the real wMaxPacketSize)."""
         if ep not in range(self._alt_endpoints(dev, alt)):
-            raise IndexError(f"endpoint {ep}")
+            raise IndexError(f"endpoint {ep}")  # builtin: PyUSB's backend contract, as libusb1.py
         return SimpleNamespace(bLength=7, bDescriptorType=5, bEndpointAddress=(EP_VIDEO, EP_DEPTH)[ep],
                                bmAttributes=0x01, wMaxPacketSize=WMAXPACKETSIZE, bInterval=1, bRefresh=0,
                                bSynchAddress=0, extra_descriptors=[])
@@ -998,7 +999,7 @@ class EmulatorBackend(usb.backend.IBackend):
         dev.kinect._check_plugged()
         try:
             if intf not in dev_handle.claimed:
-                raise IndexError(f"interface {intf} not claimed")
+                raise IndexError(f"interface {intf} not claimed")  # builtin: caught below, as _alt_endpoints' is
             self._alt_endpoints(dev, altsetting)
         except IndexError:
             raise usb.core.USBError("Entity not found", error_code=-5, errno=errno.ENOENT) from None

@@ -26,6 +26,7 @@ class Check:
     required: bool = True
 
 
+# The checks' RuntimeErrors stay builtins: run_checks catches every one and reports it as its check's line.
 def _python() -> str:
     if sys.version_info < (3, 11):
         raise RuntimeError(f"Python ≥ 3.11 needed, found {sys.version.split()[0]}")

@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 
 from calib.corners import find_board_corners
-from calib.errors import BoardNotFoundError, KinectnetError
+from calib.errors import ArgumentError, BoardNotFoundError, KinectnetError
 from calib.progress import ProgressCallback, notify
 from calib.rig import Rig
 from hardware.capture_folder import CaptureWriter
@@ -68,7 +68,7 @@ def depth_view_distance_m(view: int, wanted: int, span=DEPTH_VIEW_RANGE_M) -> tu
     """The board distance (lo, hi) in metres asked for depth view ``view`` of ``wanted``: the
     range cut into ``wanted`` equal steps of 1/z (the depth model is linear in 1/z), nearest first."""
     if not 0 <= view < wanted:
-        raise ValueError(f"depth view {view} of {wanted}")
+        raise ArgumentError(f"depth view {view} of {wanted}")
     a, b = 1.0 / span[0], 1.0 / span[1]
     step = (a - b) / wanted
     return 1.0 / (a - step * view), 1.0 / (a - step * (view + 1))

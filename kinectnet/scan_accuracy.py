@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.errors import ArgumentError
 from calib.kinect import DepthModel
 from calib.transforms import transform_points
 from fusion.open3d_backend import open3d
@@ -86,7 +87,7 @@ def surface_agreement(points_ref: np.ndarray, z_sensor_m: np.ndarray, T_world_re
     objects = list(objects)
     target = [i for i, o in enumerate(objects) if o.name.startswith(object_prefix)]
     if not target:
-        raise ValueError(f"no true object named {object_prefix!r}…; objects are {[o.name for o in objects]}")
+        raise ArgumentError(f"no true object named {object_prefix!r}…; objects are {[o.name for o in objects]}")
     idx, dist = distances_to_objects(transform_points(T_world_ref, points_ref), objects)
     on = np.isin(idx, target)
     d = dist[on]

@@ -13,6 +13,7 @@ import numpy as np
 
 from calib.corners import board_object_points
 from calib.transforms import make_T
+from scenes.errors import TargetError
 from scenes.geometry import CheckerTexture, Rectangle, SceneObject
 from scenes.materials import FOAM_BOARD, PAPER, TONER, Material
 
@@ -44,10 +45,10 @@ class Checkerboard:
     def __post_init__(self):
         nx, ny = self.squares
         if nx < 3 or ny < 3:
-            raise ValueError(f"a checkerboard needs at least 3×3 squares, found {self.squares}")
+            raise TargetError(f"a checkerboard needs at least 3×3 squares, found {self.squares}")
         if nx * self.square_size_m > self.sheet_m[0] or ny * self.square_size_m > self.sheet_m[1]:
-            raise ValueError(f"{nx}×{ny} squares of {self.square_size_m * 1000:.1f} mm do not fit on a "
-                             f"{self.sheet_m[0] * 1000:.0f}×{self.sheet_m[1] * 1000:.0f} mm sheet")
+            raise TargetError(f"{nx}×{ny} squares of {self.square_size_m * 1000:.1f} mm do not fit on a "
+                              f"{self.sheet_m[0] * 1000:.0f}×{self.sheet_m[1] * 1000:.0f} mm sheet")
 
     @property
     def pattern_size(self) -> tuple[int, int]:

@@ -20,3 +20,8 @@ class BackendError(KinectnetError):
 
 class SceneError(KinectnetError, ValueError):
     """A scene the renderer cannot take (an object of a shape type it does not cast): names the object."""
+
+
+class TextureTypeError(SceneError, TypeError):
+    """An object whose texture is of a type the renderer does not evaluate: names the object and
+    the type found. A ``TypeError`` too, as the builtin it replaces."""

@@ -20,6 +20,7 @@ import numpy as np
 from calib.transforms import invert_T
 from scenes.geometry import CheckerTexture
 from scenes.scene import Scene
+from sim.errors import TextureTypeError
 from sim.mitsuba_backend import mitsuba
 from sim.pattern import DotPattern
 
@@ -80,8 +81,8 @@ class MaterialTables:
             tex = obj.texture
             if tex is not None:
                 if not isinstance(tex, CheckerTexture):
-                    raise TypeError(f"object '{obj.name}': the renderer evaluates CheckerTexture, "
-                                    f"found {type(tex).__name__}")
+                    raise TextureTypeError(f"object '{obj.name}': the renderer evaluates CheckerTexture, "
+                                           f"found {type(tex).__name__}")
                 has_tex[i] = True
                 base_nir[i], base_rgb[i] = tex.paper.nir_albedo, tex.paper.rgb_albedo
                 ink_nir[i], ink_rgb[i] = tex.ink.nir_albedo, tex.ink.rgb_albedo

@@ -24,6 +24,7 @@ import threading
 import warnings
 
 from calib.cpu_dispatch import DRJIT_TARGET, pinned, thread_limit
+from calib.errors import SettingError
 from sim.errors import BackendError
 
 _VARIANT = None
@@ -109,8 +110,8 @@ def _pin_drjit_target() -> None:
             cpu, features, width = explicit.split(";")
             set_target(cpu.encode(), features.encode(), int(width))
         except ValueError:
-            raise ValueError(f"KINECTNET_DRJIT_TARGET: expected 'cpu;features;width' such as "
-                             f"'haswell;+avx2,+fma;16', found {explicit!r}") from None
+            raise SettingError(f"KINECTNET_DRJIT_TARGET: expected 'cpu;features;width' such as "
+                               f"'haswell;+avx2,+fma;16', found {explicit!r}") from None
         state = f"set by KINECTNET_DRJIT_TARGET (the host is {host_cpu})"
     elif not pinned():
         state = "native (KINECTNET_CPU_DISPATCH=native)"

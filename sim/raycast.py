@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.errors import ArgumentError
 from scenes.geometry import Box, Rectangle, TriangleMesh
 from scenes.scene import Scene
 from sim.mitsuba_backend import mitsuba, require_vectorized
@@ -87,7 +88,7 @@ class MitsubaScene:
 
     def __init__(self, scene: Scene, band: str = "nir"):
         if band not in BANDS:
-            raise ValueError(f"band must be one of {BANDS}, found {band!r}")
+            raise ArgumentError(f"band must be one of {BANDS}, found {band!r}")
         mi = mitsuba()
         require_vectorized("sim.raycast.MitsubaScene")
         self.mi = mi

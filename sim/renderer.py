@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.errors import ArgumentTypeError
 from calib.kinect import RAW_INVALID, KinectModel
 from calib.transforms import make_T
 from scenes.geometry import Rectangle, SceneObject
@@ -146,7 +147,7 @@ class KinectFrame:
         d.update(object.__getattribute__(self, "__dict__"))
         unknown = set(changes) - set(d)
         if unknown:
-            raise TypeError(f"KinectFrame.replaced: no field {sorted(unknown)}")
+            raise ArgumentTypeError(f"KinectFrame.replaced: no field {sorted(unknown)}")
         d.update(changes)
         return new
 

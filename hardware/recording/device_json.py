@@ -56,13 +56,13 @@ def _refuse_duplicates(pairs):
     d = {}
     for k, v in pairs:
         if k in d:   # parson refuses such a file too (and fakenect then reads zeros)
-            raise ValueError(f"duplicate key {k!r}")
+            raise ValueError(f"duplicate key {k!r}")  # builtin: json.loads' hook; _read_device_json names the file
         d[k] = v
     return d
 
 
 def _refuse_constant(name):
-    raise ValueError(f"{name} is not a JSON number")
+    raise ValueError(f"{name} is not a JSON number")  # builtin: json.loads' hook; _read_device_json names the file
 
 
 def _read_device_json(folder: Path) -> DepthParameters | None:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from calib.errors import ArgumentError
 from hardware.device import STREAMS
 from hardware.errors import RecordingError
 
@@ -173,7 +174,7 @@ def detect_pgm_byte_order(samples, max_value: int, default: str = "big") -> PgmB
         The order with fewer samples above ``max_value``; ``default`` on a tie.
     """
     if default not in ("big", "little"):
-        raise ValueError(f"default: expected 'big' or 'little', found {default!r}")
+        raise ArgumentError(f"default: expected 'big' or 'little', found {default!r}")
     b = (np.ascontiguousarray(samples, dtype=np.uint8).reshape(-1) if isinstance(samples, np.ndarray)
          else np.frombuffer(samples, dtype=np.uint8))
     if b.size % 2:
