@@ -1,6 +1,6 @@
-"""The layout search: its constraints and bad input, the contour it places sensors on, the same
-ranking serially and on a local Dask cluster of two workers, and the search for the car with the
-paper's five sensors, confirmed by the full simulation."""
+"""The layout search: its constraints and bad input, the contour it places sensors on, and the
+search for the car with the paper's five sensors, confirmed by the full simulation. (The same
+ranking on a local Dask cluster: test_dask_search.py.)"""
 from __future__ import annotations
 
 import numpy as np
@@ -56,33 +56,6 @@ def test_the_papers_layout_meets_the_papers_constraints():
     v = [m for m, _ in layout_violations(an, tight)]
     assert any(m.startswith("K3 at (4.42, -1.95) m stands outside the floor area") for m in v)
     assert any(m.startswith("pair (K0, K4) overlaps by 0.5") for m in v)
-
-
-def test_a_local_dask_cluster_of_two_workers_ranks_exactly_as_the_serial_run():
-    from planner.dask_search import dask_evaluator, local_client
-    serial = search_layouts(CAR, population=8, generations=3, seed=3)
-    client = local_client(2)
-    try:
-        assert len(client.scheduler_info()["workers"]) == 2
-        dask = search_layouts(CAR, evaluate=dask_evaluator(client, CAR), population=8, generations=3, seed=3)
-    finally:
-        client.close()
-        client.cluster.close()
-    assert serial.evaluated == dask.evaluated == evaluations(8, 3)
-    assert [r.index for r in serial.ranked] == [r.index for r in dask.ranked]
-    assert [r.coverage for r in serial.ranked] == [r.coverage for r in dask.ranked]
-    assert [r.violations for r in serial.ranked] == [r.violations for r in dask.ranked]
-
-
-def test_an_unreachable_scheduler_is_a_clear_error():
-    from planner import dask_search
-    old = dask_search.CONNECT_TIMEOUT_S
-    dask_search.CONNECT_TIMEOUT_S = 2
-    try:
-        with pytest.raises(dask_search.SchedulerError, match="cannot reach the Dask scheduler at 'tcp://127.0.0.1:9'"):
-            dask_search.connect("tcp://127.0.0.1:9")
-    finally:
-        dask_search.CONNECT_TIMEOUT_S = old
 
 
 #: The search in the tests: the default 48 candidates and seed, 8 generations instead of 12 (the

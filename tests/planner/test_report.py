@@ -1,0 +1,76 @@
+"""The planner's report: the predicted errors' table and a search's outcome with their figures as
+written, and a plan folder that holds the analysis as text and numbers, put in place whole and
+replaced only when asked."""
+import json
+from types import SimpleNamespace
+
+import pytest
+
+from calib.errors import OutputError
+from planner.analysis import analyse_layout, vehicle_geometry
+from planner.report import format_analysis, format_prediction, format_search, write_plan
+from planner.search import SearchConstraints
+from scenes.layout_file import SensorMount
+from scenes.paper_rig import paper_rig
+
+
+def _quantity(name, failed=0, why=""):
+    return SimpleNamespace(name=name, truth_mm=4512.0, rms_mm=3.21, rms_percent=0.0711, mean_mm=-1.26, sd_mm=2.96,
+                           failed=failed, why_failed=why)
+
+
+def test_the_predicted_errors_table_has_a_row_per_dimension_with_its_figures():
+    quantities = {"length": _quantity("length"), "wheelbase": _quantity("wheelbase", 3, "no arch")}
+    pred = SimpleNamespace(link_sigma=None, trials=20, quantities=quantities)
+    text = format_prediction(pred)
+    assert text.startswith("**Predicted measurement errors** (20 trials of the σ(z) scan; true sensor poses")
+    assert "| length | 4512 mm | 3.2 mm (0.07 %) | -1.3 mm | 3.0 mm | 0 |" in text
+    assert "| wheelbase | 4512 mm | 3.2 mm (0.07 %) | -1.3 mm | 3.0 mm | 3: no arch |" in text
+    linked = SimpleNamespace(link_sigma=SimpleNamespace(translation_mm=2.0, rotation_deg=0.1), trials=5, quantities={})
+    assert "a calibration error of 2 mm and 0.1° (1σ) per calibrated pair" in format_prediction(linked)
+
+
+def _result(feasible):
+    best = SimpleNamespace(feasible=feasible, index=7, coverage=0.2346, violations=["K3 too near", "K4 alone"],
+                           tree_overlaps_m=[("K0", "K1", 0.754)])
+    return SimpleNamespace(problem=SimpleNamespace(vehicle="car", constraints=SearchConstraints(5)), best=best,
+                           evaluated=96, seconds=12.0, generations=[0.1, float("nan"), 0.2346],
+                           mounts=lambda: [SensorMount("K0", (1.0, -2.5, 1.0), 10.0, 0.0)],
+                           why_runner_up_lost=lambda: "it covers 0.5 % less")
+
+
+def test_a_searchs_outcome_says_what_was_searched_and_what_won_or_broke():
+    ok = format_search(_result(True))
+    assert ok.startswith("## Layout search: 5 sensors around the car")
+    assert "96 layouts evaluated in 12.0 s (8.0 per second); best coverage per generation: 10.0 %, –, 23.5 %." in ok
+    assert "**Best: candidate 7, coverage 23.46 %**, every constraint met." in ok
+    assert "| K0 | (1.00, -2.50, 1.00) | 10.0° | 0.0° |" in ok
+    assert "Calibrated pairs and their overlaps: (K0, K1) 0.75 m." in ok and "Runner-up: it covers 0.5 % less." in ok
+    bad = format_search(_result(False))
+    assert ("**No layout met every constraint.** The nearest, candidate 7 (coverage 23.46 %), breaks: K3 too near; "
+            "K4 alone") in bad
+
+
+@pytest.fixture(scope="module")
+def analysis():
+    """The paper's layout around the car, sampled 10 cm apart (the report's figures, not the
+    analysis's accuracy, are under test)."""
+    return analyse_layout(paper_rig(), vehicle_geometry("car", 0.10))
+
+
+def test_a_plan_folder_holds_the_report_and_its_numbers_and_is_replaced_only_when_asked(analysis, tmp_path):
+    out = tmp_path / "plan"
+    paths = write_plan(out, analysis, figures=False)
+    names = {p.name for p in out.iterdir()}
+    assert set(paths) == {"plan.json", "report.md"} and set(paths) <= names      # and the folder's own record
+    assert not any(n.endswith(".png") for n in names) and paths["report.md"] == out / "report.md"
+    text = (out / "report.md").read_text()
+    assert text == format_analysis(analysis)
+    assert f"**Coverage: {100 * analysis.coverage:.1f} %**" in text and text.startswith("## Layout 'paper' around")
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["analysis"]["coverage"] == pytest.approx(analysis.coverage) and plan["prediction"] is None
+    with pytest.raises(OutputError, match=r"plan"):
+        write_plan(out, analysis, figures=False)
+    (out / "report.md").write_text("stale")
+    write_plan(out, analysis, figures=False, overwrite=True)
+    assert (out / "report.md").read_text() == text
