@@ -41,6 +41,18 @@ class CheckerTexture:
     paper: Material
 
     def is_ink(self, points_obj: np.ndarray) -> np.ndarray:
+        """True where an object-frame point lies on a black square.
+
+        Parameters
+        ----------
+        points_obj : ndarray (N, 3)
+            Points in the object frame, metres (z is ignored).
+
+        Returns
+        -------
+        ndarray (N,) bool
+            False outside the printed squares.
+        """
         s = self.square_size_m
         x = points_obj[:, 0] - self.origin_m[0]
         y = points_obj[:, 1] - self.origin_m[1]
@@ -128,6 +140,7 @@ class SceneObject:
         object.__setattr__(self, "T_world_obj", check_T(self.T_world_obj, f"object '{self.name}': T_world_obj"))
 
     def moved(self, T_world_obj: np.ndarray) -> "SceneObject":
+        """The same object (shape, material, texture) at a new pose ``T_world_obj`` (4, 4)."""
         return SceneObject(self.name, self.shape, self.material, T_world_obj, self.texture)
 
 

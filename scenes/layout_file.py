@@ -53,6 +53,7 @@ class SensorMount:
 
     @property
     def T_world_sensor(self) -> np.ndarray:
+        """World pose (4, 4) of the sensor's IR camera (``T_world_sensor_from_mount``)."""
         return T_world_sensor_from_mount(self.position_m, self.yaw_deg, self.pitch_deg)
 
 

@@ -54,18 +54,34 @@ class Scene:
             raise ModelError(f"scene object names must be unique, repeated: {dup}")
 
     def object(self, name: str) -> SceneObject:
+        """The object called ``name``.
+
+        Raises
+        ------
+        ModelError
+            If the scene has no such object.
+        """
         for o in self.objects:
             if o.name == name:
                 return o
         raise ModelError(f"scene has no object '{name}'; it has {[o.name for o in self.objects]}")
 
     def with_objects(self, *objects: SceneObject) -> "Scene":
+        """A copy of the scene with ``objects`` added.
+
+        Raises
+        ------
+        ModelError
+            If an added object's name is already taken.
+        """
         return Scene(self.objects + tuple(objects), self.lamps, self.ambient_nir, self.ambient_rgb)
 
     def with_lamps(self, lamps) -> "Scene":
+        """A copy of the scene lit by ``lamps`` (an iterable of Lamp) instead of its own."""
         return Scene(self.objects, tuple(lamps), self.ambient_nir, self.ambient_rgb)
 
     def without(self, name: str) -> "Scene":
+        """A copy of the scene without the object called ``name`` (none missing is no error)."""
         return Scene(tuple(o for o in self.objects if o.name != name), self.lamps, self.ambient_nir, self.ambient_rgb)
 
 

@@ -100,10 +100,12 @@ class PlanarTarget:
     material: Material = FOAM_BOARD
 
     def outline(self) -> np.ndarray:
+        """The target's 4 corners (4, 3) in its own frame, metres."""
         w, h = self.width_m / 2, self.height_m / 2
         return np.array([[-w, -h, 0], [w, -h, 0], [w, h, 0], [-w, h, 0]])
 
     def scene_object(self, T_world_target: np.ndarray, name: str = "planar_target") -> SceneObject:
+        """The target as a scene object placed by ``T_world_target`` (4, 4)."""
         return SceneObject(name, Rectangle(self.width_m, self.height_m), self.material, T_world_target)
 
 

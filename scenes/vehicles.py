@@ -175,6 +175,7 @@ class VehicleSpec:
 
     @property
     def rear_overhang(self) -> float:
+        """Length behind the rear axle, metres (length − wheelbase − front overhang)."""
         return self.length - self.wheelbase - self.front_overhang
 
 
@@ -210,18 +211,22 @@ class VehicleTruth:
 
     @property
     def height_mm(self) -> float:
+        """Height in millimetres."""
         return self.height_m * 1000
 
     @property
     def length_mm(self) -> float:
+        """Length in millimetres."""
         return self.length_m * 1000
 
     @property
     def width_mm(self) -> float:
+        """Width in millimetres."""
         return self.width_m * 1000
 
     @property
     def wheelbase_mm(self) -> float:
+        """Wheelbase in millimetres."""
         return self.wheelbase_m * 1000
 
 

@@ -193,18 +193,22 @@ class InterferenceReport:
 
     @property
     def by_sensor(self) -> dict[str, DepthLoss]:
+        """The losses keyed by sensor name."""
         return {d.sensor: d for d in self.losses}
 
     @property
     def region_px(self) -> int:
+        """Pixels in the regions, summed over the sensors."""
         return sum(d.region_px for d in self.losses)
 
     @property
     def valid_alone_px(self) -> int:
+        """Region pixels with depth when each sensor's projector is alone, summed over the sensors."""
         return sum(d.valid_alone_px for d in self.losses)
 
     @property
     def lost_px(self) -> int:
+        """Region pixels that lost their depth with the other projectors on, summed over the sensors."""
         return sum(d.lost_px for d in self.losses)
 
     @property

@@ -132,6 +132,8 @@ def drjit_target() -> dict:
 
 
 def variant() -> str:
+    """The Mitsuba variant in use, ``"llvm_ad_rgb"`` or the ``"scalar_rgb"`` fallback (imports Mitsuba
+    first if needed)."""
     mitsuba()
     return _VARIANT
 

@@ -40,13 +40,16 @@ class DotPattern:
 
     @property
     def size(self) -> tuple[int, int]:
+        """Texture size (width, height) in texture pixels."""
         return (self.image.shape[1], self.image.shape[0])
 
     @property
     def principal_point(self) -> tuple[float, float]:
+        """The texture centre (x, y) in texture pixels, the projector's principal point."""
         return ((self.image.shape[1] - 1) / 2.0, (self.image.shape[0] - 1) / 2.0)
 
     def fov_deg(self) -> tuple[float, float]:
+        """The projector's full field of view (horizontal, vertical) in degrees."""
         w, h = self.size
         return (float(np.degrees(2 * np.arctan(w / 2 / self.focal_px))),
                 float(np.degrees(2 * np.arctan(h / 2 / self.focal_px))))

@@ -54,6 +54,7 @@ class Hits:
 
     @property
     def valid(self) -> np.ndarray:
+        """(N,) bool: True for the rays that hit something."""
         return self.obj >= 0
 
 
