@@ -139,6 +139,7 @@ class VehicleGeometry:
 
     @property
     def total_area_m2(self) -> float:
+        """The sampled surface's area (m²), the sum of the samples' areas."""
         return float(self.area_m2.sum())
 
     def mitsuba_scene(self):
@@ -377,6 +378,7 @@ class PairOverlap:
 
     @property
     def neighbours(self) -> bool:
+        """True when the overlap is large enough (``MIN_OVERLAP_AREA_M2``) for the pair to be calibrated together."""
         return self.area_m2 >= MIN_OVERLAP_AREA_M2
 
 
@@ -471,6 +473,7 @@ class LayoutAnalysis:
 
     @property
     def neighbour_pairs(self) -> list[tuple[str, str]]:
+        """The sensor pairs (a, b) whose overlap makes them neighbours, in rig order."""
         return [k for k, o in self.overlaps.items() if o.neighbours]
 
     def summary(self) -> dict:

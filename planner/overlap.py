@@ -173,6 +173,7 @@ class BoardPositions:
 
     @property
     def calibratable(self) -> bool:
+        """True when the board fits in at least ``BOARD_MIN_POSITIONS`` positions for the pair."""
         return len(self.centres) >= BOARD_MIN_POSITIONS
 
     @property

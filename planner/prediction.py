@@ -75,19 +75,23 @@ class QuantityError:
 
     @property
     def rms_mm(self) -> float:
+        """RMS error over the trials that found a value (mm); NaN when none did."""
         e = np.asarray(self.errors_mm, dtype=np.float64)
         return float(np.sqrt(np.mean(e ** 2))) if len(e) else float("nan")
 
     @property
     def mean_mm(self) -> float:
+        """Mean error, the bias (mm); NaN when no trial found a value."""
         return float(np.mean(self.errors_mm)) if len(self.errors_mm) else float("nan")
 
     @property
     def sd_mm(self) -> float:
+        """Standard deviation of the errors (mm); NaN when no trial found a value."""
         return float(np.std(self.errors_mm)) if len(self.errors_mm) else float("nan")
 
     @property
     def rms_percent(self) -> float:
+        """RMS error as a percentage of the true dimension."""
         return 100.0 * self.rms_mm / self.truth_mm
 
 
@@ -101,6 +105,8 @@ class PredictedErrors:
     quantities: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
+        """The prediction as plain numbers (for JSON): vehicle, trials, the link σ (None: exact
+        calibration) and per quantity its truth, RMS, mean, SD (mm), RMS %, failures and every trial's error."""
         return {"vehicle": self.vehicle, "trials": self.trials,
                 "link_sigma": None if self.link_sigma is None else self.link_sigma.__dict__,
                 **{q.name: {"truth_mm": q.truth_mm, "rms_mm": q.rms_mm, "mean_mm": q.mean_mm, "sd_mm": q.sd_mm,

@@ -111,6 +111,8 @@ class SearchConstraints:
 
     @property
     def standoff(self) -> tuple:
+        """Contour distance bounds (low, high) from the footprint (m): ``standoff_m``, or by default
+        the near end of the range to two thirds of its far end."""
         return self.standoff_m or (self.range_m[0], 2.0 * self.range_m[1] / 3.0)
 
 
@@ -127,6 +129,13 @@ class SearchProblem:
     spacing_m: float = SEARCH_SPACING_M
 
     def geometry(self) -> VehicleGeometry:
+        """The vehicle's sampled surface at ``spacing_m``, built once per process (the last one is kept).
+
+        Raises
+        ------
+        LayoutError
+            An unknown vehicle name, an unreadable mesh, or no surface that returns depth.
+        """
         key = (self.vehicle, self.spacing_m)
         if key not in _GEOMETRY:
             _GEOMETRY.clear()
@@ -142,6 +151,7 @@ class Candidate:
     genes: tuple
 
     def mounts(self, vg: VehicleGeometry) -> list[SensorMount]:
+        """The candidate's sensor mounts around the vehicle ``vg``, named K0… along the contour."""
         return mounts_on_contour(vg, np.asarray(self.genes, dtype=np.float64))
 
 
@@ -160,10 +170,13 @@ class CandidateResult:
 
     @property
     def feasible(self) -> bool:
+        """True when the candidate breaks no constraint."""
         return not self.violations
 
     @property
     def rank_key(self) -> tuple:
+        """Sort key, best first: feasible before infeasible, then smaller penalty, larger coverage,
+        lower index."""
         return (not self.feasible, round(self.penalty, 9), -round(self.coverage, 12), self.index)
 
 
@@ -303,13 +316,17 @@ class SearchResult:
 
     @property
     def best(self) -> CandidateResult:
+        """The best candidate found."""
         return self.ranked[0]
 
     @property
     def runner_up(self) -> CandidateResult | None:
+        """The second-best candidate; None when only one was evaluated."""
         return self.ranked[1] if len(self.ranked) > 1 else None
 
     def why_runner_up_lost(self) -> str:
+        """Why the runner-up ranks below the best, in words: the constraints it breaks, or the
+        coverage (and the two faces it covers least of) it falls short by."""
         b, r = self.best, self.runner_up
         if r is None:
             return "there was no runner-up (one candidate)"
@@ -325,6 +342,13 @@ class SearchResult:
                 f"{100 * b.coverage:.2f} %" + (f" (less of: {detail})" if detail else ""))
 
     def mounts(self, result: CandidateResult | None = None) -> list[SensorMount]:
+        """The sensor mounts of ``result`` (default: the best candidate), named K0… along the contour.
+
+        Raises
+        ------
+        LayoutError
+            When the problem's vehicle geometry cannot be built (:meth:`SearchProblem.geometry`).
+        """
         r = result or self.best
         return mounts_on_contour(self.problem.geometry(), np.asarray(r.genes, dtype=np.float64))
 
