@@ -29,7 +29,7 @@ SLOW_FIRST = ("tests/kinectnet/test_network.py",              # ≈ 300
               "tests/kinectnet/test_technician_path.py",      # ≈ 170
               "tests/kinectnet/test_experiment.py",           # ≈ 180
               "tests/calib/test_internal.py",                 # ≈ 150
-              "tests/calib/test_network_calibration.py",      # ≈ 90
+              "tests/calib/test_network_calibration.py",      # ≈ 100
               "tests/planner/test_prediction.py",    # ≈ 80
               "tests/kinectnet/test_rig_capture.py",          # ≈ 70
               "tests/planner/test_search.py")          # ≈ 50

@@ -1,12 +1,17 @@
 """Network calibration on a ring (issue 4): its joint solve is surer than the chain at the far
-sensor, both are honest about it, and the loop is reported. (The paper rig's honest uncertainties:
-tests/kinectnet/test_network.py, on its capture.)"""
+sensor, both are honest about it, and the loop is reported; on the paper's rig, a board one
+sensor of a pair misses, placements that leave sensors unlinked and corners without depth are
+named. (The paper rig's accuracy and honest uncertainties: tests/kinectnet/test_network.py, on
+its capture.)"""
 import numpy as np
 import pytest
 
-from calib.network_calibration import calibrate_network
+from calib.board_network import NetworkGraphError
+from calib.errors import BoardNotFoundError, ImageInputError
+from calib.network_calibration import PlacementView, calibrate_network, paper_pair
 from calib.transforms import pose_error
 from kinectnet.network import overlap_pairs, placement_views, render_placements
+from scenes.paper_rig import paper_rig
 from scenes.targets import PAPER_BOARD as B
 from tests import seeds
 
@@ -53,3 +58,43 @@ def test_ring_joint_solve_is_surer_than_the_chain_at_the_far_sensor_and_reports_
     assert all(j < c for j, c in zip(sig_joint, sig_chain))
     assert all(e <= 3 * s for e, s in zip(errs_joint, sig_joint)), (errs_joint, sig_joint)
     assert all(e <= 3 * s for e, s in zip(errs_chain, sig_chain)), (errs_chain, sig_chain)
+
+
+# --- bad input ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def small_views():
+    """Two placements of (K0, K1) and two of (K1, K2) on the paper's rig, both projectors on (a
+    render of their own, 000–001 and 002–003: tests/kinectnet/test_network.py's capture is 64)."""
+    rig = paper_rig()
+    return rig, _views(render_placements(rig, 2, seeds.seed(0), pairs=[("K0", "K1"), ("K1", "K2")]))
+
+
+def test_a_board_seen_by_one_sensor_of_a_pair_names_the_pair_and_the_sensor(small_views):
+    rig, views = small_views
+    v0 = views[1]
+    blank = [PlacementView(v.sensor, v.placement, rgb=np.zeros_like(v.rgb), ir=v.ir, raw_depth=v.raw_depth,
+                           source="K0/blank.png") if v is v0 else v for v in views]
+    other = next(v.sensor for v in views if v.placement == v0.placement and v is not v0)
+    with pytest.raises(BoardNotFoundError, match=rf"pair \(.*\), placement {v0.placement}: the board was found by "
+                                                 rf"{other} but not by {v0.sensor} \(K0/blank.png\)"):
+        calibrate_network(blank, {s: rig.kinect(s) for s in rig.names}, "K1", B.pattern_size, B.square_size_m)
+
+
+def test_disconnected_placements_list_the_components(small_views):
+    rig, views = small_views
+    kin = {s: rig.kinect(s) for s in rig.names}
+    with pytest.raises(NetworkGraphError, match=r"3 components \[K0, K1, K2\]; \[K3\]; \[K4\]"):
+        calibrate_network(views, kin, "K1", B.pattern_size, B.square_size_m)
+
+
+def test_corners_without_depth_name_pair_placement_and_sensor(small_views):
+    rig, views = small_views
+    a = {v.placement: v for v in views if v.sensor == "K1" and int(v.placement) < 2}
+    b = {v.placement: PlacementView(v.sensor, v.placement, v.rgb, v.ir, np.full_like(v.raw_depth, 2047))
+         for v in views if v.sensor == "K0"}
+    kin = {s: rig.kinect(s) for s in rig.names}
+    res = paper_pair(a, b, "K1", "K0", kin, B.pattern_size)
+    assert res.T_frame is None and sorted(res.skipped) == sorted(a)  # skipped, each with its reason
+    assert all("K0" in r or "K1" in r for r in res.skipped.values())
+    with pytest.raises((ImageInputError, BoardNotFoundError), match=r"pair \(K1, K0\), placement 00[01]: .*K[01]"):
+        paper_pair(a, b, "K1", "K0", kin, B.pattern_size, strict=True)

@@ -1,7 +1,7 @@
 """Issue 20's catalogue: each bad input or fault that lost data, passed silently or gave a
 traceback, tried again through the command line — one line, exit 2 (130 for Ctrl-C), naming what
 was expected and what was found, and nothing of the user's lost. (The resume cases are in
-tests/kinectnet/test_experiment_resume.py and tests/kinectnet/test_experiment.py, the IR/colour
+tests/kinectnet/experiment/test_run.py and tests/kinectnet/test_experiment.py, the IR/colour
 mix in tests/kinectnet/test_calibrate.py, every command's --overwrite against a foreign file in
 tests/calib/test_output_policy.py.)"""
 import os

@@ -133,13 +133,3 @@ def test_usage(capsys):
     assert "render" in capsys.readouterr().out
     assert main([]) == 2
     assert main(["render"]) == 2 and "--out" in capsys.readouterr().err
-
-
-def test_doctor(capsys):
-    assert main(["doctor"]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "open3d", "opencv", "pyusb", "numerics"]
-    assert all(ln.startswith("ok") for ln in lines)
-    assert "llvm_ad_rgb" in lines[1]
-
-

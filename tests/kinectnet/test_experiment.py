@@ -1,15 +1,12 @@
 """The whole experiment (issue 5's `make demo`), small: one run interrupted half-way, then resumed;
 its files, its results.json schema, its figures; bad input before any work."""
 import json
-import math
 
-import numpy as np
 import pytest
 
 from calib.errors import KinectnetError, ModelError, OutputError, RigFileError
 from kinectnet.cli import main
-from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVisibleError, check_vehicle_visible,
-                                  resolve_vehicle, run_experiment)
+from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, resolve_vehicle, run_experiment)
 from tests import seeds
 from tests.scenes.test_vehicles import GLASS_MAX_DEPTH
 
@@ -133,7 +130,7 @@ def test_results_json_holds_tables_1_to_3(interrupted_then_resumed):
         assert e["error_pct"] < 3.0, (d, e)
     # the paper's method's figures are this run's own, computed like the exact method's (the
     # paper's real-hardware Table 3 beside them is checked against the paper's text in
-    # tests/kinectnet/test_experiment_report.py)
+    # tests/kinectnet/experiment/test_report.py)
     paper = r["table3"]["paper"]["car"]
     for d in ("height", "length", "wheelbase"):
         e = paper[d]
@@ -185,22 +182,6 @@ def test_files_and_report(interrupted_then_resumed):
 
 
 # --- bad input: before anything is written ---------------------------------------------------
-def test_a_vehicle_no_sensor_sees_is_refused_before_any_work(tmp_path):
-    from calib.rig import Rig, RigSensor
-    from calib.transforms import make_T
-    from scenes.paper_rig import paper_rig
-    rig = paper_rig()
-    # the whole rig turned round: every sensor looks away from the vehicle
-    turn = make_T(np.diag([-1.0, -1.0, 1.0]), [0.0, -6.2, 0.0])
-    away = Rig(tuple(RigSensor(s.name, s.kinect, s.T_ref_sensor) for s in rig), rig.reference,
-               turn @ rig.T_world_ref, name="away")
-    with pytest.raises(VehicleNotVisibleError, match=r"vehicle 'car': no sensor of rig 'away' sees it .*K0: "):
-        check_vehicle_visible(away, resolve_vehicle("car"))
-    with pytest.raises(VehicleNotVisibleError):
-        run_experiment(tmp_path / "run", rig=away, vehicles=("car",), settings=SMALL)
-    assert not (tmp_path / "run").exists()
-
-
 def test_bad_names_files_and_folders(tmp_path, capsys):
     with pytest.raises(ModelError, match=r"unknown vehicle 'bus': expected one of \['car', 'van'\]"):
         resolve_vehicle("bus")
@@ -228,29 +209,3 @@ def test_bad_names_files_and_folders(tmp_path, capsys):
     assert (other / "thesis.tex").read_text() == "keep me"
     with pytest.raises(KinectnetError, match="internal_views must be ≥ 12"):
         ExperimentSettings(internal_views=5)
-
-
-def test_a_users_mesh_vehicle_is_measured_and_placed_on_the_floor(tmp_path):
-    """--vehicle FILE: a mesh (here the procedural van's body and tyres written as one PLY, lifted
-    and shifted) is
-    stood on the floor at the rig's origin, its true height and length taken from the mesh, its
-    wheelbase unknown; the paper's rig sees it."""
-    import trimesh
-    from scenes.paper_rig import paper_rig
-    from scenes.vehicles import VAN, build_vehicle
-    parts = [trimesh.Trimesh(np.asarray(o.shape.vertices), np.asarray(o.shape.faces), process=False)
-             for o in build_vehicle(VAN) if o.name == "van_body" or "tyre" in o.name]
-    mesh = trimesh.util.concatenate(parts)
-    mesh.apply_translation([0.7, -0.3, 0.25])
-    path = tmp_path / "my_van.ply"
-    mesh.export(path)
-    choice = resolve_vehicle(str(path))
-    assert choice.name == "my_van" and math.isnan(choice.truth.wheelbase_mm)
-    assert choice.truth.height_mm == pytest.approx(1748.0, abs=0.01)     # mm, from the mesh's extent
-    assert choice.truth.length_mm == pytest.approx(5093.0, abs=0.01)
-    placed = np.asarray(choice.objects[0].shape.vertices) @ choice.objects[0].T_world_obj[:3, :3].T \
-        + choice.objects[0].T_world_obj[:3, 3]
-    assert placed[:, 2].min() == pytest.approx(0.0, abs=1e-9)            # on the floor
-    assert np.ptp(placed[:, 0]) / 2 == pytest.approx(placed[:, 0].max(), abs=1e-9)   # centred along x
-    seen = check_vehicle_visible(paper_rig(), choice)
-    assert seen["K1"] > 100000                                            # px within 0.5–4 m

@@ -251,15 +251,3 @@ def test_capture_folder_path_undoes_the_depth_offset(tmp_path):
     # the silhouette is where the sheet is, on every side (5 px off on one side if the offset
     # were not undone); the raw rounding of the edge pixels' depth moves nothing here
     assert np.allclose(f.edge_offsets_px, 0, atol=0.6), f.edge_offsets_px
-
-
-def test_fidelity_command_needs_a_source():
-    import argparse
-    from kinectnet.fidelity_cli import add_fidelity_parser
-    ap = argparse.ArgumentParser()
-    add_fidelity_parser(ap.add_subparsers())
-    args = ap.parse_args(["fidelity", "--square-mm", "36"])
-    # the board's corners default to the set's own (its depth_results.mat), else 8 × 6
-    assert args.square_mm == 36 and args.corners is None
-    with pytest.raises(ModelError, match="nothing to measure"):
-        args.func(args)

@@ -1,15 +1,12 @@
 """Network calibration on rendered rigs (issue 4): the paper's rig with boards where its layout's
 overlaps are (2–3.3 m), both methods side by side; honest uncertainties over eight independent
-calibrations; bad input; the command line. One capture of the paper's rig (PER_PAIR placements
-per pair, rendered once) serves every test here: the whole for the accuracy, disjoint subsets of
-it for the uncertainties and the smaller cases. (The ring's loop:
+calibrations; the command line. One capture of the paper's rig (PER_PAIR placements per pair,
+rendered once) serves every test here: the whole for the accuracy, disjoint subsets of it for the
+uncertainties and the smaller cases. (The ring's loop and the calibration's bad input:
 tests/calib/test_network_calibration.py.)"""
 import numpy as np
 import pytest
 
-from calib.errors import BoardNotFoundError, ImageInputError
-from calib.network_calibration import PlacementView, calibrate_network, paper_pair
-from calib.board_network import NetworkGraphError
 from calib.transforms import pose_error
 from kinectnet.cli import main
 from kinectnet.network import (TWO_SIGMA_CHI2_6, format_network_report, overlap_pairs, placement_views,
@@ -159,45 +156,6 @@ def test_uncertainty_is_honest_over_8_independent_calibrations(paper_placements)
     print(f"\nwithin 2σ: {frac:.1%} of {len(m2)} sensor poses; mean χ²₆ {m2.mean():.2f} (6 if honest), "
           f"95th percentile {np.percentile(m2, 95):.1f} ({TWO_SIGMA_CHI2_6:.1f} if honest)")
     assert frac >= 0.80
-
-
-# --- bad input ---------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def small_views(paper_placements):
-    """Two placements of (K0, K1) and two of (K1, K2)."""
-    rig, _, by_pair = paper_placements
-    return rig, _views(subset(by_pair, slice(0, 2), pairs=[("K0", "K1"), ("K1", "K2")]))
-
-
-def test_a_board_seen_by_one_sensor_of_a_pair_names_the_pair_and_the_sensor(small_views):
-    rig, views = small_views
-    v0 = views[1]
-    blank = [PlacementView(v.sensor, v.placement, rgb=np.zeros_like(v.rgb), ir=v.ir, raw_depth=v.raw_depth,
-                           source="K0/blank.png") if v is v0 else v for v in views]
-    other = next(v.sensor for v in views if v.placement == v0.placement and v is not v0)
-    with pytest.raises(BoardNotFoundError, match=rf"pair \(.*\), placement {v0.placement}: the board was found by "
-                                                 rf"{other} but not by {v0.sensor} \(K0/blank.png\)"):
-        calibrate_network(blank, {s: rig.kinect(s) for s in rig.names}, "K1", B.pattern_size, B.square_size_m)
-
-
-def test_disconnected_placements_list_the_components(small_views):
-    rig, views = small_views
-    kin = {s: rig.kinect(s) for s in rig.names}
-    with pytest.raises(NetworkGraphError, match=r"3 components \[K0, K1, K2\]; \[K3\]; \[K4\]"):
-        calibrate_network(views, kin, "K1", B.pattern_size, B.square_size_m)
-
-
-def test_corners_without_depth_name_pair_placement_and_sensor(small_views):
-    rig, views = small_views
-    a = {v.placement: v for v in views if v.sensor == "K1" and int(v.placement) < 2}
-    b = {v.placement: PlacementView(v.sensor, v.placement, v.rgb, v.ir, np.full_like(v.raw_depth, 2047))
-         for v in views if v.sensor == "K0"}
-    kin = {s: rig.kinect(s) for s in rig.names}
-    res = paper_pair(a, b, "K1", "K0", kin, B.pattern_size)
-    assert res.T_frame is None and sorted(res.skipped) == sorted(a)  # skipped, each with its reason
-    assert all("K0" in r or "K1" in r for r in res.skipped.values())
-    with pytest.raises((ImageInputError, BoardNotFoundError), match=r"pair \(K1, K0\), placement 00[01]: .*K[01]"):
-        paper_pair(a, b, "K1", "K0", kin, B.pattern_size, strict=True)
 
 
 def test_command_line_writes_the_rig_file_and_prints_both_methods(paper_placements, tmp_path, capsys):

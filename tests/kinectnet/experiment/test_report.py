@@ -9,7 +9,7 @@ import pytest
 from kinectnet.experiment.report import DIMENSIONS, PAPER_TABLE3
 from scenes.vehicles import CAR, VAN, vehicle_truth
 
-PAPER_TEXT = Path(__file__).resolve().parents[3] / "shared" / "paper" / "000_8a6aaadd82fd54c1.txt"
+PAPER_TEXT = Path(__file__).resolve().parents[4] / "shared" / "paper" / "000_8a6aaadd82fd54c1.txt"
 
 
 def test_paper_table3_agrees_with_its_own_arithmetic_and_our_vehicles():

@@ -1,10 +1,12 @@
-"""kinectnet.experiment's bookkeeping (issue 20): --resume reuses a stage only if every file it
-recorded is there and unchanged, --overwrite replaces a run only once the new one is complete,
-stages.json of the wrong shape is refused. The stages are stand-ins that write small files the way
-the real ones do (the internal calibration removes the capture it calibrated from): what is under
-test is the bookkeeping; tests/kinectnet/test_experiment.py runs the real stages."""
+"""kinectnet.experiment.run: the run's bookkeeping (issue 20): --resume reuses a stage only if every
+file it recorded is there and unchanged, --overwrite replaces a run only once the new one is
+complete, stages.json of the wrong shape is refused. The stages are stand-ins that write small files
+the way the real ones do (the internal calibration removes the capture it calibrated from): what is
+under test is the bookkeeping; tests/kinectnet/test_experiment.py runs the real stages. And a vehicle
+no sensor sees is refused before any work."""
 import json
 
+import numpy as np
 import pytest
 
 import kinectnet.experiment.run as ke
@@ -13,7 +15,8 @@ from calib.errors import ModelError, OutputError
 from calib.output_policy import MARKER
 from kinectnet.experiment import stages as st
 from kinectnet.cli import main
-from kinectnet.experiment import STAGES_FILE, ExperimentSettings, run_experiment
+from kinectnet.experiment import (STAGES_FILE, ExperimentSettings, VehicleNotVisibleError, check_vehicle_visible,
+                                  resolve_vehicle, run_experiment)
 
 SETTINGS = ExperimentSettings(internal_views=12, per_pair=2, paper_tries=2, floor_frames=2, mesh=False)
 ORDER = ["internal_capture", "internal_calibration", "network_capture", "network_calibration", "floor",
@@ -152,3 +155,20 @@ def test_overwrite_and_resume_together_are_refused(tmp_path, stand_ins, capsys):
     assert "not allowed with argument" in capsys.readouterr().err
     with pytest.raises(OutputError, match="--resume: .* holds no stages.json of an earlier run"):
         run(tmp_path / "run", resume=True)
+
+
+# --- bad input: before anything is written ---------------------------------------------------
+def test_a_vehicle_no_sensor_sees_is_refused_before_any_work(tmp_path):
+    from calib.rig import Rig, RigSensor
+    from calib.transforms import make_T
+    from scenes.paper_rig import paper_rig
+    rig = paper_rig()
+    # the whole rig turned round: every sensor looks away from the vehicle
+    turn = make_T(np.diag([-1.0, -1.0, 1.0]), [0.0, -6.2, 0.0])
+    away = Rig(tuple(RigSensor(s.name, s.kinect, s.T_ref_sensor) for s in rig), rig.reference,
+               turn @ rig.T_world_ref, name="away")
+    with pytest.raises(VehicleNotVisibleError, match=r"vehicle 'car': no sensor of rig 'away' sees it .*K0: "):
+        check_vehicle_visible(away, resolve_vehicle("car"))
+    with pytest.raises(VehicleNotVisibleError):
+        run_experiment(tmp_path / "run", rig=away, vehicles=("car",), settings=SETTINGS)
+    assert not (tmp_path / "run").exists()

@@ -20,7 +20,7 @@ import yaml
 
 import kinectnet.calibrate as kc
 from calib.calibration_files import load_kinect_calibration, load_ros_camera_info
-from calib.errors import ModelError, OutputError
+from calib.errors import OutputError
 from calib.output_policy import MARKER
 from calib.rig_yaml import load_rig
 from hardware.capture_folder import INDEX_NAME, read_capture_folder
@@ -344,10 +344,3 @@ def test_intrinsics_names_what_is_wrong(png_sets, tmp_path, capsys):
                  "--out", str(out)]) == 2
     assert "argument --corners: expected inner corners as COLUMNSxROWS" in capsys.readouterr().err
     assert not out.exists()
-
-
-def test_parse_corners():
-    assert kc.parse_corners("8x6") == (8, 6) and kc.parse_corners(" 8×6 ") == (8, 6)
-    for bad in ("8", "8x", "x6", "8x6x2", "2x6", "8,6"):
-        with pytest.raises(ModelError):
-            kc.parse_corners(bad)

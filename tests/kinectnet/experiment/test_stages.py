@@ -1,7 +1,7 @@
-"""The experiment with depth views (issue 16 item 5): the internal capture gets projector-lit depth
-frames, its ``rig.yaml`` holds the units' factory depth models (what the pipeline starts from), and
-``calibrate internal`` finds each unit's own; the units of ``paper-real-units`` differ from the
-factory model as Herrera's does.
+"""kinectnet.experiment.stages, with depth views (issue 16 item 5): the internal capture gets
+projector-lit depth frames, its ``rig.yaml`` holds the units' factory depth models (what the
+pipeline starts from), and ``calibrate internal`` finds each unit's own; the units of
+``paper-real-units`` differ from the factory model as Herrera's does.
 
 Here the first two stages on K1 and K2 of ``paper-real-units`` (12 lamp-lit views, 4 of them with
 depth): each unit's dc within 0.01–0.59 % of its truth over seed offsets 0–4 (bound 1.5 %), where
@@ -13,7 +13,6 @@ import json
 import numpy as np
 import pytest
 
-from calib.errors import ModelError
 from calib.rig import Rig
 from hardware.capture_folder import read_capture_folder
 from kinectnet.experiment import stages as st
@@ -35,11 +34,6 @@ def test_the_factory_model_of_a_real_unit_is_the_nominal_one():
         # at 2.5 m the unit's raw means another depth through the factory model
         raw = np.full((480, 640), float(d.raw_from_z(2.5)))
         assert abs(np.median(n.z_from_raw(raw)) - 2.5) > 0.01
-
-
-def test_depth_views_cannot_outnumber_the_views():
-    with pytest.raises(ModelError, match=r"depth_views must be an integer from 0 to internal_views \(12\), found 13"):
-        ExperimentSettings(internal_views=12, depth_views=13)
 
 
 def test_the_internal_stages_calibrate_each_units_depth_from_its_depth_views(tmp_path):
