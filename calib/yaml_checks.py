@@ -170,6 +170,7 @@ class _RefuseDuplicates:
     one parse (finding where, with the key's path, is left to :func:`check_duplicate_keys`)."""
 
     def construct_mapping(self, node, deep=False):
+        """Build the mapping, raising _DuplicateKey at the first key that repeats."""
         seen = set()
         for k, _ in node.value:
             if isinstance(k, yaml.ScalarNode):

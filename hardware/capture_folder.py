@@ -237,13 +237,16 @@ class _Reader:
         self.source = source
 
     def err(self, key: str, msg: str) -> CaptureFolderError:
+        """The error for ``key`` of this file, its message prefixed by file and key path."""
         return CaptureFolderError(f"{self.source}: {key}: {msg}")
 
     @staticmethod
     def found(v) -> str:
+        """What was found, for a message: type and value (a mapping or list by its type only)."""
         return f"found {type(v).__name__} {v!r}" if not isinstance(v, (dict, list)) else f"found a {type(v).__name__}"
 
     def mapping(self, v, key, required=(), optional=()) -> dict:
+        """``v`` as a mapping with every required key and no unknown one; raises CaptureFolderError."""
         if not isinstance(v, dict):
             raise self.err(key, f"expected a mapping, {self.found(v)}")
         missing = [k for k in required if k not in v]
@@ -255,6 +258,7 @@ class _Reader:
         return v
 
     def boolean(self, v, key, allow_none=False):
+        """``v`` as true or false (or None where allowed); raises CaptureFolderError."""
         if v is None and allow_none:
             return None
         if not isinstance(v, bool):
@@ -262,6 +266,7 @@ class _Reader:
         return v
 
     def integer(self, v, key, allow_none=False):
+        """``v`` as an integer, not a bool (or None where allowed); raises CaptureFolderError."""
         if v is None and allow_none:
             return None
         if isinstance(v, bool) or not isinstance(v, int):
@@ -269,6 +274,7 @@ class _Reader:
         return v
 
     def array(self, v, key, shape) -> np.ndarray:
+        """``v`` as a float64 array of ``shape`` (None: any length); raises CaptureFolderError."""
         try:
             a = np.asarray(v, dtype=np.float64)
         except (TypeError, ValueError):
@@ -279,6 +285,7 @@ class _Reader:
         return a
 
     def transform(self, v, key) -> np.ndarray:
+        """``v`` as a rigid 4 × 4 transform (orthonormal rotation, last row 0 0 0 1); raises CaptureFolderError."""
         T = self.array(v, key, (4, 4))
         if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-6):
             raise self.err(key, "expected a rigid 4×4 transform (orthonormal rotation, last row 0 0 0 1)")

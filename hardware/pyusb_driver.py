@@ -231,6 +231,7 @@ class _Reader(threading.Thread):
         self.transport.start(self._enqueue)
 
     def end(self) -> None:
+        """Stop the thread and cancel the transfers; waits at most 2 s for the thread."""
         self.stop_flag.set()            # first: nothing waits on a queue while the transfers come back
         self.transport.stop()
         self.join(timeout=2.0)
@@ -295,6 +296,7 @@ class _Reader(threading.Thread):
         return np.frombuffer(packed, np.uint8).reshape(shape).copy()
 
     def run(self) -> None:
+        """Parse completed transfers into frames until stopped and the completions are drained."""
         try:
             while not (self.stop_flag.is_set() and self.completions.empty()):
                 try:

@@ -200,6 +200,7 @@ class _Stream:
         self._producer.start()
 
     def stop_producer(self) -> None:
+        """Stop the frame-producing thread, if one runs; waits at most 5 s."""
         p = getattr(self, "_producer", None)
         if p is not None:
             self._producing.clear()
@@ -391,6 +392,7 @@ class _EmuTransfer:
         self.done_at = 0.0
 
     def reset(self) -> None:
+        """Empty the transfer's buffer and packet lengths and queue it again."""
         self.buffer[:] = _zeros(len(self.buffer))          # a memcpy, holding the GIL
         self.lengths = [0] * self.packets
         self.pos = 0
@@ -856,6 +858,7 @@ class _USBDevice:
 
     @property
     def ports(self) -> tuple:
+        """The device's port path: (the Kinect's hub port, the role's port on the Kinect's hub)."""
         return (self.kinect.hub_port, _HUB_PORT[self.role])
 
     @property
@@ -864,6 +867,7 @@ class _USBDevice:
         return self.role == "camera" and self.kinect.model == "K4W"
 
     def descriptor(self) -> SimpleNamespace:
+        """The role's USB device descriptor (VID:PID, bcdDevice, bus, address, ports) as PyUSB's backend gives it."""
         k = self.kinect
         if self.role == "camera":
             pid = PID_CAMERA_K4W if k.model == "K4W" else PID_CAMERA
@@ -875,6 +879,7 @@ class _USBDevice:
         return _device_descriptor(PID_MOTOR, 0x010B, 0, k.bus, self.address, self.ports)
 
     def strings(self) -> dict:
+        """The role's string descriptors by index: 1 maker, 2 product, 3 serial (camera and audio)."""
         k4w = self.kinect.model == "K4W"
         product = {"camera": "Kinect for Windows NUI Camera" if k4w else "Xbox NUI Camera",
                    "audio": "Kinect for Windows NUI Audio" if k4w else "Xbox NUI Audio",

@@ -45,6 +45,7 @@ class _Kind:
     bytes_per_sample: int = 0
 
     def shape(self) -> tuple[int, int]:
+        """(rows, columns) of this kind's stream, in pixels."""
         return STREAMS[self.stream].shape
 
 

@@ -54,9 +54,11 @@ class _Meta:
         self.source = str(path)
 
     def err(self, key: str, msg: str) -> RecordingError:
+        """The error for ``key`` of this index file, its message prefixed by file and key path."""
         return RecordingError(f"{self.source}: {key or '(top level)'}: {msg}")
 
     def keys(self, d, key: str, required, optional=()) -> dict:
+        """``d`` as a mapping with every required key and no unknown one; raises RecordingError."""
         if not isinstance(d, dict):
             raise self.err(key, f"expected a mapping, found {yc.describe(d)}")
         missing = [k for k in required if k not in d]
@@ -67,26 +69,32 @@ class _Meta:
         return d
 
     def opt_str(self, v, key: str) -> str | None:
+        """``v`` as a string or None; raises RecordingError."""
         if v is not None and not isinstance(v, str):
             raise self.err(key, f"expected a string or null, found {yc.describe(v)} (quote it)")
         return v
 
     def opt_bool(self, v, key: str) -> bool | None:
+        """``v`` as true, false or None; raises RecordingError."""
         if v is not None and not isinstance(v, bool):
             raise self.err(key, f"expected true, false or null, found {yc.describe(v)}")
         return v
 
     def number(self, v, key: str) -> float:
+        """``v`` as a finite float (not a bool); raises RecordingError."""
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise self.err(key, f"expected a finite number, found {yc.describe(v)}")
         return float(v)
 
     def count(self, v, key: str) -> int:
+        """``v`` as an integer ≥ 0 (not a bool); raises RecordingError."""
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise self.err(key, f"expected an integer ≥ 0, found {yc.describe(v)}")
         return v
 
     def accel(self, v, key: str, allow_none: bool) -> AccelReading | None:
+        """``v`` as an AccelReading (three int16 counts, tilt in degrees, motor state) or None where allowed;
+        raises RecordingError."""
         if v is None and allow_none:
             return None
         d = self.keys(v, key, ("counts",), ("tilt_deg", "motor_status"))
