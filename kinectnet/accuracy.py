@@ -151,6 +151,7 @@ class DepthResult:
 
     @property
     def median_abs_error_mm(self) -> float:
+        """Median |z − z_true| of the valid pixels (mm); NaN when none is valid."""
         return float(np.median(self.abs_errors_m) * 1e3) if self.abs_errors_m.size else float("nan")
 
 

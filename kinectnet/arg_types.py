@@ -29,6 +29,7 @@ def _integer(text: str, minimum: int, expected: str) -> int:
 
 
 def positive_int(text: str) -> int:
+    """An integer ≥ 1."""
     return _integer(text, 1, "a positive integer")
 
 
@@ -54,6 +55,7 @@ def seed(text: str) -> int:
 
 
 def positive_float(text: str) -> float:
+    """A finite number > 0."""
     try:
         v = float(text)
     except ValueError:

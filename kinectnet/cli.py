@@ -40,6 +40,8 @@ EXIT_INTERRUPTED = 130
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``kinectnet`` argument parser: every command as a sub-parser whose ``func`` default runs it
+    (``plan`` and ``fidelity`` added by their own modules). Builds without loading Mitsuba, Open3D or PyUSB."""
     from kinectnet.scenarios import SCENARIOS, STREAMS, WALL_DISTANCE_M
     p = argparse.ArgumentParser(prog="kinectnet", description="Simulated network of Kinect v1 sensors: "
                                 "render, check, calibrate.")

@@ -131,28 +131,66 @@ class ConsoleOperator(Operator):
             raise CaptureAborted("stopped by the operator")
 
     def tell(self, message):
+        """Print ``message``."""
         self.say(message)
 
     def prepare_internal(self, sensor, device):
+        """Ask for ``sensor``'s projector window to be covered and its lamps lit; wait for Enter.
+
+        Raises
+        ------
+        CaptureAborted
+            When the operator answers ``q`` (or ``quit``).
+        """
         self._wait(f"{sensor}: cover its projector window (the left one, seen from the front) and switch on the "
                    f"lamps beside it")
 
     def finish_internal(self, sensor, device):
+        """Ask for ``sensor``'s projector to be uncovered and its lamps put out; wait for Enter.
+
+        Raises
+        ------
+        CaptureAborted
+            When the operator answers ``q`` (or ``quit``).
+        """
         self._wait(f"{sensor}: uncover its projector and switch the lamps off")
 
     def place_board(self, sensors, view, wanted, attempt):
+        """Ask for the board in a new place where every one of ``sensors`` sees it whole (view ``view``
+        of ``wanted``, 0-based; ``attempt`` > 0 says which try); wait for Enter.
+
+        Raises
+        ------
+        CaptureAborted
+            When the operator answers ``q`` (or ``quit``).
+        """
         who = " and ".join(sensors)
         self._wait(f"view {view + 1}/{wanted}: move the board to a new place where {who} see"
                    f"{'s' if len(sensors) == 1 else ''} it whole, tilted a little, and hold it still"
                    + (f" (try {attempt + 1})" if attempt else ""))
 
     def place_board_for_depth(self, sensor, view, wanted, attempt):
+        """Ask for the board at depth view ``view``'s distance from ``sensor`` (m,
+        :func:`depth_view_distance_m`), facing it within 30°; wait for Enter.
+
+        Raises
+        ------
+        CaptureAborted
+            When the operator answers ``q`` (or ``quit``).
+        """
         lo, hi = depth_view_distance_m(view, wanted)
         again = f" (try {attempt + 1})" if attempt else ""
         self._wait(f"{sensor} depth view {view + 1}/{wanted}: move the board {lo:.1f}–{hi:.1f} m from it, whole in "
                    f"view, facing it (tilted under 30°), and hold it still{again}")
 
     def clear_bay(self, what):
+        """Ask for the bay to hold nothing but what ``what`` captures; wait for Enter.
+
+        Raises
+        ------
+        CaptureAborted
+            When the operator answers ``q`` (or ``quit``).
+        """
         self._wait(f"ready for {what}: nothing but what should be captured in view of the sensors")
 
 

@@ -47,6 +47,7 @@ class SurfaceAgreement:
 
     @property
     def fraction(self) -> float:
+        """Share of the points within ``k_sigma``·σ(z) of the surface; NaN when there are none."""
         return self.within / self.points if self.points else float("nan")
 
 

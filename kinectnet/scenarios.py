@@ -155,9 +155,11 @@ class View:
 class Scenario(Protocol):
     name: str
 
-    def views(self, rig: Rig, sensor: str, n: int, rng: np.random.Generator) -> list[View]: ...
+    def views(self, rig: Rig, sensor: str, n: int, rng: np.random.Generator) -> list[View]:
+        """``n`` views of what ``sensor`` of ``rig`` has in front of it, random draws from ``rng``."""
 
-    def describe(self) -> dict: ...
+    def describe(self) -> dict:
+        """The scene's kind and settings as a JSON-safe dict (written into the capture folder)."""
 
 
 @dataclass(frozen=True)
@@ -170,11 +172,22 @@ class BoardScenario:
     name: str = "board"
 
     def views(self, rig, sensor, n, rng):
+        """``n`` views of ``sensor`` of ``rig``: the board at a random pose drawn with ``rng`` (within
+        ``ranges``), the floor and the wall.
+
+        Raises
+        ------
+        PlacementError
+            When too few board poses keep the sheet above the floor (a sensor mounted too low or looking down).
+        ModelError
+            An unknown sensor.
+        """
         T_world_ir = rig.T_world_sensor(sensor)
         return [View(board_scene_objects(T_world_ir, T, self.board, self.wall_distance_m), self.board, T)
                 for T in board_world_poses(rig, sensor, n, rng, self.board, self.ranges)]
 
     def describe(self) -> dict:
+        """The scene's settings (board, wall and pose ranges, metres and degrees) as a JSON-safe dict."""
         return {"kind": self.name, "board_squares": list(self.board.squares),
                 "board_square_size_m": self.board.square_size_m, "wall_distance_m": self.wall_distance_m,
                 "board_distance_m": list(self.ranges.distance_m), "board_tilt_deg": self.ranges.tilt_deg}
@@ -192,9 +205,17 @@ class PlaneScenario:
             raise ModelError(f"plane distance must be positive metres, found {self.distance_m}")
 
     def views(self, rig, sensor, n, rng):
+        """``n`` identical views of ``sensor`` of ``rig``: the plane at ``distance_m`` (``rng`` is unused).
+
+        Raises
+        ------
+        ModelError
+            An unknown sensor.
+        """
         return [View(plane_scene_objects(rig.T_world_sensor(sensor), self.distance_m))] * n
 
     def describe(self) -> dict:
+        """The scene's settings (kind, ``distance_m``) as a JSON-safe dict."""
         return {"kind": self.name, "distance_m": self.distance_m}
 
 
@@ -205,9 +226,11 @@ class FloorScenario:
     name: str = "floor"
 
     def views(self, rig, sensor, n, rng):
+        """``n`` identical views of the floor alone (the rig, sensor and ``rng`` are unused)."""
         return [View((floor(),))] * n
 
     def describe(self) -> dict:
+        """The scene's settings (its kind) as a JSON-safe dict."""
         return {"kind": self.name}
 
 
@@ -257,6 +280,7 @@ class Shot:
 
     @property
     def T_ir_board(self) -> np.ndarray | None:
+        """The board's pose (4, 4) in the IR camera's frame; None without a board."""
         return None if self.T_world_board is None else invert_T(self.T_world_ir) @ self.T_world_board
 
 

@@ -101,17 +101,28 @@ class SimulatedOperator(Operator):
             d.set_scene(scene)
 
     def tell(self, message):
+        """Append ``message`` to ``self.messages``."""
         self.messages.append(message)
 
     def prepare_internal(self, sensor, device):
+        """Cover ``sensor``'s projector and light its lamps."""
         self.sims[sensor].cover_projector(True)
         self.sims[sensor].set_lamps(True)
 
     def finish_internal(self, sensor, device):
+        """Uncover ``sensor``'s projector and put its lamps out."""
         self.sims[sensor].cover_projector(False)
         self.sims[sensor].set_lamps(False)
 
     def place_board(self, sensors, view, wanted, attempt):
+        """Put the board at a random pose (drawn from the seed) where every one of ``sensors`` sees it
+        whole: one sensor's board scene, or a pair's board above the floor.
+
+        Raises
+        ------
+        PlacementError
+            When no such pose is found (for a pair: they share no overlap).
+        """
         from kinectnet.scenarios import BoardScenario
         if len(sensors) == 1:
             v = BoardScenario(self.board).views(self.rig, sensors[0], 1, self.rng)[0]
@@ -122,6 +133,14 @@ class SimulatedOperator(Operator):
             self._set(Scene((self.board.scene_object(T), floor()), ()))
 
     def place_board_for_depth(self, sensor, view, wanted, attempt):
+        """Put the board in front of ``sensor`` at depth view ``view``'s distance (m,
+        :func:`kinectnet.rig_capture.depth_view_distance_m`), tilted at most 30°, with the floor and the wall behind.
+
+        Raises
+        ------
+        PlacementError
+            When no such pose keeps the sheet above the floor.
+        """
         from kinectnet.scenarios import BoardScenario
         ranges = dataclasses.replace(BoardScenario().ranges, distance_m=depth_view_distance_m(view, wanted),
                                      tilt_deg=30.0)
@@ -129,4 +148,5 @@ class SimulatedOperator(Operator):
         self._set(Scene(v.objects, ()))
 
     def clear_bay(self, what):
+        """Show every sensor the scan scene (the vehicle), or the empty floor without one."""
         self._set(self.scan if self.scan is not None else Scene((floor(),), ()))

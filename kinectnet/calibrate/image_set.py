@@ -65,6 +65,7 @@ class ImageCalibration:
 
     @property
     def camera(self) -> CameraModel:
+        """The calibrated camera (the result's ``CameraModel``)."""
         return self.result.camera
 
 

@@ -137,35 +137,46 @@ class Context:
     # the folder's parts
     @property
     def internal_capture_dir(self) -> Path:
+        """The internal-calibration capture folder, ``capture/internal``."""
         return self.out / "capture" / "internal"
 
     @property
     def internal_dir(self) -> Path:
+        """What ``calibrate internal`` wrote, ``calibration/internal``."""
         return self.out / "calibration" / "internal"
 
     @property
     def network_capture_dir(self) -> Path:
+        """The network-calibration capture folder, ``capture/network``."""
         return self.out / "capture" / "network"
 
     def rig_file(self, method: str) -> Path:
+        """The rig calibrated by ``method`` (``exact``, ``paper``, ``exact_nominal_depth``):
+        ``calibration/rig_<method>.yaml``."""
         return self.out / "calibration" / f"rig_{method}.yaml"
 
     @property
     def network_json(self) -> Path:
+        """The network calibration's record, ``calibration/network.json``."""
         return self.out / "calibration" / "network.json"
 
     @property
     def floor_capture_dir(self) -> Path:
+        """The empty bay's capture folder (for the floor), ``capture/empty_bay``."""
         return self.out / "capture" / "empty_bay"
 
     def floor_file(self, method: str) -> Path:
+        """The floor found with ``method``'s rig: ``calibration/floor_<method>.yaml``."""
         return self.out / "calibration" / f"floor_{method}.yaml"
 
     def scan_dir(self, vehicle: str, all_on: bool = False) -> Path:
+        """The scan capture folder of ``vehicle`` (its name): ``capture/scan_<vehicle>``, or
+        ``capture/scan_<vehicle>_all_on`` for the scan with every projector on at once (``all_on``)."""
         return self.out / "capture" / (f"scan_{vehicle}_all_on" if all_on else f"scan_{vehicle}")
 
     @property
     def figures(self) -> Path:
+        """The folder of the report's pictures, ``figures``."""
         return self.out / "figures"
 
     def progress(self, stage: str, message: str = "", done: int = 0, total: int = 0) -> None:

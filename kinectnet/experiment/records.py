@@ -53,10 +53,25 @@ class Record:
     writer to turn into null) and :meth:`from_json` (checks every field, nested records too)."""
 
     def to_json(self) -> dict:
+        """The record as plain dicts, lists and numbers (NaN kept; the JSON writer turns it into null)."""
         return _to_json(self)
 
     @classmethod
     def from_json(cls: type[R], doc: Any, where: str = "") -> R:
+        """The record read from ``doc`` (a parsed JSON value), every field checked, nested records too.
+
+        Parameters
+        ----------
+        doc : object
+            What the record's file holds.
+        where : str, optional
+            Names the file (or the place in it) in the messages; default: the class's name.
+
+        Raises
+        ------
+        RecordError
+            A field missing or of the wrong kind (names ``where`` and the field).
+        """
         return _from_json(cls, doc, where or cls.__name__)
 
 

@@ -88,6 +88,8 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def table1_text(res: dict) -> list[str]:
+    """Table 1 (IR and RGB intrinsics per sensor, px: estimate, error against the truth, RMS and the
+    paper's RMS) as text lines, from :func:`build_results`'s dict ``res``."""
     out = []
     for cam, label in (("ir", "IR"), ("rgb", "RGB")):
         rows = []
@@ -104,6 +106,8 @@ def table1_text(res: dict) -> list[str]:
 
 
 def render_check_text(res: dict) -> list[str]:
+    """The render check (board corners OpenCV found against the true corners, RMS px) as text lines
+    from ``res``; empty when the run has none."""
     rc = res.get("render_check")
     if not rc:
         return []
@@ -116,6 +120,8 @@ def render_check_text(res: dict) -> list[str]:
 
 
 def table2_text(res: dict) -> list[str]:
+    """Table 2 (each sensor's RGB↔IR extrinsics: translation cm, rotation degrees, estimate and
+    error, and the translation error in mm) as text lines, from ``res``."""
     rows = []
     for s, t in res["table2"].items():
         e, er = t["estimate"], t["error"] or {}
@@ -128,6 +134,8 @@ def table2_text(res: dict) -> list[str]:
 
 
 def network_text(res: dict) -> list[str]:
+    """The network calibration (each sensor's pose error in the reference's frame, mm and degrees, by the
+    exact and the paper's method, with its chain) as text lines from ``res``; empty when the run has none."""
     net = res.get("network")
     if not net:
         return []
@@ -142,6 +150,8 @@ def network_text(res: dict) -> list[str]:
 
 
 def table3_text(res: dict) -> list[str]:
+    """Table 3 (each vehicle's height, length and wheelbase: truth, model mm and error % per method,
+    and the paper's real Kinects) as text lines, from ``res``."""
     out = ["Table 3 — reconstruction compared with the truth (mm; error %)"]
     vehicles = list(res["vehicles"])
     header = ["", *[f"{v} {d}" for v in vehicles for d in DIMENSIONS]]
@@ -185,6 +195,9 @@ def floor_text(res: dict) -> list[str]:
 
 
 def extras_text(res: dict) -> list[str]:
+    """Per vehicle, one line of the rest, from ``res``: depth lost to interference (%), the share of
+    pixels with depth per part, parts absent from a mesh, surface agreement, ICP's verdict, the wheelbase
+    from the tyres and each method's missing sensors or failed measurement; empty when there is nothing to say."""
     out = []
     for v in res["vehicles"]:
         i = res["interference"].get(v) or {}

@@ -119,6 +119,7 @@ class _Stages:
         write_marker(self.out, "experiment", files=files, meta=self.meta)
 
     def is_done(self, stage: str) -> bool:
+        """True when the book records ``stage`` as done."""
         return stage in self.done
 
     def problems(self, stage: str) -> list[str]:
@@ -129,6 +130,13 @@ class _Stages:
         return verify_files(self.out, outputs)
 
     def forget(self, stages) -> None:
+        """Strike ``stages`` (names) from the book, so that they run again, and write it.
+
+        Raises
+        ------
+        OutputError
+            When the book or the folder's marker cannot be written.
+        """
         for s in stages:
             self.done.pop(s, None)
         self._write()

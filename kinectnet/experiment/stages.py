@@ -398,4 +398,11 @@ def _mesh(ctx: Context, cloud, vehicle, stage: str) -> MeshRecord:
 
 
 def report(ctx: Context) -> None:
+    """The report stage: ``results.json`` and ``report.md`` (:func:`kinectnet.experiment.report.write_report`).
+
+    Raises
+    ------
+    OutputError
+        When a file cannot be written.
+    """
     write_report(ctx)
