@@ -2,8 +2,8 @@
 traceback, tried again through the command line — one line, exit 2 (130 for Ctrl-C), naming what
 was expected and what was found, and nothing of the user's lost. (The resume cases are in
 tests/kinectnet/experiment/test_run.py and tests/kinectnet/test_experiment.py, the IR/colour
-mix in tests/kinectnet/test_calibrate.py, every command's --overwrite against a foreign file in
-tests/calib/test_output_policy.py.)"""
+mix in tests/kinectnet/calibrate/test_image_set.py, every command's --overwrite against a foreign
+file in tests/calib/test_output_policy.py.)"""
 import os
 import subprocess
 import sys
@@ -98,7 +98,7 @@ def test_3_an_interrupted_capture_is_kept_beside_the_earlier_one(tmp_path, capsy
 
 
 # --- 5: calibrate intrinsics overwrote a file without asking: tests/calib/test_output_policy.py and
-# tests/kinectnet/test_calibrate.py::test_intrinsics_from_png_files
+# tests/kinectnet/calibrate/test_image_set.py::test_intrinsics_from_png_files
 
 # --- 6: an unknown vehicle scanned nothing, exit 0 ----------------------------------------------------
 def test_6_unknown_vehicles_are_refused_everywhere(tmp_path, capsys):

@@ -1,16 +1,23 @@
 """kinectnet.calibrate.image_set: ``calibrate intrinsics``' input refused before any work (each
 message naming what was expected and found), and its report of every image. (Calibrations of
-rendered image files: tests/kinectnet/test_calibrate.py, through the command line.)"""
+rendered image files, through the command line: at the end, on PNG and JPG copies of the
+capture in conftest.py.)"""
 import math
 
 import cv2
 import numpy as np
 import pytest
 
+import kinectnet.calibrate as kc
+from calib.calibration_files import load_ros_camera_info
 from calib.camera import CameraModel
 from calib.errors import ImageSetError, ModelError, NotEnoughViewsError
 from calib.intrinsics import IntrinsicsResult, Trial
 from kinectnet.calibrate.image_set import ImageCalibration, calibrate_image_files, format_image_calibration
+from kinectnet.cli import main
+from scenes.paper_rig import paper_kinect
+from tests.cli_errors import error_line
+from tests.kinectnet.calibrate.conftest import FOCAL_PCT
 
 BOARD = (8, 6)
 
@@ -84,3 +91,73 @@ def test_the_report_names_every_image_used_rejected_or_not_in_the_kept_trial():
                           "  rejected  c.png   board not found", "  used      d.png   0.250 px"]
     assert lines[8] == "paper protocol: 2 trials of 2 views, RMS (px): 0.410 0.200*  (* kept: the least RMS)"
     assert lines[9:] == ["wrote K0.yaml (ROS camera_info)"]
+
+
+# --- calibrate intrinsics through the command line: image files of the rendered capture ------------
+def test_intrinsics_from_png_files(png_sets, tmp_path, capsys):
+    d, sets = png_sets
+    truth = paper_kinect("K0")
+    results, texts = {}, {}
+    for key, extra in (("ir16", [str(d / "blank.png")]), ("ir8", []), ("rgb", [])):
+        out = tmp_path / f"{key}.yaml"
+        assert main(["calibrate", "intrinsics", *sets[key], *extra, "--corners", "8x6", "--square-mm", "36",
+                     "--out", str(out)]) == 0
+        text = capsys.readouterr().out
+        cam, name = load_ros_camera_info(out)
+        assert name == key and (cam.width, cam.height) == (640, 480)
+        true = truth.rgb if key == "rgb" else truth.ir
+        assert abs(cam.fx - true.fx) / true.fx * 100 < 2 * FOCAL_PCT  # ten views
+        assert "RMS reprojection error" in text and f"over {len(sets[key])} view(s) used" in text
+        used = [ln.split()[1] for ln in text.splitlines() if ln.lstrip().startswith("used ")]
+        assert used == sets[key]
+        results[key], texts[key] = cam, text
+    assert "(16-bit, 8-bit)" in texts["ir16"] and "(8-bit)" in texts["ir8"]
+    rejected = [ln.split() for ln in texts["ir16"].splitlines() if ln.lstrip().startswith("rejected")]
+    assert rejected == [["rejected", str(d / "blank.png"), "board", "not", "found"]]
+    # 8- and 16-bit copies of one set calibrate alike (16-bit data is not cut to its low byte).
+    assert abs(results["ir8"].fx - results["ir16"].fx) < 0.5
+    # issue 20: an existing file is replaced only with --overwrite (and only one kinectnet wrote)
+    out = tmp_path / "ir8.yaml"
+    before = out.read_bytes()
+    argv = ["calibrate", "intrinsics", *sets["ir8"][:8], "--corners", "8x6", "--square-mm", "36", "--out", str(out)]
+    assert main(argv) == 2
+    assert "exists; refusing to replace it: pass --overwrite" in error_line(capsys) and out.read_bytes() == before
+    assert main([*argv, "--overwrite"]) == 0 and out.read_bytes() != before
+    capsys.readouterr()
+
+
+def test_intrinsics_refuses_ir_and_colour_images_mixed(png_sets, tmp_path, capsys):
+    """Issue 20, case 8: one camera was calibrated from both (fx between IR's and colour's)."""
+    d, sets = png_sets
+    assert [kc.image_kind(kc.read_image(p)) for p in (sets["ir16"][0], sets["ir8"][0], sets["rgb"][0])] == [
+        "IR or grey", "IR or grey", "colour"]
+    out = tmp_path / "cam.yaml"
+    assert main(["calibrate", "intrinsics", *sets["ir16"][:6], *sets["rgb"][:4], "--corners", "8x6",
+                 "--square-mm", "36", "--out", str(out)]) == 2
+    line = error_line(capsys)
+    assert ("the images are of more than one camera: 6 IR or grey (" in line and "; 4 colour (" in line
+            and "calibrate each camera from its own images" in line), line
+    assert not out.exists()
+
+
+def test_intrinsics_names_what_is_wrong(png_sets, tmp_path, capsys):
+    d, sets = png_sets
+    out = tmp_path / "cam.yaml"
+    args = ["--corners", "8x6", "--square-mm", "36", "--out", str(out)]
+    cases = [
+        ([*sets["ir8"], str(d / "notes.png")], f"image {d / 'notes.png'}: not a decodable image"),
+        ([*sets["ir8"], str(d / "missing.png")], f"image {d / 'missing.png'}: no such file"),
+        ([*sets["ir8"], str(d / "small.png")], "images of different sizes"),
+        (sets["ir8"][:5] + [str(d / "blank.png")], "needs at least 8 images with the board (8x6 inner corners) "
+                                                   "found; found it in 5 of 6"),
+    ]
+    for images, message in cases:
+        assert main(["calibrate", "intrinsics", *images, *args]) == 2
+        assert message in error_line(capsys)
+        assert not out.exists()
+    assert main(["calibrate", "intrinsics", *sets["ir8"], *args, "--mode", "paper"]) == 2
+    assert "at least 30" in error_line(capsys) and not out.exists()
+    assert main(["calibrate", "intrinsics", *sets["ir8"], "--corners", "8-6", "--square-mm", "36",
+                 "--out", str(out)]) == 2
+    assert "argument --corners: expected inner corners as COLUMNSxROWS" in capsys.readouterr().err
+    assert not out.exists()

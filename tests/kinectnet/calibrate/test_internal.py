@@ -1,17 +1,16 @@
-"""kinectnet.calibrate and ``kinectnet calibrate``: one camera from image files, and the internal
-calibration of a rendered capture folder, run through the command line in-process.
-
-The capture: sensors K0 and K1 of the paper's rig, 16 views each, lamp-lit IR + RGB
-(``kinectnet render --streams ir_lamps,rgb``), rendered once for the module. Sixteen views
-calibrate less tightly than the issue's hundred, so the accuracy bounds here are looser than
-issue 3's (those are checked on 100 views in tests/calib/test_internal.py):
+"""kinectnet.calibrate.internal and ``kinectnet calibrate internal``: the internal calibration of a
+rendered capture folder, run through the command line in-process (the capture, rendered once:
+conftest.py; its report's numbers and tables: test_report.py), and the run's parts on small
+made-up inputs: the board a capture shows, frames paired by view, a unit's focal scale σ, the rig
+of the calibrated sensors.
 """
-import contextlib
-import io
+import dataclasses
 import json
+import math
 import os
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -20,55 +19,16 @@ import yaml
 
 import kinectnet.calibrate as kc
 from calib.calibration_files import load_kinect_calibration, load_ros_camera_info
-from calib.errors import OutputError
+from calib.errors import ImageSetError, ModelError, OutputError
+from calib.intrinsics import IntrinsicsResult
 from calib.output_policy import MARKER
 from calib.rig_yaml import load_rig
-from hardware.capture_folder import INDEX_NAME, read_capture_folder
+from hardware.capture_folder import INDEX_NAME, BoardTruth, CaptureFolder, CaptureFrame, FrameTruth, read_capture_folder
+from kinectnet.calibrate.internal import estimated_rig, focal_scale_sigma
 from kinectnet.cli import main
-from scenes.paper_rig import TABLE2, paper_kinect
+from scenes.paper_rig import paper_kinect, paper_rig
 from tests.cli_errors import error_line
-
-VIEWS = 16
-SENSORS = ("K0", "K1")
-# Bounds for 16 views (named per quantity; issue 3's for 100 views: 0.2 %, 1.5 px, 1.5 mm, 0.1°).
-FOCAL_PCT = 1.0
-PRINCIPAL_PX = 3.0
-T_MM = 2.0
-R_DEG = 0.2
-
-
-def no_output(out: Path) -> bool:
-    """Nothing written: no folder, or one with nothing in it (no staging folder either)."""
-    return not out.exists() or not os.listdir(out)
-
-
-@pytest.fixture(scope="module")
-def capture(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("capture") / "cap"
-    assert main(["render", "--rig", "paper", "--sensor", *SENSORS, "--views", str(VIEWS), "--seed", "1",
-                 "--streams", "ir_lamps,rgb", "--out", str(out)]) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
-def calibrated(capture, tmp_path_factory):
-    """``kinectnet calibrate internal CAPTURE --out OUT`` (robust mode): (out, stdout)."""
-    out = tmp_path_factory.mktemp("cal") / "cal"
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):  # capsys is per test; this fixture is per module
-        rc = main(["calibrate", "internal", str(capture), "--out", str(out)])
-    assert rc == 0, buf.getvalue()
-    return out, buf.getvalue()
-
-
-def copy_capture(capture: Path, tmp_path: Path) -> Path:
-    dst = tmp_path / "cap"
-    shutil.copytree(capture, dst)
-    return dst
-
-
-def frame_files(cap: Path, sensor: str) -> list[dict]:
-    return [f for f in yaml.safe_load((cap / INDEX_NAME).read_text())["frames"] if f["sensor"] == sensor]
+from tests.kinectnet.calibrate.conftest import SENSORS, VIEWS, copy_capture, frame_files, no_output
 
 
 # --- the capture is the input calibrate internal wants -------------------------------------------
@@ -107,39 +67,6 @@ def test_internal_writes_loadable_files(calibrated, capture):
     assert rig.names == list(SENSORS) and rig.reference == "K1"
     np.testing.assert_allclose(rig.T_a_b("K1", "K0"), truth_rig.T_a_b("K1", "K0"), atol=1e-12)
     assert rig.kinect("K0").ir.fx == load_kinect_calibration(out / "K0.yaml")[0].ir.fx
-
-
-def test_internal_report_compares_with_truth(calibrated):
-    out, stdout = calibrated
-    report = json.loads((out / kc.REPORT_JSON).read_text())
-    assert report["truth"] is True and report["mode"] == "robust"
-    assert report["skipped_sensors"] == {s: "no frames in the capture folder" for s in ("K2", "K3", "K4")}
-    for s in report["sensors"]:
-        for cam in ("ir", "rgb"):
-            e = s[cam]["errors"]
-            assert s[cam]["truth"]["fx"] == getattr(paper_kinect(s["sensor"]), cam).fx
-            assert abs(e["fx_pct"]) < FOCAL_PCT and abs(e["fy_pct"]) < FOCAL_PCT
-            assert abs(e["cx_px"]) < PRINCIPAL_PX and abs(e["cy_px"]) < PRINCIPAL_PX
-            assert np.isfinite(e["distortion_px"]) and np.isfinite(e["distortion_seen_px"])
-            assert e["distortion_seen_px"] <= e["distortion_px"] + 1e-9
-        t = s["T_rgb_ir"]
-        assert t["errors"]["final"]["translation_mm"] < T_MM and t["errors"]["final"]["rotation_deg"] < R_DEG
-        assert {"eq1", "refined_fixed_intrinsics", "joint"} <= set(t["errors"])
-        # Table 2's truth row is the paper's Table 2, read as scenes/paper_rig.py reads it.
-        tx, ty, tz, rx, ry, rz = TABLE2[s["sensor"]]
-        np.testing.assert_allclose([t["truth"]["table2"][k] for k in ("Tx_cm", "Ty_cm", "Tz_cm", "Rx_deg", "Ry_deg",
-                                                                     "Rz_deg")],
-                                   [tx, ty, tz, rx, ry, rz], atol=1e-9)
-    # What is printed and what the Markdown report says are the JSON's numbers.
-    md = (out / kc.REPORT_MD).read_text()
-    for text in (stdout, md):
-        assert "TABLE 1" in text.upper() and "TABLE 2" in text.upper()
-        for s in report["sensors"]:
-            e = s["ir"]["estimate"]
-            assert f"{e['fx']:.2f}" in text and f"{s['ir']['rms_px']:.3f}" in text
-            assert f"{s['T_rgb_ir']['estimate']['table2']['Tx_cm']:.4f}" in text
-            assert f"{s['T_rgb_ir']['errors']['final']['translation_mm']:.3f}" in text
-            assert f"{s['sensor']} truth" in text and f"{s['sensor']} error" in text
 
 
 def test_paper_mode_needs_30_views(capture, tmp_path, capsys):
@@ -255,92 +182,73 @@ def test_failure_part_way_writes_nothing(calibrated, capture, tmp_path, capsys, 
     assert not new.exists()  # the folder it made is gone too
 
 
-# --- calibrate intrinsics: image files --------------------------------------------------------------
-@pytest.fixture(scope="module")
-def png_sets(capture, tmp_path_factory):
-    """Ten views of K0's IR camera as 16-bit and 8-bit grey PNGs and K0's colour camera as
-    8-bit colour JPGs, plus a blank image, a file that is no image, and a half-size image."""
-    d = tmp_path_factory.mktemp("images")
-    c = read_capture_folder(capture)
-    frames = c.frames_of("K0")[:10]
-    sets = {"ir16": [], "ir8": [], "rgb": []}
-    for f in frames:
-        ir = c.load(f, "ir")
-        for key, img, ext in (("ir16", ir, "png"), ("ir8", (ir >> 2).astype(np.uint8), "png"),
-                              ("rgb", cv2.cvtColor(c.load(f, "rgb"), cv2.COLOR_RGB2BGR), "jpg")):
-            p = d / f"{key}_{f.id}.{ext}"
-            cv2.imwrite(str(p), img, [cv2.IMWRITE_JPEG_QUALITY, 98] if ext == "jpg" else [])
-            sets[key].append(str(p))
-    cv2.imwrite(str(d / "blank.png"), np.full((480, 640), 128, np.uint8))
-    (d / "notes.png").write_text("not an image")
-    cv2.imwrite(str(d / "small.png"), np.full((240, 320), 128, np.uint8))
-    return d, sets
+# --- the run's parts, on made-up captures -----------------------------------------------------------
+def made_up_capture(frames=(), scene=None) -> CaptureFolder:
+    """A capture folder of the paper's rig that is its index alone (no image is read)."""
+    return CaptureFolder(Path("cap"), paper_rig(), tuple(frames), "render", scene)
 
 
-def test_intrinsics_from_png_files(png_sets, tmp_path, capsys):
-    d, sets = png_sets
-    truth = paper_kinect("K0")
-    results, texts = {}, {}
-    for key, extra in (("ir16", [str(d / "blank.png")]), ("ir8", []), ("rgb", [])):
-        out = tmp_path / f"{key}.yaml"
-        assert main(["calibrate", "intrinsics", *sets[key], *extra, "--corners", "8x6", "--square-mm", "36",
-                     "--out", str(out)]) == 0
-        text = capsys.readouterr().out
-        cam, name = load_ros_camera_info(out)
-        assert name == key and (cam.width, cam.height) == (640, 480)
-        true = truth.rgb if key == "rgb" else truth.ir
-        assert abs(cam.fx - true.fx) / true.fx * 100 < 2 * FOCAL_PCT  # ten views
-        assert "RMS reprojection error" in text and f"over {len(sets[key])} view(s) used" in text
-        used = [ln.split()[1] for ln in text.splitlines() if ln.lstrip().startswith("used ")]
-        assert used == sets[key]
-        results[key], texts[key] = cam, text
-    assert "(16-bit, 8-bit)" in texts["ir16"] and "(8-bit)" in texts["ir8"]
-    rejected = [ln.split() for ln in texts["ir16"].splitlines() if ln.lstrip().startswith("rejected")]
-    assert rejected == [["rejected", str(d / "blank.png"), "board", "not", "found"]]
-    # 8- and 16-bit copies of one set calibrate alike (16-bit data is not cut to its low byte).
-    assert abs(results["ir8"].fx - results["ir16"].fx) < 0.5
-    # issue 20: an existing file is replaced only with --overwrite (and only one kinectnet wrote)
-    out = tmp_path / "ir8.yaml"
-    before = out.read_bytes()
-    argv = ["calibrate", "intrinsics", *sets["ir8"][:8], "--corners", "8x6", "--square-mm", "36", "--out", str(out)]
-    assert main(argv) == 2
-    assert "exists; refusing to replace it: pass --overwrite" in error_line(capsys) and out.read_bytes() == before
-    assert main([*argv, "--overwrite"]) == 0 and out.read_bytes() != before
-    capsys.readouterr()
+def board_truth(squares, size) -> FrameTruth:
+    return FrameTruth(np.eye(4), np.eye(4), BoardTruth(squares, size, np.eye(4), np.zeros((0, 2)), np.zeros((0, 2))))
 
 
-def test_intrinsics_refuses_ir_and_colour_images_mixed(png_sets, tmp_path, capsys):
-    """Issue 20, case 8: one camera was calibrated from both (fx between IR's and colour's)."""
-    d, sets = png_sets
-    assert [kc.image_kind(kc.read_image(p)) for p in (sets["ir16"][0], sets["ir8"][0], sets["rgb"][0])] == [
-        "IR or grey", "IR or grey", "colour"]
-    out = tmp_path / "cam.yaml"
-    assert main(["calibrate", "intrinsics", *sets["ir16"][:6], *sets["rgb"][:4], "--corners", "8x6",
-                 "--square-mm", "36", "--out", str(out)]) == 2
-    line = error_line(capsys)
-    assert ("the images are of more than one camera: 6 IR or grey (" in line and "; 4 colour (" in line
-            and "calibrate each camera from its own images" in line), line
-    assert not out.exists()
+def test_the_board_is_the_options_else_the_frames_truth_else_the_scene():
+    truth = [CaptureFrame("f0", "K0", {}, truth=board_truth((9, 7), 0.036))]
+    assert kc.board_of_capture(made_up_capture(truth)) == kc.Board((8, 6), 0.036, "truth")   # inner corners
+    scene = {"board_squares": [7, 5], "board_square_size_m": 0.05}
+    assert kc.board_of_capture(made_up_capture((), scene)) == kc.Board((6, 4), 0.05, "scene")
+    assert kc.board_of_capture(made_up_capture(truth, scene), square_size_m=0.1) == kc.Board((8, 6), 0.1,
+                                                                                             "options+truth")
+    assert kc.board_of_capture(made_up_capture(truth), (5, 4), 0.02) == kc.Board((5, 4), 0.02, "options")
+    with pytest.raises(ModelError, match=r"neither its frames' truth nor its scene description says which board"):
+        kc.board_of_capture(made_up_capture((), {"board_squares": [7, 5]}))          # no square size
+    two = [*truth, CaptureFrame("f1", "K0", {}, truth=board_truth((5, 4), 0.036))]
+    with pytest.raises(ImageSetError, match=r"its frames show different boards"):
+        kc.board_of_capture(made_up_capture(two))
 
 
-def test_intrinsics_names_what_is_wrong(png_sets, tmp_path, capsys):
-    d, sets = png_sets
-    out = tmp_path / "cam.yaml"
-    args = ["--corners", "8x6", "--square-mm", "36", "--out", str(out)]
-    cases = [
-        ([*sets["ir8"], str(d / "notes.png")], f"image {d / 'notes.png'}: not a decodable image"),
-        ([*sets["ir8"], str(d / "missing.png")], f"image {d / 'missing.png'}: no such file"),
-        ([*sets["ir8"], str(d / "small.png")], "images of different sizes"),
-        (sets["ir8"][:5] + [str(d / "blank.png")], "needs at least 8 images with the board (8x6 inner corners) "
-                                                   "found; found it in 5 of 6"),
-    ]
-    for images, message in cases:
-        assert main(["calibrate", "intrinsics", *images, *args]) == 2
-        assert message in error_line(capsys)
-        assert not out.exists()
-    assert main(["calibrate", "intrinsics", *sets["ir8"], *args, "--mode", "paper"]) == 2
-    assert "at least 30" in error_line(capsys) and not out.exists()
-    assert main(["calibrate", "intrinsics", *sets["ir8"], "--corners", "8-6", "--square-mm", "36",
-                 "--out", str(out)]) == 2
-    assert "argument --corners: expected inner corners as COLUMNSxROWS" in capsys.readouterr().err
-    assert not out.exists()
+@pytest.mark.xfail(strict=True, raises=ValueError, reason="board_of_capture unpacks the frames' one board before "
+                   "looking at the options: frames of two boards are a ValueError even with both options given")
+def test_frames_of_two_boards_take_the_board_the_options_give():
+    two = [CaptureFrame(f"f{i}", "K0", {}, truth=board_truth(sq, 0.036)) for i, sq in enumerate([(9, 7), (5, 4)])]
+    assert kc.board_of_capture(made_up_capture(two), (8, 6), 0.036) == kc.Board((8, 6), 0.036, "options")
+
+
+def test_a_view_of_two_frames_pairs_its_lamp_lit_ir_with_its_lamp_lit_colour():
+    frames = [CaptureFrame("a", "K0", {"ir": "a.png"}, ir_projector=False, lamps=True, view=0),
+              CaptureFrame("b", "K0", {"rgb": "b.png"}, lamps=False, view=0),
+              CaptureFrame("c", "K0", {"rgb": "c.png"}, lamps=True, view=0),
+              CaptureFrame("d", "K0", {"ir": "d.png"}, ir_projector=True, view=0),
+              CaptureFrame("e", "K0", {"ir": "e.png", "rgb_bayer": "e.pgm"}, ir_projector=False, lamps=True, view=1)]
+    p = kc.pair_frames(made_up_capture(frames), "K0")
+    assert {n: (a.id, b.id) for n, (a, b) in p.pairs.items()} == {"a+c": ("a", "c"), "e": ("e", "e")}
+    assert p.unused == {"b": "a second colour frame of a view already paired", "d": "projector-lit IR"}
+    assert p.has_truth is False
+    lonely = [*frames, CaptureFrame("f", "K0", {"ir": "f.png"}, ir_projector=False, lamps=True, view=2)]
+    with pytest.raises(ImageSetError, match=r"1 lamp-lit IR without colour \(f \(view 2\)\), 0 colour without"):
+        kc.pair_frames(made_up_capture(lonely), "K0")
+
+
+def test_the_focal_scale_sigma_is_the_mean_relative_sigma_of_fx_and_fy():
+    cam = paper_kinect("K0").ir                                            # fx 584.2, fy 582.6
+    r = IntrinsicsResult(cam, 0.1, [], {}, {}, {"fx": 1.1684, "fy": 2.9130}, {}, [], "robust")
+    assert focal_scale_sigma(r) == pytest.approx(0.5 * (0.002 + 0.005))
+    assert math.isnan(focal_scale_sigma(dataclasses.replace(r, std=None)))   # the paper protocol: no covariance
+
+
+def test_the_estimated_rig_keeps_the_capture_rigs_poses_from_the_first_calibrated_sensor_without_its_reference():
+    rig = paper_rig()                                                      # K1 the reference
+
+    def run(names):
+        sensors = [kc.SensorCalibration(n, SimpleNamespace(kinect=dataclasses.replace(
+            rig.kinect(n), ir=dataclasses.replace(rig.kinect(n).ir, fx=600.0 + i))), None, None, [0, i], 0.0)
+            for i, n in enumerate(names)]
+        return kc.InternalRun(Path("cap"), Path("out"), "robust", 0, kc.Board((8, 6), 0.036, "truth"), rig,
+                              "render", sensors, {}, [])
+    est = estimated_rig(run(["K2", "K0"]))
+    assert est.names == ["K2", "K0"] and est.reference == "K2"
+    np.testing.assert_allclose(est.sensor("K2").T_ref_sensor, np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(est.T_a_b("K2", "K0"), rig.T_a_b("K2", "K0"), atol=1e-12)
+    np.testing.assert_allclose(est.T_world_sensor("K0"), rig.T_world_sensor("K0"), atol=1e-12)
+    assert est.kinect("K0").ir.fx == 601.0 and est.kinect("K2").ir.fx == 600.0   # the estimated models
+    assert estimated_rig(run(["K0", "K1"])).reference == "K1"
