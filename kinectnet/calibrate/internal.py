@@ -62,7 +62,7 @@ def board_of_capture(capture: CaptureFolder, pattern_size: tuple[int, int] | Non
         raise ImageSetError(f"capture folder {capture.path}: its frames show different boards "
                             f"({sorted(truth_boards)}); calibrate one board at a time")
     found: list[tuple[tuple[int, int] | None, float | None, str]] = []
-    if truth_boards:
+    if len(truth_boards) == 1:          # several (refused above unless the options settle it): none is taken
         (squares, size), = truth_boards
         found.append(((squares[0] - 1, squares[1] - 1), size, "truth"))
     scene = capture.scene or {}

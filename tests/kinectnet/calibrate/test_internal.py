@@ -207,8 +207,6 @@ def test_the_board_is_the_options_else_the_frames_truth_else_the_scene():
         kc.board_of_capture(made_up_capture(two))
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason="board_of_capture unpacks the frames' one board before "
-                   "looking at the options: frames of two boards are a ValueError even with both options given")
 def test_frames_of_two_boards_take_the_board_the_options_give():
     two = [CaptureFrame(f"f{i}", "K0", {}, truth=board_truth(sq, 0.036)) for i, sq in enumerate([(9, 7), (5, 4)])]
     assert kc.board_of_capture(made_up_capture(two), (8, 6), 0.036) == kc.Board((8, 6), 0.036, "options")
