@@ -68,6 +68,7 @@ from calib.transforms import R_from_axis_angle, make_T
 from hardware.device import COUNTS_PER_G, STREAMS, AccelReading, Device, DeviceInfo, Frame
 from hardware.errors import DeviceDisconnected, DeviceError, NoDeviceError, StreamError
 from scenes.scene import Scene, lamps_beside
+from sim.seeds import derive_seed
 
 __all__ = ["SimulatedDevice", "simulated_rig_devices", "sim_serial", "CLOCK_HZ", "IR_WIRE_ROWS",
            "ACCEL_NOISE_SIGMA_COUNTS", "ACCEL_NOISE_MAX_COUNTS", "PACKETS_PER_FRAME"]
@@ -95,11 +96,6 @@ def sim_serial(sensor: str) -> str:
     """A stable fake serial for a simulated sensor: ``"SIM"`` + 13 upper-case hex digits of a
     hash of its name, 16 characters like a real Kinect's (``"A00366A08793039A"``)."""
     return "SIM" + hashlib.sha1(sensor.encode("utf-8")).hexdigest()[:13].upper()
-
-
-def _draw(*entropy: int) -> int:
-    """A 32-bit integer drawn from ``entropy`` (non-negative ints) by SeedSequence."""
-    return int(np.random.SeedSequence([int(e) for e in entropy]).generate_state(1)[0])
 
 
 def _gravity_counts(T_world_ir: np.ndarray) -> np.ndarray:
@@ -206,7 +202,7 @@ class SimulatedDevice(Device):
         self._others: list = []
         self._other_renderers: dict = {}
         self._unplugged = False
-        self._clock_offset = _draw(self.seed, _CLOCK_INDEX)
+        self._clock_offset = derive_seed(self.seed, _CLOCK_INDEX)
         self._accel_reads = 0
         self._runs = {s: 0 for s in STREAMS}      # how many times each stream was started
         self._next_tick = {s: 0 for s in STREAMS}  # grid index of each running stream's next frame
@@ -357,7 +353,7 @@ class SimulatedDevice(Device):
         if stream not in STREAMS:
             raise StreamError(f"{self._name()}: unknown stream {stream!r}; expected one of {list(STREAMS)}")
         run = self._runs[stream] if run is None else int(run)
-        return _draw(self.seed, _STREAM_INDEX[stream], run, int(sequence))
+        return derive_seed(self.seed, _STREAM_INDEX[stream], run, int(sequence))
 
     @property
     def ir_renderer(self):
@@ -435,7 +431,7 @@ class SimulatedDevice(Device):
         c.packets += PACKETS_PER_FRAME[stream]
         lamps = bool(self.render_scene().lamps)
         projector = None if stream == "rgb_bayer" else not self.projector_covered
-        accel = self._reading(_draw(seed, _ACCEL_INDEX))
+        accel = self._reading(derive_seed(seed, _ACCEL_INDEX))
         return Frame(stream=stream, data=data, timestamp=self._timestamp(t), host_time_s=time.monotonic(),
                      sequence=sequence, serial=self.serial, sensor=self.sensor, projector=projector,
                      projector_covered=self.projector_covered, lamps=lamps, accel=accel)
@@ -450,7 +446,7 @@ class SimulatedDevice(Device):
     def _accelerometer(self) -> AccelReading:
         self._check_plugged()
         self._accel_reads += 1
-        return self._reading(_draw(self.seed, _ACCEL_INDEX, self._accel_reads))
+        return self._reading(derive_seed(self.seed, _ACCEL_INDEX, self._accel_reads))
 
     def _set_tilt(self, degrees: float) -> None:
         # the motor is modelled as reaching the angle at once ("stopped" right after)
@@ -490,6 +486,6 @@ def simulated_rig_devices(rig: Rig, scene: Scene, seed: int = 0, *, settings=Non
         raise DeviceError(f"simulated rig '{getattr(rig, 'name', rig)}': seed must be a non-negative integer, "
                           f"found {seed!r}")
     renderers = renderers or {}
-    return {n: SimulatedDevice(rig, n, scene, seed=_draw(seed, i), settings=settings, renderer=renderers.get(n),
+    return {n: SimulatedDevice(rig, n, scene, seed=derive_seed(seed, i), settings=settings, renderer=renderers.get(n),
                                fps=fps)
             for i, n in enumerate(rig.names)}

@@ -8,6 +8,11 @@ class ExperimentError(KinectnetError):
     """The experiment cannot run as asked (names the stage, the sensor or the vehicle)."""
 
 
+class RecordError(ExperimentError):
+    """A stage's file is not the record it should be (a field missing, of the wrong kind): names
+    the file and the field (``kinectnet.experiment.records``)."""
+
+
 class VehicleNotVisibleError(ExperimentError):
     """No sensor of the rig sees the vehicle within its working range."""
 

@@ -22,17 +22,13 @@ from calib.rig import Rig
 from kinectnet.acquisition import DeviceTiming, SlotError, SlotSchedule, check_slots, slot_schedule, time_slots
 from scenes.scene import Scene
 from kinectnet.errors import ScanError
+from sim.seeds import derive_seed
 
-__all__ = ["SCAN_STREAMS", "ScanCapture", "frame_seed", "scan_renderers", "capture_scan", "capture_all_on",
+__all__ = ["SCAN_STREAMS", "ScanCapture", "scan_renderers", "capture_scan", "capture_all_on",
            "capture_alone", "depth_fraction", "ScanInterference", "scan_interference", "INTERFERENCE_PAIR_LOSS",
            "measured_interference", "interference_pairs", "interference_slots"]
 
 SCAN_STREAMS = ("depth", "rgb")
-
-
-def frame_seed(seed: int, index: int) -> int:
-    """The frame seed of the sensor at ``index`` in the rig, for a run's ``seed``."""
-    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
 
 
 def scan_renderers(rig: Rig, settings=None) -> dict:
@@ -91,7 +87,7 @@ def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, ti
         # every projector of the slot is on while its sensors capture
         projectors = {n: renderers[n].projector(T[n]) for n in slot}
         for n in slot:
-            seeds[n] = frame_seed(seed, index[n])
+            seeds[n] = derive_seed(seed, index[n])
             on[n] = tuple(m for m in slot if m != n)
             frames[n] = renderers[n].render(scene, T[n], streams, seed=seeds[n],
                                             other_projectors=[projectors[m] for m in on[n]])
@@ -122,7 +118,8 @@ def capture_scan(rig: Rig, scene: Scene, slots=None, *, edges=None, streams=SCAN
     streams : iterable of str
         What each sensor renders (``sim.renderer.KinectRenderer.render``): depth and colour.
     seed : int
-        Seeds every frame (:func:`frame_seed`) and the devices' drawn start and stop times.
+        Seeds every frame (:func:`sim.seeds.derive_seed` of the run's seed and the sensor's index)
+        and the devices' drawn start and stop times.
     timing : DeviceTiming
     settings : sim.renderer.RenderSettings, optional
         For renderers made here.
@@ -280,7 +277,7 @@ def measured_interference(rig: Rig, scene: Scene, *, seed: int = 0, settings=Non
         r = renderers[b]
 
         def valid(others):
-            f = r.render(scene, T[b], ("depth",), seed=frame_seed(seed, index[b]),  # noqa: B023
+            f = r.render(scene, T[b], ("depth",), seed=derive_seed(seed, index[b]),  # noqa: B023
                          other_projectors=[renderers[a].projector(T[a]) for a in others])
             return f.raw_depth != RAW_INVALID
 

@@ -33,6 +33,7 @@ from scenes.geometry import SceneObject, floor, wall
 from scenes.materials import MATTE_WHITE
 from scenes.scene import Scene, lamps_beside
 from scenes.targets import PAPER_BOARD, Checkerboard
+from sim.seeds import derive_seed
 
 if TYPE_CHECKING:  # the renderer is imported when first needed: planning a run does not need it
     from sim.renderer import KinectFrame, KinectRenderer, RenderSettings
@@ -40,7 +41,7 @@ if TYPE_CHECKING:  # the renderer is imported when first needed: planning a run 
 __all__ = [
     "STREAMS", "WALL_DISTANCE_M", "FLOOR_CLEARANCE_M", "parse_streams", "frames_of_view",
     "board_world_poses", "board_scene_objects", "plane_scene_objects", "wall_facing", "View", "Shot",
-    "Scenario", "SCENARIOS", "BoardScenario", "PlaneScenario", "FloorScenario", "make_scenario", "frame_seed",
+    "Scenario", "SCENARIOS", "BoardScenario", "PlaneScenario", "FloorScenario", "make_scenario",
     "plan_shots", "ShotRenderer",
 ]
 
@@ -284,11 +285,6 @@ class Shot:
         return None if self.T_world_board is None else invert_T(self.T_world_ir) @ self.T_world_board
 
 
-def frame_seed(seed: int, sensor_index: int, view: int, frame: int) -> int:
-    """The seed of one frame, derived from the run's seed (stable per sensor, view, frame)."""
-    return int(np.random.SeedSequence([int(seed), sensor_index, view, frame]).generate_state(1)[0])
-
-
 def plan_shots(rig: Rig, sensors: Iterable[str], n_views: int, seed: int, streams: Iterable[str],
                scenario: Scenario) -> list[Shot]:
     """Every render of a run, in order (sensor by sensor, view by view).
@@ -315,7 +311,7 @@ def plan_shots(rig: Rig, sensors: Iterable[str], n_views: int, seed: int, stream
         for v, view in enumerate(scenario.views(rig, sensor, int(n_views), rng)):
             for k, (frame_streams, lamps) in enumerate(frames_of_view(streams)):
                 scene = Scene(view.objects, lamps_beside(T_world_ir) if lamps else ())
-                shots.append(Shot(sensor, v, frame_streams, lamps, frame_seed(seed, si, v, k), scene,
+                shots.append(Shot(sensor, v, frame_streams, lamps, derive_seed(seed, si, v, k), scene,
                                   T_world_ir, view.board, view.T_world_board))
     return shots
 

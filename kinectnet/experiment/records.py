@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 
 from calib.atomic import atomic_write_json
 from calib.evaluation import pose_error
-from kinectnet.errors import ExperimentError
+from kinectnet.errors import RecordError
 
 __all__ = ["RecordError", "Record", "write_record", "read_record", "UNIT_SUFFIXES", "DIMENSIONLESS",
            "PoseError", "ExactPoseError", "PaperPairError", "CornerCheck", "RenderCheck", "PairRecord",
@@ -38,11 +38,6 @@ __all__ = ["RecordError", "Record", "write_record", "read_record", "UNIT_SUFFIXE
 UNIT_SUFFIXES = ("_mm", "_m", "_cm", "_px", "_deg", "_pct", "_fraction", "_s", "_kdu", "seconds")
 #: Floats without a unit by their model: the Brown–Conrady distortion coefficients.
 DIMENSIONLESS = frozenset({"k1", "k2", "p1", "p2", "k3"})
-
-
-class RecordError(ExperimentError):
-    """A stage's file is not the record it should be (a field missing, of the wrong kind): names
-    the file and the field."""
 
 
 R = TypeVar("R", bound="Record")

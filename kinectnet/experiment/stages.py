@@ -37,11 +37,12 @@ from kinectnet.experiment.report import write_report
 from kinectnet.network import (load_internal_calibrations, overlap_pairs, read_network_views, render_placements,
                                run_network, write_network_capture)
 from kinectnet.scan_accuracy import surface_agreement
-from kinectnet.scan_capture import (capture_alone, capture_scan, depth_fraction, frame_seed, interference_pairs,
+from kinectnet.scan_capture import (capture_alone, capture_scan, depth_fraction, interference_pairs,
                                     interference_slots, measured_interference, scan_interference, scan_renderers)
 from kinectnet.scenarios import BoardScenario, plan_shots, ShotRenderer
 from scenes.vehicles import scan_scene
 from sim.interference import depth_loss, InterferenceReport
+from sim.seeds import derive_seed
 
 __all__ = ["Context", "internal_capture", "internal_calibration", "network_capture", "network_calibration",
            "floor_calibration", "scan", "fusion", "report"]
@@ -202,7 +203,7 @@ def calibrated_rigs(ctx: Context) -> dict[str, Rig]:
 # --- 4½: the floor of the empty bay -----------------------------------------------------------------
 #: Run seed of the empty bay's frame k: apart from every scan's (whose run seed is the settings').
 def _floor_seed(seed: int, k: int) -> int:
-    return frame_seed(seed, 10_000 + k)
+    return derive_seed(seed, 10_000 + k)
 
 
 def floor_calibration(ctx: Context) -> None:

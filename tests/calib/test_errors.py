@@ -44,8 +44,6 @@ ALLOWED_EXCEPTION_CLASSES = {
     # a yaml.YAMLError by contract (safe_load documents it; parse_yaml_bytes catches YAMLError),
     # private to the loader and never out of calib.yaml_checks as itself: errors.py imports nothing
     ("calib/yaml_checks.py", "_DuplicateKey"),
-    # new with the experiment's records (written beside this change): belongs in kinectnet/errors.py
-    ("kinectnet/experiment/records.py", "RecordError"),
 }
 
 

@@ -6,7 +6,7 @@ import pytest
 from calib.rig import Rig
 from kinectnet.acquisition import DeviceTiming, SlotError
 from kinectnet.network import overlap_pairs
-from kinectnet.scan_capture import (capture_all_on, capture_alone, capture_scan, depth_fraction, frame_seed,
+from kinectnet.scan_capture import (capture_all_on, capture_alone, capture_scan, depth_fraction,
                                     scan_interference, scan_renderers)
 from scenes.geometry import wall
 from scenes.paper_rig import paper_rig
@@ -14,6 +14,7 @@ from scenes.scene import Scene
 from scenes.vehicles import CAR, scan_scene
 from tests import seeds as test_seeds
 from tests.scenes.test_vehicles import GLASS_MAX_DEPTH
+from sim.seeds import derive_seed
 
 PAPER_SLOTS = (("K0", "K2"), ("K1", "K3", "K4"))
 # Depth lost in the sensors' overlap regions (pixels another projector lights), pooled over
@@ -79,7 +80,7 @@ def test_depth_fraction_on_the_vehicle(paper):
 def test_captures_share_seeds_and_record_who_was_on(paper):
     rig, _, res, calls = paper
     names = rig.names
-    seeds = {n: frame_seed(test_seeds.seed(3), i) for i, n in enumerate(names)}
+    seeds = {n: derive_seed(test_seeds.seed(3), i) for i, n in enumerate(names)}
     for cap in (res.alone, res.all_on_capture, res.slotted_capture):
         assert cap.seeds == seeds and list(cap.frames) == names
         assert all(cap.frames[n].raw_depth is not None and cap.frames[n].rgb is None for n in names)
