@@ -16,8 +16,7 @@ measured from it (tests/fusion_scans.py's scan). The rows:
 
     .venv/bin/python bench/bench_numerics.py              # every row (≈ 40 s each)
     .venv/bin/python bench/bench_numerics.py --fingerprint-only
-    .venv/bin/python bench/bench_numerics.py --write-fingerprint tests/data/numerics_fingerprint.json          # AVX2
-    .venv/bin/python bench/bench_numerics.py --write-fingerprint tests/data/numerics_fingerprint_avx512.json   # AVX-512
+    .venv/bin/python bench/bench_numerics.py --write-fingerprint   # tests/data/numerics_fingerprint_<CPU model>.json
 
 docs/numerics.md has the table of the development machine.
 """
@@ -90,14 +89,16 @@ def _run(env_extra: dict, figures: bool) -> tuple[dict, float]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fingerprint-only", action="store_true", help="only the fixed scene, no floor and car")
-    ap.add_argument("--write-fingerprint", type=Path, metavar="FILE",
-                    help="write this machine's pinned fingerprint to FILE and stop (tests/data/"
-                         "numerics_fingerprint.json on AVX2, numerics_fingerprint_avx512.json on AVX-512)")
+    ap.add_argument("--write-fingerprint", type=Path, metavar="FILE", nargs="?", const=Path(),
+                    help="write this machine's pinned fingerprint to FILE and stop (default: tests/data/"
+                         "numerics_fingerprint_<this CPU's model>.json, which the fingerprint test reads)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    if a.write_fingerprint:
-        from sim.numerics_fingerprint import fingerprint
+    if a.write_fingerprint is not None:
+        from sim.numerics_fingerprint import fingerprint, stored_fingerprint_file
         fp = fingerprint()
+        if a.write_fingerprint == Path():
+            a.write_fingerprint = stored_fingerprint_file(ROOT / "tests" / "data")
         if not fp["numerics"]["drjit"].get("state", "").startswith("pinned"):
             raise SystemExit(f"the numerics are not pinned here ({fp['numerics']}): no fingerprint to store")
         a.write_fingerprint.write_text(json.dumps(fp, indent=1) + "\n", encoding="utf-8")

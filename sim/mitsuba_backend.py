@@ -96,7 +96,7 @@ def _pin_drjit_target() -> None:
                                             lib._Z21jit_llvm_vector_widthv)
         set_target = lib._Z19jit_llvm_set_targetPKcS0_j
     except (AttributeError, TypeError):
-        _TARGET.update(cpu="?", width=0, state="native: this Dr.Jit has no jit_llvm_set_target")
+        _TARGET.update(cpu="?", width=0, host="?", state="native: this Dr.Jit has no jit_llvm_set_target")
         return
     get_cpu.restype = get_features.restype = ctypes.c_char_p
     get_width.restype = ctypes.c_uint32
@@ -121,12 +121,13 @@ def _pin_drjit_target() -> None:
         cpu, features, width = DRJIT_TARGET
         set_target(cpu.encode(), features.encode(), width)
         state = f"pinned (the host is {host_cpu})"
-    _TARGET.update(cpu=(get_cpu() or b"?").decode(), width=int(get_width()), state=state)
+    _TARGET.update(cpu=(get_cpu() or b"?").decode(), width=int(get_width()), host=host_cpu, state=state)
 
 
 def drjit_target() -> dict:
     """What Dr.Jit's LLVM backend compiles for: ``cpu``, vector ``width`` and ``state`` (pinned or
-    native, and why); empty without the LLVM variant."""
+    native, and why), and ``host``: this CPU's model as LLVM names it (``znver3``,
+    ``skylake-avx512``…); empty without the LLVM variant."""
     mitsuba()
     return dict(_TARGET)
 

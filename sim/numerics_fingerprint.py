@@ -2,8 +2,10 @@
 the numerics this machine computes with.
 
 With the libraries pinned to one instruction set (``calib.cpu_dispatch``), every machine with
-AVX2 renders these frames bit for bit alike. ``tests/sim/test_numerics_fingerprint.py`` compares
-the fingerprint with the one stored in ``tests/data/numerics_fingerprint.json``, so a change in
+AVX2 was meant to render these frames bit for bit alike; three CPU models measured render them a
+few counts apart (docs/numerics.md), so each model keeps its own. ``tests/sim/test_numerics_fingerprint.py``
+compares the fingerprint with the one stored for this CPU's model,
+``tests/data/numerics_fingerprint_<model>.json``, so a change in
 the numerics — a library update, a pin that did not take, a new CPU target — fails there, by
 name, rather than as a tolerance missed somewhere else; ``bench/bench_numerics.py`` prints it on
 each CPU target this machine can compile for, to measure how far results move
@@ -27,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.corners import find_board_corners
-from calib.cpu_dispatch import cpu_flags, dispatch_report
+from calib.cpu_dispatch import dispatch_report
 from scenes.board_poses import sample_board_poses
 from scenes.geometry import wall
 from scenes.materials import MATTE_WHITE
@@ -37,7 +39,7 @@ from scenes.targets import PAPER_BOARD
 from sim.mitsuba_backend import drjit_target
 from sim.renderer import KinectRenderer
 
-__all__ = ["fingerprint", "EXACT_KEYS", "CORNER_KEYS", "compare", "isa_class", "stored_fingerprint_file"]
+__all__ = ["fingerprint", "EXACT_KEYS", "CORNER_KEYS", "compare", "cpu_model", "stored_fingerprint_file"]
 
 #: Integer figures: equal, or the numerics changed.
 EXACT_KEYS = ("plane_raw_valid_px", "plane_raw_sum", "board_ir_lamps_sum", "board_rgb_sum",
@@ -47,24 +49,24 @@ CORNER_KEYS = ("board_ir_corners_px", "board_rgb_corners_px")
 CORNER_TOL_PX = 1e-4
 
 
-def isa_class() -> str:
-    """The instruction-set class of this CPU for the fingerprint: ``"avx512"`` where it has
-    AVX-512 (``avx512f``), else ``"avx2"``.
+def cpu_model() -> str:
+    """This CPU's model as LLVM names it (``znver3``, ``znver5``, ``skylake-avx512``…), the key of
+    its stored fingerprint; ``"?"`` where Dr.Jit does not say.
 
-    The pins keep NumPy, OpenBLAS, OpenCV and Dr.Jit off AVX-512 code, yet the fixed scene on the
-    first AVX-512 machine measured (Intel Skylake-X, 2026-12-18) came out a few counts apart from
-    the AVX2 machines' (docs/numerics.md): something below the pins still picks its code by the
-    CPU. Each class keeps its own stored fingerprint, so a change in the numerics is still caught
-    on either.
+    The pins keep NumPy, OpenBLAS, OpenCV and Dr.Jit off AVX-512 code, yet the fixed scene renders
+    a few counts apart on each model measured (AMD Zen 3, Intel Skylake-X, AMD Zen 5:
+    docs/numerics.md), two of them with AVX-512 and apart from each other too: something below the
+    pins (Embree, which Mitsuba sets up per CPU model, or code in Mitsuba's and Dr.Jit's binaries)
+    picks its code by the CPU's model, not only by its instruction sets. Each model keeps its own
+    stored fingerprint, so a change in the numerics is still caught on each.
     """
-    return "avx512" if "avx512f" in cpu_flags() else "avx2"
+    return str(drjit_target().get("host") or "?")
 
 
-def stored_fingerprint_file(folder, isa: str | None = None) -> Path:
-    """The stored fingerprint of instruction-set class ``isa`` (this CPU's by default) in
-    ``folder``: ``numerics_fingerprint.json`` for AVX2, ``numerics_fingerprint_<isa>.json`` else."""
-    isa = isa or isa_class()
-    return Path(folder) / ("numerics_fingerprint.json" if isa == "avx2" else f"numerics_fingerprint_{isa}.json")
+def stored_fingerprint_file(folder, model: str | None = None) -> Path:
+    """The stored fingerprint of CPU ``model`` (this CPU's by default) in ``folder``:
+    ``numerics_fingerprint_<model>.json``."""
+    return Path(folder) / f"numerics_fingerprint_{model or cpu_model()}.json"
 
 
 def _digest(a: np.ndarray) -> str:

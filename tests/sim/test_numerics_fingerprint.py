@@ -1,23 +1,23 @@
 """sim.numerics_fingerprint: the fixed scene renders, on this machine, what it rendered on the
-machine of the same instruction-set class that stored its fingerprint: AVX2 machines
-tests/data/numerics_fingerprint.json, AVX-512 machines tests/data/numerics_fingerprint_avx512.json
-(``sim.numerics_fingerprint.isa_class``: the two render a few counts apart, docs/numerics.md).
+machine of the same CPU model that stored its fingerprint, tests/data/numerics_fingerprint_<model>.json
+(``sim.numerics_fingerprint.cpu_model``, LLVM's name: znver3, skylake-avx512, znver5; the three render
+a few counts apart, docs/numerics.md). A model with none stored skips and says how to store one.
 
 Tolerances: the integer figures (pixel counts and sums of the raw depth, IR and colour images)
 and the images' digests are equal; the board's 48 corners in the IR and colour images within
-1e-4 px. With the numerics pinned (calib.cpu_dispatch) any machine with AVX2 renders the same
-bits, so a difference here means the numerics changed — a library version, a pin that did not
-take, new code in the renderer's path — and the failure says which figure moved. When the change
-is meant (a renderer change), store the new fingerprint with
-``.venv/bin/python bench/bench_numerics.py --write-fingerprint tests/data/numerics_fingerprint.json``
-and say in the commit which figures moved.
+1e-4 px. With the numerics pinned (calib.cpu_dispatch) a machine renders the same bits as the
+one of its model that stored the fingerprint, so a difference here means the numerics changed —
+a library version, a pin that did not take, new code in the renderer's path — and the failure
+says which figure moved. When the change is meant (a renderer change), store the new fingerprint
+with ``.venv/bin/python bench/bench_numerics.py --write-fingerprint`` on each model stored (it
+names the file) and say in the commit which figures moved.
 """
 import json
 from pathlib import Path
 
 import pytest
 
-from sim.numerics_fingerprint import compare, fingerprint, isa_class, stored_fingerprint_file
+from sim.numerics_fingerprint import compare, cpu_model, fingerprint, stored_fingerprint_file
 
 STORED = stored_fingerprint_file(Path(__file__).parents[1] / "data")
 
@@ -35,8 +35,8 @@ def test_the_numerics_are_pinned(now):
 
 def test_the_fixed_scene_renders_as_stored(now):
     if not STORED.is_file():
-        pytest.skip(f"no fingerprint stored for this CPU's class ({isa_class()}): store one with "
-                    f"bench/bench_numerics.py --write-fingerprint {STORED.relative_to(STORED.parents[2])}")
+        pytest.skip(f"no fingerprint stored for this CPU's model ({cpu_model()}): store one with "
+                    f"bench/bench_numerics.py --write-fingerprint")
     stored = json.loads(STORED.read_text(encoding="utf-8"))
     if not now["numerics"]["drjit"]["state"].startswith("pinned"):
         pytest.skip(f"the numerics are not pinned on this machine ({now['numerics']['drjit']}): the stored "
