@@ -233,9 +233,10 @@ MALFORMED = [
 ]
 
 
-@pytest.mark.parametrize("mutate, key, fragment", [m[1:] for m in MALFORMED], ids=[m[0] for m in MALFORMED])
-def test_malformed_dict_in_file(rig, tmp_path, mutate, key, fragment):
-    d = copy.deepcopy(rig_to_dict(rig, transform_form="quaternion"))
+def _assert_refused_by_file_and_key(doc: dict, mutate, tmp_path, key: str, fragment: str) -> None:
+    """``doc`` changed by ``mutate`` and written as a rig file is refused, naming the file, the key
+    path and what is wrong."""
+    d = copy.deepcopy(doc)
     mutate(d)
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(d, sort_keys=False))
@@ -245,6 +246,11 @@ def test_malformed_dict_in_file(rig, tmp_path, mutate, key, fragment):
     assert msg.startswith(f"{path}: "), f"message names the file: {msg}"
     assert f": {key}:" in msg, f"message names the key path {key!r}: {msg}"
     assert fragment in msg, f"message says {fragment!r}: {msg}"
+
+
+@pytest.mark.parametrize("mutate, key, fragment", [m[1:] for m in MALFORMED], ids=[m[0] for m in MALFORMED])
+def test_malformed_dict_in_file(rig, tmp_path, mutate, key, fragment):
+    _assert_refused_by_file_and_key(rig_to_dict(rig, transform_form="quaternion"), mutate, tmp_path, key, fragment)
 
 
 @pytest.mark.parametrize("text, fragments", [
@@ -502,16 +508,7 @@ MALFORMED_COVARIANCE = [
 @pytest.mark.parametrize("mutate, key, fragment", [m[1:] for m in MALFORMED_COVARIANCE],
                          ids=[m[0] for m in MALFORMED_COVARIANCE])
 def test_malformed_covariance_in_file(rig_cov, tmp_path, mutate, key, fragment):
-    d = copy.deepcopy(rig_to_dict(rig_cov))
-    mutate(d)
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(d, sort_keys=False))
-    with pytest.raises(RigFileError) as e:
-        load_rig(path)
-    msg = str(e.value)
-    assert msg.startswith(f"{path}: "), f"message names the file: {msg}"
-    assert f": {key}:" in msg, f"message names the key path {key!r}: {msg}"
-    assert fragment in msg, f"message says {fragment!r}: {msg}"
+    _assert_refused_by_file_and_key(rig_to_dict(rig_cov), mutate, tmp_path, key, fragment)
 
 
 def test_docs_depth_distortion_snippet_loads():
