@@ -124,7 +124,7 @@ def test_the_documented_commands_measure_the_car_within_the_demos_bounds(path_ru
     lines = [f"{c}: {s:.1f} s" for c, s in seconds]
     for q, bound in (("height", HEIGHT_PCT), ("length", LENGTH_PCT), ("wheelbase", WHEELBASE_PCT)):
         d = dims[q]
-        assert d["truth_mm"] == pytest.approx(truth[q]), q
+        assert d["truth_mm"] == pytest.approx(truth.mm(q)), q
         assert d["error_pct"] is not None and d["error_pct"] <= bound, (q, d, lines)
         # the calibration's 1σ is stated, and a calibrated rig's is neither nothing nor metres
         assert d["sigma_mm"] is not None and 0.01 < d["sigma_mm"] < 50, (q, d)
