@@ -7,8 +7,9 @@ over the vehicle's surface:
   vehicle itself (a Mitsuba ray from the camera reaches the point), not at a grazing angle
   (≤ ``MAX_INCIDENCE_DEG``), and whether its depth z lies in the working range (paper §4.1:
   0.8–3 m, where the Kinect "performs properly");
-* **coverage** — the share of the surface seen in range by at least one sensor, per face of the
-  vehicle (its sides, ends and top) and per number of sensors;
+* **coverage** — the share of the reachable surface seen in range by at least one sensor, per
+  face of the vehicle (its sides, ends, top and wheels; the underside, facing the floor, is
+  reported apart as unreachable) and per number of sensors;
 * **overlaps** — for each pair, the surface both see in range: its area and its size (extent
   along its longest horizontal direction; the paper wants 0.5–1 m between neighbours);
 * **board positions** — where the calibration board can stand (empty bay) so that both sensors
@@ -41,6 +42,7 @@ from planner.overlap import board_positions
 from sim.time_slots import time_slots
 
 __all__ = ["WORKING_RANGE_M", "OVERLAP_WANTED_M", "MAX_INCIDENCE_DEG", "SAMPLE_SPACING_M", "FACES",
+           "UNREACHABLE_FACES",
            "VehicleGeometry", "vehicle_geometry", "SensorView", "sensor_views",
            "PairOverlap", "SensorReport", "LayoutAnalysis",
            "analyse_layout"]
@@ -75,8 +77,16 @@ MIN_ARCH_SHARE = 0.5
 ARCH_LIP_M = 0.12
 FACE_ON_DEG = 45.0
 WHEEL_NAMES = ("front left", "front right", "rear left", "rear right")
-#: Faces of the vehicle by the direction of the surface normal in the vehicle's frame.
-FACES = ("side −y", "side +y", "end +x", "end −x", "top", "other")
+#: Faces of the vehicle: the wheels (tyres, and the arch interiors around them) by where they are,
+#: the rest by the direction of the surface normal in the vehicle's frame (within 45° of ±y, ±x,
+#: +z; "underside" within 45° of −z; "other" the oblique rest).
+FACES = ("side −y", "side +y", "end +x", "end −x", "top", "wheels", "underside", "other")
+#: Faces no sensor standing on the floor can see: facing it. Coverage counts the rest, the
+#: reachable surface, and reports these apart.
+UNREACHABLE_FACES = ("underside",)
+#: A body sample within this distance (m) of a wheel's axis beyond the arch's radius (tyre radius
+#: + ``scenes.vehicles.ARCH_GAP_M``), and not facing sideways, is the arch's interior.
+ARCH_INTERIOR_MARGIN_M = 0.03
 
 
 # --------------------------------------------------------------------------- the vehicle
@@ -97,6 +107,8 @@ class VehicleGeometry:
         Surface area each sample stands for (m²).
     face : ndarray (N,) int8
         Index into :data:`FACES`.
+    reachable : ndarray (N,) bool
+        Not on a face of :data:`UNREACHABLE_FACES` (property).
     height_m, length_m, width_m : float
         Height above the floor (z = 0), length and width: a spec's (bumper to bumper), a mesh's
         extents along z, x and y.
@@ -141,6 +153,21 @@ class VehicleGeometry:
     def total_area_m2(self) -> float:
         """The sampled surface's area (m²), the sum of the samples' areas."""
         return float(self.area_m2.sum())
+
+    @property
+    def reachable(self) -> np.ndarray:
+        """(N,) bool: samples on a face a sensor on the floor can see (not :data:`UNREACHABLE_FACES`)."""
+        return ~np.isin(self.face, [FACES.index(f) for f in UNREACHABLE_FACES])
+
+    @property
+    def reachable_area_m2(self) -> float:
+        """The reachable surface's area (m²): the denominator of every coverage share."""
+        return float(self.area_m2[self.reachable].sum())
+
+    def face_area_m2(self) -> dict:
+        """Face → its area (m²), the faces that have samples, in :data:`FACES` order."""
+        return {f: float(self.area_m2[self.face == i].sum()) for i, f in enumerate(FACES)
+                if np.any(self.face == i)}
 
     def mitsuba_scene(self):
         """The vehicle in Mitsuba's IR band (built on first use, once per process)."""
@@ -192,16 +219,35 @@ def _sample_triangles(V: np.ndarray, F: np.ndarray, spacing_m: float, rng: np.ra
     return p, nrm, w
 
 
-def _faces(normals: np.ndarray, R_world_vehicle: np.ndarray) -> np.ndarray:
+def _faces(normals: np.ndarray, R_world_vehicle: np.ndarray, wheel: np.ndarray) -> np.ndarray:
+    """Face index (:data:`FACES`) of each sample: ``wheel`` (N,) bool first, the rest by normal."""
     n = normals @ R_world_vehicle            # into the vehicle's frame
     face = np.full(len(n), FACES.index("other"), np.int8)
     cos45 = np.cos(np.radians(45.0))
     face[n[:, 2] >= cos45] = FACES.index("top")
+    face[n[:, 2] <= -cos45] = FACES.index("underside")
     face[n[:, 1] <= -cos45] = FACES.index("side −y")
     face[n[:, 1] >= cos45] = FACES.index("side +y")
     face[n[:, 0] >= cos45] = FACES.index("end +x")
     face[n[:, 0] <= -cos45] = FACES.index("end −x")
+    face[wheel] = FACES.index("wheels")
     return face
+
+
+def _arch_interior(points: np.ndarray, normals: np.ndarray, centres: np.ndarray, axis: np.ndarray,
+                   arch_radius_m: float) -> np.ndarray:
+    """(N,) bool: samples (world, m) within ``arch_radius_m`` + :data:`ARCH_INTERIOR_MARGIN_M` of a
+    wheel's axis (``centres`` (4, 3), ``axis`` (3,) the vehicle's y in the world) whose normal is
+    not within 45° of the axis: the arch's liner and the body's underside over the tyre, not the
+    side panel around the arch."""
+    out = np.zeros(len(points), bool)
+    cos45 = np.cos(np.radians(45.0))
+    sideways = np.abs(normals @ axis) >= cos45
+    for c in centres:
+        d = points - c
+        radial = d - np.outer(d @ axis, axis)
+        out |= (np.linalg.norm(radial, axis=1) <= arch_radius_m + ARCH_INTERIOR_MARGIN_M) & ~sideways
+    return out
 
 
 def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehicle: np.ndarray | None = None,
@@ -256,7 +302,7 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
                               f"{type(vehicle).__name__}")
         name = objects[0].name.split("_")[0]
     rng = np.random.default_rng(seed)
-    pts, nrm, area, allv = [], [], [], []
+    pts, nrm, area, allv, tyre = [], [], [], [], []
     for obj in objects:
         V, F = object_triangles(obj)
         allv.append(V)
@@ -264,6 +310,8 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
             continue
         p, n, w = _sample_triangles(V, F, spacing_m, rng)
         pts.append(p), nrm.append(n), area.append(w)
+        # a built-in vehicle's tyres are objects of their own ("<name>_tyre_fl", ...)
+        tyre.append(np.full(len(p), spec is not None and "_tyre_" in obj.name))
     if not pts or sum(len(p) for p in pts) == 0:
         raise LayoutError(f"vehicle '{name}': no surface that returns depth (every object is glass or "
                           f"darker than IR albedo {MIN_DEPTH_ALBEDO})")
@@ -277,7 +325,12 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
     dims = (float(spec.height), float(spec.length), float(spec.width)) if spec is not None else \
         (float(hi[2]), float(hi[0] - lo[0]), float(hi[1] - lo[1]))
     wheels = vehicle_truth(spec, T).wheel_centres_world if spec is not None else None
-    return VehicleGeometry(name, tuple(objects), P, N, W, _faces(N, T[:3, :3]), *dims, wheelbase,
+    # the wheels: a spec's tyres and arch interiors; a mesh's are not told apart (no face of its own)
+    wheel = np.concatenate(tyre)
+    if wheels is not None:
+        from scenes.vehicles import ARCH_GAP_M
+        wheel |= _arch_interior(P, N, wheels, T[:3, 1], float(spec.wheel_radius) + ARCH_GAP_M)
+    return VehicleGeometry(name, tuple(objects), P, N, W, _faces(N, T[:3, :3], wheel), *dims, wheelbase,
                            (float(lo[0]), float(hi[0])), Vall[hull.vertices, :2].copy(), spacing_m, wheels,
                            float(spec.wheel_radius) if spec is not None else float("nan"))
 
@@ -437,7 +490,7 @@ class SensorReport:
     z_max_m: float
     in_range_share: float     # share of its depth readings (pixels) on the vehicle within the working range
     area_in_range_m2: float
-    coverage: float           # share of the vehicle's surface it sees in range
+    coverage: float           # share of the vehicle's reachable surface it sees in range
     only_here_m2: float       # surface no other sensor sees in range
     sigma_z_median_mm: float  # median σ(z) over what it sees in range
 
@@ -461,11 +514,17 @@ class LayoutAnalysis:
     slots: list
     count: np.ndarray                 # (N,) sensors that see each sample in range
     sigma_z_m: np.ndarray             # (N,) σ(z) of the best sensor; NaN where unseen
-    coverage: float
+    coverage: float                   # share of the reachable surface's area seen (vehicle.reachable_area_m2)
     coverage_by_face: dict            # face → share of that face's area seen
     problems: list = field(default_factory=list)
     arches_face_on: dict = field(default_factory=dict)   # wheel → share of its arch lip seen face-on
     measurement_problems: list = field(default_factory=list)  # what the layout cannot measure, and why
+
+    def face_seen_m2(self) -> dict:
+        """Face → its area seen in range by at least one sensor (m²), in :data:`FACES` order."""
+        vg, seen = self.vehicle, self.count > 0
+        return {f: float(vg.area_m2[(vg.face == i) & seen].sum()) for i, f in enumerate(FACES)
+                if np.any(vg.face == i)}
 
     def overlap(self, a: str, b: str) -> PairOverlap:
         """The overlap of sensors ``a`` and ``b``, in either order."""
@@ -482,6 +541,10 @@ class LayoutAnalysis:
             "rig": self.rig.name, "vehicle": self.vehicle.name, "range_m": list(self.range_m),
             "coverage": self.coverage, "coverage_by_face": dict(self.coverage_by_face),
             "surface_area_m2": self.vehicle.total_area_m2,
+            "reachable_area_m2": self.vehicle.reachable_area_m2,
+            "unreachable_faces": list(UNREACHABLE_FACES),
+            "face_area_m2": self.vehicle.face_area_m2(),
+            "face_seen_m2": self.face_seen_m2(),
             "sensors": {n: {k: (list(v) if isinstance(v, tuple) else v) for k, v in s.__dict__.items()}
                         for n, s in self.sensors.items()},
             "overlaps": [{"pair": [o.a, o.b], "area_m2": o.area_m2, "size_m": o.size_m}
@@ -616,7 +679,8 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
     views = sensor_views(rig, vg, range_m, max_incidence_deg)
     names = rig.names
     A = vg.area_m2
-    total = vg.total_area_m2
+    reach = vg.reachable
+    total = vg.reachable_area_m2          # every share's denominator: what a sensor could see
     count = np.sum([views[n].in_range for n in names], axis=0).astype(np.int64)
     sig = np.full(len(vg), np.inf)
     for n in names:
@@ -644,7 +708,7 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
         sensors[n] = SensorReport(
             n, tuple(float(x) for x in rig.T_world_sensor(n)[:3, 3]), *q,
             float(pix[v.in_range].sum() / pix.sum()) if pix.sum() > 0 else 0.0,
-            float(A[v.in_range].sum()), float(A[v.in_range].sum() / total), float(A[only].sum()),
+            float(A[v.in_range].sum()), float(A[v.in_range & reach].sum() / total), float(A[only].sum()),
             float(np.median(DepthModel.sigma_z_m(v.z_m[v.in_range])) * 1e3) if v.in_range.any() else float("nan"))
         r = sensors[n]
         if not v.seen.any():
@@ -685,4 +749,4 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
              if max(lit[(a, b)], lit[(b, a)]) >= INTERFERENCE_SHARE] if interference else []
     return LayoutAnalysis(rig, vg, tuple(range_m), tuple(overlap_wanted_m), views, sensors, overlaps, boards, tree,
                           unlinked, lit, inter, time_slots(names, inter) if interference else [], count, sig,
-                          float(A[covered].sum() / total), by_face, problems, arches, measure_problems)
+                          float(A[covered & reach].sum() / total), by_face, problems, arches, measure_problems)

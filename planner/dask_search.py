@@ -75,10 +75,10 @@ def dask_evaluator(client, problem: SearchProblem):
 class SimulatedCoverage:
     """What the full simulation of a layout's scan saw.
 
-    ``coverage``: share of the surface (area) with a depth point of a sensor within range
-    closer than ``tolerance_m``; ``by_face``: the same per face; ``measured_mm`` / ``errors_mm``:
-    height, length, wheelbase from the fused scan and their errors (NaN when not measurable, the
-    reason in ``notes``)."""
+    ``coverage``: share of the reachable surface (area; ``VehicleGeometry.reachable``) with a
+    depth point of a sensor within range closer than ``tolerance_m``; ``by_face``: the same per
+    face (of the face's area); ``measured_mm`` / ``errors_mm``: height, length, wheelbase from the
+    fused scan and their errors (NaN when not measurable, the reason in ``notes``)."""
 
     coverage: float
     by_face: dict
@@ -127,4 +127,6 @@ def confirm_layout(rig: Rig, vg: VehicleGeometry, range_m=(0.8, 3.0), seed: int 
     except (FusionInputError, EmptyCloudError, MeasurementError) as e:
         notes = (str(e),)
     errors = {q: measured[q] - truth[q] for q in truth}
-    return SimulatedCoverage(float(A[got].sum() / A.sum()), by_face, tolerance_m, measured, errors, notes)
+    reach = vg.reachable
+    return SimulatedCoverage(float(A[got & reach].sum() / A[reach].sum()), by_face, tolerance_m, measured, errors,
+                             notes)

@@ -242,13 +242,28 @@ def layout_from_above(an, path, title: str | None = None) -> Path:
     return save_png(fig, path)
 
 
+def _faces_apart_note(ax, an) -> None:
+    """The faces no panel draws (the wheels, the underside), their areas and shares, as text in
+    ``ax``."""
+    vg = an.vehicle
+    area, seen = vg.face_area_m2(), an.face_seen_m2()
+    lines = [f"of the reachable surface, {vg.reachable_area_m2:.1f} m²:", f"{100 * an.coverage:.1f} % seen", ""]
+    if area.get("wheels"):
+        share = seen["wheels"] / area["wheels"]
+        lines.append(f"wheels (tyres, arch interiors): {area['wheels']:.2f} m², {100 * share:.1f} % seen")
+    if area.get("underside"):
+        lines.append(f"underside, facing the floor: {area['underside']:.2f} m², unreachable")
+    ax.axis("off")
+    ax.text(0.02, 0.95, "\n".join(lines), va="top", ha="left", fontsize=10, transform=ax.transAxes)
+
+
 def coverage_views(an, path) -> Path:
     """The vehicle's faces seen square on, coloured by how many sensors see each part in range.
 
     Panels: ``side −y``, ``side +y``, ``end +x``, ``end −x`` and ``top`` (the faces of
     :data:`planner.analysis.FACES`, by surface normal), each seen from outside the vehicle (the far
     side and the rear end mirrored so), each titled with its share of area covered
-    (``an.coverage_by_face``).
+    (``an.coverage_by_face``); the wheels and the underside, which no panel draws, in words.
 
     Parameters
     ----------
@@ -265,7 +280,7 @@ def coverage_views(an, path) -> Path:
     faces = ("side −y", "side +y", "end +x", "end −x", "top")
     layout = {"side −y": axes[0, 0], "side +y": axes[0, 1], "end +x": axes[1, 0], "end −x": axes[1, 1],
               "top": axes[2, 0]}
-    axes[2, 1].set_visible(False)
+    _faces_apart_note(axes[2, 1], an)
     cmap, norm = _count_cmap()
     _count_colourbar(fig, [layout[f] for f in faces], shrink=0.6, pad=0.03)
     c = np.minimum(an.count, 3)

@@ -14,9 +14,27 @@ import numpy as np
 from calib.atomic import atomic_write_json, atomic_write_text
 from calib.output_folder import PartialFolderWriter
 from calib.tables import Table
-from planner.analysis import LayoutAnalysis
+from planner.analysis import UNREACHABLE_FACES, LayoutAnalysis
 
 __all__ = ["format_analysis", "format_prediction", "format_search", "write_plan", "write_search"]
+
+
+def _coverage_lines(an: LayoutAnalysis) -> list[str]:
+    """The coverage paragraph and its table: per face its area, the area seen, the share of the
+    face and of the reachable surface; the unreachable faces (facing the floor) apart."""
+    vg = an.vehicle
+    reach, area, seen = vg.reachable_area_m2, vg.face_area_m2(), an.face_seen_m2()
+    away = [f for f in UNREACHABLE_FACES if f in area]
+    L = [f"**Coverage: {100 * an.coverage:.1f} %** of the reachable surface ({reach:.1f} m²: the "
+         f"{vg.total_area_m2:.1f} m² that can return depth less {sum(area[f] for f in away):.1f} m² facing the floor, "
+         "which no sensor on the floor can see) is seen within range by at least one sensor. By face "
+         "(wheels: tyres and arch interiors; the other faces by their normal):", ""]
+    rows = [[f, f"{area[f]:.2f} m²", f"{seen[f]:.2f} m²", f"{100 * seen[f] / area[f]:.1f} %",
+             f"{100 * seen[f] / reach:.1f} %" if f not in away else "unreachable"] for f in area]
+    L += Table("", ["face", "area", "seen in range", "% of the face", "% of the reachable surface"], rows).markdown()
+    if vg.wheel_centres_m is None:
+        L += ["", "A mesh's wheels are not told apart from its body: its ends and underside include them."]
+    return L
 
 
 def format_analysis(an: LayoutAnalysis) -> str:
@@ -29,12 +47,10 @@ def format_analysis(an: LayoutAnalysis) -> str:
          f"height); {vg.total_area_m2:.1f} m² of surface that can return depth, {len(vg)} samples "
          f"{vg.spacing_m * 100:.0f} cm apart. Working range {near:g}–{far:g} m.",
          "",
-         f"**Coverage: {100 * an.coverage:.1f} %** of the surface is seen within range by at least one sensor. "
-         "By face:",
-         "",
-         *Table("", ["face", "seen"], [[f, f"{100 * v:.1f} %"] for f, v in an.coverage_by_face.items()]).markdown()]
-    A = vg.area_m2
-    counts = [float(A[an.count == k].sum() / A.sum()) for k in range(4)] + [float(A[an.count >= 4].sum() / A.sum())]
+         *_coverage_lines(an)]
+    A = vg.area_m2[vg.reachable]
+    c = an.count[vg.reachable]
+    counts = [float(A[c == k].sum() / A.sum()) for k in range(4)] + [float(A[c >= 4].sum() / A.sum())]
     L += ["", "Seen by 0 / 1 / 2 / 3 / ≥ 4 sensors: " + " / ".join(f"{100 * c:.1f} %" for c in counts) + ".", "",
           "**Sensors** (depth z along each optical axis; median and share by depth pixels):", ""]
     rows = [[n, "(" + ", ".join(f"{v:.2f}" for v in r.position_m) + ")", f"{r.z_min_m:.2f} m", f"{r.z_median_m:.2f} m",

@@ -11,7 +11,7 @@ from planner.overlap import board_positions, sees_whole
 from scenes.layout_file import SensorMount, nominal_kinect, rig_from_mounts
 from scenes.paper_rig import LAYOUT, MOUNT_HEIGHT_M, PAPER_PAIRS, SIDE_STANDOFF_Y_M, paper_rig
 from scenes.targets import PAPER_BOARD
-from scenes.vehicles import CAR
+from scenes.vehicles import ARCH_GAP_M, CAR
 from planner.analysis import FACES, OVERLAP_WANTED_M, WORKING_RANGE_M, analyse_layout, vehicle_geometry
 from planner.errors import LayoutError
 from sim.time_slots import check_slots
@@ -52,13 +52,38 @@ def test_surface_samples_stand_for_the_surface_that_returns_depth(car):
 
 def test_the_papers_layout_covers_one_side_and_part_of_each_end(paper):
     f = paper.coverage_by_face
-    assert f["side −y"] >= 0.80                       # the side the five face
-    assert 0.15 <= f["end +x"] <= 0.45 and 0.15 <= f["end −x"] <= 0.45   # part of front and back
+    assert f["side −y"] >= 0.95                       # the side the five face
+    # most of front and back (68.6 % and 61.4 % at the default sampling; the bumpers' lower
+    # corners and the far side's edge unseen), once the wheels are not counted in them
+    assert 0.5 <= f["end +x"] <= 0.8 and 0.5 <= f["end −x"] <= 0.8
     assert f["side +y"] <= 0.01                       # the far side: nothing
     assert f["top"] <= 0.10                           # level sensors at 1 m, under a 1.46 m roof
-    A = paper.vehicle.area_m2
-    assert paper.coverage == pytest.approx(A[paper.count > 0].sum() / A.sum())
+    assert f["underside"] <= 0.01                     # facing the floor
+    vg = paper.vehicle
+    A, reach = vg.area_m2, vg.reachable
+    assert paper.coverage == pytest.approx(A[(paper.count > 0) & reach].sum() / A[reach].sum())
     assert not paper.problems, paper.problems
+
+
+def test_wheels_and_the_underside_are_faces_of_their_own(car):
+    i = {f: FACES.index(f) for f in FACES}
+    up = car.normals[:, 2]
+    d = car.points[:, None, :] - car.wheel_centres_m[None]           # (N, 4, 3) from each wheel centre
+    r_xz = np.hypot(d[..., 0], d[..., 2])
+    on_tyre = np.any((r_xz <= CAR.wheel_radius + 1e-6) & (np.abs(d[..., 1]) <= CAR.tyre_width / 2 + 1e-6), axis=1)
+    assert on_tyre.sum() > 1000 and np.all(car.face[on_tyre] == i["wheels"])     # treads and sidewalls
+    # the arch's interior (its liner, ARCH_GAP_M beyond the tyre) is the wheels', not an end's or the top's
+    near_arch = np.any(r_xz <= CAR.wheel_radius + ARCH_GAP_M + 0.02, axis=1) & (np.abs(car.normals[:, 1]) < 0.5)
+    assert near_arch.sum() > on_tyre.sum() and np.all(car.face[near_arch] == i["wheels"])
+    ends_top = np.isin(car.face, [i["end +x"], i["end −x"], i["top"]])
+    assert not np.any(ends_top & np.any(r_xz <= CAR.wheel_radius + ARCH_GAP_M, axis=1))
+    # the underside faces the floor; the rest of what faces the floor is over the wheels
+    under = car.face == i["underside"]
+    assert np.all(up[under] <= -np.cos(np.radians(45))) and np.all(car.face[up <= -0.71] != i["top"])
+    assert not car.reachable[under].any() and car.reachable[~under].all()
+    assert car.reachable_area_m2 == pytest.approx(car.total_area_m2 - car.area_m2[under].sum())
+    assert sum(car.face_area_m2().values()) == pytest.approx(car.total_area_m2)
+    assert 4.0 <= car.area_m2[under].sum() <= 6.0                   # 4.3 m × 1.75 m less the arches
 
 
 def test_the_papers_ranges_match_the_geometry_and_section_4_1(paper):
@@ -186,3 +211,6 @@ def test_a_mesh_file_is_measured_from_its_extents(tmp_path):
     # the faces by normal: each box face in its class
     A = {f: vg.area_m2[vg.face == i].sum() for i, f in enumerate(FACES)}
     assert A["end +x"] == pytest.approx(1.8 * 1.5, rel=1e-6) and A["top"] == pytest.approx(4 * 1.8, rel=1e-6)
+    # the bottom faces the floor: unreachable; a mesh's wheels are not told apart
+    assert A["underside"] == pytest.approx(4 * 1.8, rel=1e-6) and A["wheels"] == 0
+    assert vg.reachable_area_m2 == pytest.approx(vg.total_area_m2 - 4 * 1.8, rel=1e-6)

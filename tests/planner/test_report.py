@@ -69,6 +69,14 @@ def test_a_plan_folder_holds_the_report_and_its_numbers_and_is_replaced_only_whe
     assert f"**Coverage: {100 * analysis.coverage:.1f} %**" in text and text.startswith("## Layout 'paper' around")
     plan = json.loads((out / "plan.json").read_text())
     assert plan["analysis"]["coverage"] == pytest.approx(analysis.coverage) and plan["prediction"] is None
+    # every coverage figure in m² and in % of the reachable surface, the denominators stated
+    vg, a = analysis.vehicle, plan["analysis"]
+    assert a["reachable_area_m2"] == pytest.approx(vg.total_area_m2 - a["face_area_m2"]["underside"])
+    assert f"of the reachable surface ({a['reachable_area_m2']:.1f} m²: the {vg.total_area_m2:.1f} m²" in text
+    wheels, wheels_area = a["face_seen_m2"]["wheels"], a["face_area_m2"]["wheels"]
+    assert (f"| wheels | {wheels_area:.2f} m² | {wheels:.2f} m² | {100 * wheels / wheels_area:.1f} % | "
+            f"{100 * wheels / a['reachable_area_m2']:.1f} % |") in text
+    assert f"| underside | {a['face_area_m2']['underside']:.2f} m² |" in text and "| unreachable |" in text
     with pytest.raises(OutputError, match=r"plan"):
         write_plan(out, analysis, figures=False)
     (out / "report.md").write_text("stale")
