@@ -9,6 +9,10 @@ figure is the median of ``--repeat`` rounds, wall clock. The local clusters are 
 (workers × 1 thread each); their start-up time is printed apart. Rows also check that every
 evaluator returns the very same results as the serial one.
 
+The last line says which evaluator ``kinectnet plan search`` picks on this machine without
+``--workers`` / ``--serial`` (serial on ≤ ``kinectnet.plan_cli.SERIAL_CORES`` cores) and whether
+the table agrees.
+
 Run: ``python bench/bench_plan.py [--candidates 48] [--repeat 3] [--workers 1 2]``.
 """
 from __future__ import annotations
@@ -67,6 +71,10 @@ def main(argv=None):
     print("|---|---|---|---|---|---|")
     for name, start, t, same in rows:
         print(f"| {name} | {start or '–'} | {t:.2f} | {a.candidates / t:.1f} | {t_serial / t:.2f}× | {same} |")
+    from kinectnet.plan_cli import DEFAULT_WORKERS, SERIAL_CORES, _cores
+    picked = "serial" if _cores() <= SERIAL_CORES else f"a local Dask cluster of {DEFAULT_WORKERS} workers"
+    fastest = min(rows, key=lambda r: r[2])[0]
+    print(f"\n`kinectnet plan search` picks on these {_cores()} cores: {picked}; fastest here: {fastest}")
 
 
 if __name__ == "__main__":

@@ -2,11 +2,18 @@
 
     kinectnet plan --rig RIG.yaml --vehicle car [--out DIR] [--trials 3] [--no-predict]
     kinectnet plan search --vehicle car --sensors 5 [--height 1.0] [--area X0 X1 Y0 Y1]
-                          [--workers 2 | --serial | --scheduler ADDRESS] [--confirm] [--out DIR]
+                          [--workers N | --serial | --scheduler ADDRESS] [--confirm] [--out DIR]
+
+Exit status: 0 the layout (the search's winner) meets every constraint; 1 it misses one (the
+report, written all the same, lists them); 2 bad input (one line naming the flag or file).
+Every flag is checked before any work starts.
 """
 from __future__ import annotations
 
+import math
+import os
 import sys
+
 from kinectnet.errors import UsageError
 
 __all__ = ["add_plan_parser"]
@@ -25,7 +32,11 @@ def add_plan_parser(sub) -> None:
                     "candidates in parallel on Dask (a local cluster by default, --scheduler for an existing one).")
     pl.add_argument("action", nargs="?", choices=("search",), help="search for a layout instead of analysing one")
     pl.add_argument("--rig", help="analysis: the layout: 'paper', a rig YAML or a layout YAML (docs/planning.md)")
-    pl.add_argument("--vehicle", default="car", help="car, van, or a mesh file (metres, x along the vehicle, z up)")
+    pl.add_argument("--vehicle", default="car", help="car, van, or a mesh file (x along the vehicle, z up; "
+                                                     "units: --mesh-units)")
+    pl.add_argument("--mesh-units", choices=("m", "cm", "mm"), default="m",
+                    help="the --vehicle mesh file's length unit (default: m); a mesh whose size is no vehicle's "
+                         "(0.5–20 m long) in it is refused with the units that fit")
     pl.add_argument("--out", metavar="DIR", help="write the report, JSON and pictures here")
     pl.add_argument("--range", nargs=2, type=positive_float, default=WORKING_RANGE_M, metavar=("NEAR", "FAR"),
                     help=f"working range of depth, m (default: {WORKING_RANGE_M[0]:g} {WORKING_RANGE_M[1]:g})")
@@ -35,6 +46,8 @@ def add_plan_parser(sub) -> None:
     pl.add_argument("--spacing", type=positive_float, default=None,
                     help=f"surface sample spacing, m (default: {SAMPLE_SPACING_M:g} analysis, 0.05 search)")
     pl.add_argument("--trials", type=positive_int, default=3, help="analysis: noise trials of the predicted errors")
+    pl.add_argument("--min-coverage", type=float, default=None, metavar="PERCENT",
+                    help="analysis: the coverage wanted, %% of the surface; less is a missed constraint")
     pl.add_argument("--no-predict", action="store_true",
                     help="analysis: skip the predicted errors (≈ 5 s to set up, then ≈ 3 s a trial)")
     pl.add_argument("--seed", type=seed, default=0, help="seeds the prediction and the search")
@@ -53,16 +66,54 @@ def add_plan_parser(sub) -> None:
     pl.add_argument("--population", type=positive_int, default=48, help="search: candidates per generation")
     pl.add_argument("--generations", type=positive_int, default=12, help="search: generations")
     g = pl.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=positive_int, default=2, help="search: local Dask cluster workers (default: 2)")
+    g.add_argument("--workers", type=positive_int, default=None,
+                   help="search: evaluate on a local Dask cluster of N workers (default: serial on a machine of "
+                        f"≤ {SERIAL_CORES} cores, where the cluster is slower, else {DEFAULT_WORKERS} workers)")
     g.add_argument("--scheduler", metavar="ADDRESS", help="search: an existing Dask scheduler (tcp://host:8786)")
     g.add_argument("--serial", action="store_true", help="search: evaluate in this process, no Dask")
-    pl.add_argument("--compare", default="paper", metavar="RIG",
+    pl.add_argument("--compare", default=None, metavar="RIG",
                     help="search: a layout to compare the winner with (default: paper; 'none' to skip)")
     pl.add_argument("--confirm", action="store_true",
                     help="search: render the winner's (and the compared layout's) scan with the full simulation")
     pl.add_argument("--overwrite", action="store_true",
                     help="replace --out if it holds an earlier plan (a folder kinectnet wrote, holding nothing else)")
     pl.set_defaults(func=_cmd_plan)
+
+
+#: On this many cores or fewer a local Dask cluster evaluates slower than one process
+#: (bench/bench_plan.py: a serial evaluation already uses every core through Dr.Jit's threads).
+SERIAL_CORES = 2
+DEFAULT_WORKERS = 2
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:                     # not on Linux
+        return os.cpu_count() or 1
+
+
+def _bounds(flag: str, values, lo_limit: float | None = None, hi_limit: float | None = None, what: str = "") -> None:
+    """``flag LOW HIGH``: finite, LOW ≤ HIGH, inside the open limits; else a UsageError naming it."""
+    shown = " ".join(f"{v:g}" for v in values)
+    if not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{flag} {shown}: expected finite numbers, found {shown}")
+    if values[0] > values[-1]:
+        raise UsageError(f"{flag} {shown}: expected LOW ≤ HIGH, found {values[0]:g} > {values[-1]:g}")
+    for v in values:
+        if (lo_limit is not None and v <= lo_limit) or (hi_limit is not None and v >= hi_limit):
+            raise UsageError(f"{flag} {shown}: expected values {what}, found {v:g}")
+
+
+def _check_common(args) -> None:
+    """Flags both modes take, checked before any work."""
+    _bounds("--range", args.range, 0.0, None, "> 0 m")
+    if args.range[0] == args.range[1]:
+        raise UsageError(f"--range {args.range[0]:g} {args.range[1]:g}: expected NEAR < FAR, found an empty range")
+    _bounds("--overlap", args.overlap, None, None)
+    if args.overlap[0] < 0:
+        raise UsageError(f"--overlap {args.overlap[0]:g} {args.overlap[1]:g}: expected sizes ≥ 0 m, found "
+                         f"{args.overlap[0]:g}")
 
 
 def _progress(total: int, desc: str):
@@ -79,8 +130,12 @@ def _inputs(args) -> list:
 def _check_out(args):
     """The output policy (calib.output_policy) before the work, not after it."""
     if args.out:
+        from calib.errors import KinectnetError
         from calib.output_policy import prepare_out_dir
-        prepare_out_dir(args.out, overwrite=args.overwrite, inputs=_inputs(args), marker_kind="plan")
+        try:
+            prepare_out_dir(args.out, overwrite=args.overwrite, inputs=_inputs(args), marker_kind="plan")
+        except KinectnetError as e:
+            raise type(e)(f"--out: {e}") from e
 
 
 def _cmd_plan(args) -> int:
@@ -91,14 +146,30 @@ def _cmd_plan(args) -> int:
                              "or the action 'search'")
     if args.sensors is not None:
         raise UsageError("plan: --sensors is the search's budget; use `kinectnet plan search --sensors N`")
+    if args.compare is not None:
+        raise UsageError(f"plan: --compare {args.compare} compares a search's winner with a layout; to compare two "
+                         f"layouts, analyse each: `kinectnet plan --rig {args.rig}` and `kinectnet plan --rig "
+                         f"{args.compare}`")
+    search_only = [f for f, v in (("--height", args.height != [1.0]), ("--pitch", tuple(args.pitch) != (0.0, 0.0)),
+                                  ("--area", tuple(args.area) != (-6.0, 6.0, -4.0, 0.0)),
+                                  ("--max-slots", args.max_slots is not None), ("--workers", args.workers is not None),
+                                  ("--scheduler", args.scheduler is not None), ("--confirm", args.confirm)) if v]
+    if search_only:
+        raise UsageError(f"plan: {', '.join(search_only)} appl{'ies' if len(search_only) == 1 else 'y'} to "
+                         f"`kinectnet plan search` only (the analysis takes the layout of --rig as it is)")
+    _check_common(args)
+    if args.min_coverage is not None and not 0 <= args.min_coverage <= 100:
+        raise UsageError(f"--min-coverage {args.min_coverage:g}: expected a percentage 0–100, found "
+                         f"{args.min_coverage:g}")
     _check_out(args)
     from scenes.rigs import get_rig
     from planner.analysis import SAMPLE_SPACING_M, analyse_layout, vehicle_geometry
     from planner.report import format_analysis, format_prediction, write_plan
 
     rig = get_rig(args.rig)
-    vg = vehicle_geometry(args.vehicle, args.spacing or SAMPLE_SPACING_M)
-    an = analyse_layout(rig, vg, tuple(args.range), tuple(args.overlap))
+    vg = vehicle_geometry(args.vehicle, args.spacing or SAMPLE_SPACING_M, mesh_units=args.mesh_units)
+    an = analyse_layout(rig, vg, tuple(args.range), tuple(args.overlap),
+                        min_coverage=None if args.min_coverage is None else args.min_coverage / 100)
     print(format_analysis(an))
     pred = None
     if not args.no_predict:
@@ -113,14 +184,16 @@ def _cmd_plan(args) -> int:
     if args.out:
         paths = write_plan(args.out, an, pred, overwrite=args.overwrite, inputs=_inputs(args))
         print(f"plan written to {args.out}: " + ", ".join(p.name for p in paths.values()))
-    return 0
+    return 0 if an.meets_every_constraint else 1
 
 
 def _cmd_plan_search(args) -> int:
     from planner.analysis import analyse_layout
-    from planner.search import SEARCH_SPACING_M, SearchConstraints, SearchProblem, evaluations, search_layouts
-    from scenes.layout_file import rig_from_mounts
-    from planner.report import format_analysis, format_search, write_search
+    from planner.errors import LayoutError
+    from planner.search import (MAX_PITCH_DEG, SEARCH_SPACING_M, SearchConstraints, SearchProblem, check_floor_area,
+                                evaluations, search_layouts)
+    from scenes.layout_file import rig_from_mounts, rounded_mounts
+    from planner.report import INFEASIBLE_LAYOUT, format_analysis, format_search, write_search
 
     if args.sensors is None:
         raise UsageError("plan search: expected --sensors N, the sensor budget (the paper uses 5)")
@@ -129,18 +202,42 @@ def _cmd_plan_search(args) -> int:
                              "(compare with a layout via --compare)")
     if len(args.height) not in (1, 2):
         raise UsageError(f"plan search: --height takes one height or LOW HIGH, found {len(args.height)} values")
+    if args.min_coverage is not None:
+        raise UsageError("plan search: --min-coverage is the analysis's; the search takes the best coverage it finds")
+    _bounds("--height", args.height)
+    _bounds("--pitch", args.pitch, -MAX_PITCH_DEG, MAX_PITCH_DEG,
+            f"within ±{MAX_PITCH_DEG:g}° (a Kinect looking straight up or down has no yaw)")
+    x0, x1, y0, y1 = args.area
+    if not all(math.isfinite(v) for v in args.area) or not (x0 < x1 and y0 < y1):
+        raise UsageError(f"--area {x0:g} {x1:g} {y0:g} {y1:g}: expected X_MIN < X_MAX and Y_MIN < Y_MAX (world m), "
+                         f"found " + ("x" if not x0 < x1 else "y") + " bounds in the wrong order or equal")
+    _check_common(args)
     _check_out(args)
     height = (args.height[0], args.height[-1])
-    constraints = SearchConstraints(args.sensors, height, tuple(args.pitch), tuple(args.area), tuple(args.range),
-                                    tuple(args.overlap), max_slots=args.max_slots)
-    problem = SearchProblem(str(args.vehicle), constraints, args.spacing or SEARCH_SPACING_M)
+    try:
+        constraints = SearchConstraints(args.sensors, height, tuple(args.pitch), tuple(args.area),
+                                        tuple(args.range), tuple(args.overlap), max_slots=args.max_slots)
+    except LayoutError as e:
+        raise UsageError(f"plan search: {e}") from e
+    problem = SearchProblem(str(args.vehicle), constraints, args.spacing or SEARCH_SPACING_M, args.mesh_units)
     vg = problem.geometry()                       # a bad vehicle fails here, before any worker starts
+    try:
+        check_floor_area(problem)
+    except LayoutError as e:
+        raise UsageError(f"--area {x0:g} {x1:g} {y0:g} {y1:g}: {str(e).removeprefix('floor_area_m: ')}") from e
     client = None
     evaluate = None
-    if not args.serial:
+    workers = args.workers
+    if not args.serial and not args.scheduler and workers is None:
+        if _cores() <= SERIAL_CORES:
+            print(f"evaluating serially in this process: on {_cores()} cores a local Dask cluster is slower "
+                  f"(bench/bench_plan.py); --workers N starts one all the same", file=sys.stderr)
+        else:
+            workers = DEFAULT_WORKERS
+    if args.scheduler or workers is not None:
         from planner.dask_search import connect, dask_evaluator, local_client
-        client = connect(args.scheduler) if args.scheduler else local_client(args.workers)
-        where = args.scheduler or f"a local Dask cluster of {args.workers} workers"
+        client = connect(args.scheduler) if args.scheduler else local_client(workers)
+        where = args.scheduler or f"a local Dask cluster of {workers} workers"
         print(f"evaluating on {where}", file=sys.stderr)
         evaluate = dask_evaluator(client, problem)
     bar = _progress(evaluations(args.population, args.generations), "searching layouts")
@@ -154,13 +251,15 @@ def _cmd_plan_search(args) -> int:
             client.close()
             if cluster is not None and not args.scheduler:
                 cluster.close()
-    mounts = result.mounts()
+    # the layout as its file holds it (1 mm, 0.1°): what is analysed, reported and written is one layout
+    mounts = rounded_mounts(result.mounts())
     rig = rig_from_mounts(mounts, mounts[len(mounts) // 2].name, name="searched")
     best = analyse_layout(rig, vg, constraints.range_m, constraints.overlap_m)
     baseline = None
-    if args.compare and args.compare != "none":
+    compare = "paper" if args.compare is None else args.compare
+    if compare != "none":
         from scenes.rigs import get_rig
-        baseline = analyse_layout(get_rig(args.compare), vg, constraints.range_m, constraints.overlap_m)
+        baseline = analyse_layout(get_rig(compare), vg, constraints.range_m, constraints.overlap_m)
     confirmed = confirmed_base = None
     if args.confirm:
         from planner.dask_search import confirm_layout
@@ -173,4 +272,6 @@ def _cmd_plan_search(args) -> int:
     if args.out:
         paths = write_search(args.out, result, best, text, overwrite=args.overwrite, inputs=_inputs(args))
         print(f"search written to {args.out}: " + ", ".join(p.name for p in paths.values()))
+        if not result.best.feasible:
+            print(f"no layout met every constraint: the nearest is {args.out}/{INFEASIBLE_LAYOUT}, not layout.yaml")
     return 0 if result.best.feasible else 1

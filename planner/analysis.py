@@ -44,7 +44,7 @@ from sim.time_slots import time_slots
 __all__ = ["WORKING_RANGE_M", "OVERLAP_WANTED_M", "MAX_INCIDENCE_DEG", "SAMPLE_SPACING_M", "FACES",
            "UNREACHABLE_FACES",
            "VehicleGeometry", "vehicle_geometry", "SensorView", "sensor_views",
-           "PairOverlap", "SensorReport", "LayoutAnalysis",
+           "PairOverlap", "InView", "SensorReport", "LayoutAnalysis",
            "analyse_layout"]
 
 #: Paper §4.1: depth readings in 0.8–3 m, "the range where Kinect performs properly".
@@ -87,6 +87,11 @@ UNREACHABLE_FACES = ("underside",)
 #: A body sample within this distance (m) of a wheel's axis beyond the arch's radius (tyre radius
 #: + ``scenes.vehicles.ARCH_GAP_M``), and not facing sideways, is the arch's interior.
 ARCH_INTERIOR_MARGIN_M = 0.03
+#: A vehicle mesh's longest side must lie in this (m): a car in millimetres is 4300 "m" long.
+PLAN_VEHICLE_LENGTH_M = (0.5, 20.0)
+#: Half the width of a Kinect v1's housing (m; it is 28 cm wide): another sensor whose centre
+#: comes within this of a ray hides what lies behind it on that ray.
+KINECT_HALF_WIDTH_M = 0.14
 
 
 # --------------------------------------------------------------------------- the vehicle
@@ -121,6 +126,10 @@ class VehicleGeometry:
     wheel_centres_m : ndarray (4, 3) or None
         A spec's wheel centres in the world (front left, front right, rear left, rear right);
         None for a mesh file. ``wheel_radius_m`` their radius (NaN for a mesh).
+    two_sided : ndarray (N,) bool or None
+        Samples whose normal cannot be trusted to point out of the vehicle (an open mesh: a
+        sheet has no inside), so they count as seen from either side; None: none (every
+        depth-returning mesh closed, its normals turned outward).
     """
 
     name: str
@@ -138,6 +147,7 @@ class VehicleGeometry:
     spacing_m: float = SAMPLE_SPACING_M
     wheel_centres_m: np.ndarray | None = None
     wheel_radius_m: float = float("nan")
+    two_sided: np.ndarray | None = None
     _mscene: object = field(default=None, repr=False)
 
     def __len__(self) -> int:
@@ -219,6 +229,17 @@ def _sample_triangles(V: np.ndarray, F: np.ndarray, spacing_m: float, rng: np.ra
     return p, nrm, w
 
 
+def _outward(V: np.ndarray, F: np.ndarray) -> bool | None:
+    """Whether a mesh's triangles wind so that their normals point out of it: True, False
+    (wound inward), or None when it is not closed (no inside to point away from)."""
+    import trimesh
+    m = trimesh.Trimesh(V, F, process=True)
+    if not m.is_watertight:
+        return None
+    A, B, C = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return bool(np.einsum("ij,ij->i", A, np.cross(B, C)).sum() >= 0.0)   # signed volume
+
+
 def _faces(normals: np.ndarray, R_world_vehicle: np.ndarray, wheel: np.ndarray) -> np.ndarray:
     """Face index (:data:`FACES`) of each sample: ``wheel`` (N,) bool first, the rest by normal."""
     n = normals @ R_world_vehicle            # into the vehicle's frame
@@ -250,8 +271,25 @@ def _arch_interior(points: np.ndarray, normals: np.ndarray, centres: np.ndarray,
     return out
 
 
+def _check_mesh_size(path, ext_m: np.ndarray, units: str) -> None:
+    """Refuse a mesh whose longest side (``ext_m`` (3,), m after scaling by ``units``) is outside
+    :data:`PLAN_VEHICLE_LENGTH_M`, naming the units that would fit."""
+    from scenes.vehicles import MESH_UNITS_M
+    size = float(np.max(ext_m))
+    lo, hi = PLAN_VEHICLE_LENGTH_M
+    if np.isfinite(size) and lo <= size <= hi:
+        return
+    raw = size / MESH_UNITS_M[units]
+    fits = [u for u, f in MESH_UNITS_M.items() if u != units and lo <= raw * f <= hi]
+    what = {"mm": "millimetres", "cm": "centimetres", "m": "metres"}
+    hint = f": is the mesh in {what[fits[0]]}? use --mesh-units {fits[0]}" if fits else ""
+    dims = " × ".join(f"{e:.4g}" for e in ext_m)
+    raise LayoutError(f"vehicle mesh file '{path}' (--mesh-units {units}): expected a vehicle {lo:g}–{hi:g} m long, "
+                      f"found {size:.4g} m long ({dims} m along x, y, z){hint}")
+
+
 def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehicle: np.ndarray | None = None,
-                     seed: int = 0) -> VehicleGeometry:
+                     seed: int = 0, mesh_units: str = "m") -> VehicleGeometry:
     """The vehicle for planning, with surface samples ``spacing_m`` apart.
 
     Parameters
@@ -265,11 +303,15 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
         Where a built-in or spec vehicle (or a mesh) stands; None: centred on the world origin.
     seed : int
         Seeds the sampling (the same seed, the same samples).
+    mesh_units : str
+        A mesh file's length unit: "m", "cm" or "mm" (``scenes.vehicles.MESH_UNITS_M``).
 
     Raises
     ------
     LayoutError
-        An unknown vehicle name, an unreadable mesh, or no surface that returns depth.
+        An unknown vehicle name, an unreadable mesh, a mesh whose size is no vehicle's in its
+        units (:data:`PLAN_VEHICLE_LENGTH_M`, with a hint of the units that fit), or no surface
+        that returns depth.
     """
     from pathlib import Path
 
@@ -291,9 +333,10 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
             raise LayoutError(f"vehicle '{vehicle}': expected one of the built-in vehicles {sorted(VEHICLES)} "
                               f"or the path of a mesh file (OBJ, PLY, STL, GLB)")
         try:
-            obj, _ = load_vehicle_mesh(p, T=T)
+            obj, dims = load_vehicle_mesh(p, T=T, units=mesh_units, length_range_m=None)
         except ModelError as e:
             raise LayoutError(str(e)) from e
+        _check_mesh_size(p, np.array([dims.length_m, dims.width_m, dims.height_m]), mesh_units)
         name, objects = obj.name, [obj]
     else:
         objects = list(vehicle)
@@ -302,20 +345,25 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
                               f"{type(vehicle).__name__}")
         name = objects[0].name.split("_")[0]
     rng = np.random.default_rng(seed)
-    pts, nrm, area, allv, tyre = [], [], [], [], []
+    pts, nrm, area, allv, tyre, open_ = [], [], [], [], [], []
     for obj in objects:
         V, F = object_triangles(obj)
         allv.append(V)
         if not _depth_surface(obj):
             continue
         p, n, w = _sample_triangles(V, F, spacing_m, rng)
-        pts.append(p), nrm.append(n), area.append(w)
+        # a sample counts as seen only from the side its normal faces: normals out of a closed
+        # mesh (turned if it winds inward); an open mesh's samples are seen from both sides
+        out = _outward(V, F)
+        pts.append(p), nrm.append(n if out is not False else -n), area.append(w)
+        open_.append(np.full(len(p), out is None))
         # a built-in vehicle's tyres are objects of their own ("<name>_tyre_fl", ...)
         tyre.append(np.full(len(p), spec is not None and "_tyre_" in obj.name))
     if not pts or sum(len(p) for p in pts) == 0:
         raise LayoutError(f"vehicle '{name}': no surface that returns depth (every object is glass or "
                           f"darker than IR albedo {MIN_DEPTH_ALBEDO})")
     P, N, W = np.concatenate(pts), np.concatenate(nrm), np.concatenate(area)
+    two_sided = np.concatenate(open_)
     Vall = np.concatenate(allv)
     from scipy.spatial import ConvexHull
     hull = ConvexHull(Vall[:, :2])
@@ -332,7 +380,8 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
         wheel |= _arch_interior(P, N, wheels, T[:3, 1], float(spec.wheel_radius) + ARCH_GAP_M)
     return VehicleGeometry(name, tuple(objects), P, N, W, _faces(N, T[:3, :3], wheel), *dims, wheelbase,
                            (float(lo[0]), float(hi[0])), Vall[hull.vertices, :2].copy(), spacing_m, wheels,
-                           float(spec.wheel_radius) if spec is not None else float("nan"))
+                           float(spec.wheel_radius) if spec is not None else float("nan"),
+                           two_sided if two_sided.any() else None)
 
 
 # --------------------------------------------------------------------------- what each sensor sees
@@ -362,9 +411,21 @@ class SensorView:
     incidence_deg: np.ndarray
 
 
+def _facing_cos(vg: VehicleGeometry, dirs: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """cos of the angle between the rays ``dirs`` (M, 3, unit, from the viewer to the samples
+    ``idx``) reversed and the samples' normals: negative for a sample facing away from the
+    viewer (its back: never seen), as its absolute value for a two-sided sample."""
+    cos = -np.einsum("ij,ij->i", dirs, vg.normals[idx])
+    if vg.two_sided is not None:
+        ts = vg.two_sided[idx]
+        cos[ts] = np.abs(cos[ts])
+    return cos
+
+
 def _visible_from(vg: VehicleGeometry, origins: list, candidates: list) -> list:
     """Per viewpoint ``origins[i]`` (3,), which of the samples ``candidates[i]`` (indices) a ray
-    from it reaches unhidden, and the cos of the incidence angle: one Mitsuba cast for all."""
+    from it reaches unhidden, and the cos of the incidence angle (negative: the sample faces
+    away): one Mitsuba cast for all."""
     if not candidates:
         return []
     sizes = [len(c) for c in candidates]
@@ -373,7 +434,7 @@ def _visible_from(vg: VehicleGeometry, origins: list, candidates: list) -> list:
     d = vg.points[idx] - O
     dist = np.linalg.norm(d, axis=1)
     dirs = d / np.maximum(dist, 1e-12)[:, None]
-    cos = np.abs(np.einsum("ij,ij->i", dirs, vg.normals[idx]))
+    cos = _facing_cos(vg, dirs, idx)
     vis = np.zeros(len(idx), bool)
     if len(idx):
         hits = vg.mitsuba_scene().cast(O, dirs)
@@ -395,9 +456,9 @@ def sensor_views(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M,
         pc = transform_points(invert_T(T), vg.points)
         with np.errstate(invalid="ignore"):
             in_img = (pc[:, 2] > 0) & k.contains(k.project(pc))
-        # grazing samples are out whatever hides them: test them before casting rays
+        # grazing and back-facing samples are out whatever hides them: test them before casting rays
         d = vg.points - T[:3, 3]
-        in_img &= np.abs(np.einsum("ij,ij->i", d, vg.normals)) >= cos_max * np.linalg.norm(d, axis=1)
+        in_img &= _facing_cos(vg, d / np.linalg.norm(d, axis=1)[:, None], np.arange(n)) >= cos_max
         cams.append(pc)
         origins.append(T[:3, 3])
         cands.append(np.nonzero(in_img)[0])
@@ -447,6 +508,64 @@ def _overlap(vg: VehicleGeometry, a: SensorView, b: SensorView) -> PairOverlap:
     return PairOverlap(a.name, b.name, area, float(u.max() - u.min()))
 
 
+@dataclass(frozen=True)
+class InView:
+    """Sensor ``sensor`` stands in the field of view of ``viewer``, ``z_m`` in front of it (its
+    depth along ``viewer``'s optical axis, within the working range's far end) and not hidden
+    from it by the vehicle; ``hidden_m2``: the surface ``viewer`` sees in range that ``sensor``'s
+    housing stands in front of."""
+
+    viewer: str
+    sensor: str
+    z_m: float
+    hidden_m2: float
+
+    def __str__(self) -> str:
+        return (f"{self.sensor} stands in {self.viewer}'s view at {self.z_m:.2f} m"
+                + (f" (in front of {self.hidden_m2:.2f} m² of what {self.viewer} sees)" if self.hidden_m2 >= 0.005
+                   else ""))
+
+
+def _sensors_in_view(rig: Rig, vg: VehicleGeometry, views: dict, range_m) -> list[InView]:
+    """Every (viewer, sensor) where the sensor's housing stands in the viewer's image within the
+    working range's far end, with nothing of the vehicle between them."""
+    names = rig.names
+    pos = {n: rig.T_world_sensor(n)[:3, 3] for n in names}
+    pairs = []
+    for a in names:
+        k = rig.kinect(a).ir
+        T_a_world = invert_T(rig.T_world_sensor(a))
+        for b in names:
+            if b == a:
+                continue
+            pc = transform_points(T_a_world, pos[b][None])[0]
+            if not 0 < pc[2] <= range_m[1]:
+                continue
+            margin = -k.fx * KINECT_HALF_WIDTH_M / pc[2]      # the housing's edge may reach in
+            with np.errstate(invalid="ignore"):
+                if k.contains(k.project(pc[None]), margin_px=margin)[0]:
+                    pairs.append((a, b))
+    if not pairs:
+        return []
+    O = np.array([pos[a] for a, _ in pairs])
+    d = np.array([pos[b] for _, b in pairs]) - O
+    dist = np.linalg.norm(d, axis=1)
+    hits = vg.mitsuba_scene().cast(O, d / dist[:, None])
+    out = []
+    for (a, b), t, r in zip(pairs, hits.t, dist):
+        if t < r:                     # the vehicle stands between them
+            continue
+        seen = views[a].in_range
+        ray = vg.points[seen] - pos[a]
+        L = np.linalg.norm(ray, axis=1)
+        along = ray @ (pos[b] - pos[a]) / L
+        off = np.sqrt(np.maximum(np.sum((pos[b] - pos[a]) ** 2) - along ** 2, 0.0))
+        hid = (along > 0) & (along < L) & (off < KINECT_HALF_WIDTH_M)
+        z = float(transform_points(invert_T(rig.T_world_sensor(a)), pos[b][None])[0, 2])
+        out.append(InView(a, b, z, float(vg.area_m2[seen][hid].sum())))
+    return out
+
+
 # --------------------------------------------------------------------------- interference
 
 
@@ -462,9 +581,9 @@ def _lit_share(rig: Rig, vg: VehicleGeometry, views: dict[str, SensorView]) -> d
         origins.append(T_proj[:3, 3])
         cands.append(np.nonzero(cand)[0])
     lit = {}
-    for b, idx, (vis, _) in zip(rig.names, cands, _visible_from(vg, origins, cands)):
+    for b, idx, (vis, cos) in zip(rig.names, cands, _visible_from(vg, origins, cands)):
         m = np.zeros(len(vg), bool)
-        m[idx[vis]] = True
+        m[idx[vis & (cos > 0)]] = True          # a projector lights no surface from behind
         lit[b] = m
     out = {}
     for a in rig.names:
@@ -517,8 +636,16 @@ class LayoutAnalysis:
     coverage: float                   # share of the reachable surface's area seen (vehicle.reachable_area_m2)
     coverage_by_face: dict            # face → share of that face's area seen
     problems: list = field(default_factory=list)
+    in_view: list = field(default_factory=list)          # InView: a sensor standing in another's view
     arches_face_on: dict = field(default_factory=dict)   # wheel → share of its arch lip seen face-on
     measurement_problems: list = field(default_factory=list)  # what the layout cannot measure, and why
+    notes: list = field(default_factory=list)          # what the analysis cannot check (not a miss)
+    min_coverage: float | None = None                  # the coverage wanted (share), if any
+
+    @property
+    def meets_every_constraint(self) -> bool:
+        """True when the analysis found no problem (``problems``: every miss, in words)."""
+        return not self.problems
 
     def face_seen_m2(self) -> dict:
         """Face → its area seen in range by at least one sensor (m²), in :data:`FACES` order."""
@@ -557,8 +684,12 @@ class LayoutAnalysis:
             "slots": [list(s) for s in self.slots],
             "sigma_z_median_mm": float(np.nanmedian(self.sigma_z_m) * 1e3) if np.any(self.count) else float("nan"),
             "problems": list(self.problems),
+            "in_view": [{"viewer": v.viewer, "sensor": v.sensor, "z_m": v.z_m, "hidden_m2": v.hidden_m2}
+                        for v in self.in_view],
             "arches_face_on": dict(self.arches_face_on),
             "measurement_problems": list(self.measurement_problems),
+            "notes": list(self.notes), "min_coverage": self.min_coverage,
+            "meets_every_constraint": self.meets_every_constraint,
         }
 
 
@@ -613,6 +744,12 @@ def _measurability(vg: VehicleGeometry, views: dict, by_face: dict) -> tuple[dic
 
 
 def _check_sensors_outside(rig: Rig, vg: VehicleGeometry) -> None:
+    """Refuse sensors below the floor or inside the vehicle (naming them and where they stand)."""
+    below = [n for n in rig.names if rig.T_world_sensor(n)[2, 3] < 0.0]
+    if below:
+        where = ", ".join(f"{n} at z = {rig.T_world_sensor(n)[2, 3]:.2f} m" for n in below)
+        raise LayoutError(f"sensor(s) {below} stand below the floor ({where}): expected heights z ≥ 0 m, the floor "
+                          f"is z = 0 (a sensor there would see the {vg.name} through the floor)")
     inside = [n for n in rig.names if vg.inside(rig.T_world_sensor(n)[:3, 3])]
     if inside:
         where = ", ".join(f"{n} at ({', '.join(f'{v:.2f}' for v in rig.T_world_sensor(n)[:3, 3])}) m"
@@ -648,7 +785,7 @@ def _calibration_tree(rig: Rig, overlaps: dict, boards: dict, wanted_m=OVERLAP_W
 
 def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overlap_wanted_m=OVERLAP_WANTED_M,
                    board: Checkerboard = PAPER_BOARD, max_incidence_deg: float = MAX_INCIDENCE_DEG,
-                   interference: bool = True) -> LayoutAnalysis:
+                   interference: bool = True, min_coverage: float | None = None) -> LayoutAnalysis:
     """Analyse a rig around a vehicle (module docstring).
 
     Parameters
@@ -667,14 +804,19 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
     interference : bool
         Compute the projectors' lit shares, the interference graph and the slots (a third of
         the time); False leaves them empty (a search that does not constrain the slots).
+    min_coverage : float or None
+        The share of the surface wanted seen (0–1); less is a problem. None: any.
 
     Raises
     ------
     LayoutError
-        A sensor stands inside the vehicle (names it), or the range is empty.
+        A sensor stands below the floor or inside the vehicle (names it), the range is empty, or
+        ``min_coverage`` is outside 0–1.
     """
     if not (0 < range_m[0] < range_m[1]):
         raise LayoutError(f"working range: expected 0 < near < far (m), found {tuple(range_m)}")
+    if min_coverage is not None and not 0 <= min_coverage <= 1:
+        raise LayoutError(f"coverage wanted: expected a share 0–1, found {min_coverage}")
     _check_sensors_outside(rig, vg)
     views = sensor_views(rig, vg, range_m, max_incidence_deg)
     names = rig.names
@@ -734,8 +876,12 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
                             f"to the reference {rig.reference}")
         else:
             whys = "; ".join(f"({p.a}, {p.b}): {p.why_not}" for k, p in boards.items() if n in k and p.why_not)
+            ok = [b if a == n else a for (a, b), p in boards.items() if n in (a, b) and p.calibratable]
+            why = "; ".join(w for w in (
+                whys and f"no board position for {whys}",
+                ok and f"its calibratable partners {ok} are not linked to the reference either") if w)
             problems.append(f"sensor {n} is linked to the reference {rig.reference} by no calibratable pair "
-                            f"(it overlaps {partners}, but {whys})")
+                            f"(it overlaps {partners}, but {why})")
     for a, b in tree:
         key = (a, b) if (a, b) in overlaps else (b, a)
         size = overlaps[key].size_m
@@ -744,9 +890,19 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
                             f"{overlap_wanted_m[0]:g}–{overlap_wanted_m[1]:g} m")
     arches, measure_problems = _measurability(vg, views, by_face)
     problems += measure_problems
+    in_view = _sensors_in_view(rig, vg, views, range_m)
+    problems += [str(v) for v in in_view]
+    coverage = float(A[covered & reach].sum() / total)
+    if min_coverage is not None and coverage < min_coverage:
+        problems.append(f"the coverage {100 * coverage:.1f} % is below the {100 * min_coverage:g} % wanted")
+    notes = []
+    if vg.wheel_centres_m is None:
+        notes.append(f"the wheelbase cannot be measured or predicted: the mesh '{vg.name}' gives no wheel positions "
+                     f"(a mesh file carries none; the built-in car and van do)")
     lit = _lit_share(rig, vg, views) if interference else {}
     inter = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]
              if max(lit[(a, b)], lit[(b, a)]) >= INTERFERENCE_SHARE] if interference else []
     return LayoutAnalysis(rig, vg, tuple(range_m), tuple(overlap_wanted_m), views, sensors, overlaps, boards, tree,
                           unlinked, lit, inter, time_slots(names, inter) if interference else [], count, sig,
-                          float(A[covered & reach].sum() / total), by_face, problems, arches, measure_problems)
+                          coverage, by_face, problems, in_view=in_view, arches_face_on=arches,
+                          measurement_problems=measure_problems, notes=notes, min_coverage=min_coverage)

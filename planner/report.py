@@ -16,7 +16,40 @@ from calib.output_folder import PartialFolderWriter
 from calib.tables import Table
 from planner.analysis import UNREACHABLE_FACES, LayoutAnalysis
 
-__all__ = ["format_analysis", "format_prediction", "format_search", "write_plan", "write_search"]
+__all__ = ["format_analysis", "format_verdict", "format_prediction", "format_search", "format_bounds", "write_plan",
+           "write_search"]
+
+#: What a figure the analysis could not work out (a sensor that sees nothing has no depth) reads as.
+MISSING = "—"
+
+
+def _fmt(v: float, spec: str, unit: str) -> str:
+    """``v`` formatted with ``spec`` and its unit, or :data:`MISSING` for NaN."""
+    return f"{v:{spec}} {unit}" if np.isfinite(v) else MISSING
+
+
+def format_bounds(lo: float, hi: float, unit: str, sep: str = "–") -> str:
+    """A constraint's bounds: "1 m" when both ends are one value, else "0.8–1.6 m" (degrees unspaced)."""
+    v = f"{lo:g}" if lo == hi else f"{lo:g}{sep}{hi:g}"
+    return f"{v}{'' if unit == '°' else ' '}{unit}"
+
+
+def format_verdict(an: LayoutAnalysis) -> list[str]:
+    """The verdict's lines: "meets every constraint", or every constraint it misses; then what the
+    analysis could not check."""
+    near, far = an.range_m
+    lo, hi = an.overlap_wanted_m
+    if an.meets_every_constraint:
+        L = ["**Verdict: meets every constraint** (every sensor sees the vehicle within "
+             f"{near:g}–{far:g} m and none nearer, every sensor linked to the reference by calibratable pairs "
+             f"overlapping {lo:g}–{hi:g} m, no sensor in another's view, the vehicle measurable"
+             + (f", coverage ≥ {100 * an.min_coverage:g} %" if an.min_coverage is not None else "") + ")."]
+    else:
+        n = len(an.problems)
+        L = [f"**Verdict: misses {n} constraint{'s' if n > 1 else ''}:**", ""] + [f"- {p}" for p in an.problems]
+    if an.notes:
+        L += ["", "Not checked: " + "; ".join(an.notes) + "."]
+    return L
 
 
 def _coverage_lines(an: LayoutAnalysis) -> list[str]:
@@ -53,10 +86,10 @@ def format_analysis(an: LayoutAnalysis) -> str:
     counts = [float(A[c == k].sum() / A.sum()) for k in range(4)] + [float(A[c >= 4].sum() / A.sum())]
     L += ["", "Seen by 0 / 1 / 2 / 3 / ≥ 4 sensors: " + " / ".join(f"{100 * c:.1f} %" for c in counts) + ".", "",
           "**Sensors** (depth z along each optical axis; median and share by depth pixels):", ""]
-    rows = [[n, "(" + ", ".join(f"{v:.2f}" for v in r.position_m) + ")", f"{r.z_min_m:.2f} m", f"{r.z_median_m:.2f} m",
-             f"{r.z_max_m:.2f} m", f"{100 * r.in_range_share:.0f} %",
+    rows = [[n, "(" + ", ".join(f"{v:.2f}" for v in r.position_m) + ")", _fmt(r.z_min_m, ".2f", "m"),
+             _fmt(r.z_median_m, ".2f", "m"), _fmt(r.z_max_m, ".2f", "m"), f"{100 * r.in_range_share:.0f} %",
              f"{r.area_in_range_m2:.2f} m² ({100 * r.coverage:.1f} %)", f"{r.only_here_m2:.2f} m²",
-             f"{r.sigma_z_median_mm:.1f} mm"] for n, r in an.sensors.items()]
+             _fmt(r.sigma_z_median_mm, ".1f", "mm")] for n, r in an.sensors.items()]
     L += Table("", ["sensor", "position (m)", "nearest", "median", "farthest", "readings in range",
                     "surface seen in range", "only it sees", "median σ(z)"], rows).markdown()
     L += ["", f"**Overlaps** between neighbours (surface both see within range; size = its extent along its "
@@ -84,8 +117,7 @@ def format_analysis(an: LayoutAnalysis) -> str:
     if len(sig):
         L.append(f"Depth noise σ(z) of the best sensor on each seen point: median {np.median(sig) * 1e3:.1f} mm, "
                  f"90 % below {np.quantile(sig, 0.9) * 1e3:.1f} mm.")
-    if an.problems:
-        L += ["", "**Problems:**", ""] + [f"- {p}" for p in an.problems]
+    L += [""] + format_verdict(an)
     return "\n".join(L) + "\n"
 
 
@@ -98,6 +130,10 @@ def format_prediction(pred) -> str:
     rows = [[q.name, f"{q.truth_mm:.0f} mm", f"{q.rms_mm:.1f} mm ({q.rms_percent:.2f} %)", f"{q.mean_mm:+.1f} mm",
              f"{q.sd_mm:.1f} mm", f"{q.failed}: {q.why_failed}" if q.failed else "0"]
             for q in pred.quantities.values()]
+    from planner.prediction import QUANTITIES
+    rows += [[q, MISSING, MISSING, MISSING, MISSING, "cannot be measured: no true value to compare with (a mesh "
+              "file gives no wheel positions)" if q == "wheelbase" else "cannot be measured: no true value"]
+             for q in QUANTITIES if q not in pred.quantities]
     L += Table("", ["dimension", "truth", "RMS error", "mean (bias)", "spread (1σ)", "failed"], rows).markdown()
     return "\n".join(L) + "\n"
 
@@ -109,10 +145,13 @@ def format_search(result, analysis: LayoutAnalysis | None = None, baseline: Layo
     c = result.problem.constraints
     b = result.best
     L = [f"## Layout search: {c.sensors} sensors around the {result.problem.vehicle}", "",
-         f"Constraints: mounted at {c.mount_height_m[0]:g}–{c.mount_height_m[1]:g} m, pitch {c.pitch_deg[0]:g}…"
-         f"{c.pitch_deg[1]:g}°, on the floor x {c.floor_area_m[0]:g}…{c.floor_area_m[1]:g}, y {c.floor_area_m[2]:g}…"
+         f"Constraints: mounted at {format_bounds(*c.mount_height_m, 'm')}, pitch "
+         f"{format_bounds(*c.pitch_deg, '°', '…')}, on the floor x {c.floor_area_m[0]:g}…{c.floor_area_m[1]:g}, "
+         f"y {c.floor_area_m[2]:g}…"
          f"{c.floor_area_m[3]:g} m, depth {c.range_m[0]:g}–{c.range_m[1]:g} m, calibrated overlaps "
-         f"{c.overlap_m[0]:g}–{c.overlap_m[1]:g} m.", "",
+         f"{c.overlap_m[0]:g}–{c.overlap_m[1]:g} m"
+         + (f", at most {c.max_slots} time slot{'s' if c.max_slots > 1 else ''}" if c.max_slots is not None else "")
+         + ".", "",
          f"{result.evaluated} layouts evaluated in {result.seconds:.1f} s "
          f"({result.evaluated / max(result.seconds, 1e-9):.1f} per second); best coverage per generation: "
          + ", ".join("–" if not np.isfinite(v) else f"{100 * v:.1f} %" for v in result.generations) + ".", ""]
@@ -121,6 +160,8 @@ def format_search(result, analysis: LayoutAnalysis | None = None, baseline: Layo
     else:
         L.append(f"**No layout met every constraint.** The nearest, candidate {b.index} "
                  f"(coverage {100 * b.coverage:.2f} %), breaks: " + "; ".join(b.violations))
+        L += ["", f"Its layout is written as `{INFEASIBLE_LAYOUT}` (and `{INFEASIBLE_RIG}`), not `{LAYOUT}`: it is "
+              "no layout to mount; loosen the constraints or give more sensors and search again."]
     L += [""] + Table("", ["sensor", "position (m)", "yaw", "pitch"],
                       [[m.name, f"({', '.join(f'{v:.2f}' for v in m.position_m)})", f"{m.yaw_deg:.1f}°",
                         f"{m.pitch_deg:.1f}°"] for m in result.mounts()]).markdown()
@@ -142,6 +183,23 @@ def format_search(result, analysis: LayoutAnalysis | None = None, baseline: Layo
                           if np.isfinite(v))
               + ("; " + "; ".join(confirmed.notes) if confirmed.notes else "") + "."]
     return "\n".join(L) + "\n"
+
+
+#: A search's layout files: the winner's when it meets every constraint, else the nearest's.
+LAYOUT, RIG = "layout.yaml", "rig.yaml"
+INFEASIBLE_LAYOUT, INFEASIBLE_RIG = "best_infeasible.yaml", "best_infeasible_rig.yaml"
+
+
+def searched_under(result) -> dict:
+    """What a search ran under, for its layout file's ``searched_under:`` key: the vehicle (name or
+    mesh path, its units), the sample spacing, every constraint, and whether the layout met them."""
+    import dataclasses
+    c = result.problem.constraints
+    cons = {f.name: (list(v) if isinstance(v, tuple) else v)
+            for f in dataclasses.fields(c) for v in [getattr(c, f.name)]}
+    return {"vehicle": str(result.problem.vehicle), "mesh_units": getattr(result.problem, "mesh_units", "m"),
+            "spacing_m": float(result.problem.spacing_m), "constraints": cons,
+            "feasible": bool(result.best.feasible), "coverage": round(float(result.best.coverage), 4)}
 
 
 def _figures(an: LayoutAnalysis, out: Path) -> list[Path]:
@@ -189,14 +247,19 @@ def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True, *
 def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool = True, *,
                  overwrite: bool = False, inputs=()) -> dict:
     """Write the search's outcome as the folder ``out`` (put in place whole, as :func:`write_plan`):
-    ``layout.yaml`` (mounts), ``rig.yaml`` (the full rig file, nominal Kinects), ``search.json``
-    (every candidate ranked), ``report.md`` and the best layout's pictures."""
+    ``layout.yaml`` (mounts, rounded to 1 mm and 0.1°, with the vehicle and constraints under
+    ``searched_under:``), ``rig.yaml`` (the full rig file, nominal Kinects; give ``analysis`` the
+    rounded mounts, :func:`scenes.layout_file.rounded_mounts`, so that both files are what it
+    analysed), ``search.json`` (every candidate ranked), ``report.md`` and the best layout's
+    pictures. When no layout met every constraint the two layout files are
+    ``best_infeasible.yaml`` and ``best_infeasible_rig.yaml``."""
     from calib.rig_yaml import save_rig
     from scenes.layout_file import save_layout
+    lay, rig_name = (LAYOUT, RIG) if result.best.feasible else (INFEASIBLE_LAYOUT, INFEASIBLE_RIG)
     with _PlanFolderWriter(out, overwrite=overwrite, inputs=inputs) as w:
         tmp = w.partial_path
-        paths = {"layout.yaml": save_layout(tmp / "layout.yaml", analysis.rig),
-                 "rig.yaml": save_rig(analysis.rig, tmp / "rig.yaml")}
+        paths = {lay: save_layout(tmp / lay, analysis.rig, searched_under=searched_under(result)),
+                 rig_name: save_rig(analysis.rig, tmp / rig_name)}
         if figures:
             pics = _figures(analysis, tmp)
             text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"

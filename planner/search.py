@@ -33,12 +33,15 @@ from planner.errors import LayoutError
 from scenes.layout_file import SensorMount, rig_from_mounts
 
 __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
-           "layout_violations", "evaluate_candidate", "serial_evaluator", "search_layouts", "evaluations",
+           "layout_violations", "evaluate_candidate", "check_floor_area", "serial_evaluator", "search_layouts",
+           "evaluations",
            "first_generation",
            "mounts_on_contour"]
 
 #: Surface sample spacing for the search's evaluations (m): coarser than an analysis's.
 SEARCH_SPACING_M = 0.05
+#: Largest elevation a mount may have (degrees; ``scenes.layout_file``: no yaw straight up or down).
+MAX_PITCH_DEG = 89.0
 #: Every sensor must see at least this much of the vehicle within range (m²) to earn its place.
 MIN_SENSOR_AREA_M2 = 0.1
 
@@ -97,6 +100,9 @@ class SearchConstraints:
                             ("range_m", self.range_m), ("overlap_m", self.overlap_m)):
             if len(lo_hi) != 2 or not lo_hi[0] <= lo_hi[1]:
                 raise LayoutError(f"{name}: expected (low, high) with low ≤ high, found {tuple(lo_hi)}")
+        if not -MAX_PITCH_DEG < self.pitch_deg[0] <= self.pitch_deg[1] < MAX_PITCH_DEG:
+            raise LayoutError(f"pitch_deg: expected elevations within ±{MAX_PITCH_DEG:g}° (a Kinect looking straight "
+                              f"up or down has no yaw), found {tuple(self.pitch_deg)}")
         if not self.range_m[0] > 0:
             raise LayoutError(f"range_m: expected a positive near limit, found {self.range_m[0]}")
         x0, x1, y0, y1 = self.floor_area_m
@@ -127,6 +133,7 @@ class SearchProblem:
     vehicle: str
     constraints: SearchConstraints
     spacing_m: float = SEARCH_SPACING_M
+    mesh_units: str = "m"             # a mesh file's length unit (planner.analysis.vehicle_geometry)
 
     def geometry(self) -> VehicleGeometry:
         """The vehicle's sampled surface at ``spacing_m``, built once per process (the last one is kept).
@@ -136,10 +143,10 @@ class SearchProblem:
         LayoutError
             An unknown vehicle name, an unreadable mesh, or no surface that returns depth.
         """
-        key = (self.vehicle, self.spacing_m)
+        key = (self.vehicle, self.spacing_m, self.mesh_units)
         if key not in _GEOMETRY:
             _GEOMETRY.clear()
-            _GEOMETRY[key] = vehicle_geometry(self.vehicle, self.spacing_m)
+            _GEOMETRY[key] = vehicle_geometry(self.vehicle, self.spacing_m, mesh_units=self.mesh_units)
         return _GEOMETRY[key]
 
 
@@ -257,6 +264,9 @@ def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[st
                         MIN_SENSOR_AREA_M2 - r.area_in_range_m2))
     for n in an.unlinked:
         out.append((f"{n} is linked to the reference {an.rig.reference} by no calibratable pair", 1.0))
+    for v in an.in_view:
+        # a sensor in another's view hides part of what it sees: worse the nearer it stands
+        out.append((str(v), 0.5 + max(c.range_m[1] - v.z_m, 0.0) / c.range_m[1]))
     for p in an.measurement_problems:
         out.append((p, 0.5))
     if c.max_slots is not None and len(an.slots) > c.max_slots:
@@ -363,6 +373,26 @@ def _in_area(problem: SearchProblem, vg: VehicleGeometry, g: np.ndarray) -> bool
     x0, x1, y0, y1 = problem.constraints.floor_area_m
     p, _ = _contour(vg, g[0], g[1])
     return x0 <= p[0] <= x1 and y0 <= p[1] <= y1
+
+
+def check_floor_area(problem: SearchProblem) -> None:
+    """Refuse a floor area that no sensor can stand on: the contour (module docstring), at every
+    standoff of the constraints', misses it.
+
+    Raises
+    ------
+    LayoutError
+        Naming the area, the standoffs and where the vehicle stands.
+    """
+    vg = problem.geometry()
+    lo, hi = problem.constraints.standoff
+    if any(_reachable_arc(problem, vg, d, steps=360)[1] > 0 for d in np.linspace(lo, hi, 5)):
+        return
+    x0, x1, y0, y1 = problem.constraints.floor_area_m
+    (fx0, fy0), (fx1, fy1) = vg.footprint_xy.min(0), vg.footprint_xy.max(0)
+    raise LayoutError(f"floor_area_m: no sensor can stand in x {x0:g}…{x1:g}, y {y0:g}…{y1:g} m: expected an area "
+                      f"that meets the contour {lo:g}–{hi:g} m around the {vg.name} (its footprint spans x "
+                      f"{fx0:.2f}…{fx1:.2f}, y {fy0:.2f}…{fy1:.2f} m), found none of it inside")
 
 
 def _random_sensor(problem, vg, B, rng, tries: int = 200) -> np.ndarray:

@@ -8,6 +8,7 @@ search`` writes both. Schema version 1::
     kinectnet_layout: 1          # required
     name: bay-3                  # optional, default "layout"
     reference: K1                # optional, default: the first sensor
+    searched_under: {...}        # optional: what a search wrote it under (vehicle, constraints); not read
     sensors:                     # required mapping name -> mount; file order is the rig's order
       K0: {position_m: [-1.7, -3.1, 1.0], yaw_deg: 0.0, pitch_deg: 0.0}
       K3: {position_m: [4.42, -1.95, 1.0], yaw_deg: 65.0}
@@ -19,6 +20,7 @@ image's up stays as close to world up as the direction allows (no roll).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,7 +36,7 @@ from calib.transforms import invert_T, look_at
 
 __all__ = ["LAYOUT_SCHEMA_VERSION", "SensorMount", "nominal_kinect", "T_world_sensor_from_mount",
            "mount_from_T_world_sensor", "rig_from_mounts", "mounts_from_rig", "is_layout_file",
-           "load_layout", "save_layout"]
+           "load_layout", "save_layout", "rounded_mounts"]
 
 LAYOUT_SCHEMA_VERSION = 1
 #: Nominal Kinect v1 intrinsics (px): IR 580 (57° × 45° field of view), colour 525; no distortion.
@@ -144,7 +146,9 @@ def load_layout(path, kinects: dict | None = None) -> Rig:
         raise RigFileError(f"{path}: no such layout file ({'a folder' if path.is_dir() else 'not found'})")
     data, _ = yc.parse_yaml_bytes(path.read_bytes(), source, RigFileError)
     d = yc.mapping(data, source, "", "a layout mapping")
-    yc.check_keys(d, source, "", ("kinectnet_layout", "sensors"), ("name", "reference"))
+    yc.check_keys(d, source, "", ("kinectnet_layout", "sensors"), ("name", "reference", "searched_under"))
+    if "searched_under" in d:
+        yc.mapping(d["searched_under"], source, "searched_under", "what the layout was searched under")
     version = yc.integer(d["kinectnet_layout"], source, "kinectnet_layout")
     if version != LAYOUT_SCHEMA_VERSION:
         raise yc.err(source, "kinectnet_layout", f"expected schema version {LAYOUT_SCHEMA_VERSION}, found {version}")
@@ -169,8 +173,51 @@ def load_layout(path, kinects: dict | None = None) -> Rig:
     return rig_from_mounts(mounts, None if ref is None else str(ref), kinects, name)
 
 
-def save_layout(path, rig_or_mounts, reference: str | None = None, name: str | None = None) -> Path:
-    """Write a layout file (atomically) from a rig or a list of mounts; returns the path."""
+#: A written layout's precision: positions to the millimetre, angles to a tenth of a degree (what
+#: a tape measure and an inclinometer give; more digits would promise what no mount holds).
+POSITION_DECIMALS = 3
+ANGLE_DECIMALS = 1
+
+
+def rounded_mounts(mounts) -> list[SensorMount]:
+    """The mounts as a layout file holds them: positions to 1 mm, angles to 0.1°."""
+    return [SensorMount(m.name, tuple(round(float(v), POSITION_DECIMALS) + 0.0 for v in m.position_m),
+                        round(float(m.yaw_deg), ANGLE_DECIMALS) + 0.0, round(float(m.pitch_deg), ANGLE_DECIMALS) + 0.0)
+            for m in mounts]
+
+
+def _yaml_scalar(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return {True: "true", False: "false", None: "null"}[v]
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        if not np.isfinite(v):
+            return ".nan" if np.isnan(v) else ".inf" if v > 0 else "-.inf"
+        return repr(float(v))
+    return json.dumps(str(v), ensure_ascii=False)        # a JSON string is a YAML double-quoted one
+
+
+def _yaml_lines(d: dict, indent: int) -> list[str]:
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out += [f"{' ' * indent}{k}:"] + _yaml_lines(v, indent + 2)
+        elif isinstance(v, (list, tuple)):
+            out.append(f"{' ' * indent}{k}: [{', '.join(_yaml_scalar(x) for x in v)}]")
+        else:
+            out.append(f"{' ' * indent}{k}: {_yaml_scalar(v)}")
+    return out
+
+
+def save_layout(path, rig_or_mounts, reference: str | None = None, name: str | None = None,
+                searched_under: dict | None = None) -> Path:
+    """Write a layout file (atomically) from a rig or a list of mounts; returns the path.
+
+    Positions are rounded to 1 mm and angles to 0.1° (``POSITION_DECIMALS``, ``ANGLE_DECIMALS``).
+    ``searched_under``: a mapping (of numbers, strings, lists and mappings) written under that key,
+    e.g. the vehicle and constraints a search found it for; :func:`load_layout` accepts and skips it.
+    """
     if isinstance(rig_or_mounts, Rig):
         mounts = mounts_from_rig(rig_or_mounts)
         reference = reference or rig_or_mounts.reference
@@ -181,10 +228,12 @@ def save_layout(path, rig_or_mounts, reference: str | None = None, name: str | N
     if reference:
         lines.append(f"reference: {reference}")
     lines.append("sensors:")
-    for m in mounts:
-        x, y, z = (repr(float(v)) for v in m.position_m)
-        lines.append(f"  {m.name}: {{position_m: [{x}, {y}, {z}], yaw_deg: {float(m.yaw_deg)!r}, "
-                     f"pitch_deg: {float(m.pitch_deg)!r}}}")
+    for m in rounded_mounts(mounts):
+        x, y, z = (repr(v) for v in m.position_m)
+        yaw, pitch = repr(m.yaw_deg), repr(m.pitch_deg)
+        lines.append(f"  {m.name}: {{position_m: [{x}, {y}, {z}], yaw_deg: {yaw}, pitch_deg: {pitch}}}")
+    if searched_under:
+        lines += ["searched_under:"] + _yaml_lines(searched_under, 2)
     p = Path(path)
     atomic_write_text(p, "\n".join(lines) + "\n")
     return p

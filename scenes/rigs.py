@@ -34,7 +34,33 @@ def get_rig(name_or_path: str | Path) -> Rig:
     if is_layout_file(p):
         return load_layout(p)
     if p.suffix.lower() in (".yaml", ".yml") or p.exists():
+        _check_schema_key(p)
         from calib.rig_yaml import load_rig
         return load_rig(p)
     raise RigFileError(f"unknown rig '{s}': expected one of the built-in rigs {list(BUILT_IN)} "
                        f"or the path of a rig YAML file")
+
+
+#: The top-level keys that say which kind of file a rig YAML is.
+SCHEMA_KEYS = ("kinectnet_rig", "kinectnet_layout")
+
+
+def _check_schema_key(path: Path) -> None:
+    """A file with neither schema key at its top level but one close to either (a typo such as
+    ``kinectnet_layot``): an unknown key with a did-you-mean, not a rig file's missing key."""
+    from calib import yaml_checks as yc
+    if not path.is_file():
+        return
+    try:
+        head = path.read_text(errors="replace")[:4096]
+    except OSError:
+        return
+    keys = [line.split(":", 1)[0].strip() for line in head.splitlines()
+            if line[:1].isalpha() and ":" in line]
+    if any(k in SCHEMA_KEYS for k in keys):
+        return
+    for k in keys:
+        close = yc.closest(k, SCHEMA_KEYS)
+        if close and k.startswith("kinectnet"):
+            raise yc.err(str(path), k, f"unknown key (did you mean {close!r}?); a rig file starts with "
+                                       f"'kinectnet_rig: 1', a layout file with 'kinectnet_layout: 1'")

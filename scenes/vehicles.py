@@ -633,13 +633,15 @@ def vehicle_truth(spec: VehicleSpec, T_world_vehicle: np.ndarray | None = None) 
 
 #: A vehicle's length (its longest side), metres: outside this a mesh's units are not metres.
 VEHICLE_LENGTH_RANGE_M = (0.3, 40.0)
+#: A mesh file's length unit → metres (``load_vehicle_mesh(units=…)``).
+MESH_UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
 
-def _check_vehicle_units(path: Path, ext: np.ndarray) -> None:
+def _check_vehicle_units(path: Path, ext: np.ndarray, length_range_m=VEHICLE_LENGTH_RANGE_M) -> None:
     """Refuse a mesh whose size says it is not in metres (a car in millimetres is 4300 m long,
     and sampling it at centimetres would take hundreds of GiB)."""
     size = float(np.max(ext))
-    lo, hi = VEHICLE_LENGTH_RANGE_M
+    lo, hi = length_range_m
     if not np.isfinite(size) or not lo <= size <= hi:
         dims = " × ".join(f"{e:.4g}" for e in ext)
         hint = ("; if it is in millimetres, scale it by 0.001" if size > hi * 10 else
@@ -649,7 +651,8 @@ def _check_vehicle_units(path: Path, ext: np.ndarray) -> None:
 
 
 def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None = None,
-                      name: str | None = None) -> tuple[SceneObject, MeshDimensions]:
+                      name: str | None = None, units: str = "m",
+                      length_range_m: tuple | None = VEHICLE_LENGTH_RANGE_M) -> tuple[SceneObject, MeshDimensions]:
     """Load a vehicle mesh (OBJ, PLY, GLB, STL… anything trimesh reads) as one scene object.
 
     Parameters
@@ -662,6 +665,11 @@ def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None
         T_world_vehicle for the object; None: the identity.
     name : str or None
         Object name; None: the file's stem.
+    units : str
+        The file's length unit, a key of :data:`MESH_UNITS_M` ("m", "cm", "mm"): its vertices
+        are scaled to metres.
+    length_range_m : (float, float) or None
+        The longest side (m, after scaling) must lie in it; None: the caller checks it.
 
     Returns
     -------
@@ -684,13 +692,16 @@ def load_vehicle_mesh(path, material: Material = CAR_PAINT, T: np.ndarray | None
         mesh = trimesh.load(str(p), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds for unreadable files
         raise ModelError(f"vehicle mesh file '{p}' cannot be read as a mesh: {exc}") from exc
+    if units not in MESH_UNITS_M:
+        raise ModelError(f"vehicle mesh file '{p}': expected units one of {list(MESH_UNITS_M)}, found {units!r}")
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
-    verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))))
+    verts = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64) * MESH_UNITS_M[units]
     if faces.ndim != 2 or len(faces) == 0 or len(verts) == 0:
         raise ModelError(f"vehicle mesh file '{p}' holds no triangles (expected a triangle mesh, "
                          f"found {len(verts)} vertices and {len(faces)} faces)")
     ext = verts.max(0) - verts.min(0)
-    _check_vehicle_units(p, ext)
+    if length_range_m is not None:
+        _check_vehicle_units(p, ext, length_range_m)
     obj = SceneObject(name or p.stem, TriangleMesh(verts, faces), material, _check_pose(T))
     return obj, MeshDimensions(float(ext[0]), float(ext[1]), float(ext[2]))
 

@@ -158,12 +158,14 @@ def test_9_a_mesh_in_millimetres_is_named(tmp_path, capsys):
     import trimesh
     mm = tmp_path / "car_mm.stl"
     trimesh.creation.box(extents=(4300.0, 1800.0, 1460.0)).export(mm)
-    for argv in (["plan", "--rig", "paper", "--vehicle", str(mm), "--no-predict"],
-                 ["demo", "--quick", "--vehicle", str(mm), "--out", str(tmp_path / "run")]):
-        assert main(argv) == 2
-        line = error_line(capsys)
-        assert "is 4300 × 1800 × 1460 units" in line and "scale it by 0.001" in line, line
+    assert main(["demo", "--quick", "--vehicle", str(mm), "--out", str(tmp_path / "run")]) == 2
+    line = error_line(capsys)
+    assert "is 4300 × 1800 × 1460 units" in line and "scale it by 0.001" in line, line
     assert not (tmp_path / "run").exists()
+    # the planner, which takes --mesh-units, names that flag (tests/kinectnet/test_plan_cli.py)
+    assert main(["plan", "--rig", "paper", "--vehicle", str(mm), "--no-predict"]) == 2
+    line = error_line(capsys)
+    assert "found 4300 m long" in line and "use --mesh-units mm" in line, line
 
 
 # --- 11: smaller ones ---------------------------------------------------------------------------------

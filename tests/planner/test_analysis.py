@@ -214,3 +214,128 @@ def test_a_mesh_file_is_measured_from_its_extents(tmp_path):
     # the bottom faces the floor: unreachable; a mesh's wheels are not told apart
     assert A["underside"] == pytest.approx(4 * 1.8, rel=1e-6) and A["wheels"] == 0
     assert vg.reachable_area_m2 == pytest.approx(vg.total_area_m2 - 4 * 1.8, rel=1e-6)
+
+
+# --------------------------------------------------------------------------- physical checks
+
+
+def _box(tmp_path, name="block.obj", extents=(4.0, 1.8, 1.5), invert=False):
+    import trimesh
+    box = trimesh.creation.box(extents=extents)
+    box.apply_translation((0.0, 0.0, extents[2] / 2))
+    if invert:
+        box.invert()                          # triangles wound inward: normals into the box
+    path = tmp_path / name
+    box.export(path)
+    return path
+
+
+def test_a_sensor_below_the_floor_is_an_error_naming_it(car):
+    # it would "see" 2.65 m² of the car through the floor
+    mounts = [SensorMount("K0", (-1.7, -3.1, 1.0), 0.0), SensorMount("K1", (0.0, -3.1, -0.3), 0.0, 10.0)]
+    with pytest.raises(LayoutError, match=r"^sensor\(s\) \['K1'\] stand below the floor \(K1 at z = -0\.30 m\): "
+                                          r"expected heights z ≥ 0 m"):
+        analyse_layout(rig_from_mounts(mounts), car)
+
+
+def test_back_facing_samples_are_never_seen(tmp_path):
+    # the paper's rig is symmetric about x = 0 and so is a box: K3 and K4 see alike. Counting
+    # ray·normal's absolute value let K4 "see" the box's −y face from behind at its far edge
+    # (its farthest depth 6.26 m against K3's 3.99 m)
+    vg = vehicle_geometry(_box(tmp_path), 0.03)
+    an = analyse_layout(paper_rig(), vg)
+    for n, v in an.views.items():
+        towards = an.rig.T_world_sensor(n)[:3, 3] - vg.points[v.seen]
+        assert np.all(np.einsum("ij,ij->i", towards, vg.normals[v.seen]) > 0), n
+    assert an.sensors["K3"].z_max_m == pytest.approx(an.sensors["K4"].z_max_m, abs=0.05)
+    assert an.sensors["K4"].z_max_m < 4.2
+    # a mesh wound inward is turned outward: the same samples seen
+    inv = vehicle_geometry(_box(tmp_path, "inward.obj", invert=True), 0.03)
+    assert np.allclose(inv.normals, vg.normals) and inv.two_sided is None
+    assert analyse_layout(paper_rig(), inv).coverage == pytest.approx(an.coverage, abs=0.005)   # other samples
+
+
+def test_an_open_mesh_is_seen_from_either_side(tmp_path):
+    # a box without its −y side: open, so its normals say nothing of where its outside is; a
+    # sensor at −y looks in and sees the inside of the +y side, whose normal points away from it
+    import trimesh
+    from planner.analysis import sensor_views
+    box = trimesh.creation.box(extents=(4.0, 1.8, 1.5))
+    box.apply_translation((0.0, 0.0, 0.75))
+    keep = box.face_normals[:, 1] > -0.5
+    path = tmp_path / "open.obj"
+    trimesh.Trimesh(box.vertices, box.faces[keep], process=False).export(path)
+    vg = vehicle_geometry(path, 0.05)
+    assert vg.two_sided is not None and vg.two_sided.all()
+    far = vg.face == FACES.index("side +y")
+    assert np.all(vg.normals[far, 1] > 0.99)
+    v = sensor_views(rig_from_mounts([SensorMount("K0", (0.0, -3.5, 0.75), 0.0)]), vg)["K0"]
+    assert v.seen[far].mean() > 0.5
+    # closed, the same side is seen by nobody at −y: its back faces the sensor
+    closed = vehicle_geometry(_box(tmp_path), 0.05)
+    v = sensor_views(rig_from_mounts([SensorMount("K0", (0.0, -3.5, 0.75), 0.0)]), closed)["K0"]
+    assert not v.seen[closed.face == FACES.index("side +y")].any()
+
+
+def test_a_sensor_standing_in_anothers_view_is_flagged(car):
+    # K1 0.7 m in front of K0 and a little to its side, both facing the car's side
+    mounts = [SensorMount("K0", (0.0, -3.1, 1.0), 0.0), SensorMount("K1", (0.4, -2.4, 1.0), 0.0)]
+    an = analyse_layout(rig_from_mounts(mounts), car)
+    assert [(v.viewer, v.sensor) for v in an.in_view] == [("K0", "K1")]
+    v = an.in_view[0]
+    assert v.z_m == pytest.approx(0.7, abs=1e-9) and v.hidden_m2 > 0.05
+    assert f"K1 stands in K0's view at 0.70 m (in front of {v.hidden_m2:.2f} m² of what K0 sees)" in an.problems
+    assert not an.meets_every_constraint
+    assert an.summary()["in_view"] == [{"viewer": "K0", "sensor": "K1", "z_m": v.z_m, "hidden_m2": v.hidden_m2}]
+
+
+def test_sensors_that_see_each_other_only_through_the_vehicle_are_not_in_view(car):
+    # face to face across the car: each stands in the other's image, but the car is between them
+    mounts = [SensorMount("K0", (0.0, -2.0, 1.0), 0.0), SensorMount("K1", (0.0, 2.0, 1.0), 180.0)]
+    assert analyse_layout(rig_from_mounts(mounts), car).in_view == []
+
+
+def test_a_mesh_whose_size_is_no_vehicles_is_refused_with_the_units_that_fit(tmp_path):
+    mm = _box(tmp_path, "car_mm.obj", extents=(4300.0, 1800.0, 1460.0))
+    with pytest.raises(LayoutError, match=r"\(--mesh-units m\): expected a vehicle 0\.5–20 m long, found 4300 m long "
+                                          r".*: is the mesh in millimetres\? use --mesh-units mm$"):
+        vehicle_geometry(mm, 0.1)
+    with pytest.raises(LayoutError, match=r"found 43 m long.*use --mesh-units mm$"):
+        vehicle_geometry(mm, 0.1, mesh_units="cm")
+    vg = vehicle_geometry(mm, 0.1, mesh_units="mm")
+    assert (vg.length_m, vg.width_m, vg.height_m) == pytest.approx((4.3, 1.8, 1.46))
+    with pytest.raises(LayoutError, match=r"\(--mesh-units mm\): .*found 0\.004 m long .*use --mesh-units m$"):
+        vehicle_geometry(_box(tmp_path), 0.1, mesh_units="mm")
+    with pytest.raises(LayoutError, match=r"found 0\.2 m long \(0\.2 × 0\.1 × 0\.1 m along x, y, z\)$"):
+        vehicle_geometry(_box(tmp_path, "toy.obj", extents=(0.2, 0.1, 0.1)), 0.01)      # no unit makes it one
+    with pytest.raises(LayoutError, match=r"found 25 m long \(25 × 2 × 3 m along x, y, z\)$"):
+        vehicle_geometry(_box(tmp_path, "train.obj", extents=(25.0, 2.0, 3.0)), 0.5)
+
+
+def test_a_mesh_without_wheels_says_the_wheelbase_cannot_be_measured(tmp_path):
+    vg = vehicle_geometry(_box(tmp_path), 0.1)
+    an = analyse_layout(paper_rig(), vg)
+    assert an.notes == ["the wheelbase cannot be measured or predicted: the mesh 'block' gives no wheel positions "
+                        "(a mesh file carries none; the built-in car and van do)"]
+    assert "notes" in an.summary() and an.summary()["notes"] == an.notes
+
+
+def test_an_island_of_calibratable_sensors_cut_off_from_the_reference_says_so(car):
+    # K1 and K2 share a calibratable pair on the +y side; the reference K0 on the −y side sees
+    # nothing with them: the message said "(it overlaps ['K2'], but )"
+    mounts = [SensorMount("K0", (0.0, -3.1, 1.0), 0.0), SensorMount("K1", (-0.85, 3.1, 1.0), 180.0),
+              SensorMount("K2", (0.85, 3.1, 1.0), 180.0)]
+    an = analyse_layout(rig_from_mounts(mounts, "K0"), car)
+    assert sorted(an.unlinked) == ["K1", "K2"]
+    msg = [p for p in an.problems if p.startswith("sensor K1 is linked")]
+    assert msg == ["sensor K1 is linked to the reference K0 by no calibratable pair (it overlaps ['K2'], but its "
+                   "calibratable partners ['K2'] are not linked to the reference either)"], an.problems
+    assert not any(p.endswith("but )") for p in an.problems)
+
+
+def test_a_coverage_wanted_is_a_constraint(paper):
+    an = analyse_layout(paper.rig, paper.vehicle, min_coverage=0.25)
+    assert an.problems == [f"the coverage {100 * paper.coverage:.1f} % is below the 25 % wanted"]
+    assert analyse_layout(paper.rig, paper.vehicle, min_coverage=0.15).meets_every_constraint
+    with pytest.raises(LayoutError, match="coverage wanted: expected a share 0–1, found 25"):
+        analyse_layout(paper.rig, paper.vehicle, min_coverage=25)

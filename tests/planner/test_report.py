@@ -82,3 +82,77 @@ def test_a_plan_folder_holds_the_report_and_its_numbers_and_is_replaced_only_whe
     (out / "report.md").write_text("stale")
     write_plan(out, analysis, figures=False, overwrite=True)
     assert (out / "report.md").read_text() == text
+
+
+def test_a_searchs_constraints_read_as_one_value_where_both_ends_are_one():
+    text = format_search(_result(True))
+    assert "Constraints: mounted at 1 m, pitch 0°, on the floor x -6…6, y -4…0 m" in text   # was "1–1 m", "0…0°"
+    r = _result(True)
+    r.problem.constraints = SearchConstraints(5, mount_height_m=(0.8, 1.6), pitch_deg=(-10.0, 10.0), max_slots=2)
+    text = format_search(r)
+    assert "mounted at 0.8–1.6 m, pitch -10…10°," in text and "at most 2 time slots." in text
+
+
+def test_the_verdict_says_meets_every_constraint_or_lists_what_it_misses(analysis):
+    paper = analyse_layout(paper_rig(), vehicle_geometry("car", 0.05))   # (at 10 cm (K0, K4) overlaps 0.49 m)
+    text = format_analysis(paper)
+    assert paper.meets_every_constraint
+    assert "**Verdict: meets every constraint** (every sensor sees the vehicle within 0.8–3 m" in text
+    mounts = [SensorMount("K0", (0.0, -3.1, 1.0), 0.0), SensorMount("K1", (-4.5, 0.0, 1.0), -90.0)]
+    from scenes.layout_file import rig_from_mounts
+    apart = analyse_layout(rig_from_mounts(mounts, "K0"), analysis.vehicle)
+    text = format_analysis(apart)
+    n = len(apart.problems)
+    assert n >= 2 and f"**Verdict: misses {n} constraints:**\n\n" in text
+    assert all(f"- {p}" in text for p in apart.problems) and "meets every constraint" not in text
+
+
+def test_a_sensor_that_sees_nothing_has_dashes_not_nan(analysis):
+    mounts = [SensorMount("K0", (0.0, -3.1, 1.0), 0.0), SensorMount("K1", (0.0, -3.1, 1.0), 180.0)]
+    from scenes.layout_file import rig_from_mounts
+    an = analyse_layout(rig_from_mounts(mounts), analysis.vehicle)
+    text = format_analysis(an)
+    assert "nan" not in text
+    row = [line for line in text.splitlines() if line.startswith("| K1 |")][0]
+    assert row == "| K1 | (0.00, -3.10, 1.00) | — | — | — | 0 % | 0.00 m² (0.0 %) | 0.00 m² | — |"
+
+
+def test_a_quantity_without_a_truth_is_a_row_that_says_it_cannot_be_measured():
+    pred = SimpleNamespace(link_sigma=None, trials=2, quantities={"height": _quantity("height")})
+    text = format_prediction(pred)
+    assert ("| wheelbase | — | — | — | — | cannot be measured: no true value to compare with (a mesh file gives no "
+            "wheel positions) |") in text
+    assert "| length | — |" in text
+
+
+def _search_result(feasible):
+    from planner.search import SearchProblem
+    best = SimpleNamespace(feasible=feasible, coverage=0.23456789, index=3, penalty=0.0, violations=(),
+                           genes=((0.1, 1.0, 0.0, 1.0, 0.0),))
+    return SimpleNamespace(problem=SearchProblem("car", SearchConstraints(5), 0.1), best=best, ranked=[best],
+                           evaluated=1, seconds=1.0, generations=[0.2])
+
+
+@pytest.mark.parametrize("feasible, name, other", [(True, "layout.yaml", "best_infeasible.yaml"),
+                                                    (False, "best_infeasible.yaml", "layout.yaml")])
+def test_a_search_writes_its_layout_rounded_with_what_it_was_searched_under(analysis, tmp_path, feasible, name, other):
+    from scenes.layout_file import load_layout, mounts_from_rig, rig_from_mounts
+    from planner.report import write_search
+    # a layout with 16-digit coordinates, as the search's contour gives them
+    rig = rig_from_mounts([SensorMount(m.name, (m.position_m[0] + 0.123456789, *m.position_m[1:]), m.yaw_deg + 1e-9)
+                           for m in mounts_from_rig(analysis.rig)], "K1")
+    an = SimpleNamespace(rig=rig, summary=analysis.summary)
+    out = tmp_path / "s"
+    paths = write_search(out, _search_result(feasible), an, "text\n", figures=False)
+    assert name in paths and not (out / other).exists()
+    assert (out / ("rig.yaml" if feasible else "best_infeasible_rig.yaml")).is_file()
+    text = (out / name).read_text()
+    assert "K1: {position_m: [0.123, -3.1, 1.0], yaw_deg: 0.0, pitch_deg: 0.0}" in text
+    assert "K3: {position_m: [4.543, -1.95, 1.0], yaw_deg: 65.0, pitch_deg: 0.0}" in text
+    back = load_layout(out / name)                 # the reader accepts its own output
+    assert back.names == rig.names
+    import yaml
+    su = yaml.safe_load(text)["searched_under"]
+    assert su["vehicle"] == "car" and su["mesh_units"] == "m" and su["spacing_m"] == 0.1
+    assert su["constraints"]["sensors"] == 5 and su["constraints"]["floor_area_m"] == [-6.0, 6.0, -4.0, 0.0]
+    assert su["feasible"] is feasible and su["coverage"] == 0.2346

@@ -3,6 +3,8 @@ search for the car with the paper's five sensors, confirmed by the full simulati
 ranking on a local Dask cluster: test_dask_search.py.)"""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,32 @@ def test_a_bound_on_the_time_slots_is_a_constraint():
     v = [m for m, _ in layout_violations(an, SearchConstraints(5, max_slots=2))]
     assert v == ["its projectors need 3 time slots (['K0', 'K2'] then ['K1'] then ['K3', 'K4']), more than 2"]
     assert layout_violations(an, SearchConstraints(5, max_slots=3)) == []
+
+
+@pytest.mark.parametrize("pitch", [(-95.0, 0.0), (0.0, 89.0)])
+def test_a_pitch_beyond_89_degrees_is_refused(pitch):
+    with pytest.raises(LayoutError, match=r"^pitch_deg: expected elevations within ±89° .*found "
+                                          + re.escape(str(pitch))):
+        SearchConstraints(5, pitch_deg=pitch)
+
+
+def test_a_floor_area_no_sensor_can_reach_is_refused_up_front():
+    from planner.search import check_floor_area
+    check_floor_area(CAR)                              # the default: the −y side and the ends
+    far = SearchProblem("car", SearchConstraints(5, floor_area_m=(20.0, 30.0, 20.0, 30.0)))
+    with pytest.raises(LayoutError, match=r"^floor_area_m: no sensor can stand in x 20…30, y 20…30 m: expected an "
+                                          r"area that meets the contour 0\.8–2 m around the car"):
+        check_floor_area(far)
+    inside = SearchProblem("car", SearchConstraints(5, floor_area_m=(-0.5, 0.5, -0.3, 0.3)))   # under the car
+    with pytest.raises(LayoutError, match="no sensor can stand"):
+        check_floor_area(inside)
+
+
+def test_a_sensor_in_anothers_view_is_a_violation():
+    from scenes.layout_file import SensorMount, rig_from_mounts
+    mounts = [SensorMount("K0", (0.0, -3.1, 1.0), 0.0), SensorMount("K1", (0.4, -2.4, 1.0), 0.0)]
+    an = analyse_layout(rig_from_mounts(mounts), CAR.geometry())
+    v = dict(layout_violations(an, SearchConstraints(2)))
+    key = str(an.in_view[0])
+    assert key.startswith("K1 stands in K0's view at 0.70 m")
+    assert v[key] == pytest.approx(0.5 + (3.0 - 0.7) / 3.0)
