@@ -290,9 +290,14 @@ def test_a_sensor_standing_in_anothers_view_is_flagged(car):
 
 
 def test_sensors_that_see_each_other_only_through_the_vehicle_are_not_in_view(car):
-    # face to face across the car: each stands in the other's image, but the car is between them
-    mounts = [SensorMount("K0", (0.0, -2.0, 1.0), 0.0), SensorMount("K1", (0.0, 2.0, 1.0), 180.0)]
+    # face to face across the car, 2.6 m apart: each stands in the middle of the other's image
+    # within range, but the car is between them
+    mounts = [SensorMount("K0", (0.0, -1.3, 1.0), 0.0), SensorMount("K1", (0.0, 1.3, 1.0), 180.0)]
     assert analyse_layout(rig_from_mounts(mounts), car).in_view == []
+    # the same two with the car away: each in the other's view
+    mounts = [SensorMount("K0", (0.0, -4.3, 1.0), 0.0), SensorMount("K1", (0.0, -1.7, 1.0), 180.0)]
+    an = analyse_layout(rig_from_mounts(mounts), car)
+    assert {(v.viewer, v.sensor) for v in an.in_view} == {("K0", "K1"), ("K1", "K0")}
 
 
 def test_a_mesh_whose_size_is_no_vehicles_is_refused_with_the_units_that_fit(tmp_path):
