@@ -15,6 +15,7 @@ from calib.atomic import atomic_write_json, atomic_write_text
 from calib.output_folder import PartialFolderWriter
 from calib.tables import Table
 from planner.analysis import UNREACHABLE_FACES, LayoutAnalysis
+from planner.prediction import QUANTITIES
 
 __all__ = ["format_analysis", "format_verdict", "format_prediction", "format_search", "format_bounds", "write_plan",
            "write_search"]
@@ -130,7 +131,6 @@ def format_prediction(pred) -> str:
     rows = [[q.name, f"{q.truth_mm:.0f} mm", f"{q.rms_mm:.1f} mm ({q.rms_percent:.2f} %)", f"{q.mean_mm:+.1f} mm",
              f"{q.sd_mm:.1f} mm", f"{q.failed}: {q.why_failed}" if q.failed else "0"]
             for q in pred.quantities.values()]
-    from planner.prediction import QUANTITIES
     rows += [[q, MISSING, MISSING, MISSING, MISSING, "cannot be measured: no true value to compare with (a mesh "
               "file gives no wheel positions)" if q == "wheelbase" else "cannot be measured: no true value"]
              for q in QUANTITIES if q not in pred.quantities]

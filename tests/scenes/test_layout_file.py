@@ -69,3 +69,22 @@ def test_a_layout_file_is_told_from_a_rig_file_by_its_top_key(tmp_path):
     assert is_layout_file(tmp_path / "layout.yaml")
     assert not is_layout_file(tmp_path / "rig.yaml") and not is_layout_file(tmp_path / "none.yaml")
     assert not is_layout_file(tmp_path)
+
+
+def test_a_written_layout_is_rounded_and_carries_what_it_was_searched_under(tmp_path):
+    mounts = [SensorMount("K0", (1.23456789, -2.0000004, 0.9999996), 12.3456, -0.04),
+              SensorMount("K1", (-0.0000001, -3.1, 1.0), 0.0)]
+    p = save_layout(tmp_path / "l.yaml", mounts, "K0", "bay",
+                    searched_under={"vehicle": "van.stl", "constraints": {"sensors": 2, "pitch_deg": [0.0, 0.0],
+                                                                          "max_slots": None}})
+    text = p.read_text()
+    assert "  K0: {position_m: [1.235, -2.0, 1.0], yaw_deg: 12.3, pitch_deg: 0.0}\n" in text   # -0.0 written as 0.0
+    assert "  K1: {position_m: [0.0, -3.1, 1.0], yaw_deg: 0.0, pitch_deg: 0.0}\n" in text
+    assert 'searched_under:\n  vehicle: "van.stl"\n  constraints:\n    sensors: 2\n    pitch_deg: [0.0, 0.0]\n' \
+           "    max_slots: null\n" in text
+    rig = load_layout(p)
+    assert rig.names == ["K0", "K1"] and rig.T_world_sensor("K0")[:3, 3] == pytest.approx([1.235, -2.0, 1.0])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.split("searched_under:")[0] + "searched_under: 3\n")
+    with pytest.raises(RigFileError, match=r"bad\.yaml: searched_under: expected a mapping"):
+        load_layout(bad)
