@@ -191,7 +191,7 @@ def _cmd_plan_search(args) -> int:
     from planner.analysis import analyse_layout
     from planner.errors import LayoutError
     from planner.search import (MAX_PITCH_DEG, SEARCH_SPACING_M, SearchConstraints, SearchProblem, check_floor_area,
-                                evaluations, search_layouts)
+                                add_search_constraints, evaluations, search_layouts)
     from scenes.layout_file import rig_from_mounts, rounded_mounts
     from planner.report import INFEASIBLE_LAYOUT, format_analysis, format_search, write_search
 
@@ -254,7 +254,8 @@ def _cmd_plan_search(args) -> int:
     # the layout as its file holds it (1 mm, 0.1°): what is analysed, reported and written is one layout
     mounts = rounded_mounts(result.mounts())
     rig = rig_from_mounts(mounts, mounts[len(mounts) // 2].name, name="searched")
-    best = analyse_layout(rig, vg, constraints.range_m, constraints.overlap_m)
+    # the verdict holds the search's own constraints too (floor area, height, pitch, slots …)
+    best = add_search_constraints(analyse_layout(rig, vg, constraints.range_m, constraints.overlap_m), constraints)
     baseline = None
     compare = "paper" if args.compare is None else args.compare
     if compare != "none":

@@ -33,7 +33,8 @@ from planner.errors import LayoutError
 from scenes.layout_file import SensorMount, rig_from_mounts
 
 __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
-           "layout_violations", "evaluate_candidate", "check_floor_area", "serial_evaluator", "search_layouts",
+           "layout_violations", "add_search_constraints", "evaluate_candidate", "check_floor_area",
+           "serial_evaluator", "search_layouts",
            "evaluations",
            "first_generation",
            "mounts_on_contour"]
@@ -233,10 +234,13 @@ def mounts_on_contour(vg: VehicleGeometry, genes: np.ndarray) -> list[SensorMoun
     return out
 
 
-def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[str, float]]:
+def layout_violations(an: LayoutAnalysis, c: SearchConstraints,
+                      search_only: bool = False) -> list[tuple[str, float]]:
     """The constraints ``an``'s layout breaks, each as (message naming the sensors, how far it
-    is off: metres, m², or 1 per unlinked sensor); empty: it meets all."""
-    out = []
+    is off: metres, m², or 1 per unlinked sensor); empty: it meets all. ``search_only``: only
+    those the analysis does not check itself (its ``problems``): floor area, mounting height,
+    pitch, each sensor's area in range, time slots."""
+    out, own = [], []
     x0, x1, y0, y1 = c.floor_area_m
     tol = 1e-9
     for n in an.rig.names:
@@ -244,22 +248,22 @@ def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[st
         p = T[:3, 3]
         off = max(x0 - p[0], p[0] - x1, y0 - p[1], p[1] - y1, 0.0)
         if off > tol:
-            out.append((f"{n} at ({p[0]:.2f}, {p[1]:.2f}) m stands outside the floor area x {x0:g}…{x1:g}, "
+            own.append((f"{n} at ({p[0]:.2f}, {p[1]:.2f}) m stands outside the floor area x {x0:g}…{x1:g}, "
                         f"y {y0:g}…{y1:g} m", off))
         off = max(c.mount_height_m[0] - p[2], p[2] - c.mount_height_m[1], 0.0)
         if off > tol:
-            out.append((f"{n} is mounted at {p[2]:.2f} m, outside {c.mount_height_m[0]:g}–{c.mount_height_m[1]:g} m",
+            own.append((f"{n} is mounted at {p[2]:.2f} m, outside {c.mount_height_m[0]:g}–{c.mount_height_m[1]:g} m",
                         off))
         pitch = float(np.degrees(np.arcsin(np.clip(T[2, 2], -1, 1))))
         off = max(c.pitch_deg[0] - pitch, pitch - c.pitch_deg[1], 0.0)
         if off > 1e-6:
-            out.append((f"{n} is pitched {pitch:.1f}°, outside {c.pitch_deg[0]:g}…{c.pitch_deg[1]:g}°", off / 10.0))
+            own.append((f"{n} is pitched {pitch:.1f}°, outside {c.pitch_deg[0]:g}…{c.pitch_deg[1]:g}°", off / 10.0))
         r = an.sensors[n]
         if np.isfinite(r.z_min_m) and r.z_min_m < c.range_m[0]:
             out.append((f"{n} sees the {an.vehicle.name} at {r.z_min_m:.2f} m, nearer than {c.range_m[0]:g} m",
                         c.range_m[0] - r.z_min_m))
         if r.area_in_range_m2 < MIN_SENSOR_AREA_M2:
-            out.append((f"{n} sees {r.area_in_range_m2:.2f} m² of the {an.vehicle.name} within "
+            own.append((f"{n} sees {r.area_in_range_m2:.2f} m² of the {an.vehicle.name} within "
                         f"{c.range_m[0]:g}–{c.range_m[1]:g} m (needs {MIN_SENSOR_AREA_M2:g} m² to earn its place)",
                         MIN_SENSOR_AREA_M2 - r.area_in_range_m2))
     for n in an.unlinked:
@@ -270,7 +274,7 @@ def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[st
     for p in an.measurement_problems:
         out.append((p, 0.5))
     if c.max_slots is not None and len(an.slots) > c.max_slots:
-        out.append((f"its projectors need {len(an.slots)} time slots ({' then '.join(map(str, an.slots))}), more "
+        own.append((f"its projectors need {len(an.slots)} time slots ({' then '.join(map(str, an.slots))}), more "
                     f"than {c.max_slots}", 0.2 * (len(an.slots) - c.max_slots)))
     for a, b in an.calibration_pairs:
         o = an.overlap(a, b)
@@ -279,7 +283,15 @@ def layout_violations(an: LayoutAnalysis, c: SearchConstraints) -> list[tuple[st
         if off > 0:
             out.append((f"pair ({key[0]}, {key[1]}) overlaps by {size:.2f} m, outside {c.overlap_m[0]:g}–"
                         f"{c.overlap_m[1]:g} m", off))
-    return out
+    return own if search_only else own + out
+
+
+def add_search_constraints(an: LayoutAnalysis, c: SearchConstraints) -> LayoutAnalysis:
+    """``an`` with the search's own violations (:func:`layout_violations` ``search_only``: floor area,
+    mounting height, pitch, each sensor's area, time slots) added to its ``problems``, so that its
+    verdict is the search's; returns ``an``."""
+    an.problems.extend(m for m, _ in layout_violations(an, c, search_only=True) if m not in an.problems)
+    return an
 
 
 def evaluate_candidate(problem: SearchProblem, cand: Candidate) -> CandidateResult:

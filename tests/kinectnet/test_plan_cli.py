@@ -147,6 +147,8 @@ def test_a_search_that_finds_nothing_feasible_writes_best_infeasible_not_layout(
     assert not (out / "layout.yaml").exists() and not (out / "rig.yaml").exists()
     assert f"the nearest is {out}/best_infeasible.yaml, not layout.yaml" in text
     assert "Its layout is written as `best_infeasible.yaml`" in text
+    # the analysis's verdict says so too, never "meets every constraint" beside "No layout met …"
+    assert "**Verdict: misses" in text and "**Verdict: meets every constraint**" not in text
     assert get_rig(out / "best_infeasible.yaml").names == ["K0", "K1"]
     for line in (out / "best_infeasible.yaml").read_text().splitlines():
         for num in re.findall(r"-?\d+\.\d+", line.split("#")[0]) if "position_m" in line else []:

@@ -137,3 +137,28 @@ def test_a_sensor_in_anothers_view_is_a_violation():
     key = str(an.in_view[0])
     assert key.startswith("K1 stands in K0's view at 0.70 m")
     assert v[key] == pytest.approx(0.5 + (3.0 - 0.7) / 3.0)
+
+
+def test_the_searchs_own_constraints_are_the_ones_the_analysis_does_not_check():
+    an = analyse_layout(paper_rig(), CAR.geometry())
+    tight = SearchConstraints(5, floor_area_m=(-4.0, 4.0, -4.0, 0.0), overlap_m=(0.6, 1.0), max_slots=2)
+    own = [m for m, _ in layout_violations(an, tight, search_only=True)]
+    every = [m for m, _ in layout_violations(an, tight)]
+    # the floor area (K3, K4 beyond x ±4 m) and the slots are the search's; the overlap band is in both
+    assert len(own) == 3 and all(m in every for m in own)
+    assert sum("outside the floor area" in m for m in own) == 2 and "time slots" in own[-1]
+    assert any(m.startswith("pair (K0, K4) overlaps by 0.5") for m in every)
+    assert not any("overlaps" in m for m in own)
+
+
+def test_the_winners_verdict_holds_the_searchs_own_constraints():
+    from planner.report import format_analysis
+    from planner.search import add_search_constraints
+    an = analyse_layout(paper_rig(), CAR.geometry())
+    assert an.meets_every_constraint
+    tight = SearchConstraints(5, floor_area_m=(-4.0, 4.0, -4.0, 0.0))
+    add_search_constraints(an, tight)
+    assert not an.meets_every_constraint and len(an.problems) == 2
+    text = format_analysis(an)
+    assert "**Verdict: misses 2 constraints:**" in text
+    assert "- K3 at (4.42, -1.95) m stands outside the floor area" in text
