@@ -129,10 +129,10 @@ class MitsubaScene:
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
         """First hits of rays from ``origin`` (3,) — or one origin per ray, (N, 3) — along unit
-        ``dirs`` (N, 3)."""
+        ``dirs`` (N, 3); N may be 0 (no hits: Dr.Jit aborts the process on a cast of no rays)."""
         mi, dr = self.mi, self._dr
         n = len(dirs)
-        if self.empty:
+        if self.empty or n == 0:
             return Hits(np.full(n, np.inf), np.full((n, 3), np.nan), np.zeros((n, 3)), np.full(n, -1, np.int64))
         d32 = np.ascontiguousarray(dirs, dtype=np.float32)
         o = np.asarray(origin, dtype=np.float64)

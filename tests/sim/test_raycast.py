@@ -71,3 +71,13 @@ def test_subpixel_rays_on_the_device(k1):
 def test_empty_scene():
     h = MitsubaScene(Scene(), "nir").cast(np.zeros(3), np.array([[0, 0, 1.0]]))
     assert h.obj[0] == -1
+
+
+def test_no_rays_give_no_hits_and_the_scene_still_casts():
+    # Dr.Jit aborts the process on a cast of no rays ("jit_var(r0): unknown variable!"): the
+    # planner's prediction casts the projector's shadow rays of a sensor that sees nothing
+    ms = MitsubaScene(scene(), "nir")
+    for origin in (np.zeros(3), np.zeros((0, 3))):
+        h = ms.cast(origin, np.zeros((0, 3)))
+        assert h.t.shape == (0,) and h.p.shape == (0, 3) and h.n.shape == (0, 3) and h.obj.shape == (0,)
+    assert ms.cast(np.zeros(3), np.array([[0.0, 0.0, 1.0]])).t[0] == pytest.approx(3.0, abs=1e-5)
