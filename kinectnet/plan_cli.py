@@ -180,7 +180,7 @@ def _cmd_plan(args) -> int:
             bar = _progress(args.trials, "predicting errors")
             pred = predict_errors(an, trials=args.trials, seed=args.seed, progress=lambda p: bar.update(1))
             bar.close()
-            print(format_prediction(pred))
+            print(format_prediction(pred, an))
     if args.out:
         paths = write_plan(args.out, an, pred, overwrite=args.overwrite, inputs=_inputs(args))
         print(f"plan written to {args.out}: " + ", ".join(p.name for p in paths.values()))

@@ -38,7 +38,8 @@ from planner.analysis import MAX_INCIDENCE_DEG, MIN_DEPTH_ALBEDO, LayoutAnalysis
 from planner.errors import LayoutError
 
 __all__ = ["LinkSigma", "DEFAULT_LINK_SIGMA", "QuantityError", "PredictedErrors", "true_depth", "noisy_raw",
-           "virtual_depth",
+           "INTERVAL_SHARE", "INTERVAL_FIT_SHARE", "INTERVAL_Z", "INTERVAL_BIAS_MM", "INTERVAL_TAU_MM",
+           "fit_interval", "interval_coverage", "interval_outcomes", "leave_one_layout_out", "virtual_depth",
            "predict_errors", "QUANTITIES"]
 
 QUANTITIES = ("height", "length", "wheelbase")
@@ -60,6 +61,19 @@ DEFAULT_LINK_SIGMA = LinkSigma()
 CORRELATION_WINDOW_PX = 9
 #: Depth frames of the empty bay per sensor for the floor (as the experiment's full run).
 FLOOR_FRAMES = 4
+#: The predicted interval holds this share of full simulations' outcomes on layouts it was not
+#: fitted on: mean + b ± ``INTERVAL_Z`` · √(sd² + τ²), sd the trials' spread, b
+#: (``INTERVAL_BIAS_MM``) and τ (``INTERVAL_TAU_MM``) what the light simulation leaves out (the
+#: dot pattern, the correlation, the matcher's edges), per quantity: b the median of full minus
+#: light, τ the smallest that holds ``INTERVAL_FIT_SHARE`` of the outcomes it is fitted on, a
+#: share above the target so that the interval still holds the target on new layouts
+#: (leave-one-layout-out over ``bench/bench_prediction_intervals.py``'s cases; docs/planning.md,
+#: "Honest intervals"; tests/data/prediction_vs_full.json holds the data).
+INTERVAL_SHARE = 0.80
+INTERVAL_FIT_SHARE = 0.85
+INTERVAL_Z = 1.2816          # a two-sided 80 % normal interval
+INTERVAL_BIAS_MM = {"height": 4.24, "length": 0.30, "wheelbase": -3.79}
+INTERVAL_TAU_MM = {"height": 10.07, "length": 0.94, "wheelbase": 4.55}
 
 
 @dataclass(frozen=True)
@@ -94,6 +108,15 @@ class QuantityError:
         """RMS error as a percentage of the true dimension."""
         return 100.0 * self.rms_mm / self.truth_mm
 
+    @property
+    def interval_mm(self) -> tuple[float, float]:
+        """(low, high) error (mm) that holds :data:`INTERVAL_SHARE` of full simulations' outcomes:
+        mean + b ± :data:`INTERVAL_Z` · √(sd² + τ²), b = :data:`INTERVAL_BIAS_MM`, τ =
+        :data:`INTERVAL_TAU_MM`; NaN when no trial found a value."""
+        b, tau = INTERVAL_BIAS_MM.get(self.name, np.nan), INTERVAL_TAU_MM.get(self.name, np.nan)
+        half = INTERVAL_Z * float(np.hypot(np.nan_to_num(self.sd_mm), tau))
+        return (self.mean_mm + b - half, self.mean_mm + b + half)
+
 
 @dataclass(frozen=True)
 class PredictedErrors:
@@ -110,8 +133,63 @@ class PredictedErrors:
         return {"vehicle": self.vehicle, "trials": self.trials,
                 "link_sigma": None if self.link_sigma is None else self.link_sigma.__dict__,
                 **{q.name: {"truth_mm": q.truth_mm, "rms_mm": q.rms_mm, "mean_mm": q.mean_mm, "sd_mm": q.sd_mm,
+                            "interval_mm": list(q.interval_mm), "interval_share": INTERVAL_SHARE,
                             "rms_percent": q.rms_percent, "failed": q.failed, "why_failed": q.why_failed,
                             "errors_mm": list(q.errors_mm)} for q in self.quantities.values()}}
+
+
+def fit_interval(mean_mm, sd_mm, outcome_mm, share: float = INTERVAL_FIT_SHARE) -> tuple[float, float]:
+    """(b, τ) (mm) of the interval mean + b ± :data:`INTERVAL_Z` · √(sd² + τ²) fitted to the
+    ``outcome_mm`` (full simulations' errors) of predictions ``mean_mm`` ± ``sd_mm`` (arrays (K,),
+    mm): b the median of outcome − mean, τ the smallest that holds ``share`` of the outcomes.
+
+    Raises
+    ------
+    LayoutError
+        No outcomes, or arrays of different lengths.
+    """
+    m, s, y = (np.asarray(v, dtype=np.float64).ravel() for v in (mean_mm, sd_mm, outcome_mm))
+    if not len(y) or not len(m) == len(s) == len(y):
+        raise LayoutError(f"interval fit: expected equal, non-empty arrays of means, spreads and outcomes, found "
+                          f"lengths {len(m)}, {len(s)}, {len(y)}")
+    b = float(np.median(y - m))
+    need = np.abs(y - m - b) / INTERVAL_Z                  # the √(sd² + τ²) each outcome needs
+    return b, float(np.sqrt(np.quantile(np.maximum(need ** 2 - s ** 2, 0.0), share, method="higher")))
+
+
+def interval_outcomes(records: list, quantity: str) -> np.ndarray:
+    """(K, 4) rows (case index, predicted mean, predicted sd, full-simulation outcome; mm) of one
+    quantity from ``bench/bench_prediction_intervals.py``'s records: every outcome that both the
+    prediction (all its trials) and the full simulation measured, on layouts the analysis does not
+    say cannot measure it (the report gives no interval there, only the reason)."""
+    out = []
+    for i, r in enumerate(records):
+        p = r["predicted"].get(quantity)
+        if p is None or p["failed"] or not np.isfinite(p["mean_mm"]):
+            continue
+        if any(m.startswith(f"the {quantity} cannot be measured") for m in r["measurement_problems"]):
+            continue
+        out += [(i, p["mean_mm"], p["sd_mm"], y) for y in r["full_mm"][quantity] if y is not None and np.isfinite(y)]
+    return np.array(out, dtype=np.float64).reshape(-1, 4)
+
+
+def interval_coverage(mean_mm, sd_mm, outcome_mm, bias_mm: float, tau_mm: float) -> float:
+    """Share of the ``outcome_mm`` inside mean + b ± :data:`INTERVAL_Z` · √(sd² + τ²) (arrays (K,), mm)."""
+    m, s, y = (np.asarray(v, dtype=np.float64).ravel() for v in (mean_mm, sd_mm, outcome_mm))
+    return float(np.mean(np.abs(y - m - bias_mm) <= INTERVAL_Z * np.sqrt(s ** 2 + tau_mm ** 2)))
+
+
+def leave_one_layout_out(records: list, quantity: str, share: float = INTERVAL_FIT_SHARE) -> tuple[float, int]:
+    """Held-out coverage of the interval of ``quantity`` over ``records``
+    (``bench/bench_prediction_intervals.py``'s): for each case (layout × vehicle) the interval
+    fitted on every other case, counted on its own outcomes. Returns (share inside, outcomes)."""
+    d = interval_outcomes(records, quantity)
+    inside = []
+    for c in np.unique(d[:, 0]):
+        fit, held = d[d[:, 0] != c], d[d[:, 0] == c]
+        b, tau = fit_interval(fit[:, 1], fit[:, 2], fit[:, 3], share)
+        inside += list(np.abs(held[:, 3] - held[:, 1] - b) <= INTERVAL_Z * np.sqrt(held[:, 2] ** 2 + tau ** 2))
+    return float(np.mean(inside)) if inside else float("nan"), len(inside)
 
 
 def _no_depth_table(scene) -> np.ndarray:

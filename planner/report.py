@@ -122,19 +122,49 @@ def format_analysis(an: LayoutAnalysis) -> str:
     return "\n".join(L) + "\n"
 
 
-def format_prediction(pred) -> str:
-    """Predicted errors (``planner.prediction.PredictedErrors``) as a table."""
+def _cannot_measure(an: LayoutAnalysis | None) -> dict:
+    """Quantity → why the analysis says the layout cannot measure it (``measurement_problems``)."""
+    out = {}
+    for problem in (an.measurement_problems if an is not None else ()):
+        for q in QUANTITIES:
+            if problem.startswith(f"the {q} cannot be measured"):
+                out.setdefault(q, problem.split(": ", 1)[-1])
+    return out
+
+
+def format_prediction(pred, analysis: LayoutAnalysis | None = None) -> str:
+    """Predicted errors (``planner.prediction.PredictedErrors``) as a table: per dimension the
+    mean error and the interval that holds 80 % of full simulations' outcomes, the RMS and the
+    spread over the trials. A dimension the analysis (``analysis``) says the layout cannot
+    measure gets that reason and no figure, so the two never disagree."""
+    from planner.prediction import INTERVAL_SHARE
     how = ("true sensor poses (the sensors' part alone)" if pred.link_sigma is None else
            f"a calibration error of {pred.link_sigma.translation_mm:g} mm and {pred.link_sigma.rotation_deg:g}° "
            f"(1σ) per calibrated pair")
-    L = [f"**Predicted measurement errors** ({pred.trials} trials of the σ(z) scan; {how}):", ""]
-    rows = [[q.name, f"{q.truth_mm:.0f} mm", f"{q.rms_mm:.1f} mm ({q.rms_percent:.2f} %)", f"{q.mean_mm:+.1f} mm",
-             f"{q.sd_mm:.1f} mm", f"{q.failed}: {q.why_failed}" if q.failed else "0"]
-            for q in pred.quantities.values()]
-    rows += [[q, MISSING, MISSING, MISSING, MISSING, "cannot be measured: no true value to compare with (a mesh "
-              "file gives no wheel positions)" if q == "wheelbase" else "cannot be measured: no true value"]
+    share = f"{100 * INTERVAL_SHARE:.0f} %"
+    L = [f"**Predicted measurement errors** ({pred.trials} trials of the σ(z) scan; {how}; the interval holds "
+         f"{share} of full simulations' outcomes, calibrated against them: docs/planning.md):", ""]
+    cannot = _cannot_measure(analysis)
+    rows = []
+    for q in pred.quantities.values():
+        if q.name in cannot:
+            rows.append([q.name, f"{q.truth_mm:.0f} mm", MISSING, MISSING, MISSING, MISSING,
+                         f"cannot be measured: {cannot[q.name]}"])
+            continue
+        if q.mean_mm != q.mean_mm:                       # NaN: no trial measured it
+            rows.append([q.name, f"{q.truth_mm:.0f} mm", MISSING, MISSING, MISSING, MISSING,
+                         f"cannot be measured: no trial measured it ({q.why_failed})"])
+            continue
+        lo, hi = q.interval_mm
+        rows.append([q.name, f"{q.truth_mm:.0f} mm", f"{q.mean_mm:+.1f} mm",
+                     f"{lo:+.1f} … {hi:+.1f} mm" if lo == lo else MISSING,
+                     f"{q.rms_mm:.1f} mm ({q.rms_percent:.2f} %)", f"{q.sd_mm:.1f} mm",
+                     f"{q.failed}: {q.why_failed}" if q.failed else "0"])
+    rows += [[q, MISSING, MISSING, MISSING, MISSING, MISSING, "cannot be measured: no true value to compare with (a "
+              "mesh file gives no wheel positions)" if q == "wheelbase" else "cannot be measured: no true value"]
              for q in QUANTITIES if q not in pred.quantities]
-    L += Table("", ["dimension", "truth", "RMS error", "mean (bias)", "spread (1σ)", "failed"], rows).markdown()
+    L += Table("", ["dimension", "truth", "mean (light simulation)", f"{share} interval (calibrated)", "RMS error",
+                    "spread (1σ)", "failed"], rows).markdown()
     return "\n".join(L) + "\n"
 
 
@@ -233,7 +263,7 @@ def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True, *
     with _PlanFolderWriter(out, overwrite=overwrite, inputs=inputs) as w:
         tmp = w.partial_path
         paths = {}
-        text = format_analysis(an) + ("\n" + format_prediction(prediction) if prediction is not None else "")
+        text = format_analysis(an) + ("\n" + format_prediction(prediction, an) if prediction is not None else "")
         if figures:
             pics = _figures(an, tmp)
             text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"

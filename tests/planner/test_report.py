@@ -16,7 +16,7 @@ from scenes.paper_rig import paper_rig
 
 def _quantity(name, failed=0, why=""):
     return SimpleNamespace(name=name, truth_mm=4512.0, rms_mm=3.21, rms_percent=0.0711, mean_mm=-1.26, sd_mm=2.96,
-                           failed=failed, why_failed=why)
+                           interval_mm=(-6.04, 3.52), failed=failed, why_failed=why)
 
 
 def test_the_predicted_errors_table_has_a_row_per_dimension_with_its_figures():
@@ -24,8 +24,19 @@ def test_the_predicted_errors_table_has_a_row_per_dimension_with_its_figures():
     pred = SimpleNamespace(link_sigma=None, trials=20, quantities=quantities)
     text = format_prediction(pred)
     assert text.startswith("**Predicted measurement errors** (20 trials of the σ(z) scan; true sensor poses")
-    assert "| length | 4512 mm | 3.2 mm (0.07 %) | -1.3 mm | 3.0 mm | 0 |" in text
-    assert "| wheelbase | 4512 mm | 3.2 mm (0.07 %) | -1.3 mm | 3.0 mm | 3: no arch |" in text
+    assert "the interval holds 80 % of full simulations' outcomes" in text
+    assert "| length | 4512 mm | -1.3 mm | -6.0 … +3.5 mm | 3.2 mm (0.07 %) | 3.0 mm | 0 |" in text
+    assert "| wheelbase | 4512 mm | -1.3 mm | -6.0 … +3.5 mm | 3.2 mm (0.07 %) | 3.0 mm | 3: no arch |" in text
+    # what the analysis says the layout cannot measure has its reason and no figure beside it
+    an = SimpleNamespace(measurement_problems=["the wheelbase cannot be measured: no side has both wheel arches "
+                                               "seen face-on (within 45°, ≥ 50 % of each arch's lip): …"])
+    row = [r for r in format_prediction(pred, an).splitlines() if r.startswith("| wheelbase |")]
+    assert row == ["| wheelbase | 4512 mm | — | — | — | — | cannot be measured: no side has both wheel arches seen "
+                   "face-on (within 45°, ≥ 50 % of each arch's lip): … |"]
+    none = SimpleNamespace(link_sigma=None, trials=2, quantities={"height": SimpleNamespace(
+        **{**_quantity("height", 2, "no floor").__dict__, "mean_mm": float("nan")})})
+    assert "| height | 4512 mm | — | — | — | — | cannot be measured: no trial measured it (no floor) |" in \
+        format_prediction(none)
     linked = SimpleNamespace(link_sigma=SimpleNamespace(translation_mm=2.0, rotation_deg=0.1), trials=5, quantities={})
     assert "a calibration error of 2 mm and 0.1° (1σ) per calibrated pair" in format_prediction(linked)
 
@@ -120,8 +131,8 @@ def test_a_sensor_that_sees_nothing_has_dashes_not_nan(analysis):
 def test_a_quantity_without_a_truth_is_a_row_that_says_it_cannot_be_measured():
     pred = SimpleNamespace(link_sigma=None, trials=2, quantities={"height": _quantity("height")})
     text = format_prediction(pred)
-    assert ("| wheelbase | — | — | — | — | cannot be measured: no true value to compare with (a mesh file gives no "
-            "wheel positions) |") in text
+    assert ("| wheelbase | — | — | — | — | — | cannot be measured: no true value to compare with (a mesh file gives "
+            "no wheel positions) |") in text
     assert "| length | — |" in text
 
 
