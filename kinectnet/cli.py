@@ -141,7 +141,13 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--depth-views", type=_count, default=None, metavar="N",
                     help="internal: after the lamp-lit views, depth views per sensor with the projector uncovered, "
                          "the board from 0.7 m to 3 m, for the unit's depth model (default: 10; 0: none)")
-    cp.add_argument("--per-pair", type=_positive_int, default=None, help="network: placements per pair (default: 4)")
+    cp.add_argument("--per-pair", type=_positive_int, default=None,
+                    help="network: placements per pair (default: 4; with --placements, every planned one)")
+    cp.add_argument("--placements", metavar="PLAN", default=None,
+                    help="network: hold the board where a plan says (the plan.json of kinectnet plan, or its "
+                         "folder): its calibrated pairs, each at its recommended placements in turn; the operator "
+                         "is told where (\"pair (K1, K2), placement 3/12: hold the board at x=… y=… …\"), a "
+                         "simulated rig puts the board there")
     cp.add_argument("--sensor", action="extend", nargs="+", metavar="NAME", help="internal, floor: only these "
                                                                                  "sensors")
     cp.add_argument("--frames", type=_positive_int, default=None,
@@ -481,7 +487,7 @@ def _check_capture_flags(args) -> None:
     would be ignored silently is a mistake the technician should hear about."""
     from scenes.vehicles import VEHICLES
     only = {"--views": (args.views, ("internal",)), "--depth-views": (args.depth_views, ("internal",)),
-            "--per-pair": (args.per_pair, ("network",)),
+            "--per-pair": (args.per_pair, ("network",)), "--placements": (args.placements, ("network",)),
             "--sensor": (args.sensor, ("internal", "floor")), "--frames": (args.frames, ("floor",))}
     for flag, (value, what) in only.items():
         if value is not None and args.what not in what:
@@ -532,12 +538,21 @@ def _cmd_capture(args) -> int:
     rig = get_rig(args.rig)
     for s in args.sensor or ():
         rig.sensor(s)  # an unknown name fails here, before any device is opened
+    planned = None
+    if args.placements is not None:
+        from planner.placements import check_placements_for_rig, placements_file, read_placements
+        planned = read_placements(args.placements)   # a bad plan fails here, naming the file and the key
+        check_placements_for_rig(planned, rig, placements_file(args.placements))
     from calib.output_policy import prepare_out_dir
     replays = [folder for _, folder in args.replay or ()]
-    prepare_out_dir(args.out, overwrite=args.overwrite, inputs=_file_inputs(args.rig, *replays),
+    prepare_out_dir(args.out, overwrite=args.overwrite,
+                    inputs=_file_inputs(args.rig, *replays, *([args.placements] if args.placements else [])),
                     # before the devices
                     marker_kind="capture")
-    pairs = overlap_pairs(rig) if args.what in ("network", "scan") else []
+    if planned is not None:
+        pairs = list(planned)
+    else:
+        pairs = overlap_pairs(rig) if args.what in ("network", "scan") else []
     needed = (list(dict.fromkeys(args.sensor)) if args.sensor else rig.names) if args.what in ("internal", "floor") \
         else sorted({s for p in pairs for s in p}) if args.what == "network" else rig.names
     scene = None
@@ -573,8 +588,9 @@ def _cmd_capture(args) -> int:
                                        overwrite=args.overwrite, source=source, progress=progress,
                                        depth_views=depth_views)
         elif args.what == "network":
-            path = rc.capture_network(devices, rig, args.out, pairs, args.per_pair or 4, operator,
-                                      overwrite=args.overwrite, source=source, progress=progress)
+            per_pair = args.per_pair if planned is not None else (args.per_pair or 4)
+            path = rc.capture_network(devices, rig, args.out, pairs, per_pair, operator,
+                                      overwrite=args.overwrite, source=source, progress=progress, placements=planned)
         elif args.what == "scan":
             path = rc.capture_scan(devices, rig, args.out, time_slots(rig.names, pairs), operator,
                                    overwrite=args.overwrite, source=source, scene=scene, progress=progress)

@@ -109,6 +109,12 @@ class Operator:
     def place_board(self, sensors: tuple, view: int, wanted: int, attempt: int) -> None:
         """Put (move) the board where every one of ``sensors`` sees it whole, then hold it still."""
 
+    def place_board_at(self, pair: tuple, placement, view: int, wanted: int, attempt: int) -> None:
+        """Put the board for ``pair`` at a planned placement (:class:`planner.placements.BoardPlacement`,
+        ``kinectnet capture network --placements``), view ``view`` of ``wanted`` (0-based), and hold it
+        still. By default as :meth:`place_board`."""
+        self.place_board(tuple(pair), view, wanted, attempt)
+
     def place_board_for_depth(self, sensor: str, view: int, wanted: int, attempt: int) -> None:
         """Depth view ``view`` of ``wanted``: the board where ``sensor`` sees it whole, at the
         view's share of the distance range (near to far: :func:`depth_view_distance_m`), facing
@@ -168,6 +174,21 @@ class ConsoleOperator(Operator):
         self._wait(f"view {view + 1}/{wanted}: move the board to a new place where {who} see"
                    f"{'s' if len(sensors) == 1 else ''} it whole, tilted a little, and hold it still"
                    + (f" (try {attempt + 1})" if attempt else ""))
+
+    def place_board_at(self, pair, placement, view, wanted, attempt):
+        """Ask for the board at a planned placement: "pair (K1, K2), placement 3/12: hold the board at
+        x=… y=… …" (:func:`planner.placements.format_placement`); wait for Enter.
+
+        Raises
+        ------
+        CaptureAborted
+            When the operator answers ``q`` (or ``quit``).
+        """
+        from planner.placements import format_placement
+        again = (f" (try {attempt + 1}: move it a few cm, or turn it a few degrees, until both see it whole)"
+                 if attempt else "")
+        self._wait(f"pair ({pair[0]}, {pair[1]}), placement {view + 1}/{wanted}: {format_placement(placement)}, "
+                   f"and hold it still{again}")
 
     def place_board_for_depth(self, sensor, view, wanted, attempt):
         """Ask for the board at depth view ``view``'s distance from ``sensor`` (m,
@@ -528,21 +549,34 @@ def _capture_depth_view(w: CaptureWriter, s: str, dev: Device, v: int, wanted: i
                          f"{lo:.1f}–{hi:.1f} m away?")
 
 
-def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pair: int, operator: Operator, *,
+def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pair: int | None, operator: Operator, *,
                     board: Checkerboard = PAPER_BOARD, max_attempts: int = 5, overwrite: bool = False,
                     source: str = "kinect", settle_frames: int = SETTLE_FRAMES,
-                    progress: ProgressCallback | None = None) -> Path:
+                    progress: ProgressCallback | None = None, placements: Mapping | None = None) -> Path:
     """Board placements in every pair's overlap (§4.3), both projectors on: per placement (a
     ``view``), each sensor's projector-on IR, raw depth and colour. A placement is kept only
     when both sensors find the board in their colour images. ``progress``: a
     :class:`calib.progress.Progress` (stage the pair, ``K0-K1``) per placement kept.
+
+    ``placements`` (pair → list of :class:`planner.placements.BoardPlacement`, a plan's
+    ``board_placements``): the board is asked for at each of a pair's placements in turn
+    (:meth:`Operator.place_board_at`), the first ``per_pair`` of them when ``per_pair`` is given
+    (every one when it is None); ``pairs`` then defaults to the plan's pairs.
 
     Raises
     ------
     KinectnetError, CaptureInterrupted
         As :func:`capture_internal`.
     """
-    pairs = [tuple(p) for p in pairs]
+    planned = {tuple(k): list(v) for k, v in placements.items()} if placements is not None else None
+    pairs = [tuple(p) for p in (pairs if pairs is not None else list(planned or ()))]
+    if planned is not None:
+        missing = [p for p in pairs if p not in planned]
+        if missing:
+            raise ArgumentError(f"pairs {missing}: no planned placements (the plan has them for "
+                                 f"{list(planned)})")
+    elif per_pair is None:
+        raise ArgumentError("capture network: expected placements per pair (per_pair) or planned placements")
     _check_devices(devices, {s for p in pairs for s in p})
     pattern = (board.squares[0] - 1, board.squares[1] - 1)
     scene = {"kind": "network", "squares": list(board.squares), "square_size_m": board.square_size_m,
@@ -550,9 +584,13 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
     view = 0
     with _Session(out, rig, scene, overwrite, source, devices) as w:
         for a, b in pairs:
-            for k in range(per_pair):
+            todo = planned[(a, b)][:per_pair] if planned is not None else [None] * per_pair
+            for k, where in enumerate(todo):
                 for attempt in range(max_attempts):
-                    operator.place_board((a, b), k, per_pair, attempt)
+                    if where is None:
+                        operator.place_board((a, b), k, len(todo), attempt)
+                    else:
+                        operator.place_board_at((a, b), where, k, len(todo), attempt)
                     # both projectors on while each captures: the paper's placements, as rendered
                     try:
                         _start_together(devices, (a, b), settle_frames)
@@ -565,7 +603,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
                         for s in (a, b):
                             _add(w, s, fr[s], view, lamps=False, device=devices[s], rgb=rgb[s])
                         view += 1
-                        notify(progress, f"{a}-{b}", k + 1, per_pair, "placement kept")
+                        notify(progress, f"{a}-{b}", k + 1, len(todo), "placement kept")
                         break
                     operator.tell(f"({a}, {b}) placement {k + 1}: the board is not seen by "
                                   f"{' and '.join(s for s in (a, b) if s not in seen)}")

@@ -27,6 +27,10 @@ __all__ = ["simulated_rig", "emulated_rig", "SimulatedOperator", "WALL_FRAME_TIM
 #: How long the driver waits for a frame of an emulated Kinect that streams a simulation on the
 #: wall clock (:func:`emulated_rig`).
 WALL_FRAME_TIMEOUT_S = 60.0
+#: A simulated operator who retries a planned placement moves the board up to this much (m, per
+#: axis) and turns it up to this much (degrees, yaw and tilt) off it.
+RETRY_SHIFT_M = 0.05
+RETRY_TURN_DEG = 5.0
 
 
 def simulated_rig(rig: Rig, scene: Scene | None = None, seed: int = 0, renderers=None) -> dict:
@@ -95,6 +99,8 @@ class SimulatedOperator(Operator):
         self.sims, self.rig, self.board, self.scan = sims, rig, board, scan_scene
         self.rng = np.random.default_rng(seed)
         self.messages: list[str] = []
+        #: (pair, T_world_board) of every planned placement held (:meth:`place_board_at`), retries included
+        self.held: list[tuple] = []
 
     def _set(self, scene: Scene) -> None:
         for d in self.sims.values():
@@ -131,6 +137,38 @@ class SimulatedOperator(Operator):
             from kinectnet.pair_views import pair_board_poses
             T = pair_board_poses(self.rig, sensors[0], sensors[1], 1, self.rng, self.board)[0]
             self._set(Scene((self.board.scene_object(T), floor()), ()))
+
+    def place_board_at(self, pair, placement, view, wanted, attempt):
+        """Put the board at a planned placement (:class:`planner.placements.BoardPlacement`) as a
+        person following the plan would: exactly there on the first try; on a retry (a sensor
+        missed the board) a few cm and degrees off it (up to ``RETRY_SHIFT_M``, ``RETRY_TURN_DEG``,
+        drawn from the seed), still where both see it whole. The prompt a console operator gets
+        is kept in ``self.messages``.
+
+        Raises
+        ------
+        PlacementError
+            When the placement is not one both sensors see whole on this rig.
+        """
+        from calib.errors import PlacementError
+        from planner.placements import BoardPlacement, format_placement, placement_failures
+        self.messages.append(f"pair ({pair[0]}, {pair[1]}), placement {view + 1}/{wanted}: "
+                             f"{format_placement(placement)}")
+        p = placement
+        why = placement_failures(self.rig, [p], self.board)[0]
+        if why:
+            raise PlacementError(f"pair ({pair[0]}, {pair[1]}), placement {view + 1}: {why}")
+        if attempt:
+            for _ in range(50):
+                q = BoardPlacement(p.pair, tuple(np.asarray(p.centre_m) + self.rng.uniform(-1, 1, 3) * RETRY_SHIFT_M),
+                                   p.yaw_deg + self.rng.uniform(-1, 1) * RETRY_TURN_DEG,
+                                   p.tilt_deg + self.rng.uniform(-1, 1) * RETRY_TURN_DEG)
+                if not placement_failures(self.rig, [q], self.board)[0]:
+                    p = q
+                    break
+        T = p.T_world_board(self.board)
+        self.held.append((tuple(pair), T))
+        self._set(Scene((self.board.scene_object(T), floor()), ()))
 
     def place_board_for_depth(self, sensor, view, wanted, attempt):
         """Put the board in front of ``sensor`` at depth view ``view``'s distance (m,

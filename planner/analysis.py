@@ -641,6 +641,7 @@ class LayoutAnalysis:
     measurement_problems: list = field(default_factory=list)  # what the layout cannot measure, and why
     notes: list = field(default_factory=list)          # what the analysis cannot check (not a miss)
     min_coverage: float | None = None                  # the coverage wanted (share), if any
+    _board_placements: dict | None = field(default=None, repr=False)
 
     @property
     def meets_every_constraint(self) -> bool:
@@ -652,6 +653,16 @@ class LayoutAnalysis:
         vg, seen = self.vehicle, self.count > 0
         return {f: float(vg.area_m2[(vg.face == i) & seen].sum()) for i, f in enumerate(FACES)
                 if np.any(vg.face == i)}
+
+    @property
+    def board_placements(self) -> dict:
+        """(parent, child) → the recommended board placements (:class:`planner.placements.BoardPlacement`)
+        for every pair of the calibration tree (:func:`planner.placements.recommend_placements`),
+        worked out on first use (≈ 0.4 s a pair: a search's evaluations never ask)."""
+        if self._board_placements is None:
+            from planner.placements import recommend_placements
+            self._board_placements = {tuple(p): recommend_placements(self.rig, p) for p in self.calibration_pairs}
+        return self._board_placements
 
     def overlap(self, a: str, b: str) -> PairOverlap:
         """The overlap of sensors ``a`` and ``b``, in either order."""
@@ -690,7 +701,13 @@ class LayoutAnalysis:
             "measurement_problems": list(self.measurement_problems),
             "notes": list(self.notes), "min_coverage": self.min_coverage,
             "meets_every_constraint": self.meets_every_constraint,
+            "board_placements": _placements_summary(self),
         }
+
+
+def _placements_summary(an: LayoutAnalysis) -> list:
+    from planner.placements import placements_summary
+    return placements_summary(an.board_placements, an.rig)
 
 
 def _weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[float]:

@@ -26,7 +26,7 @@ from calib.transforms import invert_T, transform_points
 from planner.analysis import FACES
 
 __all__ = ["layout_from_above", "coverage_views", "sensor_coverage_views", "noise_map", "COUNT_COLOURS",
-           "UNSEEN_COLOUR", "SLOT_COLOURS", "pyplot", "save_png", "fov_wedge"]
+           "UNSEEN_COLOUR", "SLOT_COLOURS", "PLACEMENT_COLOURS", "pyplot", "save_png", "fov_wedge"]
 
 #: Colours of the time slots (slot i gets SLOT_COLOURS[i % len]).
 SLOT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
@@ -165,7 +165,9 @@ def layout_from_above(an, path, title: str | None = None) -> Path:
     wedge in its time slot's colour; the sensor is a square with an arrow along its optical axis
     (its horizontal part) and its name. The vehicle's outline (convex footprint) and its surface
     samples from above are coloured by how many sensors see them in range (unseen first, so what
-    is seen lies on top); the pairs calibrated are dashed lines labelled with their overlap size.
+    is seen lies on top); the pairs calibrated are dashed lines labelled with their overlap size;
+    each calibrated pair's recommended board placements (``an.board_placements``: held in the empty
+    bay) are short bars, numbered, one colour per pair.
 
     Parameters
     ----------
@@ -230,6 +232,7 @@ def layout_from_above(an, path, title: str | None = None) -> Path:
 
     handles = [Patch(fc=SLOT_COLOURS[i % len(SLOT_COLOURS)], alpha=0.5, ec=SLOT_COLOURS[i % len(SLOT_COLOURS)],
                      label=f"slot {i + 1}: {', '.join(s)}") for i, s in enumerate(an.slots)]
+    handles += _draw_placements(ax, an, plt)
     handles.append(plt.Line2D([], [], color="k", lw=1.4, label=f"{vg.name} outline"))
     if an.calibration_pairs:
         handles.append(plt.Line2D([], [], color="k", ls="--", lw=0.9, label="pair calibrated (overlap size)"))
@@ -255,6 +258,34 @@ def _faces_apart_note(ax, an) -> None:
         lines.append(f"underside, facing the floor: {area['underside']:.2f} m², unreachable")
     ax.axis("off")
     ax.text(0.02, 0.95, "\n".join(lines), va="top", ha="left", fontsize=10, transform=ax.transAxes)
+
+
+#: Colours of the board placements, one per calibrated pair (apart from the slots' and the coverage's).
+PLACEMENT_COLOURS = ("crimson", "navy", "darkgoldenrod", "teal", "magenta", "black")
+
+
+def _draw_placements(ax, an, plt) -> list:
+    """Each calibrated pair's recommended board placements (``an.board_placements``) from above: the
+    sheet's width as a short bar at its centre with a tick toward its printed side, numbered in the
+    order to hold them, one colour per pair; returns the legend's handles."""
+    handles = []
+    for i, (pair, pls) in enumerate(an.board_placements.items()):
+        colour = PLACEMENT_COLOURS[i % len(PLACEMENT_COLOURS)]
+        for k, p in enumerate(pls):
+            c = np.asarray(p.centre_m[:2])
+            f = p.facing_world[:2]
+            fn = np.linalg.norm(f)
+            f = f / fn if fn > 1e-6 else np.array([0.0, -1.0])
+            across = np.array([-f[1], f[0]]) * 0.21                   # half the A3 sheet's width
+            ax.plot([c[0] - across[0], c[0] + across[0]], [c[1] - across[1], c[1] + across[1]], color=colour,
+                    lw=1.6, zorder=5, solid_capstyle="butt")
+            ax.plot([c[0], c[0] + 0.12 * f[0]], [c[1], c[1] + 0.12 * f[1]], color=colour, lw=0.9, zorder=5)
+            ax.text(c[0] - 0.1 * f[0], c[1] - 0.1 * f[1], str(k + 1), color=colour, fontsize=5, ha="center",
+                    va="center", zorder=5)
+        if pls:
+            handles.append(plt.Line2D([], [], color=colour, lw=1.6,
+                                      label=f"board placements ({pair[0]}, {pair[1]}), empty bay"))
+    return handles
 
 
 def coverage_views(an, path) -> Path:

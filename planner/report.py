@@ -108,6 +108,7 @@ def format_analysis(an: LayoutAnalysis) -> str:
     L += ["", "Calibration tree from the reference " + an.rig.reference + ": "
           + (", ".join(f"({a}, {b})" for a, b in an.calibration_pairs) or "none")
           + (f"; **not linked: {an.unlinked}**" if an.unlinked else "") + ".", ""]
+    L += _placements_lines(an)
     shares = sorted(((v, k) for k, v in an.lit_share.items() if v > 0), reverse=True)
     L += ["**Interference**: share of what one sensor measures that another's projector lights "
           "(pairs ≥ 1 % must not project together):", "",
@@ -120,6 +121,13 @@ def format_analysis(an: LayoutAnalysis) -> str:
                  f"90 % below {np.quantile(sig, 0.9) * 1e3:.1f} mm.")
     L += [""] + format_verdict(an)
     return "\n".join(L) + "\n"
+
+
+def _placements_lines(an: LayoutAnalysis) -> list[str]:
+    """The board placements' section (planner.placements), as lines; none without a calibrated pair."""
+    from planner.placements import format_placements
+    text = format_placements(an.board_placements, an.rig)
+    return text.split("\n") if text else []
 
 
 def format_prediction(pred) -> str:
