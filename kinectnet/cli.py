@@ -8,6 +8,7 @@
     kinectnet plan search --vehicle car --sensors 5 [--scheduler ADDRESS] [--out DIR]
     kinectnet calibrate internal CAPTURE_DIR --out OUT_DIR [--mode robust|paper] [--sensor K1 ...] [--seed S]
     kinectnet capture internal|network|scan|floor --rig RIG.yaml --out DIR [--simulate [--usb] | --replay K1=REC ...]
+    kinectnet capture network --rig RIG.yaml --placements PLAN_DIR|plan.json --out DIR   (the planner's placements)
     kinectnet fuse SCAN_DIR --rig CAL_RIG.yaml --floor FLOOR_DIR|FLOOR.yaml --out DIR [--no-mesh] [--draws N]
 
 Errors of ours (``KinectnetError``: a bad rig file, an unknown sensor, an output folder that

@@ -267,10 +267,12 @@ PLACEMENT_COLOURS = ("crimson", "navy", "darkgoldenrod", "teal", "magenta", "bla
 def _draw_placements(ax, an, plt) -> list:
     """Each calibrated pair's recommended board placements (``an.board_placements``) from above: the
     sheet's width as a short bar at its centre with a tick toward its printed side, numbered in the
-    order to hold them, one colour per pair; returns the legend's handles."""
+    order to hold them (one label per spot: "2,6" for two heights there), one colour per pair;
+    returns the legend's handles."""
     handles = []
     for i, (pair, pls) in enumerate(an.board_placements.items()):
         colour = PLACEMENT_COLOURS[i % len(PLACEMENT_COLOURS)]
+        spots: dict = {}                      # one label per spot: placements at several heights
         for k, p in enumerate(pls):
             c = np.asarray(p.centre_m[:2])
             f = p.facing_world[:2]
@@ -280,8 +282,10 @@ def _draw_placements(ax, an, plt) -> list:
             ax.plot([c[0] - across[0], c[0] + across[0]], [c[1] - across[1], c[1] + across[1]], color=colour,
                     lw=1.6, zorder=5, solid_capstyle="butt")
             ax.plot([c[0], c[0] + 0.12 * f[0]], [c[1], c[1] + 0.12 * f[1]], color=colour, lw=0.9, zorder=5)
-            ax.text(c[0] - 0.1 * f[0], c[1] - 0.1 * f[1], str(k + 1), color=colour, fontsize=5, ha="center",
-                    va="center", zorder=5)
+            key = (round(float(c[0]), 1), round(float(c[1]), 1))
+            spots.setdefault(key, (c - 0.1 * f, []))[1].append(str(k + 1))
+        for at, numbers in spots.values():
+            ax.text(at[0], at[1], ",".join(numbers), color=colour, fontsize=5, ha="center", va="center", zorder=5)
         if pls:
             handles.append(plt.Line2D([], [], color=colour, lw=1.6,
                                       label=f"board placements ({pair[0]}, {pair[1]}), empty bay"))

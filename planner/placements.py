@@ -478,9 +478,9 @@ def predicted_sigma(rig: Rig, placements, board: Checkerboard = PAPER_BOARD,
 def format_placement(p: BoardPlacement) -> str:
     """One placement in words for the technician: "hold the board at x=… y=… height … yaw … tilt …"."""
     x, y, z = p.centre_m
-    up = "face up" if p.tilt_deg > 0 else "face down" if p.tilt_deg < 0 else "upright"
-    return (f"hold the board at x={x:.2f} m y={y:.2f} m, its centre {z:.2f} m high, facing yaw {p.yaw_deg:.0f}°, "
-            f"tilted {abs(p.tilt_deg):.0f}°" + (f" {up}" if p.tilt_deg else " (upright)"))
+    tilt = round(p.tilt_deg)
+    how = "upright" if tilt == 0 else f"tilted {abs(tilt):.0f}° face {'up' if tilt > 0 else 'down'}"
+    return f"hold the board at x={x:.2f} m y={y:.2f} m, its centre {z:.2f} m high, facing yaw {p.yaw_deg:.0f}°, {how}"
 
 
 def placements_summary(placements_by_pair: dict, rig: Rig | None = None, board: Checkerboard = PAPER_BOARD) -> list:

@@ -14,8 +14,8 @@ from planner.analysis import analyse_layout, vehicle_geometry
 from planner.overlap import board_positions, sees_whole
 from planner.placements import (COUNT_RANGE, MIN_SQUARE_PX, BoardPlacement, PlacementsFileError,
                                 check_placements_for_rig, facing_from_yaw_tilt, format_placement, placement_failures,
-                                placement_information, pose_information, predicted_sigma, read_placements, recommend_placements,
-                                square_size_px)
+                                placement_information, pose_information, predicted_sigma, read_placements,
+                                recommend_placements, square_size_px)
 from planner.report import format_analysis
 from scenes.paper_rig import paper_rig
 from scenes.targets import PAPER_BOARD as B
@@ -154,7 +154,10 @@ def test_the_top_view_draws_each_pairs_placements(analysis):
     handles = _draw_placements(ax, analysis, plt)
     n = sum(len(v) for v in analysis.board_placements.values())
     assert [h.get_label() for h in handles] == [f"board placements ({a}, {b}), empty bay" for a, b in PAPER_TREE]
-    assert len(ax.lines) == 2 * n and len(ax.texts) == n             # a bar and a tick each, numbered
+    assert len(ax.lines) == 2 * n                                    # a bar and a tick each
+    numbers = sorted(int(k) for t in ax.texts for k in t.get_text().split(","))
+    per_pair = [len(v) for v in analysis.board_placements.values()]
+    assert numbers == sorted(k for m in per_pair for k in range(1, m + 1))   # each numbered once
     plt.close(fig)
 
 
