@@ -29,7 +29,8 @@ How they are chosen (:func:`recommend_placements`):
    (:func:`pose_information`). Without the intrinsics a set of boards all square on to the
    cameras looks as good as a turned one; with them it cannot tell a focal length from a
    distance, which is why tilts pay (what the renders show: the paper rig's (K1, K2) came 4.0 mm
-   off from 8 mostly upright placements picked without them, 2.4 mm from 8 random tilted ones).
+   off from 8 mostly upright placements picked without them, 2.4 mm from 8 random tilted ones,
+   seed 0 of bench/bench_placements.py).
 3. **Pick**: greedy **D-optimal** — each step adds the candidate that most increases the log
    det of the pose's information, among those at least ``min_separation_m`` from every one
    already chosen (halved when none is left) and of the tilt used least so far (round the
