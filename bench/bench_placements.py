@@ -91,8 +91,11 @@ def main_bench(argv=None) -> int:
         import contextlib
         import io
         with contextlib.redirect_stdout(io.StringIO()):          # the report: in PLAN/report.md
-            if main(["plan", "--rig", "paper", "--vehicle", "car", "--no-predict", "--out", str(plan)]) != 0:
-                raise SystemExit("kinectnet plan failed")
+            # exit 1 is the verdict "misses a constraint" (the paper's end sensors see beyond 3 m):
+            # the plan is written all the same
+            main(["plan", "--rig", "paper", "--vehicle", "car", "--no-predict", "--out", str(plan)])
+        if not (plan / "plan.json").is_file():
+            raise SystemExit(f"kinectnet plan wrote no {plan / 'plan.json'}")
     top = max(a.counts)
     rows, met = [], {}
     for seed in a.seeds:

@@ -608,8 +608,9 @@ def format_placements(placements_by_pair: dict, rig: Rig | None = None, board: C
          "per calibrated pair, hold the board at each row in turn — its centre at x, y (world m) and height above "
          "the floor, the printed side facing yaw (0° faces +y, 90° faces −x) and tilted up (+) or down (−) from "
          "upright, its edges level. Picked for the pair's relative pose (D-optimal on the corners' information, "
-         f"spread over the overlap; planner/placements.py); the predicted 1σ is the corners' noise alone "
-         f"({CORNER_SIGMA_PX:g} px).", ""]
+         f"spread over the overlap and the tilts; planner/placements.py); the predicted 1σ is the model's, from "
+         f"corner noise of {CORNER_SIGMA_PX:g} px and colour intrinsics known to {INTRINSICS_SIGMA_PX:g} px "
+         "(docs/planning.md compares it with calibrations of renders).", ""]
     for pair, pls in placements_by_pair.items():
         a, b = pair
         if not pls:
