@@ -9,7 +9,8 @@ measurement) for a few seeds. Layouts: the paper's, the paper's moved at random,
 layouts of the search's first generation, each linking every sensor to the reference (``_layouts``).
 
     .venv/bin/python bench/bench_prediction_intervals.py --collect OUT.json [--layouts 12] [--seeds 2]
-    .venv/bin/python bench/bench_prediction_intervals.py --fit OUT.json       # τ per quantity, coverage
+    .venv/bin/python bench/bench_prediction_intervals.py --fit OUT.json       # b, τ per quantity, coverage
+    .venv/bin/python bench/bench_prediction_intervals.py --fit tests/data/prediction_vs_full.json
 
 Fit (``planner.prediction.fit_interval``): the outcome y of a full simulation against the
 prediction's mean m and spread s (over its trials): y ∈ m + b ± z·√(s² + τ²), z = 1.2816 (a
@@ -94,6 +95,7 @@ def collect(path: Path, n_layouts: int, seeds: int, trials: int) -> None:
 def fit(path: Path) -> None:
     from planner.prediction import INTERVAL_FIT_SHARE, fit_interval, interval_outcomes, leave_one_layout_out
     rows = json.loads(path.read_text())
+    rows = rows["cases"] if isinstance(rows, dict) else rows      # tests/data/prediction_vs_full.json's form
     print(f"{len(rows)} layout × vehicle cases ({sum(r['vehicle'] == 'car' for r in rows)} car, "
           f"{sum(r['vehicle'] == 'van' for r in rows)} van); fitted at {100 * INTERVAL_FIT_SHARE:.0f} %")
     print("| quantity | cases | outcomes | b (mm) | τ (mm) | held out (leave one layout out) | "

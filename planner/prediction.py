@@ -67,13 +67,14 @@ FLOOR_FRAMES = 4
 #: dot pattern, the correlation, the matcher's edges), per quantity: b the median of full minus
 #: light, τ the smallest that holds ``INTERVAL_FIT_SHARE`` of the outcomes it is fitted on, a
 #: share above the target so that the interval still holds the target on new layouts
-#: (leave-one-layout-out over ``bench/bench_prediction_intervals.py``'s cases; docs/planning.md,
-#: "Honest intervals"; tests/data/prediction_vs_full.json holds the data).
+#: (leave-one-layout-out over ``bench/bench_prediction_intervals.py``'s 40 cases: 85 %, 84 %,
+#: 81 % held out; docs/planning.md, "Honest intervals"; tests/data/prediction_vs_full.json holds
+#: the data, which the bench's ``--collect`` records take in ``cases``).
 INTERVAL_SHARE = 0.80
 INTERVAL_FIT_SHARE = 0.85
 INTERVAL_Z = 1.2816          # a two-sided 80 % normal interval
-INTERVAL_BIAS_MM = {"height": 4.24, "length": 0.30, "wheelbase": -3.79}
-INTERVAL_TAU_MM = {"height": 10.07, "length": 0.94, "wheelbase": 4.55}
+INTERVAL_BIAS_MM = {"height": 5.51, "length": -0.02, "wheelbase": -2.72}
+INTERVAL_TAU_MM = {"height": 10.94, "length": 1.52, "wheelbase": 4.58}
 
 
 @dataclass(frozen=True)

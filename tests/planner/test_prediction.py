@@ -119,3 +119,58 @@ def test_calibration_error_is_drawn_per_pair_and_composed_along_the_tree():
     from calib.errors import KinectnetError
     with pytest.raises(KinectnetError, match="at least 1 trial"):
         predict_errors(an, trials=0)
+
+
+# --------------------------------------------------------------------------- the calibrated interval
+
+
+def _stored_cases():
+    import json
+    from pathlib import Path
+    return json.loads((Path(__file__).parents[1] / "data" / "prediction_vs_full.json").read_text())["cases"]
+
+
+def test_the_interval_holds_80_percent_of_full_simulations_on_layouts_it_was_not_fitted_on():
+    # 40 layout × vehicle cases, two full simulations each (bench/bench_prediction_intervals.py):
+    # each case left out in turn, the interval fitted on the others holds its outcomes
+    from planner.prediction import (INTERVAL_BIAS_MM, INTERVAL_SHARE, INTERVAL_TAU_MM, fit_interval,
+                                    interval_outcomes, leave_one_layout_out)
+    cases = _stored_cases()
+    assert len(cases) >= 24 and {c["vehicle"] for c in cases} == {"car", "van"}
+    for q in ("height", "length", "wheelbase"):
+        held, n = leave_one_layout_out(cases, q)
+        assert n >= 30 and held >= INTERVAL_SHARE, (q, held, n)
+        # the constants the planner uses are the fit on every case
+        d = interval_outcomes(cases, q)
+        assert fit_interval(d[:, 1], d[:, 2], d[:, 3]) == pytest.approx((INTERVAL_BIAS_MM[q], INTERVAL_TAU_MM[q]),
+                                                                         abs=0.006), q
+    # a case the analysis says cannot measure a quantity gives no outcome for it
+    flagged = [i for i, c in enumerate(cases)
+               if any(m.startswith("the length cannot") for m in c["measurement_problems"])]
+    assert flagged and not set(flagged) & set(interval_outcomes(cases, "length")[:, 0].astype(int))
+
+
+def test_the_interval_fit_recovers_a_known_bias_and_spread():
+    from planner.errors import LayoutError
+    from planner.prediction import INTERVAL_Z, fit_interval, interval_coverage
+    rng = np.random.default_rng(seeds.seed(7))
+    n, bias, sd, tau = 20000, 3.0, 1.0, 2.0
+    m = rng.normal(0.0, 5.0, n)
+    y = m + bias + rng.normal(0.0, np.hypot(sd, tau), n)
+    b, t = fit_interval(m, np.full(n, sd), y, share=0.85)
+    # |y − m − b| at its 85 % quantile is 1.4395 σ: √(sd² + τ²) · 1.4395 / z
+    assert b == pytest.approx(bias, abs=0.05)
+    assert t == pytest.approx(np.sqrt((np.hypot(sd, tau) * 1.4395 / INTERVAL_Z) ** 2 - sd ** 2), abs=0.06)
+    assert interval_coverage(m, np.full(n, sd), y, b, t) == pytest.approx(0.85, abs=0.01)
+    with pytest.raises(LayoutError, match="found lengths 2, 2, 1"):
+        fit_interval([0.0, 1.0], [1.0, 1.0], [0.5])
+
+
+def test_a_quantity_s_interval_is_its_mean_moved_by_the_bias_and_widened_by_tau():
+    from planner.prediction import INTERVAL_BIAS_MM, INTERVAL_TAU_MM, INTERVAL_Z, QuantityError
+    q = QuantityError("length", 4300.0, (-9.0, -11.0, -10.0))
+    lo, hi = q.interval_mm
+    half = INTERVAL_Z * np.hypot(np.std([-9.0, -11.0, -10.0]), INTERVAL_TAU_MM["length"])
+    centre = -10.0 + INTERVAL_BIAS_MM["length"]
+    assert (lo, hi) == pytest.approx((centre - half, centre + half))
+    assert all(np.isnan(QuantityError("height", 1460.0, ()).interval_mm))
