@@ -9,3 +9,8 @@ class LayoutError(KinectnetError):
 
 class SchedulerError(KinectnetError):
     """The Dask scheduler cannot be reached or started."""
+
+
+class PlacementsFileError(KinectnetError):
+    """A placements file (``plan.json``'s ``board_placements``) that cannot be used: names the file
+    and the key."""

@@ -56,9 +56,9 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.errors import KinectnetError
 from calib.rig import Rig
 from calib.transforms import make_T
+from planner.errors import LayoutError, PlacementsFileError
 from planner.overlap import (BOARD_HEIGHTS_M, BOARD_MARGIN_PX, BOARD_MAX_ANGLE_DEG, BOARD_RANGE_M, SheetChecks,
                              board_positions)
 from scenes.targets import PAPER_BOARD, Checkerboard
@@ -101,11 +101,6 @@ RETURNS = 0.15
 COUNT_RANGE = (8, 16)
 #: Chosen placements' centres at least this far apart (m), halved when no candidate is left.
 MIN_SEPARATION_M = 0.3
-
-
-class PlacementsFileError(KinectnetError):
-    """A placements file (``plan.json``'s ``board_placements``) that cannot be used: names the file
-    and the key."""
 
 
 @dataclass(frozen=True)
@@ -405,18 +400,20 @@ def recommend_placements(rig: Rig, pair, board: Checkerboard = PAPER_BOARD, coun
 
     Raises
     ------
-    KinectnetError
-        A sensor not in the rig, a pair of one sensor, or a count out of range.
+    LayoutError
+        A pair of one sensor, or a count out of range.
+    ModelError
+        A sensor not in the rig (``calib.rig.Rig.sensor``).
     """
     a, b = (str(s) for s in pair)
     if a == b:
-        raise KinectnetError(f"pair ({a}, {b}): expected two different sensors")
+        raise LayoutError(f"pair ({a}, {b}): expected two different sensors")
     for s in (a, b):
         rig.sensor(s)
     lo, hi = (int(v) for v in count_range)
     if not 1 <= lo <= hi or (count is not None and count < 1):
-        raise KinectnetError(f"pair ({a}, {b}): expected 1 ≤ count, and 1 ≤ low ≤ high for the count range; found "
-                             f"count {count}, range {tuple(count_range)}")
+        raise LayoutError(f"pair ({a}, {b}): expected 1 ≤ count, and 1 ≤ low ≤ high for the count range; found "
+                          f"count {count}, range {tuple(count_range)}")
     cand = _candidates(rig, (a, b), board, heights_m, (PLAN_RANGE_M, PLAN_MAX_ANGLE_DEG, PLAN_MARGIN_PX))
     want = count if count is not None else hi
     if len(cand.centres) < want:        # a narrow overlap: the overlap's own limits, no margin

@@ -115,6 +115,13 @@ def test_no_builtin_raise_outside_the_allow_list():
                       + "; ".join(f"{m}:{line} {f}() raises {n}" for m, f, n, line in left))
 
 
+def test_no_raise_of_the_bare_base_class():
+    # a caller catches what went wrong by its type: KinectnetError itself says nothing
+    bare = [(rel, node.lineno) for rel, tree in _library_modules() for node in ast.walk(tree)
+            if isinstance(node, ast.Raise) and node.exc is not None and _raised_name(node) == "KinectnetError"]
+    assert not bare, "raise a specific type of the package's errors.py: " + ", ".join(f"{m}:{n}" for m, n in bare)
+
+
 def test_the_allow_list_has_no_stale_entries():
     seen = {r[:3] for r in builtin_raises()}
     assert ALLOWED_BUILTIN_RAISES <= seen, f"no longer raised: {sorted(ALLOWED_BUILTIN_RAISES - seen)}"
