@@ -1,6 +1,6 @@
 """``kinectnet plan``: analyse a layout, or search for one (the command line's planning part).
 
-    kinectnet plan --rig RIG.yaml --vehicle car [--out DIR] [--trials 3] [--no-predict]
+    kinectnet plan --rig RIG.yaml --vehicle car [--compare OTHER] [--out DIR] [--trials 3] [--no-predict]
     kinectnet plan search --vehicle car --sensors 5 [--height 1.0] [--area X0 X1 Y0 Y1]
                           [--workers N | --serial | --scheduler ADDRESS] [--confirm] [--out DIR]
 
@@ -72,7 +72,9 @@ def add_plan_parser(sub) -> None:
     g.add_argument("--scheduler", metavar="ADDRESS", help="search: an existing Dask scheduler (tcp://host:8786)")
     g.add_argument("--serial", action="store_true", help="search: evaluate in this process, no Dask")
     pl.add_argument("--compare", default=None, metavar="RIG",
-                    help="search: a layout to compare the winner with (default: paper; 'none' to skip)")
+                    help="analysis: a second layout (built-in rig name, rig or layout YAML) analysed beside --rig and "
+                         "compared with it in a table; search: a layout to compare the winner with (default: paper; "
+                         "'none' to skip)")
     pl.add_argument("--confirm", action="store_true",
                     help="search: render the winner's (and the compared layout's) scan with the full simulation")
     pl.add_argument("--overwrite", action="store_true",
@@ -146,10 +148,6 @@ def _cmd_plan(args) -> int:
                              "or the action 'search'")
     if args.sensors is not None:
         raise UsageError("plan: --sensors is the search's budget; use `kinectnet plan search --sensors N`")
-    if args.compare is not None:
-        raise UsageError(f"plan: --compare {args.compare} compares a search's winner with a layout; to compare two "
-                         f"layouts, analyse each: `kinectnet plan --rig {args.rig}` and `kinectnet plan --rig "
-                         f"{args.compare}`")
     search_only = [f for f, v in (("--height", args.height != [1.0]), ("--pitch", tuple(args.pitch) != (0.0, 0.0)),
                                   ("--area", tuple(args.area) != (-6.0, 6.0, -4.0, 0.0)),
                                   ("--max-slots", args.max_slots is not None), ("--workers", args.workers is not None),
@@ -164,36 +162,53 @@ def _cmd_plan(args) -> int:
     _check_out(args)
     from scenes.rigs import get_rig
     from planner.analysis import SAMPLE_SPACING_M, analyse_layout, vehicle_geometry
-    from planner.report import format_analysis, format_prediction, write_plan
+    from planner.report import format_analysis, format_comparison, format_prediction, write_plan
 
     rig = get_rig(args.rig)
+    # the compared layout is read before any work too: a bad --compare fails in a second, not after A's analysis
+    other = get_rig(args.compare) if args.compare not in (None, "none") else None
     vg = vehicle_geometry(args.vehicle, args.spacing or SAMPLE_SPACING_M, mesh_units=args.mesh_units)
-    an = analyse_layout(rig, vg, tuple(args.range), tuple(args.overlap),
-                        min_coverage=None if args.min_coverage is None else args.min_coverage / 100)
+    min_cov = None if args.min_coverage is None else args.min_coverage / 100
+    an = analyse_layout(rig, vg, tuple(args.range), tuple(args.overlap), min_coverage=min_cov)
     print(format_analysis(an))
-    pred = None
-    if not args.no_predict:
-        if an.unlinked:
-            print(f"(no predicted errors: sensors {an.unlinked} are not linked to the reference)\n")
-        else:
-            from planner.prediction import predict_errors
-            bar = _progress(args.trials, "predicting errors")
-            pred = predict_errors(an, trials=args.trials, seed=args.seed, progress=lambda p: bar.update(1))
-            bar.close()
-            print(format_prediction(pred, an))
+    pred = _predict(args, an)
+    if pred is not None:
+        print(format_prediction(pred, an))
+    compared = None
+    if other is not None:
+        # the same samples, range, overlap band and coverage wanted: the two differ by their layouts alone
+        an_b = analyse_layout(other, vg, tuple(args.range), tuple(args.overlap), min_coverage=min_cov)
+        pred_b = _predict(args, an_b, f"'{args.compare}'") if pred is not None else None
+        compared = (an_b, pred_b, (args.rig, args.compare))
+        print(format_comparison(an, an_b, pred, pred_b, compared[2]))
     if args.out:
-        paths = write_plan(args.out, an, pred, overwrite=args.overwrite, inputs=_inputs(args))
+        paths = write_plan(args.out, an, pred, overwrite=args.overwrite, inputs=_inputs(args), compared=compared)
         print(f"plan written to {args.out}: " + ", ".join(p.name for p in paths.values()))
     return 0 if an.meets_every_constraint else 1
+
+
+def _predict(args, an, what: str = ""):
+    """The predicted errors of ``an`` (None with --no-predict, or when a sensor is not linked: said so)."""
+    if args.no_predict:
+        return None
+    if an.unlinked:
+        print(f"(no predicted errors{' for ' + what if what else ''}: sensors {an.unlinked} are not linked to "
+              f"the reference)\n")
+        return None
+    from planner.prediction import predict_errors
+    bar = _progress(args.trials, "predicting errors" + (f" for {what}" if what else ""))
+    pred = predict_errors(an, trials=args.trials, seed=args.seed, progress=lambda p: bar.update(1))
+    bar.close()
+    return pred
 
 
 def _cmd_plan_search(args) -> int:
     from planner.analysis import analyse_layout
     from planner.errors import LayoutError
     from planner.search import (MAX_PITCH_DEG, SEARCH_SPACING_M, SearchConstraints, SearchProblem, check_floor_area,
-                                add_search_constraints, evaluations, search_layouts)
+                                add_search_constraints, distinct_alternatives, evaluations, search_layouts)
     from scenes.layout_file import rig_from_mounts, rounded_mounts
-    from planner.report import INFEASIBLE_LAYOUT, format_analysis, format_search, write_search
+    from planner.report import INFEASIBLE_LAYOUT, format_alternatives, format_analysis, format_search, write_search
 
     if args.sensors is None:
         raise UsageError("plan search: expected --sensors N, the sensor budget (the paper uses 5)")
@@ -268,10 +283,20 @@ def _cmd_plan_search(args) -> int:
         confirmed = confirm_layout(rig, vg, constraints.range_m, seed=args.seed)
         if baseline is not None:
             confirmed_base = confirm_layout(baseline.rig, vg, constraints.range_m, seed=args.seed)
-    text = format_search(result, best, baseline, confirmed, confirmed_base) + "\n" + format_analysis(best)
+    # the next best layouts that differ meaningfully, each analysed as its file holds it
+    alternatives = distinct_alternatives(result)
+    alt_analyses = {}
+    for alt in alternatives[1:]:
+        am = rounded_mounts(alt.mounts)
+        alt_rig = rig_from_mounts(am, am[len(am) // 2].name, name=f"alternative {alt.rank}")
+        alt_analyses[alt.rank] = add_search_constraints(
+            analyse_layout(alt_rig, vg, constraints.range_m, constraints.overlap_m), constraints)
+    text = (format_search(result, best, baseline, confirmed, confirmed_base) + "\n" + format_analysis(best)
+            + "\n" + format_alternatives(alternatives, alt_analyses, result.evaluated, best))
     print(text)
     if args.out:
-        paths = write_search(args.out, result, best, text, overwrite=args.overwrite, inputs=_inputs(args))
+        paths = write_search(args.out, result, best, text, overwrite=args.overwrite, inputs=_inputs(args),
+                             alternatives=alternatives, alternative_analyses=alt_analyses)
         print(f"search written to {args.out}: " + ", ".join(p.name for p in paths.values()))
         if not result.best.feasible:
             print(f"no layout met every constraint: the nearest is {args.out}/{INFEASIBLE_LAYOUT}, not layout.yaml")

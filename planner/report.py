@@ -18,7 +18,7 @@ from planner.analysis import UNREACHABLE_FACES, LayoutAnalysis
 from planner.prediction import QUANTITIES
 
 __all__ = ["format_analysis", "format_verdict", "format_prediction", "format_search", "format_bounds", "write_plan",
-           "write_search"]
+           "write_search", "format_alternatives", "alternative_file", "format_comparison"]
 
 #: What a figure the analysis could not work out (a sensor that sees nothing has no depth) reads as.
 MISSING = "—"
@@ -228,16 +228,126 @@ LAYOUT, RIG = "layout.yaml", "rig.yaml"
 INFEASIBLE_LAYOUT, INFEASIBLE_RIG = "best_infeasible.yaml", "best_infeasible_rig.yaml"
 
 
-def searched_under(result) -> dict:
+def searched_under(result, candidate=None) -> dict:
     """What a search ran under, for its layout file's ``searched_under:`` key: the vehicle (name or
-    mesh path, its units), the sample spacing, every constraint, and whether the layout met them."""
+    mesh path, its units), the sample spacing, every constraint, and whether the layout (``candidate``,
+    default the winner) met them."""
     import dataclasses
     c = result.problem.constraints
     cons = {f.name: (list(v) if isinstance(v, tuple) else v)
             for f in dataclasses.fields(c) for v in [getattr(c, f.name)]}
     return {"vehicle": str(result.problem.vehicle), "mesh_units": getattr(result.problem, "mesh_units", "m"),
             "spacing_m": float(result.problem.spacing_m), "constraints": cons,
-            "feasible": bool(result.best.feasible), "coverage": round(float(result.best.coverage), 4)}
+            "feasible": bool((candidate or result.best).feasible),
+            "coverage": round(float((candidate or result.best).coverage), 4)}
+
+
+def alternative_file(alt) -> str:
+    """The layout file of a search's alternative (``planner.search.Alternative``, rank ≥ 2):
+    ``alternative_2.yaml``, or ``alternative_2_infeasible.yaml`` for one that breaks a constraint
+    (as :data:`INFEASIBLE_LAYOUT`: no layout to mount)."""
+    return f"alternative_{alt.rank}{'' if alt.result.feasible else '_infeasible'}.yaml"
+
+
+def format_alternatives(alternatives, analyses: dict, evaluated: int, best: LayoutAnalysis | None = None) -> str:
+    """The search's distinct alternatives (``planner.search.distinct_alternatives``; the first is
+    the winner): per alternative after the winner a short section — its file, coverage by face,
+    how it differs from the winner, its verdict. ``analyses``: rank → the alternative's
+    :class:`LayoutAnalysis` (of its rounded mounts, as its file holds them); ``best`` the winner's."""
+    from planner.search import ALTERNATIVES, MIN_ANGLE_DEG, MIN_POSITION_M
+    rest = list(alternatives)[1:]
+    n_ok = sum(a.result.feasible for a in rest)
+    L = ["## Alternatives: the next best layouts that differ meaningfully", "",
+         f"Taken in rank order from all {evaluated} layouts evaluated (those that meet every constraint first, by "
+         f"coverage), each differing from every better one by a sensor moved ≥ {MIN_POSITION_M:g} m or turned ≥ "
+         f"{MIN_ANGLE_DEG:g}° (the sensors matched one to one), or by another calibration tree "
+         "(docs/planning.md)."]
+    if len(rest) < ALTERNATIVES - 1:
+        L += ["", f"**Only {len(rest) + 1} distinct layout{'s' if rest else ''} {'were' if rest else 'was'} "
+              f"evaluated** (of the {ALTERNATIVES} wanted): every other candidate is within those thresholds of a "
+              "better one."]
+    if rest and n_ok < len(rest):
+        L += ["", f"{'None' if n_ok == 0 else f'Only {n_ok}'} of the {len(rest)} alternatives meets every "
+              "constraint: an alternative that does not is written as `alternative_N_infeasible.yaml`, no layout "
+              "to mount."]
+    for alt in rest:
+        an = analyses[alt.rank]
+        faces = ", ".join(f"{f} {100 * v:.1f} %" for f, v in an.coverage_by_face.items())
+        L += ["", f"### Alternative {alt.rank}: candidate {alt.result.index}, coverage {100 * an.coverage:.2f} %"
+              + (f" (the best layout: {100 * best.coverage:.2f} %)" if best is not None else ""), "",
+              f"File: `{alternative_file(alt)}`. Coverage by face (% of the face): {faces}.", "",
+              f"Differs from the best layout: {alt.from_winner.describe('the best layout')}.", "",
+              "Calibrated pairs: " + (", ".join(f"({a}, {b}) {an.overlap(a, b).size_m:.2f} m"
+                                                for a, b in an.calibration_pairs) or "none") + ".", ""]
+        L += format_verdict(an)
+    return "\n".join(L) + "\n"
+
+
+def format_comparison(a: LayoutAnalysis, b: LayoutAnalysis, pred_a=None, pred_b=None,
+                      labels: tuple = ("A", "B")) -> str:
+    """Two layouts' analyses side by side (``kinectnet plan --rig A --compare B``): sensors,
+    coverage per face, overlaps of the calibrated pairs, the tree, slots, predicted errors (where
+    both were predicted) and the verdicts; then how B differs from A (``planner.search.layout_distance``)
+    and what each misses."""
+    from planner.search import layout_distance
+    la, lb = labels
+    head = ["", f"A: {la} ('{a.rig.name}')", f"B: {lb} ('{b.rig.name}')"]
+
+    def both(f):
+        return [f(a), f(b)]
+
+    def tree(an):
+        return ", ".join(f"({p}, {q})" for p, q in an.calibration_pairs) or "none"
+
+    def overlaps(an):
+        s = [an.overlap(p, q).size_m for p, q in an.calibration_pairs]
+        return f"{min(s):.2f}–{max(s):.2f} m" if s else MISSING
+
+    def seen2(an):
+        A, c = an.vehicle.area_m2[an.vehicle.reachable], an.count[an.vehicle.reachable]
+        return f"{100 * A[c >= 2].sum() / A.sum():.1f} %"
+
+    def sigma(an):
+        sig = an.sigma_z_m[np.isfinite(an.sigma_z_m)]
+        return f"{np.median(sig) * 1e3:.1f} mm" if len(sig) else MISSING
+
+    def verdict(an):
+        return "meets every constraint" if an.meets_every_constraint else \
+            f"misses {len(an.problems)} constraint{'s' if len(an.problems) > 1 else ''}"
+
+    rows = [["sensors", *both(lambda an: f"{len(an.rig.names)}: {', '.join(an.rig.names)}")],
+            ["coverage (reachable surface)", *both(lambda an: f"{100 * an.coverage:.1f} %")]]
+    faces = list(a.coverage_by_face) + [f for f in b.coverage_by_face if f not in a.coverage_by_face]
+    rows += [[f"{f} (% of the face)", *both(lambda an, f=f: f"{100 * an.coverage_by_face[f]:.1f} %"
+                                             if f in an.coverage_by_face else MISSING)] for f in faces]
+    rows += [["seen by ≥ 2 sensors", *both(seen2)],
+             ["calibration tree", *both(tree)],
+             ["calibrated overlaps", *both(overlaps)],
+             ["not linked", *both(lambda an: ", ".join(an.unlinked) or "none")],
+             ["sensors in another's view", *both(lambda an: str(len(an.in_view)))],
+             ["time slots", *both(lambda an: str(len(an.slots)))],
+             ["median σ(z)", *both(sigma)]]
+    if pred_a is not None and pred_b is not None:
+        cannot = (_cannot_measure(a), _cannot_measure(b))
+        for q in QUANTITIES:
+            cells = []
+            for k, pred in enumerate((pred_a, pred_b)):
+                e = pred.quantities.get(q)
+                if e is None or q in cannot[k] or e.mean_mm != e.mean_mm:
+                    cells.append("cannot be measured")
+                else:
+                    lo, hi = e.interval_mm
+                    cells.append(f"{e.mean_mm:+.1f} mm ({lo:+.1f} … {hi:+.1f})")
+            rows.append([f"predicted {q} error (80 % interval)", *cells])
+    rows.append(["verdict", *both(verdict)])
+    L = [f"## Comparison: A {la} against B {lb} (the same vehicle, samples and range)", ""]
+    L += Table("", head, rows).markdown()
+    L += ["", "How B differs from A: " + layout_distance(a.rig, b.rig, a.calibration_pairs,
+                                                          b.calibration_pairs).describe("A") + "."]
+    for k, an in (("A", a), ("B", b)):
+        if not an.meets_every_constraint:
+            L += ["", f"{k} misses:"] + [f"- {p}" for p in an.problems]
+    return "\n".join(L) + "\n"
 
 
 def _figures(an: LayoutAnalysis, out: Path) -> list[Path]:
@@ -264,33 +374,48 @@ def _written(w: _PlanFolderWriter, paths: dict) -> dict:
 
 
 def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True, *, overwrite: bool = False,
-               inputs=()) -> dict:
+               inputs=(), compared=None) -> dict:
     """Write ``plan.json``, ``report.md`` and (``figures``) the PNGs as the folder ``out``, put in
     place whole (an existing one replaced only with ``overwrite``, under the output policy,
-    :mod:`calib.output_policy`); returns {what: path}."""
+    :mod:`calib.output_policy`); returns {what: path}. ``compared``: (analysis, prediction or None,
+    labels) of a layout compared with ``an`` (:func:`format_comparison`), in the report after the
+    analysis and in ``plan.json`` as ``compared_with``."""
     with _PlanFolderWriter(out, overwrite=overwrite, inputs=inputs) as w:
         tmp = w.partial_path
         paths = {}
         text = format_analysis(an) + ("\n" + format_prediction(prediction, an) if prediction is not None else "")
+        if compared is not None:
+            b, pred_b, labels = compared
+            text += "\n" + format_comparison(an, b, prediction, pred_b, labels)
         if figures:
             pics = _figures(an, tmp)
             text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
             paths.update({p.stem: p for p in pics})
         summary = {"analysis": an.summary(), "prediction": None if prediction is None else prediction.summary()}
+        if compared is not None:
+            from planner.search import layout_distance
+            summary["compared_with"] = {
+                "layout": str(compared[2][1]), "analysis": compared[0].summary(),
+                "prediction": None if compared[1] is None else compared[1].summary(),
+                "distance": layout_distance(an.rig, compared[0].rig, an.calibration_pairs,
+                                            compared[0].calibration_pairs).summary()}
         paths["plan.json"] = atomic_write_json(tmp / "plan.json", summary)
         paths["report.md"] = atomic_write_text(tmp / "report.md", text)
     return _written(w, paths)
 
 
 def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool = True, *,
-                 overwrite: bool = False, inputs=()) -> dict:
+                 overwrite: bool = False, inputs=(), alternatives=(), alternative_analyses=None) -> dict:
     """Write the search's outcome as the folder ``out`` (put in place whole, as :func:`write_plan`):
     ``layout.yaml`` (mounts, rounded to 1 mm and 0.1°, with the vehicle and constraints under
     ``searched_under:``), ``rig.yaml`` (the full rig file, nominal Kinects; give ``analysis`` the
     rounded mounts, :func:`scenes.layout_file.rounded_mounts`, so that both files are what it
     analysed), ``search.json`` (every candidate ranked), ``report.md`` and the best layout's
     pictures. When no layout met every constraint the two layout files are
-    ``best_infeasible.yaml`` and ``best_infeasible_rig.yaml``."""
+    ``best_infeasible.yaml`` and ``best_infeasible_rig.yaml``. ``alternatives``
+    (``planner.search.distinct_alternatives``, the winner first) with ``alternative_analyses`` (rank →
+    analysis of the rounded mounts): each after the winner as :func:`alternative_file`, and all in
+    ``search.json`` as ``alternatives``."""
     from calib.rig_yaml import save_rig
     from scenes.layout_file import save_layout
     lay, rig_name = (LAYOUT, RIG) if result.best.feasible else (INFEASIBLE_LAYOUT, INFEASIBLE_RIG)
@@ -298,6 +423,20 @@ def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool
         tmp = w.partial_path
         paths = {lay: save_layout(tmp / lay, analysis.rig, searched_under=searched_under(result)),
                  rig_name: save_rig(analysis.rig, tmp / rig_name)}
+        alt_json = []
+        for alt in alternatives:
+            entry = {"rank": alt.rank, "index": alt.result.index, "feasible": alt.result.feasible,
+                     "coverage": alt.result.coverage, "violations": list(alt.result.violations)}
+            if alt.rank == 1:
+                entry["file"] = lay
+            else:
+                an_alt = alternative_analyses[alt.rank]
+                entry["file"] = alternative_file(alt)
+                paths[entry["file"]] = save_layout(tmp / entry["file"], an_alt.rig,
+                                                   searched_under=searched_under(result, alt.result))
+                entry.update(analysis=an_alt.summary(), from_winner=alt.from_winner.summary(),
+                             differs=alt.from_winner.describe("the best layout"))
+            alt_json.append(entry)
         if figures:
             pics = _figures(analysis, tmp)
             text += "\n" + "\n".join(f"![{p.stem}]({p.name})" for p in pics) + "\n"
@@ -306,6 +445,6 @@ def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool
                    "violations": list(r.violations), "genes": [list(g) for g in r.genes]} for r in result.ranked]
         paths["search.json"] = atomic_write_json(tmp / "search.json", {
             "evaluated": result.evaluated, "seconds": result.seconds, "generations": result.generations,
-            "best_analysis": analysis.summary(), "ranked": ranked})
+            "best_analysis": analysis.summary(), "alternatives": alt_json, "ranked": ranked})
         paths["report.md"] = atomic_write_text(tmp / "report.md", text)
     return _written(w, paths)

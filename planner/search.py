@@ -18,6 +18,12 @@ Ranking: layouts that meet every constraint first, by coverage (share of the veh
 seen within range); then the others by how far they are off the constraints (the sum of each
 violation's size: metres of overlap or range missed, 1 per unlinked sensor), then coverage; ties
 by candidate index.
+
+Alternatives: the search reports its best :data:`ALTERNATIVES` layouts that differ meaningfully
+(:func:`distinct_alternatives`): taken in rank order from everything it evaluated, each differs
+from every better one by :func:`layout_distance` — the sensors matched one to one, and at least one
+sensor moved ≥ :data:`MIN_POSITION_M` or turned ≥ :data:`MIN_ANGLE_DEG`, or another calibration
+tree (other pairs to calibrate).
 """
 from __future__ import annotations
 
@@ -25,6 +31,8 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from scipy.optimize import linear_sum_assignment
 
 from calib.progress import ProgressCallback, notify, within
 from planner.analysis import (OVERLAP_WANTED_M, WORKING_RANGE_M, LayoutAnalysis, VehicleGeometry,
@@ -37,7 +45,9 @@ __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult",
            "serial_evaluator", "search_layouts",
            "evaluations",
            "first_generation",
-           "mounts_on_contour"]
+           "mounts_on_contour",
+           "ALTERNATIVES", "MIN_POSITION_M", "MIN_ANGLE_DEG", "SensorDifference", "LayoutDistance", "layout_distance",
+           "Alternative", "distinct_alternatives"]
 
 #: Surface sample spacing for the search's evaluations (m): coarser than an analysis's.
 SEARCH_SPACING_M = 0.05
@@ -561,3 +571,225 @@ def search_layouts(problem: SearchProblem, evaluate=None, population: int = 48, 
             seen.add(r.genes)
             unique.append(r)
     return SearchResult(problem, unique, history, len(everything), time.perf_counter() - t0)
+
+
+#: How many layouts a search reports: the winner and the next best that differ meaningfully.
+ALTERNATIVES = 3
+#: An alternative differs from every better layout by a sensor moved at least this far (m) …
+#: half a metre is the low end of the overlap wanted between neighbours (0.5–1 m): the sensor
+#: sees another part of the vehicle, not the same part from a few centimetres away.
+MIN_POSITION_M = 0.5
+#: … or turned at least this much (degrees): a quarter of the Kinect's 57° field of view, which
+#: moves the centre of its view by 2 · tan 15° ≈ 0.54 m at the 2 m it typically stands off — as far
+#: as :data:`MIN_POSITION_M`.
+MIN_ANGLE_DEG = 15.0
+
+
+@dataclass(frozen=True)
+class SensorDifference:
+    """One matched pair of sensors: ``a`` of the first layout, ``b`` of the second; ``delta_m``
+    (3,) = b's position − a's (world m); ``angle_deg`` the rotation between their orientations;
+    ``yaw_deg`` / ``pitch_deg`` b's minus a's (yaw wrapped to ±180°)."""
+
+    a: str
+    b: str
+    delta_m: tuple
+    angle_deg: float
+    yaw_deg: float
+    pitch_deg: float
+
+    @property
+    def position_m(self) -> float:
+        """How far the sensor moved (m)."""
+        return float(np.linalg.norm(self.delta_m))
+
+    def distinct(self, min_position_m: float = MIN_POSITION_M, min_angle_deg: float = MIN_ANGLE_DEG) -> bool:
+        """Whether it moved or turned by at least a threshold (to 1 µm and 1 µ°: a turn of 15° read
+        back from its rotation matrix is 14.999999999999922°)."""
+        return self.position_m >= min_position_m - 1e-6 or self.angle_deg >= min_angle_deg - 1e-6
+
+    def describe(self, first: str = "the first layout") -> str:
+        """In words: "K2 0.80 m further along +x, turned 20.0° (yaw +20.0°)"; the name in the
+        ``first`` layout in brackets where the two differ."""
+        name = self.b if self.a == self.b else f"{self.b} ({first}'s {self.a})"
+        parts = []
+        d = np.asarray(self.delta_m)
+        axes = [(abs(v), f"{abs(v):.2f} m further along {'+' if v > 0 else '−'}{ax}")
+                for v, ax in zip(d, "xyz") if abs(v) >= 0.05]
+        if axes:
+            axes.sort(reverse=True)
+            parts.append(", ".join(t for _, t in axes) if len(axes) == 1
+                         else f"moved {self.position_m:.2f} m (" + ", ".join(t for _, t in axes) + ")")
+        if self.angle_deg >= 1.0:
+            turn = [f"{k} {v:+.1f}°" for k, v in (("yaw", self.yaw_deg), ("pitch", self.pitch_deg)) if abs(v) >= 0.5]
+            parts.append(f"turned {self.angle_deg:.1f}°" + (f" ({', '.join(turn)})" if turn else ""))
+        return f"{name} " + (", ".join(parts) or "in place")
+
+
+@dataclass(frozen=True)
+class LayoutDistance:
+    """How two layouts differ (:func:`layout_distance`): the matched sensors, those left over
+    (another number of sensors), and the calibrated pairs of each mapped onto the first layout's
+    names (None where a tree was not given)."""
+
+    pairs: tuple                      # SensorDifference, in the first layout's order
+    unmatched_a: tuple = ()
+    unmatched_b: tuple = ()
+    tree_only_a: tuple | None = None  # calibrated pairs (a, b) only the first layout has (its names)
+    tree_only_b: tuple | None = None  # … only the second has (mapped onto the first's names)
+
+    @property
+    def max_position_m(self) -> float:
+        """The largest move of a matched sensor (m); inf when the sensor counts differ."""
+        if self.unmatched_a or self.unmatched_b:
+            return float("inf")
+        return max((p.position_m for p in self.pairs), default=0.0)
+
+    @property
+    def mean_position_m(self) -> float:
+        """The mean move of the matched sensors (m)."""
+        return float(np.mean([p.position_m for p in self.pairs])) if self.pairs else 0.0
+
+    @property
+    def max_angle_deg(self) -> float:
+        """The largest turn of a matched sensor (degrees); inf when the sensor counts differ."""
+        if self.unmatched_a or self.unmatched_b:
+            return float("inf")
+        return max((p.angle_deg for p in self.pairs), default=0.0)
+
+    @property
+    def mean_angle_deg(self) -> float:
+        """The mean turn of the matched sensors (degrees)."""
+        return float(np.mean([p.angle_deg for p in self.pairs])) if self.pairs else 0.0
+
+    @property
+    def another_tree(self) -> bool:
+        """Whether the two calibrate other pairs (False where a tree was not given)."""
+        return bool(self.tree_only_a or self.tree_only_b)
+
+    def distinct(self, min_position_m: float = MIN_POSITION_M, min_angle_deg: float = MIN_ANGLE_DEG) -> bool:
+        """Whether the layouts differ meaningfully: another number of sensors, a sensor moved or
+        turned by at least a threshold, or another calibration tree."""
+        return (bool(self.unmatched_a or self.unmatched_b) or self.another_tree
+                or any(p.distinct(min_position_m, min_angle_deg) for p in self.pairs))
+
+    def describe(self, first: str = "the first layout", min_position_m: float = MIN_POSITION_M,
+                 min_angle_deg: float = MIN_ANGLE_DEG) -> str:
+        """How the second layout differs from the ``first``, in words: the sensors moved or turned by
+        a threshold (else the one that moved most), another calibration tree, the sensors left
+        over; then the largest and mean move and turn."""
+        parts = []
+        if self.unmatched_a or self.unmatched_b:
+            n_a, n_b = len(self.pairs) + len(self.unmatched_a), len(self.pairs) + len(self.unmatched_b)
+            parts.append(f"{n_b} sensors against {n_a}"
+                         + (f" (no counterpart for {', '.join(self.unmatched_b)})" if self.unmatched_b else "")
+                         + (f" (none for {first}'s {', '.join(self.unmatched_a)})" if self.unmatched_a else ""))
+        big = [p for p in self.pairs if p.distinct(min_position_m, min_angle_deg)]
+        if not big and self.pairs:
+            big = [max(self.pairs, key=lambda p: (p.position_m / min_position_m + p.angle_deg / min_angle_deg))]
+        parts += [p.describe(first) for p in big]
+        if self.another_tree:
+            only_b = ", ".join(f"({a}, {b})" for a, b in self.tree_only_b)
+            only_a = ", ".join(f"({a}, {b})" for a, b in self.tree_only_a)
+            parts.append("another calibration tree: " + (f"{only_b} calibrated instead of {only_a}" if only_a and only_b
+                                                         else f"{only_a} no longer calibrated" if only_a
+                                                         else f"{only_b} calibrated too"))
+        if self.pairs:
+            parts.append(f"largest move {max(p.position_m for p in self.pairs):.2f} m (mean "
+                         f"{self.mean_position_m:.2f} m), largest turn {max(p.angle_deg for p in self.pairs):.1f}° "
+                         f"(mean {self.mean_angle_deg:.1f}°)")
+        return "; ".join(parts)
+
+    def summary(self) -> dict:
+        """The figures as plain numbers (JSON)."""
+        return {"max_position_m": self.max_position_m if np.isfinite(self.max_position_m) else None,
+                "mean_position_m": self.mean_position_m,
+                "max_angle_deg": self.max_angle_deg if np.isfinite(self.max_angle_deg) else None,
+                "mean_angle_deg": self.mean_angle_deg, "another_tree": self.another_tree,
+                "sensors": [{"a": p.a, "b": p.b, "delta_m": list(p.delta_m), "position_m": p.position_m,
+                             "angle_deg": p.angle_deg} for p in self.pairs],
+                "unmatched": list(self.unmatched_a) + list(self.unmatched_b),
+                "tree_only_a": None if self.tree_only_a is None else [list(p) for p in self.tree_only_a],
+                "tree_only_b": None if self.tree_only_b is None else [list(p) for p in self.tree_only_b]}
+
+
+def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """The rotation angle between two orientations (degrees)."""
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def layout_distance(a, b, tree_a=None, tree_b=None) -> LayoutDistance:
+    """How layout ``b`` differs from layout ``a``.
+
+    The sensors are matched one to one by an assignment (``scipy.optimize.linear_sum_assignment``)
+    that minimises the sum over the matched pairs of (move / :data:`MIN_POSITION_M` + turn /
+    :data:`MIN_ANGLE_DEG`) — names play no part, so the same layout with its sensors renamed or
+    listed in another order is at distance 0. A move is the distance between the IR cameras'
+    positions (m), a turn the angle of the rotation between their orientations (degrees).
+
+    Parameters
+    ----------
+    a, b : sequence of SensorMount, or Rig
+        The two layouts (any numbers of sensors: the extra ones are left unmatched).
+    tree_a, tree_b : sequence of (str, str) or None
+        Their calibrated pairs (e.g. ``LayoutAnalysis.calibration_pairs``, or a candidate's
+        ``tree_overlaps_m``); both given, the pairs are compared through the matching.
+    """
+    from calib.rig import Rig
+    from scenes.layout_file import mounts_from_rig
+    ma = mounts_from_rig(a) if isinstance(a, Rig) else list(a)
+    mb = mounts_from_rig(b) if isinstance(b, Rig) else list(b)
+    Ta = [m.T_world_sensor for m in ma]
+    Tb = [m.T_world_sensor for m in mb]
+    move = np.array([[np.linalg.norm(tb[:3, 3] - ta[:3, 3]) for tb in Tb] for ta in Ta]).reshape(len(Ta), len(Tb))
+    turn = np.array([[_angle_deg(ta[:3, :3], tb[:3, :3]) for tb in Tb] for ta in Ta]).reshape(len(Ta), len(Tb))
+    rows, cols = linear_sum_assignment(move / MIN_POSITION_M + turn / MIN_ANGLE_DEG)
+    pairs = []
+    for i, j in sorted(zip(rows, cols)):
+        dyaw = (mb[j].yaw_deg - ma[i].yaw_deg + 180.0) % 360.0 - 180.0
+        pairs.append(SensorDifference(ma[i].name, mb[j].name, tuple(float(v) for v in Tb[j][:3, 3] - Ta[i][:3, 3]),
+                                      float(turn[i, j]), float(dyaw), float(mb[j].pitch_deg - ma[i].pitch_deg)))
+    only_a = only_b = None
+    if tree_a is not None and tree_b is not None:
+        to_a = {p.b: p.a for p in pairs}
+        ea = {frozenset(e[:2]) for e in tree_a}
+        eb = {frozenset(to_a.get(n, f"{n}?") for n in e[:2]) for e in tree_b}
+        order = {m.name: k for k, m in enumerate(ma)}
+
+        def sort(edges):
+            return tuple(sorted((tuple(sorted(e, key=lambda n: order.get(n, len(order)))) for e in edges),
+                                key=lambda e: [order.get(n, len(order)) for n in e]))
+        only_a, only_b = sort(ea - eb), sort(eb - ea)
+    return LayoutDistance(tuple(pairs), tuple(m.name for k, m in enumerate(ma) if k not in set(rows)),
+                          tuple(m.name for k, m in enumerate(mb) if k not in set(cols)), only_a, only_b)
+
+
+@dataclass(frozen=True)
+class Alternative:
+    """One of the layouts a search reports: ``rank`` 1 (the winner), 2, 3 …; its candidate, mounts
+    and how it differs from the winner (None for the winner)."""
+
+    rank: int
+    result: CandidateResult
+    mounts: tuple
+    from_winner: LayoutDistance | None = None
+
+
+def distinct_alternatives(result: SearchResult, count: int = ALTERNATIVES, min_position_m: float = MIN_POSITION_M,
+                          min_angle_deg: float = MIN_ANGLE_DEG) -> list[Alternative]:
+    """The best ``count`` layouts of ``result`` that differ meaningfully: the winner, then in rank
+    order (feasible first, by coverage) each candidate whose :func:`layout_distance` from every one
+    already taken is :meth:`LayoutDistance.distinct` (a sensor moved ≥ ``min_position_m`` or turned ≥
+    ``min_angle_deg``, or another calibration tree). Fewer when fewer such exist among everything
+    the search evaluated."""
+    vg = result.problem.geometry()
+    taken: list[Alternative] = []
+    for r in result.ranked:
+        mounts = tuple(mounts_on_contour(vg, np.asarray(r.genes, dtype=np.float64)))
+        dists = [layout_distance(t.mounts, mounts, t.result.tree_overlaps_m, r.tree_overlaps_m) for t in taken]
+        if all(d.distinct(min_position_m, min_angle_deg) for d in dists):
+            taken.append(Alternative(len(taken) + 1, r, mounts, dists[0] if dists else None))
+            if len(taken) == count:
+                break
+    return taken

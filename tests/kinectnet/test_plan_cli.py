@@ -81,8 +81,9 @@ def test_a_layout_whose_pair_shares_no_overlap_misses_a_constraint_and_exits_1(t
     (["plan", "search", "--sensors", "3", "--height", "1.6", "0.8"], "--height 1.6 0.8: expected LOW ≤ HIGH"),
     (["plan", "search", "--sensors", "3", "--area", "20", "30", "20", "30", "--spacing", "0.1"],
      "--area 20 30 20 30: no sensor can stand in x 20…30, y 20…30 m: expected an area that meets the contour"),
-    (["plan", "--rig", "paper", "--compare", "paper", "--no-predict"],
-     "plan: --compare paper compares a search's winner with a layout"),
+    (["plan", "--rig", "paper", "--compare", "nosuch", "--no-predict"], "unknown rig 'nosuch'"),
+    (["plan", "--rig", "paper", "--compare", "paper", "--confirm", "--no-predict"],
+     "plan: --confirm applies to `kinectnet plan search` only"),
     (["plan", "--rig", "paper", "--pitch", "-10", "10", "--no-predict"],
      "plan: --pitch applies to `kinectnet plan search` only"),
     (["plan", "--rig", "paper", "--range", "3", "0.8", "--no-predict"], "--range 3 0.8: expected LOW ≤ HIGH"),
@@ -213,6 +214,45 @@ def test_plan_search_writes_a_layout_that_loads_as_a_rig(tmp_path, capsys):
         assert area[0] <= x <= area[1] and area[2] <= y <= area[3] and 0.8 <= z <= 1.2, (s, T[:3, 3])
         pitch = np.degrees(np.arcsin(np.clip(-T[2, 2], -1.0, 1.0)))   # the optical axis below the horizon
         assert -10.0 - 1e-6 <= pitch <= 10.0 + 1e-6, (s, pitch)
+    # the next best layouts that differ meaningfully, each a layout file of its own
+    from scenes.layout_file import load_layout
+    alternatives = json.loads((out / "search.json").read_text())["alternatives"]
+    assert alternatives[0] == {**alternatives[0], "rank": 1, "file": layout}
+    assert "## Alternatives: the next best layouts that differ meaningfully" in text
+    assert len(alternatives) == 3                # 11 layouts evaluated: three distinct among them
+    for alt in alternatives[1:]:
+        assert alt["file"] == f"alternative_{alt['rank']}{'' if alt['feasible'] else '_infeasible'}.yaml"
+        assert load_layout(out / alt["file"]).names == rig.names
+        assert f"### Alternative {alt['rank']}: candidate {alt['index']}" in text and alt["differs"] in text
+        d = alt["from_winner"]
+        assert d["max_position_m"] >= 0.5 or d["max_angle_deg"] >= 15.0 or d["another_tree"], d
     m = re.search(r"Against the layout 'clustered': its coverage is ([0-9.]+) %", text)
     assert m, text
     assert 100 * ranked[0]["coverage"] > 1.5 * float(m.group(1))     # seed 0: 14.6 % against 7.9 %
+
+
+def test_plan_compare_analyses_both_layouts_and_tables_them(tmp_path, capsys):
+    from scenes.layout_file import SensorMount, mounts_from_rig, save_layout
+    moved = [SensorMount(m.name, (m.position_m[0] + (1.0 if m.name == "K3" else 0.0), *m.position_m[1:]), m.yaw_deg)
+             for m in mounts_from_rig(get_rig("paper"))]
+    b = save_layout(tmp_path / "moved.yaml", moved, reference="K1", name="moved")
+    out = tmp_path / "plan"
+    rc = main(["plan", "--rig", "paper", "--compare", str(b), "--no-predict", "--spacing", "0.06", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0                                                    # A's verdict: the paper's meets them all
+    assert f"## Comparison: A paper against B {b} (the same vehicle, samples and range)" in text
+    assert f"|   | A: paper ('paper') | B: {b} ('moved') |" in text
+    assert "| sensors | 5: K0, K1, K2, K3, K4 | 5: K0, K1, K2, K3, K4 |" in text
+    assert "| calibration tree | (K1, K0), (K1, K2), (K2, K3), (K0, K4) |" in text
+    assert re.search(r"\| coverage \(reachable surface\) \| \d+\.\d % \| \d+\.\d % \|", text)
+    assert re.search(r"\| end \+x \(% of the face\) \| \d+\.\d % \|", text)
+    assert "| verdict | meets every constraint |" in text
+    # K3 1 m further out sees the car only beyond 3 m: B no longer calibrates (K2, K3)
+    assert ("How B differs from A: K3 1.00 m further along +x; another calibration tree: (K2, K3) no longer "
+            "calibrated; largest move 1.00 m (mean 0.20 m)") in text
+    assert "B misses:\n- sensor K3 sees the car only outside the working range" in text
+    report = (out / "report.md").read_text()
+    assert "## Comparison: A paper against B" in report and "How B differs from A: K3 1.00 m" in report
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["compared_with"]["layout"] == str(b) and plan["compared_with"]["analysis"]["rig"] == "moved"
+    assert plan["compared_with"]["distance"]["max_position_m"] == pytest.approx(1.0)

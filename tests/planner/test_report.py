@@ -8,7 +8,7 @@ import pytest
 
 from calib.errors import OutputError
 from planner.analysis import analyse_layout, vehicle_geometry
-from planner.report import format_analysis, format_prediction, format_search, write_plan
+from planner.report import format_alternatives, format_analysis, format_prediction, format_search, write_plan
 from planner.search import SearchConstraints
 from scenes.layout_file import SensorMount
 from scenes.paper_rig import paper_rig
@@ -167,3 +167,64 @@ def test_a_search_writes_its_layout_rounded_with_what_it_was_searched_under(anal
     assert su["vehicle"] == "car" and su["mesh_units"] == "m" and su["spacing_m"] == 0.1
     assert su["constraints"]["sensors"] == 5 and su["constraints"]["floor_area_m"] == [-6.0, 6.0, -4.0, 0.0]
     assert su["feasible"] is feasible and su["coverage"] == 0.2346
+
+
+def _alternatives(analysis, feasible=(True, True, False)):
+    """The paper's layout as a search's winner and two alternatives: K3 1 m further along +x, K4
+    turned 20°; ``feasible`` per rank."""
+    from planner.search import Alternative, layout_distance
+    from scenes.layout_file import mounts_from_rig
+    base = mounts_from_rig(analysis.rig)
+    moved = [SensorMount(m.name, (m.position_m[0] + (1.0 if m.name == "K3" else 0.0), *m.position_m[1:]), m.yaw_deg)
+             for m in base]
+    turned = [SensorMount(m.name, m.position_m, m.yaw_deg + (20.0 if m.name == "K4" else 0.0)) for m in base]
+    alts = []
+    for rank, (mounts, ok) in enumerate(zip((base, moved, turned), feasible), start=1):
+        r = SimpleNamespace(index=10 * rank, feasible=ok, coverage=0.25 - 0.01 * rank,
+                            violations=() if ok else ("K4 alone",), tree_overlaps_m=())
+        alts.append(Alternative(rank, r, tuple(mounts), None if rank == 1 else layout_distance(base, mounts)))
+    return alts
+
+
+def test_the_alternatives_section_says_how_each_differs_and_its_verdict(analysis):
+    alts = _alternatives(analysis)
+    text = format_alternatives(alts, {2: analysis, 3: analysis}, 444, analysis)
+    assert text.startswith("## Alternatives: the next best layouts that differ meaningfully")
+    assert "from all 444 layouts evaluated" in text and "moved ≥ 0.5 m or turned ≥ 15°" in text
+    assert f"### Alternative 2: candidate 20, coverage {100 * analysis.coverage:.2f} % (the best layout:" in text
+    assert "File: `alternative_2.yaml`." in text and "File: `alternative_3_infeasible.yaml`." in text
+    assert "Differs from the best layout: K3 1.00 m further along +x; largest move 1.00 m" in text
+    assert "Differs from the best layout: K4 turned 20.0° (yaw +20.0°); largest move 0.00 m" in text
+    assert "Only 1 of the 2 alternatives meets every constraint" in text
+    from planner.report import format_verdict
+    assert text.count(format_verdict(analysis)[0]) == 2 and "distinct layouts were evaluated" not in text
+    few = format_alternatives(alts[:2], {2: analysis}, 444)
+    assert "**Only 2 distinct layouts were evaluated** (of the 3 wanted)" in few
+
+
+def test_a_search_writes_each_alternative_as_a_layout_file_and_lists_them(analysis, tmp_path):
+    import yaml
+    from planner.report import write_search
+    from scenes.layout_file import load_layout, rig_from_mounts
+    alts = _alternatives(analysis)
+    rigs = {a.rank: rig_from_mounts([SensorMount(m.name, (m.position_m[0] + 0.0001234, *m.position_m[1:]), m.yaw_deg)
+                                     for m in a.mounts], "K1", name=f"alternative {a.rank}") for a in alts[1:]}
+    ans = {k: SimpleNamespace(rig=r, summary=analysis.summary) for k, r in rigs.items()}
+    out = tmp_path / "s"
+    paths = write_search(out, _search_result(True), analysis, "text\n", figures=False, alternatives=alts,
+                         alternative_analyses=ans)
+    assert {"alternative_2.yaml", "alternative_3_infeasible.yaml"} <= set(paths)
+    two = load_layout(out / "alternative_2.yaml")
+    assert two.names == analysis.rig.names and two.name == "alternative 2"
+    assert two.T_world_sensor("K3")[0, 3] == pytest.approx(analysis.rig.T_world_sensor("K3")[0, 3] + 1.0, abs=5e-4)
+    text = (out / "alternative_2.yaml").read_text()
+    assert "K3: {position_m: [5.42, -1.95, 1.0], yaw_deg: 65.0, pitch_deg: 0.0}" in text          # rounded to 1 mm
+    su = yaml.safe_load(text)["searched_under"]
+    assert su["feasible"] is True and su["coverage"] == 0.23 and su["constraints"]["sensors"] == 5
+    assert yaml.safe_load((out / "alternative_3_infeasible.yaml").read_text())["searched_under"]["feasible"] is False
+    listed = json.loads((out / "search.json").read_text())["alternatives"]
+    assert [(e["rank"], e["file"]) for e in listed] == [(1, "layout.yaml"), (2, "alternative_2.yaml"),
+                                                        (3, "alternative_3_infeasible.yaml")]
+    assert listed[1]["from_winner"]["max_position_m"] == pytest.approx(1.0)
+    assert listed[2]["from_winner"]["max_angle_deg"] == pytest.approx(20.0)
+    assert listed[2]["differs"].startswith("K4 turned 20.0°")

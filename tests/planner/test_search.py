@@ -162,3 +162,96 @@ def test_the_winners_verdict_holds_the_searchs_own_constraints():
     text = format_analysis(an)
     assert "**Verdict: misses 2 constraints:**" in text
     assert "- K3 at (4.42, -1.95) m stands outside the floor area" in text
+
+
+# --- distinct alternatives ---------------------------------------------------------------------
+
+def _mounts(*moves):
+    """Three hand-made mounts (K0, K1 on the −y side, K2 at the +x end), ``moves`` (name, dx, dyaw)
+    applied."""
+    from scenes.layout_file import SensorMount
+    base = {"K0": ((-1.5, -3.0, 1.0), 0.0), "K1": ((1.5, -3.0, 1.0), 10.0), "K2": ((4.2, -1.9, 1.0), 65.0)}
+    out = []
+    for n, (p, yaw) in base.items():
+        for name, dx, dyaw in moves:
+            if name == n:
+                p, yaw = (p[0] + dx, *p[1:]), yaw + dyaw
+        out.append(SensorMount(n, p, yaw))
+    return out
+
+
+def test_a_layout_permuted_and_renamed_is_at_distance_0_and_one_sensor_moved_1_m_at_1_m():
+    from scenes.layout_file import SensorMount
+    from planner.search import layout_distance
+    a = _mounts()
+    renamed = [SensorMount(f"S{k}", m.position_m, m.yaw_deg, m.pitch_deg) for k, m in enumerate(reversed(a))]
+    d = layout_distance(a, renamed)
+    assert d.max_position_m == pytest.approx(0.0, abs=1e-12) and d.max_angle_deg == pytest.approx(0.0, abs=1e-5)
+    assert [(p.a, p.b) for p in d.pairs] == [("K0", "S2"), ("K1", "S1"), ("K2", "S0")] and not d.distinct()
+    moved = layout_distance(a, _mounts(("K1", 1.0, 0.0)))
+    assert moved.max_position_m == pytest.approx(1.0) and moved.mean_position_m == pytest.approx(1.0 / 3.0)
+    assert moved.max_angle_deg == pytest.approx(0.0, abs=1e-5) and moved.distinct()
+    assert moved.describe().startswith("K1 1.00 m further along +x; largest move 1.00 m (mean 0.33 m)")
+    turned = layout_distance(a, _mounts(("K2", 0.0, 20.0)))
+    assert turned.max_angle_deg == pytest.approx(20.0) and turned.distinct()
+    assert turned.describe().startswith("K2 turned 20.0° (yaw +20.0°)")
+
+
+def test_layouts_differ_meaningfully_by_a_threshold_another_tree_or_another_count():
+    from planner.search import MIN_ANGLE_DEG, MIN_POSITION_M, layout_distance
+    a = _mounts()
+    assert MIN_POSITION_M == 0.5 and MIN_ANGLE_DEG == 15.0
+    # just under both thresholds, in two sensors: the same layout, nudged
+    near = layout_distance(a, _mounts(("K0", 0.49, 0.0), ("K2", 0.0, 14.9)))
+    assert not near.distinct()
+    assert layout_distance(a, _mounts(("K0", 0.5, 0.0))).distinct()
+    assert layout_distance(a, _mounts(("K2", 0.0, -15.0))).distinct()
+    tree = [("K1", "K0"), ("K1", "K2")]
+    same = layout_distance(a, _mounts(("K0", 0.1, 0.0)), tree, [("K0", "K1"), ("K2", "K1")])
+    assert not same.another_tree and not same.distinct()
+    other = layout_distance(a, _mounts(("K0", 0.1, 0.0)), tree, [("K1", "K0"), ("K0", "K2")])
+    assert other.another_tree and other.distinct()
+    assert other.tree_only_a == (("K1", "K2"),) and other.tree_only_b == (("K0", "K2"),)
+    assert "another calibration tree: (K0, K2) calibrated instead of (K1, K2)" in other.describe()
+    fewer = layout_distance(a, a[:2])
+    assert fewer.distinct() and fewer.max_position_m == float("inf") and fewer.unmatched_a == ("K2",)
+
+
+@pytest.fixture(scope="module")
+def small_search():
+    """A small search (3 sensors, 8 × 3, 10 cm samples): the alternatives' rules, not its coverage."""
+    return search_layouts(SearchProblem("car", SearchConstraints(3), 0.1), population=8, generations=3,
+                          seed=seeds.seed(0))
+
+
+def test_the_alternatives_are_the_best_that_differ_from_every_better_one(small_search):
+    from planner.search import ALTERNATIVES, distinct_alternatives, layout_distance
+    alts = distinct_alternatives(small_search)
+    assert len(alts) == ALTERNATIVES == 3 and [a.rank for a in alts] == [1, 2, 3]
+    assert alts[0].result is small_search.best and alts[0].from_winner is None
+    pos = [small_search.ranked.index(a.result) for a in alts]
+    assert pos == sorted(pos)                                         # in rank order
+    for i, a in enumerate(alts):
+        for b in alts[:i]:                                            # distinct from every better one
+            assert layout_distance(b.mounts, a.mounts, b.result.tree_overlaps_m, a.result.tree_overlaps_m).distinct()
+    # every candidate passed over lies within the thresholds of a better alternative
+    for r in small_search.ranked[:pos[-1]]:
+        if r in [a.result for a in alts]:
+            continue
+        better = [a for a in alts if small_search.ranked.index(a.result) < small_search.ranked.index(r)]
+        m = small_search.mounts(r)
+        assert any(not layout_distance(b.mounts, m, b.result.tree_overlaps_m, r.tree_overlaps_m).distinct()
+                   for b in better), r.index
+    d = alts[1].from_winner
+    assert d.max_position_m >= 0.5 or d.max_angle_deg >= 15.0 or d.another_tree
+
+
+def test_fewer_distinct_alternatives_than_wanted_are_fewer(small_search):
+    from dataclasses import replace
+    from planner.search import SearchResult, distinct_alternatives
+    best = small_search.best
+    # the winner's twins: every sensor 1 mm further along the contour's parameter
+    twins = [replace(best, index=best.index + k, genes=tuple((g[0] + 1e-4 * k, *g[1:]) for g in best.genes))
+             for k in range(1, 4)]
+    alone = SearchResult(small_search.problem, [best, *twins])
+    assert [a.result for a in distinct_alternatives(alone)] == [best]
