@@ -31,7 +31,7 @@ import numpy as np
 from calib.atomic import atomic_write_bytes
 from calib.rig import Rig
 from calib.transforms import invert_T, transform_points
-from planner.analysis import FACES
+from planner.analysis import FACES, WHEEL_NAMES
 
 __all__ = ["layout_from_above", "coverage_views", "sensor_coverage_views", "noise_map",
            "layout_from_above_figure", "coverage_views_figure", "sensor_coverage_views_figure", "noise_map_figure",
@@ -187,8 +187,8 @@ def layout_from_above(an, path, title: str | None = None) -> Path:
     are dashed lines labelled with their overlap size; each calibrated pair's recommended board
     placements (``an.board_placements``: held in the empty bay) are short bars, numbered, one
     colour per pair. In red (:data:`PROBLEM_COLOUR`): a sensor no calibratable chain links to the
-    reference ("not linked"), a pair that overlaps but cannot be calibrated, with why
-    ("not calibratable: …"), and an arrow from a sensor to one standing in its view ("in K1's
+    reference ("not linked"), a pair with such a sensor that overlaps but cannot be calibrated,
+    with why ("not calibratable: …"), and an arrow from a sensor to one standing in its view ("in K1's
     view").
 
     Parameters
@@ -371,6 +371,20 @@ def layout_from_above_figure(an, title: str | None = None):
     return fig
 
 
+def _wheel_shares(an) -> dict:
+    """Wheel (:data:`planner.analysis.WHEEL_NAMES`) → the share of its samples' area of the
+    wheels face seen in range, each sample given to the nearest wheel centre; empty without
+    wheel positions (a mesh file)."""
+    vg = an.vehicle
+    if vg.wheel_centres_m is None:
+        return {}
+    m = vg.face == FACES.index("wheels")
+    p, a, ok = vg.points[m], vg.area_m2[m], an.count[m] > 0
+    nearest = np.argmin(np.linalg.norm(p[:, None, :2] - np.asarray(vg.wheel_centres_m)[None, :, :2], axis=2), axis=1)
+    return {w: float(a[(nearest == i) & ok].sum() / a[nearest == i].sum()) if np.any(nearest == i) else 0.0
+            for i, w in enumerate(WHEEL_NAMES)}
+
+
 def _faces_apart_note(ax, an) -> None:
     """The faces no panel draws (the wheels, the underside), their areas and shares, as text in
     ``ax``."""
@@ -380,6 +394,7 @@ def _faces_apart_note(ax, an) -> None:
     if area.get("wheels"):
         share = seen["wheels"] / area["wheels"]
         lines.append(f"wheels (tyres, arch interiors): {area['wheels']:.2f} m², {100 * share:.1f} % seen")
+        lines += [f"    {w}: {100 * v:.0f} % seen" for w, v in _wheel_shares(an).items()]
     if area.get("underside"):
         lines.append(f"underside, facing the floor: {area['underside']:.2f} m², unreachable")
     ax.axis("off")

@@ -230,3 +230,17 @@ def test_sensor_views_separate_near_from_far(an):
 
 def pyplot_close(fig):
     figures.pyplot().close(fig)
+
+
+def test_coverage_views_note_each_wheel(an):
+    """The wheels, drawn in no panel, are given in words: the face and each wheel's share."""
+    from planner.analysis import WHEEL_NAMES
+    fig = figures.coverage_views_figure(an)
+    note = "\n".join(t.get_text() for a in fig.axes for t in a.texts)
+    assert "wheels (tyres, arch interiors)" in note
+    shares = figures._wheel_shares(an)
+    assert list(shares) == list(WHEEL_NAMES)
+    assert shares["front left"] == shares["rear left"] == 0.0 < shares["front right"]   # the rig stands at −y
+    for w, v in shares.items():
+        assert f"{w}: {100 * v:.0f} % seen" in note
+    pyplot_close(fig)
