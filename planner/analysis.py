@@ -40,6 +40,12 @@ from scenes.triangles import object_triangles
 from planner.errors import LayoutError
 from planner.overlap import board_positions
 from sim.time_slots import time_slots
+from calib.errors import ModelError
+from planner.placements import placements_summary, recommend_placements
+from scenes.scene import Scene
+from scenes.vehicles import (ARCH_GAP_M, MESH_UNITS_M, VEHICLES, VehicleSpec, build_vehicle, load_vehicle_mesh,
+                             vehicle_truth)
+from sim.raycast import IR_PASS_TRANSMISSION, MitsubaScene
 
 __all__ = ["WORKING_RANGE_M", "OVERLAP_WANTED_M", "MAX_INCIDENCE_DEG", "SAMPLE_SPACING_M", "FACES",
            "UNREACHABLE_FACES",
@@ -182,8 +188,6 @@ class VehicleGeometry:
     def mitsuba_scene(self):
         """The vehicle in Mitsuba's IR band (built on first use, once per process)."""
         if self._mscene is None:
-            from scenes.scene import Scene
-            from sim.raycast import MitsubaScene
             self._mscene = MitsubaScene(Scene(tuple(self.objects), ()), "nir")
         return self._mscene
 
@@ -207,7 +211,6 @@ def _distance_outside_polygon(poly: np.ndarray, q: np.ndarray) -> float:
 
 
 def _depth_surface(obj: SceneObject) -> bool:
-    from sim.raycast import IR_PASS_TRANSMISSION
     m = obj.material
     return m.nir_transmission < IR_PASS_TRANSMISSION and m.nir_albedo >= MIN_DEPTH_ALBEDO
 
@@ -274,7 +277,6 @@ def _arch_interior(points: np.ndarray, normals: np.ndarray, centres: np.ndarray,
 def _check_mesh_size(path, ext_m: np.ndarray, units: str) -> None:
     """Refuse a mesh whose longest side (``ext_m`` (3,), m after scaling by ``units``) is outside
     :data:`PLAN_VEHICLE_LENGTH_M`, naming the units that would fit."""
-    from scenes.vehicles import MESH_UNITS_M
     size = float(np.max(ext_m))
     lo, hi = PLAN_VEHICLE_LENGTH_M
     if np.isfinite(size) and lo <= size <= hi:
@@ -315,8 +317,6 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
     """
     from pathlib import Path
 
-    from calib.errors import ModelError
-    from scenes.vehicles import VEHICLES, VehicleSpec, build_vehicle, load_vehicle_mesh, vehicle_truth
 
     if not spacing_m > 0:
         raise LayoutError(f"surface sample spacing: expected a positive distance (m), found {spacing_m}")
@@ -376,7 +376,6 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
     # the wheels: a spec's tyres and arch interiors; a mesh's are not told apart (no face of its own)
     wheel = np.concatenate(tyre)
     if wheels is not None:
-        from scenes.vehicles import ARCH_GAP_M
         wheel |= _arch_interior(P, N, wheels, T[:3, 1], float(spec.wheel_radius) + ARCH_GAP_M)
     return VehicleGeometry(name, tuple(objects), P, N, W, _faces(N, T[:3, :3], wheel), *dims, wheelbase,
                            (float(lo[0]), float(hi[0])), Vall[hull.vertices, :2].copy(), spacing_m, wheels,
@@ -660,7 +659,6 @@ class LayoutAnalysis:
         for every pair of the calibration tree (:func:`planner.placements.recommend_placements`),
         worked out on first use (≈ 0.4 s a pair: a search's evaluations never ask)."""
         if self._board_placements is None:
-            from planner.placements import recommend_placements
             self._board_placements = {tuple(p): recommend_placements(self.rig, p) for p in self.calibration_pairs}
         return self._board_placements
 
@@ -706,7 +704,6 @@ class LayoutAnalysis:
 
 
 def _placements_summary(an: LayoutAnalysis) -> list:
-    from planner.placements import placements_summary
     return placements_summary(an.board_placements, an.rig)
 
 

@@ -62,6 +62,7 @@ from planner.errors import LayoutError, PlacementsFileError
 from planner.overlap import (BOARD_HEIGHTS_M, BOARD_MARGIN_PX, BOARD_MAX_ANGLE_DEG, BOARD_RANGE_M, SheetChecks,
                              board_positions)
 from scenes.targets import PAPER_BOARD, Checkerboard
+from calib.tables import Table
 
 __all__ = ["YAW_OFFSETS_DEG", "TILTS_DEG", "MIN_SQUARE_PX", "square_size_px", "PLAN_RANGE_M", "PLAN_MAX_ANGLE_DEG",
            "PLAN_MARGIN_PX", "CORNER_SIGMA_PX", "PAIR_BOUND_MM", "PAIR_BOUND_DEG", "RETURNS", "COUNT_RANGE",
@@ -598,7 +599,6 @@ def check_placements_for_rig(placements_by_pair: dict, rig: Rig, source, board: 
 
 def format_placements(placements_by_pair: dict, rig: Rig | None = None, board: Checkerboard = PAPER_BOARD) -> str:
     """The report's section: per calibrated pair a table of where to hold the board (Markdown)."""
-    from calib.tables import Table
     if not placements_by_pair:
         return ""
     L = ["**Board placements** for the network calibration (`kinectnet capture network --placements plan.json`): "

@@ -16,6 +16,11 @@ from calib.output_folder import PartialFolderWriter
 from calib.tables import Table
 from planner.analysis import UNREACHABLE_FACES, LayoutAnalysis
 from planner.prediction import QUANTITIES
+from calib.rig_yaml import save_rig
+from planner.placements import format_placements
+from planner.prediction import INTERVAL_SHARE
+from planner.search import ALTERNATIVES, MIN_ANGLE_DEG, MIN_POSITION_M, layout_distance
+from scenes.layout_file import save_layout
 
 __all__ = ["format_analysis", "format_verdict", "format_prediction", "format_search", "format_bounds", "write_plan",
            "write_search", "format_alternatives", "alternative_file", "format_comparison"]
@@ -125,7 +130,6 @@ def format_analysis(an: LayoutAnalysis) -> str:
 
 def _placements_lines(an: LayoutAnalysis) -> list[str]:
     """The board placements' section (planner.placements), as lines; none without a calibrated pair."""
-    from planner.placements import format_placements
     text = format_placements(an.board_placements, an.rig)
     return text.split("\n") if text else []
 
@@ -145,7 +149,6 @@ def format_prediction(pred, analysis: LayoutAnalysis | None = None) -> str:
     mean error and the interval that holds 80 % of full simulations' outcomes, the RMS and the
     spread over the trials. A dimension the analysis (``analysis``) says the layout cannot
     measure gets that reason and no figure, so the two never disagree."""
-    from planner.prediction import INTERVAL_SHARE
     how = ("true sensor poses (the sensors' part alone)" if pred.link_sigma is None else
            f"a calibration error of {pred.link_sigma.translation_mm:g} mm and {pred.link_sigma.rotation_deg:g}° "
            f"(1σ) per calibrated pair")
@@ -254,7 +257,6 @@ def format_alternatives(alternatives, analyses: dict, evaluated: int, best: Layo
     the winner): per alternative after the winner a short section — its file, coverage by face,
     how it differs from the winner, its verdict. ``analyses``: rank → the alternative's
     :class:`LayoutAnalysis` (of its rounded mounts, as its file holds them); ``best`` the winner's."""
-    from planner.search import ALTERNATIVES, MIN_ANGLE_DEG, MIN_POSITION_M
     rest = list(alternatives)[1:]
     n_ok = sum(a.result.feasible for a in rest)
     L = ["## Alternatives: the next best layouts that differ meaningfully", "",
@@ -289,7 +291,6 @@ def format_comparison(a: LayoutAnalysis, b: LayoutAnalysis, pred_a=None, pred_b=
     coverage per face, overlaps of the calibrated pairs, the tree, slots, predicted errors (where
     both were predicted) and the verdicts; then how B differs from A (``planner.search.layout_distance``)
     and what each misses."""
-    from planner.search import layout_distance
     la, lb = labels
     head = ["", f"A: {la} ('{a.rig.name}')", f"B: {lb} ('{b.rig.name}')"]
 
@@ -393,7 +394,6 @@ def write_plan(out, an: LayoutAnalysis, prediction=None, figures: bool = True, *
             paths.update({p.stem: p for p in pics})
         summary = {"analysis": an.summary(), "prediction": None if prediction is None else prediction.summary()}
         if compared is not None:
-            from planner.search import layout_distance
             summary["compared_with"] = {
                 "layout": str(compared[2][1]), "analysis": compared[0].summary(),
                 "prediction": None if compared[1] is None else compared[1].summary(),
@@ -416,8 +416,6 @@ def write_search(out, result, analysis: LayoutAnalysis, text: str, figures: bool
     (``planner.search.distinct_alternatives``, the winner first) with ``alternative_analyses`` (rank →
     analysis of the rounded mounts): each after the winner as :func:`alternative_file`, and all in
     ``search.json`` as ``alternatives``."""
-    from calib.rig_yaml import save_rig
-    from scenes.layout_file import save_layout
     lay, rig_name = (LAYOUT, RIG) if result.best.feasible else (INFEASIBLE_LAYOUT, INFEASIBLE_RIG)
     with _PlanFolderWriter(out, overwrite=overwrite, inputs=inputs) as w:
         tmp = w.partial_path

@@ -39,6 +39,8 @@ from planner.analysis import (OVERLAP_WANTED_M, WORKING_RANGE_M, LayoutAnalysis,
                               analyse_layout, vehicle_geometry)
 from planner.errors import LayoutError
 from scenes.layout_file import SensorMount, rig_from_mounts
+from calib.rig import Rig
+from scenes.layout_file import mounts_from_rig
 
 __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
            "layout_violations", "add_search_constraints", "evaluate_candidate", "check_floor_area",
@@ -736,8 +738,6 @@ def layout_distance(a, b, tree_a=None, tree_b=None) -> LayoutDistance:
         Their calibrated pairs (e.g. ``LayoutAnalysis.calibration_pairs``, or a candidate's
         ``tree_overlaps_m``); both given, the pairs are compared through the matching.
     """
-    from calib.rig import Rig
-    from scenes.layout_file import mounts_from_rig
     ma = mounts_from_rig(a) if isinstance(a, Rig) else list(a)
     mb = mounts_from_rig(b) if isinstance(b, Rig) else list(b)
     Ta = [m.T_world_sensor for m in ma]
