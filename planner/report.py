@@ -216,7 +216,7 @@ def format_search(result, analysis: LayoutAnalysis | None = None, baseline: Layo
                  f"(analysed with the same samples).")
     if confirmed is not None:
         L += ["", "**Confirmed by the full simulation** (dot pattern, correlation, noise; each sensor alone): "
-              f"{100 * confirmed.coverage:.1f} % of the surface got depth within range"
+              f"{100 * confirmed.coverage:.1f} % of the reachable surface got depth within range"
               + (f", against {100 * confirmed_baseline.coverage:.1f} % for '{baseline.rig.name}'"
                  if confirmed_baseline is not None and baseline is not None else "")
               + ". Measured from its scan: "
