@@ -1,6 +1,6 @@
 """hardware.protocol: the camera's control commands and replies, the isochronous packet header and
 stream layouts, and the device's depth parameters, against the protocol notes
-(/work/shared/notes/kinect-v1-usb.md §2, §3, §6)."""
+(../shared/notes/kinect-v1-usb.md §2, §3, §6)."""
 import struct
 
 import numpy as np

@@ -1,6 +1,6 @@
 """hardware.usb_emulator: the emulated Kinect's side of the wire, without the driver — the USB
 devices each model presents, commands answered after a poll, isochronous packets as the
-protocol notes lay them out (/work/shared/notes/kinect-v1-usb.md §1–§5), faults on the wire."""
+protocol notes lay them out (../shared/notes/kinect-v1-usb.md §1–§5), faults on the wire."""
 import array
 import errno
 import struct
