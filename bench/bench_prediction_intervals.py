@@ -93,7 +93,8 @@ def collect(path: Path, n_layouts: int, seeds: int, trials: int) -> None:
 
 
 def fit(path: Path) -> None:
-    from planner.prediction import INTERVAL_FIT_SHARE, fit_interval, interval_outcomes, leave_one_layout_out
+    from planner.prediction import (INTERVAL_FIT_SHARE, fit_interval, interval_coverage, interval_outcomes,
+                                    leave_one_layout_out)
     rows = json.loads(path.read_text())
     rows = rows["cases"] if isinstance(rows, dict) else rows      # tests/data/prediction_vs_full.json's form
     print(f"{len(rows)} layout × vehicle cases ({sum(r['vehicle'] == 'car' for r in rows)} car, "
@@ -108,7 +109,7 @@ def fit(path: Path) -> None:
             continue
         b, tau = fit_interval(d[:, 1], d[:, 2], d[:, 3])
         held, n = leave_one_layout_out(rows, q)
-        own = np.mean(np.abs(d[:, 3] - d[:, 1]) <= 1.2816 * d[:, 2])
+        own = interval_coverage(d[:, 1], d[:, 2], d[:, 3], 0.0, 0.0)     # the trials' own spread alone
         print(f"| {q} | {len(np.unique(d[:, 0]))} | {n} | {b:+.2f} | {tau:.2f} | {100 * held:.0f} % | "
               f"{100 * own:.0f} % | {np.median(np.abs(d[:, 3] - d[:, 1])):.2f} |")
 

@@ -317,7 +317,6 @@ def vehicle_geometry(vehicle, spacing_m: float = SAMPLE_SPACING_M, T_world_vehic
     """
     from pathlib import Path
 
-
     if not spacing_m > 0:
         raise LayoutError(f"surface sample spacing: expected a positive distance (m), found {spacing_m}")
     T = np.eye(4) if T_world_vehicle is None else np.asarray(T_world_vehicle, dtype=np.float64)
@@ -543,15 +542,15 @@ def _sensors_in_view(rig: Rig, vg: VehicleGeometry, views: dict, range_m) -> lis
             margin = -k.fx * KINECT_HALF_WIDTH_M / pc[2]      # the housing's edge may reach in
             with np.errstate(invalid="ignore"):
                 if k.contains(k.project(pc[None]), margin_px=margin)[0]:
-                    pairs.append((a, b))
+                    pairs.append((a, b, float(pc[2])))
     if not pairs:
         return []
-    O = np.array([pos[a] for a, _ in pairs])
-    d = np.array([pos[b] for _, b in pairs]) - O
+    O = np.array([pos[a] for a, _, _ in pairs])
+    d = np.array([pos[b] for _, b, _ in pairs]) - O
     dist = np.linalg.norm(d, axis=1)
     hits = vg.mitsuba_scene().cast(O, d / dist[:, None])
     out = []
-    for (a, b), t, r in zip(pairs, hits.t, dist):
+    for (a, b, z), t, r in zip(pairs, hits.t, dist):
         if t < r:                     # the vehicle stands between them
             continue
         seen = views[a].in_range
@@ -560,7 +559,6 @@ def _sensors_in_view(rig: Rig, vg: VehicleGeometry, views: dict, range_m) -> lis
         along = ray @ (pos[b] - pos[a]) / L
         off = np.sqrt(np.maximum(np.sum((pos[b] - pos[a]) ** 2) - along ** 2, 0.0))
         hid = (along > 0) & (along < L) & (off < KINECT_HALF_WIDTH_M)
-        z = float(transform_points(invert_T(rig.T_world_sensor(a)), pos[b][None])[0, 2])
         out.append(InView(a, b, z, float(vg.area_m2[seen][hid].sum())))
     return out
 
@@ -649,9 +647,7 @@ class LayoutAnalysis:
 
     def face_seen_m2(self) -> dict:
         """Face → its area seen in range by at least one sensor (m²), in :data:`FACES` order."""
-        vg, seen = self.vehicle, self.count > 0
-        return {f: float(vg.area_m2[(vg.face == i) & seen].sum()) for i, f in enumerate(FACES)
-                if np.any(vg.face == i)}
+        return _seen_by_face_m2(self.vehicle, self.count > 0)
 
     @property
     def board_placements(self) -> dict:
@@ -699,12 +695,13 @@ class LayoutAnalysis:
             "measurement_problems": list(self.measurement_problems),
             "notes": list(self.notes), "min_coverage": self.min_coverage,
             "meets_every_constraint": self.meets_every_constraint,
-            "board_placements": _placements_summary(self),
+            "board_placements": placements_summary(self.board_placements, self.rig),
         }
 
 
-def _placements_summary(an: LayoutAnalysis) -> list:
-    return placements_summary(an.board_placements, an.rig)
+def _seen_by_face_m2(vg: VehicleGeometry, seen: np.ndarray) -> dict:
+    """Face → the area (m²) of its samples ``seen`` ((N,) bool), the faces that have samples."""
+    return {f: float(vg.area_m2[(vg.face == i) & seen].sum()) for i, f in enumerate(FACES) if np.any(vg.face == i)}
 
 
 def _weighted_quantiles(values: np.ndarray, weights: np.ndarray, qs) -> list[float]:
@@ -845,11 +842,8 @@ def analyse_layout(rig: Rig, vg: VehicleGeometry, range_m=WORKING_RANGE_M, overl
         sig = np.minimum(sig, s)
     sig[~np.isfinite(sig)] = np.nan
     covered = count > 0
-    by_face = {}
-    for i, f in enumerate(FACES):
-        m = vg.face == i
-        if A[m].sum() > 0:
-            by_face[f] = float(A[m & covered].sum() / A[m].sum())
+    face_area = vg.face_area_m2()
+    by_face = {f: seen / face_area[f] for f, seen in _seen_by_face_m2(vg, covered).items()}
     problems = []
     sensors = {}
     for n in names:

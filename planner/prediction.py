@@ -185,12 +185,12 @@ def leave_one_layout_out(records: list, quantity: str, share: float = INTERVAL_F
     (``bench/bench_prediction_intervals.py``'s): for each case (layout × vehicle) the interval
     fitted on every other case, counted on its own outcomes. Returns (share inside, outcomes)."""
     d = interval_outcomes(records, quantity)
-    inside = []
+    inside = 0
     for c in np.unique(d[:, 0]):
         fit, held = d[d[:, 0] != c], d[d[:, 0] == c]
         b, tau = fit_interval(fit[:, 1], fit[:, 2], fit[:, 3], share)
-        inside += list(np.abs(held[:, 3] - held[:, 1] - b) <= INTERVAL_Z * np.sqrt(held[:, 2] ** 2 + tau ** 2))
-    return float(np.mean(inside)) if inside else float("nan"), len(inside)
+        inside += round(interval_coverage(held[:, 1], held[:, 2], held[:, 3], b, tau) * len(held))
+    return inside / len(d) if len(d) else float("nan"), len(d)
 
 
 def _no_depth_table(scene) -> np.ndarray:
