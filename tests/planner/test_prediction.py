@@ -158,9 +158,10 @@ def test_the_interval_fit_recovers_a_known_bias_and_spread():
     m = rng.normal(0.0, 5.0, n)
     y = m + bias + rng.normal(0.0, np.hypot(sd, tau), n)
     b, t = fit_interval(m, np.full(n, sd), y, share=0.85)
-    # |y − m − b| at its 85 % quantile is 1.4395 σ: √(sd² + τ²) · 1.4395 / z
-    assert b == pytest.approx(bias, abs=0.05)
-    assert t == pytest.approx(np.sqrt((np.hypot(sd, tau) * 1.4395 / INTERVAL_Z) ** 2 - sd ** 2), abs=0.06)
+    # |y − m − b| at its 85 % quantile is 1.4395 σ: √(sd² + τ²) · 1.4395 / z. Over 11 seeds the fit
+    # came within 0.052 mm of b and 0.032 mm of τ: the bounds are three times that
+    assert b == pytest.approx(bias, abs=0.15)
+    assert t == pytest.approx(np.sqrt((np.hypot(sd, tau) * 1.4395 / INTERVAL_Z) ** 2 - sd ** 2), abs=0.1)
     assert interval_coverage(m, np.full(n, sd), y, b, t) == pytest.approx(0.85, abs=0.01)
     with pytest.raises(LayoutError, match="found lengths 2, 2, 1"):
         fit_interval([0.0, 1.0], [1.0, 1.0], [0.5])
