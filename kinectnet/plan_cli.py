@@ -18,6 +18,9 @@ from kinectnet.errors import UsageError
 
 __all__ = ["add_plan_parser"]
 
+#: The search's flags with a default (the analysis refuses any other value: it takes --rig's layout as it is).
+_SEARCH_DEFAULTS = {"height": [1.0], "pitch": (0.0, 0.0), "area": (-6.0, 6.0, -4.0, 0.0)}
+
 
 def add_plan_parser(sub) -> None:
     """Add ``plan`` (and ``plan search``) to the command line's sub-parsers."""
@@ -53,11 +56,11 @@ def add_plan_parser(sub) -> None:
     pl.add_argument("--seed", type=seed, default=0, help="seeds the prediction and the search")
     # search
     pl.add_argument("--sensors", type=int, help="search: the sensor budget (≥ 2)")
-    pl.add_argument("--height", nargs="+", type=positive_float, default=[1.0], metavar="M",
+    pl.add_argument("--height", nargs="+", type=positive_float, default=_SEARCH_DEFAULTS["height"], metavar="M",
                     help="search: mounting height, m, or a range LOW HIGH (default: 1.0, the paper's)")
-    pl.add_argument("--pitch", nargs=2, type=float, default=(0.0, 0.0), metavar=("LOW", "HIGH"),
+    pl.add_argument("--pitch", nargs=2, type=float, default=_SEARCH_DEFAULTS["pitch"], metavar=("LOW", "HIGH"),
                     help="search: range of the optical axis's elevation, degrees (default: 0 0, level)")
-    pl.add_argument("--area", nargs=4, type=float, default=(-6.0, 6.0, -4.0, 0.0),
+    pl.add_argument("--area", nargs=4, type=float, default=_SEARCH_DEFAULTS["area"],
                     metavar=("X_MIN", "X_MAX", "Y_MIN", "Y_MAX"),
                     help="search: floor area where sensors may stand, world m (default: -6 6 -4 0, the −y side "
                          "and beyond the ends)")
@@ -148,10 +151,9 @@ def _cmd_plan(args) -> int:
                              "or the action 'search'")
     if args.sensors is not None:
         raise UsageError("plan: --sensors is the search's budget; use `kinectnet plan search --sensors N`")
-    search_only = [f for f, v in (("--height", args.height != [1.0]), ("--pitch", tuple(args.pitch) != (0.0, 0.0)),
-                                  ("--area", tuple(args.area) != (-6.0, 6.0, -4.0, 0.0)),
-                                  ("--max-slots", args.max_slots is not None), ("--workers", args.workers is not None),
-                                  ("--scheduler", args.scheduler is not None), ("--confirm", args.confirm)) if v]
+    search_only = [f"--{k}" for k, v in _SEARCH_DEFAULTS.items() if list(getattr(args, k)) != list(v)]
+    search_only += [f for f, v in (("--max-slots", args.max_slots is not None), ("--workers", args.workers is not None),
+                                   ("--scheduler", args.scheduler is not None), ("--confirm", args.confirm)) if v]
     if search_only:
         raise UsageError(f"plan: {', '.join(search_only)} appl{'ies' if len(search_only) == 1 else 'y'} to "
                          f"`kinectnet plan search` only (the analysis takes the layout of --rig as it is)")
@@ -206,8 +208,7 @@ def _cmd_plan_search(args) -> int:
     from planner.analysis import analyse_layout
     from planner.errors import LayoutError
     from planner.search import (MAX_PITCH_DEG, SEARCH_SPACING_M, SearchConstraints, SearchProblem, check_floor_area,
-                                add_search_constraints, distinct_alternatives, evaluations, search_layouts)
-    from scenes.layout_file import rig_from_mounts, rounded_mounts
+                                distinct_alternatives, evaluations, search_layouts)
     from planner.report import INFEASIBLE_LAYOUT, format_alternatives, format_analysis, format_search, write_search
 
     if args.sensors is None:
@@ -266,11 +267,7 @@ def _cmd_plan_search(args) -> int:
             client.close()
             if cluster is not None and not args.scheduler:
                 cluster.close()
-    # the layout as its file holds it (1 mm, 0.1°): what is analysed, reported and written is one layout
-    mounts = rounded_mounts(result.mounts())
-    rig = rig_from_mounts(mounts, mounts[len(mounts) // 2].name, name="searched")
-    # the verdict holds the search's own constraints too (floor area, height, pitch, slots …)
-    best = add_search_constraints(analyse_layout(rig, vg, constraints.range_m, constraints.overlap_m), constraints)
+    best = _analyse_searched(result.mounts(), "searched", vg, constraints)
     baseline = None
     compare = "paper" if args.compare is None else args.compare
     if compare != "none":
@@ -280,17 +277,13 @@ def _cmd_plan_search(args) -> int:
     if args.confirm:
         from planner.dask_search import confirm_layout
         print("confirming with the full simulation…", file=sys.stderr)
-        confirmed = confirm_layout(rig, vg, constraints.range_m, seed=args.seed)
+        confirmed = confirm_layout(best.rig, vg, constraints.range_m, seed=args.seed)
         if baseline is not None:
             confirmed_base = confirm_layout(baseline.rig, vg, constraints.range_m, seed=args.seed)
     # the next best layouts that differ meaningfully, each analysed as its file holds it
     alternatives = distinct_alternatives(result)
-    alt_analyses = {}
-    for alt in alternatives[1:]:
-        am = rounded_mounts(alt.mounts)
-        alt_rig = rig_from_mounts(am, am[len(am) // 2].name, name=f"alternative {alt.rank}")
-        alt_analyses[alt.rank] = add_search_constraints(
-            analyse_layout(alt_rig, vg, constraints.range_m, constraints.overlap_m), constraints)
+    alt_analyses = {alt.rank: _analyse_searched(alt.mounts, f"alternative {alt.rank}", vg, constraints)
+                    for alt in alternatives[1:]}
     text = (format_search(result, best, baseline, confirmed, confirmed_base) + "\n" + format_analysis(best)
             + "\n" + format_alternatives(alternatives, alt_analyses, result.evaluated, best))
     print(text)
@@ -301,3 +294,15 @@ def _cmd_plan_search(args) -> int:
         if not result.best.feasible:
             print(f"no layout met every constraint: the nearest is {args.out}/{INFEASIBLE_LAYOUT}, not layout.yaml")
     return 0 if result.best.feasible else 1
+
+
+def _analyse_searched(mounts, name: str, vg, constraints):
+    """The analysis of a searched layout as its file holds it (rounded to 1 mm and 0.1°: what is
+    analysed, reported and written is one layout; the middle sensor its reference), its verdict
+    holding the search's own constraints too (floor area, height, pitch, slots …)."""
+    from planner.analysis import analyse_layout
+    from planner.search import add_search_constraints
+    from scenes.layout_file import rig_from_mounts, rounded_mounts
+    mounts = rounded_mounts(mounts)
+    rig = rig_from_mounts(mounts, mounts[len(mounts) // 2].name, name=name)
+    return add_search_constraints(analyse_layout(rig, vg, constraints.range_m, constraints.overlap_m), constraints)

@@ -80,6 +80,9 @@ def fov_wedge(rig: Rig, name: str, near_m: float, far_m: float, n: int = 24) -> 
     return pts[:, :2]
 
 
+#: The faces drawn square on, each in a panel of its own (the wheels and the underside are not).
+PANEL_FACES = ("side −y", "side +y", "end +x", "end −x", "top")
+
 #: Colours of a surface sample seen in range by 0, 1, 2 and 3 or more sensors: a sequential blue
 #: (matplotlib's "Blues"), light grey for none.
 COUNT_COLOURS = ("0.86", "#9ecae1", "#4292c6", "#08306b")
@@ -460,7 +463,7 @@ def coverage_views_figure(an):
     """The figure of :func:`coverage_views`; each face's axes is labelled with the face."""
     plt = pyplot()
     fig, axes = plt.subplots(3, 2, figsize=(12, 9.5))
-    faces = ("side −y", "side +y", "end +x", "end −x", "top")
+    faces = PANEL_FACES
     layout = {"side −y": axes[0, 0], "side +y": axes[0, 1], "end +x": axes[1, 0], "end −x": axes[1, 1],
               "top": axes[2, 0]}
     _faces_apart_note(axes[2, 1], an)
@@ -614,7 +617,7 @@ def noise_map_faces(an) -> list[str]:
     in range (none: the near side and the ends)."""
     vg = an.vehicle
     seen = an.count > 0
-    faces = [f for f in ("side −y", "side +y", "end +x", "end −x", "top")
+    faces = [f for f in PANEL_FACES
              if np.any(seen & (vg.face == FACES.index(f)))]
     return faces or ["side −y", "end +x", "end −x"]
 
@@ -665,7 +668,7 @@ def noise_map_figure(an):
         ax.set_title(f"{face}{med} ({100 * share:.1f} % seen)", fontsize=10)
     fig.legend(handles=[plt.Line2D([], [], marker="s", lw=0, color=UNSEEN_COLOUR, label="unseen in range")],
                loc="lower center", fontsize=9, frameon=False)
-    apart = [f for f in ("side −y", "side +y", "end +x", "end −x", "top")
+    apart = [f for f in PANEL_FACES
              if f not in axes and np.any(vg.face == FACES.index(f))]
     fig.suptitle(f"{an.rig.name} around the {vg.name}: predicted depth noise σ(z), {an.range_m[0]:g}–"
                  f"{an.range_m[1]:g} m" + (f"\nnot seen in range, not drawn: {', '.join(apart)}" if apart else ""))

@@ -7,18 +7,18 @@ first), so an interrupted run leaves what it finished.
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from calib.atomic import atomic_write_json, atomic_write_text
 from calib.output_folder import PartialFolderWriter
+from calib.rig_yaml import save_rig
 from calib.tables import Table
 from planner.analysis import UNREACHABLE_FACES, LayoutAnalysis
-from planner.prediction import QUANTITIES
-from calib.rig_yaml import save_rig
 from planner.placements import format_placements
-from planner.prediction import INTERVAL_SHARE
+from planner.prediction import INTERVAL_SHARE, QUANTITIES
 from planner.search import ALTERNATIVES, MIN_ANGLE_DEG, MIN_POSITION_M, layout_distance
 from scenes.layout_file import save_layout
 
@@ -76,6 +76,13 @@ def _coverage_lines(an: LayoutAnalysis) -> list[str]:
     return L
 
 
+def _seen_share(an: LayoutAnalysis, low: int, high: float = np.inf) -> float:
+    """The share of the reachable surface's area seen in range by ``low``…``high`` sensors."""
+    vg = an.vehicle
+    A, c = vg.area_m2[vg.reachable], an.count[vg.reachable]
+    return float(A[(c >= low) & (c <= high)].sum() / A.sum())
+
+
 def format_analysis(an: LayoutAnalysis) -> str:
     """The analysis as Markdown-friendly text: coverage, ranges, overlaps, pairs, interference."""
     vg, near, far = an.vehicle, *an.range_m
@@ -87,9 +94,7 @@ def format_analysis(an: LayoutAnalysis) -> str:
          f"{vg.spacing_m * 100:.0f} cm apart. Working range {near:g}–{far:g} m.",
          "",
          *_coverage_lines(an)]
-    A = vg.area_m2[vg.reachable]
-    c = an.count[vg.reachable]
-    counts = [float(A[c == k].sum() / A.sum()) for k in range(4)] + [float(A[c >= 4].sum() / A.sum())]
+    counts = [_seen_share(an, k, k) for k in range(4)] + [_seen_share(an, 4)]
     L += ["", "Seen by 0 / 1 / 2 / 3 / ≥ 4 sensors: " + " / ".join(f"{100 * c:.1f} %" for c in counts) + ".", "",
           "**Sensors** (depth z along each optical axis; median and share by depth pixels):", ""]
     rows = [[n, "(" + ", ".join(f"{v:.2f}" for v in r.position_m) + ")", _fmt(r.z_min_m, ".2f", "m"),
@@ -235,7 +240,6 @@ def searched_under(result, candidate=None) -> dict:
     """What a search ran under, for its layout file's ``searched_under:`` key: the vehicle (name or
     mesh path, its units), the sample spacing, every constraint, and whether the layout (``candidate``,
     default the winner) met them."""
-    import dataclasses
     c = result.problem.constraints
     cons = {f.name: (list(v) if isinstance(v, tuple) else v)
             for f in dataclasses.fields(c) for v in [getattr(c, f.name)]}
@@ -305,8 +309,7 @@ def format_comparison(a: LayoutAnalysis, b: LayoutAnalysis, pred_a=None, pred_b=
         return f"{min(s):.2f}–{max(s):.2f} m" if s else MISSING
 
     def seen2(an):
-        A, c = an.vehicle.area_m2[an.vehicle.reachable], an.count[an.vehicle.reachable]
-        return f"{100 * A[c >= 2].sum() / A.sum():.1f} %"
+        return f"{100 * _seen_share(an, 2):.1f} %"
 
     def sigma(an):
         sig = an.sigma_z_m[np.isfinite(an.sigma_z_m)]

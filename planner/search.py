@@ -35,12 +35,12 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from calib.progress import ProgressCallback, notify, within
+from calib.rig import Rig
+from calib.transforms import rotation_angle_deg
 from planner.analysis import (OVERLAP_WANTED_M, WORKING_RANGE_M, LayoutAnalysis, VehicleGeometry,
                               analyse_layout, vehicle_geometry)
 from planner.errors import LayoutError
-from scenes.layout_file import SensorMount, rig_from_mounts
-from calib.rig import Rig
-from scenes.layout_file import mounts_from_rig
+from scenes.layout_file import SensorMount, mounts_from_rig, rig_from_mounts
 
 __all__ = ["SearchConstraints", "SearchProblem", "Candidate", "CandidateResult", "SearchResult",
            "layout_violations", "add_search_constraints", "evaluate_candidate", "check_floor_area",
@@ -640,29 +640,35 @@ class LayoutDistance:
     tree_only_a: tuple | None = None  # calibrated pairs (a, b) only the first layout has (its names)
     tree_only_b: tuple | None = None  # … only the second has (mapped onto the first's names)
 
+    def _largest(self, attr: str) -> float:
+        """The largest ``attr`` of a matched sensor; inf when the sensor counts differ, 0 with none."""
+        if self.unmatched_a or self.unmatched_b:
+            return float("inf")
+        return max((getattr(p, attr) for p in self.pairs), default=0.0)
+
+    def _mean(self, attr: str) -> float:
+        """The mean ``attr`` of the matched sensors; 0 with none."""
+        return float(np.mean([getattr(p, attr) for p in self.pairs])) if self.pairs else 0.0
+
     @property
     def max_position_m(self) -> float:
         """The largest move of a matched sensor (m); inf when the sensor counts differ."""
-        if self.unmatched_a or self.unmatched_b:
-            return float("inf")
-        return max((p.position_m for p in self.pairs), default=0.0)
+        return self._largest("position_m")
 
     @property
     def mean_position_m(self) -> float:
         """The mean move of the matched sensors (m)."""
-        return float(np.mean([p.position_m for p in self.pairs])) if self.pairs else 0.0
+        return self._mean("position_m")
 
     @property
     def max_angle_deg(self) -> float:
         """The largest turn of a matched sensor (degrees); inf when the sensor counts differ."""
-        if self.unmatched_a or self.unmatched_b:
-            return float("inf")
-        return max((p.angle_deg for p in self.pairs), default=0.0)
+        return self._largest("angle_deg")
 
     @property
     def mean_angle_deg(self) -> float:
         """The mean turn of the matched sensors (degrees)."""
-        return float(np.mean([p.angle_deg for p in self.pairs])) if self.pairs else 0.0
+        return self._mean("angle_deg")
 
     @property
     def another_tree(self) -> bool:
@@ -715,12 +721,6 @@ class LayoutDistance:
                 "tree_only_b": None if self.tree_only_b is None else [list(p) for p in self.tree_only_b]}
 
 
-def _angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """The rotation angle between two orientations (degrees)."""
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
-
-
 def layout_distance(a, b, tree_a=None, tree_b=None) -> LayoutDistance:
     """How layout ``b`` differs from layout ``a``.
 
@@ -743,7 +743,7 @@ def layout_distance(a, b, tree_a=None, tree_b=None) -> LayoutDistance:
     Ta = [m.T_world_sensor for m in ma]
     Tb = [m.T_world_sensor for m in mb]
     move = np.array([[np.linalg.norm(tb[:3, 3] - ta[:3, 3]) for tb in Tb] for ta in Ta]).reshape(len(Ta), len(Tb))
-    turn = np.array([[_angle_deg(ta[:3, :3], tb[:3, :3]) for tb in Tb] for ta in Ta]).reshape(len(Ta), len(Tb))
+    turn = np.array([[rotation_angle_deg(ta, tb) for tb in Tb] for ta in Ta]).reshape(len(Ta), len(Tb))
     rows, cols = linear_sum_assignment(move / MIN_POSITION_M + turn / MIN_ANGLE_DEG)
     pairs = []
     for i, j in sorted(zip(rows, cols)):
@@ -783,10 +783,9 @@ def distinct_alternatives(result: SearchResult, count: int = ALTERNATIVES, min_p
     already taken is :meth:`LayoutDistance.distinct` (a sensor moved ≥ ``min_position_m`` or turned ≥
     ``min_angle_deg``, or another calibration tree). Fewer when fewer such exist among everything
     the search evaluated."""
-    vg = result.problem.geometry()
     taken: list[Alternative] = []
     for r in result.ranked:
-        mounts = tuple(mounts_on_contour(vg, np.asarray(r.genes, dtype=np.float64)))
+        mounts = tuple(result.mounts(r))
         dists = [layout_distance(t.mounts, mounts, t.result.tree_overlaps_m, r.tree_overlaps_m) for t in taken]
         if all(d.distinct(min_position_m, min_angle_deg) for d in dists):
             taken.append(Alternative(len(taken) + 1, r, mounts, dists[0] if dists else None))
