@@ -33,8 +33,8 @@ from pathlib import Path
 from calib.transforms import pose_error
 from kinectnet.cli import main
 from kinectnet.network import read_network_views, run_network
-
-PAIR_MM, PAIR_DEG = 3.0, 0.1        # issue 4's per-pair bound on the exact method
+from planner.placements import PAIR_BOUND_DEG as PAIR_DEG
+from planner.placements import PAIR_BOUND_MM as PAIR_MM
 
 
 def _by_pair(views) -> dict:

@@ -92,16 +92,11 @@ class RenderedPlacement:
 
 def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboard = PAPER_BOARD,
                       pairs=None, streams=NETWORK_STREAMS, settings=None, progress: ProgressCallback | None = None,
-                      max_draws_factor: int = 4, poses: dict | None = None) -> list[RenderedPlacement]:
+                      max_draws_factor: int = 4) -> list[RenderedPlacement]:
     """Render ``per_pair`` placements for each overlapping pair, both projectors on.
 
     A drawn pose is kept when both sensors find the board in their colour images (if colour is
     rendered); otherwise another is drawn, up to ``max_draws_factor``·``per_pair`` draws.
-
-    ``poses`` (pair → list of (4, 4) ``T_world_board``, e.g. a plan's recommended placements,
-    :meth:`planner.placements.BoardPlacement.T_world_board`): the first ``per_pair`` of each
-    pair's poses (all of them when ``per_pair`` is None) instead of random draws, ``pairs``
-    defaulting to its pairs; a pose whose board a sensor misses is dropped, not replaced.
 
     ``progress`` (:class:`calib.progress.Progress`, stage ``network_capture``) counts the
     placements kept, of ``per_pair`` per pair.
@@ -113,22 +108,15 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
     """
     from sim.renderer import KinectRenderer, RenderSettings
     settings = settings or RenderSettings()
-    given = {tuple(k): [np.asarray(T, dtype=np.float64) for T in v] for k, v in poses.items()} if poses else None
-    pairs = list(pairs) if pairs is not None else list(given) if given else overlap_pairs(rig, board)
+    pairs = list(pairs) if pairs is not None else overlap_pairs(rig, board)
     renderers = {s: KinectRenderer(rig.kinect(s), settings, name=s) for s in rig.names}
     rng = np.random.default_rng(seed)
     out: list[RenderedPlacement] = []
     for a, b in pairs:
-        if given is not None:
-            drawn = given[(a, b)][:per_pair]
-            wanted = len(drawn)
-        else:
-            drawn = pair_board_poses(rig, a, b, per_pair * max_draws_factor, rng, board=board,
-                                     tilt_deg=PLACEMENT_TILT_DEG)
-            wanted = per_pair
+        poses = pair_board_poses(rig, a, b, per_pair * max_draws_factor, rng, board=board, tilt_deg=PLACEMENT_TILT_DEG)
         kept = 0
-        for T in drawn:
-            if kept == wanted:
+        for T in poses:
+            if kept == per_pair:
                 break
             scene = Scene((board.scene_object(T), floor()))
             index = len(out)
@@ -148,14 +136,11 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
             if ok:
                 out.append(RenderedPlacement(index, (a, b), T, frames, seeds, corners))
                 kept += 1
-                notify(progress, "network_capture", len(out), len(pairs) * wanted,
-                       f"pair ({a}, {b}): placement {kept}/{wanted}")
-        if given is not None and kept == 0:
-            raise PlacementError(f"pair ({a}, {b}): the board was found by both sensors at none of its "
-                                 f"{wanted} given poses")
-        if given is None and kept < wanted:
-            raise PlacementError(f"pair ({a}, {b}): only {kept} of {wanted} placements had the board found "
-                                 f"by both sensors in {len(drawn)} drawn poses")
+                notify(progress, "network_capture", len(out), len(pairs) * per_pair,
+                       f"pair ({a}, {b}): placement {kept}/{per_pair}")
+        if kept < per_pair:
+            raise PlacementError(f"pair ({a}, {b}): only {kept} of {per_pair} placements had the board found "
+                                 f"by both sensors in {len(poses)} drawn poses")
     return out
 
 

@@ -50,7 +50,7 @@ from kinectnet.errors import CaptureAborted, CaptureInterrupted
 __all__ = ["Operator", "ConsoleOperator", "CaptureAborted", "CaptureInterrupted", "rig_serials", "open_rig_devices",
            "grab", "capture_internal", "capture_network", "capture_scan", "capture_floor", "rig_with_device_depth",
            "rig_with_device_serials", "IR_ROWS", "FLOOR_FRAMES", "EMPTY_BAY", "DEPTH_VIEWS", "DEPTH_VIEW_RANGE_M",
-           "DEPTH_VIEW_MIN_SHARE", "depth_view_distance_m", "board_depth_share"]
+           "DEPTH_VIEW_MIN_SHARE", "depth_view_distance_m", "board_depth_share", "planned_placement_prompt"]
 
 IR_ROWS = 480        # the IR camera model's rows: the wire's 488-row IR frame is cut to them
 #: Depth views of ``capture internal`` span this range of board distances, near to far (m): the
@@ -62,6 +62,13 @@ DEPTH_VIEW_RANGE_M = (0.7, 3.0)
 DEPTH_VIEWS = 10
 #: A depth view is kept when at least this share of the board's area in the depth image has depth.
 DEPTH_VIEW_MIN_SHARE = 0.6
+
+
+def planned_placement_prompt(pair, placement, view: int, wanted: int) -> str:
+    """Where to hold the board for ``pair``, placement ``view`` of ``wanted`` (0-based): "pair (K1, K2),
+    placement 3/12: hold the board at x=… y=… …" (:func:`planner.placements.format_placement`)."""
+    from planner.placements import format_placement
+    return f"pair ({pair[0]}, {pair[1]}), placement {view + 1}/{wanted}: {format_placement(placement)}"
 
 
 def depth_view_distance_m(view: int, wanted: int, span=DEPTH_VIEW_RANGE_M) -> tuple[float, float]:
@@ -177,18 +184,16 @@ class ConsoleOperator(Operator):
 
     def place_board_at(self, pair, placement, view, wanted, attempt):
         """Ask for the board at a planned placement: "pair (K1, K2), placement 3/12: hold the board at
-        x=… y=… …" (:func:`planner.placements.format_placement`); wait for Enter.
+        x=… y=… …" (:func:`planned_placement_prompt`); wait for Enter.
 
         Raises
         ------
         CaptureAborted
             When the operator answers ``q`` (or ``quit``).
         """
-        from planner.placements import format_placement
         again = (f" (try {attempt + 1}: move it a few cm, or turn it a few degrees, until both see it whole)"
                  if attempt else "")
-        self._wait(f"pair ({pair[0]}, {pair[1]}), placement {view + 1}/{wanted}: {format_placement(placement)}, "
-                   f"and hold it still{again}")
+        self._wait(f"{planned_placement_prompt(pair, placement, view, wanted)}, and hold it still{again}")
 
     def place_board_for_depth(self, sensor, view, wanted, attempt):
         """Ask for the board at depth view ``view``'s distance from ``sensor`` (m,
@@ -569,7 +574,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
         As :func:`capture_internal`.
     """
     planned = {tuple(k): list(v) for k, v in placements.items()} if placements is not None else None
-    pairs = [tuple(p) for p in (pairs if pairs is not None else list(planned or ()))]
+    pairs = [tuple(p) for p in (pairs if pairs is not None else planned or ())]
     if planned is not None:
         missing = [p for p in pairs if p not in planned]
         if missing:

@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from calib.rig import Rig
-from kinectnet.rig_capture import Operator, depth_view_distance_m
+from kinectnet.rig_capture import Operator, depth_view_distance_m, planned_placement_prompt
 from scenes.geometry import floor
 from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD, Checkerboard
@@ -151,9 +151,8 @@ class SimulatedOperator(Operator):
             When the placement is not one both sensors see whole on this rig.
         """
         from calib.errors import PlacementError
-        from planner.placements import BoardPlacement, format_placement, placement_failures
-        self.messages.append(f"pair ({pair[0]}, {pair[1]}), placement {view + 1}/{wanted}: "
-                             f"{format_placement(placement)}")
+        from planner.placements import BoardPlacement, placement_failures
+        self.messages.append(planned_placement_prompt(pair, placement, view, wanted))
         p = placement
         why = placement_failures(self.rig, [p], self.board)[0]
         if why:

@@ -198,14 +198,31 @@ def placement_failures(rig: Rig, placements, board: Checkerboard = PAPER_BOARD, 
     list of str
         One per placement, in order.
     """
-    out = []
+    placements = list(placements)
+    out = [""] * len(placements)
     outline = board.sheet_outline() - board.center_m
-    for p in placements:
-        c = np.asarray(p.centre_m, dtype=np.float64)[None]
-        f = p.facing_world[None]
-        out.append(str(_checks(rig, p.pair, range_m, max_angle_deg, margin_px).failures(
-            _corners_world(c, f, outline), c, f)[0]))
+    by_pair: dict = {}
+    for i, p in enumerate(placements):
+        by_pair.setdefault(tuple(p.pair), []).append(i)
+    for pair, idx in by_pair.items():          # one set of checks per pair, its placements at once
+        c = np.array([placements[i].centre_m for i in idx], dtype=np.float64)
+        f = np.array([placements[i].facing_world for i in idx])
+        why = _checks(rig, pair, range_m, max_angle_deg, margin_px).failures(_corners_world(c, f, outline), c, f)
+        for i, w in zip(idx, why):
+            out[i] = str(w)
     return out
+
+
+def _T_world_rgb(rig: Rig, sensor: str) -> np.ndarray:
+    """(4, 4) world pose of ``sensor``'s colour camera (the camera the exact method's corners are in)."""
+    return rig.T_world_sensor(sensor) @ rig.kinect(sensor).T_ir_rgb
+
+
+def _inner_corners_world(centres_m, facing, board: Checkerboard) -> np.ndarray:
+    """(M, K, 3) world points of ``board``'s inner corners for M centres (M, 3) m and printed-side
+    normals (M, 3)."""
+    return _corners_world(np.asarray(centres_m, dtype=np.float64).reshape(-1, 3),
+                          np.asarray(facing, dtype=np.float64).reshape(-1, 3), board.corners() - board.center_m)
 
 
 def _camera_jacobian(K: np.ndarray, T_world_cam: np.ndarray, X: np.ndarray):
@@ -265,15 +282,11 @@ def placement_information(rig: Rig, pair, centres_m: np.ndarray, facing: np.ndar
         relative to the first's; then fx, fy, cx, cy px of the first's colour camera, then of the
         second's); symmetric, positive semi-definite, additive over placements.
     """
-    centres_m = np.asarray(centres_m, dtype=np.float64).reshape(-1, 3)
-    local = board.corners() - board.center_m                       # inner corners, from the centre
-    X = _corners_world(centres_m, np.asarray(facing, dtype=np.float64).reshape(-1, 3), local)
+    X = _inner_corners_world(centres_m, facing, board)
     m, k = X.shape[:2]
     J = np.zeros((m, 2 * k, 2, 6 + INFO_SIZE))                     # board (6) | pose (6) | Ka (4) | Kb (4)
     for i, s in enumerate(pair):
-        kin = rig.kinect(s)
-        T = rig.T_world_sensor(s) @ kin.T_ir_rgb                   # the colour camera the exact method uses
-        JD, JK = _camera_jacobian(kin.rgb.K, T, X)
+        JD, JK = _camera_jacobian(rig.kinect(s).rgb.K, _T_world_rgb(rig, s), X)
         rows = slice(i * k, (i + 1) * k)
         J[:, rows, :, :6] = JD
         if i == 1:
@@ -307,17 +320,14 @@ def square_size_px(rig: Rig, pair, centres_m: np.ndarray, facing: np.ndarray,
     """(M,) the smallest side (px) of the board's squares, foreshortened, in either sensor's colour
     image (the distance between neighbouring inner corners), for M placements (centres (M, 3) m,
     printed-side normals (M, 3))."""
-    centres_m = np.asarray(centres_m, dtype=np.float64).reshape(-1, 3)
-    X = _corners_world(centres_m, np.asarray(facing, dtype=np.float64).reshape(-1, 3),
-                       board.corners() - board.center_m)
+    X = _inner_corners_world(centres_m, facing, board)
     nx, ny = board.pattern_size
-    out = np.full(len(centres_m), np.inf)
+    out = np.full(len(X), np.inf)
     for s in pair:
-        k = rig.kinect(s)
-        T = rig.T_world_sensor(s) @ k.T_ir_rgb
+        T = _T_world_rgb(rig, s)
         pc = (X - T[:3, 3]) @ T[:3, :3]
         with np.errstate(invalid="ignore"):
-            uv = k.rgb.project(pc).reshape(len(X), ny, nx, 2)
+            uv = rig.kinect(s).rgb.project(pc).reshape(len(X), ny, nx, 2)
         d = np.minimum(np.linalg.norm(np.diff(uv, axis=1), axis=3).min((1, 2)),
                        np.linalg.norm(np.diff(uv, axis=2), axis=3).min((1, 2)))
         out = np.fmin(out, np.where(np.isfinite(d), d, 0.0))
@@ -343,7 +353,14 @@ class _Candidates:
     facing: np.ndarray       # (M, 3)
 
 
-def _candidates(rig: Rig, pair, board: Checkerboard, heights_m, limits) -> _Candidates:
+#: The candidates' limits, in the order tried (:func:`_candidates`): the planning margins, then the
+#: overlap's own (no margin) where too few pass those.
+_LIMITS = ((PLAN_RANGE_M, PLAN_MAX_ANGLE_DEG, PLAN_MARGIN_PX), (BOARD_RANGE_M, BOARD_MAX_ANGLE_DEG, BOARD_MARGIN_PX))
+
+
+def _candidates(rig: Rig, pair, board: Checkerboard, heights_m, want: int) -> _Candidates:
+    """The pair's candidates (module docstring, 1): those within the planning margins, or, where
+    fewer than ``want`` pass them (a narrow overlap), within the overlap's own limits."""
     a, b = pair
     bp = board_positions(rig, a, b, board=board, heights_m=heights_m)
     c = np.asarray(bp.centres, dtype=np.float64).reshape(-1, 3)
@@ -358,11 +375,14 @@ def _candidates(rig: Rig, pair, board: Checkerboard, heights_m, limits) -> _Cand
     tilt = np.broadcast_to(tt.ravel()[None], (len(c), tt.size)).ravel()
     cc = np.repeat(c, tt.size, axis=0)
     f = facing_from_yaw_tilt(yaw, tilt)
-    outline = board.sheet_outline() - board.center_m
-    ok = _checks(rig, pair, *limits).codes(_corners_world(cc, f, outline), cc, f) == 0
-    if ok.any():
-        idx = np.flatnonzero(ok)
-        ok[idx] = square_size_px(rig, pair, cc[idx], f[idx], board) >= MIN_SQUARE_PX
+    corners = _corners_world(cc, f, board.sheet_outline() - board.center_m)
+    for limits in _LIMITS:
+        ok = _checks(rig, pair, *limits).codes(corners, cc, f) == 0
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            ok[idx] = square_size_px(rig, pair, cc[idx], f[idx], board) >= MIN_SQUARE_PX
+        if ok.sum() >= want:
+            break
     yaw = (yaw + 180.0) % 360.0 - 180.0
     return _Candidates(cc[ok], yaw[ok], tilt[ok], f[ok])
 
@@ -415,10 +435,8 @@ def recommend_placements(rig: Rig, pair, board: Checkerboard = PAPER_BOARD, coun
     if not 1 <= lo <= hi or (count is not None and count < 1):
         raise LayoutError(f"pair ({a}, {b}): expected 1 ≤ count, and 1 ≤ low ≤ high for the count range; found "
                           f"count {count}, range {tuple(count_range)}")
-    cand = _candidates(rig, (a, b), board, heights_m, (PLAN_RANGE_M, PLAN_MAX_ANGLE_DEG, PLAN_MARGIN_PX))
     want = count if count is not None else hi
-    if len(cand.centres) < want:        # a narrow overlap: the overlap's own limits, no margin
-        cand = _candidates(rig, (a, b), board, heights_m, (BOARD_RANGE_M, BOARD_MAX_ANGLE_DEG, BOARD_MARGIN_PX))
+    cand = _candidates(rig, (a, b), board, heights_m, want)
     if not len(cand.centres):
         return []
     info = placement_information(rig, (a, b), cand.centres, cand.facing, board, sigma_px)
@@ -429,8 +447,9 @@ def recommend_placements(rig: Rig, pair, board: Checkerboard = PAPER_BOARD, coun
     chosen: list[int] = []
     free = np.ones(len(info), bool)
     sep = float(min_separation_m)
-    tilts = np.round(cand.tilt_deg, 6)
-    used: dict = {}
+    # each candidate's tilt (an index into the tilts), and how often each tilt is chosen so far
+    _, tilt_of = np.unique(np.round(cand.tilt_deg, 6), return_inverse=True)
+    used = np.zeros(tilt_of.max() + 1, int)
     sigmas = []
     while len(chosen) < want and free.any():
         ok = free.copy()
@@ -441,17 +460,17 @@ def recommend_placements(rig: Rig, pair, board: Checkerboard = PAPER_BOARD, coun
             sep = sep / 2 if sep > 0.01 else 0.0
             continue
         # varied tilts: among the tilts still open, the least used so far
-        least = min(used.get(t, 0) for t in np.unique(tilts[ok]))
-        ok &= np.array([used.get(t, 0) == least for t in tilts])
+        ok &= used[tilt_of] == used[tilt_of[ok]].min()
         idx = np.flatnonzero(ok)
         trial = total[None] + info[idx]
         logdet = np.linalg.slogdet(trial)[1] - np.linalg.slogdet(trial[:, 6:, 6:])[1]
         best = int(idx[np.argmax(logdet)])
         chosen.append(best)
-        used[tilts[best]] = used.get(tilts[best], 0) + 1
+        used[tilt_of[best]] += 1
         free[best] = False
         total = total + info[best]
-        sigmas.append(_sigma(pose_information(total - _prior(INTRINSICS_SIGMA_PX))))
+        if count is None:           # for the count (module docstring, 4)
+            sigmas.append(_sigma(pose_information(total - _prior(INTRINSICS_SIGMA_PX))))
     if count is None and len(chosen) > lo:
         # diminishing returns: the fewest whose predicted 1σ is within RETURNS of the most's
         mm_hi, deg_hi = sigmas[-1]
