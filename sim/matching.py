@@ -22,6 +22,7 @@ Steps here:
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -238,14 +239,7 @@ class PS1080Matcher:
         self._bm_pad = (self.max_shift + k, -self.min_shift + k) if self.min_shift < 0 else (self.max_shift + k, k)
         pl, pr = self._bm_pad
         self._ref_u8_bm = np.ascontiguousarray(self.ref_u8[:, self.pad - pl:self.pad + w_img + pr])
-        self.bm = cv2.StereoBM_create(numDisparities=s.search_px, blockSize=k)
-        self.bm.setMinDisparity(self.min_shift)
-        self.bm.setPreFilterType(cv2.STEREO_BM_PREFILTER_XSOBEL)
-        self.bm.setPreFilterCap(31)
-        self.bm.setTextureThreshold(0)
-        self.bm.setUniquenessRatio(0)
-        self.bm.setSpeckleWindowSize(0)
-        self.bm.setDisp12MaxDiff(-1)
+        self._threads = threading.local()
         h, w = camera.height, camera.width
         border = np.zeros((h, w), dtype=np.uint8)
         m = k // 2
@@ -266,6 +260,25 @@ class PS1080Matcher:
         # a window and the windows the shiftable step may give its pixel: what a pixel's match reads
         self._reach = np.ones((k + 2 * s.shiftable_px,) * 2, np.uint8)
 
+    @property
+    def bm(self):
+        """OpenCV's block matcher, one per thread: ``StereoBM.compute`` keeps its work buffers in
+        the object, so two threads sharing one corrupt each other's disparities (frames rendered
+        at once by ``sim.batch.render_frames`` lost or moved depth on up to 5 000 pixels)."""
+        bm = getattr(self._threads, "bm", None)
+        if bm is None:
+            s = self.settings
+            bm = cv2.StereoBM_create(numDisparities=s.search_px, blockSize=s.window_px)
+            bm.setMinDisparity(self.min_shift)
+            bm.setPreFilterType(cv2.STEREO_BM_PREFILTER_XSOBEL)
+            bm.setPreFilterCap(31)
+            bm.setTextureThreshold(0)
+            bm.setUniquenessRatio(0)
+            bm.setSpeckleWindowSize(0)
+            bm.setDisp12MaxDiff(-1)
+            self._threads.bm = bm
+        return bm
+
     def _bm_u8(self, img: np.ndarray) -> np.ndarray:
         """The block matcher's 8-bit input of a (float32) image: normalised per window, or, after
         the local gain (already a normalisation), as it is."""
@@ -274,6 +287,10 @@ class PS1080Matcher:
             return _gain_u8(img)
         _, mu, sd = _moments(img, s.window_px, s.noise_floor)
         return _to_u8(img, mu, sd)
+
+    #: Pixels of a row one lane of the sub-pixel kernel correlates together when they share their
+    #: integer shift (:meth:`_match_kernel`).
+    MATCH_GROUP_PX = 4
 
     def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift and its score (both (H, W) float32) from the integer search.
@@ -285,70 +302,104 @@ class PS1080Matcher:
         on the peak (the dots are Gaussian, so is their correlation peak; a parabola would lock
         to integers). Score −1 where there is no peak, shift NaN and score −1 where ``want`` is
         False (only the wanted pixels are computed).
+
+        The kernel is bound by its memory reads, not its arithmetic: runs of
+        :attr:`MATCH_GROUP_PX` pixels of a row whose wanted pixels share k0 (most of any
+        surface) are correlated by one lane, which reads the window rows they share once (a
+        window row of four pixels: 12 image and 16 reference reads, not 36 and 52); the other
+        pixels one by one. Each pixel's sums are the same operations in the same order either
+        way, so the result is the same bit for bit.
         """
+        s = self.settings
+        k = s.window_px
+        h, w = img.shape
+        # window sums in units of the reference's mean keep float32 exact enough
+        L = mitsuba().Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
+        sh_out = np.full(h * w, np.nan, dtype=np.float32)
+        score_out = np.full(h * w, -1.0, dtype=np.float32)
+        g = self.MATCH_GROUP_PX
+        wg = (w // g) * g
+        wq = want[:, :wg].reshape(h, wg // g, g)
+        kq = k0[:, :wg].reshape(h, wg // g, g)
+        big = np.iinfo(np.int32).max
+        k_lo = np.where(wq, kq, big).min(-1)
+        k_hi = np.where(wq, kq, -big).max(-1)
+        grouped = wq.any(-1) & (k_lo == k_hi)
+        starts = np.flatnonzero(grouped.ravel())
+        single = want.copy()
+        single[:, :wg] &= ~np.repeat(grouped, g, axis=1)
+        for first, shifts, group in (((starts // (wg // g)) * w + (starts % (wg // g)) * g, k_lo.ravel()[starts], g),
+                                     (np.flatnonzero(single.ravel()), k0.ravel()[single.ravel()], 1)):
+            if first.size == 0:
+                continue
+            sh, score = self._correlate(L, first.astype(np.int32), shifts.astype(np.int32), group, w)
+            pix = (first[:, None] + np.arange(group)[None, :]).ravel()
+            keep = want.ravel()[pix]
+            sh_out[pix[keep]] = sh.ravel()[keep]
+            score_out[pix[keep]] = score.ravel()[keep]
+        return sh_out.reshape(h, w), score_out.reshape(h, w)
+
+    def _correlate(self, L, first: np.ndarray, shifts: np.ndarray, group: int, w: int):
+        """The kernel of :meth:`_match_kernel` for runs of ``group`` pixels of a row: the runs
+        start at flat pixel indices ``first`` (M,) of an image ``w`` wide, each shares the
+        integer shift ``shifts`` (M,); ``L`` the padded, scaled image on the device. Returns
+        (shift, score), each (M, group) float32."""
         mi = mitsuba()
         import drjit as dr
         s = self.settings
         k, P = s.window_px, self.pad
-        h, w = img.shape
         Wl, Wr = w + k - 1, self._ref_padded.shape[1]
-        # window sums in units of the reference's mean keep float32 exact enough
-        L = mi.Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
         R = self._ref_dev
-        sel = np.flatnonzero(want.ravel()).astype(np.int32)
-        sh_out = np.full(h * w, np.nan, dtype=np.float32)
-        score_out = np.full(h * w, -1.0, dtype=np.float32)
-        if sel.size == 0:
-            return sh_out.reshape(h, w), score_out.reshape(h, w)
-        idx = mi.Int32(sel)
+        idx = mi.Int32(first)
         y = idx // w
         x = idx - y * w
-        kk = mi.Int32(np.ascontiguousarray(k0.ravel()[sel], dtype=np.int32))
+        kk = mi.Int32(shifts)
         offs = (-2, -1, 0, 1, 2)
-        sl, sll = mi.Float(0.0), mi.Float(0.0)
-        sr = [mi.Float(0.0) for _ in offs]
-        srr = [mi.Float(0.0) for _ in offs]
-        slr = [mi.Float(0.0) for _ in offs]
+        n_px = range(group)
+        sl, sll = [mi.Float(0.0) for _ in n_px], [mi.Float(0.0) for _ in n_px]
+        sr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
+        srr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
+        slr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
         # reference column of window column dx at shift k0 + o: x + P − k0 − o + dx
         base_r = y * Wr + x + P - kk
         base_l = y * Wl + x
         for dy in range(k):
-            rrow = {c: dr.gather(mi.Float, R, mi.UInt32(base_r + (dy * Wr + c))) for c in range(-2, k + 2)}
-            for dx in range(k):
-                lv = dr.gather(mi.Float, L, mi.UInt32(base_l + (dy * Wl + dx)))
-                sl += lv
-                sll += lv * lv
-                for j, o in enumerate(offs):
-                    rv = rrow[dx - o]
-                    sr[j] += rv
-                    srr[j] += rv * rv
-                    slr[j] += lv * rv
+            rrow = {c: dr.gather(mi.Float, R, mi.UInt32(base_r + (dy * Wr + c))) for c in range(-2, k + 1 + group)}
+            lrow = [dr.gather(mi.Float, L, mi.UInt32(base_l + (dy * Wl + c))) for c in range(k - 1 + group)]
+            for q in n_px:
+                for dx in range(k):
+                    lv = lrow[q + dx]
+                    sl[q] += lv
+                    sll[q] += lv * lv
+                    for j, o in enumerate(offs):
+                        rv = rrow[q + dx - o]
+                        sr[q][j] += rv
+                        srr[q][j] += rv * rv
+                        slr[q][j] += lv * rv
         n = float(k * k)
         floor2 = (s.noise_floor * self._scale) ** 2
-        ml = sl / n
-        vl = dr.maximum(sll / n - ml * ml, 0.0) + floor2
-        c = []
-        for j in range(len(offs)):
-            mr = sr[j] / n
-            vr = dr.maximum(srr[j] / n - mr * mr, 0.0) + floor2
-            c.append((slr[j] / n - ml * mr) * dr.rsqrt(vl * vr))
-        active = mi.Bool(np.ones(sel.size, dtype=bool))
-        up = active & (c[3] > c[2]) & (c[3] >= c[1]) & (kk < self.max_shift)
-        down = active & ~up & (c[1] > c[2]) & (kk > self.min_shift)
-        cm = dr.select(up, c[2], dr.select(down, c[0], c[1]))
-        c0 = dr.select(up, c[3], dr.select(down, c[1], c[2]))
-        cp = dr.select(up, c[4], dr.select(down, c[2], c[3]))
-        kf = mi.Float(kk) + dr.select(up, 1.0, 0.0) - dr.select(down, 1.0, 0.0)
-        lm, l0, lp = (dr.log(dr.maximum(v, 1e-4)) for v in (cm, c0, cp))
-        den = lm - 2 * l0 + lp
-        delta = dr.select(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
-        sh = kf + dr.clip(delta, -0.5, 0.5)
-        peak = active & (c0 >= cm) & (c0 >= cp)
-        score = dr.select(peak, c0, -1.0)
-        dr.eval(sh, score)
-        sh_out[sel] = sh.numpy()
-        score_out[sel] = score.numpy()
-        return sh_out.reshape(h, w), score_out.reshape(h, w)
+        out_sh, out_score = [], []
+        for q in n_px:
+            ml = sl[q] / n
+            vl = dr.maximum(sll[q] / n - ml * ml, 0.0) + floor2
+            c = []
+            for j in range(len(offs)):
+                mr = sr[q][j] / n
+                vr = dr.maximum(srr[q][j] / n - mr * mr, 0.0) + floor2
+                c.append((slr[q][j] / n - ml * mr) * dr.rsqrt(vl * vr))
+            up = (c[3] > c[2]) & (c[3] >= c[1]) & (kk < self.max_shift)
+            down = ~up & (c[1] > c[2]) & (kk > self.min_shift)
+            cm = dr.select(up, c[2], dr.select(down, c[0], c[1]))
+            c0 = dr.select(up, c[3], dr.select(down, c[1], c[2]))
+            cp = dr.select(up, c[4], dr.select(down, c[2], c[3]))
+            kf = mi.Float(kk) + dr.select(up, 1.0, 0.0) - dr.select(down, 1.0, 0.0)
+            lm, l0, lp = (dr.log(dr.maximum(v, 1e-4)) for v in (cm, c0, cp))
+            den = lm - 2 * l0 + lp
+            delta = dr.select(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
+            out_sh.append(kf + dr.clip(delta, -0.5, 0.5))
+            out_score.append(dr.select((c0 >= cm) & (c0 >= cp), c0, -1.0))
+        dr.eval(out_sh, out_score)
+        return (np.stack([a.numpy() for a in out_sh], 1), np.stack([a.numpy() for a in out_score], 1))
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the

@@ -277,6 +277,7 @@ class KinectRenderer:
         self.pattern = dot_pattern(settings.pattern_seed, settings.pattern_haze)
         self._matcher = None
         self._mscenes: dict = {}
+        self._views: dict = {}
 
     def mitsuba_scene(self, scene: Scene, band: str) -> MitsubaScene:
         """The scene loaded into Mitsuba for one band, kept for the next frames of the same
@@ -290,6 +291,36 @@ class KinectRenderer:
             self._mscenes.pop(next(iter(self._mscenes)))
         self._mscenes[key] = (scene, ms)
         return ms
+
+    #: Noise-free views kept (:meth:`_cached_view`): a static scene streamed from one pose, and
+    #: a lamp-lit and a projector-lit view of it, each ≈ 3.7 MB.
+    VIEW_CACHE_SIZE = 4
+
+    def _cached_view(self, key: tuple, scene: Scene, make: Callable[[], tuple]) -> tuple:
+        """The noise-free arrays of one view, made by ``make()`` or kept from the last frame
+        with the same ``key`` (what was rendered: the stream, the pose, the lights on) of the
+        same ``scene`` object. Every step before the noise is a function of those alone, so a
+        sensor streaming a scene that stands still renders it once and draws only the noise
+        and the matching each frame: the frames are the same bit for bit as rendered afresh.
+        The arrays are read-only (they are shared between frames)."""
+        hit = self._views.get(key)
+        if hit is not None and hit[0] is scene:
+            return hit[1]
+        arrays = make()
+        for a in arrays:
+            a.setflags(write=False)
+        if len(self._views) >= self.VIEW_CACHE_SIZE:
+            self._views.pop(next(iter(self._views)))
+        self._views[key] = (scene, arrays)
+        return arrays
+
+    @staticmethod
+    def _pose_key(T: np.ndarray) -> bytes:
+        return np.ascontiguousarray(T, dtype=np.float64).tobytes()
+
+    @classmethod
+    def _projectors_key(cls, projectors) -> tuple:
+        return tuple((cls._pose_key(p.T_world_proj), id(p.pattern), float(p.power)) for p in projectors)
 
     # --- lights ---------------------------------------------------------------------------
     def projector(self, T_world_ir: np.ndarray) -> Projector:
@@ -344,9 +375,14 @@ class KinectRenderer:
         s = self.settings
         projectors = ([self.projector(T_world_ir)] + list(other_projectors)) if projector_on else list(other_projectors)
         samples = s.projector_samples if projector_on else s.lamp_samples
-        laser, other, z = self._shade_ir(scene, T_world_ir, self.kinect.ir, projectors, samples, mscene)
-        laser = _blur(laser, s.blur_sigma_px)
-        other = _blur(other, s.blur_sigma_px)
+
+        def make():
+            laser, other, z = self._shade_ir(scene, T_world_ir, self.kinect.ir, projectors, samples, mscene)
+            return _blur(laser, s.blur_sigma_px), _blur(other, s.blur_sigma_px), z
+
+        key = ("ir", self._pose_key(T_world_ir), self._projectors_key(projectors), samples)
+        laser, other, z = self._cached_view(key, scene, make)
+        z = z.copy()
         if not projector_on:
             gain = s.lamp_exposure / _exposure_peak(laser + other)
             laser, other = laser * gain, other * gain
@@ -372,9 +408,13 @@ class KinectRenderer:
         s = self.settings
         cam = self.kinect.rgb
         T_world_rgb = T_world_ir @ self.kinect.T_ir_rgb
-        mscene = mscene or self.mitsuba_scene(scene, "rgb")
-        lin, _, _ = render_view(mscene, cam, T_world_rgb, s.rgb_samples, "rgb", (), scene.lamps, scene.ambient_rgb)
-        lin = _blur(lin, s.blur_sigma_px)
+
+        def make():
+            ms = mscene or self.mitsuba_scene(scene, "rgb")
+            lin, _, _ = render_view(ms, cam, T_world_rgb, s.rgb_samples, "rgb", (), scene.lamps, scene.ambient_rgb)
+            return (_blur(lin, s.blur_sigma_px),)
+
+        (lin,) = self._cached_view(("rgb", self._pose_key(T_world_rgb), s.rgb_samples), scene, make)
         # The sensor behind the Bayer filter is linear: mosaic, expose, add its noise (in units
         # of the 8-bit range), then the camera's sRGB-like encoding to 8 bits.
         mosaic = mosaic_grbg(lin)

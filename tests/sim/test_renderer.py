@@ -101,3 +101,41 @@ def test_a_frame_without_object_truth_refuses_an_object_mask_naming_the_sensor()
     from sim.renderer import KinectFrame
     with pytest.raises(RenderRequestError, match=r"^sensor K7: this frame carries no object truth \(ir_object\)$"):
         KinectFrame("K7").object_mask("car")
+
+
+def _board_scene(x=-0.15):
+    from scenes.targets import PAPER_BOARD
+    return Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [x, -0.1, 1.0])),
+                  wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
+
+
+def test_a_static_scene_rendered_again_is_the_frame_rendered_afresh(k1):
+    """The noise-free views kept between frames of a scene that stands still give the frames a
+    new renderer (nothing kept) renders, bit for bit."""
+    from sim.renderer import KinectRenderer
+    scene = _board_scene()
+    kept = KinectRenderer(k1, name="K1")
+    for streams, seed in ((("ir_projector", "depth", "rgb"), 3), (("ir_lamps", "rgb"), 4)):
+        kept.render(scene, np.eye(4), streams, seed=seeds.seed(seed + 10))    # fills the cache
+        again = kept.render(scene, np.eye(4), streams, seed=seeds.seed(seed))
+        fresh = KinectRenderer(k1, name="K1").render(scene, np.eye(4), streams, seed=seeds.seed(seed))
+        for name in ("ir", "raw_depth", "bayer", "rgb", "z_true"):
+            np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name), err_msg=f"{streams}: {name}")
+    assert kept._views, "nothing was kept"
+
+
+def test_a_moved_sensor_a_new_scene_or_another_projector_is_rendered_anew(renderer_k1):
+    # Made to fail by leaving the pose, the projectors or the scene out of the cache's key.
+    scene = _board_scene()
+    base = renderer_k1.render(scene, np.eye(4), ("ir_projector",), seed=1)
+    for streams in (("ir_projector",), ("ir_lamps",)):    # the lamps stay where they are
+        renderer_k1.render(scene, np.eye(4), streams, seed=1)
+        moved = renderer_k1.render(scene, make_T(np.eye(3), [0.03, 0, 0]), streams, seed=1)
+        assert not np.array_equal(base.z_true, moved.z_true, equal_nan=True), streams
+    other = renderer_k1.projector(make_T(np.eye(3), [0.5, 0, 0]))
+    lit = renderer_k1.render(scene, np.eye(4), ("ir_projector",), seed=1, other_projectors=[other])
+    np.testing.assert_array_equal(lit.z_true, base.z_true)
+    assert lit.ir.astype(np.int64).sum() > base.ir.astype(np.int64).sum() + 10_000   # the second pattern's light
+    new_scene = renderer_k1.render(_board_scene(x=-0.1), np.eye(4), ("ir_projector",), seed=1)
+    assert not np.array_equal(base.z_true, new_scene.z_true, equal_nan=True)
+    np.testing.assert_array_equal(renderer_k1.render(scene, np.eye(4), ("ir_projector",), seed=1).ir, base.ir)

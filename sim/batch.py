@@ -1,0 +1,91 @@
+"""Many frames at once: a capture's frames of one sensor, or a rig slot's frames of several.
+
+A frame is Dr.Jit kernels (the ray casts and the lighting, which use every core) and NumPy and
+OpenCV steps between them (noise, the block matcher, the matcher's filters), many of which run on
+one core. Rendered one after another, a frame's single-threaded steps leave the other cores idle;
+rendered by :func:`render_frames` on a few threads, one frame's NumPy work runs while another's
+kernels do. Each frame is still made by :meth:`sim.renderer.KinectRenderer.render` from its own
+seed, so the frames are the same bit for bit as rendered one by one, in any order, on any thread
+count (``tests/sim/test_batch.py``).
+
+Why threads and not one vectorised kernel over all N views: the kernels are already as wide as
+the machine (307 200 rays a view); joining views saves only their tracing (≈ 1 ms a kernel) and
+would tie every frame's steps to the slowest one. ``bench/bench_render.py`` prints frames/s for
+N = 1, 5 and 16.
+"""
+from __future__ import annotations
+
+import os
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from calib.cpu_dispatch import thread_limit
+from scenes.scene import Scene
+from sim.renderer import KinectFrame, KinectRenderer
+
+__all__ = ["FrameJob", "render_frames", "default_workers"]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameJob:
+    """One frame to render: the arguments of :meth:`KinectRenderer.render`."""
+
+    renderer: KinectRenderer
+    scene: Scene
+    T_world_ir: np.ndarray
+    streams: tuple[str, ...] = ("ir_projector", "depth", "rgb")
+    seed: int = 0
+    other_projectors: tuple = ()
+
+    def render(self) -> KinectFrame:
+        """The frame, rendered on the calling thread."""
+        return self.renderer.render(self.scene, self.T_world_ir, self.streams, seed=self.seed,
+                                    other_projectors=self.other_projectors)
+
+
+def default_workers() -> int:
+    """Threads :func:`render_frames` uses: ``KINECTNET_THREADS`` if set, else 2 — one frame's
+    single-threaded steps beside another's kernels (``bench/bench_render.py`` measures 1–4)."""
+    n = thread_limit()
+    return n if n is not None else min(2, os.cpu_count() or 1)
+
+
+def render_frames(jobs: Iterable[FrameJob], workers: int | None = None) -> Iterator[KinectFrame]:
+    """Render ``jobs``, yielding their frames in the jobs' order.
+
+    Parameters
+    ----------
+    jobs : iterable of FrameJob
+        Read as the frames are yielded, at most ``2·workers`` ahead (a long capture never holds
+        more than that many frames).
+    workers : int, optional
+        Threads rendering at once (default :func:`default_workers`); 1 renders on the calling
+        thread.
+
+    Raises
+    ------
+    Whatever :meth:`KinectRenderer.render` raises for a job (``NothingInViewError``…), when that
+    job's frame is reached: the frames before it have been yielded.
+    """
+    n = default_workers() if workers is None else int(workers)
+    if n <= 1:
+        for job in jobs:
+            yield job.render()
+        return
+    it = iter(jobs)
+    with ThreadPoolExecutor(n, thread_name_prefix="kinectnet-render") as pool:
+        pending: deque = deque()
+        try:
+            for job in it:
+                pending.append(pool.submit(job.render))
+                if len(pending) >= 2 * n:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for f in pending:
+                f.cancel()
