@@ -31,6 +31,7 @@ from kinectnet.pair_views import pair_board_poses
 from scenes.geometry import floor
 from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD, Checkerboard
+from sim.batch import FrameJob, render_frames
 from hardware.errors import CaptureFolderError
 
 __all__ = ["NETWORK_STREAMS", "TWO_SIGMA_CHI2_6", "overlap_pairs", "RenderedPlacement", "render_placements",
@@ -121,12 +122,16 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
             scene = Scene((board.scene_object(T), floor()))
             index = len(out)
             frames, seeds, corners, ok = {}, {}, {}, True
+            lit = "ir_projector" in streams or "depth" in streams
+            jobs = []
             for k, (s, other) in enumerate(((a, b), (b, a))):
                 seeds[s] = int(seed) * 1_000_003 + index * 2 + k
                 proj = renderers[other].projector(rig.T_world_sensor(other))
-                lit = "ir_projector" in streams or "depth" in streams
-                f = renderers[s].render(scene, rig.T_world_sensor(s), streams=streams, seed=seeds[s],
-                                        other_projectors=[proj] if lit else [])
+                jobs.append(FrameJob(renderers[s], scene, rig.T_world_sensor(s), tuple(streams), seeds[s],
+                                     (proj,) if lit else ()))
+            # both sensors' frames at once (sim.batch); a placement the first misses costs the
+            # second's frame, which is then dropped: the placements kept are the same
+            for s, f in zip((a, b), render_frames(jobs)):
                 c = find_board_corners(f.rgb, board.pattern_size) if "rgb" in streams else None
                 if "rgb" in streams and c is None:
                     ok = False

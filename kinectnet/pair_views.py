@@ -12,6 +12,7 @@ from planner.overlap import SheetChecks
 from scenes.geometry import floor
 from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD, Checkerboard
+from sim.batch import FrameJob, render_frames
 from sim.renderer import KinectFrame, KinectRenderer, RenderSettings
 
 
@@ -73,9 +74,7 @@ def render_pair(rig: Rig, a: str, b: str, T_world_board: np.ndarray, seed: int =
         if s not in renderers:
             renderers[s] = KinectRenderer(rig.kinect(s), settings, name=s)
     scene = Scene((board.scene_object(T_world_board), floor()))
-    out = {}
-    for i, (s, other) in enumerate(((a, b), (b, a))):
-        proj = renderers[other].projector(rig.T_world_sensor(other))
-        out[s] = renderers[s].render(scene, rig.T_world_sensor(s), streams=("ir_projector", "depth"),
-                                     seed=seed * 2 + i, other_projectors=[proj])
-    return out
+    jobs = [FrameJob(renderers[s], scene, rig.T_world_sensor(s), ("ir_projector", "depth"), seed * 2 + i,
+                     (renderers[other].projector(rig.T_world_sensor(other)),))
+            for i, (s, other) in enumerate(((a, b), (b, a)))]
+    return dict(zip((a, b), render_frames(jobs)))

@@ -22,6 +22,7 @@ from calib.rig import Rig
 from kinectnet.acquisition import DeviceTiming, SlotError, SlotSchedule, check_slots, slot_schedule, time_slots
 from scenes.scene import Scene
 from kinectnet.errors import ScanError
+from sim.batch import FrameJob, render_frames
 from sim.seeds import derive_seed
 
 __all__ = ["SCAN_STREAMS", "ScanCapture", "scan_renderers", "capture_scan", "capture_all_on",
@@ -86,11 +87,15 @@ def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, ti
     for k, slot in enumerate(slots):
         # every projector of the slot is on while its sensors capture
         projectors = {n: renderers[n].projector(T[n]) for n in slot}
+        jobs = []
         for n in slot:
             seeds[n] = derive_seed(seed, index[n])
             on[n] = tuple(m for m in slot if m != n)
-            frames[n] = renderers[n].render(scene, T[n], streams, seed=seeds[n],
-                                            other_projectors=[projectors[m] for m in on[n]])
+            jobs.append(FrameJob(renderers[n], scene, T[n], tuple(streams), seeds[n],
+                                 tuple(projectors[m] for m in on[n])))
+        # the slot's sensors render at once (sim.batch), as they capture at once
+        for n, frame in zip(slot, render_frames(jobs)):
+            frames[n] = frame
             done += 1
             notify(progress, "scan_capture", done, total, f"slot {k + 1}/{len(slots)}: {n}"
                    + (f" (with {', '.join(on[n])} on)" if on[n] else " (alone)"))

@@ -19,7 +19,7 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator, TypeVar
 
 import numpy as np
 
@@ -28,6 +28,8 @@ from scenes.scene import Scene
 from sim.renderer import KinectFrame, KinectRenderer
 
 __all__ = ["FrameJob", "render_frames", "default_workers"]
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,7 +43,7 @@ class FrameJob:
     seed: int = 0
     other_projectors: tuple = ()
 
-    def render(self) -> KinectFrame:
+    def __call__(self) -> KinectFrame:
         """The frame, rendered on the calling thread."""
         return self.renderer.render(self.scene, self.T_world_ir, self.streams, seed=self.seed,
                                     other_projectors=self.other_projectors)
@@ -54,12 +56,13 @@ def default_workers() -> int:
     return n if n is not None else min(2, os.cpu_count() or 1)
 
 
-def render_frames(jobs: Iterable[FrameJob], workers: int | None = None) -> Iterator[KinectFrame]:
+def render_frames(jobs: Iterable[Callable[[], T]], workers: int | None = None) -> Iterator[T]:
     """Render ``jobs``, yielding their frames in the jobs' order.
 
     Parameters
     ----------
-    jobs : iterable of FrameJob
+    jobs : iterable of FrameJob, or of any callable without arguments that renders
+        (``functools.partial(ShotRenderer.render, shot)``…)
         Read as the frames are yielded, at most ``2·workers`` ahead (a long capture never holds
         more than that many frames).
     workers : int, optional
@@ -68,20 +71,20 @@ def render_frames(jobs: Iterable[FrameJob], workers: int | None = None) -> Itera
 
     Raises
     ------
-    Whatever :meth:`KinectRenderer.render` raises for a job (``NothingInViewError``…), when that
-    job's frame is reached: the frames before it have been yielded.
+    Whatever a job raises (``NothingInViewError``…), when that job's frame is reached: the frames
+    before it have been yielded.
     """
     n = default_workers() if workers is None else int(workers)
     if n <= 1:
         for job in jobs:
-            yield job.render()
+            yield job()
         return
     it = iter(jobs)
     with ThreadPoolExecutor(n, thread_name_prefix="kinectnet-render") as pool:
         pending: deque = deque()
         try:
             for job in it:
-                pending.append(pool.submit(job.render))
+                pending.append(pool.submit(job))
                 if len(pending) >= 2 * n:
                     yield pending.popleft().result()
             while pending:

@@ -9,6 +9,7 @@ optics blur, exposure, detector noise and quantisation follow; depth comes from
 from __future__ import annotations
 
 import functools
+import threading
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -276,6 +277,7 @@ class KinectRenderer:
         self.name = name
         self.pattern = dot_pattern(settings.pattern_seed, settings.pattern_haze)
         self._matcher = None
+        self._matcher_lock = threading.Lock()   # frames of one sensor render on threads (sim.batch)
         self._mscenes: dict = {}
         self._views: dict = {}
 
@@ -333,22 +335,29 @@ class KinectRenderer:
     def matcher(self) -> PS1080Matcher:
         """The correlation stage with its reference image, rendered once on first use: the
         pattern on a white plane at the depth model's reference distance, no noise."""
-        if self._matcher is None:
-            ms = self.settings.matcher
-            P = ms.pad_px
-            ir = self.kinect.ir
-            # the chip's reference lives in the rectified (pinhole) geometry when it rectifies
-            dist = np.zeros(5) if ms.rectify else ir.dist
-            wide = CameraModel(ir.width + 2 * P, ir.height, ir.fx, ir.fy, ir.cx + P, ir.cy, dist)
-            z_ref = self.kinect.depth.reference_distance_m
-            plane = SceneObject("reference_plane", Rectangle(40.0, 40.0), Material("reference", 1.0, (1.0, 1.0, 1.0)),
-                                make_T(np.eye(3), [0.0, 0.0, z_ref]))
-            scene = Scene((plane,), (), ambient_nir=0.0)
-            laser, other, _ = self._shade_ir(scene, np.eye(4), wide, [self.projector(np.eye(4))],
-                                             self.settings.projector_samples)
-            ref = _blur(laser + other, self.settings.blur_sigma_px)
-            self._matcher = PS1080Matcher(ref.astype(np.float32), ir, self.kinect.depth, ms)
+        if self._matcher is not None:
+            return self._matcher
+        with self._matcher_lock:
+            if self._matcher is None:
+                self._matcher = self._build_matcher()
         return self._matcher
+
+    def _build_matcher(self) -> PS1080Matcher:
+        """The pattern on the reference plane, noise-free, and the matcher holding it."""
+        ms = self.settings.matcher
+        P = ms.pad_px
+        ir = self.kinect.ir
+        # the chip's reference lives in the rectified (pinhole) geometry when it rectifies
+        dist = np.zeros(5) if ms.rectify else ir.dist
+        wide = CameraModel(ir.width + 2 * P, ir.height, ir.fx, ir.fy, ir.cx + P, ir.cy, dist)
+        z_ref = self.kinect.depth.reference_distance_m
+        plane = SceneObject("reference_plane", Rectangle(40.0, 40.0), Material("reference", 1.0, (1.0, 1.0, 1.0)),
+                            make_T(np.eye(3), [0.0, 0.0, z_ref]))
+        scene = Scene((plane,), (), ambient_nir=0.0)
+        laser, other, _ = self._shade_ir(scene, np.eye(4), wide, [self.projector(np.eye(4))],
+                                         self.settings.projector_samples)
+        ref = _blur(laser + other, self.settings.blur_sigma_px)
+        return PS1080Matcher(ref.astype(np.float32), ir, self.kinect.depth, ms)
 
     # --- IR -------------------------------------------------------------------------------
     def _shade_ir(self, scene: Scene, T_world_ir, camera: CameraModel, projectors, samples: int,

@@ -7,6 +7,7 @@ records it as done.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import shutil
 from pathlib import Path
 
@@ -41,6 +42,7 @@ from kinectnet.scan_capture import (capture_alone, capture_scan, depth_fraction,
                                     interference_slots, measured_interference, scan_interference, scan_renderers)
 from kinectnet.scenarios import BoardScenario, plan_shots, ShotRenderer
 from scenes.vehicles import scan_scene
+from sim.batch import render_frames
 from sim.interference import depth_loss, InterferenceReport
 from sim.seeds import derive_seed
 
@@ -73,8 +75,9 @@ def internal_capture(ctx: Context) -> None:
     # pipeline learns a unit's own depth only from its depth views
     with CaptureWriter(ctx.internal_capture_dir, nominal_depth_rig(ctx.rig), overwrite=True,
                        scene=scenario.describe()) as w:
-        for i, shot in enumerate(shots):
-            frame, _ = renderer.render(shot)
+        # shots render two at a time (sim.batch): the frames are the same, written in order
+        frames = render_frames(functools.partial(renderer.render, shot) for shot in shots)
+        for i, (shot, (frame, _)) in enumerate(zip(shots, frames)):
             entry = w.add_kinect_frame(frame.replaced(z_true=None), seed=shot.seed, view=shot.view,
                                        board=shot.board, T_world_board=shot.T_world_board)
             if shot.view < RENDER_CHECK_VIEWS and "ir_lamps" in shot.streams:

@@ -32,7 +32,7 @@ def _jobs(renderer, scenes, n):
 def test_threads_render_the_frames_one_by_one_renders(renderer_k1, scenes):
     # Made to fail: with one OpenCV block matcher shared by the threads, 2 of 6 frames lost or
     # moved depth on 1 800–4 800 pixels.
-    one_by_one = [j.render() for j in _jobs(renderer_k1, scenes, 6)]
+    one_by_one = [j() for j in _jobs(renderer_k1, scenes, 6)]
     for workers in (2, 3):
         frames = list(render_frames(_jobs(renderer_k1, scenes, 6), workers=workers))
         assert len(frames) == 6
@@ -45,7 +45,7 @@ def test_threads_render_the_frames_one_by_one_renders(renderer_k1, scenes):
 def test_one_worker_renders_on_the_calling_thread(renderer_k1, scenes):
     jobs = _jobs(renderer_k1, scenes, 2)
     frames = list(render_frames(jobs, workers=1))
-    np.testing.assert_array_equal(frames[1].raw_depth, jobs[1].render().raw_depth)
+    np.testing.assert_array_equal(frames[1].raw_depth, jobs[1]().raw_depth)
 
 
 def test_a_failing_job_raises_after_the_frames_before_it(renderer_k1, scenes):
