@@ -8,17 +8,27 @@ warm-up (Dr.Jit compiles its kernels on first use), as the median of several fra
   default ``RenderSettings``, and its stages called one by one (IR, depth from that IR, RGB);
 * a bare ray cast of the same camera rays (one per pixel centre, through the same lens model:
   ``sim.raycast.camera_rays``), on the same geometry, with Mitsuba (what the renderer uses) and
-  with Open3D's ``RaycastingScene`` (Embree), and the ratio of the frame time to the latter.
+  with Open3D's ``RaycastingScene`` (Embree), and the ratio of the frame time to the latter;
+* batches (``sim.batch.render_frames``): N = 1, 5, 16 frames, the scene a new object each frame
+  (nothing kept between frames, as in a capture whose board moves), on 1 and 2 threads, frames/s;
+* the fidelity beside the speed: the numerics fingerprint against the one stored for this CPU
+  model (equal: the renderer's output is the same bits as when it was stored, so every fidelity
+  figure is as it was), the plane's depth against issue 2's bounds at 1, 2 and 3 m, and the flat
+  wall's plane-fit σ against Khoshelham's model (``bench/bench_fidelity.py``; 1.02 × in
+  docs/fidelity.md).
 
-Run: ``make bench`` or ``python bench/bench_render.py [--frames N] [--warmup N]``.
+Run: ``make bench`` or ``python bench/bench_render.py [--frames N] [--warmup N] [--no-fidelity]``.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import sys
 import time
+
+from pathlib import Path
 
 import numpy as np
 
@@ -31,9 +41,11 @@ from scenes.targets import PAPER_BOARD
 from scenes.triangles import scene_triangles
 from sim.mitsuba_backend import variant
 from sim.raycast import MitsubaScene, camera_rays
+from sim.batch import FrameJob, render_frames
 from sim.renderer import KinectRenderer, RenderSettings
 
 SENSOR = "K1"
+BATCH_SIZES = (1, 5, 16)
 BOARD_DISTANCE_M = 1.5
 STREAMS = ("ir_projector", "depth", "rgb")
 
@@ -54,6 +66,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int, default=7, help="timed frames per row (median; default 7)")
     ap.add_argument("--warmup", type=int, default=2, help="untimed frames first (default 2)")
+    ap.add_argument("--no-fidelity", action="store_true", help="leave out the fidelity figures (≈ 30 s)")
     args = ap.parse_args(argv)
     n, w = max(args.frames, 1), max(args.warmup, 1)
 
@@ -105,8 +118,21 @@ def main(argv=None) -> int:
     agree = float(np.mean(np.abs(t_o3d[both] - hits_mi.t[both]) < 1e-4)) if both.any() else float("nan")
     same_hit = float(np.mean(np.isfinite(t_o3d) == np.isfinite(hits_mi.t)))
 
+    def new_scene(i):
+        return Scene(scene.objects, scene.lamps, scene.ambient_nir, scene.ambient_rgb)
+
+    batch = {}
+    for N in BATCH_SIZES:
+        for workers in (1, 2):
+            list(render_frames([FrameJob(renderer, new_scene(i), T_world_ir, STREAMS, seed=i) for i in range(w)],
+                               workers=workers))
+            t0 = time.perf_counter()
+            list(render_frames([FrameJob(renderer, new_scene(i), T_world_ir, STREAMS, seed=i) for i in range(N)],
+                               workers=workers))
+            batch[N, workers] = (time.perf_counter() - t0) / N
+
     rows = [
-        ("frame: IR (projector) + raw depth + RGB", frame_s),
+        ("frame: IR (projector) + raw depth + RGB, static scene", frame_s),
         ("frame, the scene new each frame (moving scene)", moving_s),
         ("  stage: IR, projector on", ir_s),
         ("  stage: raw depth from that IR", depth_s),
@@ -126,14 +152,58 @@ def main(argv=None) -> int:
     for name, s in rows:
         print(f"{name:<{width}}  {1e3 * s:>10.1f}  {1 / s:>10.2f}")
     print()
-    print(f"frames per second (projector IR + raw depth + RGB): {1 / frame_s:.2f}  (issue 2 goal: >= 10)")
-    print(f"ratio frame / Open3D bare ray cast: {frame_s / o3d_cast_s:.1f}x")
+    print("batches (sim.batch.render_frames), the scene new each frame, frames per second:")
+    print(f"{'N frames':>10}  {'1 thread':>10}  {'2 threads':>10}  {'2 / 1':>6}")
+    for N in BATCH_SIZES:
+        one, two = 1 / batch[N, 1], 1 / batch[N, 2]
+        print(f"{N:>10}  {one:>10.2f}  {two:>10.2f}  {two / one:>6.2f}")
+    print()
+    print(f"frames per second (projector IR + raw depth + RGB): {1 / frame_s:.2f} static scene, "
+          f"{1 / moving_s:.2f} moving, {1 / batch[BATCH_SIZES[-1], 2]:.2f} in batches of {BATCH_SIZES[-1]} "
+          f"(issue 18 goal: >= 30)")
+    print(f"ratio frame / Open3D bare ray cast: {frame_s / o3d_cast_s:.1f}x static, {moving_s / o3d_cast_s:.1f}x "
+          f"moving, {batch[BATCH_SIZES[-1], 2] / o3d_cast_s:.1f}x in batches (issue 18 goal: <= 3x)")
     print(f"ratio frame / Mitsuba bare ray cast: {frame_s / mitsuba_cast_s:.1f}x")
     print(f"one-off: depth chip reference image {1e3 * reference_s:.0f} ms; Mitsuba scene build "
           f"{1e3 * mitsuba_build_s:.0f} ms")
     print(f"check: rays hitting in both casters {100 * same_hit:.2f} %; of those, distances within 0.1 mm "
           f"{100 * agree:.2f} %")
+    if not args.no_fidelity:
+        print()
+        print_fidelity(renderer)
     return 0
+
+
+def print_fidelity(renderer: KinectRenderer) -> None:
+    """The fidelity figures beside the speed (see the module docstring)."""
+    from bench_fidelity import wall_sigma_ratio
+    from scenes.geometry import wall
+    from scenes.materials import WALL_PAINT
+    from sim.numerics_fingerprint import compare, cpu_model, fingerprint, stored_fingerprint_file
+
+    stored_file = stored_fingerprint_file(Path(__file__).resolve().parents[1] / "tests" / "data")
+    print("fidelity:")
+    if stored_file.is_file():
+        moved = compare(fingerprint(), json.loads(stored_file.read_text(encoding="utf-8")))
+        print(f"  numerics fingerprint ({cpu_model()}): " + ("the same bits as stored (every fidelity figure as it "
+                                                               "was)" if not moved else "MOVED: " + "; ".join(moved)))
+    else:
+        print(f"  numerics fingerprint: none stored for this CPU model ({cpu_model()})")
+    k = renderer.kinect
+    dm = k.depth
+    b = 40
+    for z in (1.0, 2.0, 3.0):
+        f = renderer.render(Scene((wall([0, 0, z], [0, 0, -1], 10, 10, material=WALL_PAINT),)), np.eye(4),
+                            ("depth",), seed=1)
+        zz = dm.z_from_raw(k.undo_depth_offset(f.raw_depth))[b:-b, b:-b]
+        valid = np.isfinite(zz)
+        err = (zz - f.z_true[b:-b, b:-b])[valid]
+        lo, hi = np.percentile(err, [0.1, 99.9])
+        sigma = err[(err >= lo) & (err <= hi)].std()
+        print(f"  plane at {z:.1f} m: {100 * valid.mean():.1f} % with depth (bound > 97 %), σ {1e3 * sigma:.2f} mm = "
+              f"{sigma / (1.425e-3 * z * z):.2f} × Khoshelham's 1.425e-3·z² (bound 0.5–2)")
+    print(f"  flat matte wall at 2.67 m turned 25°, plane-fit σ / model, median of 3 renders: "
+          f"{wall_sigma_ratio(renderer, np.eye(4), 3):.2f} × (docs/fidelity.md: 1.02 ×, the real unit 1.02 ×)")
 
 
 if __name__ == "__main__":
