@@ -23,6 +23,7 @@ of them cannot load (the libLLVM and libusb traps it diagnoses) and ``--help`` d
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 
@@ -393,6 +394,7 @@ def _cmd_render(args) -> int:
         return _cmd_render_network(args)
     from kinectnet.scenarios import ShotRenderer, make_scenario, plan_shots
     from scenes.rigs import get_rig
+    from sim.batch import default_workers, render_frames
 
     t0 = time.perf_counter()
     rig = get_rig(args.rig)
@@ -403,21 +405,23 @@ def _cmd_render(args) -> int:
     shots = plan_shots(rig, sensors, args.views, args.seed, args.streams, scenario)
     renderer = ShotRenderer(rig)
     per_sensor = {s: 0 for s in sensors}
-    render_s = 0.0
+    workers = default_workers()
+    t_render = time.perf_counter()
     with CaptureWriter(args.out, rig, overwrite=args.overwrite, scene=scenario.describe(),
                        inputs=_file_inputs(args.rig)) as writer, \
             _progress_bar(len(shots), "render") as bar:
-        for shot in shots:
-            frame, seconds = renderer.render(shot)
+        # the frames render `workers` at a time (sim.batch) and are written in order
+        for shot, (frame, _) in zip(shots, render_frames((functools.partial(renderer.render, shot) for shot in shots),
+                                                         workers)):
             writer.add_kinect_frame(frame, seed=shot.seed, view=shot.view, board=shot.board,
                                     T_world_board=shot.T_world_board)
             per_sensor[shot.sensor] += 1
-            render_s += seconds
             bar.update(1)
     counts = ", ".join(f"{s}: {n}" for s, n in per_sensor.items())
+    per_frame = (time.perf_counter() - t_render) / max(len(shots), 1)
     print(f"wrote {len(shots)} frames of {len(sensors)} sensor(s) ({counts}) of rig '{rig.name}', "
           f"scene {args.scene}, to {args.out} in {time.perf_counter() - t0:.1f} s "
-          f"({render_s / max(len(shots), 1):.2f} s per frame rendering)")
+          f"({per_frame:.2f} s per frame written, {workers} rendering at a time)")
     return 0
 
 

@@ -82,23 +82,22 @@ def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, ti
     index = {n: i for i, n in enumerate(rig.names)}
     T = {n: rig.T_world_sensor(n) for n in rig.names}
     frames, seeds, on = {}, {}, {}
-    total = sum(len(s) for s in slots)
-    done = 0
+    jobs, where = [], []
     for k, slot in enumerate(slots):
         # every projector of the slot is on while its sensors capture
         projectors = {n: renderers[n].projector(T[n]) for n in slot}
-        jobs = []
         for n in slot:
             seeds[n] = derive_seed(seed, index[n])
             on[n] = tuple(m for m in slot if m != n)
             jobs.append(FrameJob(renderers[n], scene, T[n], tuple(streams), seeds[n],
                                  tuple(projectors[m] for m in on[n])))
-        # the slot's sensors render at once (sim.batch), as they capture at once
-        for n, frame in zip(slot, render_frames(jobs)):
-            frames[n] = frame
-            done += 1
-            notify(progress, "scan_capture", done, total, f"slot {k + 1}/{len(slots)}: {n}"
-                   + (f" (with {', '.join(on[n])} on)" if on[n] else " (alone)"))
+            where.append((k, n))
+    # a frame depends on its scene, pose, seed and the projectors on only, not on the slots'
+    # order: every slot's frames render two at a time (sim.batch)
+    for done, ((k, n), frame) in enumerate(zip(where, render_frames(jobs)), start=1):
+        frames[n] = frame
+        notify(progress, "scan_capture", done, len(jobs), f"slot {k + 1}/{len(slots)}: {n}"
+               + (f" (with {', '.join(on[n])} on)" if on[n] else " (alone)"))
     schedule = slot_schedule(slots, timing, seed=seed)
     return ScanCapture({n: frames[n] for n in rig.names}, tuple(tuple(s) for s in slots), schedule,
                        {n: seeds[n] for n in rig.names}, {n: on[n] for n in rig.names}, all_on)
