@@ -277,7 +277,9 @@ class KinectRenderer:
         self.name = name
         self.pattern = dot_pattern(settings.pattern_seed, settings.pattern_haze)
         self._matcher = None
-        self._matcher_lock = threading.Lock()   # frames of one sensor render on threads (sim.batch)
+        # frames of one sensor render on threads (sim.batch): the matcher is built once, the
+        # caches change under a lock
+        self._matcher_lock, self._cache_lock = threading.Lock(), threading.Lock()
         self._mscenes: dict = {}
         self._views: dict = {}
 
@@ -289,9 +291,10 @@ class KinectRenderer:
         if hit is not None and hit[0] is scene:
             return hit[1]
         ms = MitsubaScene(scene, band)
-        if len(self._mscenes) >= 4:
-            self._mscenes.pop(next(iter(self._mscenes)))
-        self._mscenes[key] = (scene, ms)
+        with self._cache_lock:     # frames render on threads (sim.batch)
+            if len(self._mscenes) >= 4:
+                self._mscenes.pop(next(iter(self._mscenes)))
+            self._mscenes[key] = (scene, ms)
         return ms
 
     #: Noise-free views kept (:meth:`_cached_view`): a static scene streamed from one pose, and
@@ -311,9 +314,10 @@ class KinectRenderer:
         arrays = make()
         for a in arrays:
             a.setflags(write=False)
-        if len(self._views) >= self.VIEW_CACHE_SIZE:
-            self._views.pop(next(iter(self._views)))
-        self._views[key] = (scene, arrays)
+        with self._cache_lock:
+            if len(self._views) >= self.VIEW_CACHE_SIZE:
+                self._views.pop(next(iter(self._views)))
+            self._views[key] = (scene, arrays)
         return arrays
 
     @staticmethod
