@@ -21,7 +21,7 @@ from calib.transforms import invert_T
 from scenes.geometry import CheckerTexture
 from scenes.scene import Scene
 from sim.errors import TextureTypeError
-from sim.mitsuba_backend import mitsuba
+from sim.mitsuba_backend import SCENE_LOCK, mitsuba
 from sim.pattern import DotPattern
 
 
@@ -165,6 +165,11 @@ def shade_rays(mscene, tables: MaterialTables, dirs_cam, T_world_cam: np.ndarray
     rgb; ``t`` (N,) distance along the ray (inf for no hit), ``obj`` (N,) int32 object index or
     −1, ``key`` (N,) the albedo (mean over RGB), whose steps mark printed edges.
     """
+    with SCENE_LOCK:     # see sim.mitsuba_backend.SCENE_LOCK
+        return _shade_rays(mscene, tables, dirs_cam, T_world_cam, band, projectors, lamps, ambient)
+
+
+def _shade_rays(mscene, tables, dirs_cam, T_world_cam, band, projectors, lamps, ambient) -> dict:
     mi = mitsuba()
     import drjit as dr
     scene_mi = mscene._mi_scene

@@ -20,7 +20,7 @@ from calib.camera import CameraModel
 from calib.errors import ArgumentError
 from scenes.geometry import Box, Rectangle, TriangleMesh
 from scenes.scene import Scene
-from sim.mitsuba_backend import mitsuba, require_vectorized
+from sim.mitsuba_backend import SCENE_LOCK, mitsuba, require_vectorized
 from sim.errors import SceneError
 
 BANDS = ("nir", "rgb")
@@ -90,6 +90,16 @@ class MitsubaScene:
     def __init__(self, scene: Scene, band: str = "nir"):
         if band not in BANDS:
             raise ArgumentError(f"band must be one of {BANDS}, found {band!r}")
+        with SCENE_LOCK:
+            self._load(scene, band)
+
+    def __del__(self):
+        # freed under the lock, like it was loaded: a shape leaving the registry while another
+        # thread traces is the same race
+        with SCENE_LOCK:
+            self.__dict__.pop("_mi_scene", None)
+
+    def _load(self, scene: Scene, band: str) -> None:
         mi = mitsuba()
         require_vectorized("sim.raycast.MitsubaScene")
         self.mi = mi
@@ -130,10 +140,15 @@ class MitsubaScene:
     def cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
         """First hits of rays from ``origin`` (3,) — or one origin per ray, (N, 3) — along unit
         ``dirs`` (N, 3); N may be 0 (no hits: Dr.Jit aborts the process on a cast of no rays)."""
-        mi, dr = self.mi, self._dr
         n = len(dirs)
         if self.empty or n == 0:
             return Hits(np.full(n, np.inf), np.full((n, 3), np.nan), np.zeros((n, 3)), np.full(n, -1, np.int64))
+        with SCENE_LOCK:
+            return self._cast(origin, dirs)
+
+    def _cast(self, origin: np.ndarray, dirs: np.ndarray) -> Hits:
+        mi, dr = self.mi, self._dr
+        n = len(dirs)
         d32 = np.ascontiguousarray(dirs, dtype=np.float32)
         o = np.asarray(origin, dtype=np.float64)
         if o.ndim == 2:
@@ -144,8 +159,11 @@ class MitsubaScene:
             po = mi.Point3f(*[float(v) for v in o])
         ray = mi.Ray3f(po, mi.Vector3f(d32[:, 0], d32[:, 1], d32[:, 2]))
         si = self._mi_scene.ray_intersect(ray, mi.RayFlags.Minimal, True)
+        sid = dr.reinterpret_array(mi.UInt32, si.shape)
+        # one kernel for the three: read one by one, each read traced the rays again
+        dr.eval(si.t, sid, si.n)
         t32 = si.t.numpy()
-        sid = dr.reinterpret_array(mi.UInt32, si.shape).numpy()
+        sid = sid.numpy()
         nn = si.n.numpy()
         if nn.shape == (3, n):
             nn = nn.T
