@@ -75,6 +75,6 @@ class ArgumentTypeError(KinectnetError, TypeError):
 
 
 class SettingError(KinectnetError, ValueError):
-    """An environment variable of ours (``KINECTNET_THREADS``, ``KINECTNET_DRJIT_TARGET``) whose
-    value is not what it takes: the message names the variable, the form expected and the value
-    found."""
+    """An environment variable of ours (``KINECTNET_THREADS``, ``KINECTNET_DRJIT_TARGET``,
+    ``KINECTNET_VARIANT``) whose value is not what it takes: the message names the variable, the
+    form expected and the value found."""

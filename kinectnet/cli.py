@@ -11,6 +11,9 @@
     kinectnet capture network --rig RIG.yaml --placements PLAN_DIR|plan.json --out DIR   (the planner's placements)
     kinectnet fuse SCAN_DIR --rig CAL_RIG.yaml --floor FLOOR_DIR|FLOOR.yaml --out DIR [--no-mesh] [--draws N]
 
+The commands that render (doctor, render, demo, capture, plan) take ``--variant auto|llvm_ad_rgb|cuda_ad_rgb``:
+it sets ``KINECTNET_VARIANT`` before anything renders (``sim.mitsuba_backend``; docs/numerics.md).
+
 Errors of ours (``KinectnetError``: a bad rig file, an unknown sensor, an output folder that
 cannot be written, a sensor that sees nothing) are printed as one line, ``kinectnet: error: …``,
 on stderr, with exit status 2; so are usage errors (argparse). ``doctor`` exits 1 when a
@@ -200,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_plan_parser(sub)
     from kinectnet.fidelity_cli import add_fidelity_parser
     add_fidelity_parser(sub)
+    for name in _RENDERING_COMMANDS:
+        _add_variant_option(sub.choices[name])
 
     c = sub.add_parser("calibrate", help="calibrate cameras and Kinects from images (paper §3.1)",
                        description="Calibrate one camera from image files, or every Kinect of a capture "
@@ -280,6 +285,18 @@ def build_parser() -> argparse.ArgumentParser:
     cw.add_argument("--overwrite", action="store_true", help="replace FILE.yaml if kinectnet wrote it")
     cw.set_defaults(func=_cmd_calibrate_network)
     return p
+
+
+#: The commands that render (or cast rays: doctor's test ray, plan's coverage), each with --variant.
+_RENDERING_COMMANDS = ("doctor", "render", "demo", "capture", "plan")
+
+
+def _add_variant_option(parser: argparse.ArgumentParser) -> None:
+    from sim.mitsuba_backend import VARIANT_CHOICES, VARIANT_ENV   # imports neither Mitsuba nor Dr.Jit
+    parser.add_argument("--variant", choices=VARIANT_CHOICES, default=None,
+                        help=f"Mitsuba variant to render with: llvm_ad_rgb (the CPU), cuda_ad_rgb (a GPU; an error "
+                             f"where Dr.Jit finds none) or auto (cuda_ad_rgb where there is a CUDA device, else "
+                             f"llvm_ad_rgb); sets {VARIANT_ENV} (default: {VARIANT_ENV}, else auto)")
 
 
 # --- commands ------------------------------------------------------------------------------------
@@ -662,6 +679,9 @@ def main(argv=None) -> int:
     except SystemExit as e:  # argparse exits on usage errors and --help; return its status instead
         return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_USAGE)
     try:
+        if getattr(args, "variant", None) is not None:
+            from sim.mitsuba_backend import request_variant
+            request_variant(args.variant)   # before anything renders, and inherited by worker processes
         return args.func(args)
     except KinectnetError as e:
         note = getattr(e, "kinectnet_note", None)

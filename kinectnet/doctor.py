@@ -6,6 +6,7 @@ reports one line. Nothing here prints; the command line does.
 """
 from __future__ import annotations
 
+import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -39,8 +40,7 @@ def _mitsuba() -> str:
         warnings.simplefilter("ignore", RuntimeWarning)  # the fallback's warning: reported below
         v = variant()
     mi = mitsuba()
-    if v != "llvm_ad_rgb":
-        import os
+    if v == "scalar_rgb":      # the fallback: LLVM did not start (cuda_ad_rgb is vectorised too)
         given = os.environ.get("DRJIT_LIBLLVM_PATH")
         if given is not None and given != os.environ.get("KINECTNET_LIBLLVM_FOUND"):
             # the user's variable, not the wheel: say which
@@ -61,9 +61,26 @@ def _mitsuba() -> str:
     t = float(MitsubaScene(Scene((plane,)), "nir").cast(np.zeros(3), np.array([[0.0, 0.0, 1.0]])).t[0])
     if abs(t - 2.0) > 1e-5:
         raise RuntimeError(f"a test ray hit at {t} m, expected 2 m")
-    import os
     llvm = os.environ.get("DRJIT_LIBLLVM_PATH", "system libLLVM")
-    return f"{v} (Mitsuba {mi.__version__}; {os.path.basename(llvm)}); test ray ok"
+    on = "the GPU" if v == "cuda_ad_rgb" else os.path.basename(llvm)
+    return f"{v} (Mitsuba {mi.__version__}; {on}); test ray ok"
+
+
+def _variant() -> str:
+    """Which Mitsuba variant renders, what was asked for (``--variant``, ``KINECTNET_VARIANT``),
+    and whether Dr.Jit finds a CUDA device."""
+    from sim.mitsuba_backend import VARIANT_ENV, variant_report
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a fallback's warning: the mitsuba line reports it
+        rep = variant_report()
+    asked = f"{VARIANT_ENV}={rep['requested']}" if os.environ.get(VARIANT_ENV, "").strip() else "auto (the default)"
+    if not rep["cuda"]:
+        gpu = "no CUDA device found (renders on the CPU)"
+    elif rep["cuda_detail"].startswith("found, but"):
+        gpu = f"CUDA device {rep['cuda_detail']}"
+    else:
+        gpu = f"CUDA device found ({rep['cuda_detail']})"
+    return f"{rep['variant']}, asked for {asked}; {gpu}"
 
 
 def _open3d() -> str:
@@ -87,6 +104,8 @@ def _numerics() -> str:
     t = drjit_target()
     rep = dispatch_report()
     libs = ", ".join(f"{k} {rep[k]}" for k in ("numpy", "openblas", "opencv"))
+    if t.get("state", "").startswith("not used"):    # the GPU renders: no LLVM target to pin
+        return f"Dr.Jit's CPU target {t['state']}; {libs}"
     return f"Dr.Jit {t.get('cpu', '?')} × {t.get('width', '?')} {t.get('state', '')}; {libs}"
 
 
@@ -111,6 +130,7 @@ def _pyusb() -> str:
 CHECKS: tuple[tuple[str, Callable[[], str], bool], ...] = (
     ("python", _python, True),
     ("mitsuba", _mitsuba, True),
+    ("variant", _variant, False),
     ("open3d", _open3d, True),
     ("opencv", _opencv, True),
     ("pyusb", _pyusb, True),

@@ -15,7 +15,8 @@ class SlotError(KinectnetError):
 
 
 class BackendError(KinectnetError):
-    """The renderer cannot run as needed (Mitsuba's LLVM variant missing): says what to install."""
+    """The renderer cannot run as needed (Mitsuba's LLVM variant missing: says what to install; or the GPU
+    variant asked for where there is none: says how to render on the CPU)."""
 
 
 class SceneError(KinectnetError, ValueError):

@@ -13,6 +13,10 @@ import os
 if os.environ.get("PYTEST_XDIST_WORKER_COUNT") and "KINECTNET_THREADS" not in os.environ:
     os.environ["KINECTNET_THREADS"] = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
 
+# The suite renders on the CPU, where a GPU is present too: its fingerprints and bounds are the LLVM
+# variant's (sim.mitsuba_backend; KINECTNET_VARIANT=cuda_ad_rgb runs it on the GPU on purpose).
+os.environ.setdefault("KINECTNET_VARIANT", "llvm_ad_rgb")
+
 import calib  # noqa: E402,F401  (before NumPy: it pins the libraries' CPU dispatch, calib.cpu_dispatch)
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

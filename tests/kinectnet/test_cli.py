@@ -133,3 +133,47 @@ def test_usage(capsys):
     assert "render" in capsys.readouterr().out
     assert main([]) == 2
     assert main(["render"]) == 2 and "--out" in capsys.readouterr().err
+
+
+RENDERING = {"doctor": [], "render": ["--out", "x"], "demo": ["--out", "x"],
+             "capture": ["internal", "--rig", "r.yaml", "--out", "x"], "plan": ["--rig", "paper"]}
+
+
+@pytest.mark.parametrize("command", sorted(RENDERING))
+def test_every_command_that_renders_takes_variant(command):
+    from kinectnet.cli import build_parser
+    parser = build_parser()
+    assert parser.parse_args([command, *RENDERING[command], "--variant", "cuda_ad_rgb"]).variant == "cuda_ad_rgb"
+    assert parser.parse_args([command, *RENDERING[command]]).variant is None     # unset: KINECTNET_VARIANT rules
+
+
+def test_variant_sets_the_environment_before_the_command_runs(monkeypatch, tmp_path):
+    from kinectnet import cli
+    from sim.mitsuba_backend import VARIANT_ENV, variant
+    assert variant() == "llvm_ad_rgb"
+    monkeypatch.setenv(VARIANT_ENV, "auto")
+    seen = []
+    monkeypatch.setattr(cli, "_cmd_render", lambda args: seen.append(os.environ[VARIANT_ENV]) or 0)
+    assert main(["render", "--out", str(tmp_path / "x"), "--variant", "llvm_ad_rgb"]) == 0
+    assert seen == ["llvm_ad_rgb"]
+    assert main(["render", "--out", str(tmp_path / "x")]) == 0       # no --variant: the variable as it was
+    assert seen == ["llvm_ad_rgb", "llvm_ad_rgb"]
+
+
+def test_a_variant_this_process_cannot_switch_to_is_refused_before_the_command_runs(monkeypatch, capsys):
+    from kinectnet import cli
+    from sim.mitsuba_backend import VARIANT_ENV, variant
+    assert variant() == "llvm_ad_rgb"                      # chosen once, on the first render
+    monkeypatch.setenv(VARIANT_ENV, "llvm_ad_rgb")
+    monkeypatch.setattr(cli, "_cmd_doctor", lambda args: pytest.fail("the command ran"))
+    assert main(["doctor", "--variant", "cuda_ad_rgb"]) == 2
+    assert error_line(capsys).startswith("kinectnet: error: --variant cuda_ad_rgb: this process already renders on "
+                                         "llvm_ad_rgb")
+    assert os.environ[VARIANT_ENV] == "llvm_ad_rgb"
+
+
+def test_an_unknown_variant_is_a_usage_error_listing_the_choices(capsys):
+    assert main(["render", "--out", "x", "--variant", "gpu"]) == 2
+    assert "invalid choice: 'gpu' (choose from 'auto', 'llvm_ad_rgb', 'cuda_ad_rgb')" in capsys.readouterr().err
+    assert main(["fuse", "s", "--rig", "r", "--floor", "f", "--out", "o", "--variant", "auto"]) == 2   # renders nothing
+    assert "unrecognized arguments: --variant auto" in capsys.readouterr().err

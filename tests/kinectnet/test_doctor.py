@@ -1,5 +1,6 @@
 """kinectnet.doctor: every check runs and says what it found; a failing one is its line, never an
-exception. (A broken DRJIT_LIBLLVM_PATH, in a fresh process: tests/kinectnet/test_bad_inputs.py.)"""
+exception. (A broken DRJIT_LIBLLVM_PATH, in a fresh process: tests/kinectnet/test_bad_inputs.py.) The
+variant line with a GPU: its report faked (no GPU here)."""
 import sys
 
 import pytest
@@ -11,9 +12,35 @@ from kinectnet.cli import main
 def test_doctor(capsys):
     assert main(["doctor"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "open3d", "opencv", "pyusb", "numerics"]
+    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "variant", "open3d", "opencv", "pyusb",
+                                              "numerics"]
     assert all(ln.startswith("ok") for ln in lines)
     assert "llvm_ad_rgb" in lines[1]
+    # the suite asks for the CPU (tests/conftest.py); no GPU here
+    assert lines[2].split(None, 2)[2] == ("llvm_ad_rgb, asked for KINECTNET_VARIANT=llvm_ad_rgb; no CUDA device found "
+                                          "(renders on the CPU)"), lines[2]
+
+
+@pytest.mark.parametrize("report, line", [
+    ({"variant": "cuda_ad_rgb", "requested": "auto", "cuda": True, "cuda_detail": "compute capability 9.0, CUDA 12.4"},
+     "cuda_ad_rgb, asked for auto (the default); CUDA device found (compute capability 9.0, CUDA 12.4)"),
+    ({"variant": "llvm_ad_rgb", "requested": "auto", "cuda": True,
+      "cuda_detail": "found, but cuda_ad_rgb did not start: OptiX: no libnvoptix.so"},
+     "llvm_ad_rgb, asked for auto (the default); CUDA device found, but cuda_ad_rgb did not start: OptiX: no "
+     "libnvoptix.so"),
+])
+def test_the_variant_line_says_whether_a_gpu_was_found(monkeypatch, report, line):
+    from sim import mitsuba_backend as mb
+    monkeypatch.delenv(mb.VARIANT_ENV, raising=False)
+    monkeypatch.setattr(mb, "variant_report", lambda: report)
+    assert doctor._variant() == line
+
+
+def test_the_numerics_line_on_the_gpu_says_the_cpu_target_is_not_used(monkeypatch):
+    from sim import mitsuba_backend as mb
+    monkeypatch.setattr(mb, "drjit_target", lambda: {"cpu": "?", "width": 0, "host": "?",
+                                                     "state": "not used: Mitsuba runs cuda_ad_rgb"})
+    assert doctor._numerics().startswith("Dr.Jit's CPU target not used: Mitsuba runs cuda_ad_rgb; numpy ")
 
 
 def test_a_failing_check_is_reported_as_its_line_never_raised(monkeypatch):
