@@ -1,7 +1,7 @@
 """Direct lighting as Dr.Jit kernels on Mitsuba's ray queries.
 
 One call renders one bundle of camera rays: Mitsuba finds the first hits, then — fused into the
-same LLVM kernel, multi-threaded, with no per-pixel Python — each hit's albedo (material or
+same Dr.Jit kernel (LLVM on the CPU's cores, or CUDA), with no per-pixel Python — each hit's albedo (material or
 printed checker), a shadow ray toward every light, the projectors' dot patterns looked up as
 bilinear textures, and the cosθ/r² fall-off. Only the results come back to numpy.
 
@@ -48,7 +48,10 @@ def _pattern_texture(pattern: DotPattern):
     key = id(pattern)
     hit = _TEXTURES.get(key)
     if hit is None or hit[0] is not pattern:
-        tex = mi.Texture2f(mi.TensorXf(pattern.image[..., None]), filter_mode=dr.FilterMode.Linear,
+        # use_accel=False: on a GPU the texture units place a lookup within a texel in steps of
+        # 1/256, which would coarsen the dots' bilinear profile (and so the depth); the CPU
+        # interpolates exactly either way, and renders the same bits
+        tex = mi.Texture2f(mi.TensorXf(pattern.image[..., None]), use_accel=False, filter_mode=dr.FilterMode.Linear,
                            wrap_mode=dr.WrapMode.Clamp)
         _TEXTURES[key] = hit = (pattern, tex)
     return hit[1]

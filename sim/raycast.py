@@ -5,10 +5,10 @@ its rays itself in the OpenCV optical frame (x right, y down, z forward) from ea
 model and hands Mitsuba world-space rays only, so there is no conversion to get wrong;
 tests/sim/test_geometry.py pins it with a projected point and with board corners.
 
-Mitsuba (LLVM backend) does all the geometry: camera rays, and shadow rays toward the projector
-and the lamps. Lighting is done by ``sim.kernels`` on the hits. Each camera pixel's rays are made
-from the exact lens model (``CameraModel.rays``), so lens distortion is in the geometry itself and
-no image is ever warped.
+Mitsuba (its LLVM variant on the CPU, CUDA on a GPU: sim.mitsuba_backend) does all the
+geometry: camera rays, and shadow rays toward the projector and the lamps. Lighting is done by
+``sim.kernels`` on the hits. Each camera pixel's rays are made from the exact lens model
+(``CameraModel.rays``), so lens distortion is in the geometry itself and no image is ever warped.
 """
 from __future__ import annotations
 
