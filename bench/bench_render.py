@@ -67,7 +67,11 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=7, help="timed frames per row (median; default 7)")
     ap.add_argument("--warmup", type=int, default=2, help="untimed frames first (default 2)")
     ap.add_argument("--no-fidelity", action="store_true", help="leave out the fidelity figures (≈ 30 s)")
+    ap.add_argument("--variant", choices=("auto", "llvm_ad_rgb", "cuda_ad_rgb"), default=None,
+                    help="the Mitsuba variant (KINECTNET_VARIANT; default: auto, the GPU where there is one)")
     args = ap.parse_args(argv)
+    if args.variant:
+        os.environ["KINECTNET_VARIANT"] = args.variant     # read when the first frame starts Mitsuba
     n, w = max(args.frames, 1), max(args.warmup, 1)
 
     rig = paper_rig()
