@@ -33,7 +33,7 @@ import sys
 from calib.errors import SettingError  # calib.errors imports nothing: no library loads before the pinning
 
 __all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
-           "dispatch_report", "thread_limit", "limit_opencv_threads"]
+           "dispatch_report", "thread_limit", "limit_opencv_threads", "worker_threads"]
 
 #: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
 #: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
@@ -99,6 +99,15 @@ def thread_limit() -> int | None:
     if n < 1:
         raise SettingError(f"{THREADS_ENV}: expected a whole number of threads ≥ 1, found {text!r}")
     return n
+
+
+def worker_threads() -> int:
+    """Threads for work split over independent items — frames (``sim.batch``), sensors (internal
+    calibration): ``KINECTNET_THREADS`` if set, else 2 (at most the CPU count). Two, not one per
+    core: each item's own libraries already use every core (Dr.Jit's kernels, OpenCV's loops), and
+    the second thread fills the time the first spends in single-threaded NumPy or Python."""
+    n = thread_limit()
+    return n if n is not None else min(2, os.cpu_count() or 1)
 
 
 def limit_opencv_threads() -> None:

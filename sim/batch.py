@@ -15,7 +15,6 @@ N = 1, 5 and 16.
 """
 from __future__ import annotations
 
-import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from typing import Callable, Iterable, Iterator, TypeVar
 
 import numpy as np
 
-from calib.cpu_dispatch import thread_limit
+from calib.cpu_dispatch import worker_threads
 from scenes.scene import Scene
 from sim.renderer import KinectFrame, KinectRenderer
 
@@ -50,10 +49,9 @@ class FrameJob:
 
 
 def default_workers() -> int:
-    """Threads :func:`render_frames` uses: ``KINECTNET_THREADS`` if set, else 2 — one frame's
-    single-threaded steps beside another's kernels (``bench/bench_render.py`` measures 1–4)."""
-    n = thread_limit()
-    return n if n is not None else min(2, os.cpu_count() or 1)
+    """Threads :func:`render_frames` uses: :func:`calib.cpu_dispatch.worker_threads` (``KINECTNET_THREADS``
+    if set, else 2 — one frame's single-threaded steps beside another's kernels)."""
+    return worker_threads()
 
 
 def render_frames(jobs: Iterable[Callable[[], T]], workers: int | None = None) -> Iterator[T]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -16,6 +17,7 @@ import numpy as np
 from calib.atomic import atomic_write_text, json_text
 from calib.calibration_files import save_kinect_calibration_set
 from calib.corners import board_object_points, find_board_corners
+from calib.cpu_dispatch import worker_threads
 from calib.errors import ImageInputError, ImageSetError, ModelError, NotEnoughViewsError
 from calib.internal import InternalCalibration, calibrate_internal
 from calib.intrinsics import IntrinsicsResult
@@ -383,10 +385,7 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
                 + (f" (--mode robust needs {ROBUST_MIN_VIEWS})" if mode == "paper" and len(p.pairs) >= ROBUST_MIN_VIEWS
                    else ""))
         plans.append(p)
-    done = []
-    for i, p in enumerate(plans):
-        notify(progress, "internal_calibration", message=f"[{i + 1}/{len(plans)}] {p.sensor}: {len(p.pairs)} pairs, "
-                                                          f"{mode} mode")
+    def calibrate_one(p) -> SensorCalibration:
         ts = time.perf_counter()
         ir = {n: capture.load(a, "ir") for n, (a, _) in p.pairs.items()}
         rgb = {n: _load_rgb(capture, b) for n, (_, b) in p.pairs.items()}
@@ -400,12 +399,28 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
                                          f"({_cv_reason(e)}); are the views all alike?") from e
         del ir, rgb
         depth, depth_skipped = calibrate_sensor_depth(capture, p, cal, board, seq)
-        if "calibration" in depth_skipped:
-            notify(progress, "internal_calibration", message=f"{p.sensor}: {depth_skipped['calibration']}")
         if depth is not None:
             cal = replace(cal, kinect=replace(cal.kinect, depth=depth.depth_model(cal.kinect.depth)))
-        done.append(SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,
-                                      time.perf_counter() - ts, depth, depth_skipped))
+        return SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,
+                                 time.perf_counter() - ts, depth, depth_skipped)
+
+    # Sensors are calibrated two at a time (calib.cpu_dispatch.worker_threads): each from its own
+    # frames and its own seed, so the results are those of one after another; reported in order,
+    # and the first sensor that fails, in order, is the error.
+    done = []
+    with ThreadPoolExecutor(max(1, min(worker_threads(), len(plans)))) as pool:
+        futures = [pool.submit(calibrate_one, p) for p in plans]
+        try:
+            for i, (p, f) in enumerate(zip(plans, futures)):
+                notify(progress, "internal_calibration", message=f"[{i + 1}/{len(plans)}] {p.sensor}: "
+                                                                  f"{len(p.pairs)} pairs, {mode} mode")
+                sc = f.result()
+                if "calibration" in sc.depth_skipped:
+                    notify(progress, "internal_calibration", message=f"{p.sensor}: {sc.depth_skipped['calibration']}")
+                done.append(sc)
+        finally:
+            for f in futures:
+                f.cancel()
     run = InternalRun(capture.path, out, mode, int(seed), board, rig, capture.source, done, skipped,
                       [out / n for n in names])
     run.total_s = time.perf_counter() - t0

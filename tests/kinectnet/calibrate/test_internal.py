@@ -250,3 +250,20 @@ def test_the_estimated_rig_keeps_the_capture_rigs_poses_from_the_first_calibrate
     np.testing.assert_allclose(est.T_world_sensor("K0"), rig.T_world_sensor("K0"), atol=1e-12)
     assert est.kinect("K0").ir.fx == 601.0 and est.kinect("K2").ir.fx == 600.0   # the estimated models
     assert estimated_rig(run(["K0", "K1"])).reference == "K1"
+
+
+def test_sensors_calibrated_two_at_a_time_give_what_one_after_another_gives(capture, tmp_path, monkeypatch):
+    """Each sensor from its own frames and its own seed: on two threads the calibrations are those
+    of one thread, bit for bit, and in the rig's order."""
+    import kinectnet.calibrate.internal as ki
+    runs = {}
+    for n in (1, 2):
+        monkeypatch.setattr(ki, "worker_threads", lambda n=n: n)
+        runs[n] = ki.run_internal(capture, tmp_path / f"cal{n}")
+    assert [c.sensor for c in runs[2].sensors] == [c.sensor for c in runs[1].sensors] == list(SENSORS)
+    for a, b in zip(runs[1].sensors, runs[2].sensors):
+        ka, kb = a.calibration.kinect, b.calibration.kinect
+        for cam in ("ir", "rgb"):
+            np.testing.assert_array_equal(getattr(ka, cam).K, getattr(kb, cam).K, err_msg=f"{a.sensor} {cam}")
+            np.testing.assert_array_equal(getattr(ka, cam).dist, getattr(kb, cam).dist, err_msg=f"{a.sensor} {cam}")
+        np.testing.assert_array_equal(ka.T_ir_rgb, kb.T_ir_rgb, err_msg=a.sensor)
