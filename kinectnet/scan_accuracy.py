@@ -51,17 +51,36 @@ class SurfaceAgreement:
         return self.within / self.points if self.points else float("nan")
 
 
+#: Margin (m) on the nearest surface's distance within which an object's bounding box makes it
+#: a candidate: covers the last bits between Open3D's distance to all triangles at once and to
+#: one object's.
+_CANDIDATE_MARGIN_M = 1e-4
+
+
 def distances_to_objects(points_world: np.ndarray, objects) -> tuple[np.ndarray, np.ndarray]:
-    """(nearest object index (N,) int, distance to it (N,) m) of world points (N, 3)."""
+    """(nearest object index (N,) int, distance to it (N,) m) of world points (N, 3).
+
+    The distance to every object's triangles at once first; then each object's own distance only
+    for the points whose distance to its bounding box is within that (a box is never farther than
+    the object in it): the others cannot be nearest. The same indices and distances as querying
+    every point against every object (a vehicle scene's 19 objects: a nineteenth of the queries),
+    ties going to the first object as before."""
     o3d = open3d()
-    scenes = []
-    for obj in objects:
-        v, f = object_triangles(obj)
-        s = o3d.t.geometry.RaycastingScene()
-        s.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
-        scenes.append(s)
-    q = o3d.core.Tensor(np.asarray(points_world, dtype=np.float32))
-    d = np.stack([s.compute_distance(q).numpy() for s in scenes], 1)
+    p = np.asarray(points_world, dtype=np.float32)
+    tris = [object_triangles(obj) for obj in objects]
+    union = o3d.t.geometry.RaycastingScene()
+    for v, f in tris:
+        union.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+    nearest = union.compute_distance(o3d.core.Tensor(p)).numpy().astype(np.float64)
+    d = np.full((len(p), len(tris)), np.inf, dtype=np.float32)
+    for i, (v, f) in enumerate(tris):
+        lo, hi = v.min(0), v.max(0)
+        box = np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0), axis=1)
+        near = np.flatnonzero(box <= nearest + _CANDIDATE_MARGIN_M)
+        if near.size:
+            s = o3d.t.geometry.RaycastingScene()
+            s.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
+            d[near, i] = s.compute_distance(o3d.core.Tensor(np.ascontiguousarray(p[near]))).numpy()
     idx = np.argmin(d, axis=1)
     return idx, d[np.arange(len(d)), idx].astype(np.float64)
 

@@ -43,3 +43,28 @@ def test_an_object_no_point_lies_on_has_no_fraction():
 def test_an_unknown_object_is_refused_naming_the_objects():
     with pytest.raises(ArgumentError, match=r"no true object named 'van'…; objects are \['car_body', 'floor'\]"):
         surface_agreement(WORLD, np.ones(4), np.eye(4), OBJECTS, "van")
+
+
+def test_the_nearest_object_is_that_of_every_point_against_every_object():
+    """Each object is queried only for the points its bounding box could hold nearest: the indices
+    and distances are those of querying every point against every object (the built-in car's 18
+    objects, points within a few cm of its surfaces, where neighbouring parts compete)."""
+    from fusion.open3d_backend import open3d
+    from scenes.triangles import object_triangles
+    from scenes.vehicles import CAR, scan_scene
+    o3d = open3d()
+    objects = scan_scene(CAR).objects
+    rng = np.random.default_rng(3)
+    v = np.concatenate([object_triangles(o)[0] for o in objects if not o.name.startswith("floor")])
+    pts = (v[rng.integers(0, len(v), 20000)] + rng.normal(0.0, 0.02, (20000, 3))).astype(np.float32)
+    every = []
+    for o in objects:
+        s = o3d.t.geometry.RaycastingScene()
+        ov, of = object_triangles(o)
+        s.add_triangles(o3d.core.Tensor(ov.astype(np.float32)), o3d.core.Tensor(of.astype(np.uint32)))
+        every.append(s.compute_distance(o3d.core.Tensor(pts)).numpy())
+    every = np.stack(every, 1)
+    idx, d = distances_to_objects(pts, objects)
+    np.testing.assert_array_equal(idx, np.argmin(every, 1))
+    np.testing.assert_array_equal(d, every.min(1).astype(np.float64))
+    assert len(set(idx.tolist())) >= 8        # many parts compete
