@@ -275,26 +275,22 @@ def measured_interference(rig: Rig, scene: Scene, *, seed: int = 0, settings=Non
     names = rig.names
     T = {n: rig.T_world_sensor(n) for n in names}
     index = {n: i for i, n in enumerate(names)}
-    total, done = len(names) ** 2, 0
+    # b alone, then b with each other a's projector on, for every b: rendered two at a time
+    # (sim.batch), read in that order
+    order = [(b, a) for b in names for a in (None, *[m for m in names if m != b])]
+    jobs = [FrameJob(renderers[b], scene, T[b], ("depth",), derive_seed(seed, index[b]),
+                     () if a is None else (renderers[a].projector(T[a]),)) for b, a in order]
+    total = len(order)
     out = {}
-    for b in names:
-        r = renderers[b]
-
-        def valid(others):
-            f = r.render(scene, T[b], ("depth",), seed=derive_seed(seed, index[b]),  # noqa: B023
-                         other_projectors=[renderers[a].projector(T[a]) for a in others])
-            return f.raw_depth != RAW_INVALID
-
-        alone = valid(())
-        done += 1
-        n_alone = int(alone.sum())
-        for a in names:
-            if a == b:
-                continue
-            out[(a, b)] = float((alone & ~valid((a,))).sum() / n_alone) if n_alone else 0.0
-            done += 1
-            notify(progress, "interference", done, total,
-                   f"{b} with {a}'s projector on: {100 * out[(a, b)]:.2f} % of its depth lost")
+    alone = None
+    for done, ((b, a), f) in enumerate(zip(order, render_frames(jobs)), start=1):
+        valid = f.raw_depth != RAW_INVALID
+        if a is None:
+            alone, n_alone = valid, int(valid.sum())
+            continue
+        out[(a, b)] = float((alone & ~valid).sum() / n_alone) if n_alone else 0.0
+        notify(progress, "interference", done, total,
+               f"{b} with {a}'s projector on: {100 * out[(a, b)]:.2f} % of its depth lost")
     return out
 
 

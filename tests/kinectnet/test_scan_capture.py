@@ -147,3 +147,23 @@ def test_missing_renderer_and_streams_without_depth_are_refused(paper):
         capture_alone(rig, Scene(), renderers=renderers)
     with pytest.raises(KinectnetError, match="streams must include 'depth'"):
         scan_interference(rig, Scene(), edges=edges, streams=("rgb",))
+
+
+def test_measured_interference_is_each_pairs_depth_lost_against_the_sensor_alone(paper):
+    """Every ordered pair's share, the frames rendered two at a time in one batch: b's depth alone
+    (the alone capture's frame, the same seed) lost with a's projector on, rendered here one frame
+    at a time."""
+    from calib.kinect import RAW_INVALID
+    from kinectnet.scan_capture import measured_interference, scan_renderers
+    rig, _, res, _ = paper
+    scene = scan_scene(CAR)
+    got = measured_interference(rig, scene, seed=test_seeds.seed(3))
+    assert sorted(got) == sorted((a, b) for a in rig.names for b in rig.names if a != b)
+    rend = scan_renderers(rig, None)
+    for a, b in (("K1", "K0"), ("K3", "K2"), ("K0", "K4")):
+        alone = res.alone.frames[b].raw_depth != RAW_INVALID
+        with_a = rend[b].render(scene, rig.T_world_sensor(b), ("depth",), seed=res.alone.seeds[b],
+                                other_projectors=[rend[a].projector(rig.T_world_sensor(a))])
+        want = float((alone & (with_a.raw_depth == RAW_INVALID)).sum() / alone.sum())
+        assert got[(a, b)] == want, (a, b)
+        assert want > 0.01, (a, b)       # pairs that do interfere (measured 5–15 %)
