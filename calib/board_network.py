@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import bsr_matrix, coo_matrix
 from scipy.special import erf
 from scipy.stats import chi2
 
@@ -283,6 +283,67 @@ def _initial_poses(kinects, observations, object_points, reference, sensors):
     return T_sensor, T_board, out
 
 
+# --- the normal equations, sparse --------------------------------------------------------
+def _board_blocks(H, boards: slice) -> np.ndarray:
+    """The board poses' diagonal 6 × 6 blocks of H (B, 6, 6): a board pose's parameters couple
+    with no other board's, so that part of H is block diagonal."""
+    Hbb = H[boards, boards].tocoo()
+    if np.any(Hbb.row // 6 != Hbb.col // 6):
+        raise ModelError("the board poses' part of the normal matrix is not block diagonal: two board "
+                         "placements share a residual")
+    blocks = np.zeros(((boards.stop - boards.start) // 6, 6, 6))
+    np.add.at(blocks, (Hbb.row // 6, Hbb.row % 6, Hbb.col % 6), Hbb.data)
+    return blocks
+
+
+def _schur(H, boards: slice, damping: np.ndarray | None = None):
+    """The normal matrix H (n, n, sparse) split at the board poses' parameters (slice ``boards``
+    of 6·B) and their part eliminated.
+
+    Returns the other parameters' indices ``c`` (n_c,), the Schur complement
+    ``S = H_cc − H_cb H_bb⁻¹ H_bc`` (n_c, n_c, dense), ``H_cb`` (n_c, 6B, sparse) and ``H_bb⁻¹``
+    (6B, 6B, sparse block diagonal). ``damping`` (n,), added to H's diagonal first."""
+    n = H.shape[0]
+    c = np.r_[0:boards.start, boards.stop:n]
+    blocks = _board_blocks(H, boards)
+    H_cc = H[c][:, c].toarray()
+    if damping is not None:
+        db = damping[boards].reshape(-1, 6)
+        blocks[:, np.arange(6), np.arange(6)] += db
+        H_cc[np.diag_indices_from(H_cc)] += damping[c]
+    B_inv = bsr_matrix((np.linalg.inv(blocks), np.arange(len(blocks)), np.arange(len(blocks) + 1)),
+                       shape=(boards.stop - boards.start,) * 2).tocsr()
+    H_cb = H[c][:, boards]
+    S = H_cc - (H_cb @ B_inv @ H_cb.T).toarray()
+    return c, S, H_cb, B_inv
+
+
+def _damped_step(H, g: np.ndarray, lam: float, boards: slice) -> np.ndarray:
+    """The Levenberg–Marquardt step ``−(H + λ·diag(diag H + 10⁻¹²))⁻¹ g`` (n,) for the sparse
+    normal matrix H (n, n) and gradient g (n,): the board poses (slice ``boards``) eliminated
+    by their 6 × 6 blocks, the sensors' and intrinsics' reduced system (a few hundred unknowns
+    for tens of sensors) solved dense, the boards' steps back-substituted."""
+    c, S, H_cb, B_inv = _schur(H, boards, lam * (H.diagonal() + 1e-12))
+    g_b = g[boards]
+    x = np.empty_like(g)
+    x[c] = np.linalg.solve(S, g[c] - H_cb @ (B_inv @ g_b)) if len(c) else np.zeros(0)
+    x[boards] = B_inv @ (g_b - H_cb.T @ x[c])
+    return -x
+
+
+def _inverse_blocks(H, boards: slice) -> tuple[np.ndarray, np.ndarray]:
+    """H⁻¹'s rows and columns of every parameter but the board poses' (the sensors' poses and
+    the refined intrinsics), without inverting H: that part of H⁻¹ is the inverse of the Schur
+    complement over the board poses (taken as a pseudo-inverse, as the whole H's was before).
+
+    Returns ``at`` (n,), each parameter's row in the result (−1 for the boards'), and the
+    (n_c, n_c) block."""
+    c, S, _, _ = _schur(H, boards)
+    at = np.full(H.shape[0], -1)
+    at[c] = np.arange(len(c))
+    return at, np.linalg.pinv(S) if len(c) else np.zeros((0, 0))
+
+
 # --- the solve ---------------------------------------------------------------------------
 def _apply(T0: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The pose T0 perturbed by x = (δr, δt): R = Exp(δr)·R0, t = t0 + δt."""
@@ -339,6 +400,7 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
     free = [s for s in sensors if s != reference]
     s_idx = {s: i for i, s in enumerate(free)}
     b_idx = {p: len(free) + i for i, p in enumerate(placements)}
+    boards = slice(6 * len(free), 6 * (len(free) + len(placements)))    # the board poses' parameters
     n_par = 6 * (len(free) + len(placements))
     prior = {"rgb": 0.15, "ir": 1.0, **(sigma_prior_px or {})}
     groups = sorted({(o.sensor, o.camera) for o in observations})
@@ -449,6 +511,8 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
 
     # Levenberg–Marquardt on the normal equations; every step re-centres the perturbations on
     # the current estimate, so the final Jacobian (and the covariance) is about the solution.
+    # The normal equations stay sparse: each board pose couples only with the sensors that saw
+    # it, so they are solved by the Schur complement over the board poses (_damped_step).
     # With priors, two passes: the second with the corner noise the first measured.
     Ts, Tb, cams = dict(T_sensor0), dict(T_board0), dict(cams0)
     s2 = 1.0
@@ -458,11 +522,11 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
         cost, lam = float(r @ r), 1e-3
         for _ in range(max_iterations):
             J = jacobian(Ts, Tb, cams, uv, X_ref, X_cam, s2)
-            H = (J.T @ J).toarray()
+            H = (J.T @ J).tocsr()
             g = J.T @ r
             improved = False
             while lam < 1e12:
-                step = -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
+                step = _damped_step(H, g, lam, boards)
                 Ts_new, Tb_new, cams_new = update(Ts, Tb, cams, step)
                 uv_new, Xr_new, Xc_new = project(Ts_new, Tb_new, cams_new)
                 r_new = residual(uv_new, cams_new, s2)
@@ -481,17 +545,17 @@ def solve_board_network(kinects: dict[str, KinectModel], observations, object_po
         s2 = corner_s2(r)  # variance factor: the corner weights' scale from the data
     r = residual(uv, cams, s2)
     J = jacobian(Ts, Tb, cams, uv, X_ref, X_cam, s2)
-    H = (J.T @ J).toarray()
-    cov_all = s2 * np.linalg.pinv(H)
+    at, H_inv = _inverse_blocks((J.T @ J).tocsr(), boards)   # (H⁻¹)'s sensor and intrinsics rows and columns
+    cov_all = s2 * H_inv
     raw = (uv - measured)
     rms = {(o.sensor, o.placement, o.camera): float(np.sqrt(np.nanmean((raw[k] ** 2).sum(-1))))
            for k, o in enumerate(observations)}
     sigma_px = {cam: float(prior[cam] * np.sqrt(s2)) for cam in sorted({o.camera for o in observations})}
     cov = {reference: np.zeros((6, 6))}
     for s in free:
-        i = 6 * s_idx[s]
+        i = at[6 * s_idx[s]]
         cov[s] = cov_all[i:i + 6, i:i + 6]
-    cam_sigma = {g: np.sqrt(np.clip(np.diag(cov_all)[i_idx[g]:i_idx[g] + 4], 0, None)) for g in refined}
+    cam_sigma = {g: np.sqrt(np.clip(np.diag(cov_all)[at[i_idx[g]]:at[i_idx[g]] + 4], 0, None)) for g in refined}
     return NetworkSolution(reference, Ts, cov, Tb, sigma_px, rms, len(r), n_par, T_sensor0,
                            {g: cams[g] for g in refined}, cam_sigma)
 

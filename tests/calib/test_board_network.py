@@ -126,3 +126,81 @@ def test_intrinsics_refined_under_their_prior_carry_the_internal_calibrations_un
     assert np.mean(within_ref) >= 0.85
     assert np.mean(within_fixed) < 0.6
     assert np.mean(err_ref) < np.mean(err_fixed)
+
+
+def _dense_step(H, g, lam, boards):
+    """The step as the solve took it before its normal equations stayed sparse: H made dense."""
+    H = H.toarray()
+    return -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
+
+
+def _dense_inverse_blocks(H, boards):
+    """The covariance's blocks as before: the pseudo-inverse of the whole dense H."""
+    n = H.shape[0]
+    c = np.r_[0:boards.start, boards.stop:n]
+    at = np.full(n, -1)
+    at[c] = np.arange(len(c))
+    return at, np.linalg.pinv(H.toarray())[np.ix_(c, c)]
+
+
+def _relative(a, b):
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
+
+
+@pytest.mark.parametrize("refine", [False, True], ids=["poses", "poses+intrinsics"])
+def test_the_sparse_normal_equations_give_the_dense_solution(monkeypatch, refine):
+    """The Schur-complement step and covariance blocks against the dense solve and the dense
+    pseudo-inverse they replaced, on the paper's rig (colour and IR corners, 0.12 / 0.5 px noise;
+    with the colour intrinsics refined too): poses, boards, σ and covariances agree to 10⁻⁹
+    relative (float round-off, not a different solution)."""
+    import calib.board_network as bn
+    rng = seeds.rng(31)
+    pl = _placements(3, seed=5)
+    obs = _observations(pl, 0.12, rng)
+    for i, ((a, _), T_world_board) in enumerate(pl[::2]):   # IR corners of some placements too
+        k = RIG.kinect(a)
+        uv = k.ir.project(transform_points(invert_T(RIG.T_world_sensor(a)) @ T_world_board, P))
+        obs.append(BoardObservation(a, f"{2 * i:03d}", "ir", uv + rng.normal(scale=0.5, size=uv.shape)))
+    isig = {(s, "rgb"): (0.6,) * 4 for s in KINECTS} if refine else None
+    sparse = solve_board_network(KINECTS, obs, P, "K1", intrinsics_sigma=isig)
+    monkeypatch.setattr(bn, "_damped_step", _dense_step)
+    monkeypatch.setattr(bn, "_inverse_blocks", _dense_inverse_blocks)
+    dense = solve_board_network(KINECTS, obs, P, "K1", intrinsics_sigma=isig)
+    for s in RIG.names:
+        assert _relative(sparse.T_ref_sensor[s], dense.T_ref_sensor[s]) < 1e-9, s
+        if s != "K1":
+            assert _relative(sparse.covariance[s], dense.covariance[s]) < 1e-9, s
+    for p, T in dense.T_ref_board.items():
+        assert _relative(sparse.T_ref_board[p], T) < 1e-9, p
+    for cam, v in dense.sigma_px.items():
+        assert sparse.sigma_px[cam] == pytest.approx(v, rel=1e-9)
+    assert sorted(sparse.camera_sigma) == sorted(dense.camera_sigma) == (sorted(isig) if refine else [])
+    for g, v in dense.camera_sigma.items():
+        assert _relative(sparse.camera_sigma[g], v) < 1e-9, g
+
+
+def test_the_sparse_step_is_the_dense_step_at_every_damping():
+    """A normal matrix shaped as the solve's (4 sensor poses, 7 board poses, 3 cameras' intrinsics;
+    each board's rows touch only that board, and some of the sensors and intrinsics): the Schur
+    step equals the dense solve for λ from 10⁻⁹ to 10⁶, and the covariance blocks the dense
+    pseudo-inverse's."""
+    import calib.board_network as bn
+    from scipy.sparse import csr_matrix
+    rng = seeds.rng(32)
+    n_boards = 7
+    boards = slice(24, 24 + 6 * n_boards)
+    n = boards.stop + 12
+    blocks = []
+    for k in range(n_boards):
+        blk = np.zeros((40, n))
+        blk[:, boards.start + 6 * k:boards.start + 6 * k + 6] = rng.normal(size=(40, 6))
+        others = np.r_[0:boards.start, boards.stop:n]
+        blk[:, others] = rng.normal(size=(40, len(others))) * (rng.uniform(size=len(others)) < 0.3)
+        blocks.append(blk)
+    J = csr_matrix(np.vstack(blocks))
+    H, g = (J.T @ J).tocsr(), J.T @ rng.normal(size=J.shape[0])
+    for lam in (1e-9, 1e-3, 1.0, 1e6):
+        assert _relative(bn._damped_step(H, g, lam, boards), _dense_step(H, g, lam, boards)) < 1e-9, lam
+    at, inv = bn._inverse_blocks(H, boards)
+    at_dense, inv_dense = _dense_inverse_blocks(H, boards)
+    assert np.array_equal(at, at_dense) and _relative(inv, inv_dense) < 1e-9
