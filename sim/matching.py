@@ -288,9 +288,9 @@ class PS1080Matcher:
         _, mu, sd = _moments(img, s.window_px, s.noise_floor)
         return _to_u8(img, mu, sd)
 
-    #: Runs of pixels of a row one lane of the sub-pixel kernel correlates together when their
-    #: wanted pixels share their integer shift (:meth:`_match_kernel`), tried longest first.
-    MATCH_GROUPS_PX = (4, 1)
+    #: Pixels of a row one lane of the sub-pixel kernel correlates together when they are all
+    #: wanted and share their integer shift (:meth:`_match_kernel`).
+    MATCH_RUN_PX = 4
 
     def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift and its score (both (H, W) float32) from the integer search.
@@ -303,9 +303,9 @@ class PS1080Matcher:
         to integers). Score −1 where there is no peak, shift NaN and score −1 where ``want`` is
         False (only the wanted pixels are computed).
 
-        The kernel is bound by its memory reads, not its arithmetic: runs of pixels of a row
-        whose wanted pixels share k0 (:attr:`MATCH_GROUPS_PX`: four; most of any
-        surface) are correlated by one lane, which reads the window rows they share once (a
+        The kernel is bound by its memory reads, not its arithmetic: runs of
+        :attr:`MATCH_RUN_PX` pixels of a row, all wanted and sharing k0 (most of any surface),
+        are correlated by one lane, which reads the window rows they share once (a
         window row of four pixels: 12 image and 16 reference reads, not 36 and 52); the other
         pixels one by one. Each pixel's sums are the same operations in the same order either
         way, so the result is the same bit for bit.
@@ -317,27 +317,25 @@ class PS1080Matcher:
         L = mitsuba().Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
         sh_out = np.full(h * w, np.nan, dtype=np.float32)
         score_out = np.full(h * w, -1.0, dtype=np.float32)
-        left = want.copy()          # wanted pixels no run has taken yet
-        big = np.iinfo(np.int32).max
-        for g in self.MATCH_GROUPS_PX:
-            if g == 1:
-                first, shifts = np.flatnonzero(left.ravel()), k0.ravel()[left.ravel()]
-            else:
-                wg = (w // g) * g
-                wq = left[:, :wg].reshape(h, wg // g, g)
-                kq = k0[:, :wg].reshape(h, wg // g, g)
-                k_lo = np.where(wq, kq, big).min(-1)
-                runs = wq.any(-1) & (k_lo == np.where(wq, kq, -big).max(-1))
-                starts = np.flatnonzero(runs.ravel())
-                first, shifts = (starts // (wg // g)) * w + (starts % (wg // g)) * g, k_lo.ravel()[starts]
-                left[:, :wg] &= ~np.repeat(runs, g, axis=1)
-            if first.size == 0:
-                continue
-            sh, score = self._correlate(L, first.astype(np.int32), shifts.astype(np.int32), g, w)
-            pix = (first[:, None] + np.arange(g)[None, :]).ravel()
-            keep = want.ravel()[pix]
-            sh_out[pix[keep]] = sh.ravel()[keep]
-            score_out[pix[keep]] = score.ravel()[keep]
+        g = self.MATCH_RUN_PX
+        single = want.copy()
+        if g > 1 and w % g == 0:       # (the 640 px grid; another width: pixel by pixel)
+            wq, kq = want.reshape(h, w // g, g), k0.reshape(h, w // g, g)
+            # runs whose pixels are all wanted and share k0; elementwise on the run's columns (a
+            # reduction over an axis of 4 costs more than the kernel saves)
+            runs = wq[..., 0].copy()
+            for q in range(1, g):
+                runs &= wq[..., q] & (kq[..., q] == kq[..., 0])
+            single.reshape(h, w // g, g)[runs] = False
+            starts = np.flatnonzero(runs)
+            if starts.size:
+                first, shifts = (starts * g).astype(np.int32), kq[..., 0].ravel()[starts].astype(np.int32)
+                sh, score = self._correlate(L, first, shifts, g, w)
+                sh_out.reshape(h, w // g, g)[runs], score_out.reshape(h, w // g, g)[runs] = sh, score
+        idx = np.flatnonzero(single)
+        if idx.size:
+            sh, score = self._correlate(L, idx.astype(np.int32), k0.ravel()[idx].astype(np.int32), 1, w)
+            sh_out[idx], score_out[idx] = sh[:, 0], score[:, 0]
         return sh_out.reshape(h, w), score_out.reshape(h, w)
 
     def _correlate(self, L, first: np.ndarray, shifts: np.ndarray, group: int, w: int):
