@@ -103,11 +103,17 @@ def thread_limit() -> int | None:
 
 def worker_threads() -> int:
     """Threads for work split over independent items — frames (``sim.batch``), sensors (internal
-    calibration): ``KINECTNET_THREADS`` if set, else 2 (at most the CPU count). Two, not one per
-    core: each item's own libraries already use every core (Dr.Jit's kernels, OpenCV's loops), and
-    the second thread fills the time the first spends in single-threaded NumPy or Python."""
+    calibration): ``KINECTNET_THREADS`` if set, else 1 on a machine of up to 3 cores, 2 on more.
+
+    Why so few: each item's libraries already use every core (Dr.Jit's kernels, OpenCV's block
+    matcher and calibration), so a second item only fills the time the first spends in
+    single-threaded NumPy and Python. On 2 cores that gained nothing measurable (frames of the
+    bench 0.99–1.05 ×, two sensors' internal calibrations 0.9–1.0 ×: docs/speed.md); on more cores
+    those single-threaded steps are a larger share of each item."""
     n = thread_limit()
-    return n if n is not None else min(2, os.cpu_count() or 1)
+    if n is not None:
+        return n
+    return 1 if (os.cpu_count() or 1) <= 3 else 2
 
 
 def limit_opencv_threads() -> None:

@@ -93,7 +93,7 @@ def _capture(rig: Rig, scene: Scene, slots, all_on: bool, streams, seed: int, ti
                                  tuple(projectors[m] for m in on[n])))
             where.append((k, n))
     # a frame depends on its scene, pose, seed and the projectors on only, not on the slots'
-    # order: every slot's frames render two at a time (sim.batch)
+    # order: every slot's frames render in one batch (sim.batch)
     for done, ((k, n), frame) in enumerate(zip(where, render_frames(jobs)), start=1):
         frames[n] = frame
         notify(progress, "scan_capture", done, len(jobs), f"slot {k + 1}/{len(slots)}: {n}"
@@ -275,7 +275,7 @@ def measured_interference(rig: Rig, scene: Scene, *, seed: int = 0, settings=Non
     names = rig.names
     T = {n: rig.T_world_sensor(n) for n in names}
     index = {n: i for i, n in enumerate(names)}
-    # b alone, then b with each other a's projector on, for every b: rendered two at a time
+    # b alone, then b with each other a's projector on, for every b: rendered in one batch
     # (sim.batch), read in that order
     order = [(b, a) for b in names for a in (None, *[m for m in names if m != b])]
     jobs = [FrameJob(renderers[b], scene, T[b], ("depth",), derive_seed(seed, index[b]),

@@ -1,17 +1,17 @@
 """Many frames at once: a capture's frames of one sensor, or a rig slot's frames of several.
 
-A frame is Dr.Jit kernels (the ray casts and the lighting, which use every core) and NumPy and
-OpenCV steps between them (noise, the block matcher, the matcher's filters), many of which run on
-one core. Rendered one after another, a frame's single-threaded steps leave the other cores idle;
-rendered by :func:`render_frames` on a few threads, one frame's NumPy work runs while another's
-kernels do. Each frame is still made by :meth:`sim.renderer.KinectRenderer.render` from its own
-seed, so the frames are the same bit for bit as rendered one by one, in any order, on any thread
-count (``tests/sim/test_batch.py``).
+A frame is Dr.Jit kernels (the ray casts, the lighting, the correlation: they use every core),
+OpenCV steps that do too (the block matcher) and NumPy steps between them that run on one core.
+:func:`render_frames` renders frames on a few threads, so that one frame's single-threaded steps
+can run beside another's kernels. Each frame is still made by
+:meth:`sim.renderer.KinectRenderer.render` from its own seed, so the frames are the same bit for
+bit as rendered one by one, in any order, on any thread count (``tests/sim/test_batch.py``).
 
-Why threads and not one vectorised kernel over all N views: the kernels are already as wide as
-the machine (307 200 rays a view); joining views saves only their tracing (≈ 1 ms a kernel) and
-would tie every frame's steps to the slowest one. ``bench/bench_render.py`` prints frames/s for
-N = 1, 5 and 16.
+What it gains depends on the cores: on 2, nothing measurable (``bench/bench_render.py``'s batch
+rows: 0.99–1.05 × for N = 1, 5, 16; the kernels already fill both cores), so the default there is
+one thread (:func:`calib.cpu_dispatch.worker_threads`). Why threads and not one vectorised kernel
+over all N views: the kernels are already as wide as the machine (307 200 rays a view); joining
+views saves only their tracing (≈ 1 ms a kernel).
 """
 from __future__ import annotations
 
@@ -49,8 +49,8 @@ class FrameJob:
 
 
 def default_workers() -> int:
-    """Threads :func:`render_frames` uses: :func:`calib.cpu_dispatch.worker_threads` (``KINECTNET_THREADS``
-    if set, else 2 — one frame's single-threaded steps beside another's kernels)."""
+    """Threads :func:`render_frames` uses: :func:`calib.cpu_dispatch.worker_threads`
+    (``KINECTNET_THREADS`` if set, else 1 up to 3 cores, 2 on more)."""
     return worker_threads()
 
 

@@ -311,6 +311,6 @@ def require_vectorized(what: str = "the renderer") -> None:
 #: Mitsuba keeps one registry of shapes per process, and a ray query's virtual calls dispatch over
 #: every shape in it: a scene loaded on one thread while another traced rays made the tracer call
 #: a shape still under construction ("Shape::compute_surface_interaction(): not implemented",
-#: frames rendered two at a time by ``sim.batch``). Loading and freeing a scene and every ray query
+#: frames rendered on threads by ``sim.batch``). Loading and freeing a scene and every ray query
 #: hold this lock (re-entrant); the rest of a frame (noise, the matcher) runs beside them.
 SCENE_LOCK = threading.RLock()

@@ -404,9 +404,9 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         return SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,
                                  time.perf_counter() - ts, depth, depth_skipped)
 
-    # Sensors are calibrated two at a time (calib.cpu_dispatch.worker_threads): each from its own
-    # frames and its own seed, so the results are those of one after another; reported in order,
-    # and the first sensor that fails, in order, is the error.
+    # Sensors are calibrated on worker threads (calib.cpu_dispatch.worker_threads; one on 2
+    # cores): each from its own frames and its own seed, so the results are those of one after
+    # another; reported in order, and the first sensor that fails, in order, is the error.
     done = []
     with ThreadPoolExecutor(max(1, min(worker_threads(), len(plans)))) as pool:
         futures = [pool.submit(calibrate_one, p) for p in plans]

@@ -75,7 +75,8 @@ def internal_capture(ctx: Context) -> None:
     # pipeline learns a unit's own depth only from its depth views
     with CaptureWriter(ctx.internal_capture_dir, nominal_depth_rig(ctx.rig), overwrite=True,
                        scene=scenario.describe()) as w:
-        # shots render two at a time (sim.batch): the frames are the same, written in order
+        # the shots render in one batch (sim.batch: on worker threads where the machine has the
+        # cores); the frames are the same, written in order
         frames = render_frames(functools.partial(renderer.render, shot) for shot in shots)
         for i, (shot, (frame, _)) in enumerate(zip(shots, frames)):
             entry = w.add_kinect_frame(frame.replaced(z_true=None), seed=shot.seed, view=shot.view,
