@@ -78,3 +78,13 @@ def test_no_thread_count_leaves_the_libraries_their_own(fresh):
     assert cpu_dispatch.thread_limit() is None
     fresh.setenv(cpu_dispatch.THREADS_ENV, "  ")
     assert cpu_dispatch.thread_limit() is None
+
+
+def test_worker_threads_are_the_setting_else_one_on_small_machines(monkeypatch):
+    from calib import cpu_dispatch
+    monkeypatch.setenv(cpu_dispatch.THREADS_ENV, "3")
+    assert cpu_dispatch.worker_threads() == 3
+    monkeypatch.delenv(cpu_dispatch.THREADS_ENV)
+    for cores, want in ((1, 1), (2, 1), (3, 1), (4, 2), (16, 2), (None, 1)):
+        monkeypatch.setattr(cpu_dispatch.os, "cpu_count", lambda c=cores: c)
+        assert cpu_dispatch.worker_threads() == want, cores
