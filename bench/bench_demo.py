@@ -4,13 +4,17 @@
     .venv/bin/python bench/bench_demo.py --only quick
 
 Runs :func:`kinectnet.experiment.run_experiment` in this process into temporary folders (the
-same code ``kinectnet demo`` runs, without the progress bars) and prints each stage's wall time,
-the total, and the full run's time as a multiple of the quick run's (both measured here, in the
-same process, on the same machine). Nothing is asserted.
+same code ``kinectnet demo`` runs, without the progress bars) and prints each stage's wall time
+(as ``stages.json`` records it), the total, and the full run's time as a multiple of the quick
+run's (both measured here, in the same process, on the same machine). Beside each figure: the
+previous one (:data:`PREVIOUS`, with the commit and the machine it was measured on) and the ratio
+new / previous — figures from another time on a machine others may share, so a guide, not a
+measurement; rerun the previous commit in the same session to compare. Nothing is asserted.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -19,15 +23,33 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from kinectnet.experiment import FULL, QUICK, run_experiment  # noqa: E402
+from calib.corners import forget_board_searches  # noqa: E402
+from kinectnet.experiment import FULL, QUICK, STAGES_FILE, run_experiment  # noqa: E402
+
+#: Where the previous figures come from.
+PREVIOUS_AT = "commit 336b68c, AMD Zen 5, 2 cores (a shared machine)"
+#: The previous figures, wall seconds per stage (``stages.json``) and in all; ``scans + fusion``: the
+#: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. The full run's, and the quick run's
+#: total, are issue 18's baseline; the quick run's stages are one run of the same commit (66.1 s in all).
+PREVIOUS = {
+    "quick": {"internal_capture": 7.6, "internal_calibration": 3.4, "network_capture": 9.0,
+              "network_calibration": 10.5, "floor": 2.0, "scan_car": 5.8, "fusion_car": 8.9, "scan_van": 9.5,
+              "fusion_van": 7.7, "scans + fusion": 31.8, "total": 61.3},
+    "full": {"internal_capture": 34.5, "internal_calibration": 19.7, "network_capture": 43.3,
+             "network_calibration": 45.1, "floor": 4.3, "scans + fusion": 33.0, "total": 181.3},
+}
 
 
 def timed(settings, label: str) -> dict:
+    # searches kept from the run before (same seed: it may have rendered some of the same images) would flatter this one
+    forget_board_searches()
     with tempfile.TemporaryDirectory(prefix=f"kinectnet-bench-{label}-") as d:
         t0 = time.perf_counter()
         res = run_experiment(Path(d) / "run", settings=settings)
         total = time.perf_counter() - t0
-        return {"total": total, "stages": dict(res.results["stage_seconds"])}
+        # the seconds the run's stages.json records (the report stage's too)
+        book = json.loads((res.out / STAGES_FILE).read_text(encoding="utf-8"))
+        return {"total": total, "stages": {k: v["seconds"] for k, v in book["done"].items()}}
 
 
 def main(argv=None) -> int:
@@ -41,13 +63,20 @@ def main(argv=None) -> int:
         print(f"running the {label} experiment …", file=sys.stderr, flush=True)
         runs[label] = timed(settings, label)
     stages = list(dict.fromkeys(s for r in runs.values() for s in r["stages"]))
-    print(f"kinectnet demo, wall seconds per stage ({os.cpu_count()} CPU cores)")
-    head = f"{'stage':24}" + "".join(f"{k:>10}" for k in runs)
+    for r in runs.values():
+        r["stages"]["scans + fusion"] = sum(v for k, v in r["stages"].items() if k.startswith(("scan_", "fusion_")))
+        r["stages"]["total"] = r["total"]
+    rows = stages + ["scans + fusion", "total"]
+    print(f"kinectnet demo, wall seconds per stage ({os.cpu_count()} CPU cores); before: {PREVIOUS_AT}")
+    head = f"{'stage':24}" + "".join(f"{k + ' now':>12}{'before':>9}{'ratio':>7}" for k in runs)
     print(head)
     print("-" * len(head))
-    for s in stages:
-        print(f"{s:24}" + "".join(f"{r['stages'].get(s, float('nan')):10.1f}" for r in runs.values()))
-    print(f"{'total (run_experiment)':24}" + "".join(f"{r['total']:10.1f}" for r in runs.values()))
+    for s in rows:
+        line = f"{'total (run_experiment)' if s == 'total' else s:24}"
+        for label, r in runs.items():
+            now, before = r["stages"].get(s, float("nan")), PREVIOUS[label].get(s)
+            line += f"{now:12.1f}" + (f"{before:9.1f}{now / before:7.2f}" if before else f"{'—':>9}{'':7}")
+        print(line)
     if len(runs) == 2:
         print(f"full / quick: {runs['full']['total'] / runs['quick']['total']:.1f}×")
     return 0

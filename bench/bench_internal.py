@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.corners import board_object_points
+from calib.corners import board_object_points, forget_board_searches
 from calib.evaluation import camera_errors, transform_errors
 from calib.extrinsics_rgb_ir import calibrate_rgb_ir, joint_refine
 from calib.internal import calibrate_internal
@@ -65,6 +65,7 @@ def staged(ir, rgb, board, mode: str, depth, seq):
     obj = board_object_points(board.pattern_size, board.square_size_m)
     rng = np.random.default_rng(seq)
     t = {}
+    forget_board_searches()     # time the searches, not the kept results of an earlier run's
     t0 = time.perf_counter()
     ir_views = detect_board_views(ir, board.pattern_size, f"sensor {SENSOR} IR")
     rgb_views = detect_board_views(rgb, board.pattern_size, f"sensor {SENSOR} RGB")
@@ -119,12 +120,14 @@ def main(argv=None) -> int:
             for i in range(n):
                 t, model = staged(ir, rgb, board, mode, truth.depth, seq)
                 stages.append(t)
+                forget_board_searches()
                 t0 = time.perf_counter()
                 cal = calibrate_internal(ir, rgb, board.pattern_size, board.square_size_m, SENSOR, mode,
                                          truth.depth, np.random.default_rng(seq))
                 whole.append(time.perf_counter() - t0)
                 same = (cal.kinect.ir.fx == model[0].fx and cal.kinect.rgb.fx == model[1].fx
                         and np.array_equal(cal.kinect.T_rgb_ir, model[2]))
+                forget_board_searches()
                 t0 = time.perf_counter()
                 run_internal(cap_path, tmp / f"cal_{mode}_{i}", sensors=[SENSOR], mode=mode, seed=args.seed)
                 e2e.append(time.perf_counter() - t0)

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 from calib.board_network import solve_board_network
-from calib.corners import board_object_points
+from calib.corners import board_object_points, forget_board_searches
 from calib.network_calibration import detect_colour_observations, paper_pair
 from kinectnet.network import overlap_pairs, read_network_views, render_placements, run_network, write_network_capture
 from scenes.paper_rig import paper_rig
@@ -36,6 +36,7 @@ from scenes.paper_rig import paper_rig
 def _timed(fn, repeat):
     times, out = [], None
     for _ in range(repeat):
+        forget_board_searches()     # time the searches, not the kept results of the last run's
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)

@@ -5,8 +5,16 @@
 image upscaled 2× and map the corners back; either way ``cv2.cornerSubPix`` refines them on the
 original pixels. It also, rarely, places one corner several pixels off (the grid then kinks);
 such a grid is rejected and the board is looked for again with ``findChessboardCornersSB``.
+
+The search is a pure function of the image, and one image is often searched twice in a run (a
+capture's live check, then the calibration that reads the capture back; the internal capture's
+render check, then the internal calibration): the last results are kept, keyed by the 8-bit
+image's bytes (BLAKE2b) and the search's arguments, and a repeated search returns a copy.
 """
 from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
 
 import cv2
 import numpy as np
@@ -45,8 +53,26 @@ def subpix_window(corners: np.ndarray, pattern_size: tuple[int, int]) -> int:
     return int(np.clip(round(spacing / 3.0), 3, 10))
 
 
+#: Searches kept (:func:`find_board_corners`): a demo's largest repeat is its network capture's
+#: 128 colour images; an entry is a 32-byte key and at most N × 2 floats.
+_MEMO_SIZE = 1024
+_memo: OrderedDict[bytes, np.ndarray | None] = OrderedDict()
+
+
+def forget_board_searches() -> None:
+    """Forget the kept search results (:func:`find_board_corners`): the next search of any image
+    searches again — what a benchmark timing the search itself needs."""
+    _memo.clear()
+
+
+def _memo_key(g: np.ndarray, *args) -> bytes:
+    h = hashlib.blake2b(repr((g.shape, *args)).encode(), digest_size=32)
+    h.update(np.ascontiguousarray(g).data)
+    return h.digest()
+
+
 def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
-                       subpix_win: int | None = None) -> np.ndarray | None:
+                       subpix_win: int | None = None, *, quads: bool = True) -> np.ndarray | None:
     """Inner corners (N, 2) in pixels (OpenCV convention), in OpenCV's order, or None.
 
     Parameters
@@ -55,15 +81,39 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     pattern_size : (columns, rows) of inner corners, (8, 6) for a 9×7-square board.
     subpix_win : half-size of the ``cornerSubPix`` search window (px); by default chosen from
         the board's size in the image (:func:`subpix_window`).
+    quads : bool
+        Search with ``findChessboardCorners`` (the quad detector) first, on the image and on it
+        upscaled 2×. False: only ``findChessboardCornersSB`` — for images where the quad detector
+        cannot separate the squares (a projector-lit IR image, :func:`calib.external_plane.board_points_3d`),
+        whose search would only fail, at its full cost.
+
+    A repeated search of the same image (same bytes, same arguments) returns a copy of the first
+    one's result without searching again.
     """
     g = to_gray_u8(image)
-    ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
-    if not ok:
-        up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
-        ok, c = cv2.findChessboardCorners(up, pattern_size, _FIND_FLAGS)
-        if ok:
-            # resize maps pixel centre i to 2i + 0.5
-            c = ((c - 0.5) / 2.0).astype(np.float32)
+    key = _memo_key(g, tuple(pattern_size), subpix_win, quads)
+    if key in _memo:
+        _memo.move_to_end(key)
+        c = _memo[key]
+        return None if c is None else c.copy()
+    c = _search(g, pattern_size, subpix_win, quads)
+    _memo[key] = None if c is None else c.copy()
+    if len(_memo) > _MEMO_SIZE:
+        _memo.popitem(last=False)
+    return c
+
+
+def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None, quads: bool) -> np.ndarray | None:
+    """:func:`find_board_corners`'s search on the 8-bit grey image ``g``."""
+    ok = False
+    if quads:
+        ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
+        if not ok:
+            up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
+            ok, c = cv2.findChessboardCorners(up, pattern_size, _FIND_FLAGS)
+            if ok:
+                # resize maps pixel centre i to 2i + 0.5
+                c = ((c - 0.5) / 2.0).astype(np.float32)
     if ok:
         win = subpix_win or subpix_window(c.reshape(-1, 2), pattern_size)
         c = cv2.cornerSubPix(g, c, (win, win), (-1, -1), _SUBPIX_CRITERIA)

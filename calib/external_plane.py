@@ -35,8 +35,8 @@ from calib.errors import BoardNotFoundError, ImageInputError
 from calib.kinect import DepthModel, KinectModel
 from calib.transforms import make_T, quaternion_from_R
 
-__all__ = ["Plane", "BoardFrame", "ir_to_u8", "board_points_3d", "corners_3d_from_depth", "odr_plane",
-           "plane_frame_paper",
+__all__ = ["Plane", "BoardFrame", "ir_to_u8", "find_projector_lit_corners", "board_points_3d", "corners_3d_from_depth",
+           "odr_plane", "plane_frame_paper",
            "R_eq14", "relative_pose_paper_normals", "relative_pose_paper_frame", "twist_about_deg"]
 
 
@@ -103,6 +103,30 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
                 if grid_is_regular(c, pattern_size, max_kink=max_kink):
                     return c
     return None
+
+
+def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, int],
+                               bounded: bool = True) -> np.ndarray | None:
+    """The board's inner corners (N, 2) px, OpenCV's order, in a projector-lit IR image, or None:
+    the search of :func:`board_points_3d` (before the corners are numbered).
+
+    The image is brought to 8 bits (:func:`ir_to_u8`) and median filtered 3×3, then searched
+    whole (:func:`calib.corners.find_board_corners`), then in its bright regions
+    (:func:`_find_corners_in_bright_region`).
+
+    ``bounded`` (the default) leaves the quad detector (``findChessboardCorners``, on the image
+    and on it upscaled 2×) out of the whole-image search, where it cannot succeed: the
+    projector's dots break the outline of every square, so that no binarisation of the image
+    holds the board's quads. In the demo's 152 projector-lit images (quick and full settings,
+    every sensor) it gave a board in none, at ≈ 0.35 s each, found or not. The smoothed crops of
+    the bright-region search, where the dots are joined, keep it. ``bounded=False``: the search
+    as it was, with it (``bench/bench_board_search.py`` and ``tests/calib/test_external_plane.py``
+    check that both find the same corners, bit for bit)."""
+    g = cv2.medianBlur(ir_to_u8(ir_image), 3)
+    c = find_board_corners(g, pattern_size, quads=not bounded)
+    if c is None:
+        c = _find_corners_in_bright_region(g, pattern_size)
+    return c
 
 
 def _local_z(z: np.ndarray, uv: np.ndarray, radii: tuple[int, ...], min_pixels: int = 5) -> np.ndarray:
@@ -206,7 +230,7 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
 
     The IR image is brought to 8 bits (:func:`ir_to_u8`) and median filtered 3×3 — the projector's
     dots are salt-and-pepper noise to the corner detector — then the corners are found
-    (:func:`calib.corners.find_board_corners`) and numbered by :func:`calib.corners.canonical_order`.
+    (:func:`find_projector_lit_corners`) and numbered by :func:`calib.corners.canonical_order`.
     The raw depth is aligned with the IR image (Eq. 2), turned into z, and z at each corner's
     sub-pixel position is estimated robustly (median) from the valid depth pixels in a
     (2r + 1)² window, r the first of ``depth_radii_px`` with enough valid pixels (black squares
@@ -230,10 +254,7 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
     ir = np.asarray(ir_image)
     if ir.shape[:2] != (cam.height, cam.width):
         raise ImageInputError(f"IR image{where}: expected ({cam.height}, {cam.width}), found {ir.shape}")
-    g = cv2.medianBlur(ir_to_u8(ir), 3)
-    c = find_board_corners(g, pattern_size)
-    if c is None:
-        c = _find_corners_in_bright_region(g, pattern_size)
+    c = find_projector_lit_corners(ir, pattern_size)
     if c is None:
         raise BoardNotFoundError(f"no {pattern_size[0]}×{pattern_size[1]} board found in the "
                                  f"projector-on IR image{where}")

@@ -48,3 +48,24 @@ def test_finds_rendered_boards_and_nothing_in_blank_images(renderer_k1, k1):
             c = c[::-1]
         assert np.sqrt(np.mean(np.sum((c - t) ** 2, 1))) < CORNER_RMS_PX
     assert find_board_corners(np.full((480, 640), 90, np.uint8), (8, 6)) is None
+
+
+def test_a_repeated_search_returns_a_copy_of_the_first_result():
+    """A repeated search of the same image is answered from the kept results: equal corners, a
+    new array each time (changing one answer changes no later one), None kept as None, and the
+    quad detector left out (``quads=False``) a search of its own."""
+    import calib.corners as corners
+    board = np.kron((np.indices((7, 9)).sum(0) % 2) * 200 + 30, np.ones((24, 24))).astype(np.uint8)
+    img = np.full((240, 300), 130, np.uint8)
+    img[36:36 + board.shape[0], 42:42 + board.shape[1]] = board
+    first = find_board_corners(img, (8, 6))
+    assert first is not None and first.shape == (48, 2)
+    first += 1000.0
+    again = find_board_corners(img.copy(), (8, 6))
+    assert again is not first and np.all(again < 300)
+    key = corners._memo_key(img, (8, 6), None, True)
+    assert key in corners._memo and corners._memo_key(img, (8, 6), None, False) != key
+    sb_only = find_board_corners(img, (8, 6), quads=False)
+    assert sb_only is not None and np.allclose(sb_only, again, atol=0.5)  # another detector, the same corners
+    blank = np.full((120, 160), 90, np.uint8)
+    assert find_board_corners(blank, (8, 6)) is None and find_board_corners(blank, (8, 6)) is None

@@ -143,3 +143,28 @@ def test_rendered_pair_errors_are_reported(a, b, seed, capsys):
                             ef["rotation_deg"]]).all()
         assert ef["translation_mm"] <= PAIR_MM and ef["rotation_deg"] <= PAIR_DEG, \
             f"({a}, {b}) full frame {ef['translation_mm']:.1f} mm {ef['rotation_deg']:.2f}°"
+
+
+# --- the bounded board search ----------------------------------------------------------------
+def test_bounded_board_search_finds_what_the_full_search_finds():
+    """The paper method's board search in projector-lit IR, bounded (the quad detector left out of
+    the whole-image search, where it cannot succeed) and as it was, on a rendered placement of the
+    pair (K1, K2) whose K1 view has no findable board and whose K2 view has one: the same corners,
+    bit for bit, and None both. Fixed seeds, not :mod:`tests.seeds`: the test needs one view of each
+    kind, not noise (``bench/bench_board_search.py`` compares the two on every image of the demo)."""
+    from calib.external_plane import find_projector_lit_corners
+    from kinectnet.network import PLACEMENT_TILT_DEG
+    from kinectnet.pair_views import pair_board_poses, render_pair
+    from scenes.paper_rig import paper_rig
+    rig = paper_rig()
+    T = pair_board_poses(rig, "K1", "K2", 6, np.random.default_rng(0), tilt_deg=PLACEMENT_TILT_DEG)[2]
+    frames = render_pair(rig, "K1", "K2", T, seed=2)
+    found = {}
+    for s in ("K1", "K2"):
+        bounded = find_projector_lit_corners(frames[s].ir, PS)
+        full = find_projector_lit_corners(frames[s].ir, PS, bounded=False)
+        found[s] = full is not None
+        assert (bounded is None) == (full is None), s
+        if full is not None:
+            assert bounded.dtype == full.dtype and np.array_equal(bounded, full), s
+    assert found == {"K1": False, "K2": True}   # one view of each kind, or the test checks less than it says
