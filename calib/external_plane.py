@@ -65,7 +65,7 @@ def _stretch(img: np.ndarray, q: float = 99.5) -> np.ndarray:
 
 
 def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
-                                   max_kink: float = 0.6) -> np.ndarray | None:
+                                   max_kink: float = 0.6, smallest_first: bool = True) -> np.ndarray | None:
     """Fallback detector for a small board under the projector (not in the paper).
 
     At 2.5–3 m a 36 mm square is ≈ 7 px in the IR image and the projector's dots break its
@@ -75,7 +75,14 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     (σ = 1–2 px, which joins the dots), upscaled 3× (also 2×, 4×) and searched with
     ``findChessboardCorners`` (then ``findChessboardCornersSB``); the corners are refined with
     ``cornerSubPix`` there and mapped back. Corners stay noisy (≈ 1 px here), so the grid check
-    is looser than :func:`calib.corners.grid_is_regular`'s default."""
+    is looser than :func:`calib.corners.grid_is_regular`'s default.
+
+    The three largest blobs are searched ``smallest_first`` (by the crop's pixels; otherwise
+    largest first, as it was): a search costs about its crop's size, and the largest blob is often
+    the floor just in front of the sensor — a strip across the image, 4–5 s of failed searches,
+    before the board's blob is searched at all. Every blob is still searched until one gives a
+    board, so the order changes the result only where two blobs each give one (in the demo's 152
+    projector-lit images at most one did)."""
     from calib.corners import grid_is_regular
     h, w = g.shape
     big = cv2.GaussianBlur(g.astype(np.float32), (0, 0), 4)
@@ -83,10 +90,14 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     n, _, st, _ = cv2.connectedComponentsWithStats(th)
     if n < 2:
         return None
+    mg = 12
+    crops = []
     for j in 1 + np.argsort(-st[1:, cv2.CC_STAT_AREA])[:3]:
         x, y, bw, bh = st[j, :4]
-        mg = 12
-        x0, y0, x1, y1 = max(x - mg, 0), max(y - mg, 0), min(x + bw + mg, w), min(y + bh + mg, h)
+        crops.append((max(x - mg, 0), max(y - mg, 0), min(x + bw + mg, w), min(y + bh + mg, h)))
+    if smallest_first:
+        crops.sort(key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))   # stable: equal sizes keep the area order
+    for x0, y0, x1, y1 in crops:
         crop = g[y0:y1, x0:x1].astype(np.float32)
         for sigma in (1.0, 1.5, 2.0):
             sm = _stretch(cv2.GaussianBlur(crop, (0, 0), sigma))
@@ -114,18 +125,23 @@ def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, in
     whole (:func:`calib.corners.find_board_corners`), then in its bright regions
     (:func:`_find_corners_in_bright_region`).
 
-    ``bounded`` (the default) leaves the quad detector (``findChessboardCorners``, on the image
-    and on it upscaled 2×) out of the whole-image search, where it cannot succeed: the
-    projector's dots break the outline of every square, so that no binarisation of the image
-    holds the board's quads. In the demo's 152 projector-lit images (quick and full settings,
-    every sensor) it gave a board in none, at ≈ 0.35 s each, found or not. The smoothed crops of
-    the bright-region search, where the dots are joined, keep it. ``bounded=False``: the search
-    as it was, with it (``bench/bench_board_search.py`` and ``tests/calib/test_external_plane.py``
-    check that both find the same corners, bit for bit)."""
+    ``bounded`` (the default) bounds the cost in two ways, neither changing what is found on the
+    demo's 152 projector-lit images (quick and full settings, every sensor):
+
+    * the quad detector (``findChessboardCorners``, on the image and on it upscaled 2×) is left
+      out of the whole-image search, where it cannot succeed: the projector's dots break the
+      outline of every square, so that no binarisation of the image holds the board's quads (it
+      gave a board in none of the 152, at ≈ 0.35 s each, found or not). The smoothed crops of
+      the bright-region search, where the dots are joined, keep it;
+    * the bright regions are searched smallest first, so that the floor's strip (4–5 s of failed
+      searches) is searched only when the board's blob gave nothing.
+
+    ``bounded=False``: the search as it was (``bench/bench_board_search.py`` and
+    ``tests/calib/test_external_plane.py`` check that both find the same corners, bit for bit)."""
     g = cv2.medianBlur(ir_to_u8(ir_image), 3)
     c = find_board_corners(g, pattern_size, quads=not bounded)
     if c is None:
-        c = _find_corners_in_bright_region(g, pattern_size)
+        c = _find_corners_in_bright_region(g, pattern_size, smallest_first=bounded)
     return c
 
 

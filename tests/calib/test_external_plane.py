@@ -148,23 +148,28 @@ def test_rendered_pair_errors_are_reported(a, b, seed, capsys):
 # --- the bounded board search ----------------------------------------------------------------
 def test_bounded_board_search_finds_what_the_full_search_finds():
     """The paper method's board search in projector-lit IR, bounded (the quad detector left out of
-    the whole-image search, where it cannot succeed) and as it was, on a rendered placement of the
-    pair (K1, K2) whose K1 view has no findable board and whose K2 view has one: the same corners,
-    bit for bit, and None both. Fixed seeds, not :mod:`tests.seeds`: the test needs one view of each
-    kind, not noise (``bench/bench_board_search.py`` compares the two on every image of the demo)."""
+    the whole-image search, where it cannot succeed; the bright regions searched smallest first)
+    and as it was, on two rendered placements of the pair (K0, K1), the demo's first pair: the
+    K0 view of the fifth has no findable board, and both views of the eleventh have the board
+    behind the floor's bright strip, the largest blob, which the search as it was searched first.
+    The same corners, bit for bit, and None both. Fixed seeds, not :mod:`tests.seeds`: the test
+    needs views of these kinds, not noise (``bench/bench_board_search.py`` compares the two on
+    every image of the demo)."""
     from calib.external_plane import find_projector_lit_corners
     from kinectnet.network import PLACEMENT_TILT_DEG
     from kinectnet.pair_views import pair_board_poses, render_pair
     from scenes.paper_rig import paper_rig
     rig = paper_rig()
-    T = pair_board_poses(rig, "K1", "K2", 6, np.random.default_rng(0), tilt_deg=PLACEMENT_TILT_DEG)[2]
-    frames = render_pair(rig, "K1", "K2", T, seed=2)
+    poses = pair_board_poses(rig, "K0", "K1", 11, np.random.default_rng(0), tilt_deg=PLACEMENT_TILT_DEG)
     found = {}
-    for s in ("K1", "K2"):
-        bounded = find_projector_lit_corners(frames[s].ir, PS)
-        full = find_projector_lit_corners(frames[s].ir, PS, bounded=False)
-        found[s] = full is not None
-        assert (bounded is None) == (full is None), s
-        if full is not None:
-            assert bounded.dtype == full.dtype and np.array_equal(bounded, full), s
-    assert found == {"K1": False, "K2": True}   # one view of each kind, or the test checks less than it says
+    for i, sensors in ((4, ("K0",)), (10, ("K0", "K1"))):
+        frames = render_pair(rig, "K0", "K1", poses[i], seed=i)
+        for s in sensors:
+            bounded = find_projector_lit_corners(frames[s].ir, PS)
+            full = find_projector_lit_corners(frames[s].ir, PS, bounded=False)
+            found[(i, s)] = full is not None
+            assert (bounded is None) == (full is None), (i, s)
+            if full is not None:
+                assert bounded.dtype == full.dtype and np.array_equal(bounded, full), (i, s)
+    # views of each kind, or the test checks less than it says
+    assert found == {(4, "K0"): False, (10, "K0"): True, (10, "K1"): True}
