@@ -14,6 +14,7 @@ image's bytes (BLAKE2b) and the search's arguments, and a repeated search return
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 
 import cv2
@@ -57,12 +58,14 @@ def subpix_window(corners: np.ndarray, pattern_size: tuple[int, int]) -> int:
 #: 128 colour images; an entry is a 32-byte key and at most N × 2 floats.
 _MEMO_SIZE = 1024
 _memo: OrderedDict[bytes, np.ndarray | None] = OrderedDict()
+_memo_lock = threading.Lock()     # a live check may search from a capture thread
 
 
 def forget_board_searches() -> None:
     """Forget the kept search results (:func:`find_board_corners`): the next search of any image
     searches again — what a benchmark timing the search itself needs."""
-    _memo.clear()
+    with _memo_lock:
+        _memo.clear()
 
 
 def _memo_key(g: np.ndarray, *args) -> bytes:
@@ -92,14 +95,16 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     """
     g = to_gray_u8(image)
     key = _memo_key(g, tuple(pattern_size), subpix_win, quads)
-    if key in _memo:
-        _memo.move_to_end(key)
-        c = _memo[key]
-        return None if c is None else c.copy()
+    with _memo_lock:
+        if key in _memo:
+            _memo.move_to_end(key)
+            c = _memo[key]
+            return None if c is None else c.copy()
     c = _search(g, pattern_size, subpix_win, quads)
-    _memo[key] = None if c is None else c.copy()
-    if len(_memo) > _MEMO_SIZE:
-        _memo.popitem(last=False)
+    with _memo_lock:
+        _memo[key] = None if c is None else c.copy()
+        while len(_memo) > _MEMO_SIZE:
+            _memo.popitem(last=False)
     return c
 
 
