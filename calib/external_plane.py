@@ -79,7 +79,7 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
 
     The three largest blobs are searched ``smallest_first`` (by the crop's pixels; otherwise
     largest first, as it was): a search costs about its crop's size, and the largest blob is often
-    the floor just in front of the sensor — a strip across the image, 4–5 s of failed searches,
+    the floor just in front of the sensor — a strip across the image, seconds of failed searches
     before the board's blob is searched at all. Every blob is still searched until one gives a
     board, so the order changes the result only where two blobs each give one (in the demo's 152
     projector-lit images at most one did)."""
@@ -133,7 +133,7 @@ def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, in
       outline of every square, so that no binarisation of the image holds the board's quads (it
       gave a board in none of the 152, at ≈ 0.35 s each, found or not). The smoothed crops of
       the bright-region search, where the dots are joined, keep it;
-    * the bright regions are searched smallest first, so that the floor's strip (4–5 s of failed
+    * the bright regions are searched smallest first, so that the floor's strip (seconds of failed
       searches) is searched only when the board's blob gave nothing.
 
     ``bounded=False``: the search as it was (``bench/bench_board_search.py`` and
