@@ -35,8 +35,8 @@ from calib.errors import BoardNotFoundError, ImageInputError
 from calib.kinect import DepthModel, KinectModel
 from calib.transforms import make_T, quaternion_from_R
 
-__all__ = ["Plane", "BoardFrame", "ir_to_u8", "board_points_3d", "corners_3d_from_depth", "odr_plane",
-           "plane_frame_paper",
+__all__ = ["Plane", "BoardFrame", "ir_to_u8", "find_projector_lit_corners", "board_points_3d", "corners_3d_from_depth",
+           "odr_plane", "plane_frame_paper",
            "R_eq14", "relative_pose_paper_normals", "relative_pose_paper_frame", "twist_about_deg"]
 
 
@@ -65,7 +65,7 @@ def _stretch(img: np.ndarray, q: float = 99.5) -> np.ndarray:
 
 
 def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
-                                   max_kink: float = 0.6) -> np.ndarray | None:
+                                   max_kink: float = 0.6, smallest_first: bool = True) -> np.ndarray | None:
     """Fallback detector for a small board under the projector (not in the paper).
 
     At 2.5–3 m a 36 mm square is ≈ 7 px in the IR image and the projector's dots break its
@@ -75,7 +75,14 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     (σ = 1–2 px, which joins the dots), upscaled 3× (also 2×, 4×) and searched with
     ``findChessboardCorners`` (then ``findChessboardCornersSB``); the corners are refined with
     ``cornerSubPix`` there and mapped back. Corners stay noisy (≈ 1 px here), so the grid check
-    is looser than :func:`calib.corners.grid_is_regular`'s default."""
+    is looser than :func:`calib.corners.grid_is_regular`'s default.
+
+    The three largest blobs are searched ``smallest_first`` (by the crop's pixels; otherwise
+    largest first, as it was): a search costs about its crop's size, and the largest blob is often
+    the floor just in front of the sensor — a strip across the image, seconds of failed searches
+    before the board's blob is searched at all. Every blob is still searched until one gives a
+    board, so the order changes the result only where two blobs each give one (in the demo's 152
+    projector-lit images at most one did)."""
     from calib.corners import grid_is_regular
     h, w = g.shape
     big = cv2.GaussianBlur(g.astype(np.float32), (0, 0), 4)
@@ -83,10 +90,14 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     n, _, st, _ = cv2.connectedComponentsWithStats(th)
     if n < 2:
         return None
+    mg = 12
+    crops = []
     for j in 1 + np.argsort(-st[1:, cv2.CC_STAT_AREA])[:3]:
         x, y, bw, bh = st[j, :4]
-        mg = 12
-        x0, y0, x1, y1 = max(x - mg, 0), max(y - mg, 0), min(x + bw + mg, w), min(y + bh + mg, h)
+        crops.append((max(x - mg, 0), max(y - mg, 0), min(x + bw + mg, w), min(y + bh + mg, h)))
+    if smallest_first:
+        crops.sort(key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))   # stable: equal sizes keep the area order
+    for x0, y0, x1, y1 in crops:
         crop = g[y0:y1, x0:x1].astype(np.float32)
         for sigma in (1.0, 1.5, 2.0):
             sm = _stretch(cv2.GaussianBlur(crop, (0, 0), sigma))
@@ -103,6 +114,35 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
                 if grid_is_regular(c, pattern_size, max_kink=max_kink):
                     return c
     return None
+
+
+def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, int],
+                               bounded: bool = True) -> np.ndarray | None:
+    """The board's inner corners (N, 2) px, OpenCV's order, in a projector-lit IR image, or None:
+    the search of :func:`board_points_3d` (before the corners are numbered).
+
+    The image is brought to 8 bits (:func:`ir_to_u8`) and median filtered 3×3, then searched
+    whole (:func:`calib.corners.find_board_corners`), then in its bright regions
+    (:func:`_find_corners_in_bright_region`).
+
+    ``bounded`` (the default) bounds the cost in two ways, neither changing what is found on the
+    demo's 152 projector-lit images (quick and full settings, every sensor):
+
+    * the quad detector (``findChessboardCorners``, on the image and on it upscaled 2×) is left
+      out of the whole-image search, where it cannot succeed: the projector's dots break the
+      outline of every square, so that no binarisation of the image holds the board's quads (it
+      gave a board in none of the 152, at ≈ 0.35 s each, found or not). The smoothed crops of
+      the bright-region search, where the dots are joined, keep it;
+    * the bright regions are searched smallest first, so that the floor's strip (seconds of failed
+      searches) is searched only when the board's blob gave nothing.
+
+    ``bounded=False``: the search as it was (``bench/bench_board_search.py`` and
+    ``tests/calib/test_external_plane.py`` check that both find the same corners, bit for bit)."""
+    g = cv2.medianBlur(ir_to_u8(ir_image), 3)
+    c = find_board_corners(g, pattern_size, quads=not bounded)
+    if c is None:
+        c = _find_corners_in_bright_region(g, pattern_size, smallest_first=bounded)
+    return c
 
 
 def _local_z(z: np.ndarray, uv: np.ndarray, radii: tuple[int, ...], min_pixels: int = 5) -> np.ndarray:
@@ -206,7 +246,7 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
 
     The IR image is brought to 8 bits (:func:`ir_to_u8`) and median filtered 3×3 — the projector's
     dots are salt-and-pepper noise to the corner detector — then the corners are found
-    (:func:`calib.corners.find_board_corners`) and numbered by :func:`calib.corners.canonical_order`.
+    (:func:`find_projector_lit_corners`) and numbered by :func:`calib.corners.canonical_order`.
     The raw depth is aligned with the IR image (Eq. 2), turned into z, and z at each corner's
     sub-pixel position is estimated robustly (median) from the valid depth pixels in a
     (2r + 1)² window, r the first of ``depth_radii_px`` with enough valid pixels (black squares
@@ -230,10 +270,7 @@ def board_points_3d(ir_image: np.ndarray, raw_o: np.ndarray, kinect: KinectModel
     ir = np.asarray(ir_image)
     if ir.shape[:2] != (cam.height, cam.width):
         raise ImageInputError(f"IR image{where}: expected ({cam.height}, {cam.width}), found {ir.shape}")
-    g = cv2.medianBlur(ir_to_u8(ir), 3)
-    c = find_board_corners(g, pattern_size)
-    if c is None:
-        c = _find_corners_in_bright_region(g, pattern_size)
+    c = find_projector_lit_corners(ir, pattern_size)
     if c is None:
         raise BoardNotFoundError(f"no {pattern_size[0]}×{pattern_size[1]} board found in the "
                                  f"projector-on IR image{where}")

@@ -143,3 +143,33 @@ def test_rendered_pair_errors_are_reported(a, b, seed, capsys):
                             ef["rotation_deg"]]).all()
         assert ef["translation_mm"] <= PAIR_MM and ef["rotation_deg"] <= PAIR_DEG, \
             f"({a}, {b}) full frame {ef['translation_mm']:.1f} mm {ef['rotation_deg']:.2f}°"
+
+
+# --- the bounded board search ----------------------------------------------------------------
+def test_bounded_board_search_finds_what_the_full_search_finds():
+    """The paper method's board search in projector-lit IR, bounded (the quad detector left out of
+    the whole-image search, where it cannot succeed; the bright regions searched smallest first)
+    and as it was, on two rendered placements of the pair (K0, K1), the demo's first pair: the
+    K0 view of the fifth has no findable board, and both views of the eleventh have the board
+    behind the floor's bright strip, the largest blob, which the search as it was searched first.
+    The same corners, bit for bit, and None both. Fixed seeds, not :mod:`tests.seeds`: the test
+    needs views of these kinds, not noise (``bench/bench_board_search.py`` compares the two on
+    every image of the demo)."""
+    from calib.external_plane import find_projector_lit_corners
+    from kinectnet.network import PLACEMENT_TILT_DEG
+    from kinectnet.pair_views import pair_board_poses, render_pair
+    from scenes.paper_rig import paper_rig
+    rig = paper_rig()
+    poses = pair_board_poses(rig, "K0", "K1", 11, np.random.default_rng(0), tilt_deg=PLACEMENT_TILT_DEG)
+    found = {}
+    for i, sensors in ((4, ("K0",)), (10, ("K0", "K1"))):
+        frames = render_pair(rig, "K0", "K1", poses[i], seed=i)
+        for s in sensors:
+            bounded = find_projector_lit_corners(frames[s].ir, PS)
+            full = find_projector_lit_corners(frames[s].ir, PS, bounded=False)
+            found[(i, s)] = full is not None
+            assert (bounded is None) == (full is None), (i, s)
+            if full is not None:
+                assert bounded.dtype == full.dtype and np.array_equal(bounded, full), (i, s)
+    # views of each kind, or the test checks less than it says
+    assert found == {(4, "K0"): False, (10, "K0"): True, (10, "K1"): True}
