@@ -374,10 +374,6 @@ def _load_file(path: Path, spec: StreamSpec, expected_shape) -> np.ndarray:
     return img
 
 
-#: zlib level of the PNGs a capture folder writes (see :func:`_encode`).
-PNG_COMPRESSION = 1
-
-
 def _encode(spec: StreamSpec, arr: np.ndarray) -> bytes:
     if spec.suffix.endswith(".npy"):
         import io
@@ -386,10 +382,7 @@ def _encode(spec: StreamSpec, arr: np.ndarray) -> bytes:
         return buf.getvalue()
     if spec.channels == 3:
         arr = cv2.cvtColor(arr, cv2.COLOR_RGB2BGR)  # OpenCV encodes colour from B, G, R
-    # zlib level 1, not OpenCV's 3: lossless either way; 35–50 % less time per frame for 1–6 %
-    # larger files (a projector IR frame 7.4 ms and 246 kB against 13.8 ms and 234 kB, colour
-    # 14.7 ms / 394 kB against 22.5 / 374)
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr), [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(arr))
     if not ok:
         raise CaptureFolderError(f"cannot encode the {spec.name} image (shape {arr.shape}, {arr.dtype}) as PNG")
     return buf.tobytes()
