@@ -72,26 +72,12 @@ from scenes.ring_rig import ring_radius_m, ring_rig  # noqa: E402
 from scenes.targets import PAPER_BOARD  # noqa: E402
 
 
-def _dense_step(H, g, lam, boards):
-    """The step as the solve took it before issue 18: the damped normal matrix made dense."""
-    H = H.toarray()
-    return -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
-
-
-def _dense_inverse_blocks(H, boards):
-    """The covariance's blocks as before issue 18: the pseudo-inverse of the whole dense H."""
-    n = H.shape[0]
-    c = np.r_[0:boards.start, boards.stop:n]
-    at = np.full(n, -1)
-    at[c] = np.arange(len(c))
-    return at, np.linalg.pinv(H.toarray())[np.ix_(c, c)]
-
-
 @contextlib.contextmanager
 def dense_normal_equations():
     """The solve with its normal equations dense, as before issue 18 (for the ratio column)."""
     saved = board_network._damped_step, board_network._inverse_blocks
-    board_network._damped_step, board_network._inverse_blocks = _dense_step, _dense_inverse_blocks
+    board_network._damped_step, board_network._inverse_blocks = (board_network.dense_step,
+                                                                     board_network.dense_inverse_blocks)
     try:
         yield
     finally:

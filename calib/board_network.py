@@ -344,6 +344,24 @@ def _inverse_blocks(H, boards: slice) -> tuple[np.ndarray, np.ndarray]:
     return at, np.linalg.pinv(S) if len(c) else np.zeros((0, 0))
 
 
+def dense_step(H, g: np.ndarray, lam: float, boards: slice) -> np.ndarray:
+    """:func:`_damped_step` as the solve took it before its normal equations stayed sparse: H made
+    dense and solved whole. The reference the sparse step is checked against
+    (tests/calib/test_board_network.py) and timed against (bench/bench_scale.py)."""
+    H = H.toarray()
+    return -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
+
+
+def dense_inverse_blocks(H, boards: slice) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_inverse_blocks` as before: the same rows and columns, from the pseudo-inverse of the
+    whole dense H (the reference, as :func:`dense_step`)."""
+    n = H.shape[0]
+    c = np.r_[0:boards.start, boards.stop:n]
+    at = np.full(n, -1)
+    at[c] = np.arange(len(c))
+    return at, np.linalg.pinv(H.toarray())[np.ix_(c, c)]
+
+
 # --- the solve ---------------------------------------------------------------------------
 def _apply(T0: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The pose T0 perturbed by x = (δr, δt): R = Exp(δr)·R0, t = t0 + δt."""

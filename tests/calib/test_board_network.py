@@ -128,21 +128,6 @@ def test_intrinsics_refined_under_their_prior_carry_the_internal_calibrations_un
     assert np.mean(err_ref) < np.mean(err_fixed)
 
 
-def _dense_step(H, g, lam, boards):
-    """The step as the solve took it before its normal equations stayed sparse: H made dense."""
-    H = H.toarray()
-    return -np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
-
-
-def _dense_inverse_blocks(H, boards):
-    """The covariance's blocks as before: the pseudo-inverse of the whole dense H."""
-    n = H.shape[0]
-    c = np.r_[0:boards.start, boards.stop:n]
-    at = np.full(n, -1)
-    at[c] = np.arange(len(c))
-    return at, np.linalg.pinv(H.toarray())[np.ix_(c, c)]
-
-
 def _relative(a, b):
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
 
@@ -163,8 +148,8 @@ def test_the_sparse_normal_equations_give_the_dense_solution(monkeypatch, refine
         obs.append(BoardObservation(a, f"{2 * i:03d}", "ir", uv + rng.normal(scale=0.5, size=uv.shape)))
     isig = {(s, "rgb"): (0.6,) * 4 for s in KINECTS} if refine else None
     sparse = solve_board_network(KINECTS, obs, P, "K1", intrinsics_sigma=isig)
-    monkeypatch.setattr(bn, "_damped_step", _dense_step)
-    monkeypatch.setattr(bn, "_inverse_blocks", _dense_inverse_blocks)
+    monkeypatch.setattr(bn, "_damped_step", bn.dense_step)
+    monkeypatch.setattr(bn, "_inverse_blocks", bn.dense_inverse_blocks)
     dense = solve_board_network(KINECTS, obs, P, "K1", intrinsics_sigma=isig)
     for s in RIG.names:
         assert _relative(sparse.T_ref_sensor[s], dense.T_ref_sensor[s]) < 1e-9, s
@@ -200,7 +185,7 @@ def test_the_sparse_step_is_the_dense_step_at_every_damping():
     J = csr_matrix(np.vstack(blocks))
     H, g = (J.T @ J).tocsr(), J.T @ rng.normal(size=J.shape[0])
     for lam in (1e-9, 1e-3, 1.0, 1e6):
-        assert _relative(bn._damped_step(H, g, lam, boards), _dense_step(H, g, lam, boards)) < 1e-9, lam
+        assert _relative(bn._damped_step(H, g, lam, boards), bn.dense_step(H, g, lam, boards)) < 1e-9, lam
     at, inv = bn._inverse_blocks(H, boards)
-    at_dense, inv_dense = _dense_inverse_blocks(H, boards)
+    at_dense, inv_dense = bn.dense_inverse_blocks(H, boards)
     assert np.array_equal(at, at_dense) and _relative(inv, inv_dense) < 1e-9
