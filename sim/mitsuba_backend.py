@@ -180,7 +180,6 @@ def _init_mitsuba():
                 _start_variant(mi, CUDA)
                 _VARIANT = CUDA
                 _TARGET.update(cpu="?", width=0, host="?", state=f"not used: Mitsuba runs {CUDA}")
-                _CHOICE["variant"] = CUDA
                 return mi
             except Exception as exc:
                 if requested == CUDA:
@@ -203,7 +202,6 @@ def _init_mitsuba():
                           f"scalar_rgb, which renders far more slowly", RuntimeWarning, stacklevel=2)
             mi.set_variant("scalar_rgb")
             _VARIANT = "scalar_rgb"
-        _CHOICE["variant"] = _VARIANT
     return mi
 
 
@@ -276,7 +274,7 @@ def variant_report() -> dict:
         if _CHOICE.get("cuda") is None:     # an explicit CPU choice did not probe: ask now, for the report
             found = CUDA in mi.variants() and cuda_device()
             _CHOICE.update(cuda=found, cuda_detail=_cuda_detail() if found else "")
-        return dict(_CHOICE)
+        return dict(_CHOICE, variant=_VARIANT)
 
 
 def request_variant(name: str) -> None:

@@ -283,19 +283,24 @@ class KinectRenderer:
         self._mscenes: dict = {}
         self._views: dict = {}
 
+    def _kept(self, cache: dict, size: int, key: tuple, scene: Scene, make: Callable[[], object]):
+        """What ``make()`` returns for ``key`` of ``scene``, kept in ``cache`` (at most ``size``
+        entries, the oldest dropped) for the next frames of the same scene object (scenes are
+        immutable; the entry holds the object, so its id is not reused while kept)."""
+        hit = cache.get(key)
+        if hit is not None and hit[0] is scene:
+            return hit[1]
+        value = make()
+        with self._cache_lock:     # frames render on threads (sim.batch)
+            if len(cache) >= size:
+                cache.pop(next(iter(cache)))
+            cache[key] = (scene, value)
+        return value
+
     def mitsuba_scene(self, scene: Scene, band: str) -> MitsubaScene:
         """The scene loaded into Mitsuba for one band, kept for the next frames of the same
         (immutable) scene object, as a sensor streams frames of a scene that stands still."""
-        key = (id(scene), band)
-        hit = self._mscenes.get(key)
-        if hit is not None and hit[0] is scene:
-            return hit[1]
-        ms = MitsubaScene(scene, band)
-        with self._cache_lock:     # frames render on threads (sim.batch)
-            if len(self._mscenes) >= 4:
-                self._mscenes.pop(next(iter(self._mscenes)))
-            self._mscenes[key] = (scene, ms)
-        return ms
+        return self._kept(self._mscenes, 4, (id(scene), band), scene, lambda: MitsubaScene(scene, band))
 
     #: Noise-free views kept (:meth:`_cached_view`): a static scene streamed from one pose, and
     #: a lamp-lit and a projector-lit view of it, each ≈ 3.7 MB.
@@ -308,17 +313,13 @@ class KinectRenderer:
         sensor streaming a scene that stands still renders it once and draws only the noise
         and the matching each frame: the frames are the same bit for bit as rendered afresh.
         The arrays are read-only (they are shared between frames)."""
-        hit = self._views.get(key)
-        if hit is not None and hit[0] is scene:
-            return hit[1]
-        arrays = make()
-        for a in arrays:
-            a.setflags(write=False)
-        with self._cache_lock:
-            if len(self._views) >= self.VIEW_CACHE_SIZE:
-                self._views.pop(next(iter(self._views)))
-            self._views[key] = (scene, arrays)
-        return arrays
+        def made():
+            arrays = make()
+            for a in arrays:
+                a.setflags(write=False)
+            return arrays
+
+        return self._kept(self._views, self.VIEW_CACHE_SIZE, key, scene, made)
 
     @staticmethod
     def _pose_key(T: np.ndarray) -> bytes:
@@ -391,14 +392,15 @@ class KinectRenderer:
 
         def make():
             laser, other, z = self._shade_ir(scene, T_world_ir, self.kinect.ir, projectors, samples, mscene)
-            return _blur(laser, s.blur_sigma_px), _blur(other, s.blur_sigma_px), z
+            laser, other = _blur(laser, s.blur_sigma_px), _blur(other, s.blur_sigma_px)
+            if not projector_on:     # auto exposure: a function of the view, kept with it
+                gain = s.lamp_exposure / _exposure_peak(laser + other)
+                laser, other = laser * gain, other * gain
+            return laser, other, z
 
-        key = ("ir", self._pose_key(T_world_ir), self._projectors_key(projectors), samples)
+        key = ("ir", self._pose_key(T_world_ir), self._projectors_key(projectors), samples, projector_on)
         laser, other, z = self._cached_view(key, scene, make)
         z = z.copy()
-        if not projector_on:
-            gain = s.lamp_exposure / _exposure_peak(laser + other)
-            laser, other = laser * gain, other * gain
         img = s.ir_noise.apply(laser, other, rng)
         return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16), z
 
@@ -423,15 +425,16 @@ class KinectRenderer:
         T_world_rgb = T_world_ir @ self.kinect.T_ir_rgb
 
         def make():
+            # The sensor behind the Bayer filter is linear: mosaic and expose (kept with the
+            # view), then each frame its noise (in units of the 8-bit range) and the camera's
+            # sRGB-like encoding to 8 bits.
             ms = mscene or self.mitsuba_scene(scene, "rgb")
             lin, _, _ = render_view(ms, cam, T_world_rgb, s.rgb_samples, "rgb", (), scene.lamps, scene.ambient_rgb)
-            return (_blur(lin, s.blur_sigma_px),)
+            mosaic = mosaic_grbg(_blur(lin, s.blur_sigma_px))
+            mosaic *= 255.0 * s.rgb_exposure / _exposure_peak(mosaic)
+            return (mosaic,)
 
-        (lin,) = self._cached_view(("rgb", self._pose_key(T_world_rgb), s.rgb_samples), scene, make)
-        # The sensor behind the Bayer filter is linear: mosaic, expose, add its noise (in units
-        # of the 8-bit range), then the camera's sRGB-like encoding to 8 bits.
-        mosaic = mosaic_grbg(lin)
-        mosaic *= 255.0 * s.rgb_exposure / _exposure_peak(mosaic)
+        (mosaic,) = self._cached_view(("rgb", self._pose_key(T_world_rgb), s.rgb_samples), scene, make)
         noisy = s.rgb_noise.apply(np.zeros_like(mosaic), mosaic, rng)
         bayer = _SRGB_LUT[np.clip(np.rint(noisy * _LUT_STEPS_PER_UNIT), 0, len(_SRGB_LUT) - 1).astype(np.int64)]
         return bayer, demosaic_grbg(bayer)
