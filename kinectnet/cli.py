@@ -411,7 +411,8 @@ def _cmd_render(args) -> int:
         return _cmd_render_network(args)
     from kinectnet.scenarios import ShotRenderer, make_scenario, plan_shots
     from scenes.rigs import get_rig
-    from sim.batch import default_workers, render_frames
+    from calib.cpu_dispatch import worker_threads
+    from sim.batch import render_frames
 
     t0 = time.perf_counter()
     rig = get_rig(args.rig)
@@ -422,7 +423,7 @@ def _cmd_render(args) -> int:
     shots = plan_shots(rig, sensors, args.views, args.seed, args.streams, scenario)
     renderer = ShotRenderer(rig)
     per_sensor = {s: 0 for s in sensors}
-    workers = default_workers()
+    workers = worker_threads()
     t_render = time.perf_counter()
     with CaptureWriter(args.out, rig, overwrite=args.overwrite, scene=scenario.describe(),
                        inputs=_file_inputs(args.rig)) as writer, \

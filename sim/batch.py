@@ -26,7 +26,7 @@ from calib.cpu_dispatch import worker_threads
 from scenes.scene import Scene
 from sim.renderer import KinectFrame, KinectRenderer
 
-__all__ = ["FrameJob", "render_frames", "default_workers"]
+__all__ = ["FrameJob", "render_frames"]
 
 T = TypeVar("T")
 
@@ -48,12 +48,6 @@ class FrameJob:
                                     other_projectors=self.other_projectors)
 
 
-def default_workers() -> int:
-    """Threads :func:`render_frames` uses: :func:`calib.cpu_dispatch.worker_threads`
-    (``KINECTNET_THREADS`` if set, else 1 up to 3 cores, 2 on more)."""
-    return worker_threads()
-
-
 def render_frames(jobs: Iterable[Callable[[], T]], workers: int | None = None) -> Iterator[T]:
     """Render ``jobs``, yielding their frames in the jobs' order.
 
@@ -64,7 +58,7 @@ def render_frames(jobs: Iterable[Callable[[], T]], workers: int | None = None) -
         Read as the frames are yielded, at most ``2·workers`` ahead (a long capture never holds
         more than that many frames).
     workers : int, optional
-        Threads rendering at once (default :func:`default_workers`); 1 renders on the calling
+        Threads rendering at once (default :func:`calib.cpu_dispatch.worker_threads`); 1 renders on the calling
         thread.
 
     Raises
@@ -72,7 +66,7 @@ def render_frames(jobs: Iterable[Callable[[], T]], workers: int | None = None) -
     Whatever a job raises (``NothingInViewError``…), when that job's frame is reached: the frames
     before it have been yielded.
     """
-    n = default_workers() if workers is None else int(workers)
+    n = worker_threads() if workers is None else int(workers)
     if n <= 1:
         for job in jobs:
             yield job()
