@@ -108,6 +108,16 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     return c
 
 
+def find_boards_corners(images, pattern_size: tuple[int, int], subpix_win: int | None = None, *,
+                        quads: bool = True, threads: int | None = None) -> list[np.ndarray | None]:
+    """:func:`find_board_corners` of each of ``images``, in their order, searched on ``threads``
+    threads at once (default :func:`calib.cpu_dispatch.serial_work_threads`: OpenCV's search runs
+    on one core, and a failed one costs 150–450 ms). The results are those of one search after
+    another."""
+    from calib.parallel import ordered_map
+    return ordered_map(lambda img: find_board_corners(img, pattern_size, subpix_win, quads=quads), images, threads)
+
+
 def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None, quads: bool) -> np.ndarray | None:
     """:func:`find_board_corners`'s search on the 8-bit grey image ``g``."""
     ok = False

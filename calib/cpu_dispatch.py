@@ -33,7 +33,7 @@ import sys
 from calib.errors import SettingError  # calib.errors imports nothing: no library loads before the pinning
 
 __all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
-           "dispatch_report", "thread_limit", "limit_opencv_threads", "worker_threads"]
+           "dispatch_report", "thread_limit", "limit_opencv_threads", "worker_threads", "serial_work_threads"]
 
 #: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
 #: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
@@ -114,6 +114,21 @@ def worker_threads() -> int:
     if n is not None:
         return n
     return 1 if (os.cpu_count() or 1) <= 3 else 2
+
+
+def serial_work_threads() -> int:
+    """Threads for items whose library call runs on one core: OpenCV's board search
+    (``findChessboardCorners``, ``findChessboardCornersSB``), its camera calibration
+    (``calibrateCamera``, ``stereoCalibrate``), PNG encoding and decoding: ``KINECTNET_THREADS``
+    if set, else every core.
+
+    Unlike :func:`worker_threads`' items these leave the other cores idle: the board search of 40
+    network-capture colour images took 5.5 s on one thread and 2.8 s on two on a 2-core machine
+    (docs/speed.md), and one failed search costs 150–450 ms."""
+    n = thread_limit()
+    if n is not None:
+        return n
+    return max(1, os.cpu_count() or 1)
 
 
 def limit_opencv_threads() -> None:

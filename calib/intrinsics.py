@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
-from calib.corners import canonical_order, find_board_corners
+from calib.corners import canonical_order, find_boards_corners
 from calib.errors import ArgumentError, ImageSetError, NotEnoughViewsError
 from calib.transforms import R_from_rotvec, make_T
 
@@ -79,8 +79,8 @@ def detect_board_views(images: Mapping[str, np.ndarray], pattern_size: tuple[int
                          v in sizes.items())
         raise ImageSetError(f"{label}: images of different sizes cannot calibrate one camera: {desc}")
     out = BoardViews(label, next(iter(sizes)))
-    for name, img in images.items():
-        c = find_board_corners(img, pattern_size)
+    # the images searched on every core at once (OpenCV's search runs on one), in their order
+    for name, c in zip(images, find_boards_corners(list(images.values()), pattern_size)):
         if c is None:
             out.missing.append(name)
         else:

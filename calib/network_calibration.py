@@ -26,11 +26,12 @@ import numpy as np
 from calib.board_network import (BoardObservation, NetworkGraphError, NetworkSolution, check_connected, mean_pose,
                                  overlap_edges,
                                  solve_board_network)
-from calib.corners import board_object_points, canonical_order, find_board_corners
+from calib.corners import board_object_points, canonical_order, find_boards_corners
 from calib.errors import BoardNotFoundError, ImageInputError
 from calib.external_plane import (board_points_3d, odr_plane, plane_frame_paper, relative_pose_paper_frame,
                                   relative_pose_paper_normals)
 from calib.kinect import KinectModel
+from calib.parallel import ordered_map
 from calib.progress import ProgressCallback, notify
 from calib.pose_chain import (LoopResidual, PairPose, chain_poses, compose_path, fundamental_cycles, loop_residuals,
                               spanning_tree)
@@ -73,9 +74,13 @@ def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[Boa
     ImageInputError
         A view without a colour image.
     """
+    views = list(views)
     by_placement: dict[str, list[PlacementView]] = {}
     for v in views:
         by_placement.setdefault(v.placement, []).append(v)
+    # every image not searched yet, searched on every core at once (OpenCV's search uses one)
+    unsearched = [v for v in views if v.rgb is not None and v.rgb_corners is None]
+    searched = dict(zip(map(id, unsearched), find_boards_corners([v.rgb for v in unsearched], pattern_size)))
     out = []
     for p, vs in by_placement.items():
         found, missed = [], []
@@ -83,7 +88,7 @@ def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[Boa
             if v.rgb is None:
                 raise ImageInputError(f"placement {p}, sensor {v.sensor}: no colour image{_where(v)}; the exact "
                                       f"method finds the board's corners in the colour image")
-            c = v.rgb_corners if v.rgb_corners is not None else find_board_corners(v.rgb, pattern_size)
+            c = v.rgb_corners if v.rgb_corners is not None else searched[id(v)]
             if c is None:
                 missed.append(v)
             else:
@@ -260,7 +265,7 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
     check_connected(sensors, edges)
     oriented = _oriented_edges(list(edges), sensors, reference)
     by_sensor = {s: {v.placement: v for v in views if v.sensor == s} for s in sensors}
-    pairs, sols, placements, paper = {}, {}, {}, {}
+    pairs, sols, placements = {}, {}, {}
     for a, b in oriented:
         ps = edges[tuple(sorted((a, b)))]
         say(f"pair ({a}, {b}): {len(ps)} placements")
@@ -269,10 +274,18 @@ def calibrate_network(views, kinects: dict[str, KinectModel], reference: str, pa
         sol = solve_board_network({a: kinects[a], b: kinects[b]}, sel, P, a, intrinsics_sigma=isig or None)
         pairs[(a, b)] = PairPose(a, b, sol.T_ref_sensor[b], sol.covariance[b])
         sols[(a, b)], placements[(a, b)] = sol, sorted(ps)
-        va = {p: by_sensor[a][p] for p in ps}
-        vb = {p: by_sensor[b][p] for p in ps}
-        paper[(a, b)] = paper_pair(va, vb, a, b, kinects, pattern_size, strict=paper_strict,
-                                   square_size_m=square_size_m, max_tried=paper_max_tried)
+
+    def paper_of(ab):
+        a, b = ab
+        ps = placements[ab]
+        return paper_pair({p: by_sensor[a][p] for p in ps}, {p: by_sensor[b][p] for p in ps}, a, b, kinects,
+                          pattern_size, strict=paper_strict, square_size_m=square_size_m, max_tried=paper_max_tried)
+
+    # The paper's method, pair by pair on every core at once: its board searches in the
+    # projector-lit IR images run on one core each and are most of this function's time. Each
+    # pair's result is its own; with ``paper_strict`` the first pair in order that fails raises.
+    say(f"the paper's method on {len(oriented)} pairs")
+    paper = dict(zip(oriented, ordered_map(paper_of, oriented)))
     chain_T, chain_cov, paths = chain_poses(pairs, reference, sensors)
     # The paper's full-frame pair poses along the same chain (no covariance: zeros); a sensor
     # behind a pair the paper's method could not calibrate has none.

@@ -58,7 +58,6 @@ from typing import Callable
 
 import cv2
 import numpy as np
-import yaml
 
 from calib.atomic import atomic_write_text
 from calib import yaml_checks as yc
@@ -68,6 +67,7 @@ from calib.rig import Rig
 from calib.rig_yaml import load_rig, save_rig
 from hardware.errors import CaptureFolderError
 from calib.output_folder import PartialFolderWriter, os_reason as _reason
+from calib.parallel import ordered_map
 from sim.renderer import IR_MAX  # the Kinect's IR stream is 10-bit
 
 __all__ = [
@@ -619,7 +619,7 @@ class CaptureWriter(PartialFolderWriter):
         doc = {"kinectnet_capture": FORMAT_VERSION, "rig": RIG_NAME, "source": self.source,
                "scene": self.scene, "frames": [_frame_to_dict(f) for f in self.frames]}
         atomic_write_text(partial / INDEX_NAME,
-                          yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
+                          yc.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
 
     # --- adding -----------------------------------------------------------------------------
     def _write(self, rel: str, data: bytes) -> None:
@@ -694,9 +694,11 @@ class CaptureWriter(PartialFolderWriter):
             arrays[name] = a
         fid = f"{len(self.frames):05d}"
         files = {}
-        for name, a in arrays.items():
+        # the frame's images encoded at once (zlib runs on one core: 4–7 ms a 640 × 480 PNG)
+        encoded = ordered_map(lambda item: _encode(STREAMS[item[0]], item[1]), arrays.items())
+        for name, data in zip(arrays, encoded):
             rel = f"{sensor}/{fid}{STREAMS[name].suffix}"
-            self._write(rel, _encode(STREAMS[name], a))
+            self._write(rel, data)
             files[name] = rel
         if accel_counts is not None:
             accel_counts = tuple(int(c) for c in np.asarray(accel_counts).reshape(-1))

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from calib.board_network import TWO_SIGMA_CHI2_6, mahalanobis2, pose_error_vector
-from calib.corners import find_board_corners
+from calib.corners import find_boards_corners
 from calib.errors import KinectnetError, PlacementError
 from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
 from calib.progress import ProgressCallback, notify
@@ -93,11 +94,18 @@ class RenderedPlacement:
 
 def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboard = PAPER_BOARD,
                       pairs=None, streams=NETWORK_STREAMS, settings=None, progress: ProgressCallback | None = None,
-                      max_draws_factor: int = 4) -> list[RenderedPlacement]:
+                      max_draws_factor: int = 4, lit_per_pair: int | None = None) -> list[RenderedPlacement]:
     """Render ``per_pair`` placements for each overlapping pair, both projectors on.
 
     A drawn pose is kept when both sensors find the board in their colour images (if colour is
     rendered); otherwise another is drawn, up to ``max_draws_factor``·``per_pair`` draws.
+
+    ``lit_per_pair``: only each pair's first this many placements are rendered with the
+    projector-lit streams of ``streams`` (IR, depth), the rest with colour alone — what the
+    paper's method reads is its first ``paper_max_tried`` placements of a pair
+    (:func:`calib.network_calibration.paper_pair`), the exact method the colour of all. The
+    colour images are the same either way (their noise has its own stream of the seed). None:
+    every placement with every stream.
 
     ``progress`` (:class:`calib.progress.Progress`, stage ``network_capture``) counts the
     placements kept, of ``per_pair`` per pair.
@@ -112,41 +120,96 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
     pairs = list(pairs) if pairs is not None else overlap_pairs(rig, board)
     renderers = {s: KinectRenderer(rig.kinect(s), settings, name=s) for s in rig.names}
     rng = np.random.default_rng(seed)
+    lit = "ir_projector" in streams or "depth" in streams
+    drawn: list = []      # per pair reached: its drawn poses, or the error drawing them raised
+
+    def poses_of(pi: int):
+        # drawn when the pair is first reached, in pair order: the same draws whatever is kept
+        while len(drawn) <= pi:
+            a, b = pairs[len(drawn)]
+            try:
+                drawn.append(pair_board_poses(rig, a, b, per_pair * max_draws_factor, rng, board=board,
+                                              tilt_deg=PLACEMENT_TILT_DEG))
+            except KinectnetError as e:
+                drawn.append(e)
+        return drawn[pi]
+
+    def at(pi: int, qi: int, kept: int):
+        """The candidate (pair pi, its pose qi, placements kept of that pair before it), None
+        past the last pair, or the error the capture stops with there."""
+        if pi == len(pairs):
+            return None
+        poses = poses_of(pi)
+        if isinstance(poses, Exception):
+            return poses
+        if qi == len(poses):
+            a, b = pairs[pi]
+            return PlacementError(f"pair ({a}, {b}): only {kept} of {per_pair} placements had the board found "
+                                  f"by both sensors in {len(poses)} drawn poses")
+        return pi, qi, kept
+
+    def after(c, kept_it: bool):
+        pi, qi, kept = c
+        kept += int(kept_it)
+        return at(pi + 1, 0, 0) if kept == per_pair else at(pi, qi + 1, kept)
+
+    colour_only = tuple(s for s in streams if s not in ("ir_projector", "depth"))
+
+    def render(c, index: int):
+        """Both sensors' frames of candidate ``c`` as placement ``index`` (its seeds)."""
+        pi, qi, kept = c
+        a, b = pairs[pi]
+        scene = Scene((board.scene_object(drawn[pi][qi]), floor()))
+        these = (colour_only if lit_per_pair is not None and kept >= lit_per_pair and "rgb" in colour_only
+                 else tuple(streams))
+        seeds, jobs = {}, []
+        for k, (s, other) in enumerate(((a, b), (b, a))):
+            seeds[s] = int(seed) * 1_000_003 + index * 2 + k
+            proj = renderers[other].projector(rig.T_world_sensor(other))
+            jobs.append(FrameJob(renderers[s], scene, rig.T_world_sensor(s), these, seeds[s],
+                                 (proj,) if lit and these is not colour_only else ()))
+        return list(render_frames(jobs)), seeds
+
+    def check(rendered):
+        if "rgb" not in streams:
+            return [None] * len(rendered)
+        return find_boards_corners([f.rgb for f in rendered], board.pattern_size)
+
+    # The live check (OpenCV's board search in both colour images: one core each, 150–450 ms
+    # where the board is small) runs beside the rendering of the next candidate, rendered as if
+    # this one is kept; when it is not, that frame had the wrong placement number (its seeds),
+    # and the candidate is rendered again. The placements kept, their numbers and their frames
+    # are those of checking each before rendering the next.
     out: list[RenderedPlacement] = []
-    for a, b in pairs:
-        poses = pair_board_poses(rig, a, b, per_pair * max_draws_factor, rng, board=board, tilt_deg=PLACEMENT_TILT_DEG)
-        kept = 0
-        for T in poses:
-            if kept == per_pair:
-                break
-            scene = Scene((board.scene_object(T), floor()))
-            index = len(out)
-            frames, seeds, corners, ok = {}, {}, {}, True
-            lit = "ir_projector" in streams or "depth" in streams
-            jobs = []
-            for k, (s, other) in enumerate(((a, b), (b, a))):
-                seeds[s] = int(seed) * 1_000_003 + index * 2 + k
-                proj = renderers[other].projector(rig.T_world_sensor(other))
-                jobs.append(FrameJob(renderers[s], scene, rig.T_world_sensor(s), tuple(streams), seeds[s],
-                                     (proj,) if lit else ()))
-            # both sensors' frames at once (sim.batch); a placement the first misses costs the
-            # second's frame, which is then dropped: the placements kept are the same
-            for s, f in zip((a, b), render_frames(jobs)):
-                c = find_board_corners(f.rgb, board.pattern_size) if "rgb" in streams else None
-                if "rgb" in streams and c is None:
-                    ok = False
-                    break
-                frames[s] = f.replaced(z_true=None)
-                corners[s] = c
-            if ok:
-                out.append(RenderedPlacement(index, (a, b), T, frames, seeds, corners))
-                kept += 1
+    cur = at(0, 0, 0)
+    if isinstance(cur, Exception):
+        raise cur
+    if cur is None:
+        return out
+    frames_cur = render(cur, 0)
+    with ThreadPoolExecutor(1, thread_name_prefix="kinectnet-live-check") as pool:
+        while True:
+            searching = pool.submit(check, frames_cur[0])
+            guess = after(cur, True)
+            frames_guess = render(guess, len(out) + 1) if isinstance(guess, tuple) else None
+            found = searching.result()
+            pi, qi, kept = cur
+            if all(c is not None for c in found) or "rgb" not in streams:
+                a, b = pairs[pi]
+                rendered, seeds = frames_cur
+                out.append(RenderedPlacement(len(out), (a, b), drawn[pi][qi],
+                                             {s: f.replaced(z_true=None) for s, f in zip((a, b), rendered)},
+                                             seeds, dict(zip((a, b), found))))
                 notify(progress, "network_capture", len(out), len(pairs) * per_pair,
-                       f"pair ({a}, {b}): placement {kept}/{per_pair}")
-        if kept < per_pair:
-            raise PlacementError(f"pair ({a}, {b}): only {kept} of {per_pair} placements had the board found "
-                                 f"by both sensors in {len(poses)} drawn poses")
-    return out
+                       f"pair ({a}, {b}): placement {kept + 1}/{per_pair}")
+                cur, frames_cur = guess, frames_guess
+            else:
+                cur = after(cur, False)
+                frames_cur = render(cur, len(out)) if isinstance(cur, tuple) else None
+            if cur is None:
+                return out
+            if isinstance(cur, Exception):
+                raise cur
 
 
 def placement_views(placements: list[RenderedPlacement]) -> list[PlacementView]:

@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from calib import yaml_checks as yc
 from calib.atomic import fsync_dir
 from calib.errors import OutputError
 from hardware.device import STREAMS, AccelReading, Frame
@@ -22,10 +22,6 @@ from hardware.recording.device_json import _ZERO_PLANE_KEYS, _checked_depth_para
 from hardware.recording.names import (CALIBRATION_NAME, DEVICE_NAME, FORMAT_VERSION, INDEX_NAME, META_NAME, _ACCEL_DUMP,
                                       _FAKENECT_LETTERS, _LETTER_OF_STREAM, _MOTOR_CODES, _MOTOR_STATES, _U32_MAX,
                                       _UNKNOWN, file_name)
-
-
-#: libyaml's dumper where installed: a long recording's kinectnet.yaml lists tens of thousands of files
-_YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 # --- writing ------------------------------------------------------------------------------------
@@ -198,7 +194,7 @@ class RecordingWriter(PartialFolderWriter):
                 "calibration_source": self.calibration_file.name if self.calibration_file is not None else None,
                 "pgm_byte_order": self.pgm_byte_order,
                 "files": self.entries}
-        text = yaml.dump(meta, Dumper=_YAML_DUMPER, sort_keys=False, default_flow_style=None, width=200,
+        text = yc.safe_dump(meta, sort_keys=False, default_flow_style=None, width=200,
                          allow_unicode=True)
         self._write(META_NAME, text.encode("utf-8"))
         # fsync'ed once here rather than per frame, so that recording keeps up with the streams.

@@ -17,7 +17,7 @@ import numpy as np
 from calib.atomic import atomic_write_text, json_text
 from calib.calibration_files import save_kinect_calibration_set
 from calib.corners import board_object_points, find_board_corners
-from calib.cpu_dispatch import worker_threads
+from calib.cpu_dispatch import serial_work_threads
 from calib.errors import ImageInputError, ImageSetError, ModelError, NotEnoughViewsError
 from calib.internal import InternalCalibration, calibrate_internal
 from calib.intrinsics import IntrinsicsResult
@@ -404,11 +404,12 @@ def run_internal(capture_dir, out_dir, *, sensors: Sequence[str] | None = None, 
         return SensorCalibration(p.sensor, cal, p, truth if p.has_truth else None, seq,
                                  time.perf_counter() - ts, depth, depth_skipped)
 
-    # Sensors are calibrated on worker threads (calib.cpu_dispatch.worker_threads; one on 2
-    # cores): each from its own frames and its own seed, so the results are those of one after
-    # another; reported in order, and the first sensor that fails, in order, is the error.
+    # Sensors are calibrated on every core at once (calib.cpu_dispatch.serial_work_threads:
+    # the image decoding, OpenCV's board search and calibration each run on one core): each from
+    # its own frames and its own seed, so the results are those of one after another; reported
+    # in order, and the first sensor that fails, in order, is the error.
     done = []
-    with ThreadPoolExecutor(max(1, min(worker_threads(), len(plans)))) as pool:
+    with ThreadPoolExecutor(max(1, min(serial_work_threads(), len(plans)))) as pool:
         futures = [pool.submit(calibrate_one, p) for p in plans]
         try:
             for i, (p, f) in enumerate(zip(plans, futures)):

@@ -134,10 +134,12 @@ def _internal_models(ctx: Context) -> tuple[dict, dict]:
 
 # --- 3–4: network calibration --------------------------------------------------------------------
 def network_capture(ctx: Context) -> None:
-    """Board placements in every overlap (``kinectnet render --scene network``)."""
+    """Board placements in every overlap (``kinectnet render --scene network``); the projector-lit
+    IR and depth only of the placements the paper's method tries (each pair's first
+    ``paper_tries``), colour of all."""
     pairs = overlap_pairs(ctx.rig)
     placements = render_placements(ctx.rig, ctx.settings.per_pair, ctx.settings.seed, pairs=pairs,
-                                   progress=ctx.reporter("network_capture"))
+                                   progress=ctx.reporter("network_capture"), lit_per_pair=ctx.settings.paper_tries)
     write_network_capture(ctx.network_capture_dir, ctx.rig, placements, overwrite=True)
 
 

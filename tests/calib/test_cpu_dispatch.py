@@ -88,3 +88,13 @@ def test_worker_threads_are_the_setting_else_one_on_small_machines(monkeypatch):
     for cores, want in ((1, 1), (2, 1), (3, 1), (4, 2), (16, 2), (None, 1)):
         monkeypatch.setattr(cpu_dispatch.os, "cpu_count", lambda c=cores: c)
         assert cpu_dispatch.worker_threads() == want, cores
+
+
+def test_serial_work_threads_are_the_setting_else_every_core(monkeypatch):
+    from calib import cpu_dispatch
+    monkeypatch.setenv(cpu_dispatch.THREADS_ENV, "3")
+    assert cpu_dispatch.serial_work_threads() == 3
+    monkeypatch.delenv(cpu_dispatch.THREADS_ENV)
+    for cores, want in ((1, 1), (2, 2), (16, 16), (None, 1)):
+        monkeypatch.setattr(cpu_dispatch.os, "cpu_count", lambda c=cores: c)
+        assert cpu_dispatch.serial_work_threads() == want, cores

@@ -102,3 +102,19 @@ def test_raising_turns_the_checks_errors_into_the_loaders_type_with_the_same_mes
     with pytest.raises(CalibrationFileError, match=r"^cal.yaml: rms_px: expected a number, found null$") as e:
         load(None)
     assert isinstance(e.value.__cause__, RigFileError) and load(0.5) == 0.5
+
+
+def test_safe_dump_writes_what_pyyaml_writes():
+    """libyaml's emitter (``yaml_checks.safe_dump``) gives the capture index's text byte for byte
+    as PyYAML's own: floats, nested flow lists, None, quoted strings, unicode."""
+    import yaml
+    from calib.yaml_checks import safe_dump
+    doc = {"kinectnet_capture": 1, "rig": "rig.yaml", "source": "render",
+           "scene": {"kind": "network", "pairs": [["K0", "K1"]]},
+           "frames": [{"id": "00000", "sensor": "K0", "files": {"ir": "K0/00000_ir.png"}, "ir_projector": None,
+                       "truth": {"T_world_ir": [[1.0, 0.0, 1e-17, -0.1234567890123], [0.5, 2.5e-05, -3.0, 7.0]],
+                                 "corners": [[float(i) / 7, -float(i) * 1e6] for i in range(20)]},
+                       "note": "yes", "µ": "1: x #", "empty": [], "flag": True}] * 3}
+    opts = dict(sort_keys=False, default_flow_style=None, width=100)
+    assert safe_dump(doc, **opts) == yaml.safe_dump(doc, **opts)
+    assert yaml.safe_load(safe_dump(doc, **opts)) == doc

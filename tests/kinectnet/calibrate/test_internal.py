@@ -258,7 +258,7 @@ def test_sensors_calibrated_two_at_a_time_give_what_one_after_another_gives(capt
     import kinectnet.calibrate.internal as ki
     runs = {}
     for n in (1, 2):
-        monkeypatch.setattr(ki, "worker_threads", lambda n=n: n)
+        monkeypatch.setattr(ki, "serial_work_threads", lambda n=n: n)
         runs[n] = ki.run_internal(capture, tmp_path / f"cal{n}")
     assert [c.sensor for c in runs[2].sensors] == [c.sensor for c in runs[1].sensors] == list(SENSORS)
     for a, b in zip(runs[1].sensors, runs[2].sensors):

@@ -1,0 +1,55 @@
+"""calib.parallel.ordered_map and the board search on several threads (calib.corners.find_boards_corners):
+the results of one item after another, in the items' order, and the first failing item's error."""
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from calib.corners import find_board_corners, find_boards_corners, forget_board_searches
+from calib.parallel import ordered_map
+
+
+def test_results_come_in_the_items_order_whatever_finishes_first():
+    # the first items sleep longest: on 3 threads they finish last
+    def slow(i):
+        time.sleep(0.02 * (5 - i))
+        return i * i, threading.get_ident()
+    out = ordered_map(slow, range(6), threads=3)
+    assert [r for r, _ in out] == [i * i for i in range(6)]
+    assert len({t for _, t in out}) > 1                        # they did run on several threads
+    assert [r for r, _ in ordered_map(slow, range(6), threads=1)] == [i * i for i in range(6)]
+    main = threading.get_ident()
+    assert {t for _, t in ordered_map(slow, range(3), threads=1)} == {main}   # one thread: the caller's
+    assert ordered_map(slow, [], threads=4) == []
+
+
+def test_the_first_failing_item_in_order_raises():
+    def f(i):
+        if i == 1:
+            time.sleep(0.05)        # finishes after item 3 has failed
+            raise KeyError("item 1")
+        if i == 3:
+            raise ValueError("item 3")
+        return i
+    for threads in (1, 2, 4):
+        with pytest.raises(KeyError, match="item 1"):
+            ordered_map(f, range(5), threads=threads)
+
+
+def _board_image(offset: int, square: int) -> np.ndarray:
+    board = np.kron((np.indices((7, 9)).sum(0) % 2) * 200 + 30, np.ones((square, square))).astype(np.uint8)
+    img = np.full((300, 360), 130, np.uint8)
+    img[offset:offset + board.shape[0], offset + 10:offset + 10 + board.shape[1]] = board
+    return img
+
+
+def test_boards_searched_at_once_are_those_searched_one_by_one():
+    images = [_board_image(20, 24), np.full((300, 360), 90, np.uint8), _board_image(40, 20), _board_image(8, 30)]
+    forget_board_searches()
+    alone = [find_board_corners(img, (8, 6)) for img in images]
+    forget_board_searches()      # searched again, not answered from the kept results
+    together = find_boards_corners(images, (8, 6), threads=3)
+    assert [c is None for c in together] == [False, True, False, False]
+    for a, b in zip(alone, together):
+        assert (a is None and b is None) or np.array_equal(a, b)
