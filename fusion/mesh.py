@@ -27,7 +27,7 @@ TSDF_VOXEL_M = 0.015          # 1.5 cm voxels: a car in a few seconds; the depth
 TSDF_TRUNCATION_M = 0.05      # ± 5 cm about each surface: a few depth levels at 3 m
 TSDF_DEPTH_MAX_M = 4.5        # the Kinect's range ends at 4 m
 TSDF_BLOCK_VOXELS = 16        # voxels per block side (Open3D's hashed blocks)
-TSDF_BLOCKS = 40000           # blocks allocated: a 6 × 3 × 2 m scan at 1.5 cm needs ≈ 10⁴
+TSDF_HASH_ROOM = 2            # blocks allocated per block the views touch (the hash map's room)
 TSDF_MIN_WEIGHT = 0.5         # above it: voxels seen by one sensor (weight 1) or more
 
 
@@ -132,13 +132,17 @@ def tsdf_mesh(cloud: FusedCloud, rig: Rig, voxel_m: float = TSDF_VOXEL_M, trunca
             raise FusionInputError(f"tsdf_mesh: {name} must be a length > 0 (m), found {v!r}")
     o3d = open3d()
     core = o3d.core
-    # the tensor VoxelBlockGrid: the legacy ScalableTSDFVolume of this Open3D build integrates
-    # nothing (an empty mesh even from a flat wall)
-    grid = o3d.t.geometry.VoxelBlockGrid(
-        attr_names=("tsdf", "weight", "color"), attr_dtypes=(core.float32, core.float32, core.float32),
-        attr_channels=(1, 1, 3), voxel_size=float(voxel_m), block_resolution=TSDF_BLOCK_VOXELS,
-        block_count=TSDF_BLOCKS, device=core.Device("CPU:0"))
+
+    def voxel_block_grid(blocks: int):
+        # the tensor VoxelBlockGrid: the legacy ScalableTSDFVolume of this Open3D build integrates
+        # nothing (an empty mesh even from a flat wall)
+        return o3d.t.geometry.VoxelBlockGrid(
+            attr_names=("tsdf", "weight", "color"), attr_dtypes=(core.float32, core.float32, core.float32),
+            attr_channels=(1, 1, 3), voxel_size=float(voxel_m), block_resolution=TSDF_BLOCK_VOXELS,
+            block_count=int(blocks), device=core.Device("CPU:0"))
+
     trunc_voxels = float(truncation_m) / float(voxel_m)
+    views, probe = [], voxel_block_grid(1)
     for s in cloud.sensor_names:
         cam = rig.kinect(s).ir
         m = cloud.sensor_mask(s)
@@ -149,7 +153,15 @@ def tsdf_mesh(cloud: FusedCloud, rig: Rig, voxel_m: float = TSDF_VOXEL_M, trunca
         K = core.Tensor(np.array([[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]]), core.float64)
         # Open3D's extrinsic maps the volume's frame (here the reference's) into the camera's
         E = core.Tensor(invert_T(cloud.T_ref_sensor[s]), core.float64)
-        blocks = grid.compute_unique_block_coordinates(d_img, K, E, 1.0, float(depth_max_m), trunc_voxels)
+        # the blocks this view touches (a function of the view alone: no grid state)
+        blocks = probe.compute_unique_block_coordinates(d_img, K, E, 1.0, float(depth_max_m), trunc_voxels)
+        views.append((blocks, d_img, c_img, K, E))
+    # The grid is made as large as the views need (every block any view touches, with room for
+    # the hash map), not at a fixed size: 40 000 blocks (a 6 × 3 × 2 m scan touches ≈ 10⁴) took
+    # 4.5 s to allocate, of a car's 4.8 s mesh.
+    touched = np.unique(np.concatenate([v[0].numpy() for v in views]), axis=0) if views else []   # (M, 3) each
+    grid = voxel_block_grid(max(64, TSDF_HASH_ROOM * len(touched)))
+    for blocks, d_img, c_img, K, E in views:
         grid.integrate(blocks, d_img, c_img, K, K, E, 1.0, float(depth_max_m), trunc_voxels)
     # one sensor's view gives each voxel a weight of 1: keep what any one sensor saw
     tm = grid.extract_triangle_mesh(weight_threshold=TSDF_MIN_WEIGHT)

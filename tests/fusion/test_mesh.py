@@ -67,3 +67,18 @@ def test_tsdf_wants_the_rig_of_the_cloud_and_positive_lengths(car_mesh):
         tsdf_mesh(sc.cloud, rig, voxel_m=0.0)
     with pytest.raises(FusionInputError, match="expects a Mesh"):
         write_mesh_ply("m.ply", np.zeros((3, 3)))
+
+
+def test_the_grid_made_as_large_as_the_views_need_gives_the_mesh_of_a_larger_one(car_mesh, monkeypatch):
+    """The voxel grid holds room for the blocks the views touch (fusion.mesh.TSDF_HASH_ROOM per
+    block), not a fixed 40 000: ten times the room gives the same vertices (Open3D lists them in
+    its hash map's order, which varies from run to run: compared as sorted sets)."""
+    import fusion.mesh as fm
+    sc, mesh = car_mesh
+    monkeypatch.setattr(fm, "TSDF_HASH_ROOM", 10 * fm.TSDF_HASH_ROOM)
+    roomy = tsdf_mesh(sc.cloud, sc.rig)
+
+    def rows(v):
+        return v[np.lexsort(v.T[::-1])]
+    assert mesh.vertices.shape == roomy.vertices.shape and len(mesh.faces) == len(roomy.faces)
+    np.testing.assert_array_equal(rows(mesh.vertices), rows(roomy.vertices))
