@@ -94,7 +94,7 @@ def main(argv=None) -> int:
                                                         scene.ambient_rgb), T_world_ir, STREAMS, seed=i), n, w)
     ir_img = renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(0))[0]
     ir_s = median_s(lambda i: renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(i)), n, w)
-    depth_s = median_s(lambda i: renderer.render_depth(ir_img), n, w)
+    depth_s = median_s(lambda i: renderer.render_depth(ir_img, memo=False), n, w)
     rgb_s = median_s(lambda i: renderer.render_rgb(scene, T_world_ir, rng=np.random.default_rng(i)), n, w)
 
     # The same rays for both bare casts: unit directions in the world from the IR camera centre.

@@ -9,6 +9,7 @@ optics blur, exposure, detector noise and quantisation follow; depth comes from
 from __future__ import annotations
 
 import functools
+import hashlib
 import threading
 from dataclasses import dataclass, field
 from typing import Callable
@@ -282,6 +283,7 @@ class KinectRenderer:
         self._matcher_lock, self._cache_lock = threading.Lock(), threading.Lock()
         self._mscenes: dict = {}
         self._views: dict = {}
+        self._depths: dict = {}
 
     def _kept(self, cache: dict, size: int, key: tuple, scene: Scene, make: Callable[[], object]):
         """What ``make()`` returns for ``key`` of ``scene``, kept in ``cache`` (at most ``size``
@@ -404,11 +406,39 @@ class KinectRenderer:
         img = s.ir_noise.apply(laser, other, rng)
         return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16), z
 
-    def render_depth(self, ir_projector: np.ndarray) -> np.ndarray:
+    #: Depth images kept by their IR image (:meth:`render_depth`): a scan stage renders the same
+    #: frame (scene, pose, seed, projectors on) in several captures — each sensor alone for the
+    #: interference measurement and again for the comparison, a slot of two as the pair measured.
+    DEPTH_MEMO_SIZE = 16
+
+    def render_depth(self, ir_projector: np.ndarray, *, memo: bool = True) -> np.ndarray:
         """Raw depth (480, 640) uint16 from a projector-on IR image, as the sensor outputs it:
         correlated against the reference, 11-bit, with the (5, 4) px offset of paper Eq. 2; a unit
         with a disparity distortion (``DepthModel.distortion``) reports the distorted values, which
-        its model's correction undoes."""
+        its model's correction undoes.
+
+        The depth is a function of the IR image alone (this sensor's matcher is fixed): the last
+        :attr:`DEPTH_MEMO_SIZE` are kept by the image's BLAKE2b (≈ 1 ms against ≈ 90 ms of
+        matching), and the same image again returns a copy of its depth. ``memo=False`` matches
+        it anew (what a benchmark of the matching needs)."""
+        ir = np.ascontiguousarray(ir_projector)
+        if not memo:
+            return self._depth_of(ir)
+        h = hashlib.blake2b(repr((ir.shape, ir.dtype.str)).encode(), digest_size=32)
+        h.update(ir.data)
+        key = h.digest()
+        with self._cache_lock:
+            hit = self._depths.get(key)
+        if hit is not None:
+            return hit.copy()
+        raw = self._depth_of(ir)
+        with self._cache_lock:
+            if len(self._depths) >= self.DEPTH_MEMO_SIZE:
+                self._depths.pop(next(iter(self._depths)))
+            self._depths[key] = raw.copy()
+        return raw
+
+    def _depth_of(self, ir_projector: np.ndarray) -> np.ndarray:
         raw = self.matcher.raw(ir_projector)
         depth = self.kinect.depth
         if depth.distortion is not None:

@@ -139,3 +139,29 @@ def test_a_moved_sensor_a_new_scene_or_another_projector_is_rendered_anew(render
     new_scene = renderer_k1.render(_board_scene(x=-0.1), np.eye(4), ("ir_projector",), seed=1)
     assert not np.array_equal(base.z_true, new_scene.z_true, equal_nan=True)
     np.testing.assert_array_equal(renderer_k1.render(scene, np.eye(4), ("ir_projector",), seed=1).ir, base.ir)
+
+
+def test_an_ir_image_matched_again_gives_its_depth_kept_and_another_is_matched_anew(k1, monkeypatch):
+    """render_depth keeps the last depths by their IR image: the same image (another array of
+    the same bytes) returns a copy of the first depth without matching; an image one count
+    different, or ``memo=False``, is matched anew, and its depth is what a new renderer gives.
+    Made to fail by keying the memo on the image's shape alone."""
+    from sim.renderer import KinectRenderer
+    r = KinectRenderer(k1, name="K1")
+    ir = r.render(_board_scene(), np.eye(4), ("ir_projector",), seed=seeds.seed(5)).ir
+    matched = []
+    real = KinectRenderer._depth_of
+    monkeypatch.setattr(KinectRenderer, "_depth_of", lambda self, img: matched.append(1) or real(self, img))
+    first = r.render_depth(ir)
+    again = r.render_depth(ir.copy())
+    assert len(matched) == 1 and again is not first
+    np.testing.assert_array_equal(again, first)
+    first[:] = 0                                                  # the kept depth is a copy
+    np.testing.assert_array_equal(r.render_depth(ir), again)
+    other = ir.copy()
+    other[240, 320] += 1
+    moved = r.render_depth(other)
+    assert len(matched) == 2
+    np.testing.assert_array_equal(moved, KinectRenderer(k1, name="K1").render_depth(other))
+    r.render_depth(ir, memo=False)
+    assert len(matched) == 4                     # memo=False, and the new renderer's own
