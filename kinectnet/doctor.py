@@ -14,6 +14,8 @@ from typing import Callable
 
 import numpy as np
 
+from calib.cpu_dispatch import LIBLLVM_FOUND_ENV
+
 __all__ = ["Check", "run_checks"]
 
 
@@ -42,7 +44,7 @@ def _mitsuba() -> str:
     mi = mitsuba()
     if v == "scalar_rgb":      # the fallback: LLVM did not start (cuda_ad_rgb is vectorised too)
         given = os.environ.get("DRJIT_LIBLLVM_PATH")
-        if given is not None and given != os.environ.get("KINECTNET_LIBLLVM_FOUND"):
+        if given is not None and given != os.environ.get(LIBLLVM_FOUND_ENV):
             # the user's variable, not the wheel: say which
             why = ("no such file" if not os.path.exists(given) else
                    "not a libLLVM ≥ 16 that Dr.Jit can load")

@@ -26,11 +26,10 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
-import sys
 import threading
 import warnings
 
-from calib.cpu_dispatch import DRJIT_TARGET, pinned, thread_limit
+from calib.cpu_dispatch import DRJIT_TARGET, find_libllvm, pinned, point_drjit_at_libllvm, thread_limit
 from calib.errors import SettingError
 from sim.errors import BackendError
 
@@ -137,16 +136,6 @@ def _start_variant(mi, name: str = CUDA) -> None:
         raise BackendError(f"a test ray on {name} hit at {float(t[0])} m, expected 2 m")
 
 
-def _find_libllvm() -> str | None:
-    roots = [sys.prefix, os.path.dirname(os.path.dirname(sys.executable))]
-    for root in roots:
-        for name in ("libLLVM.so", "libLLVM-*.so", "libLLVM.so.*", "libLLVM.dylib"):
-            hits = sorted(glob.glob(os.path.join(root, "lib", name)))
-            if hits:
-                return hits[0]
-    return None
-
-
 def mitsuba():
     """Import Mitsuba with the chosen variant set (:func:`choose_variant`), once; returns the ``mitsuba`` module.
 
@@ -162,11 +151,7 @@ def mitsuba():
 
 def _init_mitsuba():
     global _VARIANT
-    if "DRJIT_LIBLLVM_PATH" not in os.environ and "drjit" not in sys.modules:
-        path = _find_libllvm()
-        if path:
-            os.environ["DRJIT_LIBLLVM_PATH"] = path
-            os.environ["KINECTNET_LIBLLVM_FOUND"] = path   # ours, not the user's (kinectnet doctor tells them apart)
+    point_drjit_at_libllvm()     # where calib's import could not yet (it normally has)
     import mitsuba as mi
     if _VARIANT is None:
         requested = requested_variant()
@@ -202,7 +187,44 @@ def _init_mitsuba():
                           f"scalar_rgb, which renders far more slowly", RuntimeWarning, stacklevel=2)
             mi.set_variant("scalar_rgb")
             _VARIANT = "scalar_rgb"
+        if _VARIANT == LLVM:
+            problem = llvm_problem(_llvm_version(), os.environ.get("DRJIT_LIBLLVM_PATH"), find_libllvm())
+            if problem:
+                _VARIANT = None
+                raise BackendError(problem)
     return mi
+
+
+#: The oldest libLLVM whose code generation Dr.Jit's kernels survive here: a system libLLVM 15
+#: aborts the whole process on the first kernel it cannot lower ("LLVM ERROR: Cannot select … fmaximum").
+MIN_LLVM_MAJOR = 16
+
+
+def _llvm_version() -> tuple:
+    import drjit as dr
+    try:
+        return tuple(int(v) for v in dr.detail.llvm_version())
+    except (AttributeError, TypeError, ValueError):
+        return ()
+
+
+def llvm_problem(version: tuple, given: str | None, wheel: str | None) -> str | None:
+    """Why the libLLVM Dr.Jit loaded (``version``: (major, minor, patch), empty when unknown)
+    cannot render, naming the fix; None when it can. ``given``: ``DRJIT_LIBLLVM_PATH`` (None:
+    unset, so Dr.Jit found one itself — it was imported before ``calib`` could point it at the
+    venv's), ``wheel``: the venv's libLLVM (``calib.cpu_dispatch.find_libllvm``)."""
+    if not version or version[0] >= MIN_LLVM_MAJOR:
+        return None
+    v = ".".join(str(x) for x in version)
+    need = (f"Dr.Jit's LLVM backend loaded libLLVM {v}, which aborts the process in code generation (it needs "
+            f"≥ {MIN_LLVM_MAJOR})")
+    if given is None:
+        fix = (f"drjit or mitsuba was imported before kinectnet's modules, so Dr.Jit found the system's: import "
+               f"kinectnet's modules (calib, sim, kinectnet) first, or set DRJIT_LIBLLVM_PATH="
+               f"{wheel or '<a libLLVM ≥ 16>'} before starting Python")
+    else:
+        fix = f"DRJIT_LIBLLVM_PATH={given} points at it: unset it, or point it at a libLLVM ≥ {MIN_LLVM_MAJOR}"
+    return f"{need}: {fix}"
 
 
 def _drjit_core():

@@ -222,3 +222,43 @@ def test_request_variant_sets_the_environment_and_refuses_a_switch_once_chosen(m
     with pytest.raises(SettingError, match=r"^--variant: expected one of auto, llvm_ad_rgb, cuda_ad_rgb, found 'gpu'$"):
         mb.request_variant("gpu")
     assert os.environ[mb.VARIANT_ENV] == "auto"                   # a refused request changes nothing
+
+
+def test_a_libllvm_too_old_for_drjit_is_refused_naming_the_fix():
+    """A system libLLVM 15 aborts the process in code generation ("LLVM ERROR: Cannot select …
+    fmaximum", found when a script imported drjit first): refused with the fix, never rendered with."""
+    from sim.mitsuba_backend import llvm_problem
+    assert llvm_problem((23, 1, 4), None, "/v/lib/libLLVM.so") is None
+    assert llvm_problem((16, 0, 0), "/x/libLLVM.so", None) is None
+    assert llvm_problem((), None, None) is None               # unknown: the doctor's test ray decides
+    first = llvm_problem((15, 0, 6), None, "/v/lib/libLLVM.so")
+    assert "libLLVM 15.0.6" in first and "imported before kinectnet's modules" in first
+    assert "DRJIT_LIBLLVM_PATH=/v/lib/libLLVM.so" in first
+    given = llvm_problem((15, 0, 6), "/usr/lib/libLLVM-15.so", "/v/lib/libLLVM.so")
+    assert "DRJIT_LIBLLVM_PATH=/usr/lib/libLLVM-15.so points at it: unset it" in given
+
+
+def _python(code: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k not in ("DRJIT_LIBLLVM_PATH", "KINECTNET_LIBLLVM_FOUND")}
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_importing_kinectnet_before_drjit_gives_drjit_the_venvs_libllvm():
+    """calib's import points Dr.Jit at the venv's libLLVM (the karellen-llvm-core wheel), so a
+    script that imports drjit after the project's modules runs LLVM ≥ 16; one that imports drjit
+    first gets the system's, and — where that is too old — an error naming the fix, not an abort."""
+    from calib.cpu_dispatch import find_libllvm
+    if find_libllvm() is None:
+        pytest.skip("no libLLVM in this environment (the karellen-llvm-core wheel)")
+    after = _python("import calib, drjit, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
+                    "print(drjit.detail.llvm_version()[0])")
+    assert after.returncode == 0 and int(after.stdout.split()[-1]) >= 16, after.stdout + after.stderr
+    first = _python("import drjit, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
+                    "print('llvm', drjit.detail.llvm_version()[0]); from sim.mitsuba_backend import mitsuba; mitsuba()")
+    system = int(first.stdout.split()[-1]) if first.stdout.startswith("llvm") else None
+    if system is not None and system < 16:
+        assert first.returncode != 0 and "BackendError" in first.stderr, first.stdout + first.stderr
+        assert "imported before kinectnet's modules" in first.stderr and "DRJIT_LIBLLVM_PATH=" in first.stderr
+    else:       # the system's libLLVM is new enough, or Dr.Jit found none (the scalar fallback warns)
+        assert "LLVM ERROR" not in first.stderr, first.stderr
