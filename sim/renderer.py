@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import pickle
 import threading
 from dataclasses import dataclass, field
 from typing import Callable
@@ -260,6 +261,16 @@ def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(img, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
 
 
+#: Matchers by their sensor model and settings (:attr:`KinectRenderer.matcher`): the experiment's
+#: stages each make renderers of the rig's sensors (network capture, floor, each scan), and a
+#: matcher (its reference image, 0.1–0.3 s) is a function of the model and the settings alone; a
+#: matcher is read-only once made (its block matchers are per thread). The last few are kept
+#: (each ≈ 10 MB).
+_MATCHERS: dict = {}
+_MATCHERS_SIZE = 8
+_MATCHERS_LOCK = threading.Lock()
+
+
 class KinectRenderer:
     """Renders what one Kinect sees.
 
@@ -341,12 +352,22 @@ class KinectRenderer:
     @property
     def matcher(self) -> PS1080Matcher:
         """The correlation stage with its reference image, rendered once on first use: the
-        pattern on a white plane at the depth model's reference distance, no noise."""
+        pattern on a white plane at the depth model's reference distance, no noise. Shared by
+        every renderer of the same sensor model and settings (:data:`_MATCHERS`)."""
         if self._matcher is not None:
             return self._matcher
         with self._matcher_lock:
             if self._matcher is None:
-                self._matcher = self._build_matcher()
+                key = hashlib.blake2b(pickle.dumps((self.kinect, self.settings)), digest_size=32).digest()
+                with _MATCHERS_LOCK:
+                    m = _MATCHERS.get(key)
+                if m is None:
+                    m = self._build_matcher()
+                    with _MATCHERS_LOCK:
+                        _MATCHERS[key] = m
+                        while len(_MATCHERS) > _MATCHERS_SIZE:
+                            _MATCHERS.pop(next(iter(_MATCHERS)))
+                self._matcher = m
         return self._matcher
 
     def _build_matcher(self) -> PS1080Matcher:

@@ -165,3 +165,20 @@ def test_an_ir_image_matched_again_gives_its_depth_kept_and_another_is_matched_a
     np.testing.assert_array_equal(moved, KinectRenderer(k1, name="K1").render_depth(other))
     r.render_depth(ir, memo=False)
     assert len(matched) == 4                     # memo=False, and the new renderer's own
+
+
+def test_renderers_of_one_sensor_model_share_its_matcher_and_another_model_gets_its_own(k1):
+    """A matcher (the chip's reference image) is a function of the sensor's model and the render
+    settings: a second renderer of the same model reuses it and gives the same depth; a unit with
+    another depth model or other settings is matched against its own. Made to fail by keying the
+    matchers on the IR camera alone."""
+    import dataclasses
+    from sim.renderer import KinectRenderer, RenderSettings
+    a, b = KinectRenderer(k1, name="K1"), KinectRenderer(k1, name="K1 again")
+    assert a.matcher is b.matcher
+    ir = a.render(_board_scene(), np.eye(4), ("ir_projector",), seed=seeds.seed(6)).ir
+    np.testing.assert_array_equal(a.render_depth(ir), b.render_depth(ir, memo=False))
+    other_unit = k1.with_(depth=dataclasses.replace(k1.depth, reference_distance_m=k1.depth.reference_distance_m + 0.2))
+    assert KinectRenderer(other_unit, name="K1b").matcher is not a.matcher
+    other_settings = RenderSettings(projector_power=RenderSettings().projector_power * 1.5)
+    assert KinectRenderer(k1, other_settings, name="K1c").matcher is not a.matcher
