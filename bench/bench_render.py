@@ -90,8 +90,10 @@ def main(argv=None) -> int:
     frame_s = median_s(lambda i: renderer.render(scene, T_world_ir, STREAMS, seed=i), n, w)
     # A scene that moves is a new Scene object each frame: Mitsuba loads it (and builds its BVH)
     # every time, where a static scene is loaded once and kept.
+    # (seeds of their own: a renderer keeps its last depths by IR image, and a frame of another
+    # row's seed would be answered from them)
     moving_s = median_s(lambda i: renderer.render(Scene(scene.objects, scene.lamps, scene.ambient_nir,
-                                                        scene.ambient_rgb), T_world_ir, STREAMS, seed=i), n, w)
+                                                        scene.ambient_rgb), T_world_ir, STREAMS, seed=1000 + i), n, w)
     ir_img = renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(0))[0]
     ir_s = median_s(lambda i: renderer.render_ir(scene, T_world_ir, True, rng=np.random.default_rng(i)), n, w)
     depth_s = median_s(lambda i: renderer.render_depth(ir_img, memo=False), n, w)
@@ -126,13 +128,14 @@ def main(argv=None) -> int:
         return Scene(scene.objects, scene.lamps, scene.ambient_nir, scene.ambient_rgb)
 
     batch = {}
+    fresh_seeds = iter(range(10_000, 1_000_000))      # every batch frame its own IR image (see above)
     for N in BATCH_SIZES:
         for workers in (1, 2):
-            list(render_frames([FrameJob(renderer, new_scene(i), T_world_ir, STREAMS, seed=i) for i in range(w)],
-                               workers=workers))
+            list(render_frames([FrameJob(renderer, new_scene(i), T_world_ir, STREAMS, seed=next(fresh_seeds))
+                                for i in range(w)], workers=workers))
             t0 = time.perf_counter()
-            list(render_frames([FrameJob(renderer, new_scene(i), T_world_ir, STREAMS, seed=i) for i in range(N)],
-                               workers=workers))
+            list(render_frames([FrameJob(renderer, new_scene(i), T_world_ir, STREAMS, seed=next(fresh_seeds))
+                                for i in range(N)], workers=workers))
             batch[N, workers] = (time.perf_counter() - t0) / N
 
     rows = [

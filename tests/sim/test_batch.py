@@ -29,12 +29,17 @@ def _jobs(renderer, scenes, n):
     return [FrameJob(renderer, scenes[i % 2], np.eye(4), STREAMS, seed=seeds.seed(40 + i)) for i in range(n)]
 
 
-def test_threads_render_the_frames_one_by_one_renders(renderer_k1, scenes):
+def test_threads_render_the_frames_one_by_one_renders(renderer_k1, k1, scenes):
     # Made to fail: with one OpenCV block matcher shared by the threads, 2 of 6 frames lost or
-    # moved depth on 1 800–4 800 pixels.
+    # moved depth on 1 800–4 800 pixels. Each run on a new renderer (the same matcher, shared by
+    # the sensor's renderers): one renderer would answer the second run's depth from the depths
+    # it keeps by IR image (KinectRenderer.render_depth), not match it on the threads.
+    from sim.renderer import KinectRenderer
     one_by_one = [j() for j in _jobs(renderer_k1, scenes, 6)]
     for workers in (2, 3):
-        frames = list(render_frames(_jobs(renderer_k1, scenes, 6), workers=workers))
+        fresh = KinectRenderer(k1, name="K1")
+        assert fresh.matcher is renderer_k1.matcher
+        frames = list(render_frames(_jobs(fresh, scenes, 6), workers=workers))
         assert len(frames) == 6
         for i, (a, b) in enumerate(zip(one_by_one, frames)):
             for name in ("ir", "raw_depth", "bayer", "rgb", "z_true"):
