@@ -27,16 +27,18 @@ from calib.corners import forget_board_searches  # noqa: E402
 from kinectnet.experiment import FULL, QUICK, STAGES_FILE, run_experiment  # noqa: E402
 
 #: Where the previous figures come from.
-PREVIOUS_AT = "commit 336b68c, AMD Zen 5, 2 cores (a shared machine)"
+PREVIOUS_AT = "commit 0765651 (before issue 18's second pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24"
 #: The previous figures, wall seconds per stage (``stages.json``) and in all; ``scans + fusion``: the
-#: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. The full run's, and the quick run's
-#: total, are issue 18's baseline; the quick run's stages are one run of the same commit (66.1 s in all).
+#: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. One run each, right before this
+#: pass's own in the same hour (docs/speed.md); issue 18's first baseline, 336b68c: quick 61.3 s,
+#: full 181.3 s on the same kind of machine.
 PREVIOUS = {
-    "quick": {"internal_capture": 7.6, "internal_calibration": 3.4, "network_capture": 9.0,
-              "network_calibration": 10.5, "floor": 2.0, "scan_car": 5.8, "fusion_car": 8.9, "scan_van": 9.5,
-              "fusion_van": 7.7, "scans + fusion": 31.8, "total": 61.3},
-    "full": {"internal_capture": 34.5, "internal_calibration": 19.7, "network_capture": 43.3,
-             "network_calibration": 45.1, "floor": 4.3, "scans + fusion": 33.0, "total": 181.3},
+    "quick": {"internal_capture": 9.6, "internal_calibration": 2.3, "network_capture": 10.7,
+              "network_calibration": 5.4, "floor": 2.2, "scan_car": 6.2, "fusion_car": 7.9, "scan_van": 7.0,
+              "fusion_van": 7.5, "scans + fusion": 28.6, "total": 61.3},
+    "full": {"internal_capture": 41.0, "internal_calibration": 21.9, "network_capture": 62.4,
+             "network_calibration": 23.4, "floor": 4.7, "scan_car": 6.1, "fusion_car": 14.4, "scan_van": 6.7,
+             "fusion_van": 15.3, "scans + fusion": 42.5, "total": 197.9},
 }
 
 

@@ -103,14 +103,15 @@ def thread_limit() -> int | None:
 
 
 def worker_threads() -> int:
-    """Threads for work split over independent items — frames (``sim.batch``), sensors (internal
-    calibration): ``KINECTNET_THREADS`` if set, else 1 on a machine of up to 3 cores, 2 on more.
+    """Threads for frames rendered at once (``sim.batch``): ``KINECTNET_THREADS`` if set, else 1
+    on a machine of up to 3 cores, 2 on more.
 
-    Why so few: each item's libraries already use every core (Dr.Jit's kernels, OpenCV's block
-    matcher and calibration), so a second item only fills the time the first spends in
-    single-threaded NumPy and Python. On 2 cores that gained nothing measurable (frames of the
-    bench 0.99–1.05 ×, two sensors' internal calibrations 0.9–1.0 ×: docs/speed.md); on more cores
-    those single-threaded steps are a larger share of each item."""
+    Why so few: a frame's libraries already use every core (Dr.Jit's kernels, OpenCV's block
+    matcher), so a second frame only fills the time the first spends in single-threaded NumPy
+    and Python. On 2 cores that gained nothing measurable (frames of the bench 0.99–1.05 ×,
+    docs/speed.md; the internal capture's 9.2 → 11.0 s); on more cores those single-threaded
+    steps are a larger share of each frame. Items whose library runs on one core (OpenCV's board
+    search and calibration): :func:`serial_work_threads`."""
     n = thread_limit()
     if n is not None:
         return n
