@@ -191,7 +191,12 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
         while True:
             searching = pool.submit(check, frames_cur[0])
             guess = after(cur, True)
-            frames_guess = render(guess, len(out) + 1) if isinstance(guess, tuple) else None
+            frames_guess = None
+            if isinstance(guess, tuple):
+                try:
+                    frames_guess = render(guess, len(out) + 1)
+                except Exception as e:      # raised only if the guess comes true (it may never be rendered)
+                    frames_guess = e
             found = searching.result()
             pi, qi, kept = cur
             if all(c is not None for c in found) or "rgb" not in streams:
@@ -210,6 +215,8 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
                 return out
             if isinstance(cur, Exception):
                 raise cur
+            if isinstance(frames_cur, Exception):
+                raise frames_cur
 
 
 def placement_views(placements: list[RenderedPlacement]) -> list[PlacementView]:

@@ -73,3 +73,34 @@ def test_a_pair_with_too_few_boards_found_is_named(monkeypatch):
     monkeypatch.setattr(network, "find_boards_corners", lambda images, pattern_size: [None] * len(images))
     with pytest.raises(network.PlacementError, match=r"pair \(K0, K1\): only 0 of 2 placements .* in 8 drawn poses"):
         render_placements(paper_rig(), 2, seeds.seed(0), pairs=[PAIR], streams=("rgb",))
+
+
+def test_a_guess_that_fails_to_render_raises_only_if_it_comes_true(monkeypatch):
+    """The next candidate is rendered before this one's check; if that render raises and this
+    placement is then refused, the capture goes on with another pose of this pair, as checking
+    first would have — the error is raised only where that candidate is really rendered. Made to
+    fail by raising the guess's error at once."""
+    rig, seed = paper_rig(), seeds.seed(0)
+    poses = _drawn_poses(rig, 2, seed)
+    searched, rendered = [], []
+    search = network.find_boards_corners
+
+    def refuse_the_first(images, pattern_size):
+        searched.append(1)
+        return [None, None] if len(searched) == 1 else search(images, pattern_size)
+
+    class FailsOnTheGuess(network.FrameJob):
+        def __call__(self):
+            rendered.append(self.seed)
+            # frames 1–2: the first candidate; frame 3: the guess (the second pose as placement
+            # 1) rendered while the first is checked — and the first is refused
+            if len(rendered) == 3:
+                raise RuntimeError("a render that checking first never makes")
+            return super().__call__()
+
+    monkeypatch.setattr(network, "find_boards_corners", refuse_the_first)
+    monkeypatch.setattr(network, "FrameJob", FailsOnTheGuess)
+    got = render_placements(rig, 2, seed, pairs=[PAIR], streams=("rgb",))
+    assert [p.index for p in got] == [0, 1]
+    assert np.array_equal(got[0].T_world_board, poses[1]) and np.array_equal(got[1].T_world_board, poses[2])
+    assert got[0].seeds == {PAIR[0]: seed * 1_000_003, PAIR[1]: seed * 1_000_003 + 1}
