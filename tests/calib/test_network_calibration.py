@@ -98,3 +98,28 @@ def test_corners_without_depth_name_pair_placement_and_sensor(small_views):
     assert all("K0" in r or "K1" in r for r in res.skipped.values())
     with pytest.raises((ImageInputError, BoardNotFoundError), match=r"pair \(K1, K0\), placement 00[01]: .*K[01]"):
         paper_pair(a, b, "K1", "K0", kin, B.pattern_size, strict=True)
+
+
+def test_pairs_calibrated_on_two_threads_give_what_one_thread_gives(small_views, monkeypatch):
+    """The paper's method runs its pairs on every core and the colour images are searched at
+    once (calib.parallel): on two threads both methods' results are those of one thread, bit for
+    bit, with the same placements skipped for the same reasons. (The suite's workers run one
+    thread each, so this is where the threads are exercised.)"""
+    import calib.parallel
+    from calib.corners import forget_board_searches
+    rig, views = small_views
+    kin = {s: rig.kinect(s) for s in ("K0", "K1", "K2")}
+    cals = {}
+    for n in (1, 2):
+        monkeypatch.setattr(calib.parallel, "serial_work_threads", lambda n=n: n)
+        forget_board_searches()          # searched again on these threads, not answered from the memo
+        cals[n] = calibrate_network(views, kin, "K1", B.pattern_size, B.square_size_m, paper_max_tried=1)
+    one, two = cals[1], cals[2]
+    assert list(one.paper) == list(two.paper)
+    for k in one.paper:
+        p, q = one.paper[k], two.paper[k]
+        assert p.skipped == q.skipped and list(p.per_placement) == list(q.per_placement), k
+        for T, U in zip(p.per_placement.values(), q.per_placement.values()):
+            np.testing.assert_array_equal(T[0], U[0])
+    for s in kin:
+        np.testing.assert_array_equal(one.joint.T_ref_sensor[s], two.joint.T_ref_sensor[s], err_msg=s)
