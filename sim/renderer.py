@@ -358,15 +358,19 @@ class KinectRenderer:
             return self._matcher
         with self._matcher_lock:
             if self._matcher is None:
-                key = hashlib.blake2b(pickle.dumps((self.kinect, self.settings)), digest_size=32).digest()
+                try:
+                    key = hashlib.blake2b(pickle.dumps((self.kinect, self.settings)), digest_size=32).digest()
+                except (pickle.PicklingError, TypeError, AttributeError):
+                    key = None      # a model or settings that cannot be pickled: a matcher of its own
                 with _MATCHERS_LOCK:
-                    m = _MATCHERS.get(key)
+                    m = _MATCHERS.get(key) if key is not None else None
                 if m is None:
                     m = self._build_matcher()
-                    with _MATCHERS_LOCK:
-                        _MATCHERS[key] = m
-                        while len(_MATCHERS) > _MATCHERS_SIZE:
-                            _MATCHERS.pop(next(iter(_MATCHERS)))
+                    if key is not None:
+                        with _MATCHERS_LOCK:
+                            _MATCHERS[key] = m
+                            while len(_MATCHERS) > _MATCHERS_SIZE:
+                                _MATCHERS.pop(next(iter(_MATCHERS)))
                 self._matcher = m
         return self._matcher
 
