@@ -13,12 +13,10 @@ image's bytes (BLAKE2b) and the search's arguments, and a repeated search return
 """
 from __future__ import annotations
 
-import hashlib
-import threading
-from collections import OrderedDict
-
 import cv2
 import numpy as np
+
+from calib.memo import BoundedMemo, array_key
 
 _FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
@@ -57,21 +55,18 @@ def subpix_window(corners: np.ndarray, pattern_size: tuple[int, int]) -> int:
 #: Searches kept (:func:`find_board_corners`): a demo's largest repeat is its network capture's
 #: 128 colour images; an entry is a 32-byte key and at most N × 2 floats.
 _MEMO_SIZE = 1024
-_memo: OrderedDict[bytes, np.ndarray | None] = OrderedDict()
-_memo_lock = threading.Lock()     # a live check may search from a capture thread
+_memo = BoundedMemo(_MEMO_SIZE)     # a live check may search from a capture thread
+_NOT_KEPT = object()
 
 
 def forget_board_searches() -> None:
     """Forget the kept search results (:func:`find_board_corners`): the next search of any image
     searches again — what a benchmark timing the search itself needs."""
-    with _memo_lock:
-        _memo.clear()
+    _memo.clear()
 
 
 def _memo_key(g: np.ndarray, *args) -> bytes:
-    h = hashlib.blake2b(repr((g.shape, *args)).encode(), digest_size=32)
-    h.update(np.ascontiguousarray(g).data)
-    return h.digest()
+    return array_key(g, *args)
 
 
 def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
@@ -95,16 +90,11 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     """
     g = to_gray_u8(image)
     key = _memo_key(g, tuple(pattern_size), subpix_win, quads)
-    with _memo_lock:
-        if key in _memo:
-            _memo.move_to_end(key)
-            c = _memo[key]
-            return None if c is None else c.copy()
+    kept = _memo.get(key, _NOT_KEPT)
+    if kept is not _NOT_KEPT:
+        return None if kept is None else kept.copy()
     c = _search(g, pattern_size, subpix_win, quads)
-    with _memo_lock:
-        _memo[key] = None if c is None else c.copy()
-        while len(_memo) > _MEMO_SIZE:
-            _memo.popitem(last=False)
+    _memo.put(key, None if c is None else c.copy())
     return c
 
 

@@ -15,14 +15,13 @@ views saves only their tracing (≈ 1 ms a kernel).
 """
 from __future__ import annotations
 
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator, TypeVar
 
 import numpy as np
 
 from calib.cpu_dispatch import worker_threads
+from calib.parallel import ordered_imap
 from scenes.scene import Scene
 from sim.renderer import KinectFrame, KinectRenderer
 
@@ -67,20 +66,4 @@ def render_frames(jobs: Iterable[Callable[[], T]], workers: int | None = None) -
     before it have been yielded.
     """
     n = worker_threads() if workers is None else int(workers)
-    if n <= 1:
-        for job in jobs:
-            yield job()
-        return
-    it = iter(jobs)
-    with ThreadPoolExecutor(n, thread_name_prefix="kinectnet-render") as pool:
-        pending: deque = deque()
-        try:
-            for job in it:
-                pending.append(pool.submit(job))
-                if len(pending) >= 2 * n:
-                    yield pending.popleft().result()
-            while pending:
-                yield pending.popleft().result()
-        finally:
-            for f in pending:
-                f.cancel()
+    return ordered_imap(lambda job: job(), jobs, n, "kinectnet-render")

@@ -20,6 +20,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.errors import ArgumentTypeError
+from calib.memo import BoundedMemo, array_key
 from calib.kinect import RAW_INVALID, KinectModel
 from calib.transforms import make_T
 from scenes.geometry import Rectangle, SceneObject
@@ -266,9 +267,7 @@ def _blur(img: np.ndarray, sigma: float) -> np.ndarray:
 #: matcher (its reference image, 0.1–0.3 s) is a function of the model and the settings alone; a
 #: matcher is read-only once made (its block matchers are per thread). The last few are kept
 #: (each ≈ 10 MB).
-_MATCHERS: dict = {}
-_MATCHERS_SIZE = 8
-_MATCHERS_LOCK = threading.Lock()
+_MATCHERS = BoundedMemo(8)
 
 
 class KinectRenderer:
@@ -291,29 +290,27 @@ class KinectRenderer:
         self._matcher = None
         # frames of one sensor render on threads (sim.batch): the matcher is built once, the
         # caches change under a lock
-        self._matcher_lock, self._cache_lock = threading.Lock(), threading.Lock()
-        self._mscenes: dict = {}
-        self._views: dict = {}
-        self._depths: dict = {}
+        self._matcher_lock = threading.Lock()
+        self._mscenes = BoundedMemo(4)
+        self._views = BoundedMemo(self.VIEW_CACHE_SIZE)
+        self._depths = BoundedMemo(self.DEPTH_MEMO_SIZE)
 
-    def _kept(self, cache: dict, size: int, key: tuple, scene: Scene, make: Callable[[], object]):
-        """What ``make()`` returns for ``key`` of ``scene``, kept in ``cache`` (at most ``size``
-        entries, the oldest dropped) for the next frames of the same scene object (scenes are
-        immutable; the entry holds the object, so its id is not reused while kept)."""
+    @staticmethod
+    def _kept(cache: BoundedMemo, key: tuple, scene: Scene, make: Callable[[], object]):
+        """What ``make()`` returns for ``key`` of ``scene``, kept in ``cache`` for the next frames
+        of the same scene object (scenes are immutable; the entry holds the object, so its id is
+        not reused while kept)."""
         hit = cache.get(key)
         if hit is not None and hit[0] is scene:
             return hit[1]
         value = make()
-        with self._cache_lock:     # frames render on threads (sim.batch)
-            if len(cache) >= size:
-                cache.pop(next(iter(cache)))
-            cache[key] = (scene, value)
+        cache.put(key, (scene, value))
         return value
 
     def mitsuba_scene(self, scene: Scene, band: str) -> MitsubaScene:
         """The scene loaded into Mitsuba for one band, kept for the next frames of the same
         (immutable) scene object, as a sensor streams frames of a scene that stands still."""
-        return self._kept(self._mscenes, 4, (id(scene), band), scene, lambda: MitsubaScene(scene, band))
+        return self._kept(self._mscenes, (id(scene), band), scene, lambda: MitsubaScene(scene, band))
 
     #: Noise-free views kept (:meth:`_cached_view`): a static scene streamed from one pose, and
     #: a lamp-lit and a projector-lit view of it, each ≈ 3.7 MB.
@@ -332,7 +329,7 @@ class KinectRenderer:
                 a.setflags(write=False)
             return arrays
 
-        return self._kept(self._views, self.VIEW_CACHE_SIZE, key, scene, made)
+        return self._kept(self._views, key, scene, made)
 
     @staticmethod
     def _pose_key(T: np.ndarray) -> bytes:
@@ -362,15 +359,11 @@ class KinectRenderer:
                     key = hashlib.blake2b(pickle.dumps((self.kinect, self.settings)), digest_size=32).digest()
                 except (pickle.PicklingError, TypeError, AttributeError):
                     key = None      # a model or settings that cannot be pickled: a matcher of its own
-                with _MATCHERS_LOCK:
-                    m = _MATCHERS.get(key) if key is not None else None
+                m = _MATCHERS.get(key) if key is not None else None
                 if m is None:
                     m = self._build_matcher()
                     if key is not None:
-                        with _MATCHERS_LOCK:
-                            _MATCHERS[key] = m
-                            while len(_MATCHERS) > _MATCHERS_SIZE:
-                                _MATCHERS.pop(next(iter(_MATCHERS)))
+                        _MATCHERS.put(key, m)
                 self._matcher = m
         return self._matcher
 
@@ -446,21 +439,14 @@ class KinectRenderer:
         :attr:`DEPTH_MEMO_SIZE` are kept by the image's BLAKE2b (≈ 1 ms against ≈ 90 ms of
         matching), and the same image again returns a copy of its depth. ``memo=False`` matches
         it anew (what a benchmark of the matching needs)."""
-        ir = np.ascontiguousarray(ir_projector)
         if not memo:
-            return self._depth_of(ir)
-        h = hashlib.blake2b(repr((ir.shape, ir.dtype.str)).encode(), digest_size=32)
-        h.update(ir.data)
-        key = h.digest()
-        with self._cache_lock:
-            hit = self._depths.get(key)
+            return self._depth_of(ir_projector)
+        key = array_key(ir_projector)
+        hit = self._depths.get(key)
         if hit is not None:
             return hit.copy()
-        raw = self._depth_of(ir)
-        with self._cache_lock:
-            if len(self._depths) >= self.DEPTH_MEMO_SIZE:
-                self._depths.pop(next(iter(self._depths)))
-            self._depths[key] = raw.copy()
+        raw = self._depth_of(ir_projector)
+        self._depths.put(key, raw.copy())
         return raw
 
     def _depth_of(self, ir_projector: np.ndarray) -> np.ndarray:
