@@ -114,9 +114,11 @@ def rotvec_from_R(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_rotvec()
 
 
-def R_from_euler_xyz_deg(rx_deg: float, ry_deg: float, rz_deg: float) -> np.ndarray:
-    """R = Rz · Ry · Rx: rotations about the fixed x, then y, then z axes, in degrees."""
-    return Rotation.from_euler("xyz", [rx_deg, ry_deg, rz_deg], degrees=True).as_matrix()
+def R_from_euler_xyz_deg(rx_deg, ry_deg, rz_deg) -> np.ndarray:
+    """R = Rz · Ry · Rx: rotations about the fixed x, then y, then z axes, in degrees: (3, 3) of
+    three numbers, (N, 3, 3) of three arrays (N,) (each the matrix of its own angles)."""
+    angles = np.stack(np.broadcast_arrays(rx_deg, ry_deg, rz_deg), axis=-1)
+    return Rotation.from_euler("xyz", angles, degrees=True).as_matrix()
 
 
 def euler_xyz_deg_from_R(R: np.ndarray) -> np.ndarray:
