@@ -116,9 +116,52 @@ def _view_basis(d) -> np.ndarray:
     return np.stack([right, np.cross(right, d), d])
 
 
+#: Pixels across the longer side of a fused view's raster (:func:`fused_views`; about the axes'
+#: own width in the saved PNG, so that a point stays one pixel).
+VIEW_RASTER_PX = 420
+
+
+def _nearest_point_raster(q: np.ndarray, colours: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                          px: int = VIEW_RASTER_PX) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """An orthographic view's points as an image: each pixel the colour of its nearest point.
+
+    Parameters
+    ----------
+    q : ndarray (N, 3)
+        Points in the view's basis: image right, image up (m), depth along the view direction.
+    colours : ndarray (N, 3) float in [0, 1]
+    lo, hi : ndarray (2,)
+        The corners of the area shown (m).
+    px : int
+        Pixels across the area's longer side.
+
+    Returns
+    -------
+    image : ndarray (H, W, 4) float
+        RGBA, row 0 at ``lo[1]``; transparent where no point falls.
+    extent : (left, right, bottom, top) in metres, for ``imshow(origin="lower")``.
+    """
+    scale = px / max(float(np.max(hi - lo)), 1e-9)
+    w, h = (max(int(np.ceil(float(hi[i] - lo[i]) * scale)), 1) for i in (0, 1))
+    ix = np.floor((q[:, 0] - lo[0]) * scale).astype(np.int64)
+    iy = np.floor((q[:, 1] - lo[1]) * scale).astype(np.int64)
+    inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    flat, depth, col = iy[inside] * w + ix[inside], q[inside, 2], colours[inside]
+    order = np.lexsort((depth, flat))                 # by pixel, the nearest first
+    first = order[np.r_[True, np.diff(flat[order]) != 0]] if order.size else order
+    img = np.zeros((h * w, 4))
+    img[flat[first], :3] = col[first]
+    img[flat[first], 3] = 1.0
+    return img.reshape(h, w, 4), (float(lo[0]), float(lo[0] + w / scale), float(lo[1]), float(lo[1] + h / scale))
+
+
 def fused_views(points_vehicle: np.ndarray, colours: np.ndarray, path, title: str = "",
                 max_points: int = 60000, seed: int = 0) -> Path:
-    """A coloured cloud from six directions (orthographic, painter's order), as Fig. 9.
+    """A coloured cloud from six directions (orthographic, the nearest point in front), as Fig. 9.
+
+    Each view is drawn as an image (:func:`_nearest_point_raster`), not as a marker per point:
+    the same picture as a scatter of one-pixel markers in painter's order, for a fraction of its
+    cost (a scatter of 60 000 points took 1.4 s a figure).
 
     Parameters
     ----------
@@ -128,7 +171,7 @@ def fused_views(points_vehicle: np.ndarray, colours: np.ndarray, path, title: st
     colours : ndarray (N, 3) uint8
     path : str or Path
     max_points : int
-        Points drawn per view (a random subset: a PNG cannot show millions).
+        Points drawn per view (a random subset of larger clouds).
     """
     plt = pyplot()
     p = np.asarray(points_vehicle, float)
@@ -140,14 +183,15 @@ def fused_views(points_vehicle: np.ndarray, colours: np.ndarray, path, title: st
     for ax, (name, d) in zip(axes.ravel(), _VIEWS):
         B = _view_basis(d)
         q = p @ B.T
-        order = np.argsort(-q[:, 2])          # far first, near last
-        ax.scatter(q[order, 0], q[order, 1], c=c[order], s=0.4, marker=".", linewidths=0)
         # frame the bulk of the points: the merged data is unfiltered (as the paper's), and a
         # few stray points far behind the vehicle would shrink it to a corner
         lo, hi = np.percentile(q[:, :2], 0.5, axis=0), np.percentile(q[:, :2], 99.5, axis=0)
         pad = 0.05 * (hi - lo).max()
-        ax.set_xlim(lo[0] - pad, hi[0] + pad)
-        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        lo, hi = lo - pad, hi + pad
+        img, extent = _nearest_point_raster(q, c, lo, hi)
+        ax.imshow(img, origin="lower", extent=extent, interpolation="nearest")
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
         ax.set_title(name, fontsize=9)
         ax.set_xticks([])

@@ -93,3 +93,14 @@ def test_the_fused_views_are_a_png_in_the_clouds_colours(tmp_path):
     b, g, r = (img[..., k].astype(int) for k in range(3))
     # the points, in their colour (tiny markers, blended with the grey behind them): red, no blue
     assert np.sum(r - g > 20) > 5000 and np.sum(b - g > 20) == 0
+
+
+def test_a_fused_view_shows_the_nearest_point_of_each_pixel():
+    # two points in one pixel (the far one red, the near one green), one alone (blue), one outside
+    q = np.array([[0.50, 0.50, 2.0], [0.501, 0.501, 1.0], [0.2, 0.8, 5.0], [3.0, 0.5, 0.0]])
+    c = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [1.0, 1.0, 1.0]])
+    img, extent = figures._nearest_point_raster(q, c, np.array([0.0, 0.0]), np.array([1.0, 1.0]), px=10)
+    assert img.shape == (10, 10, 4) and extent == (0.0, 1.0, 0.0, 1.0)
+    np.testing.assert_array_equal(img[5, 5], [0, 1, 0, 1])       # row = y, column = x; the near one
+    np.testing.assert_array_equal(img[8, 2], [0, 0, 1, 1])
+    assert img[..., 3].sum() == 2                                 # the point outside is not drawn
