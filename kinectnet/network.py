@@ -24,6 +24,7 @@ import numpy as np
 from calib.board_network import TWO_SIGMA_CHI2_6, mahalanobis2, pose_error_vector
 from calib.corners import find_boards_corners
 from calib.errors import KinectnetError, PlacementError
+from calib.memo import BoundedMemo
 from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
 from calib.progress import ProgressCallback, notify
 from calib.rig import Rig, RigSensor
@@ -154,12 +155,24 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
         return at(pi + 1, 0, 0) if kept == per_pair else at(pi, qi + 1, kept)
 
     colour_only = tuple(s for s in streams if s not in ("ir_projector", "depth"))
+    # A candidate's scene, kept for the next few renders: a pose rendered as a guess and then
+    # again under its own placement number (the live check refused the one before it) is the
+    # same scene object, so the renderers answer it from their kept noise-free views and draw
+    # only its noise and depth anew (the same bits as rendering it afresh).
+    scenes = BoundedMemo(4)
+
+    def scene_of(pi: int, qi: int) -> Scene:
+        scene = scenes.get((pi, qi))
+        if scene is None:
+            scene = Scene((board.scene_object(drawn[pi][qi]), floor()))
+            scenes.put((pi, qi), scene)
+        return scene
 
     def render(c, index: int):
         """Both sensors' frames of candidate ``c`` as placement ``index`` (its seeds)."""
         pi, qi, kept = c
         a, b = pairs[pi]
-        scene = Scene((board.scene_object(drawn[pi][qi]), floor()))
+        scene = scene_of(pi, qi)
         these = (colour_only if lit_per_pair is not None and kept >= lit_per_pair and "rgb" in colour_only
                  else tuple(streams))
         seeds, jobs = {}, []

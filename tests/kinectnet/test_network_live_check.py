@@ -14,6 +14,7 @@ from scenes.geometry import floor
 from scenes.paper_rig import paper_rig
 from scenes.scene import Scene
 from scenes.targets import PAPER_BOARD as B
+import sim.renderer as renderer_module
 from sim.renderer import KinectRenderer
 from tests import seeds
 
@@ -44,9 +45,20 @@ def test_a_refused_placement_leaves_no_gap_and_the_next_is_rendered_with_its_own
         return [None, None] if len(calls) == 2 else search(images, pattern_size)
 
     monkeypatch.setattr(network, "find_boards_corners", refuse_the_second)
+    colour_views = []
+    render_view = renderer_module.render_view
+
+    def counting(mscene, camera, T, samples, band, *args, **kwargs):
+        colour_views.append(band) if band == "rgb" else None
+        return render_view(mscene, camera, T, samples, band, *args, **kwargs)
+
+    monkeypatch.setattr(renderer_module, "render_view", counting)
     placements = render_placements(rig, per_pair, seed, pairs=[PAIR], streams=("rgb",))
     poses = _drawn_poses(rig, per_pair, seed)
     assert len(calls) == per_pair + 1                       # one candidate refused
+    # four poses rendered (the refused one's successor twice: first as a guess under the wrong
+    # number): the second time it was answered from the renderers' kept colour views
+    assert len(colour_views) == 4 * len(PAIR)
     assert [p.index for p in placements] == list(range(per_pair))
     # the second pose drawn was refused: the kept ones are the 1st, 3rd and 4th
     for p, T in zip(placements, (poses[0], poses[2], poses[3])):
