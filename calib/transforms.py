@@ -117,6 +117,8 @@ def rotvec_from_R(R: np.ndarray) -> np.ndarray:
 def R_from_euler_xyz_deg(rx_deg, ry_deg, rz_deg) -> np.ndarray:
     """R = Rz · Ry · Rx: rotations about the fixed x, then y, then z axes, in degrees: (3, 3) of
     three numbers, (N, 3, 3) of three arrays (N,) (each the matrix of its own angles)."""
+    if np.ndim(rx_deg) == np.ndim(ry_deg) == np.ndim(rz_deg) == 0:     # one rotation: the common case, kept quick
+        return Rotation.from_euler("xyz", [rx_deg, ry_deg, rz_deg], degrees=True).as_matrix()
     angles = np.stack(np.broadcast_arrays(rx_deg, ry_deg, rz_deg), axis=-1)
     return Rotation.from_euler("xyz", angles, degrees=True).as_matrix()
 
