@@ -106,17 +106,29 @@ def _poisson_like_points(rng: np.random.Generator, width: int, height: int, n: i
     return np.asarray(pts, dtype=np.float64)
 
 
-def _splat_gaussians(image: np.ndarray, xy: np.ndarray, amp: np.ndarray, sigma: float) -> None:
-    """Add Gaussians of std ``sigma`` px at sub-pixel positions ``xy`` (N, 2) into ``image``."""
+#: Dots splatted at once (:func:`_splat_gaussians`): the pattern's 50 400 dots at once made
+#: temporaries of 8.5 M taps (≈ 70 MB each) whose first touch cost most of a second per process.
+SPLAT_CHUNK = 2048
+
+
+def _splat_gaussians(image: np.ndarray, xy: np.ndarray, amp: np.ndarray, sigma: float,
+                     chunk: int | None = SPLAT_CHUNK) -> None:
+    """Add Gaussians of std ``sigma`` px at sub-pixel positions ``xy`` (N, 2) into ``image``,
+    ``chunk`` dots at a time (None: all at once). The taps are added one after another in the
+    dots' order whatever the chunk, so the image is the same bit for bit."""
     r = int(np.ceil(3.5 * sigma))
     offs = np.arange(-r, r + 1)
     ox, oy = np.meshgrid(offs, offs)
-    ix = np.floor(xy[:, 0]).astype(np.int64)[:, None] + ox.ravel()
-    iy = np.floor(xy[:, 1]).astype(np.int64)[:, None] + oy.ravel()
-    w = np.exp(-((ix - xy[:, :1]) ** 2 + (iy - xy[:, 1:2]) ** 2) / (2 * sigma * sigma)) * amp[:, None]
+    ox, oy = ox.ravel(), oy.ravel()
     h, wd = image.shape
-    ok = (ix >= 0) & (ix < wd) & (iy >= 0) & (iy < h)
-    np.add.at(image, (iy[ok], ix[ok]), w[ok])
+    step = max(len(xy), 1) if chunk is None else max(int(chunk), 1)
+    for s in range(0, len(xy), step):
+        p, a = xy[s:s + step], amp[s:s + step]
+        ix = np.floor(p[:, 0]).astype(np.int64)[:, None] + ox
+        iy = np.floor(p[:, 1]).astype(np.int64)[:, None] + oy
+        w = np.exp(-((ix - p[:, :1]) ** 2 + (iy - p[:, 1:2]) ** 2) / (2 * sigma * sigma)) * a[:, None]
+        ok = (ix >= 0) & (ix < wd) & (iy >= 0) & (iy < h)
+        np.add.at(image, (iy[ok], ix[ok]), w[ok])
 
 
 def make_dot_pattern(seed: int = 0, tile_px: tuple[int, int] = (500, 375), focal_px: float = 1160.0,

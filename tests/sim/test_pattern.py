@@ -45,3 +45,19 @@ def test_sampling_outside_and_behind_is_dark():
     v = p.sample(pts)
     assert v[0] == 0 and v[1] == 0 and v.shape == (3,)
     assert p.sample(np.zeros((0, 3))).shape == (0,)
+
+
+def test_dots_splatted_in_chunks_are_those_splatted_at_once():
+    """The pattern is splatted a chunk of dots at a time (bounded temporaries); the taps are added
+    in the same order, so the image is the same bit for bit — with dots that overlap, dots at the
+    border, and a haze under them (the sum starts from the image's own values)."""
+    from sim.pattern import _splat_gaussians
+    rng = np.random.default_rng(4)
+    xy = np.concatenate([rng.uniform(-3, 43, (300, 2)), np.full((5, 2), 20.3)])    # five on one spot
+    amp = rng.uniform(0.5, 1.0, len(xy))
+    at_once = np.full((40, 40), 0.1)
+    _splat_gaussians(at_once, xy, amp, 1.5, chunk=None)
+    for chunk in (1, 7, 64):
+        img = np.full((40, 40), 0.1)
+        _splat_gaussians(img, xy, amp, 1.5, chunk=chunk)
+        np.testing.assert_array_equal(img, at_once)
