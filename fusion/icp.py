@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from calib.cpu_dispatch import serial_work_threads
 from calib.rig import Rig, RigSensor
 from calib.transforms import invert_T, rotation_angle_deg, transform_points
 from fusion.cloud import FusedCloud
@@ -127,7 +128,8 @@ def overlap_distances(source_points: np.ndarray, target_points, bound_m: float =
     Distances beyond ``bound_m`` come back as ``bound_m`` (a bounded search is much faster for
     points far from the target)."""
     tree = target_points if isinstance(target_points, cKDTree) else cKDTree(np.asarray(target_points))
-    d = tree.query(np.asarray(source_points), distance_upper_bound=bound_m)[0]
+    # each query is independent: on every core, the same distances (SciPy's default is one thread)
+    d = tree.query(np.asarray(source_points), distance_upper_bound=bound_m, workers=serial_work_threads())[0]
     return np.minimum(d, bound_m)
 
 
