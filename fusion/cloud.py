@@ -20,6 +20,7 @@ import numpy as np
 
 from calib.errors import ImageInputError, ModelError
 from calib.kinect import DepthModel
+from calib.parallel import ordered_map
 from calib.registration import ColouredCloud, depth_points, registered_cloud, write_ply
 from calib.rig import Rig
 from calib.transforms import check_T, invert_T, transform_points
@@ -214,14 +215,17 @@ def fuse_frames(frames: Mapping, rig: Rig, undistort: bool = True, occlusion: bo
         No frame has any depth.
     """
     names, poses = _sensors_and_poses(frames, rig, "frames", "(raw_depth, rgb)")
-    parts = []
-    for i, s in enumerate(names):
+
+    def registered(s):
         raw, rgb = frame_arrays(frames[s], s)
         try:
-            c = registered_cloud(raw, rgb, rig.kinect(s), undistort=undistort, occlusion=occlusion)
+            return registered_cloud(raw, rgb, rig.kinect(s), undistort=undistort, occlusion=occlusion)
         except ImageInputError as e:  # say which sensor's array it was
             raise ImageInputError(f"sensor {s!r}: {e}") from e
-        parts.append((i, s, c))
+
+    # each sensor's cloud is its own (numpy's large array operations leave the lock): on every
+    # core, in the sensors' order; an error is the first sensor's, as one after another
+    parts = [(i, s, c) for i, (s, c) in enumerate(zip(names, ordered_map(registered, names)))]
     total = sum(len(c) for _, _, c in parts)
     if total == 0:
         raise EmptyCloudError(f"no depth in any frame: sensors {list(names)} all report 2047 (no data) "

@@ -166,6 +166,16 @@ def test_malformed_frames_are_refused(car, frames, error, match):
         fuse_frames(frames, car.rig)
 
 
+def test_of_two_malformed_frames_the_first_sensors_is_named(car):
+    """The sensors' clouds are made on threads; the error is the one going through them in the
+    rig's order gives."""
+    f = car.frames["K1"]
+    small = (np.zeros((240, 320), np.uint16), f.rgb)
+    with pytest.raises(ImageInputError, match=r"sensor 'K1'") as e:
+        fuse_frames({"K0": (f.raw_depth, f.rgb), "K1": small, "K2": small, "K3": small}, car.rig)
+    assert "'K2'" not in str(e.value) and "'K3'" not in str(e.value)
+
+
 def test_errors_are_kinectnet_errors():
     assert issubclass(FusionInputError, KinectnetError) and issubclass(EmptyCloudError, KinectnetError)
     with pytest.raises(FusionInputError, match="expected a calib.rig.Rig"):
