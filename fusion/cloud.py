@@ -278,17 +278,22 @@ def depth_cloud(depth_frames: Mapping, rig: Rig, undistort: bool = True) -> Fuse
     empty = [s for s in names if len(depth_frames[s]) == 0]
     if empty:
         raise FusionInputError(f"sensor(s) {empty}: expected at least one raw depth frame, found none")
+    jobs = [(i, s, k, raw) for i, s in enumerate(names) for k, raw in enumerate(depth_frames[s])]
+
+    def points_of(job):
+        i, s, k, raw = job
+        try:
+            return depth_points(raw, rig.kinect(s), undistort=undistort)
+        except ImageInputError as e:
+            raise ImageInputError(f"sensor {s!r}, depth frame {k}: {e}") from e
+
     pts, pix, zs, idx = [], [], [], []
-    for i, s in enumerate(names):
-        for k, raw in enumerate(depth_frames[s]):
-            try:
-                P, px = depth_points(raw, rig.kinect(s), undistort=undistort)
-            except ImageInputError as e:
-                raise ImageInputError(f"sensor {s!r}, depth frame {k}: {e}") from e
-            pts.append(transform_points(poses[s], P))
-            pix.append(px)
-            zs.append(P[:, 2])
-            idx.append(np.full(len(P), i, np.uint8))
+    # the frames' points on every core (as fuse_frames' sensors), in order
+    for (i, s, _, _), (P, px) in zip(jobs, ordered_map(points_of, jobs)):
+        pts.append(transform_points(poses[s], P))
+        pix.append(px)
+        zs.append(P[:, 2])
+        idx.append(np.full(len(P), i, np.uint8))
     n = sum(len(p) for p in pts)
     if n == 0:
         raise EmptyCloudError(f"no depth in any frame: sensors {list(names)} all report 2047 (no data) "
