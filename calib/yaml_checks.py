@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import difflib
 import functools
+import hashlib
 import math
 import numbers as _numbers
+import pickle
 
 import numpy as np
 import yaml
 
 from calib.errors import RigFileError
+from calib.memo import BoundedMemo
 
 
 def join(key: str, sub) -> str:
@@ -211,6 +214,51 @@ def safe_dump(doc, **options) -> str:
     return yaml.dump(doc, Dumper=SAFE_DUMPER, **options)
 
 
+#: Documents this process wrote with :func:`safe_dump_remembered`, by their text's BLAKE2b: the
+#: next stage reading one back (a capture's index: the demo's internal capture index, 2.8 MB, took
+#: 2.7 s to parse) gets a copy of the document instead of parsing the text again. A document is
+#: kept only where parsing its text must give it back as it is — plain YAML types (mappings with
+#: str keys, lists, str, int, float, bool, None) dumped in their own key order — and each is
+#: ≈ 2 × its text's size.
+_WRITTEN = BoundedMemo(4)
+
+
+def _plain(doc) -> bool:
+    """Whether ``doc`` holds nothing but mappings with str keys, lists, str, int, float, bool, None."""
+    stack = [doc]
+    while stack:
+        x = stack.pop()
+        t = type(x)
+        if t is dict:
+            if not all(type(k) is str for k in x):
+                return False
+            stack.extend(x.values())
+        elif t is list:
+            stack.extend(x)
+        elif not (x is None or t in (str, int, float, bool)):
+            return False
+    return True
+
+
+def _text_key(raw: bytes) -> bytes:
+    return hashlib.blake2b(raw, digest_size=32).digest()
+
+
+def safe_dump_remembered(doc, **options) -> str:
+    """:func:`safe_dump`, and the document kept for :func:`parse_yaml_bytes` of the same text in
+    this process (:data:`_WRITTEN`) where its text parses back to it: plain types
+    (:func:`_plain`) and ``sort_keys=False``."""
+    text = safe_dump(doc, **options)
+    if options.get("sort_keys", True) is False and _plain(doc):
+        _WRITTEN.put(_text_key(text.encode("utf-8")), pickle.dumps(doc, protocol=pickle.HIGHEST_PROTOCOL))
+    return text
+
+
+def forget_written_documents() -> None:
+    """Forget the documents :func:`safe_dump_remembered` kept: the next read of any file parses it."""
+    _WRITTEN.clear()
+
+
 def safe_load(text: str):
     """``yaml.safe_load`` (libyaml's parser where there is one) that refuses a repeated key.
 
@@ -274,6 +322,9 @@ def parse_yaml_bytes(raw: bytes, source: str, error=RigFileError):
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
         raise error(f"{source}: expected UTF-8 YAML text, found undecodable bytes at byte {e.start}") from e
+    kept = _WRITTEN.get(_text_key(raw))
+    if kept is not None:        # this process wrote this very text (safe_dump_remembered)
+        return pickle.loads(kept), text
     try:
         try:
             data = safe_load(text)

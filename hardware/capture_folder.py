@@ -619,7 +619,7 @@ class CaptureWriter(PartialFolderWriter):
         doc = {"kinectnet_capture": FORMAT_VERSION, "rig": RIG_NAME, "source": self.source,
                "scene": self.scene, "frames": [_frame_to_dict(f) for f in self.frames]}
         atomic_write_text(partial / INDEX_NAME,
-                          yc.safe_dump(doc, sort_keys=False, default_flow_style=None, width=100))
+                          yc.safe_dump_remembered(doc, sort_keys=False, default_flow_style=None, width=100))
 
     # --- adding -----------------------------------------------------------------------------
     def _write(self, rel: str, data: bytes) -> None:

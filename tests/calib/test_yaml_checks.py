@@ -5,6 +5,9 @@ import math
 
 import numpy as np
 import pytest
+import yaml
+
+import calib.yaml_checks as yc
 
 from calib.errors import CalibrationFileError, RigFileError
 from calib.yaml_checks import (check_keys, closest, integer, mapping, number, numbers, optional_string,
@@ -118,3 +121,57 @@ def test_safe_dump_writes_what_pyyaml_writes():
     opts = dict(sort_keys=False, default_flow_style=None, width=100)
     assert safe_dump(doc, **opts) == yaml.safe_dump(doc, **opts)
     assert yaml.safe_load(safe_dump(doc, **opts)) == doc
+
+
+# --- documents written by this process, read back without parsing ------------------------------
+_TRICKY = {
+    "kinectnet_capture": 1, "none": None, "yes": True,
+    "floats": [1.5, -0.0, 1e17, 1e-300, 0.1 + 0.2, float("inf"), -float("inf")],
+    "strings": ["yes", "no", "on", "1e3", "0x10", "", " lead", "trail ", "two  spaces", "multi\nline\n", "tab\tx",
+                "é ü", "#c", "a: b", "- x", "~", "null", "True", "12:30", "2026-12-24", "=", "'q'", '"dq"',
+                "x" * 250 + " y" * 80],
+    "nested": {"k": {"z": [[]], "e": {}, "frames": [{"id": "K0/00000", "view": 3, "T": [[1.0, 0.0], [0.0, 1.0]]}]}},
+    "zeta": 1, "alpha": 2,      # not in sorted order: the order must come back as written
+}
+
+
+def _same(a, b) -> bool:
+    """Equal with types and key order (NaN-free documents)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return a == b and (not isinstance(a, float) or math.copysign(1, a) == math.copysign(1, b))
+
+
+def test_a_document_this_process_wrote_is_read_back_as_parsing_its_text_gives_it(monkeypatch):
+    text = yc.safe_dump_remembered(_TRICKY, sort_keys=False, default_flow_style=None, width=100)
+    parsed = []
+    monkeypatch.setattr(yc, "safe_load", lambda t: parsed.append(t) or yaml.load(t, Loader=yaml.SafeLoader))
+    kept, _ = yc.parse_yaml_bytes(text.encode("utf-8"), "index.yaml")
+    assert parsed == [] and _same(kept, _TRICKY)            # from the memo, as written
+    yc.forget_written_documents()
+    fresh, _ = yc.parse_yaml_bytes(text.encode("utf-8"), "index.yaml")
+    assert len(parsed) == 1 and _same(fresh, kept)          # the text parses to the same document
+
+
+def test_a_remembered_document_is_a_copy_each_time():
+    text = yc.safe_dump_remembered({"frames": [{"view": 1}]}, sort_keys=False).encode("utf-8")
+    first, _ = yc.parse_yaml_bytes(text, "index.yaml")
+    first["frames"][0]["view"] = 99
+    again, _ = yc.parse_yaml_bytes(text, "index.yaml")
+    assert again == {"frames": [{"view": 1}]}
+
+
+@pytest.mark.parametrize("doc, options", [({"b": 1, "a": 2}, {}),                     # sorted on the way out
+                                          ({1: "an int key"}, {"sort_keys": False})])
+def test_documents_whose_text_may_parse_otherwise_are_parsed(monkeypatch, doc, options):
+    yc.forget_written_documents()
+    text = yc.safe_dump_remembered(doc, **options)
+    parsed = []
+    real = yc.safe_load
+    monkeypatch.setattr(yc, "safe_load", lambda t: parsed.append(t) or real(t))
+    back, _ = yc.parse_yaml_bytes(text.encode("utf-8"), "x.yaml")
+    assert len(parsed) == 1 and back == doc
