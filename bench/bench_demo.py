@@ -24,27 +24,29 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from calib.corners import forget_board_searches  # noqa: E402
+from calib.yaml_checks import forget_written_documents  # noqa: E402
 from kinectnet.experiment import FULL, QUICK, STAGES_FILE, run_experiment  # noqa: E402
 
 #: Where the previous figures come from.
-PREVIOUS_AT = "commit 0765651 (before issue 18's second pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24"
+PREVIOUS_AT = "commit 9e188df (before issue 18's third pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24"
 #: The previous figures, wall seconds per stage (``stages.json``) and in all; ``scans + fusion``: the
 #: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. One run each, right before this
 #: pass's own in the same hour (docs/speed.md); issue 18's first baseline, 336b68c: quick 61.3 s,
-#: full 181.3 s on the same kind of machine.
+#: full 181.3 s on the same kind of machine; its second pass's, 0765651: quick 61.3 s, full 197.9 s.
 PREVIOUS = {
-    "quick": {"internal_capture": 9.6, "internal_calibration": 2.3, "network_capture": 10.7,
-              "network_calibration": 5.4, "floor": 2.2, "scan_car": 6.2, "fusion_car": 7.9, "scan_van": 7.0,
-              "fusion_van": 7.5, "scans + fusion": 28.6, "total": 61.3},
-    "full": {"internal_capture": 41.0, "internal_calibration": 21.9, "network_capture": 62.4,
-             "network_calibration": 23.4, "floor": 4.7, "scan_car": 6.1, "fusion_car": 14.4, "scan_van": 6.7,
-             "fusion_van": 15.3, "scans + fusion": 42.5, "total": 197.9},
+    "quick": {"internal_capture": 9.17, "internal_calibration": 1.99, "network_capture": 10.09,
+              "network_calibration": 4.54, "floor": 2.12, "scan_car": 4.92, "fusion_car": 7.89, "scan_van": 5.87,
+              "fusion_van": 8.25, "scans + fusion": 26.93, "total": 57.7},
+    "full": {"internal_capture": 45.52, "internal_calibration": 21.96, "network_capture": 48.58,
+             "network_calibration": 17.54, "floor": 5.16, "scan_car": 5.27, "fusion_car": 8.09, "scan_van": 5.45,
+             "fusion_van": 8.94, "scans + fusion": 27.75, "total": 169.2},
 }
 
 
 def timed(settings, label: str) -> dict:
     # searches kept from the run before (same seed: it may have rendered some of the same images) would flatter this one
     forget_board_searches()
+    forget_written_documents()      # and the capture indexes it wrote (their text would be the same)
     with tempfile.TemporaryDirectory(prefix=f"kinectnet-bench-{label}-") as d:
         t0 = time.perf_counter()
         res = run_experiment(Path(d) / "run", settings=settings)
