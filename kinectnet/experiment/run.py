@@ -51,6 +51,7 @@ from kinectnet.experiment import stages as st
 from kinectnet.experiment.context import FULL, Context, ExperimentSettings, Progress, VehicleChoice, resolve_vehicle
 from scenes.rigs import get_rig
 from scenes.scene import Scene
+from sim.raycast import MitsubaScene
 from sim.renderer import KinectRenderer
 
 __all__ = ["check_vehicle_visible", "ExperimentResult", "run_experiment", "STAGES_FILE"]
@@ -172,9 +173,10 @@ def check_vehicle_visible(rig: Rig, vehicle: VehicleChoice, range_m=(0.5, 4.0)) 
         No sensor sees any of it (names the vehicle, each sensor and the nearest z it would see).
     """
     scene = Scene(tuple(vehicle.objects), ())
+    mscene = MitsubaScene(scene, "nir")     # the scene's geometry, loaded once for every sensor
     seen, nearest = {}, {}
     for s in rig.names:
-        z = KinectRenderer(rig.kinect(s), name=s).true_z(scene, rig.T_world_sensor(s))
+        z = KinectRenderer(rig.kinect(s), name=s).true_z(scene, rig.T_world_sensor(s), mscene)
         with np.errstate(invalid="ignore"):
             seen[s] = int(np.sum((z >= range_m[0]) & (z <= range_m[1])))
         nearest[s] = float(np.nanmin(z)) if np.isfinite(z).any() else None
