@@ -17,7 +17,7 @@ from sim.renderer import KinectFrame, KinectRenderer, RenderSettings
 
 
 #: Draws :func:`pair_board_poses` checks at once: a pair that shares no overlap tries all of its
-#: ``max_tries`` draws (1.9 s of the quick demo's start, one draw at a time).
+#: ``max_tries`` draws (the paper rig's overlap graph, at every demo's start: 1.08 s one draw at a time, 0.18 s so).
 POSE_DRAW_CHUNK = 64
 
 
