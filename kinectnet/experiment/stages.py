@@ -9,10 +9,12 @@ from __future__ import annotations
 import dataclasses
 import functools
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from calib.cpu_dispatch import serial_work_threads
 from calib.errors import KinectnetError
 from calib.rig import Rig, RigSensor
 from calib.rig_yaml import load_rig, save_rig
@@ -74,20 +76,24 @@ def internal_capture(ctx: Context) -> None:
     # the capture's rig holds the units' factory depth models, as a real capture's would: the
     # pipeline learns a unit's own depth only from its depth views
     with CaptureWriter(ctx.internal_capture_dir, nominal_depth_rig(ctx.rig), overwrite=True,
-                       scene=scenario.describe()) as w:
+                       scene=scenario.describe()) as w, \
+            ThreadPoolExecutor(serial_work_threads(), thread_name_prefix="kinectnet-render-check") as pool:
         # the shots render in one batch (sim.batch: on worker threads where the machine has the
-        # cores); the frames are the same, written in order
+        # cores); the frames are the same, written in order. The render check's board searches
+        # (one core each, 150 ms where the board is small) run beside the next shots' renders,
+        # their results read in the shots' order at the end
         frames = render_frames(functools.partial(renderer.render, shot) for shot in shots)
         for i, (shot, (frame, _)) in enumerate(zip(shots, frames)):
             entry = w.add_kinect_frame(frame.replaced(z_true=None), seed=shot.seed, view=shot.view,
                                        board=shot.board, T_world_board=shot.T_world_board)
             if shot.view < RENDER_CHECK_VIEWS and "ir_lamps" in shot.streams:
                 truth = entry.truth.board
-                checks[shot.sensor]["ir"].append(corner_accuracy(frame.ir, truth.corners_ir_px,
-                                                                 shot.board.pattern_size))
-                checks[shot.sensor]["rgb"].append(corner_accuracy(frame.rgb, truth.corners_rgb_px,
-                                                                  shot.board.pattern_size))
+                checks[shot.sensor]["ir"].append(pool.submit(corner_accuracy, frame.ir, truth.corners_ir_px,
+                                                             shot.board.pattern_size))
+                checks[shot.sensor]["rgb"].append(pool.submit(corner_accuracy, frame.rgb, truth.corners_rgb_px,
+                                                              shot.board.pattern_size))
             ctx.progress("internal_capture", f"{shot.sensor} view {shot.view + 1}", i + 1, len(shots))
+        checks = {s: {cam: [f.result() for f in fs] for cam, fs in c.items()} for s, c in checks.items()}
     write_record(ctx.out / "render_check.json", RenderCheck(
         min(RENDER_CHECK_VIEWS, ctx.settings.internal_views),
         {s: {cam: CornerCheck(sum(r.found for r in rs), len(rs), pooled_rms(rs), sum(r.n_outliers(OUTLIER_PX)
