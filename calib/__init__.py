@@ -5,10 +5,11 @@ simulator renders with and the estimate that calibration returns, so the two com
 
 Importing it first pins the numerical libraries to one instruction set (``calib.cpu_dispatch``),
 before any of them loads: every package of the project imports ``calib`` first. It also points
-Dr.Jit at the venv's libLLVM before anything imports Dr.Jit (a system libLLVM 15 aborts in code
-generation).
+Dr.Jit at the venv's libLLVM before anything imports Dr.Jit (``calib.libllvm``: a system libLLVM 15
+aborts in code generation).
 """
-from calib.cpu_dispatch import pin_library_dispatch, point_drjit_at_libllvm
+from calib.cpu_dispatch import pin_library_dispatch
+from calib.libllvm import point_drjit_at_libllvm
 
 pin_library_dispatch()
 point_drjit_at_libllvm()

@@ -65,10 +65,6 @@ def forget_board_searches() -> None:
     _memo.clear()
 
 
-def _memo_key(g: np.ndarray, *args) -> bytes:
-    return array_key(g, *args)
-
-
 def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
                        subpix_win: int | None = None, *, quads: bool = True) -> np.ndarray | None:
     """Inner corners (N, 2) in pixels (OpenCV convention), in OpenCV's order, or None.
@@ -89,7 +85,7 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     one's result without searching again.
     """
     g = to_gray_u8(image)
-    key = _memo_key(g, tuple(pattern_size), subpix_win, quads)
+    key = array_key(g, tuple(pattern_size), subpix_win, quads)
     kept = _memo.get(key, _NOT_KEPT)
     if kept is not _NOT_KEPT:
         return None if kept is None else kept.copy()

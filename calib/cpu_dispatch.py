@@ -33,8 +33,7 @@ import sys
 from calib.errors import SettingError  # calib.errors imports nothing: no library loads before the pinning
 
 __all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
-           "dispatch_report", "thread_limit", "limit_opencv_threads", "worker_threads", "serial_work_threads",
-           "find_libllvm", "point_drjit_at_libllvm", "LIBLLVM_FOUND_ENV"]
+           "dispatch_report", "thread_limit", "limit_opencv_threads", "worker_threads", "serial_work_threads"]
 
 #: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
 #: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
@@ -139,40 +138,6 @@ def limit_opencv_threads() -> None:
     if n is not None:
         import cv2
         cv2.setNumThreads(n)
-
-
-#: Where :func:`point_drjit_at_libllvm` records the libLLVM it found (``kinectnet doctor`` tells it
-#: from a ``DRJIT_LIBLLVM_PATH`` the user set).
-LIBLLVM_FOUND_ENV = "KINECTNET_LIBLLVM_FOUND"
-
-
-def find_libllvm() -> str | None:
-    """The libLLVM that the ``karellen-llvm-core`` wheel installs in this environment
-    (``<prefix>/lib/libLLVM*.so``), or None."""
-    import glob
-    roots = [sys.prefix, os.path.dirname(os.path.dirname(sys.executable))]
-    for root in roots:
-        for name in ("libLLVM.so", "libLLVM-*.so", "libLLVM.so.*", "libLLVM.dylib"):
-            hits = sorted(glob.glob(os.path.join(root, "lib", name)))
-            if hits:
-                return hits[0]
-    return None
-
-
-def point_drjit_at_libllvm() -> str | None:
-    """Set ``DRJIT_LIBLLVM_PATH`` to :func:`find_libllvm`'s library unless it is set or Dr.Jit is
-    already imported: Dr.Jit reads it when it is imported, and left to itself loads the first
-    libLLVM the system has — a libLLVM 15 there aborts the process in code generation ("LLVM
-    ERROR: Cannot select … fmaximum"; Dr.Jit needs ≥ 16). Run when ``calib`` is first imported,
-    so a script that imports the project before ``drjit`` or ``mitsuba`` gets the wheel's. Returns
-    the path set, or None."""
-    if "DRJIT_LIBLLVM_PATH" in os.environ or "drjit" in sys.modules:
-        return None
-    path = find_libllvm()
-    if path:
-        os.environ["DRJIT_LIBLLVM_PATH"] = path
-        os.environ[LIBLLVM_FOUND_ENV] = path   # ours, not the user's
-    return path
 
 
 def pin_library_dispatch() -> dict:

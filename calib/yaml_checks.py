@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import difflib
 import functools
-import hashlib
 import math
 import numbers as _numbers
 import pickle
@@ -14,7 +13,7 @@ import numpy as np
 import yaml
 
 from calib.errors import RigFileError
-from calib.memo import BoundedMemo
+from calib.memo import BoundedMemo, array_key
 
 
 def join(key: str, sub) -> str:
@@ -241,7 +240,7 @@ def _plain(doc) -> bool:
 
 
 def _text_key(raw: bytes) -> bytes:
-    return hashlib.blake2b(raw, digest_size=32).digest()
+    return array_key(np.frombuffer(raw, dtype=np.uint8))
 
 
 def safe_dump_remembered(doc, **options) -> str:

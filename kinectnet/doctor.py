@@ -14,7 +14,7 @@ from typing import Callable
 
 import numpy as np
 
-from calib.cpu_dispatch import LIBLLVM_FOUND_ENV
+from calib.libllvm import LIBLLVM_FOUND_ENV
 
 __all__ = ["Check", "run_checks"]
 

@@ -29,7 +29,8 @@ import os
 import threading
 import warnings
 
-from calib.cpu_dispatch import DRJIT_TARGET, find_libllvm, pinned, point_drjit_at_libllvm, thread_limit
+from calib.cpu_dispatch import DRJIT_TARGET, pinned, thread_limit
+from calib.libllvm import find_libllvm, point_drjit_at_libllvm
 from calib.errors import SettingError
 from sim.errors import BackendError
 
@@ -212,7 +213,7 @@ def llvm_problem(version: tuple, given: str | None, wheel: str | None) -> str | 
     """Why the libLLVM Dr.Jit loaded (``version``: (major, minor, patch), empty when unknown)
     cannot render, naming the fix; None when it can. ``given``: ``DRJIT_LIBLLVM_PATH`` (None:
     unset, so Dr.Jit found one itself — it was imported before ``calib`` could point it at the
-    venv's), ``wheel``: the venv's libLLVM (``calib.cpu_dispatch.find_libllvm``)."""
+    venv's), ``wheel``: the venv's libLLVM (``calib.libllvm.find_libllvm``)."""
     if not version or version[0] >= MIN_LLVM_MAJOR:
         return None
     v = ".".join(str(x) for x in version)

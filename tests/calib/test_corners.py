@@ -2,6 +2,7 @@
 import numpy as np
 
 from calib.corners import find_board_corners, grid_is_regular, to_gray_u8
+from calib.memo import array_key
 from calib.transforms import make_T
 from scenes.geometry import wall
 from scenes.scene import Scene, lamps_beside
@@ -63,8 +64,8 @@ def test_a_repeated_search_returns_a_copy_of_the_first_result():
     first += 1000.0
     again = find_board_corners(img.copy(), (8, 6))
     assert again is not first and np.all(again < 300)
-    key = corners._memo_key(img, (8, 6), None, True)
-    assert key in corners._memo and corners._memo_key(img, (8, 6), None, False) != key
+    key = array_key(img, (8, 6), None, True)
+    assert key in corners._memo and array_key(img, (8, 6), None, False) != key
     sb_only = find_board_corners(img, (8, 6), quads=False)
     assert sb_only is not None and np.allclose(sb_only, again, atol=0.5)  # another detector, the same corners
     blank = np.full((120, 160), 90, np.uint8)

@@ -248,7 +248,7 @@ def test_importing_kinectnet_before_drjit_gives_drjit_the_venvs_libllvm():
     """calib's import points Dr.Jit at the venv's libLLVM (the karellen-llvm-core wheel), so a
     script that imports drjit after the project's modules runs LLVM ≥ 16; one that imports drjit
     first gets the system's, and — where that is too old — an error naming the fix, not an abort."""
-    from calib.cpu_dispatch import find_libllvm
+    from calib.libllvm import find_libllvm
     if find_libllvm() is None:
         pytest.skip("no libLLVM in this environment (the karellen-llvm-core wheel)")
     after = _python("import calib, drjit, mitsuba as mi; mi.set_variant('llvm_ad_rgb'); "
