@@ -231,6 +231,7 @@ class PS1080Matcher:
         self._ref_padded = np.pad(self.ref, k // 2)
         self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
         self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))
+        self._ref_moments = self._reference_window_moments()
         self.d_ref = float(depth.disparity_from_z(depth.reference_distance_m))
         # The search starts at the farthest depth of the working range.
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
@@ -308,7 +309,9 @@ class PS1080Matcher:
         are correlated by one lane, which reads the window rows they share once (a
         window row of four pixels: 12 image and 16 reference reads, not 36 and 52); the other
         pixels one by one. Each pixel's sums are the same operations in the same order either
-        way, so the result is the same bit for bit.
+        way, so the result is the same bit for bit. The reference's window moments do not depend
+        on the frame: they are summed once per matcher (:meth:`_reference_window_moments`), and a
+        product of a live and a reference pixel that several pixels of a run share is made once.
         """
         s = self.settings
         k = s.window_px
@@ -338,6 +341,38 @@ class PS1080Matcher:
             sh_out[idx], score_out[idx] = sh[:, 0], score[:, 0]
         return sh_out.reshape(h, w), score_out.reshape(h, w)
 
+    def _reference_window_moments(self):
+        """The mean and the floored variance of the reference's window at every place a window of
+        the sub-pixel kernel can take: (mean, variance), each a Dr.Jit Float over (H, Wr − k + 1)
+        window corners of the padded, scaled reference (Wr its width, k the window), in raster order.
+
+        The reference never changes, so its windows' moments are summed once per matcher instead of
+        once per pixel and shift of every frame (they were two thirds of :meth:`_correlate`'s
+        arithmetic). The sums are the kernel's own: float32, rows outer, columns inner, from 0, the
+        same operations in the same order, so each window's moments are the same bits as when the
+        kernel summed them itself."""
+        mi = mitsuba()
+        import drjit as dr
+        s = self.settings
+        k = s.window_px
+        h, Wr = self._ref_padded.shape[0] - (k - 1), self._ref_padded.shape[1]
+        Wm = Wr - k + 1
+        idx = dr.arange(mi.UInt32, h * Wm)
+        y = idx // Wm
+        base = y * Wr + (idx - y * Wm)
+        sr, srr = mi.Float(0.0), mi.Float(0.0)
+        for dy in range(k):
+            for dx in range(k):
+                rv = dr.gather(mi.Float, self._ref_dev, base + (dy * Wr + dx))
+                sr += rv
+                srr += rv * rv
+        n = float(k * k)
+        floor2 = (s.noise_floor * self._scale) ** 2
+        mr = sr / n
+        vr = dr.maximum(srr / n - mr * mr, 0.0) + floor2
+        dr.eval(mr, vr)
+        return mr, vr
+
     def _correlate(self, L, first: np.ndarray, shifts: np.ndarray, group: int, w: int):
         """The kernel of :meth:`_match_kernel` for runs of ``group`` pixels of a row: the runs
         start at flat pixel indices ``first`` (M,) of an image ``w`` wide, each shares the
@@ -348,7 +383,9 @@ class PS1080Matcher:
         s = self.settings
         k, P = s.window_px, self.pad
         Wl, Wr = w + k - 1, self._ref_padded.shape[1]
+        Wm = Wr - k + 1
         R = self._ref_dev
+        ref_mean, ref_var = self._ref_moments
         idx = mi.Int32(first)
         y = idx // w
         x = idx - y * w
@@ -356,8 +393,6 @@ class PS1080Matcher:
         offs = (-2, -1, 0, 1, 2)
         n_px = range(group)
         sl, sll = [mi.Float(0.0) for _ in n_px], [mi.Float(0.0) for _ in n_px]
-        sr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
-        srr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
         slr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
         # reference column of window column dx at shift k0 + o: x + P − k0 − o + dx
         base_r = y * Wr + x + P - kk
@@ -365,26 +400,30 @@ class PS1080Matcher:
         for dy in range(k):
             rrow = {c: dr.gather(mi.Float, R, mi.UInt32(base_r + (dy * Wr + c))) for c in range(-2, k + 1 + group)}
             lrow = [dr.gather(mi.Float, L, mi.UInt32(base_l + (dy * Wl + c))) for c in range(k - 1 + group)]
+            # a product of live column a and reference column a − o is the same number for every
+            # pixel of the run whose window holds column a: made once, added to each of their sums
+            squares = [lv * lv for lv in lrow]
+            products = [[lv * rrow[a - o] for o in offs] for a, lv in enumerate(lrow)]
             for q in n_px:
                 for dx in range(k):
-                    lv = lrow[q + dx]
-                    sl[q] += lv
-                    sll[q] += lv * lv
-                    for j, o in enumerate(offs):
-                        rv = rrow[q + dx - o]
-                        sr[q][j] += rv
-                        srr[q][j] += rv * rv
-                        slr[q][j] += lv * rv
+                    a = q + dx
+                    sl[q] += lrow[a]
+                    sll[q] += squares[a]
+                    for j in range(len(offs)):
+                        slr[q][j] += products[a][j]
         n = float(k * k)
         floor2 = (s.noise_floor * self._scale) ** 2
+        # the reference window of pixel q at shift k0 + o starts at column x + q + P − k0 − o
+        base_m = y * Wm + x + P - kk
+        moments = {c: tuple(dr.gather(mi.Float, a, mi.UInt32(base_m + c)) for a in (ref_mean, ref_var))
+                   for c in range(-2, group + 2)}
         out_sh, out_score = [], []
         for q in n_px:
             ml = sl[q] / n
             vl = dr.maximum(sll[q] / n - ml * ml, 0.0) + floor2
             c = []
-            for j in range(len(offs)):
-                mr = sr[q][j] / n
-                vr = dr.maximum(srr[q][j] / n - mr * mr, 0.0) + floor2
+            for j, o in enumerate(offs):
+                mr, vr = moments[q - o]
                 c.append((slr[q][j] / n - ml * mr) * dr.rsqrt(vl * vr))
             up = (c[3] > c[2]) & (c[3] >= c[1]) & (kk < self.max_shift)
             down = ~up & (c[1] > c[2]) & (kk > self.min_shift)
