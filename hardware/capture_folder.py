@@ -52,6 +52,8 @@ from __future__ import annotations
 import os
 import re
 import struct
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -67,7 +69,7 @@ from calib.rig import Rig
 from calib.rig_yaml import load_rig, save_rig
 from hardware.errors import CaptureFolderError
 from calib.output_folder import PartialFolderWriter, os_reason as _reason
-from calib.parallel import ordered_map
+from calib.cpu_dispatch import serial_work_threads
 from sim.renderer import IR_MAX  # the Kinect's IR stream is 10-bit
 
 __all__ = [
@@ -584,11 +586,20 @@ class CaptureWriter(PartialFolderWriter):
     scene : dict or None
         A description of the scene for ``frames.yaml`` (plain YAML types).
 
+    Attributes
+    ----------
+    frames : list of CaptureFrame
+        The frames added, in order (the index's entries).
+    dropped : list of str
+        Frames left out by :meth:`close_beside` because a file of theirs could not be written,
+        each with its error.
+
     Raises
     ------
     OutputError
         On entering: the target is a file, or a non-empty folder and ``overwrite`` is False, or
-        its parent cannot be created or written. On writing or closing: any failed write.
+        its parent cannot be created or written. On writing or closing: any failed write (the
+        frames' files are written behind the caller: :meth:`add`).
     """
 
     # How the messages name this writer's output (PartialFolderWriter).
@@ -606,6 +617,12 @@ class CaptureWriter(PartialFolderWriter):
         self.scene = scene
         self.frames: list[CaptureFrame] = []
         self._extra: set[str] = set()
+        self._next_id = 0
+        # the frames whose files are still being encoded and written: (frame, its files' futures)
+        self._pending: deque = deque()
+        self._pool: ThreadPoolExecutor | None = None
+        self._keeping = False        # closing with what was written (close_beside)
+        self.dropped: list[str] = []
         for name in rig.names:
             if not _SAFE_NAME.fullmatch(name):
                 raise CaptureFolderError(f"sensor name {name!r} of rig '{rig.name}' cannot be a folder name; "
@@ -616,10 +633,92 @@ class CaptureWriter(PartialFolderWriter):
         save_rig(self.rig, partial / RIG_NAME)
 
     def _finish(self, partial: Path) -> None:
+        # every frame's files are on disk before the index names them; closing with what was
+        # written (close_beside) leaves out a frame whose files could not be written instead of
+        # losing the others
+        self._settle(0, strict=not self._keeping)
+        self._stop_writing()
         doc = {"kinectnet_capture": FORMAT_VERSION, "rig": RIG_NAME, "source": self.source,
                "scene": self.scene, "frames": [_frame_to_dict(f) for f in self.frames]}
         atomic_write_text(partial / INDEX_NAME,
                           yc.safe_dump_remembered(doc, sort_keys=False, default_flow_style=None, width=100))
+
+    def close_beside(self, label: str = "interrupted") -> Path:
+        """Keep what was written so far (:meth:`PartialFolderWriter.close_beside`); a frame whose
+        files could not be written is left out of the index (its error in :attr:`dropped`)."""
+        self._keeping = True
+        return super().close_beside(label)
+
+    def wait(self) -> None:
+        """Return once every frame added is on disk.
+
+        Raises
+        ------
+        OutputError
+            A file of a frame could not be written; that frame is no longer in :attr:`frames`
+            (the others are, and :meth:`close_beside` keeps them).
+        """
+        self._require_open()
+        self._settle(0)
+
+    def abort(self) -> None:
+        """Remove the partial folder once no file is being written into it."""
+        self._stop_writing()
+        super().abort()
+
+    # --- writing behind -----------------------------------------------------------------------
+    #: Frames whose files may still be being encoded and written when :meth:`add` returns: the
+    #: caller renders (or reads) the next frame meanwhile — zlib runs on one core, 4–7 ms a
+    #: 640 × 480 PNG, with an fsync each — and no more than this many frames' images are held.
+    PENDING_FRAMES = 2
+
+    def _writer_pool(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max(serial_work_threads(), 1), thread_name_prefix="kinectnet-capture")
+        return self._pool
+
+    def _encode_and_write(self, rel: str, spec: StreamSpec, arr: np.ndarray) -> None:
+        self._write(rel, _encode(spec, arr))
+
+    def _settle(self, keep: int, strict: bool = True) -> None:
+        """Wait for the oldest pending frames' files until at most ``keep`` frames are pending.
+
+        A frame one of whose files could not be written is taken out of :attr:`frames` (the index
+        never names a file that is not there) and its other files removed; with ``strict`` its
+        error is raised, else it is noted in :attr:`dropped` and the next frames are waited for."""
+        while len(self._pending) > keep:
+            frame, futures = self._pending.popleft()
+            errors = []
+            for f in futures:
+                try:
+                    f.result()
+                except Exception as e:        # noqa: BLE001 — reported below, with its frame
+                    errors.append(e)
+            if not errors:
+                continue
+            self.frames.remove(frame)
+            for rel in frame.files.values():
+                try:
+                    (self.partial_path / rel).unlink(missing_ok=True)
+                except OSError:
+                    pass            # the folder is incomplete either way: the error says why
+            if strict:
+                raise errors[0]
+            self.dropped.append(f"frame {frame.id} of sensor {frame.sensor}: {errors[0]}")
+
+    def _stop_writing(self) -> None:
+        """Wait for every file still being written (their errors no longer matter: the caller is
+        closing or removing the folder) and stop the writer's threads."""
+        for _, futures in self._pending:
+            for f in futures:
+                try:
+                    f.result()
+                except Exception:             # noqa: BLE001, S110 — see the docstring
+                    pass
+        self._pending.clear()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     # --- adding -----------------------------------------------------------------------------
     def _write(self, rel: str, data: bytes) -> None:
@@ -673,10 +772,14 @@ class CaptureWriter(PartialFolderWriter):
             Unknown sensor, no image at all, an array of the wrong shape, type or range, or IR
             without ``ir_projector``.
         OutputError
-            If a file cannot be written.
+            If a file of an earlier frame could not be written (that frame is no longer in the
+            index). The frame's files are encoded and written while the caller goes on (at most
+            :attr:`PENDING_FRAMES` frames behind); a file of the last frames that cannot be
+            written is reported by the next ``add`` or by closing.
         """
         self._require_open()
-        where = f"frame {len(self.frames)} of sensor {sensor}"
+        self._settle(self.PENDING_FRAMES - 1)
+        where = f"frame {self._next_id} of sensor {sensor}"
         if sensor not in self.rig.names:
             raise CaptureFolderError(f"{where}: expected one of the rig's sensors {self.rig.names}, found {sensor!r}")
         arrays = {"ir": ir, "depth_raw": depth_raw, "rgb_bayer": rgb_bayer, "rgb": rgb, "z_true": z_true}
@@ -692,22 +795,22 @@ class CaptureWriter(PartialFolderWriter):
             if spec.max_value is not None and a.size and int(a.max()) > spec.max_value:
                 raise CaptureFolderError(f"{where}, {name}: values must be ≤ {spec.max_value}, found {int(a.max())}")
             arrays[name] = a
-        fid = f"{len(self.frames):05d}"
-        files = {}
-        # the frame's images encoded at once (zlib runs on one core: 4–7 ms a 640 × 480 PNG)
-        encoded = ordered_map(lambda item: _encode(STREAMS[item[0]], item[1]), arrays.items())
-        for name, data in zip(arrays, encoded):
-            rel = f"{sensor}/{fid}{STREAMS[name].suffix}"
-            self._write(rel, data)
-            files[name] = rel
         if accel_counts is not None:
             accel_counts = tuple(int(c) for c in np.asarray(accel_counts).reshape(-1))
             if len(accel_counts) != 3:
                 raise CaptureFolderError(f"{where}: accel_counts: expected 3 integers, found {len(accel_counts)}")
+        fid = f"{self._next_id:05d}"
+        files = {name: f"{sensor}/{fid}{STREAMS[name].suffix}" for name in arrays}
         frame = CaptureFrame(fid, sensor, files, ir_projector if ir is not None else None, bool(lamps),
                              None if seed is None else int(seed), None if view is None else int(view), truth,
                              accel_counts)
+        pool = self._writer_pool()
+        # copies: the caller may reuse its buffers (a device's) before the files are written
+        futures = [pool.submit(self._encode_and_write, files[name], STREAMS[name], np.array(a, copy=True))
+                   for name, a in arrays.items()]
+        self._next_id += 1
         self.frames.append(frame)
+        self._pending.append((frame, futures))
         return frame
 
     def add_kinect_frame(self, frame, *, seed: int | None = None, view: int | None = None,

@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 
 from calib.corners import find_board_corners
-from calib.errors import ArgumentError, BoardNotFoundError, KinectnetError
+from calib.errors import ArgumentError, BoardNotFoundError, KinectnetError, OutputError
 from calib.progress import ProgressCallback, notify
 from calib.rig import Rig
 from hardware.capture_folder import CaptureWriter
@@ -405,10 +405,19 @@ class _Session:
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
-            self.w.close()
-            return False
+            try:
+                # the last frames' files are written behind the capture: one that cannot be
+                # written (a full disk) stops it here, and the frames before it are kept as below
+                self.w.wait()
+            except OutputError as e:
+                exc_type, exc = type(e), e
+            else:
+                self.w.close()
+                return False
         if not self.w.frames:
             self.w.abort()
+            if tb is None and exc is not None:      # raised by the wait above: nothing else will
+                raise exc
             return False
         # whatever stopped it — a device lost, the operator's "q", a board not found, Ctrl-C —
         # the frames already captured are kept: a technician's twenty minutes are not thrown away
@@ -418,6 +427,9 @@ class _Session:
         self.w.scene = dict(self.w.scene or {}, interrupted=why)
         path = self.w.close_beside("interrupted")
         beside = "" if path == self.out else f" (beside {self.out}, which is unchanged)"
+        if self.w.dropped:      # frames whose files could not be written (a full disk): named, not kept
+            beside += (f"; {len(self.w.dropped)} frame(s) whose files could not be written are left out: "
+                       + "; ".join(self.w.dropped))
         self.saved = path
         if issubclass(exc_type, KinectnetError):
             raise CaptureInterrupted(f"{why} — the {len(self.w.frames)} frames captured before it are saved in "

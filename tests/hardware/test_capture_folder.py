@@ -353,3 +353,69 @@ def test_missing_index_or_rig(folder, tmp_path):
     (out / INDEX_NAME).unlink()
     with pytest.raises(CaptureFolderError, match="frames.yaml: missing"):
         read_capture_folder(out)
+
+
+# --- files written behind the caller ----------------------------------------------------------
+def _failing_writes(monkeypatch, failing: str):
+    """Make the writer's write of the file ``failing`` (relative name) fail as a full disk does."""
+    real = CaptureWriter._write
+
+    def write(self, rel, data):
+        if rel == failing:
+            raise OutputError(f"cannot write {rel} of the output folder {self.path}: No space left on device")
+        real(self, rel, data)
+    monkeypatch.setattr(CaptureWriter, "_write", write)
+
+
+def test_a_failed_write_is_raised_and_leaves_nothing(tmp_path, monkeypatch):
+    """A frame's file that cannot be written is reported by a later add (the files are written
+    while the caller goes on), and the folder is not put in place."""
+    _failing_writes(monkeypatch, "K0/00001_ir.png")
+    out = tmp_path / "cap"
+    with pytest.raises(OutputError, match="K0/00001_ir.png .*No space left"):
+        with CaptureWriter(out, small_rig()) as w:
+            for i in range(6):
+                w.add("K0", ir=arrays(i)["ir"], ir_projector=True)
+    assert i <= 1 + CaptureWriter.PENDING_FRAMES, f"reported only at frame {i}"
+    assert not out.exists() and leftovers(tmp_path) == []
+
+
+def test_a_failed_write_of_the_last_frame_is_raised_on_closing(tmp_path, monkeypatch):
+    _failing_writes(monkeypatch, "K1/00001_ir.png")
+    out = tmp_path / "cap"
+    with pytest.raises(OutputError, match="K1/00001_ir.png"):
+        with CaptureWriter(out, small_rig()) as w:
+            w.add("K0", ir=arrays(0)["ir"], ir_projector=True)
+            w.add("K1", ir=arrays(1)["ir"], ir_projector=True)
+    assert not out.exists() and leftovers(tmp_path) == []
+
+
+def test_closing_with_what_was_written_leaves_out_a_failed_frame(tmp_path, monkeypatch):
+    """close_beside (an interrupted capture) keeps every frame whose files are on disk; the one
+    that could not be written is not in the index, its other files are gone, and it is named."""
+    _failing_writes(monkeypatch, "K0/00002_depth_raw.png")
+    out = tmp_path / "cap"
+    w = CaptureWriter(out, small_rig())
+    w.open()
+    for i in range(4):
+        a = arrays(i)
+        w.add("K0", ir=a["ir"], ir_projector=True, depth_raw=a["depth_raw"])
+    path = w.close_beside()
+    cap = read_capture_folder(path)
+    assert [f.id for f in cap.frames] == ["00000", "00001", "00003"]
+    assert not (path / "K0" / "00002_ir.png").exists()
+    assert len(w.dropped) == 1 and "frame 00002 of sensor K0" in w.dropped[0] and "No space left" in w.dropped[0]
+    np.testing.assert_array_equal(cap.load(cap.frames[2], "ir"), arrays(3)["ir"])
+
+
+def test_the_images_are_those_given_even_if_the_caller_reuses_its_buffer(tmp_path):
+    out = tmp_path / "cap"
+    buf = arrays(0)["ir"].copy()
+    with CaptureWriter(out, small_rig()) as w:
+        for i in range(3):
+            buf[...] = arrays(i)["ir"]
+            w.add("K0", ir=buf, ir_projector=True)
+        buf[...] = 0
+    cap = read_capture_folder(out)
+    for i, f in enumerate(cap.frames):
+        np.testing.assert_array_equal(cap.load(f, "ir"), arrays(i)["ir"])

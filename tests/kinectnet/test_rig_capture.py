@@ -118,6 +118,34 @@ def test_a_device_unplugged_mid_capture_keeps_the_frames_before_it(tmp_path):
     assert saved.load(saved.frames[0], "depth_raw").shape == (480, 640)
 
 
+def test_a_full_disk_on_the_last_frame_keeps_the_frames_before_it(tmp_path, monkeypatch):
+    """The capture's files are written behind it: the last frame's file that cannot be written
+    is found when the capture ends, and the frames before it are kept, the lost one named."""
+    from calib.errors import OutputError
+    from hardware.capture_folder import CaptureWriter
+    real = CaptureWriter._write
+
+    def write(self, rel, data):
+        if rel == "K0/00001_depth_raw.png":
+            raise OutputError(f"cannot write {rel} of the output folder {self.path}: No space left on device")
+        real(self, rel, data)
+    monkeypatch.setattr(CaptureWriter, "_write", write)
+    rig = two_sensor_rig()
+    sims = simulated_rig(rig, seed=4)
+    for d in sims.values():
+        d.open()
+    with pytest.raises(CaptureInterrupted, match=r"cannot write K0/00001_depth_raw.png .*No space left.* — "
+                                                 r"the 1 frames captured before it are saved"):
+        try:
+            capture_scan(sims, rig, tmp_path / "scan", [["K1"], ["K0"]], SimulatedOperator(sims, rig, seed=9))
+        finally:
+            for d in sims.values():
+                d.close()
+    saved = read_capture_folder(tmp_path / "scan")
+    assert [f.sensor for f in saved.frames] == ["K1"] and "No space left" in saved.scene["interrupted"]
+    assert not (tmp_path / "scan" / "K0").exists() or not any((tmp_path / "scan" / "K0").iterdir())
+
+
 def test_an_operator_who_stops_keeps_the_views_accepted(tmp_path):
     from kinectnet.rig_capture import ConsoleOperator
     rig = two_sensor_rig()
