@@ -280,20 +280,26 @@ def subpixel_rays_device(camera: CameraModel, pixels: np.ndarray, samples_per_ax
     import drjit as dr
     key = ("map_dev",) + _camera_key(camera)
     hit = _DEVICE.get(key)
-    nm = _normalized_map(camera)
-    if hit is None:
-        ok_map = np.all(np.isfinite(nm), axis=-1).ravel()
-        clean = np.nan_to_num(nm).reshape(-1, 2)
-        hit = (mi.Float(np.ascontiguousarray(clean[:, 0])), mi.Float(np.ascontiguousarray(clean[:, 1])), ok_map)
-        _DEVICE[key] = hit
-    mx, my, ok_map = hit
     h, w = camera.height, camera.width
+    if hit is None:
+        nm = _normalized_map(camera)
+        ok_map = np.all(np.isfinite(nm), axis=-1)
+        clean = np.nan_to_num(nm).reshape(-1, 2)
+        # whether the four centre rays of the cell whose top-left centre is (x0, y0) are all
+        # defined, at index y0·w + x0 (x0 < w − 1, y0 < h − 1): one look-up per sub-pixel ray
+        cell_ok = np.zeros((h, w), dtype=bool)
+        cell_ok[:-1, :-1] = ok_map[:-1, :-1] & ok_map[:-1, 1:] & ok_map[1:, :-1] & ok_map[1:, 1:]
+        hit = (mi.Float(np.ascontiguousarray(clean[:, 0])), mi.Float(np.ascontiguousarray(clean[:, 1])),
+               cell_ok.ravel())
+        _DEVICE[key] = hit
+    mx, my, cell_ok = hit
     offs = subpixel_offsets(samples_per_axis)
-    S = len(offs)
     pix = np.asarray(pixels, dtype=np.int64)
-    px = np.tile(pix % w, S).astype(np.float64) + np.repeat(offs[:, 0], len(pix))
-    py = np.tile(pix // w, S).astype(np.float64) + np.repeat(offs[:, 1], len(pix))
-    u, v = mi.Float(px.astype(np.float32)), mi.Float(py.astype(np.float32))
+    col, row = (pix % w).astype(np.int32), (pix // w).astype(np.int32)
+    # sample-major: ray s·M + m is pixel m at offset s (summed in float64, then rounded)
+    px = (col[None, :] + offs[:, :1]).astype(np.float32).ravel()
+    py = (row[None, :] + offs[:, 1:]).astype(np.float32).ravel()
+    u, v = mi.Float(px), mi.Float(py)
     x0 = dr.clip(mi.Int32(dr.floor(u)), 0, w - 2)
     y0 = dr.clip(mi.Int32(dr.floor(v)), 0, h - 2)
     fx, fy = u - mi.Float(x0), v - mi.Float(y0)
@@ -304,9 +310,11 @@ def subpixel_rays_device(camera: CameraModel, pixels: np.ndarray, samples_per_ax
         return (g(0) * (1 - fx) + g(1) * fx) * (1 - fy) + (g(w) * (1 - fx) + g(w + 1) * fx) * fy
 
     d = dr.normalize(mi.Vector3f(bil(mx), bil(my), 1.0))
-    # a sub-pixel ray is defined where the centre rays around it are
-    x0n = np.clip(np.floor(px).astype(np.int64), 0, w - 2)
-    y0n = np.clip(np.floor(py).astype(np.int64), 0, h - 2)
-    i = y0n * w + x0n
-    ok = ok_map[i] & ok_map[i + 1] & ok_map[i + w] & ok_map[i + w + 1]
+    # a sub-pixel ray is defined where the centre rays around it are: the cell it falls in
+    # (offsets within ±½ px, so its left column is the pixel's or the one before)
+    dx = np.floor(offs[:, :1]).astype(np.int32)
+    dy = np.floor(offs[:, 1:]).astype(np.int32)
+    x0n = np.clip(col[None, :] + dx, 0, w - 2)
+    y0n = np.clip(row[None, :] + dy, 0, h - 2)
+    ok = cell_ok[(y0n * w + x0n).ravel()]
     return d, ok

@@ -68,6 +68,25 @@ def test_subpixel_rays_on_the_device(k1):
     assert ok.shape == (9 * 3,) and ok.all()
 
 
+@pytest.mark.parametrize("samples", [2, 3, 4])
+def test_a_subpixel_ray_is_defined_where_the_centre_rays_around_it_are(samples):
+    """A lens whose model folds inside the image (a third of the pixel centres have no ray): a
+    sub-pixel ray's mask is whether the four centre rays of the cell it falls in are defined,
+    cells clipped to the image."""
+    from calib.camera import CameraModel
+    cam = CameraModel(64, 48, 30.0, 30.0, 31.5, 23.5, [-0.6, 0.0, 0.0, 0.0, 0.0])
+    defined = np.isfinite(cam.normalized_from_pixels(cam.pixel_grid())).all(-1)
+    assert 0.5 < defined.mean() < 0.8
+    pixels = np.arange(cam.width * cam.height)
+    _, ok = subpixel_rays_device(cam, pixels, samples)
+    expected = []
+    for ox, oy in subpixel_offsets(samples):
+        x0 = np.clip(np.floor(pixels % cam.width + ox).astype(int), 0, cam.width - 2)
+        y0 = np.clip(np.floor(pixels // cam.width + oy).astype(int), 0, cam.height - 2)
+        expected.append(defined[y0, x0] & defined[y0, x0 + 1] & defined[y0 + 1, x0] & defined[y0 + 1, x0 + 1])
+    np.testing.assert_array_equal(ok, np.concatenate(expected))
+
+
 def test_empty_scene():
     h = MitsubaScene(Scene(), "nir").cast(np.zeros(3), np.array([[0, 0, 1.0]]))
     assert h.obj[0] == -1
