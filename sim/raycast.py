@@ -114,6 +114,8 @@ class MitsubaScene:
             d[key] = _shape_dict(mi, obj, key)
             keys[key] = i
         self.empty = len(keys) == 0
+        # no object passes the IR: both bands hold the same shapes (:meth:`in_band`)
+        self.bands_alike = all(obj.material.nir_transmission < IR_PASS_TRANSMISSION for obj in scene.objects)
         self._mi_scene = mi.load_dict(d)
         import drjit as dr
         self._dr = dr
@@ -128,6 +130,21 @@ class MitsubaScene:
         self.id_table = mi.Int32(self._id_to_obj.astype(np.int32))
         self.id_table_size = len(self._id_to_obj)
         self._tables = None
+
+    def in_band(self, band: str) -> "MitsubaScene":
+        """This scene for ``band``, sharing the loaded shapes where both bands hold the same
+        ones (:attr:`bands_alike`: no clear glass): the same Mitsuba scene, so the same hits,
+        without loading it again (≈ 3 ms a board scene, twice a rendered view)."""
+        if band not in BANDS:
+            raise ArgumentError(f"band must be one of {BANDS}, found {band!r}")
+        if band == self.band:
+            return self
+        if not self.bands_alike:
+            return MitsubaScene(self.scene, band)
+        twin = object.__new__(MitsubaScene)
+        twin.__dict__.update(self.__dict__)
+        twin.band, twin._tables = band, None
+        return twin
 
     @property
     def tables(self):

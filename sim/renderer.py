@@ -310,7 +310,13 @@ class KinectRenderer:
     def mitsuba_scene(self, scene: Scene, band: str) -> MitsubaScene:
         """The scene loaded into Mitsuba for one band, kept for the next frames of the same
         (immutable) scene object, as a sensor streams frames of a scene that stands still."""
-        return self._kept(self._mscenes, (id(scene), band), scene, lambda: MitsubaScene(scene, band))
+        def load():
+            # the other band's, where both hold the same shapes (a scene without clear glass)
+            other = self._mscenes.get((id(scene), "rgb" if band == "nir" else "nir"))
+            if other is not None and other[0] is scene:
+                return other[1].in_band(band)
+            return MitsubaScene(scene, band)
+        return self._kept(self._mscenes, (id(scene), band), scene, load)
 
     #: Noise-free views kept (:meth:`_cached_view`): a static scene streamed from one pose, and
     #: a lamp-lit and a projector-lit view of it, each ≈ 3.7 MB.

@@ -185,3 +185,32 @@ def test_renderers_of_one_sensor_model_share_its_matcher_and_another_model_gets_
     assert KinectRenderer(other_unit, name="K1b").matcher is not a.matcher
     other_settings = RenderSettings(projector_power=RenderSettings().projector_power * 1.5)
     assert KinectRenderer(k1, other_settings, name="K1c").matcher is not a.matcher
+
+
+def test_both_bands_share_one_loaded_scene_unless_glass_splits_them(k1, monkeypatch):
+    """The IR and colour views of a scene without clear glass are cast in one loaded Mitsuba
+    scene (the same shapes), and render what two loads render; a pane that passes the IR needs a
+    scene of its own per band."""
+    import sim.raycast as raycast
+    from scenes.targets import PAPER_BOARD
+    from sim.renderer import KinectRenderer
+    loads = []
+    real = raycast.MitsubaScene._load
+    monkeypatch.setattr(raycast.MitsubaScene, "_load", lambda self, scene, band: (loads.append(band),
+                                                                               real(self, scene, band))[1])
+    board = Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [-0.15, -0.1, 1.0])),
+                   wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
+    pane = SceneObject("pane", Rectangle(1.0, 1.0), GLASS, make_T(np.eye(3), [0.0, 0.0, 0.8]))
+    glazed = Scene(board.objects + (pane,), board.lamps)
+    streams = ("ir_lamps", "rgb")
+    for scene, expected in ((board, ["nir"]), (glazed, ["nir", "rgb"])):
+        loads.clear()
+        shared = KinectRenderer(k1, name="K1").render(scene, np.eye(4), streams, seed=seeds.seed(3))
+        assert loads == expected
+        with monkeypatch.context() as m:            # every band loaded on its own
+            m.setattr(raycast.MitsubaScene, "in_band", lambda self, band: raycast.MitsubaScene(self.scene, band))
+            loads.clear()
+            apart = KinectRenderer(k1, name="K1").render(scene, np.eye(4), streams, seed=seeds.seed(3))
+            assert loads == ["nir", "rgb"]
+        for name in ("ir", "bayer", "rgb"):
+            np.testing.assert_array_equal(getattr(shared, name), getattr(apart, name), err_msg=name)
