@@ -28,18 +28,19 @@ from calib.yaml_checks import forget_written_documents  # noqa: E402
 from kinectnet.experiment import FULL, QUICK, STAGES_FILE, run_experiment  # noqa: E402
 
 #: Where the previous figures come from.
-PREVIOUS_AT = "commit 9e188df (before issue 18's third pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24"
+PREVIOUS_AT = "commit ad679f1 (before issue 18's fourth pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24"
 #: The previous figures, wall seconds per stage (``stages.json``) and in all; ``scans + fusion``: the
 #: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. One run each, right before this
 #: pass's own in the same hour (docs/speed.md); issue 18's first baseline, 336b68c: quick 61.3 s,
-#: full 181.3 s on the same kind of machine; its second pass's, 0765651: quick 61.3 s, full 197.9 s.
+#: full 181.3 s on the same kind of machine; its second pass's, 0765651: quick 61.3 s, full 197.9 s;
+#: its third's, 9e188df: quick 57.7 s, full 169.2 s (a slower hour: ad679f1 then took 152.7 s).
 PREVIOUS = {
-    "quick": {"internal_capture": 9.17, "internal_calibration": 1.99, "network_capture": 10.09,
-              "network_calibration": 4.54, "floor": 2.12, "scan_car": 4.92, "fusion_car": 7.89, "scan_van": 5.87,
-              "fusion_van": 8.25, "scans + fusion": 26.93, "total": 57.7},
-    "full": {"internal_capture": 45.52, "internal_calibration": 21.96, "network_capture": 48.58,
-             "network_calibration": 17.54, "floor": 5.16, "scan_car": 5.27, "fusion_car": 8.09, "scan_van": 5.45,
-             "fusion_van": 8.94, "scans + fusion": 27.75, "total": 169.2},
+    "quick": {"internal_capture": 6.41, "internal_calibration": 1.31, "network_capture": 7.09,
+              "network_calibration": 3.62, "floor": 1.71, "scan_car": 4.21, "fusion_car": 5.16, "scan_van": 4.55,
+              "fusion_van": 4.67, "scans + fusion": 18.59, "total": 40.0},
+    "full": {"internal_capture": 34.62, "internal_calibration": 15.75, "network_capture": 33.21,
+             "network_calibration": 12.46, "floor": 3.66, "scan_car": 3.91, "fusion_car": 4.39, "scan_van": 4.37,
+             "fusion_van": 4.87, "scans + fusion": 17.54, "total": 118.8},
 }
 
 
