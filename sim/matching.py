@@ -397,20 +397,29 @@ class PS1080Matcher:
         # reference column of window column dx at shift k0 + o: x + P − k0 − o + dx
         base_r = y * Wr + x + P - kk
         base_l = y * Wl + x
-        for dy in range(k):
-            rrow = {c: dr.gather(mi.Float, R, mi.UInt32(base_r + (dy * Wr + c))) for c in range(-2, k + 1 + group)}
-            lrow = [dr.gather(mi.Float, L, mi.UInt32(base_l + (dy * Wl + c))) for c in range(k - 1 + group)]
+        # The window's rows as a symbolic loop: traced once instead of nine times (its tracing was
+        # a quarter of the kernel's time), the same operations in the same order, so the same
+        # bits; LLVM's loop also runs faster than the nine rows unrolled (19.1 → 14.5 ms a frame
+        # on one thread).
+        def row(dy, sl, sll, slr):
+            br, bl = base_r + dy * Wr, base_l + dy * Wl
+            rrow = {c: dr.gather(mi.Float, R, mi.UInt32(br + c)) for c in range(-2, k + 1 + group)}
+            lrow = [dr.gather(mi.Float, L, mi.UInt32(bl + c)) for c in range(k - 1 + group)]
             # a product of live column a and reference column a − o is the same number for every
             # pixel of the run whose window holds column a: made once, added to each of their sums
             squares = [lv * lv for lv in lrow]
             products = [[lv * rrow[a - o] for o in offs] for a, lv in enumerate(lrow)]
+            sl, sll, slr = list(sl), list(sll), [list(v) for v in slr]
             for q in n_px:
                 for dx in range(k):
                     a = q + dx
-                    sl[q] += lrow[a]
-                    sll[q] += squares[a]
+                    sl[q] = sl[q] + lrow[a]
+                    sll[q] = sll[q] + squares[a]
                     for j in range(len(offs)):
-                        slr[q][j] += products[a][j]
+                        slr[q][j] = slr[q][j] + products[a][j]
+            return dy + 1, sl, sll, slr
+
+        _, sl, sll, slr = dr.while_loop(state=(mi.Int32(0), sl, sll, slr), cond=lambda dy, *_: dy < k, body=row)
         n = float(k * k)
         floor2 = (s.noise_floor * self._scale) ** 2
         # the reference window of pixel q at shift k0 + o starts at column x + q + P − k0 − o
