@@ -668,8 +668,9 @@ class CaptureWriter(PartialFolderWriter):
 
     # --- writing behind -----------------------------------------------------------------------
     #: Frames whose files may still be being encoded and written when :meth:`add` returns: the
-    #: caller renders (or reads) the next frame meanwhile — zlib runs on one core, 4–7 ms a
-    #: 640 × 480 PNG, with an fsync each — and no more than this many frames' images are held.
+    #: caller renders (or reads) the next frame meanwhile — zlib runs on one core, 1.5–6 ms a
+    #: 640 × 480 PNG (raw depth to colour), with an fsync each — and no more than this many
+    #: frames' images are held.
     PENDING_FRAMES = 2
 
     def _writer_pool(self) -> ThreadPoolExecutor:
