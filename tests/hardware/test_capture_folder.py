@@ -419,3 +419,25 @@ def test_the_images_are_those_given_even_if_the_caller_reuses_its_buffer(tmp_pat
     cap = read_capture_folder(out)
     for i, f in enumerate(cap.frames):
         np.testing.assert_array_equal(cap.load(f, "ir"), arrays(i)["ir"])
+
+
+def test_the_writer_leaves_no_thread_behind(tmp_path):
+    """Closed, aborted or closed with what it has, the writer's threads are gone."""
+    import threading
+
+    def writer_threads():
+        return [t.name for t in threading.enumerate() if t.name.startswith("kinectnet-capture")]
+    with CaptureWriter(tmp_path / "a", small_rig()) as w:
+        w.add("K0", ir=arrays(0)["ir"], ir_projector=True)
+        assert writer_threads()
+    assert writer_threads() == []
+    with pytest.raises(RuntimeError):
+        with CaptureWriter(tmp_path / "b", small_rig()) as w:
+            w.add("K0", ir=arrays(0)["ir"], ir_projector=True)
+            raise RuntimeError("stop")
+    assert writer_threads() == []
+    w = CaptureWriter(tmp_path / "c", small_rig())
+    w.open()
+    w.add("K0", ir=arrays(0)["ir"], ir_projector=True)
+    w.close_beside()
+    assert writer_threads() == []
