@@ -148,18 +148,21 @@ def _same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float
     pv = [cv2.copyMakeBorder(v, r, r, r, r, cv2.BORDER_REPLICATE) for v in values]
     pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
     nums = [np.zeros_like(guide) for _ in values]
-    den = np.zeros_like(guide)
-    one = np.ones_like(guide)
+    # the count of same-surface taps (at most 49) as bytes: exact, and a quarter of the traffic
+    den = np.zeros(guide.shape, np.uint8)
+    one = np.ones(guide.shape, np.uint8)
     diff = np.empty_like(guide)
-    tol = float(tolerance)
+    same = np.empty(guide.shape, np.uint8)
+    tol = np.float32(tolerance)
     # masked in-place adds: this runs on every projector-on frame (≈ 1.7 × numpy's where-sums)
     for dy in range(2 * r + 1):
         for dx in range(2 * r + 1):
             cv2.absdiff(pg[dy:dy + h, dx:dx + w], guide, dst=diff)
-            same = (diff < tol).view(np.uint8)
+            np.less(diff, tol, out=same.view(bool))
             for num, p in zip(nums, pv):
                 cv2.add(num, p[dy:dy + h, dx:dx + w], dst=num, mask=same)
             cv2.add(den, one, dst=den, mask=same)
+    den = den.astype(np.float32)
     return [num / den for num in nums]
 
 
