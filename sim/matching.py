@@ -203,6 +203,12 @@ def _to_u8(f: np.ndarray, mu: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.clip((f - mu) / sd * 40.0 + 128.0, 0, 255).astype(np.uint8)
 
 
+#: A run of the sub-pixel kernel's (:attr:`PS1080Matcher.MATCH_RUN_PX` pixels) as one word of
+#: its pixels' bytes, and that word when every byte is True.
+_RUN_WORDS = {2: (np.uint16, np.uint16(0x0101)), 4: (np.uint32, np.uint32(0x01010101)),
+              8: (np.uint64, np.uint64(0x0101010101010101))}
+
+
 class PS1080Matcher:
     """The correlation stage of one Kinect, holding its reference image.
 
@@ -293,7 +299,8 @@ class PS1080Matcher:
         return _to_u8(img, mu, sd)
 
     #: Pixels of a row one lane of the sub-pixel kernel correlates together when they are all
-    #: wanted and share their integer shift (:meth:`_match_kernel`).
+    #: wanted and share their integer shift (:meth:`_match_kernel`): 2, 4 or 8 (1, or a width
+    #: it does not divide: pixel by pixel).
     MATCH_RUN_PX = 4
 
     def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -324,20 +331,20 @@ class PS1080Matcher:
         sh_out = np.full(h * w, np.nan, dtype=np.float32)
         score_out = np.full(h * w, -1.0, dtype=np.float32)
         g = self.MATCH_RUN_PX
-        single = want.copy()
-        if g > 1 and w % g == 0:       # (the 640 px grid; another width: pixel by pixel)
-            wq, kq = want.reshape(h, w // g, g), k0.reshape(h, w // g, g)
-            # runs whose pixels are all wanted and share k0; elementwise on the run's columns (a
-            # reduction over an axis of 4 costs more than the kernel saves)
-            runs = wq[..., 0].copy()
-            for q in range(1, g):
-                runs &= wq[..., q] & (kq[..., q] == kq[..., 0])
-            single.reshape(h, w // g, g)[runs] = False
+        single = want
+        word = _RUN_WORDS.get(g)
+        if word is not None and w % g == 0:    # (the 640 px grid; another width: pixel by pixel)
+            lead = np.repeat(k0[:, ::g], g, axis=1)
+            # a run: g pixels of a row, all wanted and sharing k0 — g bytes of True (1), read as
+            # one g-byte word (all bytes 0x01, whatever the byte order)
+            same = np.ascontiguousarray(want & (k0 == lead))
+            runs = same.view(word[0]).reshape(h, w // g) == word[1]
+            single = want & ~np.repeat(runs, g, axis=1)
             starts = np.flatnonzero(runs)
             if starts.size:
-                first, shifts = (starts * g).astype(np.int32), kq[..., 0].ravel()[starts].astype(np.int32)
+                first, shifts = (starts * g).astype(np.int32), lead[:, ::g].ravel()[starts].astype(np.int32)
                 sh, score = self._correlate(L, first, shifts, g, w)
-                sh_out.reshape(h, w // g, g)[runs], score_out.reshape(h, w // g, g)[runs] = sh, score
+                sh_out.reshape(-1, g)[starts], score_out.reshape(-1, g)[starts] = sh, score
         idx = np.flatnonzero(single)
         if idx.size:
             sh, score = self._correlate(L, idx.astype(np.int32), k0.ravel()[idx].astype(np.int32), 1, w)

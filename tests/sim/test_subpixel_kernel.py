@@ -9,7 +9,7 @@ reference moved by a non-integer shift plus noise:
   neighbours' peak sits on, computed here from the images in float64 (the same noise floor):
   within 1e-4 (float32 sums of 81 terms at the scale the kernel uses; the worst of 400 pixels
   over 10 seeds was 5.6e-6 to 7.5e-6);
-* the runs give the same bits as one pixel at a time (``MATCH_RUN_PX`` = 1);
+* runs of 2, 4 and 8 pixels give the same bits as one pixel at a time (``MATCH_RUN_PX`` = 1);
 * the reference's window moments equal the float64 window mean within 1e-5 relative and the
   variance within 1e-5 of the window's mean square (float32's E[r²] − mean²).
 """
@@ -76,10 +76,12 @@ def test_scores_are_the_window_zncc(matcher, seed):
     assert abs(np.nanmedian(sh[want]) - SHIFT_PX) < 0.05
 
 
-def test_runs_are_the_same_bits_as_single_pixels(matcher, monkeypatch):
+@pytest.mark.parametrize("run", [2, 4, 8])
+def test_runs_are_the_same_bits_as_single_pixels(matcher, monkeypatch, run):
     m = matcher
     img = _live(m, 0)
     k0, want = m._integer_search(img)
+    monkeypatch.setattr(PS1080Matcher, "MATCH_RUN_PX", run)
     grouped = m._match_kernel(img, k0, want)
     monkeypatch.setattr(PS1080Matcher, "MATCH_RUN_PX", 1)
     single = m._match_kernel(img, k0, want)
