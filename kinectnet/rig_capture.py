@@ -404,20 +404,22 @@ class _Session:
         return self.w
 
     def __exit__(self, exc_type, exc, tb):
+        failed_write = None
         if exc_type is None:
             try:
                 # the last frames' files are written behind the capture: one that cannot be
                 # written (a full disk) stops it here, and the frames before it are kept as below
                 self.w.wait()
             except OutputError as e:
+                failed_write = e
                 exc_type, exc = type(e), e
             else:
                 self.w.close()
                 return False
         if not self.w.frames:
             self.w.abort()
-            if tb is None and exc is not None:      # raised by the wait above: nothing else will
-                raise exc
+            if failed_write is not None:     # no exception is on its way out to raise it
+                raise failed_write
             return False
         # whatever stopped it — a device lost, the operator's "q", a board not found, Ctrl-C —
         # the frames already captured are kept: a technician's twenty minutes are not thrown away

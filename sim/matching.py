@@ -150,7 +150,6 @@ def _same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float
     nums = [np.zeros_like(guide) for _ in values]
     # the count of same-surface taps (at most 49) as bytes: exact, and a quarter of the traffic
     den = np.zeros(guide.shape, np.uint8)
-    one = np.ones(guide.shape, np.uint8)
     diff = np.empty_like(guide)
     same = np.empty(guide.shape, np.uint8)
     tol = np.float32(tolerance)
@@ -161,7 +160,7 @@ def _same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float
             np.less(diff, tol, out=same.view(bool))
             for num, p in zip(nums, pv):
                 cv2.add(num, p[dy:dy + h, dx:dx + w], dst=num, mask=same)
-            cv2.add(den, one, dst=den, mask=same)
+            cv2.add(den, 1, dst=den, mask=same)
     den = den.astype(np.float32)
     return [num / den for num in nums]
 
