@@ -65,7 +65,8 @@ def _stretch(img: np.ndarray, q: float = 99.5) -> np.ndarray:
 
 
 def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
-                                   max_kink: float = 0.6, smallest_first: bool = True) -> np.ndarray | None:
+                                   max_kink: float = 0.6, smallest_first: bool = True,
+                                   stop_where_located: bool = True) -> np.ndarray | None:
     """Fallback detector for a small board under the projector (not in the paper).
 
     At 2.5–3 m a 36 mm square is ≈ 7 px in the IR image and the projector's dots break its
@@ -82,7 +83,15 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     the floor just in front of the sensor — a strip across the image, seconds of failed searches
     before the board's blob is searched at all. Every blob is still searched until one gives a
     board, so the order changes the result only where two blobs each give one (in the demo's 152
-    projector-lit images at most one did)."""
+    projector-lit images at most one did).
+
+    ``stop_where_located`` (with ``smallest_first``): once a crop has given the pattern's whole
+    grid of corners — all of them, in rows and columns, so the board is there — but none regular
+    enough, a later crop is searched only if it holds the box of every such grid's corners. There
+    is one board (the paper's procedure): a crop that does not hold where its corners are cannot
+    show all of them, and a board found there would be a second one. That is the search that
+    cannot succeed: the floor's strip below a board whose corners the dots leave too noisy,
+    1.4–2.2 s of such an image's 1.8–2.7 s."""
     from calib.corners import grid_is_regular
     h, w = g.shape
     big = cv2.GaussianBlur(g.astype(np.float32), (0, 0), 4)
@@ -97,7 +106,11 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
         crops.append((max(x - mg, 0), max(y - mg, 0), min(x + bw + mg, w), min(y + bh + mg, h)))
     if smallest_first:
         crops.sort(key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))   # stable: equal sizes keep the area order
+    located = None      # (x0, y0, x1, y1) px: the box of the whole grids found but not regular
     for x0, y0, x1, y1 in crops:
+        if located is not None and not (x0 <= located[0] and y0 <= located[1]
+                                        and located[2] <= x1 - 1 and located[3] <= y1 - 1):
+            continue
         crop = g[y0:y1, x0:x1].astype(np.float32)
         for sigma in (1.0, 1.5, 2.0):
             sm = _stretch(cv2.GaussianBlur(crop, (0, 0), sigma))
@@ -113,6 +126,10 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
                 c = (c.reshape(-1, 2).astype(np.float64) + 0.5) / f - 0.5 + [x0, y0]
                 if grid_is_regular(c, pattern_size, max_kink=max_kink):
                     return c
+                if stop_where_located and smallest_first:
+                    box = np.r_[c.min(0), c.max(0)]
+                    located = box if located is None else np.r_[np.minimum(located[:2], box[:2]),
+                                                                np.maximum(located[2:], box[2:])]
     return None
 
 
@@ -125,7 +142,7 @@ def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, in
     whole (:func:`calib.corners.find_board_corners`), then in its bright regions
     (:func:`_find_corners_in_bright_region`).
 
-    ``bounded`` (the default) bounds the cost in two ways, neither changing what is found on the
+    ``bounded`` (the default) bounds the cost in three ways, none changing what is found on the
     demo's 152 projector-lit images (quick and full settings, every sensor):
 
     * the quad detector (``findChessboardCorners``, on the image and on it upscaled 2×) is left
@@ -134,14 +151,16 @@ def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, in
       gave a board in none of the 152, at ≈ 0.35 s each, found or not). The smoothed crops of
       the bright-region search, where the dots are joined, keep it;
     * the bright regions are searched smallest first, so that the floor's strip (seconds of failed
-      searches) is searched only when the board's blob gave nothing.
+      searches) is searched only when the board's blob gave nothing;
+    * a bright region is not searched when an earlier one showed where the board is (its whole
+      grid, too noisy to keep) and it does not hold that place (``stop_where_located``).
 
     ``bounded=False``: the search as it was (``bench/bench_board_search.py`` and
     ``tests/calib/test_external_plane.py`` check that both find the same corners, bit for bit)."""
     g = cv2.medianBlur(ir_to_u8(ir_image), 3)
     c = find_board_corners(g, pattern_size, quads=not bounded)
     if c is None:
-        c = _find_corners_in_bright_region(g, pattern_size, smallest_first=bounded)
+        c = _find_corners_in_bright_region(g, pattern_size, smallest_first=bounded, stop_where_located=bounded)
     return c
 
 
