@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -206,6 +207,16 @@ def _to_u8(f: np.ndarray, mu: np.ndarray, sd: np.ndarray) -> np.ndarray:
 #: its pixels' bytes, and that word when every byte is True.
 _RUN_WORDS = {2: (np.uint16, np.uint16(0x0101)), 4: (np.uint32, np.uint32(0x01010101)),
               8: (np.uint64, np.uint64(0x0101010101010101))}
+
+
+class _Peaks(NamedTuple):
+    """One pass's matches before its acceptance tests (:meth:`PS1080Matcher._refine`): the
+    (shift, score) (H, W) float32 of each pixel's own window's peak, and ``shifted``, the
+    (shift, score) after the shiftable windows."""
+
+    sh: np.ndarray
+    score: np.ndarray
+    shifted: tuple
 
 
 class PS1080Matcher:
@@ -547,7 +558,7 @@ class PS1080Matcher:
                                    img[ys, xs])
             k0[ys, xs], searched = self._integer_search(img[ys, xs], box)
             again[ys, xs] |= edges[ys, xs] & searched & self._reflectance_varies(albedo)
-        sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks)
+        sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks, boxes=boxes)
         return sh, score, peaks, img
 
     @staticmethod
@@ -596,20 +607,26 @@ class PS1080Matcher:
         k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
         return k0, searched & self._inside[y0:y1, x0:x1]
 
-    def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, sd_local: np.ndarray, prior=None):
+    def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, sd_local: np.ndarray,
+                prior: "_Peaks | None" = None, boxes=None):
         """Sub-pixel shift (NaN: no data) and score in the pinhole grid from the integer search:
         the ZNCC peak, shiftable windows, the acceptance tests (``sd_local``: the live image's
         std over each pixel's ``signal_window_px`` window) and the speckle filter. With
-        ``prior`` (a previous pass's peaks, see below) only the ``want`` pixels' peaks are found
-        again, the others kept. Returns (shift, score, peaks): ``peaks`` the (shift, score) of
-        each pixel's own window before the shiftable windows."""
+        ``prior`` (a previous pass's :class:`_Peaks`) only the ``want`` pixels' peaks are found
+        again, the others kept; ``boxes`` (y0, y1, x0, x1), which hold every ``want`` pixel, then
+        bound where the shiftable windows can change (:meth:`_shiftable_in`). Returns (shift,
+        score, peaks)."""
         s = self.settings
         sh, score = self._match_kernel(img, k0, want)
         if prior is not None:
-            sh, score = np.where(want, sh, prior[0]), np.where(want, score, prior[1])
+            sh, score = np.where(want, sh, prior.sh), np.where(want, score, prior.score)
         peaks = (sh, score)
         if s.shiftable_px > 0:
-            sh, score = self._shiftable(sh, score, s.shiftable_px, self.min_shift - 2)
+            if prior is None or boxes is None:
+                sh, score = self._shiftable(sh, score, s.shiftable_px, self.min_shift - 2)
+            else:
+                sh, score = self._shiftable_in(boxes, sh, score, prior.shifted)
+        shifted = (sh, score)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
         # grazing surfaces), however well a window reaching into lit surroundings matches.
         ok = (score >= s.min_zncc) & (sd_local >= s.min_signal)
@@ -619,7 +636,27 @@ class PS1080Matcher:
             fixed = np.where(ok, np.rint((sh - self.min_shift + 1) * 16), 0).astype(np.int16)
             cv2.filterSpeckles(fixed, 0, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
             sh[fixed == 0] = np.nan
-        return sh, score, peaks
+        return sh, score, _Peaks(*peaks, shifted)
+
+    def _shiftable_in(self, boxes, sh: np.ndarray, score: np.ndarray, before: tuple) -> tuple:
+        """:meth:`_shiftable` of the peaks ``sh``, ``score`` (H, W) float32 that differ from the
+        last pass's only inside ``boxes`` (y0, y1, x0, x1), ``before`` that pass's result
+        (shift, score): a pixel's result reads the peaks within r = ``shiftable_px`` of it, so it
+        can change only within r of a box; there it is made from the box grown by 2r (all that
+        those pixels read, and the image's own edges where the box reaches them), elsewhere it
+        is ``before`` — the same function of the same peaks, so the same bits. In the albedo
+        pass the boxes are the board's rows (a quarter of a board view), and this step was a
+        whole image's."""
+        r = self.settings.shiftable_px
+        h, w = sh.shape
+        out_sh, out_score = before[0].copy(), before[1].copy()
+        for y0, y1, x0, x1 in boxes:
+            ky0, ky1, kx0, kx1 = max(y0 - r, 0), min(y1 + r, h), max(x0 - r, 0), min(x1 + r, w)
+            ry0, ry1, rx0, rx1 = max(y0 - 2 * r, 0), min(y1 + 2 * r, h), max(x0 - 2 * r, 0), min(x1 + 2 * r, w)
+            a, b = self._shiftable(sh[ry0:ry1, rx0:rx1], score[ry0:ry1, rx0:rx1], r, self.min_shift - 2)
+            keep = (slice(ky0 - ry0, ky1 - ry0), slice(kx0 - rx0, kx1 - rx0))
+            out_sh[ky0:ky1, kx0:kx1], out_score[ky0:ky1, kx0:kx1] = a[keep], b[keep]
+        return out_sh, out_score
 
     def _within_reach(self, mask: np.ndarray) -> np.ndarray:
         """``mask`` (H, W) bool grown by the shiftable step's reach (``shiftable_px``)."""

@@ -43,3 +43,34 @@ def test_raw_encoding_round_trip(ref_and_matcher, k1):
     raw = k1.depth.raw_from_disparity(d)
     assert raw[0, 2] == 2047
     np.testing.assert_allclose(k1.depth.disparity_from_raw(raw)[0, :2], np.round(d[0, :2] * 8) / 8, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_shiftable_windows_in_boxes_are_those_of_the_whole_image(ref_and_matcher, seed):
+    """The albedo pass's shiftable step made only around its boxes (``_shiftable_in``) is the
+    whole image's (``_shiftable``), bit for bit, where the peaks changed only inside the boxes:
+    one box in the middle, one along the image's left edge and the bottom, one a pixel from the
+    right edge (peaks of random shifts and scores, NaN where none)."""
+    _, m, pin = ref_and_matcher
+    h, w = pin.height, pin.width
+    rng = seeds.rng(seed)
+
+    def peaks():
+        sh = rng.uniform(m.min_shift, m.max_shift, (h, w)).astype(np.float32)
+        sh[rng.random((h, w)) < 0.2] = np.nan
+        return sh, rng.uniform(-1.0, 1.0, (h, w)).astype(np.float32)
+    r = m.settings.shiftable_px
+    base = m.min_shift - 2
+    before_sh, before_score = peaks()
+    before = m._shiftable(before_sh, before_score, r, base)
+    boxes = [(100, 180, 200, 330), (400, h, 0, 90), (30, 60, w - 41, w - 1)]
+    new_sh, new_score = peaks()
+    inside = np.zeros((h, w), bool)
+    for y0, y1, x0, x1 in boxes:
+        inside[y0:y1, x0:x1] = True
+    sh, score = np.where(inside, new_sh, before_sh), np.where(inside, new_score, before_score)
+    whole = m._shiftable(sh, score, r, base)
+    part = m._shiftable_in(boxes, sh, score, before)
+    assert not np.array_equal(whole[1], before[1])     # the boxes changed something
+    for a, b in zip(whole, part):
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
