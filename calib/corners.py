@@ -66,7 +66,8 @@ def forget_board_searches() -> None:
 
 
 def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
-                       subpix_win: int | None = None, *, quads: bool = True) -> np.ndarray | None:
+                       subpix_win: int | None = None, *, quads: bool = True,
+                       refused: list | None = None) -> np.ndarray | None:
     """Inner corners (N, 2) in pixels (OpenCV convention), in OpenCV's order, or None.
 
     Parameters
@@ -80,6 +81,10 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
         upscaled 2×. False: only ``findChessboardCornersSB`` — for images where the quad detector
         cannot separate the squares (a projector-lit IR image, :func:`calib.external_plane.board_points_3d`),
         whose search would only fail, at its full cost.
+    refused : list, optional
+        Receives each whole grid of corners (N, 2) the search found but refused as not regular
+        (:func:`grid_is_regular`): where the board is, its corners too noisy to keep
+        (:func:`calib.external_plane.find_projector_lit_corners` searches no further from there).
 
     A repeated search of the same image (same bytes, same arguments) returns a copy of the first
     one's result without searching again.
@@ -87,11 +92,15 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     g = to_gray_u8(image)
     key = array_key(g, tuple(pattern_size), subpix_win, quads)
     kept = _memo.get(key, _NOT_KEPT)
-    if kept is not _NOT_KEPT:
-        return None if kept is None else kept.copy()
-    c = _search(g, pattern_size, subpix_win, quads)
-    _memo.put(key, None if c is None else c.copy())
-    return c
+    if kept is _NOT_KEPT:
+        grids = []
+        c = _search(g, pattern_size, subpix_win, quads, grids)
+        kept = (None if c is None else c.copy(), tuple(grids))
+        _memo.put(key, kept)
+    c, grids = kept
+    if refused is not None:
+        refused.extend(x.copy() for x in grids)
+    return None if c is None else c.copy()
 
 
 def find_boards_corners(images, pattern_size: tuple[int, int], subpix_win: int | None = None, *,
@@ -104,8 +113,10 @@ def find_boards_corners(images, pattern_size: tuple[int, int], subpix_win: int |
     return ordered_map(lambda img: find_board_corners(img, pattern_size, subpix_win, quads=quads), images, threads)
 
 
-def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None, quads: bool) -> np.ndarray | None:
-    """:func:`find_board_corners`'s search on the 8-bit grey image ``g``."""
+def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None, quads: bool,
+            refused: list) -> np.ndarray | None:
+    """:func:`find_board_corners`'s search on the 8-bit grey image ``g``; the whole grids it
+    refuses as not regular are appended to ``refused``."""
     ok = False
     if quads:
         ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
@@ -120,12 +131,16 @@ def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None
         c = cv2.cornerSubPix(g, c, (win, win), (-1, -1), _SUBPIX_CRITERIA)
         if grid_is_regular(c.reshape(-1, 2), pattern_size):
             return c.reshape(-1, 2).astype(np.float64)
+        refused.append(c.reshape(-1, 2).astype(np.float64))
     ok, c = cv2.findChessboardCornersSB(g, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
     if not ok:
         return None
     win = subpix_win or subpix_window(c.reshape(-1, 2), pattern_size)
     c = cv2.cornerSubPix(g, c.astype(np.float32), (win, win), (-1, -1), _SUBPIX_CRITERIA)
-    return c.reshape(-1, 2).astype(np.float64) if grid_is_regular(c.reshape(-1, 2), pattern_size) else None
+    if grid_is_regular(c.reshape(-1, 2), pattern_size):
+        return c.reshape(-1, 2).astype(np.float64)
+    refused.append(c.reshape(-1, 2).astype(np.float64))
+    return None
 
 
 def grid_is_regular(corners: np.ndarray, pattern_size: tuple[int, int], max_kink: float = 0.25) -> bool:

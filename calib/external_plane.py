@@ -66,7 +66,7 @@ def _stretch(img: np.ndarray, q: float = 99.5) -> np.ndarray:
 
 def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
                                    max_kink: float = 0.6, smallest_first: bool = True,
-                                   stop_where_located: bool = True) -> np.ndarray | None:
+                                   stop_where_located: bool = True, located_grids=()) -> np.ndarray | None:
     """Fallback detector for a small board under the projector (not in the paper).
 
     At 2.5–3 m a 36 mm square is ≈ 7 px in the IR image and the projector's dots break its
@@ -91,7 +91,8 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     is one board (the paper's procedure): a crop that does not hold where its corners are cannot
     show all of them, and a board found there would be a second one. That is the search that
     cannot succeed: the floor's strip below a board whose corners the dots leave too noisy,
-    1.4–2.2 s of such an image's 1.8–2.7 s."""
+    1.4–2.2 s of such an image's 1.8–2.7 s. ``located_grids``: such grids found before this
+    search (the whole image's, :func:`calib.corners.find_board_corners`' ``refused``)."""
     from calib.corners import grid_is_regular
     h, w = g.shape
     big = cv2.GaussianBlur(g.astype(np.float32), (0, 0), 4)
@@ -107,6 +108,13 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
     if smallest_first:
         crops.sort(key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))   # stable: equal sizes keep the area order
     located = None      # (x0, y0, x1, y1) px: the box of the whole grids found but not regular
+
+    def locate(c):
+        box = np.r_[c.min(0), c.max(0)]
+        return box if located is None else np.r_[np.minimum(located[:2], box[:2]), np.maximum(located[2:], box[2:])]
+    if stop_where_located and smallest_first:
+        for c in located_grids:
+            located = locate(np.asarray(c, dtype=np.float64).reshape(-1, 2))
     for x0, y0, x1, y1 in crops:
         if located is not None and not (x0 <= located[0] and y0 <= located[1]
                                         and located[2] <= x1 - 1 and located[3] <= y1 - 1):
@@ -127,9 +135,7 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
                 if grid_is_regular(c, pattern_size, max_kink=max_kink):
                     return c
                 if stop_where_located and smallest_first:
-                    box = np.r_[c.min(0), c.max(0)]
-                    located = box if located is None else np.r_[np.minimum(located[:2], box[:2]),
-                                                                np.maximum(located[2:], box[2:])]
+                    located = locate(c)
     return None
 
 
@@ -152,15 +158,18 @@ def find_projector_lit_corners(ir_image: np.ndarray, pattern_size: tuple[int, in
       the bright-region search, where the dots are joined, keep it;
     * the bright regions are searched smallest first, so that the floor's strip (seconds of failed
       searches) is searched only when the board's blob gave nothing;
-    * a bright region is not searched when an earlier one showed where the board is (its whole
-      grid, too noisy to keep) and it does not hold that place (``stop_where_located``).
+    * a bright region is not searched when the whole image or an earlier region showed where the
+      board is (its whole grid, too noisy to keep) and it does not hold that place
+      (``stop_where_located``).
 
     ``bounded=False``: the search as it was (``bench/bench_board_search.py`` and
     ``tests/calib/test_external_plane.py`` check that both find the same corners, bit for bit)."""
     g = cv2.medianBlur(ir_to_u8(ir_image), 3)
-    c = find_board_corners(g, pattern_size, quads=not bounded)
+    refused = []
+    c = find_board_corners(g, pattern_size, quads=not bounded, refused=refused)
     if c is None:
-        c = _find_corners_in_bright_region(g, pattern_size, smallest_first=bounded, stop_where_located=bounded)
+        c = _find_corners_in_bright_region(g, pattern_size, smallest_first=bounded, stop_where_located=bounded,
+                                           located_grids=refused)
     return c
 
 

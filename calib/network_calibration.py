@@ -127,7 +127,7 @@ def paper_pair(views_a: dict[str, PlacementView], views_b: dict[str, PlacementVi
                max_scale_error: float = 0.15) -> PaperPair:
     """The paper's §3.2 on the placements both sensors saw (dicts placement → view), in name
     order, until ``max_used`` have been used (the paper needs one; a few show its spread) or
-    ``max_tried`` tried (a failed board search in a projector-lit image costs 0.1–0.6 s, up to
+    ``max_tried`` tried (a failed board search in a projector-lit image costs 0.1–0.9 s, up to
     3 s unbounded: ``bench/bench_board_search.py``).
 
     A placement where either sensor's IR image shows no board or its corners have no depth is

@@ -70,3 +70,26 @@ def test_a_repeated_search_returns_a_copy_of_the_first_result():
     assert sb_only is not None and np.allclose(sb_only, again, atol=0.5)  # another detector, the same corners
     blank = np.full((120, 160), 90, np.uint8)
     assert find_board_corners(blank, (8, 6)) is None and find_board_corners(blank, (8, 6)) is None
+
+
+def test_a_refused_grid_is_handed_back_and_kept_with_the_search(monkeypatch):
+    """A whole grid the search refuses as not regular is handed to ``refused`` (where the board
+    is: the paper method's bright-region search goes on from there), from the search and from
+    the kept result of a repeated one, a new array each time; a board kept hands back nothing."""
+    import calib.corners as corners
+    board = np.kron((np.indices((7, 9)).sum(0) % 2) * 200 + 30, np.ones((24, 24))).astype(np.uint8)
+    img = np.full((240, 300), 128, np.uint8)
+    img[36:36 + board.shape[0], 42:42 + board.shape[1]] = board
+    kept = []
+    assert find_board_corners(img, (8, 6), quads=False, refused=kept) is not None and kept == []
+    corners.forget_board_searches()
+    monkeypatch.setattr(corners, "grid_is_regular", lambda c, p, max_kink=0.25: False)
+    refused, again = [], []
+    assert find_board_corners(img, (8, 6), quads=False, refused=refused) is None
+    assert len(refused) == 1 and refused[0].shape == (48, 2)
+    inside = (refused[0] >= [42, 36]) & (refused[0] <= [42 + board.shape[1], 36 + board.shape[0]])
+    assert inside.all()
+    refused[0] += 1000.0
+    assert find_board_corners(img, (8, 6), quads=False, refused=again) is None     # the kept result
+    assert len(again) == 1 and np.all(again[0] < 300)
+    corners.forget_board_searches()

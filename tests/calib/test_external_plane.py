@@ -179,19 +179,25 @@ def test_bright_region_search_stops_where_the_board_was_located():
     """The bright-region search leaves out a region that does not hold the board's place once an
     earlier region gave the board's whole grid, too noisy to keep (``stop_where_located``): the
     K1 view of the demo's first pair's second placement, where the board's blob gives such grids
-    at every scale and the floor's strip, the largest region, used to be searched after it. Both
+    at every scale and the floor's strip, the largest region, used to be searched after it. All
     find nothing; without the bound the strip is searched (its upscaled crops are the largest
-    images the search sees), with it not, and nothing the bound searches is new."""
+    images the search sees), with it not, and nothing the bound searches is new. The whole
+    image's search refuses such a grid too (``find_board_corners``' ``refused``): handed on, it
+    leaves out the small region searched before the board's as well, and still searches the
+    board's."""
     import cv2
     import calib.external_plane as ep
+    from calib.corners import find_board_corners
     from kinectnet.network import PLACEMENT_TILT_DEG
     from kinectnet.pair_views import pair_board_poses, render_pair
     from scenes.paper_rig import paper_rig
     rig = paper_rig()
     poses = pair_board_poses(rig, "K0", "K1", 2, np.random.default_rng(0), tilt_deg=PLACEMENT_TILT_DEG)
     g = cv2.medianBlur(ep.ir_to_u8(render_pair(rig, "K0", "K1", poses[1], seed=1)["K1"].ir), 3)
+    whole = []
+    assert find_board_corners(g, PS, quads=False, refused=whole) is None and len(whole) == 1
     searched = {}
-    for stop in (False, True):
+    for stop in (False, True, "whole"):
         sizes = []
 
         def sb(img, *args, _sb=cv2.findChessboardCornersSB, _sizes=sizes, **kw):
@@ -199,8 +205,11 @@ def test_bright_region_search_stops_where_the_board_was_located():
             return _sb(img, *args, **kw)
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(cv2, "findChessboardCornersSB", sb)
-            assert ep._find_corners_in_bright_region(g, PS, stop_where_located=stop) is None, stop
+            assert ep._find_corners_in_bright_region(g, PS, stop_where_located=bool(stop),
+                                                     located_grids=whole if stop == "whole" else ()) is None, stop
         searched[stop] = set(sizes)
     left_out = searched[False] - searched[True]
     assert searched[True] < searched[False]
     assert max(searched[False], key=lambda s: s[0] * s[1]) in left_out
+    board = max(searched[True], key=lambda s: s[0] * s[1])       # the board's region, upscaled 4 ×
+    assert board in searched["whole"] and searched["whole"] < searched[True]
