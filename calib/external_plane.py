@@ -107,18 +107,14 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
         crops.append((max(x - mg, 0), max(y - mg, 0), min(x + bw + mg, w), min(y + bh + mg, h)))
     if smallest_first:
         crops.sort(key=lambda r: (r[2] - r[0]) * (r[3] - r[1]))   # stable: equal sizes keep the area order
-    located = None      # (x0, y0, x1, y1) px: the box of the whole grids found but not regular
-
-    def locate(c):
-        box = np.r_[c.min(0), c.max(0)]
-        return box if located is None else np.r_[np.minimum(located[:2], box[:2]), np.maximum(located[2:], box[2:])]
-    if stop_where_located and smallest_first:
-        for c in located_grids:
-            located = locate(np.asarray(c, dtype=np.float64).reshape(-1, 2))
+    locating = stop_where_located and smallest_first
+    # the whole grids found but not regular: where the board is
+    located = [np.asarray(c, dtype=np.float64).reshape(-1, 2) for c in located_grids] if locating else []
     for x0, y0, x1, y1 in crops:
-        if located is not None and not (x0 <= located[0] and y0 <= located[1]
-                                        and located[2] <= x1 - 1 and located[3] <= y1 - 1):
-            continue
+        if located:
+            corners = np.concatenate(located)
+            if not (np.all(corners >= [x0, y0]) and np.all(corners <= [x1 - 1, y1 - 1])):
+                continue
         crop = g[y0:y1, x0:x1].astype(np.float32)
         for sigma in (1.0, 1.5, 2.0):
             sm = _stretch(cv2.GaussianBlur(crop, (0, 0), sigma))
@@ -134,8 +130,8 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
                 c = (c.reshape(-1, 2).astype(np.float64) + 0.5) / f - 0.5 + [x0, y0]
                 if grid_is_regular(c, pattern_size, max_kink=max_kink):
                     return c
-                if stop_where_located and smallest_first:
-                    located = locate(c)
+                if locating:
+                    located.append(c)
     return None
 
 
