@@ -5,6 +5,8 @@
 image upscaled 2× and map the corners back; either way ``cv2.cornerSubPix`` refines them on the
 original pixels. It also, rarely, places one corner several pixels off (the grid then kinks);
 such a grid is rejected and the board is looked for again with ``findChessboardCornersSB``.
+Where the boards are far (a network placement's colour images), SB goes first (``sb_first``):
+the same boards found, in a fraction of the time.
 
 The search is a pure function of the image, and one image is often searched twice in a run (a
 capture's live check, then the calibration that reads the capture back; the internal capture's
@@ -66,7 +68,7 @@ def forget_board_searches() -> None:
 
 
 def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
-                       subpix_win: int | None = None, *, quads: bool = True,
+                       subpix_win: int | None = None, *, quads: bool = True, sb_first: bool = False,
                        refused: list | None = None) -> np.ndarray | None:
     """Inner corners (N, 2) in pixels (OpenCV convention), in OpenCV's order, or None.
 
@@ -81,6 +83,16 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
         upscaled 2×. False: only ``findChessboardCornersSB`` — for images where the quad detector
         cannot separate the squares (a projector-lit IR image, :func:`calib.external_plane.board_points_3d`),
         whose search would only fail, at its full cost.
+    sb_first : bool
+        Search with ``findChessboardCornersSB`` first, the quad detector after it: for a board
+        whose squares are a few pixels (a network placement 1.2–3.2 m away: 3–9 px in the colour
+        image), where the quad detector fails on the image itself in most images (≈ 0.2 s each)
+        before it succeeds on the 2× one, and SB succeeds at once (≈ 0.04 s). The same images give
+        a board either way (the one whose grid is regular, whichever detector found it), and the
+        corners are ``cornerSubPix``'s on the same pixels from either detector's start: on the
+        demo's 174 network colour images, within 5e-4 px of the quad detector's (after
+        :func:`canonical_order`; the detectors may number the board from either end). Where the
+        quad detector succeeds at once (a board near the camera, 20 ms) SB is the slower (40 ms).
     refused : list, optional
         Receives each whole grid of corners (N, 2) the search found but refused as not regular
         (:func:`grid_is_regular`): where the board is, its corners too noisy to keep
@@ -90,11 +102,11 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     one's result without searching again.
     """
     g = to_gray_u8(image)
-    key = array_key(g, tuple(pattern_size), subpix_win, quads)
+    key = array_key(g, tuple(pattern_size), subpix_win, quads, sb_first)
     kept = _memo.get(key, _NOT_KEPT)
     if kept is _NOT_KEPT:
         grids = []
-        c = _search(g, pattern_size, subpix_win, quads, grids)
+        c = _search(g, pattern_size, subpix_win, quads, grids, sb_first)
         kept = (None if c is None else c.copy(), tuple(grids))
         _memo.put(key, kept)
     c, grids = kept
@@ -104,43 +116,52 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
 
 
 def find_boards_corners(images, pattern_size: tuple[int, int], subpix_win: int | None = None, *,
-                        quads: bool = True, threads: int | None = None) -> list[np.ndarray | None]:
+                        quads: bool = True, sb_first: bool = False,
+                        threads: int | None = None) -> list[np.ndarray | None]:
     """:func:`find_board_corners` of each of ``images``, in their order, searched on ``threads``
     threads at once (default :func:`calib.cpu_dispatch.serial_work_threads`: OpenCV's search runs
     on one core, and a failed one costs 150–450 ms). The results are those of one search after
     another."""
     from calib.parallel import ordered_map
-    return ordered_map(lambda img: find_board_corners(img, pattern_size, subpix_win, quads=quads), images, threads)
+    return ordered_map(lambda img: find_board_corners(img, pattern_size, subpix_win, quads=quads, sb_first=sb_first),
+                       images, threads)
 
 
 def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None, quads: bool,
-            refused: list) -> np.ndarray | None:
-    """:func:`find_board_corners`'s search on the 8-bit grey image ``g``; the whole grids it
-    refuses as not regular are appended to ``refused``."""
-    ok = False
-    if quads:
-        ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
-        if not ok:
-            up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
-            ok, c = cv2.findChessboardCorners(up, pattern_size, _FIND_FLAGS)
-            if ok:
-                # resize maps pixel centre i to 2i + 0.5
-                c = ((c - 0.5) / 2.0).astype(np.float32)
-    if ok:
+            refused: list, sb_first: bool = False) -> np.ndarray | None:
+    """:func:`find_board_corners`'s search on the 8-bit grey image ``g``: each detector in turn
+    (the quad detector, then SB; SB first with ``sb_first``) until one gives a regular grid; the
+    whole grids it refuses as not regular are appended to ``refused``."""
+    order = ([_sb_grid] + ([_quad_grid] if quads else []) if sb_first else
+             ([_quad_grid] if quads else []) + [_sb_grid])
+    for detector in order:
+        c = detector(g, pattern_size)
+        if c is None:
+            continue
         win = subpix_win or subpix_window(c.reshape(-1, 2), pattern_size)
         c = cv2.cornerSubPix(g, c, (win, win), (-1, -1), _SUBPIX_CRITERIA)
         if grid_is_regular(c.reshape(-1, 2), pattern_size):
             return c.reshape(-1, 2).astype(np.float64)
         refused.append(c.reshape(-1, 2).astype(np.float64))
-    ok, c = cv2.findChessboardCornersSB(g, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
-    if not ok:
-        return None
-    win = subpix_win or subpix_window(c.reshape(-1, 2), pattern_size)
-    c = cv2.cornerSubPix(g, c.astype(np.float32), (win, win), (-1, -1), _SUBPIX_CRITERIA)
-    if grid_is_regular(c.reshape(-1, 2), pattern_size):
-        return c.reshape(-1, 2).astype(np.float64)
-    refused.append(c.reshape(-1, 2).astype(np.float64))
     return None
+
+
+def _quad_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
+    """The quad detector's corners (N, 1, 2) float32 in ``g``'s pixels, on the image itself or
+    else on it upscaled 2×; None where neither gives the whole grid."""
+    ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
+    if ok:
+        return c
+    up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
+    ok, c = cv2.findChessboardCorners(up, pattern_size, _FIND_FLAGS)
+    # resize maps pixel centre i to 2i + 0.5
+    return ((c - 0.5) / 2.0).astype(np.float32) if ok else None
+
+
+def _sb_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
+    """``findChessboardCornersSB``'s corners (N, 1, 2) float32 in ``g``, None if not found."""
+    ok, c = cv2.findChessboardCornersSB(g, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
+    return c.astype(np.float32) if ok else None
 
 
 def grid_is_regular(corners: np.ndarray, pattern_size: tuple[int, int], max_kink: float = 0.25) -> bool:

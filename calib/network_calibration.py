@@ -80,7 +80,10 @@ def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[Boa
         by_placement.setdefault(v.placement, []).append(v)
     # every image not searched yet, searched on every core at once (OpenCV's search uses one)
     unsearched = [v for v in views if v.rgb is not None and v.rgb_corners is None]
-    searched = dict(zip(map(id, unsearched), find_boards_corners([v.rgb for v in unsearched], pattern_size)))
+    # as a capture's live check searches them (the boards far: SB first), so that a folder read back
+    # gives the corners the live check kept
+    searched = dict(zip(map(id, unsearched), find_boards_corners([v.rgb for v in unsearched], pattern_size,
+                                                                 sb_first=True)))
     out = []
     for p, vs in by_placement.items():
         found, missed = [], []

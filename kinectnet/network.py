@@ -186,7 +186,8 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
     def check(rendered):
         if "rgb" not in streams:
             return [None] * len(rendered)
-        return find_boards_corners([f.rgb for f in rendered], board.pattern_size)
+        # the placements' boards are far (squares of 3–9 px): SB first (calib.corners.find_board_corners)
+        return find_boards_corners([f.rgb for f in rendered], board.pattern_size, sb_first=True)
 
     # The live check (OpenCV's board search in both colour images: one core each, 150–450 ms
     # where the board is small) runs beside the rendering of the next candidate, rendered as if

@@ -617,7 +617,7 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
                     finally:
                         _stop_depth(devices, (a, b))
                     rgb = {s: _demosaic(fr[s]["rgb_bayer"].data) for s in (a, b)}   # checked, then written
-                    seen = [s for s in (a, b) if find_board_corners(rgb[s], pattern) is not None]
+                    seen = [s for s in (a, b) if find_board_corners(rgb[s], pattern, sb_first=True) is not None]
                     if len(seen) == 2:
                         for s in (a, b):
                             _add(w, s, fr[s], view, lamps=False, device=devices[s], rgb=rgb[s])

@@ -3,7 +3,7 @@ import numpy as np
 
 from calib.corners import find_board_corners, grid_is_regular, to_gray_u8
 from calib.memo import array_key
-from calib.transforms import make_T
+from calib.transforms import R_from_euler_xyz_deg, make_T
 from scenes.geometry import wall
 from scenes.scene import Scene, lamps_beside
 from scenes.targets import PAPER_BOARD
@@ -64,8 +64,9 @@ def test_a_repeated_search_returns_a_copy_of_the_first_result():
     first += 1000.0
     again = find_board_corners(img.copy(), (8, 6))
     assert again is not first and np.all(again < 300)
-    key = array_key(img, (8, 6), None, True)
-    assert key in corners._memo and array_key(img, (8, 6), None, False) != key
+    key = array_key(img, (8, 6), None, True, False)
+    assert key in corners._memo and array_key(img, (8, 6), None, False, False) != key
+    assert array_key(img, (8, 6), None, True, True) not in corners._memo     # sb_first: a search of its own
     sb_only = find_board_corners(img, (8, 6), quads=False)
     assert sb_only is not None and np.allclose(sb_only, again, atol=0.5)  # another detector, the same corners
     blank = np.full((120, 160), 90, np.uint8)
@@ -92,4 +93,37 @@ def test_a_refused_grid_is_handed_back_and_kept_with_the_search(monkeypatch):
     refused[0] += 1000.0
     assert find_board_corners(img, (8, 6), quads=False, refused=again) is None     # the kept result
     assert len(again) == 1 and np.all(again[0] < 300)
+    corners.forget_board_searches()
+
+
+def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(renderer_k1, k1, monkeypatch):
+    """``sb_first`` (a network placement's far board): the board 3.1 m away and turned 35° (squares ≈ 5 px), which
+    the quad detector finds only on the image upscaled 2×, is found by SB without the quad
+    detector being called, at the same corners (``cornerSubPix`` from either start: within
+    1e-3 px after canonical numbering; measured 4.6e-4 px at most on the demo's 174 network
+    colour images); where SB does not find it, the quad detector still does (the same boards
+    found). Made to fail with ``sb_first`` ignored (the quad detector called) and with the SB
+    detector's refusal ending the search."""
+    import cv2
+
+    import calib.corners as corners
+    R = R_from_euler_xyz_deg(0.0, 35.0, 0.0)       # 3.1 m away, turned 35°: as a network placement
+    T = make_T(R, np.array([0.0, 0.0, 3.1]) - R @ PAPER_BOARD.center_m)
+    scene = Scene((PAPER_BOARD.scene_object(T), wall([0, 0, 4.5], [0, 0, -1], 8, 8)), lamps_beside(np.eye(4)))
+    rgb = renderer_k1.render(scene, np.eye(4), streams=("rgb",), seed=seeds.seed(4)).rgb
+    g, ps = to_gray_u8(rgb), PAPER_BOARD.pattern_size
+    assert not cv2.findChessboardCorners(g, ps, corners._FIND_FLAGS)[0]     # the quad detector needs 2×
+    corners.forget_board_searches()
+    default = find_board_corners(rgb, ps)
+    assert default is not None
+    quad_calls = []
+    quads = cv2.findChessboardCorners
+    monkeypatch.setattr(cv2, "findChessboardCorners", lambda *a, **k: quad_calls.append(1) or quads(*a, **k))
+    first = find_board_corners(rgb, ps, sb_first=True)
+    assert first is not None and quad_calls == []
+    assert np.abs(corners.canonical_order(first, ps) - corners.canonical_order(default, ps)).max() < 1e-3
+    # SB missing the board: the quad detector after it finds it, at its own corners
+    corners.forget_board_searches()
+    monkeypatch.setattr(cv2, "findChessboardCornersSB", lambda *a, **k: (False, None))
+    assert np.array_equal(find_board_corners(rgb, ps, sb_first=True), default) and quad_calls
     corners.forget_board_searches()

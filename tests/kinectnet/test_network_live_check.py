@@ -40,9 +40,9 @@ def test_a_refused_placement_leaves_no_gap_and_the_next_is_rendered_with_its_own
     calls = []
     search = network.find_boards_corners
 
-    def refuse_the_second(images, pattern_size):
+    def refuse_the_second(images, pattern_size, **how):
         calls.append(len(calls))
-        return [None, None] if len(calls) == 2 else search(images, pattern_size)
+        return [None, None] if len(calls) == 2 else search(images, pattern_size, **how)
 
     monkeypatch.setattr(network, "find_boards_corners", refuse_the_second)
     colour_views = []
@@ -82,7 +82,7 @@ def test_past_lit_per_pair_a_placement_has_colour_alone_and_the_same_colour():
 
 
 def test_a_pair_with_too_few_boards_found_is_named(monkeypatch):
-    monkeypatch.setattr(network, "find_boards_corners", lambda images, pattern_size: [None] * len(images))
+    monkeypatch.setattr(network, "find_boards_corners", lambda images, pattern_size, **how: [None] * len(images))
     with pytest.raises(network.PlacementError, match=r"pair \(K0, K1\): only 0 of 2 placements .* in 8 drawn poses"):
         render_placements(paper_rig(), 2, seeds.seed(0), pairs=[PAIR], streams=("rgb",))
 
@@ -97,9 +97,9 @@ def test_a_guess_that_fails_to_render_raises_only_if_it_comes_true(monkeypatch):
     searched, rendered = [], []
     search = network.find_boards_corners
 
-    def refuse_the_first(images, pattern_size):
+    def refuse_the_first(images, pattern_size, **how):
         searched.append(1)
-        return [None, None] if len(searched) == 1 else search(images, pattern_size)
+        return [None, None] if len(searched) == 1 else search(images, pattern_size, **how)
 
     class FailsOnTheGuess(network.FrameJob):
         def __call__(self):
