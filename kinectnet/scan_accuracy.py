@@ -9,7 +9,7 @@ random depth error at the point's own depth (``calib.kinect.DepthModel.sigma_z_m
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,7 +19,28 @@ from calib.transforms import transform_points
 from fusion.open3d_backend import open3d
 from scenes.triangles import object_triangles
 
-__all__ = ["SurfaceAgreement", "distances_to_objects", "surface_agreement"]
+__all__ = ["ObjectDistances", "SurfaceAgreement", "distances_to_objects", "surface_agreement"]
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectDistances:
+    """What :func:`distances_to_objects` found, kept for a second query of mostly the same
+    points: the fused cloud after ICP, whose unmoved sensors' points are the same numbers.
+
+    Attributes
+    ----------
+    points_world : ndarray (N, 3) float32
+        The points as queried (m).
+    objects : tuple
+        The objects queried (the same objects, by identity, are needed to reuse the rest).
+    index, distance : ndarray (N,) int64, (N,) float64
+        Each point's nearest object and its distance (m).
+    """
+
+    points_world: np.ndarray
+    objects: tuple
+    index: np.ndarray
+    distance: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -44,6 +65,8 @@ class SurfaceAgreement:
     within: int
     median_mm: float
     p95_mm: float
+    #: every point's nearest object and distance (:class:`ObjectDistances`), for ``earlier``
+    distances: "ObjectDistances | None" = field(default=None, repr=False)
 
     @property
     def fraction(self) -> float:
@@ -59,16 +82,35 @@ _CANDIDATE_MARGIN_M = 1e-4
 _CANDIDATE_SLACK_M = 1e-6
 
 
-def distances_to_objects(points_world: np.ndarray, objects) -> tuple[np.ndarray, np.ndarray]:
+def distances_to_objects(points_world: np.ndarray, objects,
+                         earlier: ObjectDistances | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(nearest object index (N,) int, distance to it (N,) m) of world points (N, 3).
 
     The distance to every object's triangles at once first; then each object's own distance only
     for the points whose distance to its bounding box is within that (a box is never farther than
     the object in it): the others cannot be nearest. The same indices and distances as querying
     every point against every object (a vehicle scene's 19 objects: a nineteenth of the queries),
-    ties going to the first object as before."""
-    o3d = open3d()
+    ties going to the first object as before.
+
+    ``earlier``: an earlier query's :class:`ObjectDistances` of the same objects; a point equal
+    (as float32) to the earlier point in its row takes that row's answer, and only the others are
+    queried. Each point's answer depends on that point alone, so the result is the same as
+    querying every point: after ICP moved one sensor of five, a fifth of the queries."""
     p = np.asarray(points_world, dtype=np.float32)
+    objects = tuple(objects)
+    if (earlier is not None and earlier.points_world.shape == p.shape and len(earlier.objects) == len(objects)
+            and all(a is b for a, b in zip(earlier.objects, objects))):
+        todo = np.flatnonzero(~np.all(p == earlier.points_world, axis=1))
+        idx, dist = earlier.index.copy(), earlier.distance.copy()
+        if todo.size:
+            idx[todo], dist[todo] = _distances_to_objects(np.ascontiguousarray(p[todo]), objects)
+        return idx, dist
+    return _distances_to_objects(p, objects)
+
+
+def _distances_to_objects(p: np.ndarray, objects) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`distances_to_objects` of every point of ``p`` (N, 3) float32."""
+    o3d = open3d()
     tris = [object_triangles(obj) for obj in objects]
     union = o3d.t.geometry.RaycastingScene()
     for v, f in tris:
@@ -99,7 +141,8 @@ def distances_to_objects(points_world: np.ndarray, objects) -> tuple[np.ndarray,
 
 
 def surface_agreement(points_ref: np.ndarray, z_sensor_m: np.ndarray, T_world_ref: np.ndarray, objects,
-                      object_prefix: str, k_sigma: float = 3.0) -> SurfaceAgreement:
+                      object_prefix: str, k_sigma: float = 3.0,
+                      earlier: SurfaceAgreement | None = None) -> SurfaceAgreement:
     """How many fused points on the true object named ``object_prefix…`` lie within
     ``k_sigma``·σ(z) of it.
 
@@ -116,15 +159,20 @@ def surface_agreement(points_ref: np.ndarray, z_sensor_m: np.ndarray, T_world_re
         or a tyre is not counted against the body.
     object_prefix : str
     k_sigma : float
+    earlier : SurfaceAgreement, optional
+        An earlier agreement of the same objects: its points that are the same numbers here are
+        not queried again (:func:`distances_to_objects`' ``earlier``).
     """
     objects = list(objects)
     target = [i for i, o in enumerate(objects) if o.name.startswith(object_prefix)]
     if not target:
         raise ArgumentError(f"no true object named {object_prefix!r}…; objects are {[o.name for o in objects]}")
-    idx, dist = distances_to_objects(transform_points(T_world_ref, points_ref), objects)
+    world = transform_points(T_world_ref, points_ref).astype(np.float32)
+    idx, dist = distances_to_objects(world, objects, earlier.distances if earlier is not None else None)
     on = np.isin(idx, target)
     d = dist[on]
     sig = DepthModel.sigma_z_m(np.asarray(z_sensor_m)[on])
     within = int(np.sum(d <= k_sigma * sig))
     med, p95 = (float(np.median(d) * 1e3), float(np.percentile(d, 95) * 1e3)) if d.size else (float("nan"),) * 2
-    return SurfaceAgreement(object_prefix, k_sigma, int(on.sum()), within, med, p95)
+    return SurfaceAgreement(object_prefix, k_sigma, int(on.sum()), within, med, p95,
+                            ObjectDistances(world, tuple(objects), idx, dist))

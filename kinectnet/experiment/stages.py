@@ -368,7 +368,7 @@ def fusion(ctx: Context, vehicle) -> None:
     agree = surface_agreement(cloud.points, cloud.z_sensor_m, ctx.rig.T_world_sensor(ctx.rig.reference),
                               truth_objects, body)
     surface = SurfaceRecord(body, int(agree.points), int(agree.within), agree.fraction, agree.median_mm, agree.p95_mm)
-    icp = _icp(ctx, cloud, vehicle, stage, truth_objects, body) if ctx.settings.icp else None
+    icp = _icp(ctx, cloud, vehicle, stage, truth_objects, body, agree) if ctx.settings.icp else None
     mesh = _mesh(ctx, cloud, vehicle, stage) if ctx.settings.mesh else None
     if m is not None:
         P = m.uwh[m.vehicle_mask]
@@ -382,15 +382,17 @@ def fusion(ctx: Context, vehicle) -> None:
     write_record(ctx.out / f"fusion_{vehicle.name}.json", FusionRecord(vehicle.name, methods, surface, icp, mesh))
 
 
-def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str) -> IcpRecord:
+def _icp(ctx: Context, cloud, vehicle, stage: str, truth_objects, body: str, agree_before) -> IcpRecord:
     """ICP on the exact method's cloud along the overlap graph (the paper tried it: "did not
     significantly improve the registration"), with its effect on the poses' errors, on the
-    surface agreement and on Table 3."""
+    surface agreement (``agree_before``: the cloud's before ICP, whose points of the sensors ICP
+    left in place are not queried again) and on Table 3."""
     ctx.progress(stage, "ICP refinement along the overlap graph")
     ref = ctx.rig.reference
     icp = refine_poses_icp(cloud, ctx.overlap_pairs)
     moved = icp.cloud
-    agree = surface_agreement(moved.points, moved.z_sensor_m, ctx.rig.T_world_sensor(ref), truth_objects, body)
+    agree = surface_agreement(moved.points, moved.z_sensor_m, ctx.rig.T_world_sensor(ref), truth_objects, body,
+                              earlier=agree_before)
     _, dims_after, _, _ = _measure(moved, vehicle.truth, calibrated_floor(ctx, "exact"))
     return IcpRecord(
         bool(icp.helped), icp.verdict,

@@ -68,3 +68,38 @@ def test_the_nearest_object_is_that_of_every_point_against_every_object():
     np.testing.assert_array_equal(idx, np.argmin(every, 1))
     np.testing.assert_array_equal(d, every.min(1).astype(np.float64))
     assert len(set(idx.tolist())) >= 8        # many parts compete
+
+
+def test_a_second_query_asks_only_for_the_points_that_moved(monkeypatch):
+    """``earlier``: the cloud after ICP moved some sensors' points. The points that are the same
+    numbers take the earlier answers, only the moved ones are queried, and the agreement is that
+    of querying every point (the built-in car's objects, a third of 3000 points moved 3 cm and
+    one by a single float32 step). Made to fail with the earlier answers ignored (every point
+    queried) and with them taken for every row (the moved points' old distances)."""
+    import kinectnet.scan_accuracy as sa
+    from scenes.triangles import object_triangles
+    from scenes.vehicles import CAR, scan_scene
+    objects = scan_scene(CAR).objects
+    rng = np.random.default_rng(5)
+    v = np.concatenate([object_triangles(o)[0] for o in objects if o.name.startswith("car_body")])
+    pts = v[rng.integers(0, len(v), 3000)] + rng.normal(0.0, 0.005, (3000, 3))
+    z = rng.uniform(1.5, 3.0, 3000)
+    before = surface_agreement(pts, z, np.eye(4), objects, "car_body")
+    moved = pts.copy()
+    moved[:1000] += [0.0, 0.0, 0.03]
+    moved[1500, 0] = np.nextafter(np.float32(moved[1500, 0]), np.float32(np.inf))
+    queried = []
+    query = sa._distances_to_objects
+    monkeypatch.setattr(sa, "_distances_to_objects", lambda p, o: queried.append(len(p)) or query(p, o))
+    again = surface_agreement(moved, z, np.eye(4), objects, "car_body", earlier=before)
+    assert queried == [1001]
+    every = surface_agreement(moved, z, np.eye(4), objects, "car_body")
+    assert (again.points, again.within, again.median_mm, again.p95_mm) == (every.points, every.within,
+                                                                          every.median_mm, every.p95_mm)
+    np.testing.assert_array_equal(again.distances.distance, every.distances.distance)
+    np.testing.assert_array_equal(again.distances.index, every.distances.index)
+    assert again.median_mm != before.median_mm
+    # other objects (not the same ones): every point queried
+    queried.clear()
+    surface_agreement(moved, z, np.eye(4), scan_scene(CAR).objects, "car_body", earlier=before)
+    assert queried == [3000]
