@@ -60,7 +60,8 @@ RENDER_CHECK_VIEWS = 10
 
 def internal_capture(ctx: Context) -> None:
     """Lamp-lit IR and colour views of the board, per sensor (what ``kinectnet render --streams
-    ir_lamps,rgb`` writes); true z left out (internal calibration does not use it). The first
+    ir_lamps,rgb`` writes; the colour as its Bayer mosaic alone unless the folder is kept); true z
+    left out (internal calibration does not use it). The first
     ``RENDER_CHECK_VIEWS`` views' detected corners are checked against the truth
     (``render_check.json``)."""
 
@@ -73,6 +74,11 @@ def internal_capture(ctx: Context) -> None:
         shots = [s for s in shots if "depth" not in s.streams or s.view in depth_views[s.sensor]]
     renderer = ShotRenderer(ctx.rig)
     checks = {s: {"ir": [], "rgb": []} for s in ctx.rig.names}
+    # A folder removed after the calibration read it holds the Bayer mosaic alone: a frame's colour
+    # image is that mosaic demosaiced (sim.renderer, sim.bayer.demosaic_grbg), which is what the
+    # calibration makes of a frame without one (kinectnet.calibrate.internal._load_rgb) — the same
+    # bytes, one PNG a shot fewer to encode and decode (≈ 10 + 5 ms of 67). A kept folder has both.
+    written = {} if ctx.settings.keep_internal_capture else {"rgb": None}
     # the capture's rig holds the units' factory depth models, as a real capture's would: the
     # pipeline learns a unit's own depth only from its depth views
     with CaptureWriter(ctx.internal_capture_dir, nominal_depth_rig(ctx.rig), overwrite=True,
@@ -84,7 +90,7 @@ def internal_capture(ctx: Context) -> None:
         # their results read in the shots' order at the end
         frames = render_frames(functools.partial(renderer.render, shot) for shot in shots)
         for i, (shot, (frame, _)) in enumerate(zip(shots, frames)):
-            entry = w.add_kinect_frame(frame.replaced(z_true=None), seed=shot.seed, view=shot.view,
+            entry = w.add_kinect_frame(frame.replaced(z_true=None, **written), seed=shot.seed, view=shot.view,
                                        board=shot.board, T_world_board=shot.T_world_board)
             if shot.view < RENDER_CHECK_VIEWS and "ir_lamps" in shot.streams:
                 truth = entry.truth.board

@@ -56,3 +56,26 @@ def test_the_internal_stages_calibrate_each_units_depth_from_its_depth_views(tmp
         print(f"\n{entry['sensor']}: dc {np.round(d['error_percent'], 3)} % of the unit's truth")
         assert d["truth"]["doff_kdu"] == pytest.approx(true.doff)     # against the unit, not the factory
         assert np.all(np.abs(d["error_percent"]) < DC_TOL_PCT), d
+
+
+def test_an_internal_capture_not_kept_holds_the_colour_as_its_mosaic_and_calibrates_alike(tmp_path):
+    """A folder removed after the calibration read it has no ``_rgb.png``: the calibration
+    demosaics the Bayer mosaic into the very bytes a kept folder holds (12 views of K1 each way).
+    Made to fail with the colour written either way, and with the mosaic left out instead."""
+    from kinectnet.calibrate.internal import _load_rgb
+    from scenes.rigs import get_rig
+    full = get_rig("paper")
+    rig = Rig((full.sensor("K1"),), "K1", full.T_world_ref, name="paper-K1")
+    caps = {}
+    for keep in (True, False):
+        settings = ExperimentSettings(internal_views=12, seed=seeds.seed(0), keep_internal_capture=keep)
+        ctx = st.Context(tmp_path / str(keep), rig, settings, [], note=lambda *a, **k: None)
+        st.internal_capture(ctx)
+        caps[keep] = read_capture_folder(ctx.internal_capture_dir)
+    kept, removed = caps[True], caps[False]
+    assert all("rgb" in f.files and "rgb_bayer" in f.files for f in kept.frames)
+    assert all("rgb" not in f.files and "rgb_bayer" in f.files for f in removed.frames)
+    assert not list(removed.path.rglob("*_rgb.png")) and len(removed.frames) == len(kept.frames) == 12
+    for a, b in zip(kept.frames, removed.frames):
+        assert np.array_equal(_load_rgb(removed, b), kept.load(a, "rgb"))
+        assert np.array_equal(removed.load(b, "ir"), kept.load(a, "ir"))
