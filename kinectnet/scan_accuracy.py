@@ -66,7 +66,7 @@ class SurfaceAgreement:
     median_mm: float
     p95_mm: float
     #: every point's nearest object and distance (:class:`ObjectDistances`), for ``earlier``
-    distances: "ObjectDistances | None" = field(default=None, repr=False)
+    distances: "ObjectDistances | None" = field(default=None, repr=False, compare=False)
 
     @property
     def fraction(self) -> float:

@@ -94,8 +94,7 @@ def test_a_second_query_asks_only_for_the_points_that_moved(monkeypatch):
     again = surface_agreement(moved, z, np.eye(4), objects, "car_body", earlier=before)
     assert queried == [1001]
     every = surface_agreement(moved, z, np.eye(4), objects, "car_body")
-    assert (again.points, again.within, again.median_mm, again.p95_mm) == (every.points, every.within,
-                                                                          every.median_mm, every.p95_mm)
+    assert again == every            # the figures; the distances kept with them are not compared
     np.testing.assert_array_equal(again.distances.distance, every.distances.distance)
     np.testing.assert_array_equal(again.distances.index, every.distances.index)
     assert again.median_mm != before.median_mm
