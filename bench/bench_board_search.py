@@ -27,8 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from calib.external_plane import find_projector_lit_corners  # noqa: E402
 
 
-def demo_ir_images(settings_name: str):
-    """(label, IR image) of every sensor of every placement the demo renders with ``settings_name``."""
+def demo_images(settings_name: str, stream: str = "ir"):
+    """(label, image) of every sensor of every placement the demo renders with ``settings_name``:
+    its projector-lit IR (``stream`` "ir") or its colour ("rgb")."""
     from kinectnet.experiment import FULL, QUICK
     from kinectnet.network import overlap_pairs, render_placements
     from scenes.rigs import get_rig
@@ -37,15 +38,16 @@ def demo_ir_images(settings_name: str):
     placements = render_placements(rig, settings.per_pair, settings.seed, pairs=overlap_pairs(rig))
     for p in placements:
         for s, f in p.frames.items():
-            yield f"{settings_name} placement {p.index:03d} {s}", f.ir
+            yield f"{settings_name} placement {p.index:03d} {s}", getattr(f, stream)
 
 
-def capture_ir_images(folder: str):
+def capture_images(folder: str, stream: str = "ir"):
+    """(label, image) of every view of a network capture folder that has ``stream`` ("ir", "rgb")."""
     from kinectnet.network import read_network_views
     views, _, _ = read_network_views(folder)
     for v in views:
-        if v.ir is not None:
-            yield f"{folder} placement {v.placement} {v.sensor}", v.ir
+        if getattr(v, stream) is not None:
+            yield f"{folder} placement {v.placement} {v.sensor}", getattr(v, stream)
 
 
 def compare(images, pattern_size=(8, 6)) -> dict:
@@ -80,9 +82,9 @@ def main(argv=None) -> int:
                    help="the demo's placements to render and search (default: both)")
     p.add_argument("--capture", action="append", default=[], help="a network capture folder to search instead")
     args = p.parse_args(argv)
-    sources = [(c, capture_ir_images(c)) for c in args.capture]
+    sources = [(c, capture_images(c)) for c in args.capture]
     if not sources:
-        sources = [(s, demo_ir_images(s)) for s in (args.settings or ["quick", "full"])]
+        sources = [(s, demo_images(s)) for s in (args.settings or ["quick", "full"])]
     print(f"the paper method's board search in projector-lit IR, bounded vs as it was ({os.cpu_count()} CPU cores)")
     head = f"{'images':30}{'searched':>9}{'found':>7}{'not':>5}{'differ':>7}" \
            f"{'found s/img':>14}{'not found s/img':>18}"

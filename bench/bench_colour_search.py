@@ -4,8 +4,9 @@
     .venv/bin/python bench/bench_colour_search.py --settings full
     .venv/bin/python bench/bench_colour_search.py --capture out/demo/capture/network
 
-Every colour image of the demo's network placements (rendered here as the demo's
-``network_capture`` stage renders them, or read from a capture folder) is searched by
+Every colour image of the demo's network placements (rendered here as
+``bench/bench_board_search.py`` renders them — every stream, the colour images the same as the
+demo's — or read from a capture folder) is searched by
 :func:`calib.corners.find_board_corners` twice — ``sb_first=True`` (what the live check and the
 network calibration use) and the default order (the quad detector first, on the image and on it
 upscaled 2×) — one right after the other, in this process, the kept results forgotten before
@@ -26,33 +27,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_board_search import capture_images, demo_images  # noqa: E402
 from calib.corners import canonical_order, find_board_corners, forget_board_searches  # noqa: E402
 
 #: The corners of the two orders agree to cornerSubPix's convergence (measured: 4.6e-4 px at most
 #: on the full demo's 174 candidate images); a bound well below the corners' noise (≈ 0.1 px).
 MAX_PX = 0.01
-
-
-def demo_colour_images(settings_name: str):
-    """(label, colour image) of both sensors of every placement the demo keeps with ``settings_name``."""
-    from kinectnet.experiment import FULL, QUICK
-    from kinectnet.network import overlap_pairs, render_placements
-    from scenes.rigs import get_rig
-    settings = {"quick": QUICK, "full": FULL}[settings_name]
-    rig = get_rig("paper")
-    placements = render_placements(rig, settings.per_pair, settings.seed, pairs=overlap_pairs(rig),
-                                   lit_per_pair=settings.paper_tries)
-    for p in placements:
-        for s, f in p.frames.items():
-            yield f"{settings_name} placement {p.index:03d} {s}", f.rgb
-
-
-def capture_colour_images(folder: str):
-    from kinectnet.network import read_network_views
-    views, _, _ = read_network_views(folder)
-    for v in views:
-        if v.rgb is not None:
-            yield f"{folder} placement {v.placement} {v.sensor}", v.rgb
 
 
 def compare(images, pattern_size=(8, 6)) -> dict:
@@ -85,8 +65,8 @@ def main(argv=None) -> int:
     p.add_argument("--capture", action="append", default=[], help="a network capture folder to search instead")
     p.add_argument("--max-px", type=float, default=MAX_PX, help=f"largest corner distance accepted (default {MAX_PX})")
     a = p.parse_args(argv)
-    sources = ([(f, capture_colour_images(f)) for f in a.capture] if a.capture
-               else [(s, demo_colour_images(s)) for s in (a.settings or ["quick"])])
+    sources = ([(f, capture_images(f, "rgb")) for f in a.capture] if a.capture
+               else [(s, demo_images(s, "rgb")) for s in (a.settings or ["quick"])])
     ok = True
     print(f"{'images':<40s} {'searched':>8s} {'found':>6s} {'default s':>10s} {'SB first s':>10s} {'ratio':>6s} "
           f"{'max px':>8s}")
