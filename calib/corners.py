@@ -132,8 +132,8 @@ def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None
     """:func:`find_board_corners`'s search on the 8-bit grey image ``g``: each detector in turn
     (the quad detector, then SB; SB first with ``sb_first``) until one gives a regular grid; the
     whole grids it refuses as not regular are appended to ``refused``."""
-    order = ([_sb_grid] + ([_quad_grid] if quads else []) if sb_first else
-             ([_quad_grid] if quads else []) + [_sb_grid])
+    quad = [_quad_grid] if quads else []
+    order = [_sb_grid] + quad if sb_first else quad + [_sb_grid]
     for detector in order:
         c = detector(g, pattern_size)
         if c is None:

@@ -36,7 +36,7 @@ from calib.progress import ProgressCallback, notify
 from calib.pose_chain import (LoopResidual, PairPose, chain_poses, compose_path, fundamental_cycles, loop_residuals,
                               spanning_tree)
 
-__all__ = ["PlacementView", "PaperPair", "NetworkCalibration", "detect_colour_observations",
+__all__ = ["PlacementView", "PaperPair", "NetworkCalibration", "find_placement_corners", "detect_colour_observations",
            "paper_pair", "calibrate_network"]
 
 
@@ -63,6 +63,15 @@ def _where(v: PlacementView) -> str:
     return f" ({v.source})" if v.source else ""
 
 
+def find_placement_corners(images, pattern_size: tuple[int, int]) -> list[np.ndarray | None]:
+    """The board's corners (N, 2) or None in each of a network placement's colour images, as
+    every part of the network calibration searches them — a capture's live check, the search of
+    a folder read back, the real rig's capture — so that all find the same corners: SB first
+    (:func:`calib.corners.find_board_corners`' ``sb_first``; the boards stand 1.2–3.2 m away,
+    their squares 3–9 px), the images on every core at once."""
+    return find_boards_corners(images, pattern_size, sb_first=True)
+
+
 def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[BoardObservation]:
     """The board's corners in every view's colour image.
 
@@ -80,10 +89,7 @@ def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[Boa
         by_placement.setdefault(v.placement, []).append(v)
     # every image not searched yet, searched on every core at once (OpenCV's search uses one)
     unsearched = [v for v in views if v.rgb is not None and v.rgb_corners is None]
-    # as a capture's live check searches them (the boards far: SB first), so that a folder read back
-    # gives the corners the live check kept
-    searched = dict(zip(map(id, unsearched), find_boards_corners([v.rgb for v in unsearched], pattern_size,
-                                                                 sb_first=True)))
+    searched = dict(zip(map(id, unsearched), find_placement_corners([v.rgb for v in unsearched], pattern_size)))
     out = []
     for p, vs in by_placement.items():
         found, missed = [], []

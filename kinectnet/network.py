@@ -22,10 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from calib.board_network import TWO_SIGMA_CHI2_6, mahalanobis2, pose_error_vector
-from calib.corners import find_boards_corners
 from calib.errors import KinectnetError, PlacementError
 from calib.memo import BoundedMemo
-from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network
+from calib.network_calibration import NetworkCalibration, PlacementView, calibrate_network, find_placement_corners
 from calib.progress import ProgressCallback, notify
 from calib.rig import Rig, RigSensor
 from calib.transforms import euler_xyz_deg_from_R, pose_error
@@ -186,8 +185,7 @@ def render_placements(rig: Rig, per_pair: int, seed: int = 0, board: Checkerboar
     def check(rendered):
         if "rgb" not in streams:
             return [None] * len(rendered)
-        # the placements' boards are far (squares of 3–9 px): SB first (calib.corners.find_board_corners)
-        return find_boards_corners([f.rgb for f in rendered], board.pattern_size, sb_first=True)
+        return find_placement_corners([f.rgb for f in rendered], board.pattern_size)
 
     # The live check (OpenCV's board search in both colour images: one core each, 150–450 ms
     # where the board is small) runs beside the rendering of the next candidate, rendered as if

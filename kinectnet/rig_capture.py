@@ -39,6 +39,7 @@ import numpy as np
 
 from calib.corners import find_board_corners
 from calib.errors import ArgumentError, BoardNotFoundError, KinectnetError, OutputError
+from calib.network_calibration import find_placement_corners
 from calib.progress import ProgressCallback, notify
 from calib.rig import Rig
 from hardware.capture_folder import CaptureWriter
@@ -617,7 +618,8 @@ def capture_network(devices: Mapping[str, Device], rig: Rig, out, pairs, per_pai
                     finally:
                         _stop_depth(devices, (a, b))
                     rgb = {s: _demosaic(fr[s]["rgb_bayer"].data) for s in (a, b)}   # checked, then written
-                    seen = [s for s in (a, b) if find_board_corners(rgb[s], pattern, sb_first=True) is not None]
+                    found = find_placement_corners([rgb[a], rgb[b]], pattern)
+                    seen = [s for s, c in zip((a, b), found) if c is not None]
                     if len(seen) == 2:
                         for s in (a, b):
                             _add(w, s, fr[s], view, lamps=False, device=devices[s], rgb=rgb[s])

@@ -38,13 +38,13 @@ def _fresh(rig, T, sensor, seed, streams, lit):
 def test_a_refused_placement_leaves_no_gap_and_the_next_is_rendered_with_its_own_number(monkeypatch):
     rig, seed, per_pair = paper_rig(), seeds.seed(0), 3
     calls = []
-    search = network.find_boards_corners
+    search = network.find_placement_corners
 
-    def refuse_the_second(images, pattern_size, **how):
+    def refuse_the_second(images, pattern_size):
         calls.append(len(calls))
-        return [None, None] if len(calls) == 2 else search(images, pattern_size, **how)
+        return [None, None] if len(calls) == 2 else search(images, pattern_size)
 
-    monkeypatch.setattr(network, "find_boards_corners", refuse_the_second)
+    monkeypatch.setattr(network, "find_placement_corners", refuse_the_second)
     colour_views = []
     render_view = renderer_module.render_view
 
@@ -82,7 +82,7 @@ def test_past_lit_per_pair_a_placement_has_colour_alone_and_the_same_colour():
 
 
 def test_a_pair_with_too_few_boards_found_is_named(monkeypatch):
-    monkeypatch.setattr(network, "find_boards_corners", lambda images, pattern_size, **how: [None] * len(images))
+    monkeypatch.setattr(network, "find_placement_corners", lambda images, pattern_size: [None] * len(images))
     with pytest.raises(network.PlacementError, match=r"pair \(K0, K1\): only 0 of 2 placements .* in 8 drawn poses"):
         render_placements(paper_rig(), 2, seeds.seed(0), pairs=[PAIR], streams=("rgb",))
 
@@ -95,11 +95,11 @@ def test_a_guess_that_fails_to_render_raises_only_if_it_comes_true(monkeypatch):
     rig, seed = paper_rig(), seeds.seed(0)
     poses = _drawn_poses(rig, 2, seed)
     searched, rendered = [], []
-    search = network.find_boards_corners
+    search = network.find_placement_corners
 
-    def refuse_the_first(images, pattern_size, **how):
+    def refuse_the_first(images, pattern_size):
         searched.append(1)
-        return [None, None] if len(searched) == 1 else search(images, pattern_size, **how)
+        return [None, None] if len(searched) == 1 else search(images, pattern_size)
 
     class FailsOnTheGuess(network.FrameJob):
         def __call__(self):
@@ -110,7 +110,7 @@ def test_a_guess_that_fails_to_render_raises_only_if_it_comes_true(monkeypatch):
                 raise RuntimeError("a render that checking first never makes")
             return super().__call__()
 
-    monkeypatch.setattr(network, "find_boards_corners", refuse_the_first)
+    monkeypatch.setattr(network, "find_placement_corners", refuse_the_first)
     monkeypatch.setattr(network, "FrameJob", FailsOnTheGuess)
     got = render_placements(rig, 2, seed, pairs=[PAIR], streams=("rgb",))
     assert [p.index for p in got] == [0, 1]
