@@ -15,6 +15,11 @@ from tests import seeds
 #: 0.133 px — every seed within it, the worst using 92 % of it (less than the 25 % to spare the
 #: suite's other tolerances keep: the issue's figure is kept rather than widened).
 CORNER_RMS_PX = 0.15
+#: The largest distance (px) between the corners found with SB first and in the default order,
+#: both refined by cornerSubPix (criteria eps 1e-4): this test's board over 12 seeds 0–2.4e-4 px,
+#: the demo's 174 network colour images 4.6e-4 px at most; 20 × that, and still a ninth of the
+#: corners' own noise (0.088 px, network.json's corner_noise_px).
+SB_FIRST_PX = 0.01
 
 
 def test_regular_grid_check():
@@ -100,8 +105,7 @@ def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(rendere
     """``sb_first`` (a network placement's far board): the board 3.1 m away and turned 35° (squares ≈ 5 px), which
     the quad detector finds only on the image upscaled 2×, is found by SB without the quad
     detector being called, at the same corners (``cornerSubPix`` from either start: within
-    1e-3 px after canonical numbering; measured 4.6e-4 px at most on the demo's 174 network
-    colour images); where SB does not find it, the quad detector still does (the same boards
+    SB_FIRST_PX after canonical numbering); where SB does not find it, the quad detector still does (the same boards
     found). Made to fail with ``sb_first`` ignored (the quad detector called) and with the SB
     detector's refusal ending the search."""
     import cv2
@@ -121,7 +125,7 @@ def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(rendere
     monkeypatch.setattr(cv2, "findChessboardCorners", lambda *a, **k: quad_calls.append(1) or quads(*a, **k))
     first = find_board_corners(rgb, ps, sb_first=True)
     assert first is not None and quad_calls == []
-    assert np.abs(corners.canonical_order(first, ps) - corners.canonical_order(default, ps)).max() < 1e-3
+    assert np.abs(corners.canonical_order(first, ps) - corners.canonical_order(default, ps)).max() < SB_FIRST_PX
     # SB missing the board: the quad detector after it finds it, at its own corners
     corners.forget_board_searches()
     monkeypatch.setattr(cv2, "findChessboardCornersSB", lambda *a, **k: (False, None))
