@@ -39,6 +39,8 @@ ICP_KERNEL_M = 0.02           # Tukey kernel: a residual beyond this (≈ 3σ at
 SIGNIFICANT_GAIN = 0.10       # a pair's correction is kept if its overlap's median distance falls
 SIGNIFICANT_GAIN_MM = 1.0     # ... by ≥ 10 % and by ≥ 1 mm,
 SUPPORTED_GAIN = 0.2          # ... and by ≥ 0.2 of how far the correction moves the overlap
+ICP_SOURCE_REACH = 4.0        # ICP is given the source's thinned points within this many
+                              # correspondence distances of the target (see _icp_source)
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,38 @@ class IcpRefinement:
 def _thinned(o3d, points: np.ndarray, voxel_m: float):
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
     return pc.voxel_down_sample(voxel_m)
+
+
+def _icp(reg, points: np.ndarray, target, max_distance_m: float, max_iterations: int):
+    """Open3D's point-to-plane ICP (Tukey kernel) of ``points`` (N, 3) onto ``target`` (a point
+    cloud with normals): (the correction (4, 4), its correspondences' count)."""
+    o3d = open3d()
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
+    est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=ICP_KERNEL_M))
+    res = reg.registration_icp(src, target, max_distance_m, np.eye(4), est,
+                               reg.ICPConvergenceCriteria(max_iteration=max_iterations))
+    return np.asarray(res.transformation), float(res.fitness) * len(points)
+
+
+def _icp_source(reg, placed: np.ndarray, within: np.ndarray, target, max_distance_m: float, voxel_m: float,
+                max_iterations: int) -> tuple[np.ndarray, float]:
+    """ICP of a source sensor's thinned points ``placed`` (N, 3, in the reference frame) onto
+    ``target``: (the correction (4, 4), Open3D's fitness over all N points).
+
+    ICP is given only the points ``within`` ``ICP_SOURCE_REACH`` correspondence distances of the
+    target sensor's points (on the demo's car 39–45 % of the points; ICP 2.5–3.3 × faster). A point
+    left out lies at least that far from every target point, so at least that less the
+    thinning's voxel diagonal from the thinned target ICP searches: it has no correspondence
+    (within ``max_distance_m``) unless the correction moves it by the difference — 13 cm at the
+    defaults. The correspondences are then ICP's on every point, and so is its correction, to
+    the rounding of its sums (1e-15 on the demo's pairs). Where the correction does move a left-out
+    point that far, ICP runs again on every point."""
+    dT, corr = _icp(reg, placed[within], target, max_distance_m, max_iterations)
+    out = placed[~within]
+    margin = ICP_SOURCE_REACH * max_distance_m - np.sqrt(3.0) * voxel_m - max_distance_m
+    if len(out) and float(np.max(np.linalg.norm(transform_points(dT, out) - out, axis=1))) >= margin:
+        dT, corr = _icp(reg, placed, target, max_distance_m, max_iterations)
+    return dT, corr / max(len(placed), 1)
 
 
 def overlap_distances(source_points: np.ndarray, target_points, bound_m: float = np.inf) -> np.ndarray:
@@ -239,10 +273,11 @@ def refine_poses_icp(cloud: FusedCloud, pairs, max_distance_m: float = ICP_MAX_D
 
     # the overlap: the source's thinned points near the target's, fixed (in the source's own
     # frame) before anything moves, so that before and after compare the same points
-    overlap = {}
+    overlap, reach = {}, {}
     for t, s in order + loops:
-        near = distances(transform_points(poses[s], thin[s]), t, poses[t]) < max_distance_m * 1e3
-        overlap[(t, s)] = thin[s][near]
+        d = distances(transform_points(poses[s], thin[s]), t, poses[t])
+        overlap[(t, s)] = thin[s][d < max_distance_m * 1e3]
+        reach[(t, s)] = d < ICP_SOURCE_REACH * max_distance_m * 1e3
     runs = {}
     for t, s in order:
         n = len(overlap[(t, s)])
@@ -252,11 +287,8 @@ def refine_poses_icp(cloud: FusedCloud, pairs, max_distance_m: float = ICP_MAX_D
             continue
         tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(transform_points(poses[t], thin[t])))
         tgt.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(ICP_NORMAL_NEIGHBOURS))
-        src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(transform_points(poses[s], thin[s])))
-        est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=ICP_KERNEL_M))
-        res = reg.registration_icp(src, tgt, max_distance_m, np.eye(4), est,
-                                   reg.ICPConvergenceCriteria(max_iteration=max_iterations))
-        dT = np.asarray(res.transformation)
+        placed = transform_points(poses[s], thin[s])
+        dT, fitness = _icp_source(reg, placed, reach[(t, s)], tgt, max_distance_m, voxel_m, max_iterations)
         # keep the correction only if it brings the overlap together significantly, and by a
         # fair share of how far it moves the overlap: on a flat overlap ICP slides along the
         # surface (which changes the distances little) and gladly trades a pose for a fraction
@@ -266,19 +298,19 @@ def refine_poses_icp(cloud: FusedCloud, pairs, max_distance_m: float = ICP_MAX_D
         med0, med1 = (float(np.median(distances(P, t, poses[t]))) for P in (P0, P1))
         shift = float(np.mean(np.linalg.norm(P1 - P0, axis=1))) * 1e3
         if not _significant(med0, med1):
-            runs[(t, s)] = ("no gain", np.eye(4), float(res.fitness),
+            runs[(t, s)] = ("no gain", np.eye(4), fitness,
                             f"{s} to {t}: ICP would change the median distance {med0:.2f} → {med1:.2f} mm (less "
                             f"than {100 * SIGNIFICANT_GAIN:g} % and {SIGNIFICANT_GAIN_MM:g} mm): pose kept")
             continue
         if med0 - med1 < SUPPORTED_GAIN * shift:
-            runs[(t, s)] = ("no gain", np.eye(4), float(res.fitness),
+            runs[(t, s)] = ("no gain", np.eye(4), fitness,
                             f"{s} to {t}: ICP would move the overlap by {shift:.1f} mm for a fall of the median "
                             f"distance of {med0 - med1:.2f} mm (< {SUPPORTED_GAIN:g} of the move: a slide along "
                             f"the surface the data do not hold): pose kept")
             continue
         for x in _subtree(children, s):
             poses[x] = dT @ poses[x]
-        runs[(t, s)] = ("refined", dT, float(res.fitness), "")
+        runs[(t, s)] = ("refined", dT, fitness, "")
     results = []
     for t, s in order + loops:
         pts = overlap[(t, s)]

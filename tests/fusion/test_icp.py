@@ -7,12 +7,16 @@ Tolerances, where a reader sees them:
 - a calibration error in the K1–K2 link (K2 and K3 moved 2 cm and 1° together): ICP at least
   halves K2's position error and its rotation error, and at least halves the K1–K2 overlap's
   median nearest-neighbour distance (measured: 43.5 → 0.8 mm, 0.99 → 0.21°, 19.1 → 6.4 mm).
+- ICP given only the source points within reach of the target (fusion.icp._icp_source) against
+  ICP on every point: the same statuses and overlaps, the poses within 1e-9 m (measured on the
+  demo's car and van: 1.8e-15), the distances within 1e-6 mm (measured: 7e-13).
 """
 import numpy as np
 import pytest
 
 from calib.transforms import R_from_euler_xyz_deg, make_T, pose_error
 from fusion.errors import FusionInputError
+import fusion.icp as icp_module
 from fusion.icp import refine_poses_icp
 from scenes.paper_rig import PAPER_PAIRS
 from tests.fusion_scans import scan
@@ -24,6 +28,8 @@ GAIN = 0.5                     # at least halves (rotation, and the overlap's me
 # test's own seed 2 %; the bound was half of it, which seed offset 6 missed
 GAIN_TRANSLATION = 0.7
 STATUSES = {"refined", "no gain", "too few points", "loop"}
+SAME_POSE_M = 1e-9             # ICP on the points within reach against ICP on all: sums' rounding
+SAME_DISTANCE_MM = 1e-6
 
 
 @pytest.fixture(scope="module")
@@ -101,3 +107,60 @@ def test_bad_pairs_are_refused(car, pairs, match):
 def test_icp_wants_a_fused_cloud():
     with pytest.raises(FusionInputError, match="expects a FusedCloud"):
         refine_poses_icp(np.zeros((10, 3)), PAPER_PAIRS)
+
+
+def _icp_sizes(monkeypatch):
+    """Spy on the ICP runs: the number of source points each was given."""
+    sizes, run = [], icp_module._icp
+
+    def spy(reg, points, *args):
+        sizes.append(len(points))
+        return run(reg, points, *args)
+    monkeypatch.setattr(icp_module, "_icp", spy)
+    return sizes
+
+
+def _same_refinement(a, b):
+    assert [(p.target, p.source, p.status, p.overlap_points) for p in a.pairs] == \
+        [(p.target, p.source, p.status, p.overlap_points) for p in b.pairs]
+    for p, q in zip(a.pairs, b.pairs):
+        assert abs(p.median_after_mm - q.median_after_mm) <= SAME_DISTANCE_MM, (p, q)
+        assert p.fitness == pytest.approx(q.fitness, rel=1e-9, nan_ok=True)
+    for s in a.T_ref_sensor:
+        assert np.abs(a.T_ref_sensor[s] - b.T_ref_sensor[s]).max() <= SAME_POSE_M, s
+
+
+@pytest.fixture(scope="module")
+def wrong_link(car):
+    dT = make_T(R_from_euler_xyz_deg(0.5, -0.8, 0.3), [0.02, -0.01, 0.015])
+    return car.cloud.with_poses({s: dT @ car.rig.sensor(s).T_ref_sensor for s in ("K2", "K3")})
+
+
+@pytest.fixture(scope="module")
+def on_every_point(wrong_link):
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(icp_module, "ICP_SOURCE_REACH", np.inf)
+        return refine_poses_icp(wrong_link, PAPER_PAIRS)
+
+
+def test_icp_runs_on_the_source_points_within_reach(wrong_link, on_every_point, monkeypatch):
+    sizes = _icp_sizes(monkeypatch)
+    res = refine_poses_icp(wrong_link, PAPER_PAIRS)
+    ran = [p for p in res.pairs if p.status in ("refined", "no gain")]
+    assert len(sizes) == len(ran) == 4
+    # each given well under its sensor's thinned points (the car's: 39-45 %), once
+    thinned = {s: len(icp_module._thinned(icp_module.open3d(), wrong_link.sensor_points(s), icp_module.ICP_VOXEL_M)
+                      .points) for s in wrong_link.sensor_names}
+    assert all(n < 0.7 * thinned[p.source] for n, p in zip(sizes, ran)), (sizes, thinned)
+    _same_refinement(res, on_every_point)
+
+
+def test_a_correction_reaching_the_points_left_out_runs_on_every_point(wrong_link, on_every_point, monkeypatch):
+    # a reach of 1.2 correspondence distances leaves no margin (less than the voxel's diagonal
+    # beyond the correspondence distance): every pair's first correction may have reached a
+    # point left out, and ICP runs again on all of them
+    monkeypatch.setattr(icp_module, "ICP_SOURCE_REACH", 1.2)
+    sizes = _icp_sizes(monkeypatch)
+    res = refine_poses_icp(wrong_link, PAPER_PAIRS)
+    assert len(sizes) == 8 and all(a < b for a, b in zip(sizes[::2], sizes[1::2])), sizes
+    _same_refinement(res, on_every_point)
