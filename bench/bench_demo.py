@@ -28,19 +28,20 @@ from calib.yaml_checks import forget_written_documents  # noqa: E402
 from kinectnet.experiment import FULL, QUICK, STAGES_FILE, run_experiment  # noqa: E402
 
 #: Where the previous figures come from.
-PREVIOUS_AT = "commit ad679f1 (before issue 18's fourth pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24"
+PREVIOUS_AT = ("commit 270bfd2 (before issue 18's seventh pass), AMD Zen 5, 2 cores (a shared machine), 2026-12-24, "
+               "at the machine's quick hour (its slow hours ran the same code 1.5 x longer)")
 #: The previous figures, wall seconds per stage (``stages.json``) and in all; ``scans + fusion``: the
-#: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. One run each, right before this
-#: pass's own in the same hour (docs/speed.md); issue 18's first baseline, 336b68c: quick 61.3 s,
-#: full 181.3 s on the same kind of machine; its second pass's, 0765651: quick 61.3 s, full 197.9 s;
-#: its third's, 9e188df: quick 57.7 s, full 169.2 s (a slower hour: ad679f1 then took 152.7 s).
+#: ``scan_<vehicle>`` and ``fusion_<vehicle>`` stages together. One ``run_experiment`` each, right
+#: before this pass's own in the same hour (docs/speed.md, seventh pass); issue 18's first baseline,
+#: 336b68c: quick 61.3 s, full 181.3 s on the same kind of machine; ad679f1 (before its fourth
+#: pass): quick 40.0 s, full 118.8 s.
 PREVIOUS = {
-    "quick": {"internal_capture": 6.41, "internal_calibration": 1.31, "network_capture": 7.09,
-              "network_calibration": 3.62, "floor": 1.71, "scan_car": 4.21, "fusion_car": 5.16, "scan_van": 4.55,
-              "fusion_van": 4.67, "scans + fusion": 18.59, "total": 40.0},
-    "full": {"internal_capture": 34.62, "internal_calibration": 15.75, "network_capture": 33.21,
-             "network_calibration": 12.46, "floor": 3.66, "scan_car": 3.91, "fusion_car": 4.39, "scan_van": 4.37,
-             "fusion_van": 4.87, "scans + fusion": 17.54, "total": 118.8},
+    "quick": {"internal_capture": 6.20, "internal_calibration": 1.47, "network_capture": 6.16,
+              "network_calibration": 2.16, "floor": 1.54, "scan_car": 4.08, "fusion_car": 5.36, "scan_van": 4.65,
+              "fusion_van": 4.93, "scans + fusion": 19.02, "total": 37.9},
+    "full": {"internal_capture": 31.07, "internal_calibration": 16.24, "network_capture": 29.36,
+             "network_calibration": 7.15, "floor": 3.89, "scan_car": 4.29, "fusion_car": 5.30, "scan_van": 4.55,
+             "fusion_van": 5.32, "scans + fusion": 19.46, "total": 108.9},
 }
 
 
