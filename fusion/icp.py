@@ -123,10 +123,11 @@ def _thinned(o3d, points: np.ndarray, voxel_m: float):
     return pc.voxel_down_sample(voxel_m)
 
 
-def _icp(reg, points: np.ndarray, target, max_distance_m: float, max_iterations: int):
+def _icp(points: np.ndarray, target, max_distance_m: float, max_iterations: int):
     """Open3D's point-to-plane ICP (Tukey kernel) of ``points`` (N, 3) onto ``target`` (a point
     cloud with normals): (the correction (4, 4), its correspondences' count)."""
     o3d = open3d()
+    reg = o3d.pipelines.registration
     src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
     est = reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=ICP_KERNEL_M))
     res = reg.registration_icp(src, target, max_distance_m, np.eye(4), est,
@@ -134,7 +135,7 @@ def _icp(reg, points: np.ndarray, target, max_distance_m: float, max_iterations:
     return np.asarray(res.transformation), float(res.fitness) * len(points)
 
 
-def _icp_source(reg, placed: np.ndarray, within: np.ndarray, target, max_distance_m: float, voxel_m: float,
+def _icp_source(placed: np.ndarray, within: np.ndarray, target, max_distance_m: float, voxel_m: float,
                 max_iterations: int) -> tuple[np.ndarray, float]:
     """ICP of a source sensor's thinned points ``placed`` (N, 3, in the reference frame) onto
     ``target``: (the correction (4, 4), Open3D's fitness over all N points).
@@ -147,12 +148,12 @@ def _icp_source(reg, placed: np.ndarray, within: np.ndarray, target, max_distanc
     defaults. The correspondences are then ICP's on every point, and so is its correction, to
     the rounding of its sums (1e-15 on the demo's pairs). Where the correction does move a left-out
     point that far, ICP runs again on every point."""
-    dT, corr = _icp(reg, placed[within], target, max_distance_m, max_iterations)
+    dT, corr = _icp(placed[within], target, max_distance_m, max_iterations)
     out = placed[~within]
     margin = ICP_SOURCE_REACH * max_distance_m - np.sqrt(3.0) * voxel_m - max_distance_m
     if len(out) and float(np.max(np.linalg.norm(transform_points(dT, out) - out, axis=1))) >= margin:
-        dT, corr = _icp(reg, placed, target, max_distance_m, max_iterations)
-    return dT, corr / max(len(placed), 1)
+        dT, corr = _icp(placed, target, max_distance_m, max_iterations)
+    return dT, corr / len(placed)
 
 
 def overlap_distances(source_points: np.ndarray, target_points, bound_m: float = np.inf) -> np.ndarray:
@@ -258,7 +259,6 @@ def refine_poses_icp(cloud: FusedCloud, pairs, max_distance_m: float = ICP_MAX_D
     if not isinstance(cloud, FusedCloud):
         raise FusionInputError(f"refine_poses_icp expects a FusedCloud, found {type(cloud).__name__}")
     o3d = open3d()
-    reg = o3d.pipelines.registration
     order, loops, children = _tree(list(pairs), cloud.sensor_names, cloud.reference)
     poses = {s: np.array(T) for s, T in cloud.T_ref_sensor.items()}
     own = {s: cloud.sensor_points(s) for s in cloud.sensor_names}     # each in its own IR frame
@@ -288,7 +288,7 @@ def refine_poses_icp(cloud: FusedCloud, pairs, max_distance_m: float = ICP_MAX_D
         tgt = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(transform_points(poses[t], thin[t])))
         tgt.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(ICP_NORMAL_NEIGHBOURS))
         placed = transform_points(poses[s], thin[s])
-        dT, fitness = _icp_source(reg, placed, reach[(t, s)], tgt, max_distance_m, voxel_m, max_iterations)
+        dT, fitness = _icp_source(placed, reach[(t, s)], tgt, max_distance_m, voxel_m, max_iterations)
         # keep the correction only if it brings the overlap together significantly, and by a
         # fair share of how far it moves the overlap: on a flat overlap ICP slides along the
         # surface (which changes the distances little) and gladly trades a pose for a fraction

@@ -113,9 +113,9 @@ def _icp_sizes(monkeypatch):
     """Spy on the ICP runs: the number of source points each was given."""
     sizes, run = [], icp_module._icp
 
-    def spy(reg, points, *args):
+    def spy(points, *args):
         sizes.append(len(points))
-        return run(reg, points, *args)
+        return run(points, *args)
     monkeypatch.setattr(icp_module, "_icp", spy)
     return sizes
 
