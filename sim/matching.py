@@ -32,6 +32,7 @@ import numpy as np
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
 from sim.mitsuba_backend import mitsuba
+from sim.same_surface import same_surface_means
 
 
 @dataclass(frozen=True)
@@ -140,32 +141,6 @@ def _moments(img: np.ndarray, k: int, floor: float):
     return f, mu, np.sqrt(var)
 
 
-def _same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float) -> list:
-    """Mean of each of ``values`` (float32 images) over the (2·radius + 1)² window of the pixels
-    whose ``guide`` is within ``tolerance`` of the centre's (the same surface): a cross (joint)
-    filter with a box kernel."""
-    h, w = guide.shape
-    r = int(radius)
-    pv = [cv2.copyMakeBorder(v, r, r, r, r, cv2.BORDER_REPLICATE) for v in values]
-    pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
-    nums = [np.zeros_like(guide) for _ in values]
-    # the count of same-surface taps (at most 49) as bytes: exact, and a quarter of the traffic
-    den = np.zeros(guide.shape, np.uint8)
-    diff = np.empty_like(guide)
-    same = np.empty(guide.shape, np.uint8)
-    tol = np.float32(tolerance)
-    # masked in-place adds: this runs on every projector-on frame (≈ 1.7 × numpy's where-sums)
-    for dy in range(2 * r + 1):
-        for dx in range(2 * r + 1):
-            cv2.absdiff(pg[dy:dy + h, dx:dx + w], guide, dst=diff)
-            np.less(diff, tol, out=same.view(bool))
-            for num, p in zip(nums, pv):
-                cv2.add(num, p[dy:dy + h, dx:dx + w], dst=num, mask=same)
-            cv2.add(den, 1, dst=den, mask=same)
-    den = den.astype(np.float32)
-    return [num / den for num in nums]
-
-
 def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0.5) -> np.ndarray:
     """``img`` (float32) over its surface's local brightness plus ``floor``, in units of 100.
 
@@ -181,7 +156,7 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     # the rectifying remap's cubic kernel undershoots beside bright dots: no light is negative
     f = np.maximum(np.ascontiguousarray(img, dtype=np.float32), np.float32(0.0))
     guide = np.log(cv2.medianBlur(f, 5) + np.float32(floor))
-    (mean,) = _same_surface_means([f], guide, radius, tolerance)
+    (mean,) = same_surface_means([f], guide, radius, tolerance)
     return f * (np.float32(100.0) / (mean + np.float32(floor)))
 
 
@@ -711,7 +686,7 @@ class PS1080Matcher:
         s = self.settings
         fl = np.float32(s.local_gain_floor)
         guide = np.log((live + fl) / (ref + fl))
-        ir_sum, rr_sum = _same_surface_means([live * ref, ref * ref], guide, s.albedo_radius_px,
+        ir_sum, rr_sum = same_surface_means([live * ref, ref * ref], guide, s.albedo_radius_px,
                                              s.local_gain_tolerance)
         return (ir_sum / (rr_sum + fl * fl)).astype(np.float32)
 

@@ -1,0 +1,132 @@
+"""The matcher's joint (cross) box filter, compiled: the mean of images over the pixels of a
+window that lie on the centre's surface.
+
+:func:`same_surface_means` runs on every projector-on frame: the local gain of the live image (a
+5 × 5 window) and of each albedo box, and the reflectance estimate of the albedo pass (7 × 7, two
+images). As 25 or 49 whole-image OpenCV passes per image (a shifted difference, a compare, a
+masked add each) it was ≈ 8 ms of a 55 ms depth frame, bound by the passes' memory traffic. One
+compiled pass over the rows (Numba, no fast-math) reads each window from the cache, ≈ 3.5 ×
+faster on 2 cores, and gives the same bits: each pixel's sums are the same float32 additions in
+the same order (taps row by row, columns inner), a tap off the surface adds nothing (+0.0 leaves a
+sum that starts at +0.0 as it is), and the mean is the same float32 division. LLVM vectorises the
+loop across a row's pixels, never across a pixel's sum, so the host's vector width changes nothing.
+
+The rows are split among :func:`calib.cpu_dispatch.serial_work_threads` threads (the kernel
+releases Python's lock); a row's result does not depend on which thread makes it. The kernel is
+compiled on its first use (≈ 1 s) and then read from Numba's cache beside this file.
+"""
+from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import cv2
+import numpy as np
+
+from calib.cpu_dispatch import serial_work_threads
+
+__all__ = ["same_surface_means"]
+
+_POOL_LOCK = threading.Lock()
+_POOL: ThreadPoolExecutor | None = None
+_KERNEL = None
+
+
+def _kernel():
+    """The compiled row kernel (compiled on first use, then from Numba's cache on disk)."""
+    global _KERNEL
+    if _KERNEL is None:
+        import numba
+
+        # error_model="numpy": a 0 / 0 is NaN, as NumPy's, not an exception; no fast-math, so
+        # LLVM keeps the additions in their order (vectorised across pixels, never re-associated)
+        @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+        def rows(pg, pv, r, tol, out, y0, y1):
+            nv, w = pv.shape[0], out.shape[2]
+            k = 2 * r + 1
+            zero, one = np.float32(0.0), np.float32(1.0)
+            num = np.empty((nv, w), np.float32)
+            den = np.empty(w, np.float32)
+            same = np.empty(w, np.bool_)
+            for y in range(y0, y1):
+                num[:] = zero
+                den[:] = zero
+                centre = pg[y + r, r:r + w]
+                for dy in range(k):
+                    for dx in range(k):
+                        g = pg[y + dy, dx:dx + w]
+                        for x in range(w):
+                            same[x] = abs(g[x] - centre[x]) < tol
+                        for x in range(w):
+                            den[x] += one if same[x] else zero
+                        for i in range(nv):
+                            p = pv[i, y + dy, dx:dx + w]
+                            n = num[i]
+                            for x in range(w):
+                                n[x] += p[x] if same[x] else zero
+                for i in range(nv):
+                    for x in range(w):
+                        out[i, y, x] = num[i, x] / den[x]
+
+        _KERNEL = rows
+    return _KERNEL
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A pool kept for the process (a pool made per call costs more than a small image's rows)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None or _POOL._max_workers < threads:     # noqa: SLF001 — its size, read only
+            _POOL = ThreadPoolExecutor(threads, thread_name_prefix="kinectnet-rows")
+        return _POOL
+
+
+#: Rows below which the image is filtered on the calling thread alone (an albedo box of a few
+#: rows costs less than handing half of it to another thread).
+MIN_ROWS_PER_THREAD = 32
+
+
+def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float) -> list[np.ndarray]:
+    """Mean of each of ``values`` over the (2·radius + 1)² window of the pixels whose ``guide``
+    is within ``tolerance`` of the centre's (the same surface): a cross (joint) filter with a
+    box kernel, the image's edge replicated.
+
+    Parameters
+    ----------
+    values : sequence of ndarray (H, W) float32
+    guide : ndarray (H, W) float32
+        What tells the surfaces apart (the matcher's: a log brightness, so ``tolerance`` is a
+        ratio's log).
+    radius : int
+        Window half-side (px).
+    tolerance : float
+        A neighbour is on the centre's surface where ``|guide − guide_centre| < tolerance``.
+
+    Returns
+    -------
+    list of ndarray (H, W) float32
+        One mean image per value (NaN only where the guide is NaN at the centre).
+    """
+    guide = np.ascontiguousarray(guide, dtype=np.float32)
+    h, w = guide.shape
+    for i, v in enumerate(values):
+        if v.shape != guide.shape:
+            raise ValueError(f"same_surface_means: value {i} is {v.shape}, expected the guide's {guide.shape}")
+    r = int(radius)
+    pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
+    pv = np.stack([cv2.copyMakeBorder(np.ascontiguousarray(v, dtype=np.float32), r, r, r, r,
+                                      cv2.BORDER_REPLICATE) for v in values])
+    out = np.empty((len(values), h, w), np.float32)
+    kernel, tol = _kernel(), np.float32(tolerance)
+    n = max(1, min(serial_work_threads(), h // MIN_ROWS_PER_THREAD))
+    bounds = np.linspace(0, h, n + 1).astype(int)
+    if n == 1:
+        kernel(pg, pv, r, tol, out, 0, h)
+    else:
+        pool = _pool(n - 1)
+        rest = [pool.submit(kernel, pg, pv, r, tol, out, int(a), int(b)) for a, b in zip(bounds[1:-1], bounds[2:])]
+        kernel(pg, pv, r, tol, out, 0, int(bounds[1]))
+        for f in rest:
+            f.result()
+    return list(out)
+
