@@ -31,8 +31,8 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
-from sim.mitsuba_backend import mitsuba
 from sim.same_surface import same_surface_means
+from sim.zncc import reference_window_moments, subpixel_peaks
 
 
 @dataclass(frozen=True)
@@ -178,12 +178,6 @@ def _to_u8(f: np.ndarray, mu: np.ndarray, sd: np.ndarray) -> np.ndarray:
     return np.clip((f - mu) / sd * 40.0 + 128.0, 0, 255).astype(np.uint8)
 
 
-#: A run of the sub-pixel kernel's (:attr:`PS1080Matcher.MATCH_RUN_PX` pixels) as one word of
-#: its pixels' bytes, and that word when every byte is True.
-_RUN_WORDS = {2: (np.uint16, np.uint16(0x0101)), 4: (np.uint32, np.uint32(0x01010101)),
-              8: (np.uint64, np.uint64(0x0101010101010101))}
-
-
 class _Peaks(NamedTuple):
     """One pass's matches before its acceptance tests (:meth:`PS1080Matcher._refine`): the
     (shift, score) (H, W) float32 of each pixel's own window's peak, and ``shifted``, the
@@ -224,8 +218,9 @@ class PS1080Matcher:
         self.ref_u8 = self._bm_u8(self.ref)
         self._ref_padded = np.pad(self.ref, k // 2)
         self._scale = 1.0 / max(float(np.mean(reference)), 1e-6)
-        self._ref_dev = mitsuba().Float(np.ascontiguousarray(self._ref_padded.ravel() * self._scale, dtype=np.float32))
-        self._ref_moments = self._reference_window_moments()
+        self._ref_scaled = np.ascontiguousarray(self._ref_padded * np.float32(self._scale), dtype=np.float32)
+        self._floor2 = (s.noise_floor * self._scale) ** 2
+        self._ref_moments = reference_window_moments(self._ref_scaled, k, self._floor2)
         self.d_ref = float(depth.disparity_from_z(depth.reference_distance_m))
         # The search starts at the farthest depth of the working range.
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
@@ -283,165 +278,19 @@ class PS1080Matcher:
         _, mu, sd = _moments(img, s.window_px, s.noise_floor)
         return _to_u8(img, mu, sd)
 
-    #: Pixels of a row one lane of the sub-pixel kernel correlates together when they are all
-    #: wanted and share their integer shift (:meth:`_match_kernel`): 2, 4 or 8 (1, or a width
-    #: it does not divide: pixel by pixel).
-    MATCH_RUN_PX = 4
-
     def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Sub-pixel shift and its score (both (H, W) float32) from the integer search.
-
-        One fused Dr.Jit kernel: the exact window ZNCC of each pixel's own 9×9 window against
-        the reference at shifts k0 − 2 … k0 + 2 (the reference columns of neighbouring shifts
-        overlap, so a window row costs 13 reference reads, not 45); a climb of one step where
-        the block matcher's SAD optimum sits beside the ZNCC peak; a three-point Gaussian fit
-        on the peak (the dots are Gaussian, so is their correlation peak; a parabola would lock
-        to integers). Score −1 where there is no peak, shift NaN and score −1 where ``want`` is
-        False (only the wanted pixels are computed).
-
-        The kernel is bound by its memory reads, not its arithmetic: runs of
-        :attr:`MATCH_RUN_PX` pixels of a row, all wanted and sharing k0 (most of any surface),
-        are correlated by one lane, which reads the window rows they share once (a
-        window row of four pixels: 12 image and 16 reference reads, not 36 and 52); the other
-        pixels one by one. Each pixel's sums are the same operations in the same order either
-        way, so the result is the same bit for bit. The reference's window moments do not depend
-        on the frame: they are summed once per matcher (:meth:`_reference_window_moments`), and a
-        product of a live and a reference pixel that several pixels of a run share is made once.
-        """
-        s = self.settings
-        k = s.window_px
-        h, w = img.shape
+        """Sub-pixel shift and its score (both (H, W) float32) from the integer search: the exact
+        window ZNCC of each wanted pixel's own window against the reference at shifts
+        k0 − 2 … k0 + 2, a climb of one step where the block matcher's SAD optimum sits beside the
+        ZNCC peak, and a three-point Gaussian fit on the peak (the dots are Gaussian, so is their
+        correlation peak; a parabola would lock to integers) — :func:`sim.zncc.subpixel_peaks`.
+        Score −1 where there is no peak, shift NaN and score −1 where ``want`` is False (only the
+        wanted pixels are computed)."""
+        k = self.settings.window_px
         # window sums in units of the reference's mean keep float32 exact enough
-        L = mitsuba().Float(np.ascontiguousarray(np.pad(img, k // 2).ravel() * self._scale, dtype=np.float32))
-        sh_out = np.full(h * w, np.nan, dtype=np.float32)
-        score_out = np.full(h * w, -1.0, dtype=np.float32)
-        g = self.MATCH_RUN_PX
-        single = want
-        word = _RUN_WORDS.get(g)
-        if word is not None and w % g == 0:    # (the 640 px grid; another width: pixel by pixel)
-            lead = np.repeat(k0[:, ::g], g, axis=1)
-            # a run: g pixels of a row, all wanted and sharing k0 — g bytes of True (1), read as
-            # one g-byte word (all bytes 0x01, whatever the byte order)
-            same = np.ascontiguousarray(want & (k0 == lead))
-            runs = same.view(word[0]).reshape(h, w // g) == word[1]
-            single = want & ~np.repeat(runs, g, axis=1)
-            starts = np.flatnonzero(runs)
-            if starts.size:
-                first, shifts = (starts * g).astype(np.int32), lead[:, ::g].ravel()[starts].astype(np.int32)
-                sh, score = self._correlate(L, first, shifts, g, w)
-                sh_out.reshape(-1, g)[starts], score_out.reshape(-1, g)[starts] = sh, score
-        idx = np.flatnonzero(single)
-        if idx.size:
-            sh, score = self._correlate(L, idx.astype(np.int32), k0.ravel()[idx].astype(np.int32), 1, w)
-            sh_out[idx], score_out[idx] = sh[:, 0], score[:, 0]
-        return sh_out.reshape(h, w), score_out.reshape(h, w)
-
-    def _reference_window_moments(self):
-        """The mean and the floored variance of the reference's window at every place a window of
-        the sub-pixel kernel can take: (mean, variance), each a Dr.Jit Float over (H, Wr − k + 1)
-        window corners of the padded, scaled reference (Wr its width, k the window), in raster order.
-
-        The reference never changes, so its windows' moments are summed once per matcher instead of
-        once per pixel and shift of every frame (they were two thirds of :meth:`_correlate`'s
-        arithmetic). The sums are the kernel's own: float32, rows outer, columns inner, from 0, the
-        same operations in the same order, so each window's moments are the same bits as when the
-        kernel summed them itself."""
-        mi = mitsuba()
-        import drjit as dr
-        s = self.settings
-        k = s.window_px
-        h, Wr = self._ref_padded.shape[0] - (k - 1), self._ref_padded.shape[1]
-        Wm = Wr - k + 1
-        idx = dr.arange(mi.UInt32, h * Wm)
-        y = idx // Wm
-        base = y * Wr + (idx - y * Wm)
-        sr, srr = mi.Float(0.0), mi.Float(0.0)
-        for dy in range(k):
-            for dx in range(k):
-                rv = dr.gather(mi.Float, self._ref_dev, base + (dy * Wr + dx))
-                sr += rv
-                srr += rv * rv
-        n = float(k * k)
-        floor2 = (s.noise_floor * self._scale) ** 2
-        mr = sr / n
-        vr = dr.maximum(srr / n - mr * mr, 0.0) + floor2
-        dr.eval(mr, vr)
-        return mr, vr
-
-    def _correlate(self, L, first: np.ndarray, shifts: np.ndarray, group: int, w: int):
-        """The kernel of :meth:`_match_kernel` for runs of ``group`` pixels of a row: the runs
-        start at flat pixel indices ``first`` (M,) of an image ``w`` wide, each shares the
-        integer shift ``shifts`` (M,); ``L`` the padded, scaled image on the device. Returns
-        (shift, score), each (M, group) float32."""
-        mi = mitsuba()
-        import drjit as dr
-        s = self.settings
-        k, P = s.window_px, self.pad
-        Wl, Wr = w + k - 1, self._ref_padded.shape[1]
-        Wm = Wr - k + 1
-        R = self._ref_dev
-        ref_mean, ref_var = self._ref_moments
-        idx = mi.Int32(first)
-        y = idx // w
-        x = idx - y * w
-        kk = mi.Int32(shifts)
-        offs = (-2, -1, 0, 1, 2)
-        n_px = range(group)
-        sl, sll = [mi.Float(0.0) for _ in n_px], [mi.Float(0.0) for _ in n_px]
-        slr = [[mi.Float(0.0) for _ in offs] for _ in n_px]
-        # reference column of window column dx at shift k0 + o: x + P − k0 − o + dx
-        base_r = y * Wr + x + P - kk
-        base_l = y * Wl + x
-        # The window's rows as a symbolic loop: traced once instead of nine times (its tracing was
-        # a quarter of the kernel's time), the same operations in the same order, so the same
-        # bits; LLVM's loop also runs faster than the nine rows unrolled (19.1 → 14.5 ms a frame
-        # on one thread).
-        def row(dy, sl, sll, slr):
-            br, bl = base_r + dy * Wr, base_l + dy * Wl
-            rrow = {c: dr.gather(mi.Float, R, mi.UInt32(br + c)) for c in range(-2, k + 1 + group)}
-            lrow = [dr.gather(mi.Float, L, mi.UInt32(bl + c)) for c in range(k - 1 + group)]
-            # a product of live column a and reference column a − o is the same number for every
-            # pixel of the run whose window holds column a: made once, added to each of their sums
-            squares = [lv * lv for lv in lrow]
-            products = [[lv * rrow[a - o] for o in offs] for a, lv in enumerate(lrow)]
-            sl, sll, slr = list(sl), list(sll), [list(v) for v in slr]
-            for q in n_px:
-                for dx in range(k):
-                    a = q + dx
-                    sl[q] = sl[q] + lrow[a]
-                    sll[q] = sll[q] + squares[a]
-                    for j in range(len(offs)):
-                        slr[q][j] = slr[q][j] + products[a][j]
-            return dy + 1, sl, sll, slr
-
-        _, sl, sll, slr = dr.while_loop(state=(mi.Int32(0), sl, sll, slr), cond=lambda dy, *_: dy < k, body=row)
-        n = float(k * k)
-        floor2 = (s.noise_floor * self._scale) ** 2
-        # the reference window of pixel q at shift k0 + o starts at column x + q + P − k0 − o
-        base_m = y * Wm + x + P - kk
-        moments = {c: tuple(dr.gather(mi.Float, a, mi.UInt32(base_m + c)) for a in (ref_mean, ref_var))
-                   for c in range(-2, group + 2)}
-        out_sh, out_score = [], []
-        for q in n_px:
-            ml = sl[q] / n
-            vl = dr.maximum(sll[q] / n - ml * ml, 0.0) + floor2
-            c = []
-            for j, o in enumerate(offs):
-                mr, vr = moments[q - o]
-                c.append((slr[q][j] / n - ml * mr) * dr.rsqrt(vl * vr))
-            up = (c[3] > c[2]) & (c[3] >= c[1]) & (kk < self.max_shift)
-            down = ~up & (c[1] > c[2]) & (kk > self.min_shift)
-            cm = dr.select(up, c[2], dr.select(down, c[0], c[1]))
-            c0 = dr.select(up, c[3], dr.select(down, c[1], c[2]))
-            cp = dr.select(up, c[4], dr.select(down, c[2], c[3]))
-            kf = mi.Float(kk) + dr.select(up, 1.0, 0.0) - dr.select(down, 1.0, 0.0)
-            lm, l0, lp = (dr.log(dr.maximum(v, 1e-4)) for v in (cm, c0, cp))
-            den = lm - 2 * l0 + lp
-            delta = dr.select(den < -1e-6, 0.5 * (lm - lp) / den, 0.0)
-            out_sh.append(kf + dr.clip(delta, -0.5, 0.5))
-            out_score.append(dr.select((c0 >= cm) & (c0 >= cp), c0, -1.0))
-        dr.eval(out_sh, out_score)
-        return (np.stack([a.numpy() for a in out_sh], 1), np.stack([a.numpy() for a in out_score], 1))
+        L = np.ascontiguousarray(np.pad(img, k // 2) * np.float32(self._scale), dtype=np.float32)
+        return subpixel_peaks(L, self._ref_scaled, self._ref_moments, k0, want, self.pad, self._floor2,
+                              (self.min_shift, self.max_shift))
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the

@@ -117,16 +117,20 @@ def fingerprint() -> dict:
 
 
 def compare(now: dict, stored: dict) -> list[str]:
-    """What moved between two fingerprints: one line per figure that differs (empty: none)."""
+    """What moved between two fingerprints: one line per figure that differs (empty: none). A
+    figure the stored fingerprint does not hold is not compared (:func:`not_compared`)."""
     lines = []
     for key in EXACT_KEYS:
-        if now.get(key) != stored.get(key):
-            lines.append(f"{key}: {now.get(key)} now, {stored.get(key)} stored")
+        if key in stored and now.get(key) != stored[key]:
+            lines.append(f"{key}: {now.get(key)} now, {stored[key]} stored")
+    stored_digests = stored.get("digests") or {}
     for key, d in (now.get("digests") or {}).items():
-        if d != (stored.get("digests") or {}).get(key):
-            lines.append(f"image {key}: its SHA-256 begins {d} now, {(stored.get('digests') or {}).get(key)} stored")
+        if key in stored_digests and d != stored_digests[key]:
+            lines.append(f"image {key}: its SHA-256 begins {d} now, {stored_digests[key]} stored")
     for key in CORNER_KEYS:
-        a, b = now.get(key), stored.get(key)
+        if key not in stored:
+            continue
+        a, b = now.get(key), stored[key]
         if (a is None) != (b is None):
             lines.append(f"{key}: {'no board found' if a is None else 'found'} now, "
                          f"{'no board found' if b is None else 'found'} stored")
@@ -135,3 +139,13 @@ def compare(now: dict, stored: dict) -> list[str]:
             if d > CORNER_TOL_PX:
                 lines.append(f"{key}: moved by up to {d:.2g} px (tolerance {CORNER_TOL_PX:g} px)")
     return lines
+
+
+def not_compared(now: dict, stored: dict) -> list[str]:
+    """The figures of ``now`` that ``stored`` does not hold: a fingerprint renewed on one CPU
+    model after a meant change keeps the other models' unchanged figures and drops the moved
+    ones until a machine of that model stores them again (its ``not_stored`` says why)."""
+    missing = [k for k in (*EXACT_KEYS, *CORNER_KEYS) if k in now and k not in stored]
+    digests = stored.get("digests") or {}
+    missing += [f"digest {k}" for k in (now.get("digests") or {}) if k not in digests]
+    return missing

@@ -11,25 +11,25 @@ the same order (taps row by row, columns inner), a tap off the surface adds noth
 sum that starts at +0.0 as it is), and the mean is the same float32 division. LLVM vectorises the
 loop across a row's pixels, never across a pixel's sum, so the host's vector width changes nothing.
 
-The rows are split among :func:`calib.cpu_dispatch.serial_work_threads` threads (the kernel
-releases Python's lock); a row's result does not depend on which thread makes it. The kernel is
+The rows are split among the cores (:func:`calib.parallel.in_row_bands`: the kernel releases
+Python's lock); a row's result does not depend on which thread makes it. The kernel is
 compiled on its first use (≈ 1 s) and then read from Numba's cache beside this file.
 """
 from __future__ import annotations
 
-import threading
-from concurrent.futures import ThreadPoolExecutor
-
 import cv2
 import numpy as np
 
-from calib.cpu_dispatch import serial_work_threads
+from calib.errors import ArgumentError
+from calib.parallel import in_row_bands
 
 __all__ = ["same_surface_means"]
 
-_POOL_LOCK = threading.Lock()
-_POOL: ThreadPoolExecutor | None = None
 _KERNEL = None
+
+#: Rows below which the image is filtered on the calling thread alone (an albedo box of a few
+#: rows costs less than handing half of it to another thread).
+MIN_ROWS_PER_THREAD = 32
 
 
 def _kernel():
@@ -72,20 +72,6 @@ def _kernel():
     return _KERNEL
 
 
-def _pool(threads: int) -> ThreadPoolExecutor:
-    """A pool kept for the process (a pool made per call costs more than a small image's rows)."""
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None or _POOL._max_workers < threads:     # noqa: SLF001 — its size, read only
-            _POOL = ThreadPoolExecutor(threads, thread_name_prefix="kinectnet-rows")
-        return _POOL
-
-
-#: Rows below which the image is filtered on the calling thread alone (an albedo box of a few
-#: rows costs less than handing half of it to another thread).
-MIN_ROWS_PER_THREAD = 32
-
-
 def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float) -> list[np.ndarray]:
     """Mean of each of ``values`` over the (2·radius + 1)² window of the pixels whose ``guide``
     is within ``tolerance`` of the centre's (the same surface): a cross (joint) filter with a
@@ -111,22 +97,13 @@ def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float)
     h, w = guide.shape
     for i, v in enumerate(values):
         if v.shape != guide.shape:
-            raise ValueError(f"same_surface_means: value {i} is {v.shape}, expected the guide's {guide.shape}")
+            raise ArgumentError(f"same_surface_means: value {i} is {v.shape}, expected the guide's {guide.shape}")
     r = int(radius)
     pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
     pv = np.stack([cv2.copyMakeBorder(np.ascontiguousarray(v, dtype=np.float32), r, r, r, r,
                                       cv2.BORDER_REPLICATE) for v in values])
     out = np.empty((len(values), h, w), np.float32)
     kernel, tol = _kernel(), np.float32(tolerance)
-    n = max(1, min(serial_work_threads(), h // MIN_ROWS_PER_THREAD))
-    bounds = np.linspace(0, h, n + 1).astype(int)
-    if n == 1:
-        kernel(pg, pv, r, tol, out, 0, h)
-    else:
-        pool = _pool(n - 1)
-        rest = [pool.submit(kernel, pg, pv, r, tol, out, int(a), int(b)) for a, b in zip(bounds[1:-1], bounds[2:])]
-        kernel(pg, pv, r, tol, out, 0, int(bounds[1]))
-        for f in rest:
-            f.result()
+    in_row_bands(lambda y0, y1: kernel(pg, pv, r, tol, out, y0, y1), np.ones(h), MIN_ROWS_PER_THREAD)
     return list(out)
 

@@ -53,3 +53,40 @@ def test_boards_searched_at_once_are_those_searched_one_by_one():
     assert [c is None for c in together] == [False, True, False, False]
     for a, b in zip(alone, together):
         assert (a is None and b is None) or np.array_equal(a, b)
+
+
+def test_row_bands_cover_every_row_once_split_by_cost():
+    from calib.parallel import in_row_bands
+    seen, lock = [], threading.Lock()
+
+    def band(y0, y1):
+        with lock:
+            seen.append((y0, y1, threading.get_ident()))
+    # the cost all in the last quarter of the rows: the bands split there, not at the middle
+    costs = np.r_[np.zeros(300), np.ones(100)]
+    in_row_bands(band, costs, min_rows=32, threads=2)
+    bands = sorted(seen)
+    assert bands[0][0] == 0 and bands[-1][1] == 400
+    assert all(a[1] == b[0] for a, b in zip(bands, bands[1:]))           # contiguous, no overlap
+    assert len(bands) == 2 and bands[0][1] == 350, bands
+    assert len({t for *_, t in bands}) == 2 and threading.get_ident() in {t for *_, t in bands}
+    seen.clear()
+    in_row_bands(band, costs, min_rows=32, threads=1)
+    assert [s[:2] for s in seen] == [(0, 400)]
+    seen.clear()
+    in_row_bands(band, np.ones(40), min_rows=32, threads=4)             # too few rows for two bands
+    assert [s[:2] for s in seen] == [(0, 40)]
+
+
+def test_a_failing_row_band_raises_after_every_band_has_ended():
+    from calib.parallel import in_row_bands
+    done = []
+
+    def band(y0, y1):
+        if y0 == 0:
+            raise RuntimeError("band 0")
+        time.sleep(0.05)
+        done.append((y0, y1))
+    with pytest.raises(RuntimeError, match="band 0"):
+        in_row_bands(band, np.ones(100), min_rows=10, threads=3)
+    assert sorted(done) == [(34, 67), (67, 100)]

@@ -10,6 +10,7 @@ the matcher's radii (2: the local gain; 3: the albedo), on one row band and on s
 import numpy as np
 import pytest
 
+from calib.errors import ArgumentError
 from sim.same_surface import MIN_ROWS_PER_THREAD, same_surface_means
 
 
@@ -55,7 +56,8 @@ def test_the_compiled_filter_gives_the_definitions_bits(shape, radius, n_values)
     assert len(got) == n_values
     for g, v in zip(got, want):
         assert g.dtype == np.float32 and g.shape == shape
-        assert np.array_equal(g, v), f"{int(np.sum(g != v))} of {g.size} pixels differ, by up to {np.max(np.abs(g - v))}"
+        assert np.array_equal(g, v), (f"{int(np.sum(g != v))} of {g.size} pixels differ, "
+                                      f"by up to {np.max(np.abs(g - v))}")
 
 
 def test_the_rows_give_the_same_bits_on_any_thread_count(monkeypatch):
@@ -78,5 +80,5 @@ def test_a_nan_guide_gives_nan_there_alone():
 
 def test_a_value_of_another_shape_is_refused_by_name():
     values, guide = _two_surfaces((20, 30), seed=1)
-    with pytest.raises(ValueError, match=r"value 1 is \(20, 29\), expected the guide's \(20, 30\)"):
+    with pytest.raises(ArgumentError, match=r"value 1 is \(20, 29\), expected the guide's \(20, 30\)"):
         same_surface_means([values[0], values[1][:, :29]], guide, 2, 0.5)

@@ -1,17 +1,21 @@
-"""sim.matching.PS1080Matcher's sub-pixel kernel against the ZNCC computed here in float64.
+"""sim.matching.PS1080Matcher's sub-pixel step (``sim.zncc``) against the ZNCC computed here in
+float64.
 
 The kernel (``_match_kernel``) correlates each wanted pixel's 9 × 9 window at k0 − 2 … k0 + 2,
-with the reference's window moments summed once per matcher (``_reference_window_moments``) and
-runs of pixels that share k0 correlated by one lane. Checked here, on a live image that is the
-reference moved by a non-integer shift plus noise:
+with the reference's window moments made once per matcher (``sim.zncc.reference_window_moments``)
+and the window sums of a row's pixels that share k0 made from shared column sums. Checked here, on
+a live image that is the reference moved by a non-integer shift plus noise:
 
 * at every correlated pixel the kernel's score is the ZNCC of the window at the shift the three
   neighbours' peak sits on, computed here from the images in float64 (the same noise floor):
   within 1e-4 (float32 sums of 81 terms at the scale the kernel uses; the worst of 400 pixels
-  over 10 seeds was 5.6e-6 to 7.5e-6);
-* runs of 2, 4 and 8 pixels give the same bits as one pixel at a time (``MATCH_RUN_PX`` = 1);
-* the reference's window moments equal the float64 window mean within 1e-5 relative and the
-  variance within 1e-5 of the window's mean square (float32's E[r²] − mean²).
+  over 10 seeds was 5.6e-6 to 7.5e-6 with the Dr.Jit kernel this replaced, 1.7e-6 to 3.3e-6 with
+  this one: its correlation is float64);
+* a pixel's result is the same bits whichever other pixels of its row are correlated (where its
+  row's segment of equal k0 starts and ends) and on any thread count;
+* the reference's window moments equal the float64 window mean and variance (the latter relative
+  to the window's mean square) within 1e-6 (float64 sums rounded to float32: 6e-8 measured);
+* the kernel's own logarithm equals NumPy's within 1e-12 relative (3.4e-14 measured).
 """
 import cv2
 import numpy as np
@@ -21,10 +25,12 @@ from sim.matching import PS1080Matcher
 from tests import seeds
 
 SHIFT_PX = 6.3
-#: Score against the float64 ZNCC: float32 window sums (worst found 7.5e-6, module docstring).
-SCORE_TOL = 1e-4
-#: The reference's window moments against float64 ones, relative.
-MOMENT_RTOL = 1e-5
+#: Score against the float64 ZNCC: float32 window sums (worst found 3.3e-6 over 10 seeds, module docstring).
+SCORE_TOL = 2e-5
+#: The reference's window moments against float64 ones, relative (float32's rounding: 9e-8, 1.3e-7).
+MOMENT_RTOL = 1e-6
+#: The kernel's logarithm against NumPy's, relative (3.4e-14 measured over 1e-300 … 1e300).
+LOG_RTOL = 1e-12
 
 
 @pytest.fixture(scope="module")
@@ -76,30 +82,50 @@ def test_scores_are_the_window_zncc(matcher, seed):
     assert abs(np.nanmedian(sh[want]) - SHIFT_PX) < 0.05
 
 
-@pytest.mark.parametrize("run", [2, 4, 8])
-def test_runs_are_the_same_bits_as_single_pixels(matcher, monkeypatch, run):
+def test_a_pixels_result_does_not_depend_on_the_others(matcher, monkeypatch):
     m = matcher
     img = _live(m, 0)
     k0, want = m._integer_search(img)
-    monkeypatch.setattr(PS1080Matcher, "MATCH_RUN_PX", run)
-    grouped = m._match_kernel(img, k0, want)
-    monkeypatch.setattr(PS1080Matcher, "MATCH_RUN_PX", 1)
-    single = m._match_kernel(img, k0, want)
-    for a, b in zip(grouped, single):
+    full = m._match_kernel(img, k0, want)
+    # every 7th pixel of each row left out, and every 5th row's first half: the segments of equal
+    # k0 start and end elsewhere, the rows' bands split elsewhere
+    holes = want.copy()
+    holes[:, ::7] = False
+    holes[::5, : want.shape[1] // 2] = False
+    monkeypatch.setenv("KINECTNET_THREADS", "3")
+    some = m._match_kernel(img, k0, holes)
+    assert np.isnan(some[0][~holes]).all() and (some[1][~holes] == -1).all()
+    for a, b in zip(full, some):
+        assert np.array_equal(a[holes], b[holes]), f"{int(np.sum(a[holes] != b[holes]))} pixels differ"
+    monkeypatch.setenv("KINECTNET_THREADS", "1")
+    one = m._match_kernel(img, k0, want)
+    for a, b in zip(full, one):
         assert np.array_equal(a, b, equal_nan=True)
 
 
 def test_reference_window_moments(matcher):
     m = matcher
     k = m.settings.window_px
-    mean, var = (a.numpy() for a in m._ref_moments)
+    mean, var = m._ref_moments
     R = m._ref_padded.astype(np.float64) * m._scale
-    h, Wm = R.shape[0] - (k - 1), R.shape[1] - (k - 1)
-    mean, var = mean.reshape(h, Wm), var.reshape(h, Wm)
     win = np.lib.stride_tricks.sliding_window_view(R, (k, k))
+    assert mean.shape == win.shape[:2] and mean.dtype == np.float32
     floor2 = (m.settings.noise_floor * m._scale) ** 2
     np.testing.assert_allclose(mean, win.mean(axis=(-1, -2)), rtol=MOMENT_RTOL, atol=1e-7)
-    # the variance is E[r²] − mean² in float32: its error scales with E[r²], not with itself
+    # the variance is E[r²] − mean²: its error scales with E[r²], not with itself
     second = (win ** 2).mean(axis=(-1, -2))
     err = np.abs(var - (win.var(axis=(-1, -2)) + floor2)) / (second + floor2)
     assert err.max() < MOMENT_RTOL, f"window variance off by {err.max():.1e} of E[r²]"
+
+
+def test_the_kernels_logarithm():
+    from sim.zncc import _log_kernel
+    x = np.concatenate([np.geomspace(1e-300, 1e300, 20_001), np.linspace(0.5, 2.0, 20_001),
+                        np.nextafter(np.sqrt(2.0), [0.0, 4.0]), [1.0, 2.0, 1e-4]])
+    got = x.copy()
+    _log_kernel()(got)
+    want = np.log(x)
+    err = np.abs(got - want) / np.maximum(np.abs(want), 1e-300)
+    # where log x is near 0 the relative error is of x − 1's series: compare absolutely there
+    err = np.where(np.abs(want) < 1e-3, np.abs(got - want), err)
+    assert err.max() < LOG_RTOL, f"log off by {err.max():.1e} at x = {x[np.argmax(err)]!r}"
