@@ -8,6 +8,7 @@ same as one after another.
 """
 from __future__ import annotations
 
+import os
 import threading
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -68,17 +69,17 @@ def ordered_map(fn: Callable[[A], R], items: Iterable[A], threads: int | None = 
 
 
 _BAND_POOL_LOCK = threading.Lock()
-_BAND_POOL: ThreadPoolExecutor | None = None
-_BAND_POOL_SIZE = 0
+_BAND_POOL: tuple[ThreadPoolExecutor, int, int] | None = None     # (pool, its size, the process it is in)
 
 
 def _band_pool(threads: int) -> ThreadPoolExecutor:
-    """A pool kept for the process: one made per call would cost more than a small image's rows."""
-    global _BAND_POOL, _BAND_POOL_SIZE
+    """A pool kept for the process: one made per call would cost more than a small image's rows.
+    A forked child makes its own (the parent's threads do not exist in it)."""
+    global _BAND_POOL
     with _BAND_POOL_LOCK:
-        if _BAND_POOL is None or _BAND_POOL_SIZE < threads:
-            _BAND_POOL, _BAND_POOL_SIZE = ThreadPoolExecutor(threads, thread_name_prefix="kinectnet-rows"), threads
-        return _BAND_POOL
+        if _BAND_POOL is None or _BAND_POOL[1] < threads or _BAND_POOL[2] != os.getpid():
+            _BAND_POOL = (ThreadPoolExecutor(threads, thread_name_prefix="kinectnet-rows"), threads, os.getpid())
+        return _BAND_POOL[0]
 
 
 def in_row_bands(fn: Callable[[int, int], object], row_costs, min_rows: int = 32, threads: int | None = None) -> None:

@@ -90,3 +90,21 @@ def test_a_failing_row_band_raises_after_every_band_has_ended():
     with pytest.raises(RuntimeError, match="band 0"):
         in_row_bands(band, np.ones(100), min_rows=10, threads=3)
     assert sorted(done) == [(34, 67), (67, 100)]
+
+
+def test_row_bands_run_in_a_forked_child_too():
+    # a child forked after the pool was made (a process pool's worker) makes its own
+    import multiprocessing as mp
+
+    from calib.parallel import in_row_bands
+    in_row_bands(lambda y0, y1: None, np.ones(100), min_rows=10, threads=2)      # the parent's pool exists
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        assert pool.apply_async(_bands_in_child).get(timeout=30) == [(0, 50), (50, 100)]
+
+
+def _bands_in_child():
+    from calib.parallel import in_row_bands
+    seen = []
+    in_row_bands(lambda y0, y1: seen.append((y0, y1)), np.ones(100), min_rows=10, threads=2)
+    return sorted(seen)
