@@ -82,11 +82,22 @@ def _band_pool(threads: int) -> ThreadPoolExecutor:
         return _BAND_POOL[0]
 
 
-def in_row_bands(fn: Callable[[int, int], object], row_costs, min_rows: int = 32, threads: int | None = None) -> None:
-    """``fn(y0, y1)`` over bands of rows that together cover ``0 … len(row_costs)``, each band
-    on its own thread (the calling thread takes the first), split so that the bands' costs are
-    about equal; for a compiled kernel that releases Python's lock and writes its rows' results
-    in place (:mod:`sim.same_surface`, :mod:`sim.zncc`), whose rows do not depend on each other.
+#: Bands a thread's share of the rows is cut into: a thread that the machine does not run (the
+#: other core busy with a board search) leaves its bands to the others, which take them as they
+#: finish their own, instead of holding up the whole call.
+BANDS_PER_THREAD = 4
+
+
+def in_row_bands(fn: Callable[[int, int], object], row_costs, min_rows: int = 16, threads: int | None = None) -> None:
+    """``fn(y0, y1)`` over bands of rows that together cover ``0 … len(row_costs)``, on
+    ``threads`` threads, the calling thread one of them; for a compiled kernel that releases
+    Python's lock and writes its rows' results in place (:mod:`sim.same_surface`,
+    :mod:`sim.zncc`), whose rows do not depend on each other.
+
+    The rows are cut into :data:`BANDS_PER_THREAD` bands a thread of about equal cost, and each
+    thread takes the next band not yet taken until none is left: a thread that gets no core (on
+    a busy machine) holds up the call by one band at most, and one that has not started when the
+    bands run out is not waited for.
 
     Parameters
     ----------
@@ -94,13 +105,13 @@ def in_row_bands(fn: Callable[[int, int], object], row_costs, min_rows: int = 32
     row_costs : array-like (H,)
         What each row costs, in any unit (its pixels to compute).
     min_rows : int
-        Fewer rows than this per band are not worth a thread.
+        Fewer rows than this per band are not worth a band.
     threads : int, optional
         Default :func:`calib.cpu_dispatch.serial_work_threads`.
 
     Raises
     ------
-    Whatever ``fn`` raises, once every band has ended.
+    Whatever ``fn`` raises (the first band's to fail), once every band taken has ended.
     """
     costs = np.asarray(row_costs, dtype=np.float64)
     h = len(costs)
@@ -110,13 +121,33 @@ def in_row_bands(fn: Callable[[int, int], object], row_costs, min_rows: int = 32
     if n == 1 or total <= 0:
         fn(0, h)
         return
-    # band edges where the cumulative cost crosses each n-th of the total
-    edges = np.searchsorted(np.cumsum(costs), total * np.arange(1, n) / n, side="left") + 1
+    parts = min(n * BANDS_PER_THREAD, max(h // max(int(min_rows), 1), 1))
+    # band edges where the cumulative cost crosses each parts-th of the total
+    edges = np.searchsorted(np.cumsum(costs), total * np.arange(1, parts) / parts, side="left") + 1
     bounds = [0, *sorted(set(int(e) for e in edges if 0 < e < h)), h]
-    pool = _band_pool(len(bounds) - 2)
-    rest = [pool.submit(fn, a, b) for a, b in zip(bounds[1:-1], bounds[2:])]
-    try:
-        fn(bounds[0], bounds[1])
-    finally:
-        for f in rest:
+    bands = list(zip(bounds[:-1], bounds[1:]))
+    taken = iter(range(len(bands)))
+    lock = threading.Lock()
+    failed: list[BaseException] = []
+
+    def drain() -> None:
+        while True:
+            with lock:
+                i = next(taken, None)
+                if i is None or failed:
+                    return
+            try:
+                fn(*bands[i])
+            except BaseException as exc:    # noqa: BLE001 — handed to the caller, raised there
+                with lock:
+                    failed.append(exc)
+                return
+
+    pool = _band_pool(n - 1)
+    helpers = [pool.submit(drain) for _ in range(n - 1)]
+    drain()
+    for f in helpers:
+        if not f.cancel():          # started: it ends after its band
             f.result()
+    if failed:
+        raise failed[0]

@@ -56,40 +56,61 @@ def test_boards_searched_at_once_are_those_searched_one_by_one():
 
 
 def test_row_bands_cover_every_row_once_split_by_cost():
-    from calib.parallel import in_row_bands
+    from calib.parallel import BANDS_PER_THREAD, in_row_bands
     seen, lock = [], threading.Lock()
 
     def band(y0, y1):
+        time.sleep(0.002)
         with lock:
             seen.append((y0, y1, threading.get_ident()))
-    # the cost all in the last quarter of the rows: the bands split there, not at the middle
+    # the cost all in the last quarter of the rows: the bands cut that quarter, not the rest
     costs = np.r_[np.zeros(300), np.ones(100)]
-    in_row_bands(band, costs, min_rows=32, threads=2)
+    in_row_bands(band, costs, min_rows=4, threads=2)
     bands = sorted(seen)
     assert bands[0][0] == 0 and bands[-1][1] == 400
     assert all(a[1] == b[0] for a, b in zip(bands, bands[1:]))           # contiguous, no overlap
-    assert len(bands) == 2 and bands[0][1] == 350, bands
+    assert len(bands) == 2 * BANDS_PER_THREAD and bands[0][1] == 313, bands
     assert len({t for *_, t in bands}) == 2 and threading.get_ident() in {t for *_, t in bands}
     seen.clear()
-    in_row_bands(band, costs, min_rows=32, threads=1)
+    in_row_bands(band, costs, min_rows=4, threads=1)
     assert [s[:2] for s in seen] == [(0, 400)]
     seen.clear()
     in_row_bands(band, np.ones(40), min_rows=32, threads=4)             # too few rows for two bands
     assert [s[:2] for s in seen] == [(0, 40)]
 
 
-def test_a_failing_row_band_raises_after_every_band_has_ended():
+def test_a_thread_that_gets_no_core_does_not_hold_up_the_bands():
+    # the pool's thread kept busy: the caller takes every band itself and does not wait for it
+    from calib.parallel import _band_pool, in_row_bands
+    release = threading.Event()
+    blocker = _band_pool(1).submit(release.wait, 10)
+    try:
+        seen = []
+        t0 = time.perf_counter()
+        in_row_bands(lambda y0, y1: seen.append((y0, y1)), np.ones(100), min_rows=10, threads=2)
+        assert time.perf_counter() - t0 < 5
+        assert sorted(seen)[0][0] == 0 and sorted(seen)[-1][1] == 100 and len(seen) == 8
+    finally:
+        release.set()
+        blocker.result()
+
+
+def test_a_failing_row_band_raises_after_every_band_taken_has_ended():
     from calib.parallel import in_row_bands
-    done = []
+    done, lock = [], threading.Lock()
 
     def band(y0, y1):
         if y0 == 0:
+            time.sleep(0.02)
             raise RuntimeError("band 0")
         time.sleep(0.05)
-        done.append((y0, y1))
+        with lock:
+            done.append((y0, y1))
+    t0 = time.perf_counter()
     with pytest.raises(RuntimeError, match="band 0"):
         in_row_bands(band, np.ones(100), min_rows=10, threads=3)
-    assert sorted(done) == [(34, 67), (67, 100)]
+    # the bands the others had taken when band 0 failed ended before the call returned; no more
+    assert time.perf_counter() - t0 >= 0.05 and 1 <= len(done) < 9
 
 
 def test_row_bands_run_in_a_forked_child_too():
@@ -100,7 +121,8 @@ def test_row_bands_run_in_a_forked_child_too():
     in_row_bands(lambda y0, y1: None, np.ones(100), min_rows=10, threads=2)      # the parent's pool exists
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:
-        assert pool.apply_async(_bands_in_child).get(timeout=30) == [(0, 50), (50, 100)]
+        bands = pool.apply_async(_bands_in_child).get(timeout=30)
+    assert bands[0][0] == 0 and bands[-1][1] == 100 and all(a[1] == b[0] for a, b in zip(bands, bands[1:]))
 
 
 def _bands_in_child():
