@@ -10,8 +10,8 @@ the nine column sums it covers: ≈ 125 multiply-adds a pixel instead of 567, fr
 that Numba vectorises. The rows are split among the cores by their wanted pixels
 (:func:`calib.parallel.in_row_bands`). The sums are float32 (the images in units of the
 reference's mean, as before: 81 terms of order one), the correlation and the peak fit float64, the
-fit's logarithm the kernel's own arithmetic (:func:`_log_kernel`: a C library call per value was a
-third of the step). No fast-math: every machine computes the same bits, whatever its vector width.
+fit's logarithm the kernel's own arithmetic (:func:`sim.zncc_loops.log_in_place`: a C library call
+per value was a third of the step). No fast-math: every machine computes the same bits, whatever its vector width.
 A pixel's result does not depend on which other pixels are correlated.
 
 Why not Dr.Jit, as the renderer and the kernel this replaces: its pool's worker thread busy-waits
@@ -32,157 +32,17 @@ __all__ = ["SHIFT_OFFSETS", "reference_window_moments", "subpixel_peaks"]
 #: each side for the climb where the block matcher's SAD optimum sits beside the ZNCC peak.
 SHIFT_OFFSETS = (-2, -1, 0, 1, 2)
 
-_KERNEL = None
-_LOG = None
+def _kernel():
+    """The compiled row kernel (:func:`sim.zncc_loops.correlate_rows`: Numba compiles it on first
+    use, then reads it from its cache on disk)."""
+    from sim.zncc_loops import correlate_rows
+    return correlate_rows
 
 
 def _log_kernel():
-    """log(x) of a float64 array in place, x > 0 finite: the exponent taken off the bits and the
-    mantissa's log from its series — plain arithmetic that LLVM vectorises (a call to the C
-    library's ``log`` per value was a third of the sub-pixel step), the same bits on every machine.
-    Relative error below 1e-12."""
-    global _LOG
-    if _LOG is None:
-        import numba
-
-        @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
-        def log_in_place(x):
-            bits = x.view(np.int64)
-            ln2 = 0.6931471805599453
-            for i in range(x.size):
-                b = bits[i]
-                e = ((b >> 52) & 0x7FF) - 1023
-                m_bits = (b & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000
-                bits[i] = m_bits
-                mant = x[i]                       # in [1, 2)
-                big = mant > 1.4142135623730951   # to [√½, √2): the series' z within ±0.172
-                mant = mant * 0.5 if big else mant
-                ef = float(e + 1) if big else float(e)
-                z = (mant - 1.0) / (mant + 1.0)
-                z2 = z * z
-                s = 1.0 + z2 * (1.0 / 3 + z2 * (1.0 / 5 + z2 * (1.0 / 7 + z2 * (1.0 / 9 + z2 * (
-                    1.0 / 11 + z2 * (1.0 / 13 + z2 * (1.0 / 15)))))))
-                x[i] = ef * ln2 + 2.0 * z * s
-        _LOG = log_in_place
-    return _LOG
-
-
-def _kernel():
-    """The compiled row kernel (compiled on first use, then from Numba's cache on disk)."""
-    global _KERNEL
-    if _KERNEL is None:
-        import numba
-
-        _log_in_place = _log_kernel()
-
-        @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
-        def rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shift, out_sh, out_score, y0, y1):
-            h, w = k0.shape
-            k = L.shape[0] - h + 1
-            n = np.float32(k * k)
-            f32 = np.float32
-            fl2 = f32(floor2)
-            ncol_max = w + k - 1
-            col = np.empty((7, ncol_max), f32)       # Σ l, Σ l², Σ l·r at the five shifts
-            win = np.empty((7, w), f32)
-            c = np.empty((5, w), np.float64)
-            ratio = np.empty((2, w), np.float64)
-            step = np.empty(w, np.float64)
-            peak = np.empty(w, np.float64)
-            for y in range(y0, y1):
-                x = 0
-                while x < w:
-                    if not want[y, x]:
-                        x += 1
-                        continue
-                    kk = k0[y, x]
-                    xb = x + 1
-                    while xb < w and want[y, xb] and k0[y, xb] == kk:
-                        xb += 1
-                    m = xb - x
-                    ncol = m + k - 1
-                    col[:, :ncol] = 0.0
-                    # the window's rows three at a time (each sum still adds them in order): a
-                    # column's sums are read and written a third as often
-                    for dy in range(0, k - k % 3, 3):
-                        l0, l1, l2 = L[y + dy, x:x + ncol], L[y + dy + 1, x:x + ncol], L[y + dy + 2, x:x + ncol]
-                        c_l, c_ll = col[0], col[1]
-                        for j in range(ncol):
-                            a, b = c_l[j], c_ll[j]
-                            a += l0[j]
-                            b += l0[j] * l0[j]
-                            a += l1[j]
-                            b += l1[j] * l1[j]
-                            a += l2[j]
-                            b += l2[j] * l2[j]
-                            c_l[j], c_ll[j] = a, b
-                        for oi in range(5):
-                            # live column x + j against the reference column x + j + P − (kk + o)
-                            start = x + P - kk - (oi - 2)
-                            r0 = R[y + dy, start:start + ncol]
-                            r1 = R[y + dy + 1, start:start + ncol]
-                            r2 = R[y + dy + 2, start:start + ncol]
-                            acc = col[2 + oi]
-                            for j in range(ncol):
-                                a = acc[j]
-                                a += l0[j] * r0[j]
-                                a += l1[j] * r1[j]
-                                a += l2[j] * r2[j]
-                                acc[j] = a
-                    for dy in range(k - k % 3, k):
-                        lrow = L[y + dy, x:x + ncol]
-                        c_l, c_ll = col[0], col[1]
-                        for j in range(ncol):
-                            v = lrow[j]
-                            c_l[j] += v
-                            c_ll[j] += v * v
-                        for oi in range(5):
-                            start = x + P - kk - (oi - 2)
-                            rrow = R[y + dy, start:start + ncol]
-                            acc = col[2 + oi]
-                            for j in range(ncol):
-                                acc[j] += lrow[j] * rrow[j]
-                    # each pixel's window: the k column sums it covers
-                    win[:, :m] = 0.0
-                    for i in range(7):
-                        src, dst = col[i], win[i]
-                        for dx in range(k):
-                            for q in range(m):
-                                dst[q] += src[q + dx]
-                    wl, wll = win[0], win[1]
-                    for oi in range(5):
-                        # the reference window of pixel x + q at shift kk + o starts at its column
-                        corner = x + P - kk - (oi - 2)
-                        mr, vr = mean_r[y, corner:corner + m], var_r[y, corner:corner + m]
-                        wlr, co = win[2 + oi], c[oi]
-                        for q in range(m):
-                            ml = wl[q] / n
-                            vl = max(wll[q] / n - ml * ml, f32(0.0)) + fl2
-                            co[q] = (np.float64(wlr[q] / n) - np.float64(ml) * np.float64(mr[q])) / np.sqrt(
-                                np.float64(vl) * np.float64(vr[q]))
-                    # the peak: the middle shift, or one step up or down where a neighbour beats it
-                    for q in range(m):
-                        up = c[3, q] > c[2, q] and c[3, q] >= c[1, q] and kk < max_shift
-                        down = (not up) and c[1, q] > c[2, q] and kk > min_shift
-                        lo = 2 if up else (0 if down else 1)
-                        cm, c0, cp = max(c[lo, q], 1e-4), max(c[lo + 1, q], 1e-4), max(c[lo + 2, q], 1e-4)
-                        step[q] = 1.0 if up else (-1.0 if down else 0.0)
-                        peak[q] = c[lo + 1, q] if (c[lo + 1, q] >= c[lo, q] and c[lo + 1, q] >= c[lo + 2, q]) else -1.0
-                        ratio[0, q] = cm / c0
-                        ratio[1, q] = cp / c0
-                    _log_in_place(ratio[0, :m])
-                    _log_in_place(ratio[1, :m])
-                    # a three-point Gaussian fit: log c is a parabola, its vertex the peak
-                    for q in range(m):
-                        a, b = ratio[0, q], ratio[1, q]
-                        den = a + b
-                        delta = 0.5 * (a - b) / den if den < -1e-6 else 0.0
-                        out_sh[y, x + q] = kk + step[q] + min(max(delta, -0.5), 0.5)
-                        out_score[y, x + q] = peak[q]
-                    x = xb
-
-        _KERNEL = rows
-    return _KERNEL
+    """The kernel's logarithm (:func:`sim.zncc_loops.log_in_place`)."""
+    from sim.zncc_loops import log_in_place
+    return log_in_place
 
 
 def reference_window_moments(ref_padded: np.ndarray, k: int, floor2: float) -> tuple[np.ndarray, np.ndarray]:
