@@ -111,6 +111,28 @@ def _numerics() -> str:
     return f"Dr.Jit {t.get('cpu', '?')} × {t.get('width', '?')} {t.get('state', '')}; {libs}"
 
 
+def _numba() -> str:
+    """The matcher's compiled loops (sim.same_surface, sim.zncc_loops) run: Numba compiles them on
+    their first use on a machine (seconds) and reads them from its cache after that."""
+    import time
+
+    import llvmlite
+    import numba
+
+    from sim.same_surface import same_surface_means
+    from sim.zncc_loops import log_in_place
+    t0 = time.perf_counter()
+    x = np.array([np.e, 1.0], dtype=np.float64)
+    log_in_place(x)
+    g = np.zeros((4, 4), np.float32)
+    (mean,) = same_surface_means([g + 1], g, 1, 0.5)
+    if not (np.allclose(x, [1.0, 0.0], atol=1e-12) and np.all(mean == 1)):
+        raise RuntimeError(f"the matcher's compiled loops compute wrongly (log e = {x[0]!r}, a mean of ones "
+                           f"{float(mean.min())!r})")
+    return (f"{numba.__version__} (llvmlite {llvmlite.__version__}): the matcher's loops run "
+            f"({time.perf_counter() - t0:.1f} s, compiled on a first use, read from the cache after)")
+
+
 def _opencv() -> str:
     import cv2
     return cv2.__version__
@@ -135,6 +157,7 @@ CHECKS: tuple[tuple[str, Callable[[], str], bool], ...] = (
     ("variant", _variant, False),
     ("open3d", _open3d, True),
     ("opencv", _opencv, True),
+    ("numba", _numba, True),
     ("pyusb", _pyusb, True),
     ("numerics", _numerics, False),
 )

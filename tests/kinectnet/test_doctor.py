@@ -12,8 +12,8 @@ from kinectnet.cli import main
 def test_doctor(capsys):
     assert main(["doctor"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "variant", "open3d", "opencv", "pyusb",
-                                              "numerics"]
+    assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "variant", "open3d", "opencv", "numba",
+                                              "pyusb", "numerics"]
     assert all(ln.startswith("ok") for ln in lines)
     assert "llvm_ad_rgb" in lines[1]
     # the suite asks for the CPU (tests/conftest.py); no GPU here
