@@ -112,7 +112,7 @@ def _numerics() -> str:
 
 
 def _numba() -> str:
-    """The matcher's compiled loops (sim.same_surface, sim.zncc_loops) run: Numba compiles them on
+    """The matcher's compiled loops (sim.same_surface, sim.matcher_loops) run: Numba compiles them on
     their first use on a machine (seconds) and reads them from its cache after that."""
     import time
 
@@ -120,7 +120,7 @@ def _numba() -> str:
     import numba
 
     from sim.same_surface import same_surface_means
-    from sim.zncc_loops import log_in_place
+    from sim.matcher_loops import log_in_place
     t0 = time.perf_counter()
     x = np.array([np.e, 1.0], dtype=np.float64)
     log_in_place(x)

@@ -12,8 +12,9 @@ sum that starts at +0.0 as it is), and the mean is the same float32 division. LL
 loop across a row's pixels, never across a pixel's sum, so the host's vector width changes nothing.
 
 The rows are split among the cores (:func:`calib.parallel.in_row_bands`: the kernel releases
-Python's lock); a row's result does not depend on which thread makes it. The kernel is
-compiled on its first use (≈ 1 s) and then read from Numba's cache beside this file.
+Python's lock); a row's result does not depend on which thread makes it. The loop
+(:func:`sim.matcher_loops.same_surface_rows`) is compiled on its first use on a machine (≈ 1 s)
+and then read from Numba's cache.
 """
 from __future__ import annotations
 
@@ -25,51 +26,9 @@ from calib.parallel import in_row_bands
 
 __all__ = ["same_surface_means"]
 
-_KERNEL = None
-
 #: Rows below which the image is filtered on the calling thread alone (an albedo box of a few
 #: rows costs less than handing half of it to another thread).
 MIN_ROWS_PER_THREAD = 32
-
-
-def _kernel():
-    """The compiled row kernel (compiled on first use, then from Numba's cache on disk)."""
-    global _KERNEL
-    if _KERNEL is None:
-        import numba
-
-        # error_model="numpy": a 0 / 0 is NaN, as NumPy's, not an exception; no fast-math, so
-        # LLVM keeps the additions in their order (vectorised across pixels, never re-associated)
-        @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
-        def rows(pg, pv, r, tol, out, y0, y1):
-            nv, w = pv.shape[0], out.shape[2]
-            k = 2 * r + 1
-            zero, one = np.float32(0.0), np.float32(1.0)
-            num = np.empty((nv, w), np.float32)
-            den = np.empty(w, np.float32)
-            same = np.empty(w, np.bool_)
-            for y in range(y0, y1):
-                num[:] = zero
-                den[:] = zero
-                centre = pg[y + r, r:r + w]
-                for dy in range(k):
-                    for dx in range(k):
-                        g = pg[y + dy, dx:dx + w]
-                        for x in range(w):
-                            same[x] = abs(g[x] - centre[x]) < tol
-                        for x in range(w):
-                            den[x] += one if same[x] else zero
-                        for i in range(nv):
-                            p = pv[i, y + dy, dx:dx + w]
-                            n = num[i]
-                            for x in range(w):
-                                n[x] += p[x] if same[x] else zero
-                for i in range(nv):
-                    for x in range(w):
-                        out[i, y, x] = num[i, x] / den[x]
-
-        _KERNEL = rows
-    return _KERNEL
 
 
 def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float) -> list[np.ndarray]:
@@ -103,7 +62,9 @@ def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float)
     pv = np.stack([cv2.copyMakeBorder(np.ascontiguousarray(v, dtype=np.float32), r, r, r, r,
                                       cv2.BORDER_REPLICATE) for v in values])
     out = np.empty((len(values), h, w), np.float32)
-    kernel, tol = _kernel(), np.float32(tolerance)
+    # imported here: Numba loads (and on a machine's first use compiles) the loop then
+    from sim.matcher_loops import same_surface_rows as kernel
+    tol = np.float32(tolerance)
     in_row_bands(lambda y0, y1: kernel(pg, pv, r, tol, out, y0, y1), np.ones(h), MIN_ROWS_PER_THREAD)
     return list(out)
 

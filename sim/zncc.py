@@ -10,7 +10,7 @@ the nine column sums it covers: ≈ 125 multiply-adds a pixel instead of 567, fr
 that Numba vectorises. The rows are split among the cores by their wanted pixels
 (:func:`calib.parallel.in_row_bands`). The sums are float32 (the images in units of the
 reference's mean, as before: 81 terms of order one), the correlation and the peak fit float64, the
-fit's logarithm the kernel's own arithmetic (:func:`sim.zncc_loops.log_in_place`: a C library call
+fit's logarithm the kernel's own arithmetic (:func:`sim.matcher_loops.log_in_place`: a C library call
 per value was a third of the step). No fast-math: every machine computes the same bits, whatever its vector width.
 A pixel's result does not depend on which other pixels are correlated.
 
@@ -26,23 +26,7 @@ import numpy as np
 
 from calib.parallel import in_row_bands
 
-__all__ = ["SHIFT_OFFSETS", "reference_window_moments", "subpixel_peaks"]
-
-#: The shifts correlated around the integer search's, px: the peak's neighbours, and one more on
-#: each side for the climb where the block matcher's SAD optimum sits beside the ZNCC peak.
-SHIFT_OFFSETS = (-2, -1, 0, 1, 2)
-
-def _kernel():
-    """The compiled row kernel (:func:`sim.zncc_loops.correlate_rows`: Numba compiles it on first
-    use, then reads it from its cache on disk)."""
-    from sim.zncc_loops import correlate_rows
-    return correlate_rows
-
-
-def _log_kernel():
-    """The kernel's logarithm (:func:`sim.zncc_loops.log_in_place`)."""
-    from sim.zncc_loops import log_in_place
-    return log_in_place
+__all__ = ["reference_window_moments", "subpixel_peaks"]
 
 
 def reference_window_moments(ref_padded: np.ndarray, k: int, floor2: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,7 +95,8 @@ def subpixel_peaks(L: np.ndarray, R: np.ndarray, moments: tuple[np.ndarray, np.n
     h, w = k0.shape
     sh = np.full((h, w), np.nan, np.float32)
     score = np.full((h, w), -1.0, np.float32)
-    kernel = _kernel()
+    # imported here: Numba loads (and on a machine's first use compiles) the loops then
+    from sim.matcher_loops import correlate_rows as kernel
     mean_r, var_r = moments
     k0 = np.ascontiguousarray(k0, dtype=np.int32)
     want = np.ascontiguousarray(want, dtype=np.bool_)

@@ -119,11 +119,11 @@ def test_reference_window_moments(matcher):
 
 
 def test_the_kernels_logarithm():
-    from sim.zncc import _log_kernel
+    from sim.matcher_loops import log_in_place
     x = np.concatenate([np.geomspace(1e-300, 1e300, 20_001), np.linspace(0.5, 2.0, 20_001),
                         np.nextafter(np.sqrt(2.0), [0.0, 4.0]), [1.0, 2.0, 1e-4]])
     got = x.copy()
-    _log_kernel()(got)
+    log_in_place(got)
     want = np.log(x)
     err = np.abs(got - want) / np.maximum(np.abs(want), 1e-300)
     # where log x is near 0 the relative error is of x − 1's series: compare absolutely there

@@ -1,13 +1,16 @@
-"""The compiled loops of :mod:`sim.zncc` (Numba), imported on first use: module-level functions,
-so that Numba's cache on disk finds them again in the next process (a kernel made inside a function
-that called another made there was compiled anew in every process, ≈ 3 s each time).
+"""The matcher's compiled loops (Numba), imported on first use by :mod:`sim.same_surface` and
+:mod:`sim.zncc`: module-level functions, so that Numba's cache on disk finds them again in the
+next process (a kernel made inside a function that called another made there was compiled anew in
+every process, ≈ 3 s each time).
 
-No fast-math: every machine computes the same bits, whatever its vector width.
+No fast-math: LLVM keeps each pixel's additions in their order (it vectorises across pixels, never
+re-associates) and contracts nothing into FMAs, so every machine computes the same bits, whatever
+its vector width. ``error_model="numpy"``: a 0 / 0 is NaN, as NumPy's, not an exception.
 """
 import numba
 import numpy as np
 
-__all__ = ["correlate_rows", "log_in_place"]
+__all__ = ["correlate_rows", "log_in_place", "same_surface_rows"]
 
 
 @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
@@ -37,7 +40,9 @@ def log_in_place(x):
 @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shift, out_sh, out_score, y0, y1):
     """Rows ``y0 … y1`` of :func:`sim.zncc.subpixel_peaks` (its parameters), written into
-    ``out_sh`` and ``out_score``."""
+    ``out_sh`` and ``out_score``: each wanted pixel correlated at the five shifts k0 − 2 … k0 + 2
+    (the peak's neighbours, and one more on each side for the climb where the block matcher's SAD
+    optimum sits beside the ZNCC peak)."""
     h, w = k0.shape
     k = L.shape[0] - h + 1
     n = np.float32(k * k)
@@ -142,3 +147,33 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                 out_score[y, x + q] = peak[q]
             x = xb
 
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def same_surface_rows(pg, pv, r, tol, out, y0, y1):
+    """Rows ``y0 … y1`` of :func:`sim.same_surface.same_surface_means`: ``pg`` the guide and ``pv``
+    (n, H + 2r, W + 2r) the values, padded by ``r``; ``out`` (n, H, W) the means."""
+    nv, w = pv.shape[0], out.shape[2]
+    k = 2 * r + 1
+    zero, one = np.float32(0.0), np.float32(1.0)
+    num = np.empty((nv, w), np.float32)
+    den = np.empty(w, np.float32)
+    same = np.empty(w, np.bool_)
+    for y in range(y0, y1):
+        num[:] = zero
+        den[:] = zero
+        centre = pg[y + r, r:r + w]
+        for dy in range(k):
+            for dx in range(k):
+                g = pg[y + dy, dx:dx + w]
+                for x in range(w):
+                    same[x] = abs(g[x] - centre[x]) < tol
+                for x in range(w):
+                    den[x] += one if same[x] else zero
+                for i in range(nv):
+                    p = pv[i, y + dy, dx:dx + w]
+                    n = num[i]
+                    for x in range(w):
+                        n[x] += p[x] if same[x] else zero
+        for i in range(nv):
+            for x in range(w):
+                out[i, y, x] = num[i, x] / den[x]
