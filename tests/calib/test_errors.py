@@ -36,6 +36,7 @@ ALLOWED_BUILTIN_RAISES = {
     ("kinectnet/doctor.py", "_python", "RuntimeError"),
     ("kinectnet/doctor.py", "_mitsuba", "RuntimeError"),
     ("kinectnet/doctor.py", "_open3d", "RuntimeError"),
+    ("kinectnet/doctor.py", "_numba", "RuntimeError"),
     ("kinectnet/doctor.py", "_pyusb", "RuntimeError"),
 }
 
