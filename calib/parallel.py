@@ -4,7 +4,8 @@ For work whose library releases Python's lock: OpenCV's board search and calibra
 image codecs run on one core per call (:func:`calib.cpu_dispatch.serial_work_threads`: a 2-core
 machine searches two images at once), frames on a few (``sim.batch.render_frames``). Each item's
 result is what the call gives on its own thread, whatever the thread count: the results are the
-same as one after another.
+same as one after another. :func:`in_row_bands` splits one image's rows among threads, for a
+compiled loop that writes its rows in place (the matcher's).
 """
 from __future__ import annotations
 

@@ -26,9 +26,10 @@ from calib.parallel import in_row_bands
 
 __all__ = ["same_surface_means"]
 
-#: Rows below which the image is filtered on the calling thread alone (an albedo box of a few
-#: rows costs less than handing half of it to another thread).
-MIN_ROWS_PER_THREAD = 32
+#: The fewest rows a band of the filter's work gets (:func:`calib.parallel.in_row_bands`): an image
+#: of fewer than twice as many (an albedo box of a few rows) is filtered on the calling thread
+#: alone, which costs less than handing half of it to another.
+MIN_ROWS_PER_BAND = 32
 
 
 def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float) -> list[np.ndarray]:
@@ -65,6 +66,6 @@ def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float)
     # imported here: Numba loads (and on a machine's first use compiles) the loop then
     from sim.matcher_loops import same_surface_rows as kernel
     tol = np.float32(tolerance)
-    in_row_bands(lambda y0, y1: kernel(pg, pv, r, tol, out, y0, y1), np.ones(h), MIN_ROWS_PER_THREAD)
+    in_row_bands(lambda y0, y1: kernel(pg, pv, r, tol, out, y0, y1), np.ones(h), MIN_ROWS_PER_BAND)
     return list(out)
 

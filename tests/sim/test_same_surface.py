@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from calib.errors import ArgumentError
-from sim.same_surface import MIN_ROWS_PER_THREAD, same_surface_means
+from sim.same_surface import MIN_ROWS_PER_BAND, same_surface_means
 
 
 def _definition(values, guide, radius, tolerance):
@@ -46,7 +46,7 @@ def _two_surfaces(shape, seed):
     return values, guide
 
 
-@pytest.mark.parametrize("shape", [(9, 7), (2 * MIN_ROWS_PER_THREAD - 1, 40), (480, 640)])
+@pytest.mark.parametrize("shape", [(9, 7), (2 * MIN_ROWS_PER_BAND - 1, 40), (480, 640)])
 @pytest.mark.parametrize("radius, n_values", [(2, 1), (3, 2)])
 def test_the_compiled_filter_gives_the_definitions_bits(shape, radius, n_values):
     values, guide = _two_surfaces(shape, seed=radius * 10 + n_values)
