@@ -79,6 +79,8 @@ def _band_pool(threads: int) -> ThreadPoolExecutor:
     global _BAND_POOL
     with _BAND_POOL_LOCK:
         if _BAND_POOL is None or _BAND_POOL[1] < threads or _BAND_POOL[2] != os.getpid():
+            if _BAND_POOL is not None and _BAND_POOL[2] == os.getpid():
+                _BAND_POOL[0].shutdown(wait=False)      # its threads end after what was handed to them
             _BAND_POOL = (ThreadPoolExecutor(threads, thread_name_prefix="kinectnet-rows"), threads, os.getpid())
         return _BAND_POOL[0]
 
@@ -116,13 +118,13 @@ def in_row_bands(fn: Callable[[int, int], object], row_costs, min_rows: int = 16
     """
     costs = np.asarray(row_costs, dtype=np.float64)
     h = len(costs)
-    n = serial_work_threads() if threads is None else int(threads)
-    n = max(1, min(n, h // max(int(min_rows), 1)))
+    most = h // max(int(min_rows), 1)          # bands of at least min_rows
+    n = max(1, min(serial_work_threads() if threads is None else int(threads), most))
     total = float(costs.sum())
     if n == 1 or total <= 0:
         fn(0, h)
         return
-    parts = min(n * BANDS_PER_THREAD, max(h // max(int(min_rows), 1), 1))
+    parts = min(n * BANDS_PER_THREAD, most)
     # band edges where the cumulative cost crosses each parts-th of the total
     edges = np.searchsorted(np.cumsum(costs), total * np.arange(1, parts) / parts, side="left") + 1
     bounds = [0, *sorted(set(int(e) for e in edges if 0 < e < h)), h]
