@@ -24,11 +24,13 @@ import numpy as np
 def unit_gamma(k: float, shape, rng: np.random.Generator) -> np.ndarray:
     """Gamma(k, 1/k) variates (mean 1, std 1/√k) by the Wilson–Hilferty cube of a normal
     variate: within 0.5 % of the exact quantiles for k ≥ 3, and several times faster than
-    ``Generator.gamma`` — this runs on every pixel of every projector-on frame."""
+    ``Generator.gamma`` — this runs on every pixel of every projector-on frame (the normal
+    variates are NumPy's, drawn by :func:`sim.ziggurat.standard_normal_f32`)."""
     if k < 3:
         return rng.gamma(k, 1.0 / k, size=shape).astype(np.float32)
+    from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
     c = 1.0 / (9.0 * k)
-    z = rng.standard_normal(shape, dtype=np.float32)
+    z = standard_normal_f32(rng, shape)
     g = np.maximum(np.float32(1.0 - c) + z * np.float32(np.sqrt(c)), np.float32(0.0))
     return g * g * g
 
@@ -53,12 +55,13 @@ class DetectorNoise:
 
     def apply(self, laser: np.ndarray, other: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Noisy image (float32) from its laser-lit part and its other part (same shape)."""
+        from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
         laser = np.asarray(laser, dtype=np.float32)
         if self.speckle_shape > 0:
             laser = laser * unit_gamma(self.speckle_shape, laser.shape, rng)
         v = laser + np.asarray(other, dtype=np.float32)
         sigma = np.sqrt(np.float32(self.shot_gain) * np.maximum(v, 0.0) + np.float32(self.read_sigma ** 2))
-        return v + sigma * rng.standard_normal(v.shape, dtype=np.float32)
+        return v + sigma * standard_normal_f32(rng, v.shape)
 
 
 IR_NOISE = DetectorNoise(speckle_shape=300.0, shot_gain=0.18, read_sigma=0.45)
