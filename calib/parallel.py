@@ -5,21 +5,22 @@ image codecs run on one core per call (:func:`calib.cpu_dispatch.serial_work_thr
 machine searches two images at once), frames on a few (``sim.batch.render_frames``). Each item's
 result is what the call gives on its own thread, whatever the thread count: the results are the
 same as one after another. :func:`in_row_bands` splits one image's rows among threads, for a
-compiled loop that writes its rows in place (the matcher's).
+compiled loop that writes its rows in place (the matcher's); :func:`beside` runs one piece of
+work next to the caller's (a frame's colour image beside its depth).
 """
 from __future__ import annotations
 
 import os
 import threading
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Callable, Iterable, Iterator, TypeVar
 
 import numpy as np
 
 from calib.cpu_dispatch import serial_work_threads
 
-__all__ = ["in_row_bands", "ordered_imap", "ordered_map"]
+__all__ = ["beside", "in_row_bands", "ordered_imap", "ordered_map"]
 
 A = TypeVar("A")
 R = TypeVar("R")
@@ -69,20 +70,38 @@ def ordered_map(fn: Callable[[A], R], items: Iterable[A], threads: int | None = 
     return list(ordered_imap(fn, items, min(n, len(items)), "kinectnet-serial"))
 
 
-_BAND_POOL_LOCK = threading.Lock()
-_BAND_POOL: tuple[ThreadPoolExecutor, int, int] | None = None     # (pool, its size, the process it is in)
+class _KeptPool:
+    """A thread pool kept for the process (one made per call would cost more than a small
+    image's rows), grown when a call wants more threads; a forked child makes its own (the
+    parent's threads do not exist in it)."""
+
+    def __init__(self, name: str):
+        self._name = name
+        self._lock = threading.Lock()
+        self._pool: tuple[ThreadPoolExecutor, int, int] | None = None  # (pool, its size, the process it is in)
+
+    def __call__(self, threads: int) -> ThreadPoolExecutor:
+        with self._lock:
+            kept = self._pool
+            if kept is None or kept[1] < threads or kept[2] != os.getpid():
+                if kept is not None and kept[2] == os.getpid():
+                    kept[0].shutdown(wait=False)      # its threads end after what was handed to them
+                kept = self._pool = (ThreadPoolExecutor(threads, thread_name_prefix=self._name), threads, os.getpid())
+            return kept[0]
 
 
-def _band_pool(threads: int) -> ThreadPoolExecutor:
-    """A pool kept for the process: one made per call would cost more than a small image's rows.
-    A forked child makes its own (the parent's threads do not exist in it)."""
-    global _BAND_POOL
-    with _BAND_POOL_LOCK:
-        if _BAND_POOL is None or _BAND_POOL[1] < threads or _BAND_POOL[2] != os.getpid():
-            if _BAND_POOL is not None and _BAND_POOL[2] == os.getpid():
-                _BAND_POOL[0].shutdown(wait=False)      # its threads end after what was handed to them
-            _BAND_POOL = (ThreadPoolExecutor(threads, thread_name_prefix="kinectnet-rows"), threads, os.getpid())
-        return _BAND_POOL[0]
+_band_pool = _KeptPool("kinectnet-rows")
+_beside_pool = _KeptPool("kinectnet-beside")
+
+
+def beside(fn: Callable[..., R], *args) -> Future:
+    """Start ``fn(*args)`` on a thread of its own while the caller goes on, for work whose
+    library releases Python's lock and which would otherwise wait for the caller's: a frame's
+    colour image beside its depth (``sim.renderer.KinectRenderer.render``). Returns its
+    :class:`~concurrent.futures.Future`; its ``result()`` raises what ``fn`` raised. As many at
+    once as :func:`calib.cpu_dispatch.serial_work_threads` (frames rendered on several threads
+    each start one)."""
+    return _beside_pool(serial_work_threads()).submit(fn, *args)
 
 
 #: Bands a thread's share of the rows is cut into: a thread that the machine does not run (the

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
+from calib.parallel import beside
 from calib.errors import ArgumentTypeError
 from calib.memo import BoundedMemo, array_key
 from calib.kinect import RAW_INVALID, KinectModel
@@ -547,6 +548,24 @@ class KinectRenderer:
         nir = self.mitsuba_scene(scene, "nir")
         frame = KinectFrame(self.name, T_world_ir=np.asarray(T_world_ir, dtype=np.float64),
                             T_world_rgb=T_world_ir @ self.kinect.T_ir_rgb, lamps=bool(scene.lamps))
+        # The colour image needs nothing of the IR: drawn on another thread while this one
+        # renders the IR and matches the depth (NumPy's and the codec's steps release Python's
+        # lock; the matcher leaves part of the second core idle). Its own seed: the same bits.
+        rgb = (beside(self.render_rgb, scene, T_world_ir, rng_rgb)
+               if "rgb" in streams and len(streams) > 1 else None)
+        try:
+            self._render_ir_streams(frame, scene, T_world_ir, streams, rng_ir, nir, other_projectors)
+        except BaseException:
+            if rgb is not None and not rgb.cancel():
+                rgb.exception()        # a frame that failed leaves no work running behind it
+            raise
+        if "rgb" in streams:
+            frame.bayer, frame.rgb = rgb.result() if rgb is not None else self.render_rgb(scene, T_world_ir, rng_rgb)
+        return frame
+
+    def _render_ir_streams(self, frame: KinectFrame, scene: Scene, T_world_ir, streams, rng_ir, nir,
+                           other_projectors) -> None:
+        """:meth:`render`'s IR, depth and truth, into ``frame``."""
         z = None
         if "ir_lamps" in streams:
             frame.ir, z = self.render_ir(scene, T_world_ir, False, other_projectors, rng_ir, nir)
@@ -566,6 +585,3 @@ class KinectRenderer:
             raise NothingInViewError(f"sensor {self.name} sees nothing: none of its IR camera's "
                                      f"{z.size} rays hits an object of the scene "
                                      f"({len(scene.objects)} objects); check its pose")
-        if "rgb" in streams:
-            frame.bayer, frame.rgb = self.render_rgb(scene, T_world_ir, rng_rgb)
-        return frame

@@ -130,3 +130,24 @@ def _bands_in_child():
     seen = []
     in_row_bands(lambda y0, y1: seen.append((y0, y1)), np.ones(100), min_rows=10, threads=2)
     return sorted(seen)
+
+
+def test_work_beside_runs_on_another_thread_while_the_caller_goes_on():
+    from calib.parallel import beside
+    started, release = threading.Event(), threading.Event()
+
+    def work(x):
+        started.set()
+        assert release.wait(10)
+        return x * 2, threading.get_ident()
+    f = beside(work, 21)
+    assert started.wait(10)            # running while the caller has not waited for it
+    assert not f.done()
+    release.set()
+    value, thread = f.result(timeout=10)
+    assert value == 42 and thread != threading.get_ident()
+
+    def fails():
+        raise ValueError("beside")
+    with pytest.raises(ValueError, match="beside"):
+        beside(fails).result(timeout=10)

@@ -31,6 +31,33 @@ def test_same_seed_same_frames(renderer_k1, k1):
     np.testing.assert_array_equal(a.z_true, c.z_true)  # the truth does not depend on noise
 
 
+def test_the_colour_image_is_drawn_beside_the_depth_and_is_the_one_drawn_alone(renderer_k1, monkeypatch):
+    """The colour image of a frame with depth is drawn on another thread (calib.parallel.beside)
+    from its own seed: the same bits as a frame of colour alone; a frame that fails raises its
+    own error with the colour image asked for too."""
+    import threading
+
+    from scenes.targets import PAPER_BOARD
+    scene = Scene((PAPER_BOARD.scene_object(make_T(np.eye(3), [-0.15, -0.1, 1.0])),
+                   wall([0, 0, 2.5], [0, 0, -1], 6, 6)), lamps_beside(np.eye(4)))
+    threads = []
+    drawn = renderer_k1.render_rgb
+
+    def spy(*args):
+        threads.append(threading.get_ident())
+        return drawn(*args)
+    monkeypatch.setattr(renderer_k1, "render_rgb", spy)
+    both = renderer_k1.render(scene, np.eye(4), streams=("ir_projector", "depth", "rgb"), seed=seeds.seed(21))
+    alone = renderer_k1.render(scene, np.eye(4), streams=("rgb",), seed=seeds.seed(21))
+    assert threads[0] != threading.get_ident() and threads[1] == threading.get_ident()
+    np.testing.assert_array_equal(both.bayer, alone.bayer)
+    np.testing.assert_array_equal(both.rgb, alone.rgb)
+    assert both.raw_depth is not None
+    behind = Scene((wall([0, 0, -3.0], [0, 0, 1], 4, 4),))
+    with pytest.raises(NothingInViewError, match="K1 sees nothing"):
+        renderer_k1.render(behind, np.eye(4), streams=("depth", "rgb"))
+
+
 def test_sensor_that_sees_nothing(renderer_k1):
     scene = Scene((wall([0, 0, -3.0], [0, 0, 1], 4, 4),))  # behind the camera
     with pytest.raises(NothingInViewError, match="K1 sees nothing"):
