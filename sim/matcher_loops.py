@@ -10,7 +10,8 @@ its vector width. ``error_model="numpy"``: a 0 / 0 is NaN, as NumPy's, not an ex
 import numba
 import numpy as np
 
-__all__ = ["correlate_rows", "log_in_place", "same_surface_rows"]
+__all__ = ["accept_matches", "correlate_rows", "drop_speckles", "log_in_place", "same_surface_rows",
+           "shiftable_windows"]
 
 
 @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
@@ -177,3 +178,90 @@ def same_surface_rows(pg, pv, r, tol, out, y0, y1):
         for i in range(nv):
             for x in range(w):
                 out[i, y, x] = num[i, x] / den[x]
+
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def shiftable_windows(sh, score, r, base, key, rowmax, out_sh, out_score):
+    """:meth:`sim.matching.PS1080Matcher._shiftable` in one pass: ``sh``, ``score`` (H, W)
+    float32 the peaks, ``r`` the reach (px), ``base`` the shift grid's origin; ``key`` and
+    ``rowmax`` (H, W) float32 work arrays; writes ``out_sh`` and ``out_score``. Each pixel's key
+    orders by the score (11 bits) and carries the shift (13 bits): the same float32 operations
+    as the NumPy steps it replaced, in their order, and the window's largest key (the image's edge
+    adds nothing, as OpenCV's dilation), a row's maxima then a column's, each loop over a row's
+    pixels so that it vectorises."""
+    h, w = sh.shape
+    f32 = np.float32
+    lo, hi, one, zero = f32(-1.0), f32(1.0 - 1e-6), f32(1.0), f32(0.0)
+    per_score, per_key, per_px, top = f32(1024.0), f32(8192.0), f32(64.0), f32(8191.0)
+    b = f32(base)
+    best = np.empty(w, np.float32)
+    for y in range(h):
+        for x in range(w):
+            s = score[y, x]
+            s = lo if s < lo else (hi if s > hi else s)
+            q_score = np.floor((s + one) * per_score)
+            d = sh[y, x] - b
+            if np.isnan(d):
+                d = zero
+            q = np.rint(d * per_px)
+            q = zero if q < zero else (top if q > top else q)
+            key[y, x] = q_score * per_key + q
+        krow, mrow = key[y], rowmax[y]
+        for x in range(w):
+            mrow[x] = krow[x]
+        for d in range(1, r + 1):
+            for x in range(w - d):          # the neighbour d to the right
+                v = krow[x + d]
+                mrow[x] = v if v > mrow[x] else mrow[x]
+            for x in range(d, w):           # and d to the left
+                v = krow[x - d]
+                mrow[x] = v if v > mrow[x] else mrow[x]
+    for y in range(h):
+        for x in range(w):
+            best[x] = rowmax[y, x]
+        for yy in range(max(y - r, 0), min(y + r + 1, h)):
+            mrow = rowmax[yy]
+            for x in range(w):
+                v = mrow[x]
+                best[x] = v if v > best[x] else best[x]
+        krow, srow, crow = key[y], sh[y], score[y]
+        orow_sh, orow_score = out_sh[y], out_score[y]
+        for x in range(w):
+            m = best[x]
+            better = m > krow[x]
+            q_best = np.floor(m / per_key)
+            orow_sh[x] = (m - q_best * per_key) / per_px + b if better else srow[x]
+            orow_score[x] = q_best / per_score - one if better else crow[x]
+
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def accept_matches(sh, score, sd_local, min_zncc, min_signal, min_shift, out_sh, fixed):
+    """:meth:`sim.matching.PS1080Matcher._refine`'s acceptance tests in one pass: a pixel keeps
+    its shift (``out_sh``) where its ``score`` reaches ``min_zncc`` and its own ``sd_local``
+    reaches ``min_signal`` (float32 comparisons, as NumPy's with the settings' floats), NaN
+    elsewhere; ``fixed`` (H, W) int16 the kept shifts in 1/16 px from ``min_shift − 1`` for the
+    speckle filter, 0 where none."""
+    h, w = sh.shape
+    f32 = np.float32
+    mz, ms, base, one, per_px = f32(min_zncc), f32(min_signal), f32(min_shift), f32(1.0), f32(16.0)
+    nan = f32(np.nan)
+    for y in range(h):
+        for x in range(w):
+            if score[y, x] >= mz and sd_local[y, x] >= ms:
+                v = sh[y, x]
+                out_sh[y, x] = v
+                fixed[y, x] = np.int16(np.rint(((v - base) + one) * per_px))
+            else:
+                out_sh[y, x] = nan
+                fixed[y, x] = 0
+
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def drop_speckles(sh, fixed):
+    """NaN in ``sh`` where the speckle filter left ``fixed`` 0, in place."""
+    h, w = sh.shape
+    nan = np.float32(np.nan)
+    for y in range(h):
+        for x in range(w):
+            if fixed[y, x] == 0:
+                sh[y, x] = nan

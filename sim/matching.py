@@ -453,13 +453,17 @@ class PS1080Matcher:
         shifted = (sh, score)
         # No data where the pixel itself returns too little of the pattern (shadow, dark or
         # grazing surfaces), however well a window reaching into lit surroundings matches.
-        ok = (score >= s.min_zncc) & (sd_local >= s.min_signal)
-        sh = np.where(ok, sh, np.float32(np.nan))
+        from sim.matcher_loops import accept_matches, drop_speckles
+        kept, fixed = np.empty(sh.shape, np.float32), np.empty(sh.shape, np.int16)
+        accept_matches(np.ascontiguousarray(sh, dtype=np.float32), np.ascontiguousarray(score, dtype=np.float32),
+                       np.ascontiguousarray(sd_local, dtype=np.float32), s.min_zncc, s.min_signal, self.min_shift,
+                       kept, fixed)
+        sh = kept
         if s.speckle_window_px > 0:
             # small islands that disagree with everything around them are mismatches: drop them
-            fixed = np.where(ok, np.rint((sh - self.min_shift + 1) * 16), 0).astype(np.int16)
+            # (``fixed``: the kept shifts in 1/16 px, 0 where none)
             cv2.filterSpeckles(fixed, 0, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
-            sh[fixed == 0] = np.nan
+            drop_speckles(sh, fixed)
         return sh, score, _Peaks(*peaks, shifted)
 
     def _shiftable_in(self, boxes, sh: np.ndarray, score: np.ndarray, before: tuple) -> tuple:
@@ -549,18 +553,19 @@ class PS1080Matcher:
         search's first shift less the sub-pixel climb's reach): the shifts carried are rounded
         on a grid that starts there. Not the image's own lowest shift, which would make every
         pixel's rounding depend on what the rest of the image holds (another projector lighting
-        one corner would move depth everywhere by a count)."""
-        # One grey dilation on a float32 key that orders by score (11 bits, 1/1024) and carries
-        # the shift in its low 13 bits (1/64 px over 128 px): 24 bits, exact in float32.
-        q_score = np.floor((np.clip(score, -1.0, 1.0 - 1e-6) + 1.0) * 1024.0)
-        q_shift = np.clip(np.rint(np.nan_to_num(sh - base, nan=0.0) * 64.0), 0, 8191)
-        key = (q_score * 8192.0 + q_shift).astype(np.float32)
-        best = cv2.dilate(key, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
-        better = best > key
-        q_score_b = np.floor(best / 8192.0)
-        out_sh = np.where(better, (best - q_score_b * 8192.0) / 64.0 + base, sh)
-        out_score = np.where(better, q_score_b / 1024.0 - 1.0, score)
-        return out_sh, out_score.astype(np.float32)
+        one corner would move depth everywhere by a count).
+
+        One grey dilation on a float32 key that orders by score (11 bits, 1/1024) and carries the
+        shift in its low 13 bits (1/64 px over 128 px): 24 bits, exact in float32. Compiled
+        (:func:`sim.matcher_loops.shiftable_windows`: one pass instead of a dozen NumPy ones, the
+        same bits)."""
+        from sim.matcher_loops import shiftable_windows
+        sh = np.ascontiguousarray(sh, dtype=np.float32)
+        score = np.ascontiguousarray(score, dtype=np.float32)
+        key, rowmax = np.empty_like(sh), np.empty_like(sh)
+        out_sh, out_score = np.empty_like(sh), np.empty_like(sh)
+        shiftable_windows(sh, score, int(r), float(base), key, rowmax, out_sh, out_score)
+        return out_sh, out_score
 
     def _to_ir_grid(self, sh: np.ndarray) -> np.ndarray:
         """Resample a pinhole-grid shift map (float32) at each IR pixel's pinhole position:

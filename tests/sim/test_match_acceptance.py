@@ -1,0 +1,89 @@
+"""The matcher's compiled shiftable windows and acceptance tests (``sim.matcher_loops``) against
+their definitions.
+
+Both replaced NumPy steps and must give their bits (the numerics fingerprint stores the depth they
+made). The definitions are written out here as those steps were: the shiftable step one grey
+dilation (OpenCV's) of a float32 key that orders by score and carries the shift, the acceptance
+tests NumPy's comparisons and the speckle filter's fixed-point shifts. Peaks of random shifts and
+scores, with NaN, −1 (no peak) and scores at and beyond ±1, at the reaches 1 and 2, on images
+whose edges the windows reach past.
+"""
+import cv2
+import numpy as np
+import pytest
+
+from sim.matching import PS1080Matcher
+from tests import seeds
+
+
+def _shiftable_definition(sh, score, r, base):
+    q_score = np.floor((np.clip(score, -1.0, 1.0 - 1e-6) + 1.0) * 1024.0)
+    q_shift = np.clip(np.rint(np.nan_to_num(sh - base, nan=0.0) * 64.0), 0, 8191)
+    key = (q_score * 8192.0 + q_shift).astype(np.float32)
+    best = cv2.dilate(key, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
+    better = best > key
+    q_score_b = np.floor(best / 8192.0)
+    out_sh = np.where(better, (best - q_score_b * 8192.0) / 64.0 + base, sh)
+    out_score = np.where(better, q_score_b / 1024.0 - 1.0, score)
+    return out_sh, out_score.astype(np.float32)
+
+
+def _acceptance_definition(sh, score, sd_local, min_zncc, min_signal, min_shift):
+    ok = (score >= min_zncc) & (sd_local >= min_signal)
+    kept = np.where(ok, sh, np.float32(np.nan))
+    fixed = np.where(ok, np.rint((kept - min_shift + 1) * 16), 0).astype(np.int16)
+    return kept, fixed
+
+
+def _peaks(rng, h, w, min_shift=-27, max_shift=52):
+    sh = rng.uniform(min_shift - 2.5, max_shift + 2.5, (h, w)).astype(np.float32)
+    sh[rng.random((h, w)) < 0.2] = np.nan
+    score = rng.uniform(-1.2, 1.2, (h, w)).astype(np.float32)
+    score[rng.random((h, w)) < 0.1] = -1.0
+    score[rng.random((h, w)) < 0.01] = 1.0
+    # many equal keys: ties must keep the pixel's own peak, as the dilation's "best > key" does
+    score[rng.random((h, w)) < 0.3] = np.float32(0.5)
+    return sh, score
+
+
+def _bits_equal(a, b):
+    return a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a.view(np.uint32), b.view(np.uint32))
+
+
+@pytest.mark.parametrize("r", [1, 2])
+@pytest.mark.parametrize("shape", [(480, 640), (37, 5), (1, 9)])
+def test_shiftable_windows_are_the_dilations(r, shape):
+    for seed in range(3):
+        sh, score = _peaks(seeds.rng(seed), *shape)
+        base = -29
+        got = PS1080Matcher._shiftable(sh, score, r, base)
+        want = _shiftable_definition(sh, score, r, base)
+        assert all(_bits_equal(g, w) for g, w in zip(got, want)), f"seed {seed}"
+        assert not np.array_equal(got[1], score)      # some pixels did take a neighbour's window
+
+
+@pytest.mark.parametrize("min_zncc, min_signal", [(0.3, 0.6), (0.0, 0.0), (0.75, 1.3)])
+def test_acceptance_tests_and_speckle_shifts_are_numpys(min_zncc, min_signal):
+    from sim.matcher_loops import accept_matches
+    for seed in range(3):
+        rng = seeds.rng(seed)
+        sh, score = _peaks(rng, 480, 640)
+        sd_local = rng.uniform(0.0, 2.0, (480, 640)).astype(np.float32)
+        sd_local[rng.random((480, 640)) < 0.05] = np.float32(min_signal)     # at the bound: kept
+        ok = (score >= min_zncc) & (sd_local >= min_signal)
+        sh[ok & (rng.random((480, 640)) < 0.5)] = np.float32(12.3)           # finite where kept
+        sh[ok & np.isnan(sh)] = np.float32(-3.0)
+        kept, fixed = np.empty_like(sh), np.empty(sh.shape, np.int16)
+        accept_matches(sh, score, sd_local, min_zncc, min_signal, -27, kept, fixed)
+        want_kept, want_fixed = _acceptance_definition(sh, score, sd_local, min_zncc, min_signal, -27)
+        assert _bits_equal(kept, want_kept) and np.array_equal(fixed, want_fixed), f"seed {seed}"
+
+
+def test_speckles_dropped_are_the_pixels_the_filter_zeroed():
+    from sim.matcher_loops import drop_speckles
+    rng = seeds.rng(4)
+    sh = rng.uniform(-20, 40, (60, 80)).astype(np.float32)
+    fixed = rng.integers(-3, 4, (60, 80)).astype(np.int16)
+    want = np.where(fixed == 0, np.float32(np.nan), sh)
+    drop_speckles(sh, fixed)
+    assert _bits_equal(sh, want)
