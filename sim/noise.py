@@ -55,13 +55,45 @@ class DetectorNoise:
 
     def apply(self, laser: np.ndarray, other: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Noisy image (float32) from its laser-lit part and its other part (same shape)."""
-        from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
-        laser = np.asarray(laser, dtype=np.float32)
-        if self.speckle_shape > 0:
+        laser, other = self._inputs(laser, other)
+        if 0 < self.speckle_shape < 3:          # NumPy's own Gamma variates (unit_gamma)
             laser = laser * unit_gamma(self.speckle_shape, laser.shape, rng)
-        v = laser + np.asarray(other, dtype=np.float32)
-        sigma = np.sqrt(np.float32(self.shot_gain) * np.maximum(v, 0.0) + np.float32(self.read_sigma ** 2))
-        return v + sigma * standard_normal_f32(rng, v.shape)
+            return DetectorNoise(0.0, self.shot_gain, self.read_sigma).apply(laser, other, rng)
+        from sim.noise_loops import noisy_values     # Numba's import on first use, not with sim
+        out = np.empty(laser.shape, np.float32)
+        noisy_values(*self._compiled_args(laser, other, rng), out.reshape(-1))
+        return out
+
+    def counts(self, laser: np.ndarray, other: np.ndarray, rng: np.random.Generator, top: int,
+               steps: int = 1) -> np.ndarray:
+        """The noisy image (:meth:`apply`, the same draws) rounded to counts: (same shape) uint16,
+        ``round(value · steps)`` clipped to 0 … ``top`` (half to even) — the 10-bit IR stream, or
+        the colour's index into its encoding table."""
+        laser, other = self._inputs(laser, other)
+        if 0 < self.speckle_shape < 3:
+            v = self.apply(laser, other, rng)
+            return np.clip(np.rint(v * steps), 0, top).astype(np.uint16)
+        from sim.noise_loops import noisy_counts
+        out = np.empty(laser.shape, np.uint16)
+        noisy_counts(*self._compiled_args(laser, other, rng), np.float32(steps), np.float32(top), out.reshape(-1))
+        return out
+
+    @staticmethod
+    def _inputs(laser, other) -> tuple[np.ndarray, np.ndarray]:
+        laser, other = np.broadcast_arrays(np.asarray(laser, dtype=np.float32), np.asarray(other, dtype=np.float32))
+        return np.ascontiguousarray(laser), np.ascontiguousarray(other)
+
+    def _compiled_args(self, laser: np.ndarray, other: np.ndarray, rng: np.random.Generator) -> tuple:
+        """The compiled pass's arguments (:mod:`sim.noise_loops`): the images flat, the speckle's
+        normal variates and then the read noise's drawn from ``rng`` in that order (as NumPy
+        drew them), and the constants as the NumPy steps had them, float32."""
+        from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
+        speckle = self.speckle_shape > 0
+        c = 1.0 / (9.0 * self.speckle_shape) if speckle else 0.0
+        z_speckle = standard_normal_f32(rng, laser.size) if speckle else np.empty(0, np.float32)
+        z_read = standard_normal_f32(rng, laser.size)
+        return (laser.reshape(-1), other.reshape(-1), z_speckle, z_read, speckle, np.float32(1.0 - c),
+                np.float32(np.sqrt(c)), np.float32(self.shot_gain), np.float32(self.read_sigma ** 2))
 
 
 IR_NOISE = DetectorNoise(speckle_shape=300.0, shot_gain=0.18, read_sigma=0.45)

@@ -428,8 +428,7 @@ class KinectRenderer:
         key = ("ir", self._pose_key(T_world_ir), self._projectors_key(projectors), samples, projector_on)
         laser, other, z = self._cached_view(key, scene, make)
         z = z.copy()
-        img = s.ir_noise.apply(laser, other, rng)
-        return np.clip(np.rint(img), 0, IR_MAX).astype(np.uint16), z
+        return s.ir_noise.counts(laser, other, rng, IR_MAX), z
 
     #: Depth images kept by their IR image (:meth:`render_depth`): a scan stage renders the same
     #: frame (scene, pose, seed, projectors on) in several captures — each sensor alone for the
@@ -483,8 +482,8 @@ class KinectRenderer:
             return (mosaic,)
 
         (mosaic,) = self._cached_view(("rgb", self._pose_key(T_world_rgb), s.rgb_samples), scene, make)
-        noisy = s.rgb_noise.apply(np.zeros_like(mosaic), mosaic, rng)
-        bayer = _SRGB_LUT[np.clip(np.rint(noisy * _LUT_STEPS_PER_UNIT), 0, len(_SRGB_LUT) - 1).astype(np.int64)]
+        steps = s.rgb_noise.counts(np.zeros_like(mosaic), mosaic, rng, len(_SRGB_LUT) - 1, _LUT_STEPS_PER_UNIT)
+        bayer = _SRGB_LUT[steps]
         return bayer, demosaic_grbg(bayer)
 
     # --- truth ----------------------------------------------------------------------------

@@ -36,3 +36,47 @@ def test_unit_gamma_has_mean_1_std_1_over_root_k_and_the_gamma_quantiles(k):
     assert g.std() == pytest.approx(1 / np.sqrt(k), rel=0.01)
     q = [0.05, 0.25, 0.5, 0.75, 0.95]
     assert np.allclose(np.quantile(g, q), gamma.ppf(q, k, scale=1 / k), rtol=0.005 + 0.01 / np.sqrt(k))
+
+
+def _apply_definition(n: DetectorNoise, laser, other, rng):
+    """The noise as NumPy steps (the compiled pass of sim.noise_loops must give their bits)."""
+    laser = np.asarray(laser, dtype=np.float32)
+    if n.speckle_shape > 0:
+        laser = laser * unit_gamma(n.speckle_shape, laser.shape, rng)
+    v = laser + np.asarray(other, dtype=np.float32)
+    sigma = np.sqrt(np.float32(n.shot_gain) * np.maximum(v, 0.0) + np.float32(n.read_sigma ** 2))
+    return v + sigma * rng.standard_normal(v.shape, dtype=np.float32)
+
+
+@pytest.mark.parametrize("k", [0.0, 2.0, 3.0, 300.0])
+def test_the_compiled_noise_is_the_numpy_steps_bit_for_bit(k):
+    """Values and counts (the IR stream's 10 bits, the colour's 1/16 steps) equal the NumPy steps'
+    on light from below 0 to past the top, with zeros, and the generator ends where theirs does."""
+    rng = seeds.rng(2)
+    laser = rng.uniform(-50.0, 900.0, (60, 70)).astype(np.float32)
+    other = rng.uniform(-60.0, 300.0, (60, 70)).astype(np.float32)
+    laser[0, :10] = 0.0
+    other[0, :5] = 0.0
+    other[1, :5] = -0.0
+    n = DetectorNoise(k, 0.3, 0.5)
+    a, b = seeds.rng(7), seeds.rng(7)
+    want = _apply_definition(n, laser, other, a)
+    got = n.apply(laser, other, b)
+    np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+    assert a.random() == b.random()
+    for top, steps in ((1023, 1), (4095, 16)):
+        want = np.clip(np.rint(_apply_definition(n, laser, other, seeds.rng(8)) * steps), 0, top).astype(np.uint16)
+        got = n.counts(laser, other, seeds.rng(8), top, steps)
+        assert got.dtype == np.uint16 and (got == top).any() and (got == 0).any()
+        np.testing.assert_array_equal(got, want)
+
+
+def test_counts_round_half_to_even_and_clip_as_the_stream_does():
+    """A detector without noise: the counts are the light itself, rounded half to even (NumPy's
+    rint) and clipped to 0 … top."""
+    n = DetectorNoise(0.0, 0.0, 0.0)
+    light = np.array([-3.0, -0.5, 0.5, 1.5, 2.5, 2.4999998, 1022.5, 1023.5, 5000.0], np.float32)
+    np.testing.assert_array_equal(n.counts(light, np.zeros_like(light), seeds.rng(0), 1023),
+                                  [0, 0, 0, 2, 2, 2, 1022, 1023, 1023])
+    np.testing.assert_array_equal(n.counts(light / 16, np.zeros_like(light), seeds.rng(0), 4095, steps=16),
+                                  [0, 0, 0, 2, 2, 2, 1022, 1024, 4095])
