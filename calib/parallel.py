@@ -14,13 +14,13 @@ import os
 import threading
 from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import Callable, Iterable, Iterator, TypeVar
+from typing import Callable, Iterable, Iterator, Sequence, TypeVar
 
 import numpy as np
 
 from calib.cpu_dispatch import serial_work_threads
 
-__all__ = ["beside", "in_row_bands", "ordered_imap", "ordered_map"]
+__all__ = ["beside", "in_row_bands", "map_beside", "ordered_imap", "ordered_map"]
 
 A = TypeVar("A")
 R = TypeVar("R")
@@ -102,6 +102,31 @@ def beside(fn: Callable[..., R], *args) -> Future:
     once as :func:`calib.cpu_dispatch.serial_work_threads` (frames rendered on several threads
     each start one)."""
     return _beside_pool(serial_work_threads()).submit(fn, *args)
+
+
+def map_beside(fn: Callable[[A], R], items: Sequence[A]) -> list[R]:
+    """``[fn(x) for x in items]``: every item but the last started :func:`beside` the caller,
+    which computes the last, for a few items of similar cost whose library releases Python's
+    lock (the matcher's albedo boxes).
+
+    Raises
+    ------
+    Whatever ``fn`` raises for the first item, in the items' order, that raised, once every item
+    has ended.
+    """
+    items = list(items)
+    if len(items) <= 1:
+        return [fn(x) for x in items]
+    started = [beside(fn, x) for x in items[:-1]]
+    try:
+        last, failed = fn(items[-1]), None
+    except BaseException as exc:    # noqa: BLE001 — raised below, after the others' errors
+        last, failed = None, exc
+    errors = [f.exception() for f in started]        # each waited for
+    first = next((e for e in errors if e is not None), failed)
+    if first is not None:
+        raise first
+    return [f.result() for f in started] + [last]
 
 
 #: Bands a thread's share of the rows is cut into: a thread that the machine does not run (the

@@ -31,6 +31,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
+from calib.parallel import map_beside
 from sim.same_surface import same_surface_means
 from sim.zncc import reference_window_moments, subpixel_peaks
 
@@ -364,10 +365,8 @@ class PS1080Matcher:
         and the windows in ``edges`` whose reflectance varies matched again. Returns (shift,
         score, peaks, image)."""
         s = self.settings
-        img = img.copy()
-        k0 = np.zeros(img.shape, np.int32)
-        again = np.zeros_like(edges)
-        for box in boxes:
+
+        def in_box(box):
             y0, y1, x0, x1 = box
             ys, xs = slice(y0, y1), slice(x0, x1)
             albedo = self._albedo(live[ys, xs], ref[ys, xs])
@@ -377,11 +376,18 @@ class PS1080Matcher:
             # from the windows they share with the paper around them.
             m = matched[ys, xs]
             flat = (live[ys, xs] / np.maximum(np.where(m, albedo, np.float32(1.0)), ALBEDO_MIN)).astype(np.float32)
-            img[ys, xs] = np.where(m, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR,
-                                                  s.local_gain_tolerance),
-                                   img[ys, xs])
-            k0[ys, xs], searched = self._integer_search(img[ys, xs], box)
-            again[ys, xs] |= edges[ys, xs] & searched & self._reflectance_varies(albedo)
+            gained = np.where(m, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance),
+                              img[ys, xs])
+            k0_box, searched = self._integer_search(gained, box)
+            return gained, k0_box, edges[ys, xs] & searched & self._reflectance_varies(albedo)
+
+        # the boxes are bands of rows apart: each reads and writes its own pixels alone, so they
+        # are matched side by side (a board view's board and the wall's foot are two)
+        img = img.copy()
+        k0 = np.zeros(img.shape, np.int32)
+        again = np.zeros_like(edges)
+        for (y0, y1, x0, x1), (gained, k0_box, again_box) in zip(boxes, map_beside(in_box, boxes)):
+            img[y0:y1, x0:x1], k0[y0:y1, x0:x1], again[y0:y1, x0:x1] = gained, k0_box, again_box
         sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks, boxes=boxes)
         return sh, score, peaks, img
 

@@ -151,3 +151,27 @@ def test_work_beside_runs_on_another_thread_while_the_caller_goes_on():
         raise ValueError("beside")
     with pytest.raises(ValueError, match="beside"):
         beside(fails).result(timeout=10)
+
+
+def test_map_beside_gives_the_items_in_order_and_the_first_failing_items_error():
+    from calib.parallel import map_beside
+    main = threading.get_ident()
+
+    def work(i):
+        time.sleep(0.02 * (3 - i))          # the first items end last
+        return i * i, threading.get_ident()
+    out = map_beside(work, [0, 1, 2])
+    assert [r for r, _ in out] == [0, 1, 4]
+    assert out[-1][1] == main and out[0][1] != main         # the last on the caller, the others beside
+    assert map_beside(work, []) == [] and map_beside(work, [2])[0] == (4, main)
+    ended = []
+
+    def fails(i):
+        time.sleep(0.05 if i == 0 else 0.0)
+        ended.append(i)
+        if i in (0, 2):
+            raise ValueError(f"item {i}")
+        return i
+    with pytest.raises(ValueError, match="item 0"):        # item 0's, though item 2 failed first
+        map_beside(fails, [0, 1, 2])
+    assert sorted(ended) == [0, 1, 2]                      # every item had ended
