@@ -31,7 +31,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
-from calib.parallel import map_beside
+from calib.parallel import beside, map_beside
 from sim.same_surface import same_surface_means
 from sim.zncc import reference_window_moments, subpixel_peaks
 
@@ -302,14 +302,16 @@ class PS1080Matcher:
         if self._rect_maps is not None:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         signal = img
+        # how much of the pattern each pixel itself returns: the same in every pass (found beside
+        # the local gain's median, which runs on one core)
+        moments = beside(_moments, signal, s.signal_window_px, 0.0)
         gain = s.local_gain_radius_px > 0
         passes = s.albedo_passes if gain else 0
         if gain:
             live = np.maximum(signal, np.float32(0.0))
             img = _local_gain(live, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
-        # how much of the pattern each pixel itself returns: the same in every pass
-        _, _, sd_local = _moments(signal, s.signal_window_px, 0.0)
         k0, want = self._integer_search(img)
+        _, _, sd_local = moments.result()
         # A pixel that returns too little of the pattern is no data whatever its window matches;
         # its window's match is still wanted where the shiftable step may hand it to a pixel
         # that does. The others (shadow, sky, beyond the range: half of a vehicle scan's
@@ -321,11 +323,15 @@ class PS1080Matcher:
             # cheap estimate of the reflectance, the pass works in the bands of rows around them
             # (on a board view, the board), with a margin that keeps their inputs whole.
             matched = np.isfinite(sh)
+            # the large holes (a labelling on one core) found beside the nearest shifts (another)
+            near_holes = beside(self._near_large_holes, matched)
             filled = self._nearest_known(sh)
             if filled is None:
+                near_holes.result()
                 break
             ref = self._ref_at(filled)
-            edges = want & self._reflectance_varies(self._box_albedo(live, ref)) & self._one_surface(filled, matched)
+            edges = (want & self._reflectance_varies(self._box_albedo(live, ref))
+                     & self._one_surface(filled, near_holes.result()))
             boxes = self._boxes_around(edges)
             if not boxes:
                 break
@@ -509,23 +515,28 @@ class PS1080Matcher:
     #: is another surface, or none (beyond a roof's edge).
     HOLE_MAX_PX = 1500
 
-    def _one_surface(self, filled: np.ndarray, matched: np.ndarray) -> np.ndarray:
-        """Pixels (H, W) bool whose window and shiftable reach lie on one surface: no pixel of
-        a patch without a match larger than :attr:`HOLE_MAX_PX`, and shifts ``filled`` (the
-        nearest matched one's where ``matched`` is False) spread over at most
-        :attr:`ONE_SURFACE_SPREAD_PX`. The albedo pass leaves the others as they were: at a
-        roof's edge against the floor behind, a window with both sides' reflectance divided out
-        weighs the two surfaces alike and put points between them, above the roof."""
+    def _one_surface(self, filled: np.ndarray, near_holes: np.ndarray) -> np.ndarray:
+        """Pixels (H, W) bool whose window and shiftable reach lie on one surface: not
+        ``near_holes`` (:meth:`_near_large_holes`), and shifts ``filled`` (the nearest matched
+        one's where a pixel has none) spread over at most :attr:`ONE_SURFACE_SPREAD_PX`. The
+        albedo pass leaves the others as they were: at a roof's edge against the floor behind, a
+        window with both sides' reflectance divided out weighs the two surfaces alike and put
+        points between them, above the roof."""
         reach = self._reach
         f = filled.astype(np.float32)
         one = cv2.dilate(f, reach) - cv2.erode(f, reach) <= self.ONE_SURFACE_SPREAD_PX
+        return one & ~near_holes
+
+    def _near_large_holes(self, matched: np.ndarray) -> np.ndarray:
+        """Pixels (H, W) bool whose window or shiftable reach holds a pixel of a patch without a
+        match (``matched`` False, 4-connected) larger than :attr:`HOLE_MAX_PX`: another surface
+        beyond an edge, or none."""
         _, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
         big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] > self.HOLE_MAX_PX)
         big = big[big > 0]            # label 0: the matched pixels
-        if big.size:
-            elsewhere = np.isin(labels, big).view(np.uint8)
-            one &= ~cv2.dilate(elsewhere, reach).view(bool)
-        return one
+        if not big.size:
+            return np.zeros(matched.shape, bool)
+        return cv2.dilate(np.isin(labels, big).view(np.uint8), self._reach).view(bool)
 
     def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
