@@ -38,21 +38,46 @@ def log_in_place(x):
         x[i] = ef * ln2 + 2.0 * z * s
 
 
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+def _window_cross_sum(L, R, y, x_live, x_ref, k):
+    """Σ l·r over the k × k window of live column ``x_live`` and reference column ``x_ref`` (top
+    row ``y`` of the padded images), float32 in the order :func:`correlate_rows`'s column sums
+    add it: each column's rows top to bottom, then the columns left to right."""
+    total = np.float32(0.0)
+    for dx in range(k):
+        col = np.float32(0.0)
+        for dy in range(k):
+            col += L[y + dy, x_live + dx] * R[y + dy, x_ref + dx]
+        total += col
+    return total
+
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+def _zncc(wlr, wl, wll, mr, vr, n, fl2):
+    """The ZNCC (float64) of a window from its sums (float32: Σ l·r, Σ l, Σ l²) and the
+    reference window's mean and floored variance."""
+    ml = wl / n
+    vl = max(wll / n - ml * ml, np.float32(0.0)) + fl2
+    return (np.float64(wlr / n) - np.float64(ml) * np.float64(mr)) / np.sqrt(np.float64(vl) * np.float64(vr))
+
+
 @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shift, out_sh, out_score, y0, y1):
     """Rows ``y0 … y1`` of :func:`sim.zncc.subpixel_peaks` (its parameters), written into
-    ``out_sh`` and ``out_score``: each wanted pixel correlated at the five shifts k0 − 2 … k0 + 2
-    (the peak's neighbours, and one more on each side for the climb where the block matcher's SAD
-    optimum sits beside the ZNCC peak)."""
+    ``out_sh`` and ``out_score``: each wanted pixel correlated at k0 − 1, k0, k0 + 1 (the peak's
+    neighbours) from the segment's shared column sums, and a pixel that climbs a step (where the
+    block matcher's SAD optimum sits beside the ZNCC peak: ≈ 1 in 5) at the one shift beyond,
+    from its own window — the same sums in the same order, so the same bits as all five shifts
+    from the column sums."""
     h, w = k0.shape
     k = L.shape[0] - h + 1
     n = np.float32(k * k)
     f32 = np.float32
     fl2 = f32(floor2)
     ncol_max = w + k - 1
-    col = np.empty((7, ncol_max), f32)       # Σ l, Σ l², Σ l·r at the five shifts
-    win = np.empty((7, w), f32)
-    c = np.empty((5, w), np.float64)
+    col = np.empty((5, ncol_max), f32)       # Σ l, Σ l², Σ l·r at k0 − 1, k0, k0 + 1
+    win = np.empty((5, w), f32)
+    c = np.empty((5, w), np.float64)          # the ZNCC at k0 − 2 … k0 + 2 (the outer two where needed)
     ratio = np.empty((2, w), np.float64)
     step = np.empty(w, np.float64)
     peak = np.empty(w, np.float64)
@@ -83,13 +108,13 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                     a += l2[j]
                     b += l2[j] * l2[j]
                     c_l[j], c_ll[j] = a, b
-                for oi in range(5):
+                for oi in range(1, 4):
                     # live column x + j against the reference column x + j + P − (kk + o)
                     start = x + P - kk - (oi - 2)
                     r0 = R[y + dy, start:start + ncol]
                     r1 = R[y + dy + 1, start:start + ncol]
                     r2 = R[y + dy + 2, start:start + ncol]
-                    acc = col[2 + oi]
+                    acc = col[1 + oi]
                     for j in range(ncol):
                         a = acc[j]
                         a += l0[j] * r0[j]
@@ -103,34 +128,36 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                     v = lrow[j]
                     c_l[j] += v
                     c_ll[j] += v * v
-                for oi in range(5):
+                for oi in range(1, 4):
                     start = x + P - kk - (oi - 2)
                     rrow = R[y + dy, start:start + ncol]
-                    acc = col[2 + oi]
+                    acc = col[1 + oi]
                     for j in range(ncol):
                         acc[j] += lrow[j] * rrow[j]
             # each pixel's window: the k column sums it covers
             win[:, :m] = 0.0
-            for i in range(7):
+            for i in range(5):
                 src, dst = col[i], win[i]
                 for dx in range(k):
                     for q in range(m):
                         dst[q] += src[q + dx]
             wl, wll = win[0], win[1]
-            for oi in range(5):
+            for oi in range(1, 4):
                 # the reference window of pixel x + q at shift kk + o starts at its column
                 corner = x + P - kk - (oi - 2)
                 mr, vr = mean_r[y, corner:corner + m], var_r[y, corner:corner + m]
-                wlr, co = win[2 + oi], c[oi]
+                wlr, co = win[1 + oi], c[oi]
                 for q in range(m):
-                    ml = wl[q] / n
-                    vl = max(wll[q] / n - ml * ml, f32(0.0)) + fl2
-                    co[q] = (np.float64(wlr[q] / n) - np.float64(ml) * np.float64(mr[q])) / np.sqrt(
-                        np.float64(vl) * np.float64(vr[q]))
+                    co[q] = _zncc(wlr[q], wl[q], wll[q], mr[q], vr[q], n, fl2)
             # the peak: the middle shift, or one step up or down where a neighbour beats it
             for q in range(m):
                 up = c[3, q] > c[2, q] and c[3, q] >= c[1, q] and kk < max_shift
                 down = (not up) and c[1, q] > c[2, q] and kk > min_shift
+                if up or down:
+                    oi = 4 if up else 0
+                    corner = x + q + P - kk - (oi - 2)
+                    wlr = _window_cross_sum(L, R, y, x + q, corner, k)
+                    c[oi, q] = _zncc(wlr, wl[q], wll[q], mean_r[y, corner], var_r[y, corner], n, fl2)
                 lo = 2 if up else (0 if down else 1)
                 cm, c0, cp = max(c[lo, q], 1e-4), max(c[lo + 1, q], 1e-4), max(c[lo + 2, q], 1e-4)
                 step[q] = 1.0 if up else (-1.0 if down else 0.0)

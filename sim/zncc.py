@@ -1,13 +1,16 @@
 """The matcher's sub-pixel step, compiled: the exact window ZNCC at the integer search's shift and
 its neighbours, and the Gaussian peak fit (:meth:`sim.matching.PS1080Matcher._match_kernel`).
 
-Each wanted pixel's 9 × 9 window is correlated with the reference at shifts k0 − 2 … k0 + 2. The
-pixels of a row that are wanted and share k0 (a segment: most of any surface; 426 px on average,
-weighted by pixels, on the bench's board frame) share their window columns: the segment's column
-sums over the window's rows — of the live image, its square, and its product with the reference
-at each of the five shifts — are made once, three rows at a time, and each pixel's window sums are
-the nine column sums it covers: ≈ 125 multiply-adds a pixel instead of 567, from contiguous rows
-that Numba vectorises. The rows are split among the cores by their wanted pixels
+Each wanted pixel's 9 × 9 window is correlated with the reference at shifts k0 − 1 … k0 + 1, and
+a pixel whose peak is not at k0 (≈ 1 in 5: the block matcher's SAD optimum beside the ZNCC peak)
+at the one shift beyond, k0 ± 2, to climb a step. The pixels of a row that are wanted and share k0
+(a segment: most of any surface; 426 px on average, weighted by pixels, on the bench's board
+frame) share their window columns: the segment's column sums over the window's rows — of the live
+image, its square, and its product with the reference at each of the three shifts — are made
+once, three rows at a time, and each pixel's window sums are the nine column sums it covers, from
+contiguous rows that Numba vectorises; a climbing pixel's fourth shift is summed from its own
+window in the same order (the same bits as from column sums: the five shifts were, until
+correlating the outer two for every pixel was found to cost a sixth of the step). The rows are split among the cores by their wanted pixels
 (:func:`calib.parallel.in_row_bands`). The sums are float32 (the images in units of the
 reference's mean, as before: 81 terms of order one), the correlation and the peak fit float64, the
 fit's logarithm the kernel's own arithmetic (:func:`sim.matcher_loops.log_in_place`: a C library call

@@ -27,6 +27,10 @@ from tests import seeds
 SHIFT_PX = 6.3
 #: Score against the float64 ZNCC: float32 window sums (worst found 3.3e-6 over 10 seeds, module docstring).
 SCORE_TOL = 2e-5
+#: A climbing pixel's sub-pixel shift against the fit of the float64 ZNCC (px): float32 window
+#: sums move the scores by < 1e-5, the fit by ≈ that over the peak's curvature (the worst of 300
+#: climbers 3.3e-6, 7.0e-6 and 2.5e-5 px at seed offsets 0, 3 and 7).
+FIT_TOL_PX = 1e-3
 #: The reference's window moments against float64 ones, relative (float32's rounding: 9e-8, 1.3e-7).
 MOMENT_RTOL = 1e-6
 #: The kernel's logarithm against NumPy's, relative (3.4e-14 measured over 1e-300 … 1e300).
@@ -80,6 +84,31 @@ def test_scores_are_the_window_zncc(matcher, seed):
         worst = max(worst, min(candidates))
     assert worst < SCORE_TOL, f"kernel score differs from the float64 ZNCC by {worst:.2e}"
     assert abs(np.nanmedian(sh[want]) - SHIFT_PX) < 0.05
+
+
+def test_a_climbing_pixels_shift_is_the_peak_fit_of_the_float64_zncc(matcher):
+    """Where the block matcher's shift sits beside the ZNCC peak, the kernel climbs a step and
+    correlates the shift beyond (from the pixel's own window, not the row's column sums): its
+    sub-pixel shift is the three-point Gaussian fit of the float64 ZNCC around the peak it climbed
+    to, within FIT_TOL_PX."""
+    m = matcher
+    img = _live(m, 2)
+    k0, want = m._integer_search(img)
+    sh, score = m._match_kernel(img, k0, want)
+    climbed = want & (score > -1) & (np.abs(sh - k0) > 0.5)
+    ys, xs = np.nonzero(climbed)
+    assert len(ys) > 1000, f"only {len(ys)} pixels climbed"
+    pick = seeds.rng(12).choice(len(ys), 300, replace=False)
+    worst, fitted = 0.0, 0
+    for y, x in zip(ys[pick], xs[pick]):
+        centre = int(k0[y, x] + np.sign(sh[y, x] - k0[y, x]))
+        cm, c0, cp = (max(_zncc64(m, img, y, x, s), 1e-4) for s in (centre - 1, centre, centre + 1))
+        a, b = np.log(cm / c0), np.log(cp / c0)
+        if a + b > -1e-3:               # too flat a peak for the fit to be compared
+            continue
+        fitted += 1
+        worst = max(worst, abs(sh[y, x] - (centre + np.clip(0.5 * (a - b) / (a + b), -0.5, 0.5))))
+    assert fitted > 200 and worst < FIT_TOL_PX, f"climbed shifts off the float64 fit by {worst:.1e} px"
 
 
 def test_a_pixels_result_does_not_depend_on_the_others(matcher, monkeypatch):
