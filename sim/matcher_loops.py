@@ -10,8 +10,8 @@ its vector width. ``error_model="numpy"``: a 0 / 0 is NaN, as NumPy's, not an ex
 import numba
 import numpy as np
 
-__all__ = ["accept_matches", "correlate_rows", "drop_speckles", "log_in_place", "same_surface_rows",
-           "shiftable_windows"]
+__all__ = ["accept_matches", "correlate_rows", "drop_speckles", "known_shifts", "log_in_place", "pick_resampled",
+           "same_surface_rows", "shiftable_windows"]
 
 
 @numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
@@ -292,3 +292,32 @@ def drop_speckles(sh, fixed):
         for x in range(w):
             if fixed[y, x] == 0:
                 sh[y, x] = nan
+
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def known_shifts(sh, filled, known):
+    """:meth:`sim.matching.PS1080Matcher._to_ir_grid`'s inputs to its bilinear resampling:
+    ``filled`` the shifts ``sh`` (H, W) float32 with 0 where NaN, ``known`` 1.0 where a shift is
+    and 0.0 where none (float32)."""
+    h, w = sh.shape
+    zero, one = np.float32(0.0), np.float32(1.0)
+    for y in range(h):
+        src, f, k = sh[y], filled[y], known[y]
+        for x in range(w):
+            v = src[x]
+            ok = not np.isnan(v)
+            f[x] = v if ok else zero
+            k[x] = one if ok else zero
+
+
+@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def pick_resampled(lin, near, cover, out):
+    """:meth:`sim.matching.PS1080Matcher._to_ir_grid`'s choice: the bilinear value ``lin`` where
+    all four neighbours had a shift (``cover`` > 0.9999) and it lies within 0.25 px of the nearest
+    one ``near``, else ``near`` (all (H, W) float32, compared in float32)."""
+    h, w = lin.shape
+    full, agree = np.float32(0.9999), np.float32(0.25)
+    for y in range(h):
+        a, b, c, o = lin[y], near[y], cover[y], out[y]
+        for x in range(w):
+            o[x] = a[x] if (c[x] > full) & (abs(a[x] - b[x]) <= agree) else b[x]

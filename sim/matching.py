@@ -589,15 +589,17 @@ class PS1080Matcher:
         bilinear where its four neighbours all have data and agree (the bilinear value is
         within 0.25 px of the nearest one), the nearest value across depth edges, so no
         flying pixels appear between surfaces."""
+        from sim.matcher_loops import known_shifts, pick_resampled
         mx, my = self._back
-        valid = np.isfinite(sh)
-        filled = np.where(valid, sh, np.float32(0.0))
+        sh = np.ascontiguousarray(sh, dtype=np.float32)
+        filled, known = np.empty_like(sh), np.empty_like(sh)
+        known_shifts(sh, filled, known)
         lin = cv2.remap(filled, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        cover = cv2.remap(valid.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                          borderValue=0)
+        cover = cv2.remap(known, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         near = cv2.remap(sh, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-        smooth = (cover > 0.9999) & (np.abs(lin - near) <= 0.25)
-        return np.where(smooth, lin, near)
+        out = np.empty_like(lin)
+        pick_resampled(lin, near, cover, out)
+        return out
 
     def disparity(self, ir: np.ndarray) -> np.ndarray:
         """Disparity d (H, W) float64 in px, IR-aligned; NaN where there is no data."""

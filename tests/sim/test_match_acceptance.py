@@ -87,3 +87,45 @@ def test_speckles_dropped_are_the_pixels_the_filter_zeroed():
     want = np.where(fixed == 0, np.float32(np.nan), sh)
     drop_speckles(sh, fixed)
     assert _bits_equal(sh, want)
+
+
+def _to_ir_grid_definition(m, sh):
+    mx, my = m._back
+    valid = np.isfinite(sh)
+    filled = np.where(valid, sh, np.float32(0.0))
+    lin = cv2.remap(filled, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    cover = cv2.remap(valid.astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                      borderValue=0)
+    near = cv2.remap(sh, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    smooth = (cover > 0.9999) & (np.abs(lin - near) <= 0.25)
+    return np.where(smooth, lin, near)
+
+
+def test_the_shifts_back_on_the_ir_grid_are_the_remaps_choice(renderer_k1):
+    """Bilinear where a pixel's four neighbours have shifts that agree, the nearest elsewhere
+    (NaN where the nearest has none): the compiled steps around OpenCV's remaps give the NumPy
+    steps' bits, on smooth shifts with holes and steps of more and less than 0.25 px."""
+    m = renderer_k1.matcher
+    h, w = m.camera.height, m.camera.width
+    for seed in range(3):
+        rng = seeds.rng(seed)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        sh = (0.01 * xx + 0.02 * yy + rng.normal(0, 0.05, (h, w))).astype(np.float32)
+        sh[:, w // 2:] += np.float32(rng.choice([0.2, 3.0]))          # a step, under or over 0.25 px
+        sh[rng.random((h, w)) < 0.1] = np.nan
+        got, want = m._to_ir_grid(sh), _to_ir_grid_definition(m, sh)
+        assert _bits_equal(got, want), f"seed {seed}"
+        assert np.isnan(got).any() and np.isfinite(got).mean() > 0.5
+
+
+def test_the_ir_grids_choice_at_its_bounds():
+    """At cover = 0.9999 and a difference of exactly 0.25 px, as NumPy compares them."""
+    from sim.matcher_loops import pick_resampled
+    lin = np.array([[1.0, 1.0, 1.0, 1.0, np.nan]], np.float32)
+    near = np.array([[1.25, 1.0, 1.2500001, 0.75, 1.0]], np.float32)
+    cover = np.array([[1.0, 0.9999, 1.0, np.nextafter(np.float32(0.9999), np.float32(1.0)), 1.0]], np.float32)
+    out = np.empty_like(lin)
+    pick_resampled(lin, near, cover, out)
+    want = np.where((cover > 0.9999) & (np.abs(lin - near) <= 0.25), lin, near)
+    assert _bits_equal(out, want)
+    assert list(out[0]) == [1.0, 1.0, np.float32(1.2500001), 1.0, 1.0]
