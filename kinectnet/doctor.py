@@ -112,15 +112,18 @@ def _numerics() -> str:
 
 
 def _numba() -> str:
-    """The matcher's compiled loops (sim.same_surface, sim.matcher_loops) run: Numba compiles them on
-    their first use on a machine (seconds) and reads them from its cache after that."""
+    """The compiled loops (the matcher's: sim.same_surface, sim.matcher_loops; the noise's:
+    sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles them on their
+    first use on a machine (seconds) and reads them from its cache after that."""
     import time
 
     import llvmlite
     import numba
 
-    from sim.same_surface import same_surface_means
     from sim.matcher_loops import log_in_place
+    from sim.noise import IR_NOISE
+    from sim.same_surface import same_surface_means
+    from sim.ziggurat import standard_normal_f32
     t0 = time.perf_counter()
     x = np.array([np.e, 1.0], dtype=np.float64)
     log_in_place(x)
@@ -129,8 +132,17 @@ def _numba() -> str:
     if not (np.allclose(x, [1.0, 0.0], atol=1e-12) and np.all(mean == 1)):
         raise RuntimeError(f"the matcher's compiled loops compute wrongly (log e = {x[0]!r}, a mean of ones "
                            f"{float(mean.min())!r})")
-    return (f"{numba.__version__} (llvmlite {llvmlite.__version__}): the matcher's loops run "
-            f"({time.perf_counter() - t0:.1f} s, compiled on a first use, read from the cache after)")
+    # the renderer's noise must be NumPy's draws (the numerics fingerprint stores images made with them)
+    ours = standard_normal_f32(np.random.default_rng(1), 20_000)
+    numpys = np.random.default_rng(1).standard_normal(20_000, dtype=np.float32)
+    if not np.array_equal(ours, numpys):
+        raise RuntimeError(f"the renderer's normal draws (sim.ziggurat) differ from NumPy {np.__version__}'s at "
+                           f"{int(np.count_nonzero(ours != numpys))} of 20000 values: this NumPy draws "
+                           f"another way; use the version pyproject.toml pins")
+    IR_NOISE.counts(np.ones((2, 2), np.float32), np.zeros((2, 2), np.float32), np.random.default_rng(0), 1023)
+    return (f"{numba.__version__} (llvmlite {llvmlite.__version__}): the matcher's and the noise's loops run, "
+            f"the normal draws are NumPy's ({time.perf_counter() - t0:.1f} s, compiled on a first use, read "
+            f"from the cache after)")
 
 
 def _opencv() -> str:

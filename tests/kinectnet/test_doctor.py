@@ -62,3 +62,17 @@ def test_an_old_python_is_named_with_its_version(monkeypatch):
     monkeypatch.setattr(sys, "version", "3.10.14 (main, Mar 20 2024) [GCC 12.2.0]")
     with pytest.raises(RuntimeError, match=r"^Python ≥ 3\.11 needed, found 3\.10\.14$"):
         doctor._python()
+
+
+def test_the_numba_line_fails_where_the_noise_draws_are_not_numpys(monkeypatch):
+    """A NumPy that draws its normals another way than the renderer's compiled copy of its
+    ziggurat: named, with the version pyproject.toml pins as the way out."""
+    import numpy as np
+
+    from sim import ziggurat
+    monkeypatch.setattr(ziggurat, "standard_normal_f32",
+                        lambda rng, shape: rng.standard_normal(shape, dtype=np.float32) + np.float32(1.0))
+    with pytest.raises(RuntimeError, match=r"normal draws \(sim.ziggurat\) differ from NumPy .* at 20000 of 20000"):
+        doctor._numba()
+    monkeypatch.undo()
+    assert "the normal draws are NumPy's" in doctor._numba()
