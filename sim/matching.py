@@ -161,6 +161,34 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     return f * (np.float32(100.0) / (mean + np.float32(floor)))
 
 
+def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
+    """``cv2.filterSpeckles(fixed, 0, max_size, max_diff)`` in place (``fixed`` (H, W) int16, 0:
+    no data): each region of 4-connected pixels whose neighbours differ by at most ``max_diff``
+    and that holds at most ``max_size`` pixels set to 0.
+
+    OpenCV's filter runs on one core; here the top and the bottom half run side by side, each cut
+    from the image with ``max_size`` + 4 rows beyond the half, and keep only the half's rows: a
+    pixel that far from a cut has the region of the whole image's filter (a region of at most
+    ``max_size`` pixels lies within ``max_size`` − 1 steps of each of its pixels, so it is whole in
+    the cut-out; a larger one cut short still holds a path to the cut of more than ``max_size``
+    pixels), so the same bits."""
+    h = fixed.shape[0]
+    margin = int(max_size) + 4
+    if h < 4 * margin:
+        cv2.filterSpeckles(fixed, 0, max_size, max_diff)
+        return
+    mid = h // 2
+
+    def half(y0, y1):
+        a, b = max(y0 - margin, 0), min(y1 + margin, h)
+        part = fixed[a:b].copy()
+        cv2.filterSpeckles(part, 0, max_size, max_diff)
+        return part[y0 - a:y1 - a]
+
+    top, bottom = map_beside(lambda rows: half(*rows), [(0, mid), (mid, h)])
+    fixed[:mid], fixed[mid:] = top, bottom
+
+
 #: The local gain's floor on an image with its reflectance divided out (reference units, where
 #: the pattern's dots are tens to hundreds): the camera's noise floor is already held by the
 #: acceptance tests on the live image, so here only a guard against 0 / 0.
@@ -474,7 +502,7 @@ class PS1080Matcher:
         if s.speckle_window_px > 0:
             # small islands that disagree with everything around them are mismatches: drop them
             # (``fixed``: the kept shifts in 1/16 px, 0 where none)
-            cv2.filterSpeckles(fixed, 0, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
+            _filter_speckles(fixed, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
             drop_speckles(sh, fixed)
         return sh, score, _Peaks(*peaks, shifted)
 

@@ -129,3 +129,31 @@ def test_the_ir_grids_choice_at_its_bounds():
     want = np.where((cover > 0.9999) & (np.abs(lin - near) <= 0.25), lin, near)
     assert _bits_equal(out, want)
     assert list(out[0]) == [1.0, 1.0, np.float32(1.2500001), 1.0, 1.0]
+
+
+def test_the_speckle_filter_in_two_halves_is_opencvs_on_the_whole_image():
+    """Random regions, and lines across the cut between the halves: 60 pixels (a speckle, gone)
+    and 61 (kept), straight and folded; the halves' filter gives the whole image's bits."""
+    from sim.matching import _filter_speckles
+    h, w = 480, 640
+    for seed in range(4):
+        rng = seeds.rng(seed)
+        blocks = cv2.resize(rng.integers(1, 30, (48, 64)).astype(np.int16) * 16, (w, h),
+                            interpolation=cv2.INTER_NEAREST)
+        fixed = np.where(rng.random((h, w)) < 0.7, blocks, rng.integers(1, 40, (h, w)) * 16).astype(np.int16)
+        fixed[rng.random((h, w)) < 0.1] = 0
+        fixed[:, 300:340] = 0
+        for x, n in ((305, 60), (310, 61)):                        # straight, across the middle
+            fixed[h // 2 - n // 2:h // 2 - n // 2 + n, x] = 500
+        for x, n in ((320, 60), (330, 61)):                        # folded: down, across, up
+            rows = list(range(h // 2 - 20, h // 2 + 10))
+            path = [(y, x) for y in rows] + [(rows[-1], x + 1)] + [(y, x + 2) for y in reversed(rows)]
+            for y, xx in path[:n]:
+                fixed[y, xx] = 700
+        want = fixed.copy()
+        cv2.filterSpeckles(want, 0, 60, 16)
+        got = fixed.copy()
+        _filter_speckles(got, 60, 16)
+        assert np.array_equal(got, want), f"seed {seed}: {int(np.count_nonzero(got != want))} pixels differ"
+        assert want[h // 2, 305] == 0 and want[h // 2, 310] == 500      # the 60 went, the 61 stayed
+        assert want[h // 2, 320] == 0 and want[h // 2, 330] == 700
