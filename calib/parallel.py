@@ -100,7 +100,8 @@ def beside(fn: Callable[..., R], *args) -> Future:
     colour image beside its depth (``sim.renderer.KinectRenderer.render``). Returns its
     :class:`~concurrent.futures.Future`; its ``result()`` raises what ``fn`` raised. As many at
     once as :func:`calib.cpu_dispatch.serial_work_threads` (frames rendered on several threads
-    each start one)."""
+    each start one). Work started beside must not itself wait for other work started beside: the
+    pool's threads could all be waiting for work queued behind them."""
     return _beside_pool(serial_work_threads()).submit(fn, *args)
 
 
