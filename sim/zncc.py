@@ -9,13 +9,14 @@ frame) share their window columns: the segment's column sums over the window's r
 image, its square, and its product with the reference at each of the three shifts — are made
 once, three rows at a time, and each pixel's window sums are the nine column sums it covers, from
 contiguous rows that Numba vectorises; a climbing pixel's fourth shift is summed from its own
-window in the same order (the same bits as from column sums: the five shifts were, until
-correlating the outer two for every pixel was found to cost a sixth of the step). The rows are split among the cores by their wanted pixels
-(:func:`calib.parallel.in_row_bands`). The sums are float32 (the images in units of the
-reference's mean, as before: 81 terms of order one), the correlation and the peak fit float64, the
-fit's logarithm the kernel's own arithmetic (:func:`sim.matcher_loops.log_in_place`: a C library call
-per value was a third of the step). No fast-math: every machine computes the same bits, whatever its vector width.
-A pixel's result does not depend on which other pixels are correlated.
+window in the same order (the same bits as from column sums, as all five shifts were until
+correlating the outer two for every pixel was found to cost a sixth of the step). The rows are
+split among the cores by their wanted pixels (:func:`calib.parallel.in_row_bands`). The sums are
+float32 (the images in units of the reference's mean, as before: 81 terms of order one), the
+correlation and the peak fit float64, the fit's logarithm the kernel's own arithmetic
+(:func:`sim.matcher_loops.log_in_place`: a C library call per value was a third of the step). No
+fast-math: every machine computes the same bits, whatever its vector width. A pixel's result does
+not depend on which other pixels are correlated.
 
 Why not Dr.Jit, as the renderer and the kernel this replaces: its pool's worker thread busy-waits
 20 ms after each kernel (nanothread's ``NANOTHREAD_MAX_IDLE_MS``), and on two cores that wait took
