@@ -25,7 +25,9 @@ def unit_gamma(k: float, shape, rng: np.random.Generator) -> np.ndarray:
     """Gamma(k, 1/k) variates (mean 1, std 1/√k) by the Wilson–Hilferty cube of a normal
     variate: within 0.5 % of the exact quantiles for k ≥ 3, and several times faster than
     ``Generator.gamma`` — this runs on every pixel of every projector-on frame (the normal
-    variates are NumPy's, drawn by :func:`sim.ziggurat.standard_normal_f32`)."""
+    variates are NumPy's, drawn by :func:`sim.ziggurat.standard_normal_f32`). For k ≥ 3
+    :class:`DetectorNoise` computes the same inside its compiled pass (:mod:`sim.noise_loops`);
+    this is that pass's definition, which ``tests/sim/test_noise.py`` holds it to, bit for bit."""
     if k < 3:
         return rng.gamma(k, 1.0 / k, size=shape).astype(np.float32)
     from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
