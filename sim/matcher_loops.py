@@ -1,20 +1,18 @@
-"""The matcher's compiled loops (Numba), imported on first use by :mod:`sim.same_surface` and
-:mod:`sim.zncc`: module-level functions, so that Numba's cache on disk finds them again in the
-next process (a kernel made inside a function that called another made there was compiled anew in
-every process, ≈ 3 s each time).
-
-No fast-math: LLVM keeps each pixel's additions in their order (it vectorises across pixels, never
-re-associates) and contracts nothing into FMAs, so every machine computes the same bits, whatever
-its vector width. ``error_model="numpy"``: a 0 / 0 is NaN, as NumPy's, not an exception.
+"""The matcher's compiled loops (Numba), imported on first use by :mod:`sim.matching`,
+:mod:`sim.same_surface` and :mod:`sim.zncc`: module-level functions, so that Numba's cache on disk
+finds them again in the next process (a kernel made inside a function that called another made
+there was compiled anew in every process, ≈ 3 s each time). Their options, no fast-math among
+them (the same bits on every machine), are :mod:`sim.compiled`'s.
 """
-import numba
 import numpy as np
+
+from sim.compiled import inline_loop, loop
 
 __all__ = ["accept_matches", "correlate_rows", "drop_speckles", "known_shifts", "log_in_place", "pick_resampled",
            "same_surface_rows", "shiftable_windows"]
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+@inline_loop
 def log_in_place(x):
     """log(x) of a float64 array in place, x > 0 finite: the exponent taken off the bits and the
     mantissa's log from its series — plain arithmetic that LLVM vectorises (a call to the C
@@ -38,7 +36,7 @@ def log_in_place(x):
         x[i] = ef * ln2 + 2.0 * z * s
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+@inline_loop
 def _window_cross_sum(L, R, y, x_live, x_ref, k):
     """Σ l·r over the k × k window of live column ``x_live`` and reference column ``x_ref`` (top
     row ``y`` of the padded images), float32 in the order :func:`correlate_rows`'s column sums
@@ -52,7 +50,7 @@ def _window_cross_sum(L, R, y, x_live, x_ref, k):
     return total
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+@inline_loop
 def _zncc(wlr, wl, wll, mr, vr, n, fl2):
     """The ZNCC (float64) of a window from its sums (float32: Σ l·r, Σ l, Σ l²) and the
     reference window's mean and floored variance."""
@@ -61,7 +59,7 @@ def _zncc(wlr, wl, wll, mr, vr, n, fl2):
     return (np.float64(wlr / n) - np.float64(ml) * np.float64(mr)) / np.sqrt(np.float64(vl) * np.float64(vr))
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shift, out_sh, out_score, y0, y1):
     """Rows ``y0 … y1`` of :func:`sim.zncc.subpixel_peaks` (its parameters), written into
     ``out_sh`` and ``out_score``: each wanted pixel correlated at k0 − 1, k0, k0 + 1 (the peak's
@@ -176,7 +174,7 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
             x = xb
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def same_surface_rows(pg, pv, r, tol, out, y0, y1):
     """Rows ``y0 … y1`` of :func:`sim.same_surface.same_surface_means`: ``pg`` the guide and ``pv``
     (n, H + 2r, W + 2r) the values, padded by ``r``; ``out`` (n, H, W) the means."""
@@ -207,7 +205,7 @@ def same_surface_rows(pg, pv, r, tol, out, y0, y1):
                 out[i, y, x] = num[i, x] / den[x]
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def shiftable_windows(sh, score, r, base, key, rowmax, out_sh, out_score):
     """:meth:`sim.matching.PS1080Matcher._shiftable` in one pass: ``sh``, ``score`` (H, W)
     float32 the peaks, ``r`` the reach (px), ``base`` the shift grid's origin; ``key`` and
@@ -261,7 +259,7 @@ def shiftable_windows(sh, score, r, base, key, rowmax, out_sh, out_score):
             orow_score[x] = q_best / per_score - one if better else crow[x]
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def accept_matches(sh, score, sd_local, min_zncc, min_signal, min_shift, out_sh, fixed):
     """:meth:`sim.matching.PS1080Matcher._refine`'s acceptance tests in one pass: a pixel keeps
     its shift (``out_sh``) where its ``score`` reaches ``min_zncc`` and its own ``sd_local``
@@ -283,7 +281,7 @@ def accept_matches(sh, score, sd_local, min_zncc, min_signal, min_shift, out_sh,
                 fixed[y, x] = 0
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def drop_speckles(sh, fixed):
     """NaN in ``sh`` where the speckle filter left ``fixed`` 0, in place."""
     h, w = sh.shape
@@ -294,7 +292,7 @@ def drop_speckles(sh, fixed):
                 sh[y, x] = nan
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def known_shifts(sh, filled, known):
     """:meth:`sim.matching.PS1080Matcher._to_ir_grid`'s inputs to its bilinear resampling:
     ``filled`` the shifts ``sh`` (H, W) float32 with 0 where NaN, ``known`` 1.0 where a shift is
@@ -310,7 +308,7 @@ def known_shifts(sh, filled, known):
             k[x] = one if ok else zero
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def pick_resampled(lin, near, cover, out):
     """:meth:`sim.matching.PS1080Matcher._to_ir_grid`'s choice: the bilinear value ``lin`` where
     all four neighbours had a shift (``cover`` > 0.9999) and it lies within 0.25 px of the nearest

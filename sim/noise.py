@@ -31,10 +31,17 @@ def unit_gamma(k: float, shape, rng: np.random.Generator) -> np.ndarray:
     if k < 3:
         return rng.gamma(k, 1.0 / k, size=shape).astype(np.float32)
     from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
-    c = 1.0 / (9.0 * k)
+    offset, scale = _wilson_hilferty(k)
     z = standard_normal_f32(rng, shape)
-    g = np.maximum(np.float32(1.0 - c) + z * np.float32(np.sqrt(c)), np.float32(0.0))
+    g = np.maximum(offset + z * scale, np.float32(0.0))
     return g * g * g
+
+
+def _wilson_hilferty(k: float) -> tuple[np.float32, np.float32]:
+    """(1 − c, √c), c = 1 / (9k), float32: a unit Gamma(k) variate is max(1 − c + z·√c, 0)³ for a
+    standard normal z (:func:`unit_gamma`, and the compiled pass of :class:`DetectorNoise`)."""
+    c = 1.0 / (9.0 * k)
+    return np.float32(1.0 - c), np.float32(np.sqrt(c))
 
 
 @dataclass(frozen=True)
@@ -91,11 +98,11 @@ class DetectorNoise:
         drew them), and the constants as the NumPy steps had them, float32."""
         from sim.ziggurat import standard_normal_f32     # Numba's import on first use, not with sim
         speckle = self.speckle_shape > 0
-        c = 1.0 / (9.0 * self.speckle_shape) if speckle else 0.0
+        offset, scale = _wilson_hilferty(self.speckle_shape) if speckle else (np.float32(1.0), np.float32(0.0))
         z_speckle = standard_normal_f32(rng, laser.size) if speckle else np.empty(0, np.float32)
         z_read = standard_normal_f32(rng, laser.size)
-        return (laser.reshape(-1), other.reshape(-1), z_speckle, z_read, speckle, np.float32(1.0 - c),
-                np.float32(np.sqrt(c)), np.float32(self.shot_gain), np.float32(self.read_sigma ** 2))
+        return (laser.reshape(-1), other.reshape(-1), z_speckle, z_read, speckle, offset, scale,
+                np.float32(self.shot_gain), np.float32(self.read_sigma ** 2))
 
 
 IR_NOISE = DetectorNoise(speckle_shape=300.0, shot_gain=0.18, read_sigma=0.45)

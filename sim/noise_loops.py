@@ -3,22 +3,23 @@ module-level functions, so that Numba's cache on disk finds them in the next pro
 
 One pass over the pixels instead of a dozen NumPy ones (the speckle's Gamma variate, the sum, the
 shot-noise σ, the noise, the rounding to counts): the same float32 operations in their order, as
-:meth:`sim.noise.DetectorNoise.apply` wrote them in NumPy, so the same bits. No fast-math (see
-:mod:`sim.matcher_loops`).
+:meth:`sim.noise.DetectorNoise.apply` wrote them in NumPy, so the same bits. Their options, no
+fast-math among them, are :mod:`sim.compiled`'s.
 """
-import numba
 import numpy as np
+
+from sim.compiled import inline_loop, loop
 
 __all__ = ["noisy_counts", "noisy_values"]
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+@inline_loop
 def _np_maximum(a, b):
     """NumPy's ``maximum`` of two float32: NaN propagates, ``a`` where they are equal."""
     return a if (a >= b or np.isnan(a)) else b
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+@inline_loop
 def _noisy(laser, other, z_speckle, z_read, speckle, one_minus_c, sqrt_c, shot_gain, read_var):
     """One pixel: laser light times the speckle's unit Gamma variate (the Wilson–Hilferty cube of
     ``z_speckle``, :func:`sim.noise.unit_gamma`) where ``speckle``, the other light added, then
@@ -32,7 +33,7 @@ def _noisy(laser, other, z_speckle, z_read, speckle, one_minus_c, sqrt_c, shot_g
     return v + sigma * z_read
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def noisy_values(laser, other, z_speckle, z_read, speckle, one_minus_c, sqrt_c, shot_gain, read_var, out):
     """The noisy image (float32) into ``out``; all arrays flat (n,) float32 (``z_speckle`` read
     only where ``speckle``)."""
@@ -41,7 +42,7 @@ def noisy_values(laser, other, z_speckle, z_read, speckle, one_minus_c, sqrt_c, 
         out[i] = _noisy(laser[i], other[i], zs, z_read[i], speckle, one_minus_c, sqrt_c, shot_gain, read_var)
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def noisy_counts(laser, other, z_speckle, z_read, speckle, one_minus_c, sqrt_c, shot_gain, read_var,
                  steps, top, out):
     """The noisy image in counts into ``out`` (n,) uint16: round(value · ``steps``) clipped to

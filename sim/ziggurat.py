@@ -23,11 +23,12 @@ from __future__ import annotations
 import ctypes
 import math
 
-import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.core.extending import intrinsic
+
+from sim.compiled import loop
 
 __all__ = ["standard_normal_f32"]
 
@@ -78,7 +79,7 @@ def _next_uint32(typingctx, next_addr, state_addr):
     return sig, codegen
 
 
-@numba.njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@loop
 def _fill(next_addr, state_addr, out, k, w, fe, r, inv_r, to_unit):
     """Fill ``out`` (n,) float32 with standard normal variates, NumPy's float32 ziggurat."""
     for i in range(out.size):
