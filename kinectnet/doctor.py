@@ -112,14 +112,16 @@ def _numerics() -> str:
 
 
 def _numba() -> str:
-    """The compiled loops (the matcher's: sim.same_surface, sim.matcher_loops; the noise's:
-    sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles them on their
-    first use on a machine (seconds) and reads them from its cache after that."""
+    """The compiled loops (the matcher's: sim.same_surface, sim.matcher_loops, sim.block_search;
+    the noise's: sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles
+    them on their first use on a machine (seconds) and reads them from its cache after that."""
     import time
 
+    import cv2
     import llvmlite
     import numba
 
+    from sim.block_search import differences_from_opencv
     from sim.matcher_loops import log_in_place
     from sim.noise import IR_NOISE
     from sim.same_surface import same_surface_means
@@ -139,10 +141,16 @@ def _numba() -> str:
         raise RuntimeError(f"the renderer's normal draws (sim.ziggurat) differ from NumPy {np.__version__}'s at "
                            f"{int(np.count_nonzero(ours != numpys))} of 20000 values: this NumPy draws "
                            f"another way; use the version pyproject.toml pins")
+    # the integer search must be OpenCV's block matcher's (the numerics fingerprint stores its shifts)
+    differ = differences_from_opencv(np.random.default_rng(2))
+    if differ:
+        raise RuntimeError(f"the matcher's integer search (sim.block_search) differs from OpenCV {cv2.__version__}'s "
+                           f"block matcher at {differ} pixels of a test image: this OpenCV matches another way; use "
+                           f"the version pyproject.toml pins")
     IR_NOISE.counts(np.ones((2, 2), np.float32), np.zeros((2, 2), np.float32), np.random.default_rng(0), 1023)
     return (f"{numba.__version__} (llvmlite {llvmlite.__version__}): the matcher's and the noise's loops run, "
-            f"the normal draws are NumPy's ({time.perf_counter() - t0:.1f} s, compiled on a first use, read "
-            f"from the cache after)")
+            f"the integer search is OpenCV's, the normal draws are NumPy's ({time.perf_counter() - t0:.1f} s, "
+            f"compiled on a first use, read from the cache after)")
 
 
 def _opencv() -> str:

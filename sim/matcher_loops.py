@@ -8,8 +8,8 @@ import numpy as np
 
 from sim.compiled import inline_loop, loop
 
-__all__ = ["accept_matches", "correlate_rows", "drop_speckles", "known_shifts", "log_in_place", "pick_resampled",
-           "same_surface_rows", "shiftable_windows"]
+__all__ = ["accept_matches", "block_search_rows", "correlate_rows", "drop_speckles", "known_shifts", "log_in_place",
+           "pick_resampled", "same_surface_rows", "shiftable_windows", "xsobel_prefilter"]
 
 
 @inline_loop
@@ -319,3 +319,103 @@ def pick_resampled(lin, near, cover, out):
         a, b, c, o = lin[y], near[y], cover[y], out[y]
         for x in range(w):
             o[x] = a[x] if (c[x] > full) & (abs(a[x] - b[x]) <= agree) else b[x]
+
+
+@loop
+def xsobel_prefilter(src, cap, dst):
+    """OpenCV's block-matcher prefilter ``PREFILTER_XSOBEL`` of the 8-bit image ``src`` (H, W):
+    the horizontal Sobel derivative (rows weighted 1, 2, 1; the rows beyond the top and the
+    bottom mirrored, row −1 being row 1) plus ``cap``, clipped to 0 … 2·``cap``; the first and
+    the last column ``cap``. Into ``dst`` (H, W) uint8."""
+    h, w = src.shape
+    c2 = 2 * cap
+    for y in range(h):
+        ya = y - 1 if y > 0 else min(1, h - 1)
+        yb = y + 1 if y < h - 1 else max(h - 2, 0)
+        r0, r1, r2, o = src[ya], src[y], src[yb], dst[y]
+        o[0] = cap
+        o[w - 1] = cap
+        for x in range(1, w - 1):
+            v = (np.int32(r0[x + 1]) - np.int32(r0[x - 1]) + 2 * (np.int32(r1[x + 1]) - np.int32(r1[x - 1]))
+                 + np.int32(r2[x + 1]) - np.int32(r2[x - 1]) + cap)
+            o[x] = 0 if v < 0 else (c2 if v > c2 else v)
+
+
+@loop
+def block_search_rows(PL, PR, min_d, ndisp, k, xs0, xs1, y0, y1, k0):
+    """:func:`sim.block_search.integer_shifts`' search for rows ``y0 … y1`` and columns
+    ``xs0 … xs1`` of the prefiltered live image ``PL`` against the prefiltered reference ``PR``
+    (both (H, W) uint8, :func:`xsobel_prefilter`): each pixel's integer shift into ``k0``
+    (H, xs1 − xs0) int32. Every window lies inside both images (the caller's bounds).
+
+    For each shift d = ``min_d`` + e, e < ``ndisp``: the sum of absolute differences over the
+    k × k window, PL[y', x'] against PR[y', x' − d]; the least sum wins, a tie the larger shift
+    (OpenCV's order); then OpenCV's sub-pixel step only as far as it decides the rounding (its
+    disparity in 1/16 px is rounded to whole pixels by the caller's ``(disp + 8) // 16``:
+    (16·d + ((256·(p − n) / D + 15) >> 4) + 8) >> 4 is d + 1 exactly where 256·(p − n) ≥ 113·D,
+    p and n the sums at d − 1 and d + 1, D = p + n − 2·s(d) + |p − n| > 0, not at the search's
+    ends), no division.
+
+    Layout: a row's column sums over the window's rows, one row of them per shift, moved down a
+    row by adding the row entering and taking off the row leaving; each shift's window sums are
+    their sums over k columns. Integers below 2¹⁵ (the caller's bounds), in int16, so exact in
+    any order; the absolute differences of bytes as max − min, which keeps LLVM's vectors 16 bits
+    wide (Numba widens a difference to 64 bits)."""
+    r = k // 2
+    nj = xs1 - xs0
+    nx = nj + 2 * r
+    X0 = xs0 - r
+    col = np.zeros((ndisp, nx), np.int16)
+    part = np.empty(nx, np.int16)          # sums of three columns (the default window, 9)
+    sad = np.empty((ndisp, nj), np.int16)
+    least = np.empty(nj, np.int16)
+    at = np.empty(nj, np.int16)
+    for yy in range(y0 - r, y0 + r + 1):
+        lrow = PL[yy, X0:X0 + nx]
+        for e in range(ndisp):
+            off = X0 - min_d - e
+            prow, c = PR[yy, off:off + nx], col[e]
+            for i in range(nx):
+                a, b = lrow[i], prow[i]
+                c[i] += max(a, b) - min(a, b)
+    for y in range(y0, y1):
+        if y > y0:
+            la, ls = PL[y + r, X0:X0 + nx], PL[y - r - 1, X0:X0 + nx]
+            for e in range(ndisp):
+                off = X0 - min_d - e
+                ra, rs, c = PR[y + r, off:off + nx], PR[y - r - 1, off:off + nx], col[e]
+                for i in range(nx):
+                    a, b, a2, b2 = la[i], ra[i], ls[i], rs[i]
+                    c[i] += (max(a, b) - min(a, b)) - (max(a2, b2) - min(a2, b2))
+        for j in range(nj):
+            least[j] = 32767
+            at[j] = 0
+        for e in range(ndisp):
+            c, srow = col[e], sad[e]
+            if k == 9:
+                for i in range(nx - 2):
+                    part[i] = (c[i] + c[i + 1]) + c[i + 2]
+                for j in range(nj):
+                    srow[j] = (part[j] + part[j + 3]) + part[j + 6]
+            else:
+                for j in range(nj):
+                    srow[j] = c[j]
+                for t in range(1, k):
+                    for j in range(nj):
+                        srow[j] += c[j + t]
+            # shifts in increasing order: an equal sum moves the choice to the larger shift
+            ee = np.int16(e)
+            for j in range(nj):
+                v = srow[j]
+                take = v <= least[j]
+                least[j] = v if take else least[j]
+                at[j] = ee if take else at[j]
+        out = k0[y]
+        for j in range(nj):
+            e = np.int64(at[j])
+            up = 0
+            if 0 < e < ndisp - 1:
+                p, n, s = np.int64(sad[e - 1, j]), np.int64(sad[e + 1, j]), np.int64(sad[e, j])
+                D = p + n - 2 * s + abs(p - n)
+                up = 1 if D != 0 and 256 * (p - n) >= 113 * D else 0
+            out[j] = min_d + e + up

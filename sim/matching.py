@@ -13,7 +13,8 @@ Steps here:
    the raw, distorted image instead turns lens distortion into a depth error that grows with
    the shift (≈ 3 mm at 0.6 m for Table 1's K1); ``rectify=False`` simulates such a chip.
 2. Integer search: OpenCV's block matcher (SAD over the window, ``search_px`` shifts) on both
-   images normalised to zero mean and unit variance per window.
+   images normalised to zero mean and unit variance per window — its shifts, computed by the
+   compiled search of :mod:`sim.block_search`.
 3. Sub-pixel: the exact zero-mean normalised cross-correlation (ZNCC) of the window at the best
    integer shift and its two neighbours, and a three-point Gaussian peak fit (the pattern's dots
    are Gaussian, so is their correlation peak; a parabola would lock to integers).
@@ -32,6 +33,7 @@ import numpy as np
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
 from calib.parallel import beside, map_beside
+from sim import block_search
 from sim.same_surface import same_surface_means
 from sim.zncc import reference_window_moments, subpixel_peaks
 
@@ -258,6 +260,9 @@ class PS1080Matcher:
         self._bm_pad = (self.max_shift + k, -self.min_shift + k) if self.min_shift < 0 else (self.max_shift + k, k)
         pl, pr = self._bm_pad
         self._ref_u8_bm = np.ascontiguousarray(self.ref_u8[:, self.pad - pl:self.pad + w_img + pr])
+        # the compiled search's reference, prefiltered once (OpenCV's matcher filters it each call)
+        self._ref_pf = (block_search.prefiltered(self._ref_u8_bm)
+                        if block_search.supported(k, s.search_px) else None)
         self._threads = threading.local()
         h, w = camera.height, camera.width
         border = np.zeros((h, w), dtype=np.uint8)
@@ -283,19 +288,13 @@ class PS1080Matcher:
     def bm(self):
         """OpenCV's block matcher, one per thread: ``StereoBM.compute`` keeps its work buffers in
         the object, so two threads sharing one corrupt each other's disparities (frames rendered
-        at once by ``sim.batch.render_frames`` lost or moved depth on up to 5 000 pixels)."""
+        at once by ``sim.batch.render_frames`` lost or moved depth on up to 5 000 pixels). The
+        integer search's definition: :mod:`sim.block_search` computes the same shifts, and this
+        one runs where a window or search is beyond it."""
         bm = getattr(self._threads, "bm", None)
         if bm is None:
-            s = self.settings
-            bm = cv2.StereoBM_create(numDisparities=s.search_px, blockSize=s.window_px)
-            bm.setMinDisparity(self.min_shift)
-            bm.setPreFilterType(cv2.STEREO_BM_PREFILTER_XSOBEL)
-            bm.setPreFilterCap(31)
-            bm.setTextureThreshold(0)
-            bm.setUniquenessRatio(0)
-            bm.setSpeckleWindowSize(0)
-            bm.setDisp12MaxDiff(-1)
-            self._threads.bm = bm
+            bm = self._threads.bm = block_search.opencv_block_matcher(self.min_shift, self.settings.search_px,
+                                                                      self.settings.window_px)
         return bm
 
     def _bm_u8(self, img: np.ndarray) -> np.ndarray:
@@ -460,15 +459,20 @@ class PS1080Matcher:
         """The block matcher's integer shift k0 (H, W) int32 of the (gained) pinhole-grid image,
         and where it is one to refine (searched, window inside the covered image). With ``box``
         (y0, y1, x0, x1), ``img`` is that part of the image and so are the results."""
+        s = self.settings
         pl, pr = self._bm_pad
         y0, y1, x0, x1 = box if box is not None else (0, img.shape[0], 0, img.shape[1])
-        ref = (self._ref_u8_bm if box is None else
-               np.ascontiguousarray(self._ref_u8_bm[y0:y1, x0:x1 + pl + pr]))
         # the block matcher needs only as much reference as its search reaches past the image
         u8 = cv2.copyMakeBorder(self._bm_u8(img), 0, 0, pl, pr, cv2.BORDER_CONSTANT, value=128)
-        disp = self.bm.compute(u8, ref)[:, pl:pl + img.shape[1]]
-        searched = disp >= self.min_shift * 16
-        k0 = np.where(searched, (disp + 8) // 16, 0).astype(np.int32)
+        ref_u8 = self._ref_u8_bm if box is None else self._ref_u8_bm[y0:y1, x0:x1 + pl + pr]
+        if self._ref_pf is not None:
+            # a box's reference is filtered as a box, as OpenCV's matcher filters what it is given
+            ref_pf = self._ref_pf if box is None else block_search.prefiltered(ref_u8)
+            k0, searched = block_search.integer_shifts(u8, ref_pf, self.min_shift, s.search_px, s.window_px,
+                                                       (pl, pl + img.shape[1]))
+        else:
+            k0, searched = block_search.opencv_shifts(self.bm, u8, ref_u8, self.min_shift)
+            k0, searched = k0[:, pl:pl + img.shape[1]], searched[:, pl:pl + img.shape[1]]
         return k0, searched & self._inside[y0:y1, x0:x1]
 
     def _refine(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray, sd_local: np.ndarray,

@@ -76,3 +76,16 @@ def test_the_numba_line_fails_where_the_noise_draws_are_not_numpys(monkeypatch):
         doctor._numba()
     monkeypatch.undo()
     assert "the normal draws are NumPy's" in doctor._numba()
+
+
+def test_the_numba_line_fails_where_opencvs_block_matcher_matches_another_way(monkeypatch):
+    """An OpenCV whose block matcher finds other shifts than the compiled integer search: named,
+    with the pinned version as the way out."""
+    from sim import block_search
+    real = block_search.opencv_shifts
+    monkeypatch.setattr(block_search, "opencv_shifts", lambda *a: (real(*a)[0] + 1, real(*a)[1]))
+    with pytest.raises(RuntimeError,
+                       match=r"integer search \(sim.block_search\) differs from OpenCV .* block matcher at \d+ pixels"):
+        doctor._numba()
+    monkeypatch.undo()
+    assert "the integer search is OpenCV's" in doctor._numba()
