@@ -27,8 +27,8 @@ import numpy as np
 from calib.errors import ArgumentError
 from calib.parallel import in_row_bands
 
-__all__ = ["PREFILTER_CAP", "differences_from_opencv", "integer_shifts", "opencv_block_matcher", "prefiltered",
-           "supported"]
+__all__ = ["PREFILTER_CAP", "differences_from_opencv", "integer_shifts", "opencv_block_matcher", "opencv_shifts",
+           "prefiltered", "supported"]
 
 #: OpenCV's ``preFilterCap`` as the matcher sets it.
 PREFILTER_CAP = 31
