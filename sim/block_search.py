@@ -28,12 +28,20 @@ from calib.errors import ArgumentError
 from calib.parallel import in_row_bands
 
 __all__ = ["PREFILTER_CAP", "differences_from_opencv", "integer_shifts", "opencv_block_matcher", "opencv_shifts",
-           "prefiltered", "supported"]
+           "padding", "prefiltered", "supported"]
 
 #: OpenCV's ``preFilterCap`` as the matcher sets it.
 PREFILTER_CAP = 31
 #: Rows a band of the search gets at least: each band sums its first window's rows afresh.
 MIN_ROWS_PER_BAND = 64
+
+
+def padding(min_shift: int, search_px: int, window_px: int) -> tuple[int, int]:
+    """The columns (left, right) an image is padded with so that every window of its own columns
+    lies inside the image and the reference at every shift ``min_shift`` … ``min_shift`` +
+    ``search_px`` − 1 (the columns :func:`integer_shifts` takes), with a window to spare."""
+    max_shift = min_shift + search_px - 1
+    return max(max_shift, 0) + window_px, max(-min_shift, 0) + window_px
 
 
 def opencv_block_matcher(min_shift: int, search_px: int, window_px: int):
@@ -65,7 +73,7 @@ def differences_from_opencv(rng: np.random.Generator) -> int:
     small random image made to match (``kinectnet doctor``: an OpenCV that matches another way is
     named there)."""
     min_shift, search_px, window_px, width = -4, 16, 9, 48
-    pl, pr = min_shift + search_px - 1 + window_px, -min_shift + window_px
+    pl, pr = padding(min_shift, search_px, window_px)
     ref = rng.integers(0, 256, (32, pl + width + pr), dtype=np.uint8)
     live = np.clip(np.roll(ref, 5, axis=1) + rng.integers(-8, 9, ref.shape), 0, 255).astype(np.uint8)
     bm = opencv_block_matcher(min_shift, search_px, window_px)

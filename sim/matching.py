@@ -257,7 +257,7 @@ class PS1080Matcher:
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
         self.max_shift = self.min_shift + s.search_px - 1
         w_img = camera.width
-        self._bm_pad = (self.max_shift + k, -self.min_shift + k) if self.min_shift < 0 else (self.max_shift + k, k)
+        self._bm_pad = block_search.padding(self.min_shift, s.search_px, k)
         pl, pr = self._bm_pad
         self._ref_u8_bm = np.ascontiguousarray(self.ref_u8[:, self.pad - pl:self.pad + w_img + pr])
         # the compiled search's reference, prefiltered once (OpenCV's matcher filters it each call)

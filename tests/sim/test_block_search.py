@@ -42,14 +42,8 @@ def _opencv(live: np.ndarray, ref: np.ndarray, min_shift: int, search_px: int, w
                                       min_shift)
 
 
-def _padding(min_shift: int, search_px: int, window_px: int) -> tuple[int, int]:
-    """The columns the matcher pads the image with on the left and the right."""
-    max_shift = min_shift + search_px - 1
-    return max(max_shift, 0) + window_px, max(-min_shift, 0) + window_px
-
-
 def _compare(live, ref, min_shift, search_px, window_px, width):
-    pl, _ = _padding(min_shift, search_px, window_px)
+    pl, _ = block_search.padding(min_shift, search_px, window_px)
     want_k0, want_searched = _opencv(live, ref, min_shift, search_px, window_px)
     k0, searched = block_search.integer_shifts(live, block_search.prefiltered(ref), min_shift, search_px, window_px,
                                                (pl, pl + width))
@@ -87,7 +81,7 @@ def test_rendered_board_frame_as_the_matcher_searches_it(renderer_k1, board_fram
 def test_matched_noise_and_flat_images(min_shift, search_px, window_px):
     rng = seeds.rng(60 + window_px + search_px)
     h, width = 96, 160
-    pl, pr = _padding(min_shift, search_px, window_px)
+    pl, pr = block_search.padding(min_shift, search_px, window_px)
     w = pl + width + pr
     ref = rng.integers(0, 256, (h, w), dtype=np.uint8)
     # the reference moved by shifts of the search, whole and half pixels, in bands of rows, noised
