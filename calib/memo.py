@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import hashlib
 import threading
+import zlib
 from collections import OrderedDict
 from typing import Hashable
 
 import numpy as np
 
-__all__ = ["BoundedMemo", "array_key"]
+__all__ = ["ArrayMemo", "BoundedMemo", "array_key"]
 
 
 def array_key(a: np.ndarray, *args) -> bytes:
@@ -71,3 +72,44 @@ class BoundedMemo:
     def __len__(self) -> int:
         with self._lock:
             return len(self._items)
+
+
+class ArrayMemo:
+    """At most ``size`` results of a function of one array, kept by the array's contents, for an
+    array that arrives many times a second (a sensor's IR image before its depth is matched):
+    a CRC-32 of its bytes (≈ 0.1 ms for a 640 × 480 uint16 image, where :func:`array_key`'s
+    BLAKE2b took 0.5 ms of a 30 ms frame) finds the candidate, and the kept copy of the array,
+    compared whole, confirms it — so a checksum that two arrays share never returns the other's
+    result. Safe to use from several threads.
+
+    Parameters
+    ----------
+    size : int
+    """
+
+    def __init__(self, size: int):
+        self._kept = BoundedMemo(size)
+
+    @staticmethod
+    def _key(a: np.ndarray) -> tuple:
+        return a.shape, a.dtype.str, zlib.crc32(a.data)
+
+    def get(self, a: np.ndarray, default=None):
+        """The result kept for an array equal to ``a`` (same shape, dtype and values), or
+        ``default``."""
+        a = np.ascontiguousarray(a)
+        hit = self._kept.get(self._key(a))
+        if hit is None or not np.array_equal(hit[0], a):
+            return default
+        return hit[1]
+
+    def put(self, a: np.ndarray, value) -> None:
+        """Keep ``value`` for ``a`` (a copy of ``a`` is kept with it)."""
+        a = np.ascontiguousarray(a)
+        self._kept.put(self._key(a), (a.copy(), value))
+
+    def clear(self) -> None:
+        self._kept.clear()
+
+    def __len__(self) -> int:
+        return len(self._kept)

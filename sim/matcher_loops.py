@@ -8,8 +8,8 @@ import numpy as np
 
 from sim.compiled import inline_loop, loop
 
-__all__ = ["accept_matches", "block_search_rows", "correlate_rows", "drop_speckles", "known_shifts", "log_in_place",
-           "pick_resampled", "same_surface_rows", "shiftable_windows", "xsobel_prefilter"]
+__all__ = ["accept_matches", "block_search_rows", "correlate_rows", "drop_speckles", "known_shifts", "labelled_values",
+           "log_in_place", "pick_resampled", "raw_codes", "same_surface_rows", "shiftable_windows", "xsobel_prefilter"]
 
 
 @inline_loop
@@ -319,6 +319,45 @@ def pick_resampled(lin, near, cover, out):
         a, b, c, o = lin[y], near[y], cover[y], out[y]
         for x in range(w):
             o[x] = a[x] if (c[x] > full) & (abs(a[x] - b[x]) <= agree) else b[x]
+
+
+@loop
+def labelled_values(sh, known, label, out):
+    """``out`` = ``sh[known][label − 1]`` in two passes without NumPy's index arrays: the values
+    of the ``known`` pixels of ``sh`` (H, W) float32 in raster order, and each pixel's of the one
+    its ``label`` (H, W) int32, from 1, numbers in that order (OpenCV's distance transform's
+    labels of its zero pixels). :meth:`sim.matching.PS1080Matcher._nearest_known`'s gather."""
+    h, w = sh.shape
+    values = np.empty(h * w, np.float32)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if known[y, x]:
+                values[n] = sh[y, x]
+                n += 1
+    for y in range(h):
+        lab, o = label[y], out[y]
+        for x in range(w):
+            i = lab[x] - 1
+            if i < 0 or i >= n:
+                raise IndexError("labelled_values: a label outside 1 … the known pixels' count")
+            o[x] = values[i]
+
+
+@loop
+def raw_codes(sh, d_ref, doff, lo, hi, invalid, out):
+    """The chip's 11-bit codes of the shifts ``sh`` (H, W) float32 (px, NaN: no match) into
+    ``out`` (H, W) uint16: ``calib.kinect.DepthModel.raw_from_disparity`` of the disparity
+    ``d_ref`` + ``sh`` in one pass instead of five NumPy ones — rint(``doff`` − 8·d) in float64,
+    the same operations in the same order, so the same bits; ``invalid`` where NaN or outside
+    ``lo`` … ``hi`` (the valid codes of the working range)."""
+    h, w = sh.shape
+    for y in range(h):
+        src, o = sh[y], out[y]
+        for x in range(w):
+            d = d_ref + np.float64(src[x])
+            r = np.rint(doff - 8.0 * d)
+            o[x] = np.uint16(r) if (r >= lo) & (r <= hi) else invalid
 
 
 @loop

@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
-from calib.kinect import RAW_INVALID, DepthModel
+from calib.kinect import RAW_INVALID, RAW_MAX_VALID, DepthModel
 from calib.parallel import beside, map_beside
 from sim import block_search
 from sim.same_surface import same_surface_means
@@ -306,19 +306,20 @@ class PS1080Matcher:
         _, mu, sd = _moments(img, s.window_px, s.noise_floor)
         return _to_u8(img, mu, sd)
 
-    def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _match_kernel(self, img: np.ndarray, k0: np.ndarray, want: np.ndarray,
+                      others: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift and its score (both (H, W) float32) from the integer search: the exact
         window ZNCC of each wanted pixel's own window against the reference at shifts
         k0 − 2 … k0 + 2, a climb of one step where the block matcher's SAD optimum sits beside the
         ZNCC peak, and a three-point Gaussian fit on the peak (the dots are Gaussian, so is their
         correlation peak; a parabola would lock to integers) — :func:`sim.zncc.subpixel_peaks`.
         Score −1 where there is no peak, shift NaN and score −1 where ``want`` is False (only the
-        wanted pixels are computed)."""
+        wanted pixels are computed), or there ``others`` (shift, score) where given."""
         k = self.settings.window_px
         # window sums in units of the reference's mean keep float32 exact enough
         L = np.ascontiguousarray(np.pad(img, k // 2) * np.float32(self._scale), dtype=np.float32)
         return subpixel_peaks(L, self._ref_scaled, self._ref_moments, k0, want, self.pad, self._floor2,
-                              (self.min_shift, self.max_shift))
+                              (self.min_shift, self.max_shift), others)
 
     def shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
@@ -435,9 +436,12 @@ class PS1080Matcher:
         if known.all():
             return sh
         # labels number the known pixels in raster order, each unknown one takes its nearest's
+        from sim.matcher_loops import labelled_values
         _, label = cv2.distanceTransformWithLabels((~known).view(np.uint8), cv2.DIST_L2, 3,
                                                    labelType=cv2.DIST_LABEL_PIXEL)
-        return sh[known][label - 1]
+        out = np.empty(sh.shape, np.float32)
+        labelled_values(np.ascontiguousarray(sh, dtype=np.float32), known, label, out)
+        return out
 
     def _ref_at(self, sh: np.ndarray) -> np.ndarray:
         """The reference pattern (its signal, not gained) at each pinhole-grid pixel's shift
@@ -485,9 +489,7 @@ class PS1080Matcher:
         bound where the shiftable windows can change (:meth:`_shiftable_in`). Returns (shift,
         score, peaks)."""
         s = self.settings
-        sh, score = self._match_kernel(img, k0, want)
-        if prior is not None:
-            sh, score = np.where(want, sh, prior.sh), np.where(want, score, prior.score)
+        sh, score = self._match_kernel(img, k0, want, None if prior is None else (prior.sh, prior.score))
         peaks = (sh, score)
         if s.shiftable_px > 0:
             if prior is None or boxes is None:
@@ -639,8 +641,16 @@ class PS1080Matcher:
         return self.d_ref + sh.astype(np.float64)
 
     def raw(self, ir: np.ndarray) -> np.ndarray:
-        """11-bit raw depth (H, W) uint16 aligned with the IR image (no (5, 4) offset yet)."""
-        return self.depth.raw_from_disparity(self.disparity(ir))
+        """11-bit raw depth (H, W) uint16 aligned with the IR image (no (5, 4) offset yet):
+        ``depth.raw_from_disparity(self.disparity(ir))``, compiled
+        (:func:`sim.matcher_loops.raw_codes`, the same bits)."""
+        from sim.matcher_loops import raw_codes
+        sh, _ = self.shift(ir)
+        lo, hi = self.depth.raw_range()
+        out = np.empty(sh.shape, np.uint16)
+        raw_codes(np.ascontiguousarray(sh, dtype=np.float32), float(self.d_ref), float(self.depth.doff),
+                  float(max(lo, 0)), float(min(hi, RAW_MAX_VALID)), RAW_INVALID, out)
+        return out
 
 
 __all__ = ["MatcherSettings", "PS1080Matcher", "RAW_INVALID"]

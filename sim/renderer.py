@@ -21,7 +21,7 @@ import numpy as np
 from calib.camera import CameraModel
 from calib.parallel import beside
 from calib.errors import ArgumentTypeError
-from calib.memo import BoundedMemo, array_key
+from calib.memo import ArrayMemo, BoundedMemo
 from calib.kinect import RAW_INVALID, KinectModel
 from calib.transforms import make_T
 from scenes.geometry import Rectangle, SceneObject
@@ -294,7 +294,7 @@ class KinectRenderer:
         self._matcher_lock = threading.Lock()
         self._mscenes = BoundedMemo(4)
         self._views = BoundedMemo(self.VIEW_CACHE_SIZE)
-        self._depths = BoundedMemo(self.DEPTH_MEMO_SIZE)
+        self._depths = ArrayMemo(self.DEPTH_MEMO_SIZE)
 
     @staticmethod
     def _kept(cache: BoundedMemo, key: tuple, scene: Scene, make: Callable[[], object]):
@@ -442,17 +442,16 @@ class KinectRenderer:
         its model's correction undoes.
 
         The depth is a function of the IR image alone (this sensor's matcher is fixed): the last
-        :attr:`DEPTH_MEMO_SIZE` are kept by the image's BLAKE2b (≈ 1 ms against ≈ 90 ms of
-        matching), and the same image again returns a copy of its depth. ``memo=False`` matches
+        :attr:`DEPTH_MEMO_SIZE` are kept by the image (:class:`calib.memo.ArrayMemo`: ≈ 0.1 ms against
+        ≈ 30 ms of matching), and the same image again returns a copy of its depth. ``memo=False`` matches
         it anew (what a benchmark of the matching needs)."""
         if not memo:
             return self._depth_of(ir_projector)
-        key = array_key(ir_projector)
-        hit = self._depths.get(key)
+        hit = self._depths.get(ir_projector)
         if hit is not None:
             return hit.copy()
         raw = self._depth_of(ir_projector)
-        self._depths.put(key, raw.copy())
+        self._depths.put(ir_projector, raw.copy())
         return raw
 
     def _depth_of(self, ir_projector: np.ndarray) -> np.ndarray:

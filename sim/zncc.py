@@ -67,8 +67,8 @@ def reference_window_moments(ref_padded: np.ndarray, k: int, floor2: float) -> t
 
 
 def subpixel_peaks(L: np.ndarray, R: np.ndarray, moments: tuple[np.ndarray, np.ndarray], k0: np.ndarray,
-                   want: np.ndarray, pad: int, floor2: float,
-                   shift_range: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+                   want: np.ndarray, pad: int, floor2: float, shift_range: tuple[int, int],
+                   others: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Sub-pixel shift and score of each wanted pixel (see the module docstring).
 
     Parameters
@@ -89,6 +89,10 @@ def subpixel_peaks(L: np.ndarray, R: np.ndarray, moments: tuple[np.ndarray, np.n
         The noise floor squared (``R``'s units), added to the live window's variance.
     shift_range : (int, int)
         The search's lowest and highest shift: the climb does not leave it.
+    others : (shift, score), optional
+        (H, W) float32 each: what the pixels not wanted get (a previous pass's peaks), instead of
+        NaN and −1. The kernel writes every wanted pixel and no other, so this is
+        ``np.where(want, result, others)`` without the two passes over the image.
 
     Returns
     -------
@@ -97,8 +101,11 @@ def subpixel_peaks(L: np.ndarray, R: np.ndarray, moments: tuple[np.ndarray, np.n
         or not wanted).
     """
     h, w = k0.shape
-    sh = np.full((h, w), np.nan, np.float32)
-    score = np.full((h, w), -1.0, np.float32)
+    if others is None:
+        sh = np.full((h, w), np.nan, np.float32)
+        score = np.full((h, w), -1.0, np.float32)
+    else:
+        sh, score = (np.array(a, dtype=np.float32, order="C", copy=True) for a in others)
     # imported here: Numba loads (and on a machine's first use compiles) the loops then
     from sim.matcher_loops import correlate_rows as kernel
     mean_r, var_r = moments

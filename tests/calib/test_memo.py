@@ -1,7 +1,7 @@
 """calib.memo: the bounded memo drops the least recently used, and the array key is of the contents."""
 import numpy as np
 
-from calib.memo import BoundedMemo, array_key
+from calib.memo import ArrayMemo, BoundedMemo, array_key
 
 
 def test_the_least_recently_used_is_dropped_first():
@@ -23,3 +23,26 @@ def test_the_key_is_the_arrays_contents_shape_dtype_and_arguments():
     b = a.copy()
     b[1, 1] += 1
     assert array_key(a) != array_key(b) and array_key(a, 1) != array_key(a, 2)
+
+
+def test_the_array_memo_returns_only_an_equal_arrays_result(monkeypatch):
+    """A checksum that two arrays share must not hand one the other's result: the kept copy is
+    compared. Made to fail by returning the checksum's hit unchecked."""
+    from calib import memo
+    m = ArrayMemo(2)
+    a = np.arange(12, dtype=np.uint16).reshape(3, 4)
+    m.put(a, "a's")
+    assert m.get(a.copy()) == "a's" and m.get(np.asfortranarray(a)) == "a's"
+    assert m.get(a.astype(np.int16)) is None and m.get(a.reshape(4, 3), "none") == "none"
+    a[0, 0] = 7                                  # the caller's array changes: the kept copy does not
+    assert m.get(a) is None
+    b = np.arange(12, dtype=np.uint16).reshape(3, 4)
+    b[2, 3] = 99
+    monkeypatch.setattr(memo.ArrayMemo, "_key", staticmethod(lambda x: (x.shape, x.dtype.str, 0)))  # one checksum
+    m.put(b, "b's")
+    c = b.copy()
+    c[1, 1] += 1
+    assert m.get(b) == "b's" and m.get(c) is None
+    assert len(m) == 2
+    m.clear()
+    assert len(m) == 0

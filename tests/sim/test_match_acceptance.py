@@ -12,6 +12,10 @@ import cv2
 import numpy as np
 import pytest
 
+from calib.transforms import make_T
+from scenes.geometry import Box, SceneObject, wall
+from scenes.materials import MATTE_WHITE, WALL_PAINT
+from scenes.scene import Scene
 from sim.matching import PS1080Matcher
 from tests import seeds
 
@@ -157,3 +161,62 @@ def test_the_speckle_filter_in_two_halves_is_opencvs_on_the_whole_image():
         assert np.array_equal(got, want), f"seed {seed}: {int(np.count_nonzero(got != want))} pixels differ"
         assert want[h // 2, 305] == 0 and want[h // 2, 310] == 500      # the 60 went, the 61 stayed
         assert want[h // 2, 320] == 0 and want[h // 2, 330] == 700
+
+
+def test_the_raw_codes_are_the_depth_models(renderer_k1):
+    """The compiled raw codes (``sim.matcher_loops.raw_codes``) against their definition,
+    ``DepthModel.raw_from_disparity``: on random shifts with NaN, on shifts whose code is half-way
+    between two (rounded to the even one, as NumPy's ``rint``) and at the working range's first and
+    last code and one beyond each; and the matcher's ``raw`` of a rendered frame against
+    ``raw_from_disparity`` of its ``disparity``. Made to fail by rounding half up."""
+    from calib.kinect import RAW_INVALID, RAW_MAX_VALID
+    from sim.matcher_loops import raw_codes
+    m = renderer_k1.matcher
+    dm = m.depth
+    lo, hi = dm.raw_range()
+    lo, hi = max(lo, 0), min(hi, RAW_MAX_VALID)
+    rng = seeds.rng(0)
+    sh = rng.uniform(-60, 90, (48, 64)).astype(np.float32)
+    sh[rng.random(sh.shape) < 0.1] = np.nan
+    # with d_ref 0: 8·sh is doff − code, so these codes are n + 0.5, n, and the range's edges
+    codes = np.r_[np.arange(lo, lo + 40) + 0.5, lo - 1, lo, hi, hi + 1, hi - 0.5, lo - 0.5]
+    sh.flat[:codes.size] = ((dm.doff - codes) / 8.0).astype(np.float32)
+    for d_ref in (0.0, float(m.d_ref)):
+        out = np.empty(sh.shape, np.uint16)
+        raw_codes(sh, d_ref, float(dm.doff), float(lo), float(hi), RAW_INVALID, out)
+        want = dm.raw_from_disparity(d_ref + sh.astype(np.float64))
+        assert np.array_equal(out, want), f"d_ref {d_ref}: {int(np.count_nonzero(out != want))} codes differ"
+        if d_ref == 0.0:
+            # the ties went to the even code, the range's edges are in and one beyond is out
+            assert all(int(c) % 2 == 0 for c in out.flat[:40])
+            assert list(out.flat[40:44]) == [RAW_INVALID, lo, hi, RAW_INVALID]
+    scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 8, 8, material=WALL_PAINT),
+                   SceneObject("box", Box((0.4, 0.3, 0.2)), MATTE_WHITE, make_T(np.eye(3), [0.1, 0.0, 1.3]))))
+    ir = renderer_k1.render(scene, np.eye(4), streams=("ir_projector",), seed=seeds.seed(4)).ir
+    got, want = m.raw(ir), dm.raw_from_disparity(m.disparity(ir))
+    assert np.array_equal(got, want) and 0.5 < np.mean(want < RAW_INVALID) < 1.0
+
+
+def test_the_nearest_known_shifts_are_the_labelled_gather():
+    """Each pixel without a shift takes its nearest matched pixel's (OpenCV's distance transform's
+    labels); the compiled gather gives NumPy's ``sh[known][label − 1]`` on holes of every size, and
+    a label beyond the known pixels is refused, not read. Made to fail by numbering the known
+    pixels from 0."""
+    from sim.matcher_loops import labelled_values
+    for seed in range(3):
+        rng = seeds.rng(seed)
+        sh = rng.uniform(-20, 40, (120, 160)).astype(np.float32)
+        holes = cv2.resize((rng.random((12, 16)) < 0.3).astype(np.uint8), (160, 120),
+                           interpolation=cv2.INTER_NEAREST).astype(bool) | (rng.random(sh.shape) < 0.2)
+        sh[holes] = np.nan
+        known = np.isfinite(sh)
+        _, label = cv2.distanceTransformWithLabels((~known).view(np.uint8), cv2.DIST_L2, 3,
+                                                   labelType=cv2.DIST_LABEL_PIXEL)
+        got = PS1080Matcher._nearest_known(sh)
+        assert _bits_equal(got, sh[known][label - 1]), f"seed {seed}"
+        assert np.array_equal(got[known], sh[known]) and np.isfinite(got).all()
+    assert PS1080Matcher._nearest_known(np.full((3, 4), np.nan, np.float32)) is None
+    full = np.ones((3, 4), np.float32)
+    assert PS1080Matcher._nearest_known(full) is full
+    with pytest.raises(IndexError, match="label outside"):
+        labelled_values(full, np.ones((3, 4), bool), np.full((3, 4), 13, np.int32), np.empty((3, 4), np.float32))
