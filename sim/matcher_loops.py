@@ -37,16 +37,21 @@ def log_in_place(x):
 
 
 @inline_loop
-def _window_cross_sum(L, R, y, x_live, x_ref, k):
+def _window_cross_sum(L, R, y, x_live, x_ref, k, cols):
     """Σ l·r over the k × k window of live column ``x_live`` and reference column ``x_ref`` (top
     row ``y`` of the padded images), float32 in the order :func:`correlate_rows`'s column sums
-    add it: each column's rows top to bottom, then the columns left to right."""
+    add it: each column's rows top to bottom, then the columns left to right. The k column sums
+    (``cols``, (≥ k,) float32 work) advance a row at a time side by side: summed one column after
+    another, each sum waited on its last addition (81 in a row for the 9 × 9 window)."""
+    for dx in range(k):
+        cols[dx] = np.float32(0.0)
+    for dy in range(k):
+        lrow, rrow = L[y + dy, x_live:x_live + k], R[y + dy, x_ref:x_ref + k]
+        for dx in range(k):
+            cols[dx] += lrow[dx] * rrow[dx]
     total = np.float32(0.0)
     for dx in range(k):
-        col = np.float32(0.0)
-        for dy in range(k):
-            col += L[y + dy, x_live + dx] * R[y + dy, x_ref + dx]
-        total += col
+        total += cols[dx]
     return total
 
 
@@ -59,39 +64,95 @@ def _zncc(wlr, wl, wll, mr, vr, n, fl2):
     return (np.float64(wlr / n) - np.float64(ml) * np.float64(mr)) / np.sqrt(np.float64(vl) * np.float64(vr))
 
 
+#: The sub-pixel step correlates a row's wanted pixels in groups whose integer shifts k0 lie
+#: within this many px of each other (:func:`correlate_rows`): at most GROUP_SPAN_PX + 3 shifts'
+#: column sums a group.
+GROUP_SPAN_PX = 2
+#: ... and take in up to this many neighbouring pixels of other shifts that have the group's on
+#: both sides (where nothing matches, the search's noise: single pixels of any shift).
+GROUP_STRAYS_PX = 4
+
+
+@inline_loop
+def _own_zncc(L, R, mean_r, var_r, y, x_live, corner, k, wl, wll, n, fl2, cols):
+    """The ZNCC of the live window at padded column ``x_live`` against the reference's at
+    ``corner`` (row ``y``), from the window's own cross sum (:func:`_window_cross_sum`) and its
+    live sums ``wl``, ``wll``: for a shift its group's column sums do not hold."""
+    wlr = _window_cross_sum(L, R, y, x_live, corner, k, cols)
+    return _zncc(wlr, wl, wll, mean_r[y, corner], var_r[y, corner], n, fl2)
+
+
 @loop
 def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shift, out_sh, out_score, y0, y1):
     """Rows ``y0 … y1`` of :func:`sim.zncc.subpixel_peaks` (its parameters), written into
     ``out_sh`` and ``out_score``: each wanted pixel correlated at k0 − 1, k0, k0 + 1 (the peak's
-    neighbours) from the segment's shared column sums, and a pixel that climbs a step (where the
-    block matcher's SAD optimum sits beside the ZNCC peak: ≈ 1 in 5) at the one shift beyond,
-    from its own window — the same sums in the same order, so the same bits as all five shifts
-    from the column sums."""
+    neighbours) from column sums shared by a group of the row's pixels, and a pixel that climbs
+    a step (where the block matcher's SAD optimum sits beside the ZNCC peak: ≈ 1 in 5) at the
+    one shift beyond, from its group's sums where they hold that shift, else from its own window —
+    the same sums in the same order, so the same bits whichever way.
+
+    A group: neighbouring wanted pixels whose k0 lie within :data:`GROUP_SPAN_PX` of each other;
+    its column sums are of the live image, its square, and its product with the reference at
+    every shift from the group's least k0 − 1 to its largest + 1, over the group's columns and
+    the window's width beyond. Segments of equal k0 (most of a surface facing the sensor) are
+    joined only where that makes fewer column sums than apart: on a floor seen at a grazing
+    angle k0 flips between two values every few pixels (72 segments a row at the bench frame's
+    foot, against 7 elsewhere), and each segment alone paid the window's width of columns again
+    — the frame's last 66 rows were half of the step."""
     h, w = k0.shape
     k = L.shape[0] - h + 1
     n = np.float32(k * k)
     f32 = np.float32
     fl2 = f32(floor2)
     ncol_max = w + k - 1
-    col = np.empty((5, ncol_max), f32)       # Σ l, Σ l², Σ l·r at k0 − 1, k0, k0 + 1
-    win = np.empty((5, w), f32)
-    c = np.empty((5, w), np.float64)          # the ZNCC at k0 − 2 … k0 + 2 (the outer two where needed)
+    ns_max = GROUP_SPAN_PX + 3
+    col = np.empty((2 + ns_max, ncol_max), f32)   # Σ l, Σ l², then Σ l·r at each of the group's shifts
+    win = np.empty((2 + ns_max, w), f32)
+    group = np.empty((ns_max, w), np.float64)     # the ZNCC at each of the group's shifts
+    c = np.empty((5, w), np.float64)              # the ZNCC at k0 − 2 … k0 + 2 (the outer two where needed)
     ratio = np.empty((2, w), np.float64)
     step = np.empty(w, np.float64)
     peak = np.empty(w, np.float64)
+    climb_cols = np.empty(k, f32)
     for y in range(y0, y1):
         x = 0
         while x < w:
             if not want[y, x]:
                 x += 1
                 continue
-            kk = k0[y, x]
+            kmin = kmax = k0[y, x]
             xb = x + 1
-            while xb < w and want[y, xb] and k0[y, xb] == kk:
-                xb += 1
+            while True:
+                while xb < w and want[y, xb] and kmin <= k0[y, xb] <= kmax:
+                    xb += 1
+                if xb >= w or not want[y, xb]:
+                    break
+                # the next segment of equal k0 joins where the shifts stay within the span and the
+                # column sums made together are no more than apart (2 + the shifts, each over the
+                # pixels and the window's width beyond)
+                kn = k0[y, xb]
+                xe = xb + 1
+                while xe < w and want[y, xe] and k0[y, xe] == kn:
+                    xe += 1
+                lo, hi = min(kmin, kn), max(kmax, kn)
+                apart = (kmax - kmin + 5) * (xb - x + k - 1) + 5 * (xe - xb + k - 1)
+                if hi - lo <= GROUP_SPAN_PX and (hi - lo + 5) * (xe - x + k - 1) <= apart:
+                    kmin, kmax, xb = lo, hi, xe
+                    continue
+                # a few pixels of other shifts with the group's on both sides (no match's noise)
+                # join as they are: their shifts outside the group's from their own windows
+                xo = xb
+                while xo < w and want[y, xo] and not (kmin <= k0[y, xo] <= kmax) and xo - xb < GROUP_STRAYS_PX:
+                    xo += 1
+                if xo < w and want[y, xo] and kmin <= k0[y, xo] <= kmax:
+                    xb = xo
+                    continue
+                break
             m = xb - x
             ncol = m + k - 1
-            col[:, :ncol] = 0.0
+            ns = kmax - kmin + 3                   # shifts kmin − 1 … kmax + 1
+            s0 = kmin - 1
+            col[:2 + ns, :ncol] = 0.0
             # the window's rows three at a time (each sum still adds them in order): a
             # column's sums are read and written a third as often
             for dy in range(0, k - k % 3, 3):
@@ -106,13 +167,13 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                     a += l2[j]
                     b += l2[j] * l2[j]
                     c_l[j], c_ll[j] = a, b
-                for oi in range(1, 4):
-                    # live column x + j against the reference column x + j + P − (kk + o)
-                    start = x + P - kk - (oi - 2)
+                for i in range(ns):
+                    # live column x + j against the reference column x + j + P − (s0 + i)
+                    start = x + P - (s0 + i)
                     r0 = R[y + dy, start:start + ncol]
                     r1 = R[y + dy + 1, start:start + ncol]
                     r2 = R[y + dy + 2, start:start + ncol]
-                    acc = col[1 + oi]
+                    acc = col[2 + i]
                     for j in range(ncol):
                         a = acc[j]
                         a += l0[j] * r0[j]
@@ -126,36 +187,42 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                     v = lrow[j]
                     c_l[j] += v
                     c_ll[j] += v * v
-                for oi in range(1, 4):
-                    start = x + P - kk - (oi - 2)
+                for i in range(ns):
+                    start = x + P - (s0 + i)
                     rrow = R[y + dy, start:start + ncol]
-                    acc = col[1 + oi]
+                    acc = col[2 + i]
                     for j in range(ncol):
                         acc[j] += lrow[j] * rrow[j]
             # each pixel's window: the k column sums it covers
-            win[:, :m] = 0.0
-            for i in range(5):
+            win[:2 + ns, :m] = 0.0
+            for i in range(2 + ns):
                 src, dst = col[i], win[i]
                 for dx in range(k):
                     for q in range(m):
                         dst[q] += src[q + dx]
             wl, wll = win[0], win[1]
-            for oi in range(1, 4):
-                # the reference window of pixel x + q at shift kk + o starts at its column
-                corner = x + P - kk - (oi - 2)
+            for i in range(ns):
+                # the reference window of pixel x + q at shift s0 + i starts at its column
+                corner = x + P - (s0 + i)
                 mr, vr = mean_r[y, corner:corner + m], var_r[y, corner:corner + m]
-                wlr, co = win[1 + oi], c[oi]
+                wlr, co = win[2 + i], group[i]
                 for q in range(m):
                     co[q] = _zncc(wlr[q], wl[q], wll[q], mr[q], vr[q], n, fl2)
             # the peak: the middle shift, or one step up or down where a neighbour beats it
             for q in range(m):
+                kk = k0[y, x + q]
+                at = kk - s0 - 1                    # kk + oi − 2 is the group's shift at + oi − 1
+                for oi in range(1, 4):
+                    c[oi, q] = (group[at + oi - 1, q] if 0 <= at + oi - 1 < ns else
+                                _own_zncc(L, R, mean_r, var_r, y, x + q, x + q + P - kk - (oi - 2), k,
+                                          wl[q], wll[q], n, fl2, climb_cols))
                 up = c[3, q] > c[2, q] and c[3, q] >= c[1, q] and kk < max_shift
                 down = (not up) and c[1, q] > c[2, q] and kk > min_shift
                 if up or down:
                     oi = 4 if up else 0
-                    corner = x + q + P - kk - (oi - 2)
-                    wlr = _window_cross_sum(L, R, y, x + q, corner, k)
-                    c[oi, q] = _zncc(wlr, wl[q], wll[q], mean_r[y, corner], var_r[y, corner], n, fl2)
+                    c[oi, q] = (group[at + oi - 1, q] if 0 <= at + oi - 1 < ns else
+                                _own_zncc(L, R, mean_r, var_r, y, x + q, x + q + P - kk - (oi - 2), k,
+                                          wl[q], wll[q], n, fl2, climb_cols))
                 lo = 2 if up else (0 if down else 1)
                 cm, c0, cp = max(c[lo, q], 1e-4), max(c[lo + 1, q], 1e-4), max(c[lo + 2, q], 1e-4)
                 step[q] = 1.0 if up else (-1.0 if down else 0.0)
@@ -169,7 +236,7 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                 a, b = ratio[0, q], ratio[1, q]
                 den = a + b
                 delta = 0.5 * (a - b) / den if den < -1e-6 else 0.0
-                out_sh[y, x + q] = kk + step[q] + min(max(delta, -0.5), 0.5)
+                out_sh[y, x + q] = k0[y, x + q] + step[q] + min(max(delta, -0.5), 0.5)
                 out_score[y, x + q] = peak[q]
             x = xb
 

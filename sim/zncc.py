@@ -3,14 +3,17 @@ its neighbours, and the Gaussian peak fit (:meth:`sim.matching.PS1080Matcher._ma
 
 Each wanted pixel's 9 × 9 window is correlated with the reference at shifts k0 − 1 … k0 + 1, and
 a pixel whose peak is not at k0 (≈ 1 in 5: the block matcher's SAD optimum beside the ZNCC peak)
-at the one shift beyond, k0 ± 2, to climb a step. The pixels of a row that are wanted and share k0
-(a segment: most of any surface; 426 px on average, weighted by pixels, on the bench's board
-frame) share their window columns: the segment's column sums over the window's rows — of the live
-image, its square, and its product with the reference at each of the three shifts — are made
-once, three rows at a time, and each pixel's window sums are the nine column sums it covers, from
-contiguous rows that Numba vectorises; a climbing pixel's fourth shift is summed from its own
-window in the same order (the same bits as from column sums, as all five shifts were until
-correlating the outer two for every pixel was found to cost a sixth of the step). The rows are
+at the one shift beyond, k0 ± 2, to climb a step. Neighbouring wanted pixels of a row share
+their window columns: a group's column sums over the window's rows — of the live image, its
+square, and its product with the reference at each shift from the group's least k0 − 1 to its
+largest + 1 — are made once, three rows at a time, and each pixel's window sums are the nine column
+sums it covers, from contiguous rows that Numba vectorises. A group is a segment of equal k0 (most
+of any surface; 426 px on average, weighted by pixels, on the bench's board frame), joined to the
+next where their shifts lie within two px and that makes fewer column sums (a floor at a grazing
+angle, where k0 flips between two values every few pixels), and taking in a few strays of other
+shifts between its pixels (where nothing matches: the search's noise). A shift a pixel needs that
+its group's sums do not hold (a stray's, a climb beyond the group's) is summed from its own window
+in the same order: the same bits as from column sums, whichever pixels share them. The rows are
 split among the cores by their wanted pixels (:func:`calib.parallel.in_row_bands`). The sums are
 float32 (the images in units of the reference's mean, as before: 81 terms of order one), the
 correlation and the peak fit float64, the fit's logarithm the kernel's own arithmetic

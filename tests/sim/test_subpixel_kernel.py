@@ -3,7 +3,7 @@ float64.
 
 The kernel (``_match_kernel``) correlates each wanted pixel's 9 × 9 window at k0 − 2 … k0 + 2,
 with the reference's window moments made once per matcher (``sim.zncc.reference_window_moments``)
-and the window sums of a row's pixels that share k0 made from shared column sums. Checked here, on
+and the window sums of a row's neighbouring pixels made from shared column sums. Checked here, on
 a live image that is the reference moved by a non-integer shift plus noise:
 
 * at every correlated pixel the kernel's score is the ZNCC of the window at the shift the three
@@ -130,6 +130,40 @@ def test_a_pixels_result_does_not_depend_on_the_others(matcher, monkeypatch):
     one = m._match_kernel(img, k0, want)
     for a, b in zip(full, one):
         assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_a_pixel_in_a_group_of_shifts_is_the_pixel_alone(matcher):
+    """A row's pixels are correlated in groups whose integer shifts differ (up to
+    ``GROUP_SPAN_PX`` apart, with up to ``GROUP_STRAYS_PX`` pixels of any shift between): each
+    pixel's shift and score are the bits it gets alone (every third pixel wanted, so that each is
+    its own segment), on integer shifts that step by one and two every few pixels and hold strays
+    of any shift, as a floor seen at a grazing angle and the search's noise give them. Made to
+    fail by reading a stray's own window one column off (12 562 pixels), and by taking a pixel's
+    shifts one place off in its group's (68 171)."""
+    from sim.matcher_loops import GROUP_SPAN_PX, GROUP_STRAYS_PX
+    m = matcher
+    img = _live(m, 1)
+    k0, want = m._integer_search(img)
+    rng = seeds.rng(21)
+    steps = rng.choice([0, 0, 0, 1, -1, 2], size=(k0.shape[0], k0.shape[1] // 4 + 1)).repeat(4, axis=1)
+    k0 = k0 + steps[:, :k0.shape[1]]
+    strays = rng.random(k0.shape) < 0.04
+    k0[strays] = rng.integers(m.min_shift + 2, m.max_shift - 2, int(strays.sum()))
+    k0 = np.clip(k0, m.min_shift, m.max_shift).astype(np.int32)
+    assert GROUP_SPAN_PX >= 2 and GROUP_STRAYS_PX >= 1
+    full = m._match_kernel(img, k0, want)
+    alone = [np.full(k0.shape, np.nan, np.float32), np.full(k0.shape, -1.0, np.float32)]
+    cols = np.arange(k0.shape[1])[None, :]
+    for phase in range(3):
+        some = want & (cols % 3 == phase)
+        got = m._match_kernel(img, k0, some)
+        for a, b in zip(alone, got):
+            a[some] = b[some]
+    for name, a, b in zip(("shift", "score"), full, alone):
+        differ = ~((a == b) | (np.isnan(a) & np.isnan(b)))
+        assert not differ.any(), f"{name}: {int(differ.sum())} pixels differ from the pixel alone"
+    climbed = want & (full[1] > -1) & (np.abs(full[0] - k0) > 0.5)
+    assert climbed.sum() > 1000 and np.isfinite(full[0][want]).all()
 
 
 def test_reference_window_moments(matcher):
