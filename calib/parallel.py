@@ -20,7 +20,7 @@ import numpy as np
 
 from calib.cpu_dispatch import serial_work_threads
 
-__all__ = ["beside", "in_row_bands", "map_beside", "ordered_imap", "ordered_map"]
+__all__ = ["beside", "in_halves", "in_row_bands", "map_beside", "ordered_imap", "ordered_map"]
 
 A = TypeVar("A")
 R = TypeVar("R")
@@ -128,6 +128,59 @@ def map_beside(fn: Callable[[A], R], items: Sequence[A]) -> list[R]:
     if first is not None:
         raise first
     return [f.result() for f in started] + [last]
+
+
+def in_halves(fn: Callable[[np.ndarray], np.ndarray], image: np.ndarray, margin: int) -> np.ndarray:
+    """``fn(image)`` as ``fn`` of the image's top and bottom halves, side by side, for a library
+    filter that runs on one core (OpenCV's speckle filter, in the matcher; its median, grey
+    dilation and erosion would do, and were measured not to gain in a frame at ≈ 0.3 ms each):
+    each half is cut with ``margin`` rows of the image beyond it, and only the half's own rows of
+    ``fn``'s result are kept. The top half is started :func:`beside` the caller, which filters the
+    bottom one and then the top one too if no thread had taken it yet — so it never waits for
+    work queued behind other work, and may be called from work started beside (the matcher's
+    albedo boxes).
+
+    The same result as ``fn`` of the whole image wherever a row of ``fn``'s result depends only
+    on the input's rows within ``margin`` of it and on where the image's top and bottom edges are
+    (each half keeps its own edge, and a kept row is at least ``margin`` rows from a cut): a
+    median, a dilation or an erosion over a window of radius ≤ ``margin`` and per-pixel
+    arithmetic around them — not a box filter's running sums, whose rounding depends on where a
+    sum started. An image under 4 ``margin`` rows (or 2) is filtered whole.
+
+    Parameters
+    ----------
+    fn : callable (ndarray (h, ...)) -> ndarray (h, ...)
+        Of a band of rows of ``image``, its result for those rows (any dtype, the rows first).
+    image : ndarray (H, ...)
+    margin : int
+        Rows each half is cut with beyond its own.
+
+    Returns
+    -------
+    ndarray (H, ...)
+        ``fn``'s result for the whole image.
+    """
+    h = image.shape[0]
+    margin = int(margin)
+    if h < max(4 * margin, 2):
+        return fn(image)
+    mid = h // 2
+
+    def half(y0, y1):
+        a, b = max(y0 - margin, 0), min(y1 + margin, h)
+        return fn(image[a:b])[y0 - a:y1 - a]
+
+    started = beside(half, 0, mid)
+    try:
+        bottom = half(mid, h)
+    except BaseException:
+        if not started.cancel():
+            started.exception()          # ended before this raises: no work left behind
+        raise
+    top = half(0, mid) if started.cancel() else started.result()
+    out = np.empty((h, *top.shape[1:]), dtype=top.dtype)
+    out[:mid], out[mid:] = top, bottom
+    return out
 
 
 #: Bands a thread's share of the rows is cut into: a thread that the machine does not run (the

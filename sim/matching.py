@@ -32,7 +32,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, RAW_MAX_VALID, DepthModel
-from calib.parallel import beside, map_beside
+from calib.parallel import beside, in_halves, map_beside
 from sim import block_search
 from sim.same_surface import same_surface_means
 from sim.zncc import reference_window_moments, subpixel_peaks
@@ -168,27 +168,19 @@ def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
     no data): each region of 4-connected pixels whose neighbours differ by at most ``max_diff``
     and that holds at most ``max_size`` pixels set to 0.
 
-    OpenCV's filter runs on one core; here the top and the bottom half run side by side, each cut
-    from the image with ``max_size`` + 4 rows beyond the half, and keep only the half's rows: a
-    pixel that far from a cut has the region of the whole image's filter (a region of at most
-    ``max_size`` pixels lies within ``max_size`` − 1 steps of each of its pixels, so it is whole in
-    the cut-out; a larger one cut short still holds a path to the cut of more than ``max_size``
-    pixels), so the same bits."""
-    h = fixed.shape[0]
-    margin = int(max_size) + 4
-    if h < 4 * margin:
-        cv2.filterSpeckles(fixed, 0, max_size, max_diff)
-        return
-    mid = h // 2
+    OpenCV's filter runs on one core; here the top and the bottom half run side by side
+    (:func:`calib.parallel.in_halves`), each cut from the image with ``max_size`` + 4 rows beyond
+    the half: a pixel that far from a cut has the region of the whole image's filter (a region of
+    at most ``max_size`` pixels lies within ``max_size`` − 1 steps of each of its pixels, so it is
+    whole in the cut-out; a larger one cut short still holds a path to the cut of more than
+    ``max_size`` pixels), so the same bits."""
 
-    def half(y0, y1):
-        a, b = max(y0 - margin, 0), min(y1 + margin, h)
-        part = fixed[a:b].copy()
+    def filtered(rows):
+        part = rows.copy()
         cv2.filterSpeckles(part, 0, max_size, max_diff)
-        return part[y0 - a:y1 - a]
+        return part
 
-    top, bottom = map_beside(lambda rows: half(*rows), [(0, mid), (mid, h)])
-    fixed[:mid], fixed[mid:] = top, bottom
+    fixed[:] = in_halves(filtered, fixed, int(max_size) + 4)
 
 
 #: The local gain's floor on an image with its reflectance divided out (reference units, where

@@ -175,3 +175,54 @@ def test_map_beside_gives_the_items_in_order_and_the_first_failing_items_error()
     with pytest.raises(ValueError, match="item 0"):        # item 0's, though item 2 failed first
         map_beside(fails, [0, 1, 2])
     assert sorted(ended) == [0, 1, 2]                      # every item had ended
+
+
+def test_a_filter_in_halves_is_the_filter_of_the_whole_image():
+    """OpenCV's median, dilation and speckle filter of an image's two halves, each cut with the
+    margin the filter reads, give the whole image's bits; an image too short is filtered whole.
+    Made to fail by cutting the halves one row short of the margin."""
+    import cv2
+
+    from calib.parallel import in_halves
+    rng = np.random.default_rng(5)
+    for h in (480, 37, 7):
+        img = (rng.random((h, 64)) * 255).astype(np.float32)
+        for fn, margin in ((lambda a: cv2.medianBlur(a, 5), 2),
+                           (lambda a: cv2.dilate(a, np.ones((11, 11), np.uint8)), 5)):
+            assert np.array_equal(in_halves(fn, img, margin), fn(img)), f"{h} rows, margin {margin}"
+    fixed = (rng.integers(1, 6, (300, 80)) * 16).astype(np.int16)
+
+    def speckles(a):
+        a = a.copy()
+        cv2.filterSpeckles(a, 0, 20, 16)
+        return a
+    assert np.array_equal(in_halves(speckles, fixed, 24), speckles(fixed))
+
+
+def test_a_filter_in_halves_does_not_wait_for_work_queued_behind_other_work():
+    """Called from work started beside while every thread beside is busy, the caller filters
+    both halves itself (it would wait for ever on a half queued behind the busy threads); and a
+    half's error is raised to the caller."""
+    from calib.cpu_dispatch import serial_work_threads
+    from calib.parallel import beside, in_halves
+    release = threading.Event()
+    busy = [beside(release.wait, 30) for _ in range(serial_work_threads() - 1)]
+    img = np.arange(400 * 3, dtype=np.float32).reshape(400, 3)
+    threads = set()
+
+    def fn(rows):
+        threads.add(threading.get_ident())
+        return rows * 2
+    inner = beside(in_halves, fn, img, 10)
+    try:
+        assert np.array_equal(inner.result(timeout=30), img * 2)
+        assert len(threads) == 1                     # both halves on the one thread left
+    finally:
+        release.set()
+    for f in busy:
+        f.result(timeout=30)
+
+    def fails(rows):
+        raise ValueError(f"{rows.shape[0]} rows")
+    with pytest.raises(ValueError, match="rows"):
+        in_halves(fails, img, 10)
