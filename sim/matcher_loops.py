@@ -6,6 +6,7 @@ them (the same bits on every machine), are :mod:`sim.compiled`'s.
 """
 import numpy as np
 
+from calib.errors import ArgumentError
 from sim.compiled import inline_loop, loop
 
 __all__ = ["accept_matches", "block_search_rows", "correlate_rows", "drop_speckles", "known_shifts", "labelled_values",
@@ -407,7 +408,8 @@ def labelled_values(sh, known, label, out):
         for x in range(w):
             i = lab[x] - 1
             if i < 0 or i >= n:
-                raise IndexError("labelled_values: a label outside 1 … the known pixels' count")
+                raise ArgumentError("labelled_values: a label outside 1 ... the count of the known pixels "
+                                    "(labels must number the known pixels in raster order, from 1)")
             o[x] = values[i]
 
 

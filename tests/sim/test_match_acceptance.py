@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+from calib.errors import ArgumentError
 from calib.transforms import make_T
 from scenes.geometry import Box, SceneObject, wall
 from scenes.materials import MATTE_WHITE, WALL_PAINT
@@ -218,5 +219,5 @@ def test_the_nearest_known_shifts_are_the_labelled_gather():
     assert PS1080Matcher._nearest_known(np.full((3, 4), np.nan, np.float32)) is None
     full = np.ones((3, 4), np.float32)
     assert PS1080Matcher._nearest_known(full) is full
-    with pytest.raises(IndexError, match="label outside"):
+    with pytest.raises(ArgumentError, match="label outside"):
         labelled_values(full, np.ones((3, 4), bool), np.full((3, 4), 13, np.int32), np.empty((3, 4), np.float32))
