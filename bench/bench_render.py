@@ -8,7 +8,10 @@ warm-up (Dr.Jit compiles its kernels on first use), as the median of several fra
   default ``RenderSettings``, and its stages called one by one (IR, depth from that IR, RGB);
 * a bare ray cast of the same camera rays (one per pixel centre, through the same lens model:
   ``sim.raycast.camera_rays``), on the same geometry, with Mitsuba (what the renderer uses) and
-  with Open3D's ``RaycastingScene`` (Embree), and the ratio of the frame time to the latter;
+  with Open3D's ``RaycastingScene`` (Embree), and the ratio of the frame time to the latter —
+  the rows' medians, and the static frame and the Open3D cast again interleaved pair by pair
+  (:func:`interleaved`: on a shared machine whose speed swings within minutes, the rows timed one
+  after the other saw different moments);
 * batches (``sim.batch.render_frames``): N = 1, 5, 16 frames, the scene a new object each frame
   (nothing kept between frames, as in a capture whose board moves), on 1 and 2 threads, frames/s;
 * the fidelity beside the speed: the numerics fingerprint against the one stored for this CPU
@@ -60,6 +63,27 @@ def median_s(fn, n: int, warmup: int) -> float:
         fn(warmup + i)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def interleaved(frame_fn, cast_fn, n: int, warmup: int) -> tuple[float, float, float]:
+    """Medians (s, s, ratio) of ``frame_fn(i)``, of ``cast_fn(i)`` and of each frame's time over
+    the cast's right after it, over ``n`` frame–cast pairs after ``warmup`` of each: the two in
+    the same seconds of the machine, whose speed swings between runs (a shared machine: by 1.5–2 ×
+    within minutes), where the frame and the cast timed one row after the other saw different
+    moments."""
+    for i in range(warmup):
+        frame_fn(i)
+        cast_fn(i)
+    frames, casts = [], []
+    for i in range(n):
+        t0 = time.perf_counter()
+        frame_fn(warmup + i)
+        t1 = time.perf_counter()
+        cast_fn(warmup + i)
+        frames.append(t1 - t0)
+        casts.append(time.perf_counter() - t1)
+    return (statistics.median(frames), statistics.median(casts),
+            statistics.median(f / c for f, c in zip(frames, casts)))
 
 
 def main(argv=None) -> int:
@@ -119,6 +143,10 @@ def main(argv=None) -> int:
     t_o3d = rscene.cast_rays(rays)["t_hit"].numpy()
     o3d_cast_s = median_s(lambda i: rscene.cast_rays(rays), n, w)
 
+    # the static frame again, each right before an Open3D cast (seeds of their own, as above)
+    pair_frame_s, pair_cast_s, pair_ratio = interleaved(
+        lambda i: renderer.render(scene, T_world_ir, STREAMS, seed=2000 + i), lambda i: rscene.cast_rays(rays), n, w)
+
     # Sanity: both casters see the same surfaces at the same distances.
     both = np.isfinite(t_o3d) & np.isfinite(hits_mi.t) & ok[0]
     agree = float(np.mean(np.abs(t_o3d[both] - hits_mi.t[both]) < 1e-4)) if both.any() else float("nan")
@@ -170,6 +198,9 @@ def main(argv=None) -> int:
           f"(issue 18 goal: >= 30)")
     print(f"ratio frame / Open3D bare ray cast: {frame_s / o3d_cast_s:.1f}x static, {moving_s / o3d_cast_s:.1f}x "
           f"moving, {batch[BATCH_SIZES[-1], 2] / o3d_cast_s:.1f}x in batches (issue 18 goal: <= 3x)")
+    print(f"the static frame and the Open3D cast interleaved, {n} pairs: frame {1e3 * pair_frame_s:.1f} ms "
+          f"({1 / pair_frame_s:.2f} per second), cast {1e3 * pair_cast_s:.1f} ms, ratio {pair_ratio:.1f}x "
+          f"(the median of the pairs' ratios)")
     print(f"ratio frame / Mitsuba bare ray cast: {frame_s / mitsuba_cast_s:.1f}x")
     print(f"one-off: depth chip reference image {1e3 * reference_s:.0f} ms; Mitsuba scene build "
           f"{1e3 * mitsuba_build_s:.0f} ms")
