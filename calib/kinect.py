@@ -207,10 +207,9 @@ class DepthModel:
         """Raw values (float, any shape) as the chip outputs them: rounded to whole codes,
         uint16, 2047 where NaN or outside the working range."""
         raw = np.rint(np.asarray(raw, dtype=np.float64))
-        lo, hi = self.raw_range()
+        lo, hi = self.output_codes()
         with np.errstate(invalid="ignore"):
-            # z grows with raw, so the working range is a range of raw codes
-            ok = (raw >= max(lo, 0)) & (raw <= min(hi, RAW_MAX_VALID))
+            ok = (raw >= lo) & (raw <= hi)
         return np.where(ok, raw, RAW_INVALID).astype(np.uint16)
 
     def raw_from_z(self, z_m) -> np.ndarray:
@@ -258,6 +257,13 @@ class DepthModel:
         """Smallest and largest valid raw value within the working range."""
         return int(np.ceil(self.doff - 8 * self.disparity_from_z(self.min_range_m))), \
             int(np.floor(self.doff - 8 * self.disparity_from_z(self.max_range_m)))
+
+    def output_codes(self) -> tuple[int, int]:
+        """The first and last code :meth:`encode_raw` outputs for a depth (the others are
+        2047): the working range's codes (z grows with raw, so it is a range of codes) within
+        0 … ``RAW_MAX_VALID``."""
+        lo, hi = self.raw_range()
+        return max(lo, 0), min(hi, RAW_MAX_VALID)
 
 
 def shift_image(image: np.ndarray, dx: int, dy: int, fill) -> np.ndarray:

@@ -100,15 +100,17 @@ def beside(fn: Callable[..., R], *args) -> Future:
     colour image beside its depth (``sim.renderer.KinectRenderer.render``). Returns its
     :class:`~concurrent.futures.Future`; its ``result()`` raises what ``fn`` raised. As many at
     once as :func:`calib.cpu_dispatch.serial_work_threads` (frames rendered on several threads
-    each start one). Work started beside must not itself wait for other work started beside: the
-    pool's threads could all be waiting for work queued behind them."""
+    each start one). Work started beside must not itself wait for other work started beside (the
+    pool's threads could all be waiting for work queued behind them): :func:`map_beside` does not."""
     return _beside_pool(serial_work_threads()).submit(fn, *args)
 
 
 def map_beside(fn: Callable[[A], R], items: Sequence[A]) -> list[R]:
     """``[fn(x) for x in items]``: every item but the last started :func:`beside` the caller,
     which computes the last, for a few items of similar cost whose library releases Python's
-    lock (the matcher's albedo boxes).
+    lock (the matcher's albedo boxes, an image's halves: :func:`in_halves`). An item no thread has
+    taken by then the caller computes too, so it never waits for work queued behind other work,
+    and it may be called from work started beside.
 
     Raises
     ------
@@ -118,27 +120,33 @@ def map_beside(fn: Callable[[A], R], items: Sequence[A]) -> list[R]:
     items = list(items)
     if len(items) <= 1:
         return [fn(x) for x in items]
+
+    def outcome(x):
+        try:
+            return fn(x), None
+        except BaseException as exc:    # noqa: BLE001 — raised below, in the items' order
+            return None, exc
+
+    def waited(f: Future):
+        exc = f.exception()
+        return (None, exc) if exc is not None else (f.result(), None)
+
     started = [beside(fn, x) for x in items[:-1]]
-    try:
-        last, failed = fn(items[-1]), None
-    except BaseException as exc:    # noqa: BLE001 — raised below, after the others' errors
-        last, failed = None, exc
-    errors = [f.exception() for f in started]        # each waited for
-    first = next((e for e in errors if e is not None), failed)
+    last = outcome(items[-1])
+    # each started item waited for, or computed here where no thread had taken it
+    outcomes = [outcome(x) if f.cancel() else waited(f) for f, x in zip(started, items)] + [last]
+    first = next((e for _, e in outcomes if e is not None), None)
     if first is not None:
         raise first
-    return [f.result() for f in started] + [last]
+    return [v for v, _ in outcomes]
 
 
 def in_halves(fn: Callable[[np.ndarray], np.ndarray], image: np.ndarray, margin: int) -> np.ndarray:
-    """``fn(image)`` as ``fn`` of the image's top and bottom halves, side by side, for a library
-    filter that runs on one core (OpenCV's speckle filter, in the matcher; its median, grey
-    dilation and erosion would do, and were measured not to gain in a frame at ≈ 0.3 ms each):
-    each half is cut with ``margin`` rows of the image beyond it, and only the half's own rows of
-    ``fn``'s result are kept. The top half is started :func:`beside` the caller, which filters the
-    bottom one and then the top one too if no thread had taken it yet — so it never waits for
-    work queued behind other work, and may be called from work started beside (the matcher's
-    albedo boxes).
+    """``fn(image)`` as ``fn`` of the image's top and bottom halves, side by side
+    (:func:`map_beside`), for a library filter that runs on one core (OpenCV's speckle filter, in
+    the matcher; its median, grey dilation and erosion would do, and were measured not to gain in
+    a frame at ≈ 0.3 ms each): each half is cut with ``margin`` rows of the image beyond it, and
+    only the half's own rows of ``fn``'s result are kept.
 
     The same result as ``fn`` of the whole image wherever a row of ``fn``'s result depends only
     on the input's rows within ``margin`` of it and on where the image's top and bottom edges are
@@ -166,18 +174,12 @@ def in_halves(fn: Callable[[np.ndarray], np.ndarray], image: np.ndarray, margin:
         return fn(image)
     mid = h // 2
 
-    def half(y0, y1):
+    def half(rows):
+        y0, y1 = rows
         a, b = max(y0 - margin, 0), min(y1 + margin, h)
         return fn(image[a:b])[y0 - a:y1 - a]
 
-    started = beside(half, 0, mid)
-    try:
-        bottom = half(mid, h)
-    except BaseException:
-        if not started.cancel():
-            started.exception()          # ended before this raises: no work left behind
-        raise
-    top = half(0, mid) if started.cancel() else started.result()
+    top, bottom = map_beside(half, [(0, mid), (mid, h)])
     out = np.empty((h, *top.shape[1:]), dtype=top.dtype)
     out[:mid], out[mid:] = top, bottom
     return out

@@ -114,7 +114,7 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
     ratio = np.empty((2, w), np.float64)
     step = np.empty(w, np.float64)
     peak = np.empty(w, np.float64)
-    climb_cols = np.empty(k, f32)
+    own_cols = np.empty(k, f32)                 # a window's column sums, where its own are summed
     for y in range(y0, y1):
         x = 0
         while x < w:
@@ -216,14 +216,14 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
                 for oi in range(1, 4):
                     c[oi, q] = (group[at + oi - 1, q] if 0 <= at + oi - 1 < ns else
                                 _own_zncc(L, R, mean_r, var_r, y, x + q, x + q + P - kk - (oi - 2), k,
-                                          wl[q], wll[q], n, fl2, climb_cols))
+                                          wl[q], wll[q], n, fl2, own_cols))
                 up = c[3, q] > c[2, q] and c[3, q] >= c[1, q] and kk < max_shift
                 down = (not up) and c[1, q] > c[2, q] and kk > min_shift
                 if up or down:
                     oi = 4 if up else 0
                     c[oi, q] = (group[at + oi - 1, q] if 0 <= at + oi - 1 < ns else
                                 _own_zncc(L, R, mean_r, var_r, y, x + q, x + q + P - kk - (oi - 2), k,
-                                          wl[q], wll[q], n, fl2, climb_cols))
+                                          wl[q], wll[q], n, fl2, own_cols))
                 lo = 2 if up else (0 if down else 1)
                 cm, c0, cp = max(c[lo, q], 1e-4), max(c[lo + 1, q], 1e-4), max(c[lo + 2, q], 1e-4)
                 step[q] = 1.0 if up else (-1.0 if down else 0.0)

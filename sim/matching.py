@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 
 from calib.camera import CameraModel
-from calib.kinect import RAW_INVALID, RAW_MAX_VALID, DepthModel
+from calib.kinect import RAW_INVALID, DepthModel
 from calib.parallel import beside, in_halves, map_beside
 from sim import block_search
 from sim.same_surface import same_surface_means
@@ -245,6 +245,7 @@ class PS1080Matcher:
         self._floor2 = (s.noise_floor * self._scale) ** 2
         self._ref_moments = reference_window_moments(self._ref_scaled, k, self._floor2)
         self.d_ref = float(depth.disparity_from_z(depth.reference_distance_m))
+        self._output_codes = depth.output_codes()
         # The search starts at the farthest depth of the working range.
         self.min_shift = int(np.floor(depth.disparity_from_z(depth.max_range_m) - self.d_ref)) - 1
         self.max_shift = self.min_shift + s.search_px - 1
@@ -638,10 +639,10 @@ class PS1080Matcher:
         (:func:`sim.matcher_loops.raw_codes`, the same bits)."""
         from sim.matcher_loops import raw_codes
         sh, _ = self.shift(ir)
-        lo, hi = self.depth.raw_range()
+        lo, hi = self._output_codes
         out = np.empty(sh.shape, np.uint16)
         raw_codes(np.ascontiguousarray(sh, dtype=np.float32), float(self.d_ref), float(self.depth.doff),
-                  float(max(lo, 0)), float(min(hi, RAW_MAX_VALID)), RAW_INVALID, out)
+                  float(lo), float(hi), RAW_INVALID, out)
         return out
 
 
