@@ -9,8 +9,9 @@ import numpy as np
 from calib.errors import ArgumentError
 from sim.compiled import inline_loop, loop
 
-__all__ = ["accept_matches", "block_search_rows", "correlate_rows", "drop_speckles", "known_shifts", "labelled_values",
-           "log_in_place", "pick_resampled", "raw_codes", "same_surface_rows", "shiftable_windows", "xsobel_prefilter"]
+__all__ = ["accept_matches", "block_search_rows", "clear_small_regions", "correlate_rows", "drop_speckles",
+           "known_shifts", "labelled_values", "log_in_place", "pick_resampled", "raw_codes", "same_surface_rows",
+           "shiftable_windows", "xsobel_prefilter"]
 
 
 @inline_loop
@@ -347,6 +348,81 @@ def accept_matches(sh, score, sd_local, min_zncc, min_signal, min_shift, out_sh,
             else:
                 out_sh[y, x] = nan
                 fixed[y, x] = 0
+
+
+@inline_loop
+def _region_root(parent, a):
+    """The root of ``a`` in the union-find forest ``parent``, halving the path on the way."""
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+@loop
+def clear_small_regions(img, max_size, max_diff, run_of, parent, size, links):
+    """``cv2.filterSpeckles(img, 0, max_size, max_diff)`` in place, ``img`` (H, W) int16: each
+    region of 4-connected pixels, none of them 0, whose neighbours differ by at most ``max_diff``
+    and that holds at most ``max_size`` pixels set to 0 (OpenCV's definition; its flood fill gives
+    each region whole, so any labelling of the same regions gives the same bits).
+
+    A union-find over runs: each row's runs of pixels joined to their left neighbour are labelled
+    in raster order, a run joined to a run of the row above where one of its pixels is joined to
+    the pixel above (the smaller label the root, so a root precedes its runs), then each region's
+    pixels counted at its root. Scratch, written here: ``run_of`` (H, W) int32, ``parent`` and
+    ``size`` (H·W,) int32, ``links`` (2, W) bool. Returns the runs' count."""
+    h, w = img.shape
+    n = 0
+    joins_left, joins_up = links[0], links[1]
+    for y in range(h):
+        row, lab_row = img[y], run_of[y]
+        # which pixels join their left and their upper neighbour: a pass without branches
+        joins_left[0] = False
+        for x in range(1, w):
+            a, b = np.int32(row[x]), np.int32(row[x - 1])
+            joins_left[x] = (a != 0) & (b != 0) & (abs(a - b) <= max_diff)
+        lab = -1
+        for x in range(w):
+            if row[x] == 0:
+                lab_row[x] = -1
+            else:
+                if not joins_left[x]:
+                    lab = n
+                    n += 1
+                    parent[lab] = lab
+                    size[lab] = 0
+                lab_row[x] = lab
+                size[lab] += 1
+        if y > 0:
+            up, lab_up = img[y - 1], run_of[y - 1]
+            for x in range(w):
+                a, b = np.int32(row[x]), np.int32(up[x])
+                joins_up[x] = (a != 0) & (b != 0) & (abs(a - b) <= max_diff)
+            last_a, last_b = -1, -1
+            for x in range(w):
+                if joins_up[x]:
+                    a, b = lab_up[x], lab_row[x]
+                    if a != last_a or b != last_b:      # the pair's runs are joined already
+                        ra, rb = _region_root(parent, a), _region_root(parent, b)
+                        if ra < rb:
+                            parent[rb] = ra
+                        elif rb < ra:
+                            parent[ra] = rb
+                        last_a, last_b = a, b
+    # every run to its root (in label order: a parent's label is smaller, so already its root's)
+    for lab in range(n):
+        parent[lab] = parent[parent[lab]]
+    for lab in range(n):
+        root = parent[lab]
+        if root != lab:
+            size[root] += size[lab]
+    for y in range(h):
+        row, lab_row = img[y], run_of[y]
+        for x in range(w):
+            lab = lab_row[x]
+            if lab >= 0 and size[parent[lab]] <= max_size:
+                row[x] = 0
+    return n
 
 
 @loop

@@ -163,21 +163,31 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     return f * (np.float32(100.0) / (mean + np.float32(floor)))
 
 
+def _clear_small_regions(img: np.ndarray, max_size: int, max_diff: int) -> None:
+    """``cv2.filterSpeckles(img, 0, max_size, max_diff)`` in place (``img`` (H, W) int16, 0: no
+    data): each region of 4-connected pixels whose neighbours differ by at most ``max_diff`` and
+    that holds at most ``max_size`` pixels set to 0. Compiled
+    (:func:`sim.matcher_loops.clear_small_regions`, a union-find over each row's runs: the same
+    regions, so the same bits, at ≈ 0.6 × OpenCV's flood fill on the bench's frame)."""
+    from sim.matcher_loops import clear_small_regions
+    h, w = img.shape
+    clear_small_regions(img, int(max_size), int(max_diff), np.empty((h, w), np.int32), np.empty(h * w, np.int32),
+                        np.empty(h * w, np.int32), np.empty((2, w), np.bool_))
+
+
 def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
     """``cv2.filterSpeckles(fixed, 0, max_size, max_diff)`` in place (``fixed`` (H, W) int16, 0:
-    no data): each region of 4-connected pixels whose neighbours differ by at most ``max_diff``
-    and that holds at most ``max_size`` pixels set to 0.
+    no data), :func:`_clear_small_regions`.
 
-    OpenCV's filter runs on one core; here the top and the bottom half run side by side
-    (:func:`calib.parallel.in_halves`), each cut from the image with ``max_size`` + 4 rows beyond
-    the half: a pixel that far from a cut has the region of the whole image's filter (a region of
-    at most ``max_size`` pixels lies within ``max_size`` − 1 steps of each of its pixels, so it is
-    whole in the cut-out; a larger one cut short still holds a path to the cut of more than
-    ``max_size`` pixels), so the same bits."""
+    The top and the bottom half run side by side (:func:`calib.parallel.in_halves`), each cut
+    from the image with ``max_size`` + 4 rows beyond the half: a pixel that far from a cut has
+    the region of the whole image's filter (a region of at most ``max_size`` pixels lies within
+    ``max_size`` − 1 steps of each of its pixels, so it is whole in the cut-out; a larger one cut
+    short still holds a path to the cut of more than ``max_size`` pixels), so the same bits."""
 
     def filtered(rows):
-        part = rows.copy()
-        cv2.filterSpeckles(part, 0, max_size, max_diff)
+        part = np.ascontiguousarray(rows, dtype=np.int16).copy()
+        _clear_small_regions(part, max_size, max_diff)
         return part
 
     fixed[:] = in_halves(filtered, fixed, int(max_size) + 4)
@@ -318,6 +328,20 @@ class PS1080Matcher:
         """Sub-pixel shift s (H, W) float32 against the reference, NaN where no match, and the
         ZNCC (H, W) of the match (−1: none, or not correlated: the pixel returns too little of the
         pattern), both in the IR image's own pixel grid."""
+        sh, score = self._pinhole_shift(ir)
+        if self._back is not None:
+            sh = self._to_ir_grid(sh)
+            score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
+        return sh, score
+
+    def _ir_grid_shift(self, ir: np.ndarray) -> np.ndarray:
+        """:meth:`shift`'s shift alone (the depth needs no score: its resampling, 0.2 ms, left out)."""
+        sh, _ = self._pinhole_shift(ir)
+        return self._to_ir_grid(sh) if self._back is not None else sh
+
+    def _pinhole_shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`shift`'s shift and score in the grid it matches in (the pinhole grid where
+        ``settings.rectify``, else the IR image's own)."""
         s = self.settings
         img = ir.astype(np.float32)
         if self._rect_maps is not None:
@@ -357,9 +381,6 @@ class PS1080Matcher:
             if not boxes:
                 break
             sh, score, peaks, img = self._albedo_pass(live, ref, img, edges, boxes, sd_local, peaks, matched)
-        if self._back is not None:
-            sh = self._to_ir_grid(sh)
-            score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
         return sh, score
 
     #: Pixels kept between an albedo pass's box and the windows it matches again: a window
@@ -558,12 +579,13 @@ class PS1080Matcher:
         """Pixels (H, W) bool whose window or shiftable reach holds a pixel of a patch without a
         match (``matched`` False, 4-connected) larger than :attr:`HOLE_MAX_PX`: another surface
         beyond an edge, or none."""
-        _, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
-        big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] > self.HOLE_MAX_PX)
-        big = big[big > 0]            # label 0: the matched pixels
-        if not big.size:
+        # the patches without a match of at most HOLE_MAX_PX cleared: what is left, the large ones
+        # (OpenCV's labelling with its statistics was 1.3 ms, this 0.3)
+        holes = (~matched).astype(np.int16)
+        _clear_small_regions(holes, self.HOLE_MAX_PX, 0)
+        if not holes.any():
             return np.zeros(matched.shape, bool)
-        return cv2.dilate(np.isin(labels, big).view(np.uint8), self._reach).view(bool)
+        return cv2.dilate(holes.astype(np.uint8), self._reach).view(bool)
 
     def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
@@ -630,15 +652,14 @@ class PS1080Matcher:
 
     def disparity(self, ir: np.ndarray) -> np.ndarray:
         """Disparity d (H, W) float64 in px, IR-aligned; NaN where there is no data."""
-        sh, _ = self.shift(ir)
-        return self.d_ref + sh.astype(np.float64)
+        return self.d_ref + self._ir_grid_shift(ir).astype(np.float64)
 
     def raw(self, ir: np.ndarray) -> np.ndarray:
         """11-bit raw depth (H, W) uint16 aligned with the IR image (no (5, 4) offset yet):
         ``depth.raw_from_disparity(self.disparity(ir))``, compiled
         (:func:`sim.matcher_loops.raw_codes`, the same bits)."""
         from sim.matcher_loops import raw_codes
-        sh, _ = self.shift(ir)
+        sh = self._ir_grid_shift(ir)
         lo, hi = self._output_codes
         out = np.empty(sh.shape, np.uint16)
         raw_codes(np.ascontiguousarray(sh, dtype=np.float32), float(self.d_ref), float(self.depth.doff),

@@ -221,3 +221,97 @@ def test_the_nearest_known_shifts_are_the_labelled_gather():
     assert PS1080Matcher._nearest_known(full) is full
     with pytest.raises(ArgumentError, match="label outside"):
         labelled_values(full, np.ones((3, 4), bool), np.full((3, 4), 13, np.int32), np.empty((3, 4), np.float32))
+
+
+def _region_images(rng):
+    """Int16 images for a region filter: blocks of equal shifts with noise and holes, at sizes and
+    steps that make regions of every size; a comb whose teeth join only at its last row (runs
+    labelled apart that one union joins, late); a spiral; lines of 60 and 61 pixels; one row, one
+    column, every pixel 0, every pixel equal."""
+    out = []
+    for k in range(12):
+        h, w = (48, 64) if k % 3 else (120, 90)
+        cells = rng.integers(1, 8 + 4 * k, (max(h // (1 + k % 4), 1), max(w // (1 + k % 4), 1))).astype(np.int16) * 16
+        img = cv2.resize(cells, (w, h), interpolation=cv2.INTER_NEAREST)
+        img = img + rng.integers(-20, 21, img.shape).astype(np.int16) * (k % 3)
+        img[rng.random(img.shape) < 0.04 * (k % 5)] = 0
+        out.append(img.astype(np.int16))
+    comb = np.zeros((40, 61), np.int16)
+    comb[:, ::2] = 300
+    comb[-1, :] = 300                       # 31 teeth of 40 rows joined by the last row: 1270 px
+    out.append(comb)
+    spiral = np.zeros((41, 41), np.int16)
+    y, x, dy, dx, n = 20, 20, 0, 1, 1
+    while 0 <= y < 41 and 0 <= x < 41:
+        for _ in range(2):
+            for _ in range(n):
+                if 0 <= y < 41 and 0 <= x < 41:
+                    spiral[y, x] = 500
+                y, x = y + dy, x + dx
+            dy, dx = dx, -dy
+        n += 2
+    out.append(spiral)
+    lines = np.full((70, 9), 100, np.int16)
+    lines[:, 1::2] = 0
+    lines[5:65, 1], lines[5:66, 3] = 900, 900     # 60 and 61 pixels apart from the rest
+    one_row, one_col = (rng.integers(0, 3, shape).astype(np.int16) * 50 for shape in ((1, 200), (200, 1)))
+    out += [lines, one_row, one_col, np.zeros((30, 30), np.int16), np.full((30, 30), 7, np.int16)]
+    return out
+
+
+@pytest.mark.parametrize("max_size, max_diff", [(60, 16), (5, 3), (200, 40), (1, 0), (0, 16), (1270, 0), (1269, 0)])
+def test_the_compiled_region_filter_is_opencvs_filter_speckles(max_size, max_diff):
+    """``sim.matching._clear_small_regions`` (a union-find over runs) against its definition,
+    ``cv2.filterSpeckles(img, 0, max_size, max_diff)``, on images of regions of every size and
+    shape (see ``_region_images``: the comb is cleared at 1270 and kept at 1269). Made to fail by
+    joining runs whose pixels differ by more than ``max_diff`` (``<=`` to ``<``) and by counting a
+    run one pixel short."""
+    from sim.matching import _clear_small_regions
+    for seed in range(3):
+        for i, img in enumerate(_region_images(seeds.rng(seed))):
+            want, got = img.copy(), img.copy()
+            cv2.filterSpeckles(want, 0, max_size, max_diff)
+            _clear_small_regions(got, max_size, max_diff)
+            assert np.array_equal(got, want), (f"seed {seed}, image {i} {img.shape}: "
+                                               f"{int(np.count_nonzero(got != want))} pixels differ")
+
+
+def test_the_large_holes_are_the_labelled_components_over_1500_pixels(renderer_k1):
+    """The matcher's large holes (patches without a match of more than ``HOLE_MAX_PX`` pixels,
+    4-connected, grown by a window's reach) against their definition by OpenCV's labelling and its
+    areas: on masks with patches of 1500 and 1501 pixels (a 30 × 50 and a 30 × 50 + 1) and random
+    holes, and on a rendered frame's matches. Made to fail by keeping a patch of exactly
+    ``HOLE_MAX_PX``."""
+    m = renderer_k1.matcher
+
+    def definition(matched):
+        _, labels, stats, _ = cv2.connectedComponentsWithStats((~matched).view(np.uint8), connectivity=4)
+        big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] > m.HOLE_MAX_PX)
+        big = big[big > 0]
+        return cv2.dilate(np.isin(labels, big).view(np.uint8), m._reach).view(bool)
+
+    assert m.HOLE_MAX_PX == 1500
+    masks = []
+    for seed in range(3):
+        rng = seeds.rng(seed)
+        matched = ~(cv2.resize((rng.random((24, 32)) < 0.25).astype(np.uint8), (320, 240),
+                               interpolation=cv2.INTER_NEAREST).astype(bool) | (rng.random((240, 320)) < 0.1))
+        matched[20:50, 20:70] = False                       # 1500 px, its border matched
+        matched[19, 20:71] = matched[50, 20:71] = matched[20:50, 19] = matched[20:50, 70] = True
+        matched[100:130, 20:70] = False
+        matched[100, 70] = False                            # 1501
+        matched[99, 20:72] = matched[130, 20:71] = matched[100:130, 19] = True
+        matched[101:130, 70] = matched[100, 71] = True
+        masks.append(matched)
+    # a wall 1.2 × 0.9 m at 2 m with a box before it: nothing beyond them (a large hole) and small ones on them
+    scene = Scene((wall([0, 0, 2.0], [0, 0, -1], 1.2, 0.9, material=WALL_PAINT),
+                   SceneObject("box", Box((0.4, 0.3, 0.2)), MATTE_WHITE, make_T(np.eye(3), [0.1, 0.0, 1.3]))))
+    ir = renderer_k1.render(scene, np.eye(4), streams=("ir_projector",), seed=seeds.seed(5)).ir
+    sh, _ = m._pinhole_shift(ir)
+    masks.append(np.isfinite(sh))
+    for i, matched in enumerate(masks):
+        got, want = m._near_large_holes(matched), definition(matched)
+        assert np.array_equal(got, want), f"mask {i}: {int(np.count_nonzero(got != want))} pixels differ"
+    assert not masks[0][35, 45] and m._near_large_holes(masks[0])[115, 45] and not m._near_large_holes(masks[0])[35, 45]
+    frame, near = masks[-1], m._near_large_holes(masks[-1])
+    assert 0.1 < near.mean() < 0.9 and np.any(~frame & ~near)       # the frame holds both kinds of hole
