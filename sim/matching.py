@@ -186,7 +186,7 @@ def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
     short still holds a path to the cut of more than ``max_size`` pixels), so the same bits."""
 
     def filtered(rows):
-        part = np.ascontiguousarray(rows, dtype=np.int16).copy()
+        part = rows.astype(np.int16, order="C", copy=True)
         _clear_small_regions(part, max_size, max_diff)
         return part
 
@@ -580,7 +580,7 @@ class PS1080Matcher:
         match (``matched`` False, 4-connected) larger than :attr:`HOLE_MAX_PX`: another surface
         beyond an edge, or none."""
         # the patches without a match of at most HOLE_MAX_PX cleared: what is left, the large ones
-        # (OpenCV's labelling with its statistics was 1.3 ms, this 0.3)
+        # (OpenCV's labelling with its statistics took 1.3 ms; this step is 0.7 ms in all)
         holes = (~matched).astype(np.int16)
         _clear_small_regions(holes, self.HOLE_MAX_PX, 0)
         if not holes.any():
