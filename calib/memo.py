@@ -94,19 +94,34 @@ class ArrayMemo:
     def _key(a: np.ndarray) -> tuple:
         return a.shape, a.dtype.str, zlib.crc32(a.data)
 
+    _MISSING = object()
+
+    def _hit(self, a: np.ndarray, key: tuple):
+        hit = self._kept.get(key)
+        return hit[1] if hit is not None and np.array_equal(hit[0], a) else self._MISSING
+
     def get(self, a: np.ndarray, default=None):
         """The result kept for an array equal to ``a`` (same shape, dtype and values), or
         ``default``."""
         a = np.ascontiguousarray(a)
-        hit = self._kept.get(self._key(a))
-        if hit is None or not np.array_equal(hit[0], a):
-            return default
-        return hit[1]
+        value = self._hit(a, self._key(a))
+        return default if value is self._MISSING else value
 
     def put(self, a: np.ndarray, value) -> None:
         """Keep ``value`` for ``a`` (a copy of ``a`` is kept with it)."""
         a = np.ascontiguousarray(a)
         self._kept.put(self._key(a), (a.copy(), value))
+
+    def kept(self, a: np.ndarray, make):
+        """The result kept for an array equal to ``a``, else ``make()``'s, kept for ``a``: the
+        :meth:`get` then :meth:`put` of a miss with the checksum taken once."""
+        a = np.ascontiguousarray(a)
+        key = self._key(a)
+        value = self._hit(a, key)
+        if value is self._MISSING:
+            value = make()
+            self._kept.put(key, (a.copy(), value))
+        return value
 
     def clear(self) -> None:
         self._kept.clear()

@@ -143,8 +143,8 @@ def map_beside(fn: Callable[[A], R], items: Sequence[A]) -> list[R]:
 
 def in_halves(fn: Callable[[np.ndarray], np.ndarray], image: np.ndarray, margin: int) -> np.ndarray:
     """``fn(image)`` as ``fn`` of the image's top and bottom halves, side by side
-    (:func:`map_beside`), for a library filter that runs on one core (OpenCV's speckle filter, in
-    the matcher; its median, grey dilation and erosion would do, and were measured not to gain in
+    (:func:`map_beside`), for a filter that runs on one core (the matcher's speckle filter;
+    OpenCV's median, grey dilation and erosion would do, and were measured not to gain in
     a frame at ≈ 0.3 ms each): each half is cut with ``margin`` rows of the image beyond it, and
     only the half's own rows of ``fn``'s result are kept.
 

@@ -177,7 +177,7 @@ def _clear_small_regions(img: np.ndarray, max_size: int, max_diff: int) -> None:
 
 def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
     """``cv2.filterSpeckles(fixed, 0, max_size, max_diff)`` in place (``fixed`` (H, W) int16, 0:
-    no data), :func:`_clear_small_regions`.
+    no data) by :func:`_clear_small_regions`.
 
     The top and the bottom half run side by side (:func:`calib.parallel.in_halves`), each cut
     from the image with ``max_size`` + 4 rows beyond the half: a pixel that far from a cut has
@@ -330,14 +330,12 @@ class PS1080Matcher:
         pattern), both in the IR image's own pixel grid."""
         sh, score = self._pinhole_shift(ir)
         if self._back is not None:
-            sh = self._to_ir_grid(sh)
             score = cv2.remap(score, *self._back, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
-        return sh, score
+        return self._to_ir_grid(sh), score
 
     def _ir_grid_shift(self, ir: np.ndarray) -> np.ndarray:
         """:meth:`shift`'s shift alone (the depth needs no score: its resampling, 0.2 ms, left out)."""
-        sh, _ = self._pinhole_shift(ir)
-        return self._to_ir_grid(sh) if self._back is not None else sh
+        return self._to_ir_grid(self._pinhole_shift(ir)[0])
 
     def _pinhole_shift(self, ir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`shift`'s shift and score in the grid it matches in (the pinhole grid where
@@ -637,8 +635,11 @@ class PS1080Matcher:
         """Resample a pinhole-grid shift map (float32) at each IR pixel's pinhole position:
         bilinear where its four neighbours all have data and agree (the bilinear value is
         within 0.25 px of the nearest one), the nearest value across depth edges, so no
-        flying pixels appear between surfaces."""
+        flying pixels appear between surfaces. Without rectification the grids are one: ``sh``
+        as it is."""
         from sim.matcher_loops import known_shifts, pick_resampled
+        if self._back is None:
+            return sh
         mx, my = self._back
         sh = np.ascontiguousarray(sh, dtype=np.float32)
         filled, known = np.empty_like(sh), np.empty_like(sh)

@@ -447,12 +447,7 @@ class KinectRenderer:
         it anew (what a benchmark of the matching needs)."""
         if not memo:
             return self._depth_of(ir_projector)
-        hit = self._depths.get(ir_projector)
-        if hit is not None:
-            return hit.copy()
-        raw = self._depth_of(ir_projector)
-        self._depths.put(ir_projector, raw.copy())
-        return raw
+        return self._depths.kept(ir_projector, lambda: self._depth_of(ir_projector)).copy()
 
     def _depth_of(self, ir_projector: np.ndarray) -> np.ndarray:
         raw = self.matcher.raw(ir_projector)

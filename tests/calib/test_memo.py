@@ -46,3 +46,14 @@ def test_the_array_memo_returns_only_an_equal_arrays_result(monkeypatch):
     assert len(m) == 2
     m.clear()
     assert len(m) == 0
+
+
+def test_the_array_memo_makes_a_result_once_per_array():
+    """``ArrayMemo.kept``: ``make`` runs on a miss alone, and an equal array (another object) gets
+    the kept result. Made to fail by making on every call."""
+    memo, made = ArrayMemo(2), []
+    a = np.arange(12, dtype=np.uint16).reshape(3, 4)
+    assert memo.kept(a, lambda: made.append(1) or "first") == "first"
+    assert memo.kept(a.copy(), lambda: made.append(1) or "again") == "first"
+    assert memo.kept(a + 1, lambda: made.append(1) or "other") == "other"
+    assert len(made) == 2 and memo.get(a) == "first"
