@@ -112,9 +112,10 @@ def _numerics() -> str:
 
 
 def _numba() -> str:
-    """The compiled loops (the matcher's: sim.same_surface, sim.matcher_loops, sim.block_search;
-    the noise's: sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles
-    them on their first use on a machine (seconds) and reads them from its cache after that."""
+    """The compiled loops (the matcher's: sim.same_surface, sim.matcher_loops, sim.median_loops,
+    sim.block_search; the noise's: sim.ziggurat, sim.noise_loops) run and compute what they
+    replaced: Numba compiles them on their first use on a machine (seconds) and reads them from
+    its cache after that."""
     import time
 
     import cv2
@@ -123,6 +124,7 @@ def _numba() -> str:
 
     from sim.block_search import differences_from_opencv
     from sim.matcher_loops import log_in_place
+    from sim.median_loops import median_5x5
     from sim.noise import IR_NOISE
     from sim.same_surface import same_surface_means
     from sim.ziggurat import standard_normal_f32
@@ -134,6 +136,10 @@ def _numba() -> str:
     if not (np.allclose(x, [1.0, 0.0], atol=1e-12) and np.all(mean == 1)):
         raise RuntimeError(f"the matcher's compiled loops compute wrongly (log e = {x[0]!r}, a mean of ones "
                            f"{float(mean.min())!r})")
+    img = np.random.default_rng(3).integers(0, 4, (13, 17)).astype(np.float32)
+    if not np.array_equal(median_5x5(img), cv2.medianBlur(img, 5)):
+        raise RuntimeError("the matcher's compiled median (sim.median_loops) differs from cv2.medianBlur on a test "
+                           "image: its loop was not compiled from sim.median_network's comparators")
     # the renderer's noise must be NumPy's draws (the numerics fingerprint stores images made with them)
     ours = standard_normal_f32(np.random.default_rng(1), 20_000)
     numpys = np.random.default_rng(1).standard_normal(20_000, dtype=np.float32)

@@ -34,6 +34,7 @@ from calib.camera import CameraModel
 from calib.kinect import RAW_INVALID, DepthModel
 from calib.parallel import beside, in_halves, map_beside
 from sim import block_search
+from sim.median_loops import median_5x5
 from sim.same_surface import same_surface_means
 from sim.zncc import reference_window_moments, subpixel_peaks
 
@@ -158,7 +159,7 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     """
     # the rectifying remap's cubic kernel undershoots beside bright dots: no light is negative
     f = np.maximum(np.ascontiguousarray(img, dtype=np.float32), np.float32(0.0))
-    guide = np.log(cv2.medianBlur(f, 5) + np.float32(floor))
+    guide = np.log(median_5x5(f) + np.float32(floor))
     (mean,) = same_surface_means([f], guide, radius, tolerance)
     return f * (np.float32(100.0) / (mean + np.float32(floor)))
 
@@ -346,7 +347,7 @@ class PS1080Matcher:
             img = cv2.remap(img, *self._rect_maps, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         signal = img
         # how much of the pattern each pixel itself returns: the same in every pass (found beside
-        # the local gain's median, which runs on one core)
+        # the local gain)
         moments = beside(_moments, signal, s.signal_window_px, 0.0)
         gain = s.local_gain_radius_px > 0
         passes = s.albedo_passes if gain else 0
