@@ -112,10 +112,10 @@ def _numerics() -> str:
 
 
 def _numba() -> str:
-    """The compiled loops (the matcher's: sim.same_surface, sim.matcher_loops, sim.median_loops,
-    sim.block_search; the noise's: sim.ziggurat, sim.noise_loops) run and compute what they
-    replaced: Numba compiles them on their first use on a machine (seconds) and reads them from
-    its cache after that."""
+    """The compiled loops (the matcher's: sim.same_surface, sim.same_surface_loops,
+    sim.matcher_loops, sim.median_loops, sim.block_search; the noise's: sim.ziggurat,
+    sim.noise_loops) run and compute what they replaced: Numba compiles them on their first use
+    on a machine (seconds) and reads them from its cache after that."""
     import time
 
     import cv2
@@ -132,7 +132,7 @@ def _numba() -> str:
     x = np.array([np.e, 1.0], dtype=np.float64)
     log_in_place(x)
     g = np.zeros((4, 4), np.float32)
-    (mean,) = same_surface_means([g + 1], g, 1, 0.5)
+    (mean,) = same_surface_means([g + 1], g, 2, 0.5)
     if not (np.allclose(x, [1.0, 0.0], atol=1e-12) and np.all(mean == 1)):
         raise RuntimeError(f"the matcher's compiled loops compute wrongly (log e = {x[0]!r}, a mean of ones "
                            f"{float(mean.min())!r})")

@@ -7,11 +7,13 @@ written out plainly — per tap, NumPy's float32 sum of the same-surface values,
 mean — and the compiled filter must equal it exactly, on images of two surfaces with noise, at
 the matcher's radii (2: the local gain; 3: the albedo), on one row band and on several threads.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from calib.errors import ArgumentError
-from sim.same_surface import MIN_ROWS_PER_BAND, same_surface_means
+from sim.same_surface import MIN_ROWS_PER_BAND, UNROLLED_RADII, same_surface_means, unrolled_loop_source
 
 
 def _definition(values, guide, radius, tolerance):
@@ -47,7 +49,7 @@ def _two_surfaces(shape, seed):
 
 
 @pytest.mark.parametrize("shape", [(9, 7), (2 * MIN_ROWS_PER_BAND - 1, 40), (480, 640)])
-@pytest.mark.parametrize("radius, n_values", [(2, 1), (3, 2)])
+@pytest.mark.parametrize("radius, n_values", [(2, 1), (3, 2), (2, 2), (1, 1), (4, 2)])
 def test_the_compiled_filter_gives_the_definitions_bits(shape, radius, n_values):
     values, guide = _two_surfaces(shape, seed=radius * 10 + n_values)
     values = values[:n_values]
@@ -82,3 +84,14 @@ def test_a_value_of_another_shape_is_refused_by_name():
     values, guide = _two_surfaces((20, 30), seed=1)
     with pytest.raises(ArgumentError, match=r"value 1 is \(20, 29\), expected the guide's \(20, 30\)"):
         same_surface_means([values[0], values[1][:, :29]], guide, 2, 0.5)
+
+
+def test_the_unrolled_loops_are_what_their_generator_writes():
+    # the radii the matcher runs at go through sim.same_surface_loops, the others through the
+    # generic loop (both held to the definition above); the written-out loops must be the
+    # generator's, or an edit of one would leave the other behind
+    text = (Path(__file__).parents[2] / "sim" / "same_surface_loops.py").read_text(encoding="utf-8")
+    for r in UNROLLED_RADII:
+        assert unrolled_loop_source(r) in text, (f"sim/same_surface_loops.py's loop for radius {r} is not "
+                                                 f"sim.same_surface.unrolled_loop_source({r})'s: write it again")
+
