@@ -84,6 +84,129 @@ def _own_zncc(L, R, mean_r, var_r, y, x_live, corner, k, wl, wll, n, fl2, cols):
     return _zncc(wlr, wl, wll, mean_r[y, corner], var_r[y, corner], n, fl2)
 
 
+@inline_loop
+def _column_sums(L, R, y, x, ncol, off, ns, k, col):
+    """:func:`correlate_rows`' column sums over the window's k rows ``y`` … ``y`` + k − 1 of the
+    padded live image's columns ``x`` … ``x`` + ``ncol`` − 1: Σ l and Σ l² into ``col[0]``,
+    ``col[1]``, and Σ l·r at each of the ``ns`` shifts into ``col[2 + i]`` (the reference column
+    ``off`` − i to the right of the live one), every sum from 0 adding the rows top to bottom."""
+    col[:2 + ns, :ncol] = 0.0
+    # the window's rows three at a time (each sum still adds them in order): a
+    # column's sums are read and written a third as often
+    for dy in range(0, k - k % 3, 3):
+        l0, l1, l2 = L[y + dy, x:x + ncol], L[y + dy + 1, x:x + ncol], L[y + dy + 2, x:x + ncol]
+        c_l, c_ll = col[0], col[1]
+        for j in range(ncol):
+            a, b = c_l[j], c_ll[j]
+            a += l0[j]
+            b += l0[j] * l0[j]
+            a += l1[j]
+            b += l1[j] * l1[j]
+            a += l2[j]
+            b += l2[j] * l2[j]
+            c_l[j], c_ll[j] = a, b
+        for i in range(ns):
+            # live column x + j against the reference column x + j + off − i
+            start = x + off - i
+            r0 = R[y + dy, start:start + ncol]
+            r1 = R[y + dy + 1, start:start + ncol]
+            r2 = R[y + dy + 2, start:start + ncol]
+            acc = col[2 + i]
+            for j in range(ncol):
+                a = acc[j]
+                a += l0[j] * r0[j]
+                a += l1[j] * r1[j]
+                a += l2[j] * r2[j]
+                acc[j] = a
+    for dy in range(k - k % 3, k):
+        lrow = L[y + dy, x:x + ncol]
+        c_l, c_ll = col[0], col[1]
+        for j in range(ncol):
+            v = lrow[j]
+            c_l[j] += v
+            c_ll[j] += v * v
+        for i in range(ns):
+            start = x + off - i
+            rrow = R[y + dy, start:start + ncol]
+            acc = col[2 + i]
+            for j in range(ncol):
+                acc[j] += lrow[j] * rrow[j]
+
+
+@inline_loop
+def _nine_row_sums(L, R, y, x, ncol, off, ns, col):
+    """:func:`_column_sums` for the 9 × 9 window, the same sums in the same order: a sum's nine
+    rows in registers, one pass over the columns a sum instead of three (and its array read and
+    written once instead of three times)."""
+    f32 = np.float32
+    l0, l1, l2 = L[y, x:x + ncol], L[y + 1, x:x + ncol], L[y + 2, x:x + ncol]
+    l3, l4, l5 = L[y + 3, x:x + ncol], L[y + 4, x:x + ncol], L[y + 5, x:x + ncol]
+    l6, l7, l8 = L[y + 6, x:x + ncol], L[y + 7, x:x + ncol], L[y + 8, x:x + ncol]
+    c_l, c_ll = col[0], col[1]
+    for j in range(ncol):
+        a = f32(0.0) + l0[j]
+        a += l1[j]
+        a += l2[j]
+        a += l3[j]
+        a += l4[j]
+        a += l5[j]
+        a += l6[j]
+        a += l7[j]
+        c_l[j] = a + l8[j]
+    for j in range(ncol):
+        b = f32(0.0) + l0[j] * l0[j]
+        b += l1[j] * l1[j]
+        b += l2[j] * l2[j]
+        b += l3[j] * l3[j]
+        b += l4[j] * l4[j]
+        b += l5[j] * l5[j]
+        b += l6[j] * l6[j]
+        b += l7[j] * l7[j]
+        c_ll[j] = b + l8[j] * l8[j]
+    for i in range(ns):
+        start = x + off - i
+        r0, r1, r2 = R[y, start:start + ncol], R[y + 1, start:start + ncol], R[y + 2, start:start + ncol]
+        r3, r4, r5 = R[y + 3, start:start + ncol], R[y + 4, start:start + ncol], R[y + 5, start:start + ncol]
+        r6, r7, r8 = R[y + 6, start:start + ncol], R[y + 7, start:start + ncol], R[y + 8, start:start + ncol]
+        acc = col[2 + i]
+        for j in range(ncol):
+            a = f32(0.0) + l0[j] * r0[j]
+            a += l1[j] * r1[j]
+            a += l2[j] * r2[j]
+            a += l3[j] * r3[j]
+            a += l4[j] * r4[j]
+            a += l5[j] * r5[j]
+            a += l6[j] * r6[j]
+            a += l7[j] * r7[j]
+            acc[j] = a + l8[j] * r8[j]
+
+
+@inline_loop
+def _window_sums(col, win, rows, m, k):
+    """``win[i, q]`` = Σ ``col[i, q + dx]`` over dx < k, added left to right from 0, for the first
+    ``rows`` rows and ``m`` pixels: each pixel's window sums from :func:`_column_sums`. The default
+    window's nine in registers, one pass over the pixels (not nine over the row)."""
+    f32 = np.float32
+    for i in range(rows):
+        src, dst = col[i], win[i]
+        if k == 9:
+            for q in range(m):
+                t = f32(0.0) + src[q]
+                t += src[q + 1]
+                t += src[q + 2]
+                t += src[q + 3]
+                t += src[q + 4]
+                t += src[q + 5]
+                t += src[q + 6]
+                t += src[q + 7]
+                dst[q] = t + src[q + 8]
+        else:
+            dst[:m] = 0.0
+            for dx in range(k):
+                for q in range(m):
+                    dst[q] += src[q + dx]
+
+
 @loop
 def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shift, out_sh, out_score, y0, y1):
     """Rows ``y0 … y1`` of :func:`sim.zncc.subpixel_peaks` (its parameters), written into
@@ -154,54 +277,13 @@ def correlate_rows(L, R, mean_r, var_r, k0, want, P, floor2, min_shift, max_shif
             ncol = m + k - 1
             ns = kmax - kmin + 3                   # shifts kmin − 1 … kmax + 1
             s0 = kmin - 1
-            col[:2 + ns, :ncol] = 0.0
-            # the window's rows three at a time (each sum still adds them in order): a
-            # column's sums are read and written a third as often
-            for dy in range(0, k - k % 3, 3):
-                l0, l1, l2 = L[y + dy, x:x + ncol], L[y + dy + 1, x:x + ncol], L[y + dy + 2, x:x + ncol]
-                c_l, c_ll = col[0], col[1]
-                for j in range(ncol):
-                    a, b = c_l[j], c_ll[j]
-                    a += l0[j]
-                    b += l0[j] * l0[j]
-                    a += l1[j]
-                    b += l1[j] * l1[j]
-                    a += l2[j]
-                    b += l2[j] * l2[j]
-                    c_l[j], c_ll[j] = a, b
-                for i in range(ns):
-                    # live column x + j against the reference column x + j + P − (s0 + i)
-                    start = x + P - (s0 + i)
-                    r0 = R[y + dy, start:start + ncol]
-                    r1 = R[y + dy + 1, start:start + ncol]
-                    r2 = R[y + dy + 2, start:start + ncol]
-                    acc = col[2 + i]
-                    for j in range(ncol):
-                        a = acc[j]
-                        a += l0[j] * r0[j]
-                        a += l1[j] * r1[j]
-                        a += l2[j] * r2[j]
-                        acc[j] = a
-            for dy in range(k - k % 3, k):
-                lrow = L[y + dy, x:x + ncol]
-                c_l, c_ll = col[0], col[1]
-                for j in range(ncol):
-                    v = lrow[j]
-                    c_l[j] += v
-                    c_ll[j] += v * v
-                for i in range(ns):
-                    start = x + P - (s0 + i)
-                    rrow = R[y + dy, start:start + ncol]
-                    acc = col[2 + i]
-                    for j in range(ncol):
-                        acc[j] += lrow[j] * rrow[j]
+            # the column sums (the default window's in registers, one pass a sum)
+            if k == 9:
+                _nine_row_sums(L, R, y, x, ncol, P - s0, ns, col)
+            else:
+                _column_sums(L, R, y, x, ncol, P - s0, ns, k, col)
             # each pixel's window: the k column sums it covers
-            win[:2 + ns, :m] = 0.0
-            for i in range(2 + ns):
-                src, dst = col[i], win[i]
-                for dx in range(k):
-                    for q in range(m):
-                        dst[q] += src[q + dx]
+            _window_sums(col, win, 2 + ns, m, k)
             wl, wll = win[0], win[1]
             for i in range(ns):
                 # the reference window of pixel x + q at shift s0 + i starts at its column
