@@ -26,6 +26,7 @@ cannot be pinned from outside; docs/numerics.md says what that leaves.
 """
 from __future__ import annotations
 
+import functools
 import os
 import platform
 import sys
@@ -33,7 +34,8 @@ import sys
 from calib.errors import SettingError  # calib.errors imports nothing: no library loads before the pinning
 
 __all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
-           "dispatch_report", "thread_limit", "limit_opencv_threads", "worker_threads", "serial_work_threads"]
+           "dispatch_report", "host_cores", "thread_limit", "limit_opencv_threads", "worker_threads",
+           "serial_work_threads"]
 
 #: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
 #: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
@@ -101,6 +103,13 @@ def thread_limit() -> int | None:
     return n
 
 
+@functools.cache
+def host_cores() -> int | None:
+    """``os.cpu_count()``, read once: it reads a file each call (≈ 30 µs here), and the matcher's
+    row bands ask for the thread count about 15 times a frame (0.5 ms of a 30 ms frame)."""
+    return os.cpu_count()
+
+
 def worker_threads() -> int:
     """Threads for frames rendered at once (``sim.batch``): ``KINECTNET_THREADS`` if set, else 1
     on a machine of up to 3 cores, 2 on more.
@@ -114,7 +123,7 @@ def worker_threads() -> int:
     n = thread_limit()
     if n is not None:
         return n
-    return 1 if (os.cpu_count() or 1) <= 3 else 2
+    return 1 if (host_cores() or 1) <= 3 else 2
 
 
 def serial_work_threads() -> int:
@@ -129,7 +138,7 @@ def serial_work_threads() -> int:
     n = thread_limit()
     if n is not None:
         return n
-    return max(1, os.cpu_count() or 1)
+    return max(1, host_cores() or 1)
 
 
 def limit_opencv_threads() -> None:

@@ -86,7 +86,7 @@ def test_worker_threads_are_the_setting_else_one_on_small_machines(monkeypatch):
     assert cpu_dispatch.worker_threads() == 3
     monkeypatch.delenv(cpu_dispatch.THREADS_ENV)
     for cores, want in ((1, 1), (2, 1), (3, 1), (4, 2), (16, 2), (None, 1)):
-        monkeypatch.setattr(cpu_dispatch.os, "cpu_count", lambda c=cores: c)
+        monkeypatch.setattr(cpu_dispatch, "host_cores", lambda c=cores: c)
         assert cpu_dispatch.worker_threads() == want, cores
 
 
@@ -96,5 +96,19 @@ def test_serial_work_threads_are_the_setting_else_every_core(monkeypatch):
     assert cpu_dispatch.serial_work_threads() == 3
     monkeypatch.delenv(cpu_dispatch.THREADS_ENV)
     for cores, want in ((1, 1), (2, 2), (16, 16), (None, 1)):
-        monkeypatch.setattr(cpu_dispatch.os, "cpu_count", lambda c=cores: c)
+        monkeypatch.setattr(cpu_dispatch, "host_cores", lambda c=cores: c)
         assert cpu_dispatch.serial_work_threads() == want, cores
+
+
+def test_the_host_cores_are_read_once(monkeypatch):
+    from calib import cpu_dispatch
+    cpu_dispatch.host_cores.cache_clear()
+    calls = []
+    monkeypatch.setattr(cpu_dispatch.os, "cpu_count", lambda: calls.append(1) or 7)
+    try:
+        assert [cpu_dispatch.host_cores() for _ in range(3)] == [7, 7, 7] and len(calls) == 1
+        monkeypatch.delenv(cpu_dispatch.THREADS_ENV, raising=False)
+        assert cpu_dispatch.serial_work_threads() == 7 and len(calls) == 1
+    finally:
+        cpu_dispatch.host_cores.cache_clear()      # the next call reads the real count again
+
