@@ -142,7 +142,7 @@ def _nine_row_sums(L, R, y, x, ncol, off, ns, col):
     l0, l1, l2 = L[y, x:x + ncol], L[y + 1, x:x + ncol], L[y + 2, x:x + ncol]
     l3, l4, l5 = L[y + 3, x:x + ncol], L[y + 4, x:x + ncol], L[y + 5, x:x + ncol]
     l6, l7, l8 = L[y + 6, x:x + ncol], L[y + 7, x:x + ncol], L[y + 8, x:x + ncol]
-    c_l, c_ll = col[0], col[1]
+    c_l = col[0]
     for j in range(ncol):
         a = f32(0.0) + l0[j]
         a += l1[j]
@@ -153,32 +153,30 @@ def _nine_row_sums(L, R, y, x, ncol, off, ns, col):
         a += l6[j]
         a += l7[j]
         c_l[j] = a + l8[j]
-    for j in range(ncol):
-        b = f32(0.0) + l0[j] * l0[j]
-        b += l1[j] * l1[j]
-        b += l2[j] * l2[j]
-        b += l3[j] * l3[j]
-        b += l4[j] * l4[j]
-        b += l5[j] * l5[j]
-        b += l6[j] * l6[j]
-        b += l7[j] * l7[j]
-        c_ll[j] = b + l8[j] * l8[j]
+    # Σ l² is Σ l·r with the live rows for the reference's
+    _nine_products(l0, l1, l2, l3, l4, l5, l6, l7, l8, l0, l1, l2, l3, l4, l5, l6, l7, l8, ncol, col[1])
     for i in range(ns):
         start = x + off - i
         r0, r1, r2 = R[y, start:start + ncol], R[y + 1, start:start + ncol], R[y + 2, start:start + ncol]
         r3, r4, r5 = R[y + 3, start:start + ncol], R[y + 4, start:start + ncol], R[y + 5, start:start + ncol]
         r6, r7, r8 = R[y + 6, start:start + ncol], R[y + 7, start:start + ncol], R[y + 8, start:start + ncol]
-        acc = col[2 + i]
-        for j in range(ncol):
-            a = f32(0.0) + l0[j] * r0[j]
-            a += l1[j] * r1[j]
-            a += l2[j] * r2[j]
-            a += l3[j] * r3[j]
-            a += l4[j] * r4[j]
-            a += l5[j] * r5[j]
-            a += l6[j] * r6[j]
-            a += l7[j] * r7[j]
-            acc[j] = a + l8[j] * r8[j]
+        _nine_products(l0, l1, l2, l3, l4, l5, l6, l7, l8, r0, r1, r2, r3, r4, r5, r6, r7, r8, ncol, col[2 + i])
+
+
+@inline_loop
+def _nine_products(a0, a1, a2, a3, a4, a5, a6, a7, a8, b0, b1, b2, b3, b4, b5, b6, b7, b8, n, out):
+    """``out[j]`` = Σ a_d[j]·b_d[j] over the nine rows d, added top to bottom from 0, j < ``n``."""
+    f32 = np.float32
+    for j in range(n):
+        t = f32(0.0) + a0[j] * b0[j]
+        t += a1[j] * b1[j]
+        t += a2[j] * b2[j]
+        t += a3[j] * b3[j]
+        t += a4[j] * b4[j]
+        t += a5[j] * b5[j]
+        t += a6[j] * b6[j]
+        t += a7[j] * b7[j]
+        out[j] = t + a8[j] * b8[j]
 
 
 @inline_loop
