@@ -105,7 +105,7 @@ def thread_limit() -> int | None:
 
 @functools.cache
 def host_cores() -> int | None:
-    """``os.cpu_count()``, read once: it reads a file each call (≈ 30 µs here), and the matcher's
+    """``os.cpu_count()``, read once: it reads a file each call (6–30 µs here), and the matcher's
     row bands ask for the thread count about 15 times a frame (0.5 ms of a 30 ms frame)."""
     return os.cpu_count()
 
