@@ -70,8 +70,8 @@ def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float)
             raise ArgumentError(f"same_surface_means: value {i} is {v.shape}, expected the guide's {guide.shape}")
     r = int(radius)
     pg = cv2.copyMakeBorder(guide, r, r, r, r, cv2.BORDER_REPLICATE)
-    pv = np.stack([cv2.copyMakeBorder(np.ascontiguousarray(v, dtype=np.float32), r, r, r, r,
-                                      cv2.BORDER_REPLICATE) for v in values])
+    padded = [cv2.copyMakeBorder(np.ascontiguousarray(v, dtype=np.float32), r, r, r, r, cv2.BORDER_REPLICATE)
+              for v in values]
     out = np.empty((len(values), h, w), np.float32)
     tol = np.float32(tolerance)
     # imported here: Numba loads (and on a machine's first use compiles) the loops then
@@ -80,10 +80,11 @@ def same_surface_means(values, guide: np.ndarray, radius: int, tolerance: float)
         unrolled = getattr(same_surface_loops, f"same_surface_rows_r{r}")
 
         def band(y0, y1):
-            for i in range(len(values)):
-                unrolled(pg, pv[i], tol, out[i], y0, y1)
+            for pv, o in zip(padded, out):
+                unrolled(pg, pv, tol, o, y0, y1)
     else:
         from sim.matcher_loops import same_surface_rows
+        pv = np.stack(padded)           # the generic loop reads the values as one array
 
         def band(y0, y1):
             same_surface_rows(pg, pv, r, tol, out, y0, y1)

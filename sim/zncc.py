@@ -6,8 +6,9 @@ a pixel whose peak is not at k0 (≈ 1 in 5: the block matcher's SAD optimum bes
 at the one shift beyond, k0 ± 2, to climb a step. Neighbouring wanted pixels of a row share
 their window columns: a group's column sums over the window's rows — of the live image, its
 square, and its product with the reference at each shift from the group's least k0 − 1 to its
-largest + 1 — are made once, three rows at a time, and each pixel's window sums are the nine column
-sums it covers, from contiguous rows that Numba vectorises. A group is a segment of equal k0 (most
+largest + 1 — are made once (for the 9 × 9 window each sum's nine rows in registers, one pass;
+other windows three rows at a time), and each pixel's window sums are the column sums it
+covers, from contiguous rows that Numba vectorises. A group is a segment of equal k0 (most
 of any surface; 426 px on average, weighted by pixels, on the bench's board frame), joined to the
 next where their shifts lie within two px and that makes fewer column sums (a floor at a grazing
 angle, where k0 flips between two values every few pixels), and taking in a few strays of other
