@@ -113,8 +113,8 @@ def _numerics() -> str:
 
 def _numba() -> str:
     """The compiled loops (the matcher's: sim.same_surface, sim.same_surface_loops,
-    sim.matcher_loops, sim.median_loops, sim.block_search; the noise's: sim.ziggurat,
-    sim.noise_loops) run and compute what they replaced: Numba compiles them on their first use
+    sim.matcher_loops, sim.median_loops, sim.block_search, sim.nearest_known; the noise's:
+    sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles them on their first use
     on a machine (seconds) and reads them from its cache after that."""
     import time
 
@@ -125,6 +125,7 @@ def _numba() -> str:
     from sim.block_search import differences_from_opencv
     from sim.matcher_loops import log_in_place
     from sim.median_loops import median_5x5
+    from sim.nearest_known import differences_from_opencv as fill_differences
     from sim.noise import IR_NOISE
     from sim.same_surface import same_surface_means
     from sim.ziggurat import standard_normal_f32
@@ -153,10 +154,16 @@ def _numba() -> str:
         raise RuntimeError(f"the matcher's integer search (sim.block_search) differs from OpenCV {cv2.__version__}'s "
                            f"block matcher at {differ} pixels of a test image: this OpenCV matches another way; use "
                            f"the version pyproject.toml pins")
+    # and the albedo pass's nearest-known fill OpenCV's labelled distance transform's
+    differ = fill_differences(np.random.default_rng(4))
+    if differ:
+        raise RuntimeError(f"the matcher's nearest-known fill (sim.nearest_known) differs from OpenCV "
+                           f"{cv2.__version__}'s labelled distance transform at {differ} pixels of a test image: this "
+                           f"OpenCV picks another way; use the version pyproject.toml pins")
     IR_NOISE.counts(np.ones((2, 2), np.float32), np.zeros((2, 2), np.float32), np.random.default_rng(0), 1023)
     return (f"{numba.__version__} (llvmlite {llvmlite.__version__}): the matcher's and the noise's loops run, "
-            f"the integer search is OpenCV's, the normal draws are NumPy's ({time.perf_counter() - t0:.1f} s, "
-            f"compiled on a first use, read from the cache after)")
+            f"the integer search is OpenCV's and so is the nearest-known fill, the normal draws are NumPy's "
+            f"({time.perf_counter() - t0:.1f} s, compiled on a first use, read from the cache after)")
 
 
 def _opencv() -> str:

@@ -6,11 +6,10 @@ them (the same bits on every machine), are :mod:`sim.compiled`'s.
 """
 import numpy as np
 
-from calib.errors import ArgumentError
 from sim.compiled import inline_loop, loop
 
 __all__ = ["accept_matches", "block_search_rows", "clear_small_regions", "correlate_rows", "drop_speckles",
-           "known_shifts", "labelled_values", "log_in_place", "pick_resampled", "raw_codes", "same_surface_rows",
+           "known_shifts", "log_in_place", "nearest_known_values", "pick_resampled", "raw_codes", "same_surface_rows",
            "shiftable_windows", "xsobel_prefilter"]
 
 
@@ -546,27 +545,96 @@ def pick_resampled(lin, near, cover, out):
 
 
 @loop
-def labelled_values(sh, known, label, out):
-    """``out`` = ``sh[known][label − 1]`` in two passes without NumPy's index arrays: the values
-    of the ``known`` pixels of ``sh`` (H, W) float32 in raster order, and each pixel's of the one
-    its ``label`` (H, W) int32, from 1, numbers in that order (OpenCV's distance transform's
-    labels of its zero pixels). :meth:`sim.matching.PS1080Matcher._nearest_known`'s gather."""
+def nearest_known_values(sh, known, hv, diag, knight, dist, val, out):
+    """Each pixel of ``sh`` (H, W) float32 that is not ``known`` (H, W) bool given the value of
+    its nearest known pixel as OpenCV's labelled distance transform picks it
+    (``cv2.distanceTransformWithLabels`` of the unknown pixels, ``DIST_L2``, ``DIST_LABEL_PIXEL``:
+    the 5 × 5 chamfer, whatever mask size is asked for), into ``out`` (H, W) float32; the known
+    pixels keep theirs. :func:`sim.nearest_known.nearest_known`'s loop.
+
+    The chamfer's two passes with OpenCV's integer steps ``hv``, ``diag``, ``knight`` (1, 1.4
+    and 2.1969 in 1/65536) and its order: forward (top-left to bottom-right) from the eight
+    neighbours (−2, −1), (−2, +1), (−1, −2), (−1, −1), (−1, 0), (−1, +1), (−1, +2), (0, −1);
+    backward from their mirror images, only where the forward distance exceeds ``hv``; a
+    neighbour replaces the pixel's pick only when strictly nearer (the first of equals stays).
+    Each pixel carries its pick's value where OpenCV carries its label, so the gather is done on
+    the way. All integers: the same picks on every machine. ``dist`` (H + 4, W + 4) int32 and
+    ``val`` (H + 4, W + 4) float32 are work arrays (a border of two beyond the image)."""
     h, w = sh.shape
-    values = np.empty(h * w, np.float32)
-    n = 0
+    far = 536870911                       # OpenCV's INIT_DIST0 (INT_MAX >> 2): beyond the image
+    nan = np.float32(np.nan)
+    for yy in (0, 1, h + 2, h + 3):
+        dist[yy, :] = far
+    for yy in range(2, h + 2):
+        dist[yy, 0] = dist[yy, 1] = dist[yy, w + 2] = dist[yy, w + 3] = far
     for y in range(h):
+        yy = y + 2
         for x in range(w):
+            xx = x + 2
             if known[y, x]:
-                values[n] = sh[y, x]
-                n += 1
-    for y in range(h):
-        lab, o = label[y], out[y]
-        for x in range(w):
-            i = lab[x] - 1
-            if i < 0 or i >= n:
-                raise ArgumentError("labelled_values: a label outside 1 ... the count of the known pixels "
-                                    "(labels must number the known pixels in raster order, from 1)")
-            o[x] = values[i]
+                dist[yy, xx] = 0
+                val[yy, xx] = sh[y, x]
+                continue
+            t0, v0 = far, nan
+            t = dist[yy - 2, xx - 1] + knight
+            if t0 > t:
+                t0, v0 = t, val[yy - 2, xx - 1]
+            t = dist[yy - 2, xx + 1] + knight
+            if t0 > t:
+                t0, v0 = t, val[yy - 2, xx + 1]
+            t = dist[yy - 1, xx - 2] + knight
+            if t0 > t:
+                t0, v0 = t, val[yy - 1, xx - 2]
+            t = dist[yy - 1, xx - 1] + diag
+            if t0 > t:
+                t0, v0 = t, val[yy - 1, xx - 1]
+            t = dist[yy - 1, xx] + hv
+            if t0 > t:
+                t0, v0 = t, val[yy - 1, xx]
+            t = dist[yy - 1, xx + 1] + diag
+            if t0 > t:
+                t0, v0 = t, val[yy - 1, xx + 1]
+            t = dist[yy - 1, xx + 2] + knight
+            if t0 > t:
+                t0, v0 = t, val[yy - 1, xx + 2]
+            t = dist[yy, xx - 1] + hv
+            if t0 > t:
+                t0, v0 = t, val[yy, xx - 1]
+            dist[yy, xx] = t0
+            val[yy, xx] = v0
+    for y in range(h - 1, -1, -1):
+        yy = y + 2
+        for x in range(w - 1, -1, -1):
+            xx = x + 2
+            t0, v0 = dist[yy, xx], val[yy, xx]
+            if t0 > hv:
+                t = dist[yy + 2, xx + 1] + knight
+                if t0 > t:
+                    t0, v0 = t, val[yy + 2, xx + 1]
+                t = dist[yy + 2, xx - 1] + knight
+                if t0 > t:
+                    t0, v0 = t, val[yy + 2, xx - 1]
+                t = dist[yy + 1, xx + 2] + knight
+                if t0 > t:
+                    t0, v0 = t, val[yy + 1, xx + 2]
+                t = dist[yy + 1, xx + 1] + diag
+                if t0 > t:
+                    t0, v0 = t, val[yy + 1, xx + 1]
+                t = dist[yy + 1, xx] + hv
+                if t0 > t:
+                    t0, v0 = t, val[yy + 1, xx]
+                t = dist[yy + 1, xx - 1] + diag
+                if t0 > t:
+                    t0, v0 = t, val[yy + 1, xx - 1]
+                t = dist[yy + 1, xx - 2] + knight
+                if t0 > t:
+                    t0, v0 = t, val[yy + 1, xx - 2]
+                t = dist[yy, xx + 1] + hv
+                if t0 > t:
+                    t0, v0 = t, val[yy, xx + 1]
+                dist[yy, xx] = t0
+                val[yy, xx] = v0
+            out[y, x] = v0
 
 
 @loop

@@ -35,6 +35,7 @@ from calib.kinect import RAW_INVALID, DepthModel
 from calib.parallel import beside, in_halves, map_beside
 from sim import block_search
 from sim.median_loops import median_5x5
+from sim.nearest_known import nearest_known
 from sim.same_surface import same_surface_means
 from sim.zncc import reference_window_moments, subpixel_peaks
 
@@ -145,7 +146,8 @@ def _moments(img: np.ndarray, k: int, floor: float):
     return f, mu, np.sqrt(var)
 
 
-def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0.5) -> np.ndarray:
+def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0.5,
+                clipped: bool = False) -> np.ndarray:
     """``img`` (float32) over its surface's local brightness plus ``floor``, in units of 100.
 
     The local brightness is the mean over the (2·radius + 1)² window of the pixels that lie on
@@ -156,9 +158,13 @@ def _local_gain(img: np.ndarray, radius: int, floor: float, tolerance: float = 0
     factor e^``tolerance`` of the centre's (paper : toner is 8–16 : 1; the dots' own effect on the
     median well under 1.6 : 1). A cross (joint) filter with a box kernel: a plain box mean mixes
     the two sides of a printed edge into ridges the correlation locks onto.
+
+    ``clipped``: ``img`` is already a C-contiguous float32 image clipped at 0 (the matcher's live
+    image and its reflectance-flattened one), and the clip, which would return it as it is, is
+    left out.
     """
     # the rectifying remap's cubic kernel undershoots beside bright dots: no light is negative
-    f = np.maximum(np.ascontiguousarray(img, dtype=np.float32), np.float32(0.0))
+    f = img if clipped else np.maximum(np.ascontiguousarray(img, dtype=np.float32), np.float32(0.0))
     guide = np.log(median_5x5(f) + np.float32(floor))
     (mean,) = same_surface_means([f], guide, radius, tolerance)
     return f * (np.float32(100.0) / (mean + np.float32(floor)))
@@ -176,9 +182,9 @@ def _clear_small_regions(img: np.ndarray, max_size: int, max_diff: int) -> None:
                         np.empty(h * w, np.int32), np.empty((2, w), np.bool_))
 
 
-def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
-    """``cv2.filterSpeckles(fixed, 0, max_size, max_diff)`` in place (``fixed`` (H, W) int16, 0:
-    no data) by :func:`_clear_small_regions`.
+def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> np.ndarray:
+    """``cv2.filterSpeckles(fixed, 0, max_size, max_diff)`` of ``fixed`` (H, W) int16 (0: no
+    data), a new image, by :func:`_clear_small_regions`.
 
     The top and the bottom half run side by side (:func:`calib.parallel.in_halves`), each cut
     from the image with ``max_size`` + 4 rows beyond the half: a pixel that far from a cut has
@@ -191,7 +197,7 @@ def _filter_speckles(fixed: np.ndarray, max_size: int, max_diff: int) -> None:
         _clear_small_regions(part, max_size, max_diff)
         return part
 
-    fixed[:] = in_halves(filtered, fixed, int(max_size) + 4)
+    return in_halves(filtered, fixed, int(max_size) + 4)
 
 
 #: The local gain's floor on an image with its reflectance divided out (reference units, where
@@ -287,6 +293,9 @@ class PS1080Matcher:
         self._inside = cv2.erode(border, np.ones((k, k), np.uint8)).astype(bool)
         # a window and the windows the shiftable step may give its pixel: what a pixel's match reads
         self._reach = np.ones((k + 2 * s.shiftable_px,) * 2, np.uint8)
+        # the reference's columns (each pixel's own, less its shift: :meth:`_ref_at`) and rows
+        self._ref_grid = (np.arange(w, dtype=np.float32)[None, :] + np.float32(self.pad),
+                          np.ascontiguousarray(np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))))
 
     @property
     def bm(self):
@@ -321,7 +330,9 @@ class PS1080Matcher:
         wanted pixels are computed), or there ``others`` (shift, score) where given."""
         k = self.settings.window_px
         # window sums in units of the reference's mean keep float32 exact enough
-        L = np.ascontiguousarray(np.pad(img, k // 2) * np.float32(self._scale), dtype=np.float32)
+        m = k // 2
+        L = np.zeros((img.shape[0] + 2 * m, img.shape[1] + 2 * m), np.float32)    # (np.pad: 3 copies)
+        np.multiply(img, np.float32(self._scale), out=L[m:L.shape[0] - m, m:L.shape[1] - m])
         return subpixel_peaks(L, self._ref_scaled, self._ref_moments, k0, want, self.pad, self._floor2,
                               (self.min_shift, self.max_shift), others)
 
@@ -353,7 +364,7 @@ class PS1080Matcher:
         passes = s.albedo_passes if gain else 0
         if gain:
             live = np.maximum(signal, np.float32(0.0))
-            img = _local_gain(live, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance)
+            img = _local_gain(live, s.local_gain_radius_px, s.local_gain_floor, s.local_gain_tolerance, clipped=True)
         k0, want = self._integer_search(img)
         _, _, sd_local = moments.result()
         # A pixel that returns too little of the pattern is no data whatever its window matches;
@@ -369,17 +380,19 @@ class PS1080Matcher:
             matched = np.isfinite(sh)
             # the large holes (a labelling on one core) found beside the nearest shifts (another)
             near_holes = beside(self._near_large_holes, matched)
-            filled = self._nearest_known(sh)
+            filled = nearest_known(sh)
             if filled is None:
                 near_holes.result()
                 break
             ref = self._ref_at(filled)
-            edges = (want & self._reflectance_varies(self._box_albedo(live, ref))
+            products = (live * ref, ref * ref)     # I·R and R²: both reflectance estimates sum them
+            edges = (want & self._reflectance_varies(self._box_albedo(*products))
                      & self._one_surface(filled, near_holes.result()))
             boxes = self._boxes_around(edges)
             if not boxes:
                 break
-            sh, score, peaks, img = self._albedo_pass(live, ref, img, edges, boxes, sd_local, peaks, matched)
+            sh, score, peaks, img = self._albedo_pass(live, ref, products, img, edges, boxes, sd_local, peaks,
+                                                        matched)
         return sh, score
 
     #: Pixels kept between an albedo pass's box and the windows it matches again: a window
@@ -405,26 +418,26 @@ class PS1080Matcher:
             boxes.append((int(y0), int(y1), max(int(cols[0]) - m, 0), min(int(cols[-1]) + 1 + m, w)))
         return boxes
 
-    def _albedo_pass(self, live, ref, img, edges, boxes, sd_local, peaks, matched):
+    def _albedo_pass(self, live, ref, products, img, edges, boxes, sd_local, peaks, matched):
         """One albedo pass (``MatcherSettings.albedo_passes``) in each of ``boxes`` (y0, y1, x0,
         x1): the reflectance (:meth:`_albedo`, against ``ref``, the reference at each pixel's
         shift) divided out where the pixel is ``matched``, the image gained and searched again,
-        and the windows in ``edges`` whose reflectance varies matched again. Returns (shift,
-        score, peaks, image)."""
+        and the windows in ``edges`` whose reflectance varies matched again (``products``: I·R and
+        R² of ``live`` and ``ref``). Returns (shift, score, peaks, image)."""
         s = self.settings
 
         def in_box(box):
             y0, y1, x0, x1 = box
             ys, xs = slice(y0, y1), slice(x0, x1)
-            albedo = self._albedo(live[ys, xs], ref[ys, xs])
+            albedo = self._albedo(live[ys, xs], ref[ys, xs], *(p[ys, xs] for p in products))
             # A pixel without a match keeps its last image: its albedo, at its neighbour's shift,
             # may be another surface's (beyond a roof's edge, the background; dividing by it made
             # flying pixels 40 mm above a van's roof); a toner square's pixels are matched again
             # from the windows they share with the paper around them.
             m = matched[ys, xs]
             flat = (live[ys, xs] / np.maximum(np.where(m, albedo, np.float32(1.0)), ALBEDO_MIN)).astype(np.float32)
-            gained = np.where(m, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance),
-                              img[ys, xs])
+            gained = np.where(m, _local_gain(flat, s.local_gain_radius_px, ALBEDO_GAIN_FLOOR, s.local_gain_tolerance,
+                                             clipped=True), img[ys, xs])
             k0_box, searched = self._integer_search(gained, box)
             return gained, k0_box, edges[ys, xs] & searched & self._reflectance_varies(albedo)
 
@@ -438,39 +451,21 @@ class PS1080Matcher:
         sh, score, peaks = self._refine(img, k0, again, sd_local, prior=peaks, boxes=boxes)
         return sh, score, peaks, img
 
-    @staticmethod
-    def _nearest_known(sh: np.ndarray) -> np.ndarray | None:
-        """``sh`` with each NaN replaced by the nearest matched pixel's shift (None where nothing
-        matched): a pixel that lost its match (a toner square) has its neighbours' surface and
-        so, to within a pixel, their shift."""
-        known = np.isfinite(sh)
-        if not known.any():
-            return None
-        if known.all():
-            return sh
-        # labels number the known pixels in raster order, each unknown one takes its nearest's
-        from sim.matcher_loops import labelled_values
-        _, label = cv2.distanceTransformWithLabels((~known).view(np.uint8), cv2.DIST_L2, 3,
-                                                   labelType=cv2.DIST_LABEL_PIXEL)
-        out = np.empty(sh.shape, np.float32)
-        labelled_values(np.ascontiguousarray(sh, dtype=np.float32), known, label, out)
-        return out
-
     def _ref_at(self, sh: np.ndarray) -> np.ndarray:
         """The reference pattern (its signal, not gained) at each pinhole-grid pixel's shift
         ``sh`` (H, W) px (no NaN): what the pixel would see on the reference plane."""
-        h, w = sh.shape
-        mx = (np.arange(w, dtype=np.float32)[None, :] + np.float32(self.pad) - sh).astype(np.float32)
-        my = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w)).astype(np.float32)
-        return cv2.remap(self._ref_signal, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        x_ref, y_ref = self._ref_grid
+        mx = np.subtract(x_ref, sh, dtype=np.float32)
+        return cv2.remap(self._ref_signal, mx, y_ref, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
-    def _box_albedo(self, live: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    def _box_albedo(self, ir: np.ndarray, rr: np.ndarray) -> np.ndarray:
         """A cheap reflectance estimate (float32): Σ I·R / Σ R² over the plain
-        (2·albedo_radius_px + 1)² window, which blurs printed edges but finds them."""
+        (2·albedo_radius_px + 1)² window, which blurs printed edges but finds them (``ir``,
+        ``rr``: the products I·R and R², (H, W) float32)."""
         s = self.settings
         k = 2 * s.albedo_radius_px + 1
         fl = np.float32(s.local_gain_floor)
-        return _box(live * ref, k) / (_box(ref * ref, k) + fl * fl)
+        return _box(ir, k) / (_box(rr, k) + fl * fl)
 
     def _integer_search(self, img: np.ndarray, box=None) -> tuple[np.ndarray, np.ndarray]:
         """The block matcher's integer shift k0 (H, W) int32 of the (gained) pinhole-grid image,
@@ -521,8 +516,7 @@ class PS1080Matcher:
         if s.speckle_window_px > 0:
             # small islands that disagree with everything around them are mismatches: drop them
             # (``fixed``: the kept shifts in 1/16 px, 0 where none)
-            _filter_speckles(fixed, s.speckle_window_px, int(round(s.speckle_range_px * 16)))
-            drop_speckles(sh, fixed)
+            drop_speckles(sh, _filter_speckles(fixed, s.speckle_window_px, int(round(s.speckle_range_px * 16))))
         return sh, score, _Peaks(*peaks, shifted)
 
     def _shiftable_in(self, boxes, sh: np.ndarray, score: np.ndarray, before: tuple) -> tuple:
@@ -570,7 +564,7 @@ class PS1080Matcher:
         window with both sides' reflectance divided out weighs the two surfaces alike and put
         points between them, above the roof."""
         reach = self._reach
-        f = filled.astype(np.float32)
+        f = np.asarray(filled, dtype=np.float32)     # (a float32 map as it is: no copy)
         one = cv2.dilate(f, reach) - cv2.erode(f, reach) <= self.ONE_SURFACE_SPREAD_PX
         return one & ~near_holes
 
@@ -594,17 +588,18 @@ class PS1080Matcher:
         la = np.log(np.maximum(albedo, np.float32(ALBEDO_MIN)))
         return cv2.dilate(la, reach) - cv2.erode(la, reach) > s.local_gain_tolerance
 
-    def _albedo(self, live: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    def _albedo(self, live: np.ndarray, ref: np.ndarray, ir: np.ndarray, rr: np.ndarray) -> np.ndarray:
         """Each pinhole-grid pixel's reflectance relative to the reference plane's (float32): the
         live image ``live`` (rectified, clipped at 0) over the reference pattern ``ref`` at the
         pixel's shift (:meth:`_ref_at`), as the least-squares gain Σ I·R / Σ R² over the pixels
         of the same surface in a (2·albedo_radius_px + 1)² window, the surface told by each
         pixel's own ratio I / R (a printed edge is then where the print is, not where a median's
-        majority puts it). Both images may be the same box of the image."""
+        majority puts it). ``ir``, ``rr``: the products I·R and R². All four may be the same box
+        of the image."""
         s = self.settings
         fl = np.float32(s.local_gain_floor)
         guide = np.log((live + fl) / (ref + fl))
-        ir_sum, rr_sum = same_surface_means([live * ref, ref * ref], guide, s.albedo_radius_px,
+        ir_sum, rr_sum = same_surface_means([ir, rr], guide, s.albedo_radius_px,
                                              s.local_gain_tolerance)
         return (ir_sum / (rr_sum + fl * fl)).astype(np.float32)
 

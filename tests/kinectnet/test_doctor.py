@@ -89,3 +89,16 @@ def test_the_numba_line_fails_where_opencvs_block_matcher_matches_another_way(mo
         doctor._numba()
     monkeypatch.undo()
     assert "the integer search is OpenCV's" in doctor._numba()
+
+
+def test_the_numba_line_fails_where_opencvs_distance_transform_picks_another_way(monkeypatch):
+    """An OpenCV whose labelled distance transform picks other nearest pixels than the compiled
+    fill: named, with the pinned version as the way out."""
+    from sim import nearest_known
+    real = nearest_known.opencv_nearest_known
+    monkeypatch.setattr(nearest_known, "opencv_nearest_known", lambda sh: real(sh)[::-1].copy())
+    with pytest.raises(RuntimeError, match=r"nearest-known fill \(sim.nearest_known\) differs from OpenCV .* "
+                                           r"labelled distance transform at \d+ pixels"):
+        doctor._numba()
+    monkeypatch.undo()
+    assert "so is the nearest-known fill" in doctor._numba()

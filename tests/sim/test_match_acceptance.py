@@ -12,7 +12,6 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.errors import ArgumentError
 from calib.transforms import make_T
 from scenes.geometry import Box, SceneObject, wall
 from scenes.materials import MATTE_WHITE, WALL_PAINT
@@ -158,7 +157,7 @@ def test_the_speckle_filter_in_two_halves_is_opencvs_on_the_whole_image():
         want = fixed.copy()
         cv2.filterSpeckles(want, 0, 60, 16)
         got = fixed.copy()
-        _filter_speckles(got, 60, 16)
+        got = _filter_speckles(got, 60, 16)
         assert np.array_equal(got, want), f"seed {seed}: {int(np.count_nonzero(got != want))} pixels differ"
         assert want[h // 2, 305] == 0 and want[h // 2, 310] == 500      # the 60 went, the 61 stayed
         assert want[h // 2, 320] == 0 and want[h // 2, 330] == 700
@@ -196,31 +195,6 @@ def test_the_raw_codes_are_the_depth_models(renderer_k1):
     ir = renderer_k1.render(scene, np.eye(4), streams=("ir_projector",), seed=seeds.seed(4)).ir
     got, want = m.raw(ir), dm.raw_from_disparity(m.disparity(ir))
     assert np.array_equal(got, want) and 0.5 < np.mean(want < RAW_INVALID) < 1.0
-
-
-def test_the_nearest_known_shifts_are_the_labelled_gather():
-    """Each pixel without a shift takes its nearest matched pixel's (OpenCV's distance transform's
-    labels); the compiled gather gives NumPy's ``sh[known][label − 1]`` on holes of every size, and
-    a label beyond the known pixels is refused, not read. Made to fail by numbering the known
-    pixels from 0."""
-    from sim.matcher_loops import labelled_values
-    for seed in range(3):
-        rng = seeds.rng(seed)
-        sh = rng.uniform(-20, 40, (120, 160)).astype(np.float32)
-        holes = cv2.resize((rng.random((12, 16)) < 0.3).astype(np.uint8), (160, 120),
-                           interpolation=cv2.INTER_NEAREST).astype(bool) | (rng.random(sh.shape) < 0.2)
-        sh[holes] = np.nan
-        known = np.isfinite(sh)
-        _, label = cv2.distanceTransformWithLabels((~known).view(np.uint8), cv2.DIST_L2, 3,
-                                                   labelType=cv2.DIST_LABEL_PIXEL)
-        got = PS1080Matcher._nearest_known(sh)
-        assert _bits_equal(got, sh[known][label - 1]), f"seed {seed}"
-        assert np.array_equal(got[known], sh[known]) and np.isfinite(got).all()
-    assert PS1080Matcher._nearest_known(np.full((3, 4), np.nan, np.float32)) is None
-    full = np.ones((3, 4), np.float32)
-    assert PS1080Matcher._nearest_known(full) is full
-    with pytest.raises(ArgumentError, match="label outside"):
-        labelled_values(full, np.ones((3, 4), bool), np.full((3, 4), 13, np.int32), np.empty((3, 4), np.float32))
 
 
 def _region_images(rng):
