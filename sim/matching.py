@@ -139,6 +139,14 @@ def _box(img: np.ndarray, k: int) -> np.ndarray:
     return cv2.boxFilter(img, cv2.CV_32F, (k, k), normalize=True, borderType=cv2.BORDER_CONSTANT)
 
 
+def _spread(img: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """The grey dilation less the grey erosion of ``img`` (H, W) float32 over ``window`` (a
+    uint8 mask): how far its values spread over each pixel's window. The two side by side
+    (:func:`calib.parallel.map_beside`): OpenCV runs each on one core (0.25 ms a frame)."""
+    hi, lo = map_beside(lambda op: op(img, window), (cv2.dilate, cv2.erode))
+    return hi - lo
+
+
 def _moments(img: np.ndarray, k: int, floor: float):
     f = img.astype(np.float32)
     mu = _box(f, k)
@@ -465,7 +473,9 @@ class PS1080Matcher:
         s = self.settings
         k = 2 * s.albedo_radius_px + 1
         fl = np.float32(s.local_gain_floor)
-        return _box(ir, k) / (_box(rr, k) + fl * fl)
+        # the two box filters side by side: OpenCV runs each on one core (0.3 ms a frame)
+        ir_sum, rr_sum = map_beside(lambda p: _box(p, k), (ir, rr))
+        return ir_sum / (rr_sum + fl * fl)
 
     def _integer_search(self, img: np.ndarray, box=None) -> tuple[np.ndarray, np.ndarray]:
         """The block matcher's integer shift k0 (H, W) int32 of the (gained) pinhole-grid image,
@@ -563,10 +573,8 @@ class PS1080Matcher:
         albedo pass leaves the others as they were: at a roof's edge against the floor behind, a
         window with both sides' reflectance divided out weighs the two surfaces alike and put
         points between them, above the roof."""
-        reach = self._reach
         f = np.asarray(filled, dtype=np.float32)     # (a float32 map as it is: no copy)
-        one = cv2.dilate(f, reach) - cv2.erode(f, reach) <= self.ONE_SURFACE_SPREAD_PX
-        return one & ~near_holes
+        return (_spread(f, self._reach) <= self.ONE_SURFACE_SPREAD_PX) & ~near_holes
 
     def _near_large_holes(self, matched: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window or shiftable reach holds a pixel of a patch without a
@@ -583,10 +591,8 @@ class PS1080Matcher:
     def _reflectance_varies(self, albedo: np.ndarray) -> np.ndarray:
         """Pixels (H, W) bool whose window, or a window the shiftable step may give them, holds
         reflectances (``albedo``, float32 > 0) more than e^``local_gain_tolerance`` apart."""
-        s = self.settings
-        reach = self._reach
         la = np.log(np.maximum(albedo, np.float32(ALBEDO_MIN)))
-        return cv2.dilate(la, reach) - cv2.erode(la, reach) > s.local_gain_tolerance
+        return _spread(la, self._reach) > self.settings.local_gain_tolerance
 
     def _albedo(self, live: np.ndarray, ref: np.ndarray, ir: np.ndarray, rr: np.ndarray) -> np.ndarray:
         """Each pinhole-grid pixel's reflectance relative to the reference plane's (float32): the
