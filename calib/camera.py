@@ -17,11 +17,16 @@ DISTORTION_NAMES = ("k1", "k2", "p1", "p2", "k3")
 
 
 def _as_dist(dist) -> np.ndarray:
-    d = np.zeros(5) if dist is None else np.asarray(dist, dtype=np.float64).ravel()
+    """The model's own copy of ``dist``, read-only: a frozen model's coefficients cannot change
+    under it (OpenCV writes a refined solve's coefficients into the arrays it is given — a
+    ``stereoCalibrate`` with the intrinsics free rewrote the separate calibrations' distortion —
+    and refuses a read-only one, so such a call now fails loudly instead)."""
+    d = np.zeros(5) if dist is None else np.array(dist, dtype=np.float64).ravel()
     if d.shape != (5,):
         raise ModelError(f"distortion must have 5 coefficients (k1 k2 p1 p2 k3), found {d.size}")
     if not np.all(np.isfinite(d)):
         raise ModelError(f"distortion coefficients must be finite, found {d.tolist()}")
+    d.setflags(write=False)
     return d
 
 

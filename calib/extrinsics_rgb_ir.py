@@ -115,7 +115,8 @@ def calibrate_rgb_ir(object_points: np.ndarray, ir_corners: dict[str, np.ndarray
     p_rgb = [rgb_corners[n].astype(np.float32).reshape(-1, 1, 2) for n in pairs]
     # OpenCV 5 starts stereoCalibrate from its own per-view estimate (it no longer takes a guess)
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
-    rms, *_, R, T, _, _ = cv2.stereoCalibrate(obj, p_ir, p_rgb, ir.K, ir.dist, rgb.K, rgb.dist, ir.size,
+    # (copies: OpenCV writes the coefficients it ends with into the arrays it is given)
+    rms, *_, R, T, _, _ = cv2.stereoCalibrate(obj, p_ir, p_rgb, ir.K, ir.dist.copy(), rgb.K, rgb.dist.copy(), ir.size,
                                              flags=cv2.CALIB_FIX_INTRINSIC, criteria=crit)
     return RgbIrExtrinsics(T_eq1, make_T(R, T.ravel()), per_pair, rejected, spread_mm, spread_deg, float(rms))
 
@@ -141,7 +142,10 @@ def joint_refine(object_points: np.ndarray, ir_corners: dict[str, np.ndarray], r
     p_ir = [ir_corners[n].astype(np.float32).reshape(-1, 1, 2) for n in pairs]
     p_rgb = [rgb_corners[n].astype(np.float32).reshape(-1, 1, 2) for n in pairs]
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 300, 1e-12)
-    rms, K1, D1, K2, D2, R, T, _, _ = cv2.stereoCalibrate(obj, p_ir, p_rgb, ir.K, ir.dist, rgb.K, rgb.dist, ir.size,
+    # copies: the solve writes the refined coefficients into the arrays it is given (into ``ir``'s and
+    # ``rgb``'s own, the separate calibrations' results, before their arrays were read-only)
+    rms, K1, D1, K2, D2, R, T, _, _ = cv2.stereoCalibrate(obj, p_ir, p_rgb, ir.K, ir.dist.copy(), rgb.K,
+                                                         rgb.dist.copy(), ir.size,
                                                          flags=cv2.CALIB_USE_INTRINSIC_GUESS, criteria=crit)
     return JointRefinement(CameraModel.from_K(K1, ir.width, ir.height, D1.ravel()[:5]),
                            CameraModel.from_K(K2, rgb.width, rgb.height, D2.ravel()[:5]),

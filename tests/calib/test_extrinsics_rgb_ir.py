@@ -59,3 +59,25 @@ def test_fewer_than_three_pairs_in_both_cameras_are_refused_naming_the_sensor_an
         calibrate_rgb_ir(OBJ, ir, rgb, T_ir, T_rgb, k.ir, k.rgb, "K7")
     with pytest.raises(NotEnoughViewsError, match=r"K7: the joint refinement needs at least 3 pairs, found 2"):
         joint_refine(OBJ, ir, rgb, ["p02", "p03"], k.ir, k.rgb, "K7")
+
+
+def test_the_refinements_leave_the_cameras_they_start_from_as_they_were():
+    """OpenCV's stereoCalibrate writes the coefficients it ends with into the arrays it is given:
+    the joint refinement (intrinsics free) once rewrote the separate calibrations' distortion,
+    which the report then showed as Zhang's. The models' coefficients are read-only, and both
+    refinements start from copies. Made to fail by passing the models' own arrays (OpenCV then
+    refuses them) and, with them writable again, by the joint refinement changing them."""
+    k = paper_kinect("K1")
+    ir, rgb, T_ir, T_rgb = _exact_pairs(k, 8, seed=5)
+    rng = seeds.rng(6)
+    noisy = {c: {n: v + rng.normal(0, 0.1, v.shape) for n, v in d.items()} for c, d in (("ir", ir), ("rgb", rgb))}
+    # start away from the truth, so that the joint solve moves the coefficients
+    start_ir = type(k.ir)(k.ir.width, k.ir.height, k.ir.fx, k.ir.fy, k.ir.cx, k.ir.cy, k.ir.dist * 0.8)
+    start_rgb = type(k.rgb)(k.rgb.width, k.rgb.height, k.rgb.fx, k.rgb.fy, k.rgb.cx, k.rgb.cy, k.rgb.dist * 1.2)
+    before = (start_ir.dist.copy(), start_rgb.dist.copy())
+    calibrate_rgb_ir(OBJ, noisy["ir"], noisy["rgb"], T_ir, T_rgb, start_ir, start_rgb, "K1")
+    joint = joint_refine(OBJ, noisy["ir"], noisy["rgb"], sorted(ir), start_ir, start_rgb, "K1")
+    assert not np.array_equal(joint.ir.dist, before[0]) and not np.array_equal(joint.rgb.dist, before[1])
+    assert np.array_equal(start_ir.dist, before[0]) and np.array_equal(start_rgb.dist, before[1])
+    with pytest.raises(ValueError, match="read-only"):
+        start_ir.dist[0] = 0.0
