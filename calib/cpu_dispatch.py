@@ -33,9 +33,9 @@ import sys
 
 from calib.errors import SettingError  # calib.errors imports nothing: no library loads before the pinning
 
-__all__ = ["DRJIT_TARGET", "NATIVE_ENV", "THREADS_ENV", "pinned", "cpu_flags", "pin_library_dispatch",
-           "dispatch_report", "host_cores", "thread_limit", "limit_opencv_threads", "worker_threads",
-           "serial_work_threads"]
+__all__ = ["DRJIT_TARGET", "NATIVE_ENV", "OPENBLAS_THREADS", "THREADS_ENV", "pinned", "cpu_flags",
+           "pin_library_dispatch", "dispatch_report", "host_cores", "thread_limit", "limit_opencv_threads",
+           "worker_threads", "serial_work_threads"]
 
 #: Dr.Jit's LLVM target when pinned: (CPU, features, vector width). Haswell is the first x86-64-v3
 #: CPU; its features are AVX2, FMA, BMI1/2, F16C, LZCNT, MOVBE. Width 8: one AVX2 register of floats.
@@ -46,11 +46,20 @@ DRJIT_TARGET = ("haswell",
 
 #: Set to "native" to let every library choose its own code for this CPU.
 NATIVE_ENV = "KINECTNET_CPU_DISPATCH"
-#: Threads per process for Dr.Jit, OpenCV and OpenBLAS (default: each library's own, every core).
-#: Processes that run side by side (pytest-xdist workers, one per core) each want one: two
-#: processes with two threads apiece on two cores render ≈ 20 % slower than with one each. The
-#: thread count does not change results (docs/numerics.md).
+#: Threads per process for Dr.Jit, OpenCV and OpenBLAS (default: Dr.Jit's and OpenCV's own, every
+#: core; OpenBLAS :data:`OPENBLAS_THREADS`). Processes that run side by side (pytest-xdist workers,
+#: one per core) each want one: two processes with two threads apiece on two cores render ≈ 20 %
+#: slower than with one each. Dr.Jit's and OpenCV's thread counts do not change results;
+#: OpenBLAS's does, in the last bits of a calibration's solve (docs/numerics.md).
 THREADS_ENV = "KINECTNET_THREADS"
+#: OpenBLAS's threads (NumPy's, SciPy's, and OpenCV's copy, whose LAPACK solves its calibrations'
+#: normal equations) where ``KINECTNET_THREADS`` is not set: one. The project runs its work side by
+#: side (sensors, row bands, frames), and OpenBLAS's own threads then ran on the same cores and
+#: spun waiting: 8 of the internal calibration's solves took 3.49 s on two threads with two
+#: OpenBLAS threads each, 1.47 s with one (2.48 and 2.29 s one after another). And every machine
+#: solves alike whatever its core count: one OpenBLAS thread or two end a calibration's solve on
+#: other last bits.
+OPENBLAS_THREADS = 1
 
 # NumPy ≥ 2.4 groups its x86 dispatch targets by level: X86_V4 is AVX-512 (Skylake-X), the others
 # later AVX-512 extensions.
@@ -162,8 +171,8 @@ def pin_library_dispatch() -> dict:
     if _state:
         return dict(_state)
     n = thread_limit()
-    if n is not None and "numpy" not in sys.modules:
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", str(n))
+    if not all(m in sys.modules for m in ("numpy", "scipy", "cv2")):    # each loads its own OpenBLAS
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", str(n if n is not None else OPENBLAS_THREADS))
     if not pinned():
         _state.update(numpy="native", openblas="native", opencv="native")
         return dict(_state)

@@ -22,7 +22,7 @@ def fresh(monkeypatch):
         monkeypatch.delenv(v)
     monkeypatch.setattr(cpu_dispatch.platform, "machine", lambda: "x86_64")
     monkeypatch.setattr(cpu_dispatch, "cpu_flags", lambda: {"avx2", "fma", "avx512f"})
-    for m in ("numpy", "cv2"):
+    for m in ("numpy", "scipy", "cv2"):
         monkeypatch.delitem(sys.modules, m, raising=False)
     return monkeypatch
 
@@ -64,6 +64,18 @@ def test_the_thread_count_reaches_openblas_before_numpy_loads(fresh):
     assert cpu_dispatch.thread_limit() == 3
     cpu_dispatch.pin_library_dispatch()
     assert cpu_dispatch.os.environ["OPENBLAS_NUM_THREADS"] == "3"
+
+
+def test_openblas_runs_one_thread_unless_told_otherwise(fresh):
+    """Without ``KINECTNET_THREADS`` OpenBLAS gets one thread (its threads spun on the cores the
+    project's own work runs on, and its thread count changes a calibration's last bits); the
+    user's own ``OPENBLAS_NUM_THREADS`` stands."""
+    cpu_dispatch.pin_library_dispatch()
+    assert cpu_dispatch.os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    fresh.setattr(cpu_dispatch, "_state", {})
+    fresh.setenv("OPENBLAS_NUM_THREADS", "4")
+    cpu_dispatch.pin_library_dispatch()
+    assert cpu_dispatch.os.environ["OPENBLAS_NUM_THREADS"] == "4"
 
 
 @pytest.mark.parametrize("text", ["0", "-2", "two", "1.5"])
