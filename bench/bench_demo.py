@@ -9,7 +9,11 @@ same code ``kinectnet demo`` runs, without the progress bars) and prints each st
 run's (both measured here, in the same process, on the same machine). Beside each figure: the
 previous one (:data:`PREVIOUS`, with the commit and the machine it was measured on) and the ratio
 new / previous — figures from another time on a machine others may share, so a guide, not a
-measurement; rerun the previous commit in the same session to compare. Nothing is asserted.
+measurement; rerun the previous commit in the same session to compare. And the machine's speed
+at the time, before and after each run: the bare Open3D ray cast of ``bench/bench_render.py``'s
+scene (:func:`bench_render.reference_cast_ms`; on the machine of :data:`PREVIOUS_AT` 8.5 ms at
+its quickest moments, 12–15 ms at slow ones), and each run's total in those casts — a figure
+that moves less with the machine than the seconds do. Nothing is asserted.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench_render import reference_cast_ms  # noqa: E402
 from calib.corners import forget_board_searches  # noqa: E402
 from calib.yaml_checks import forget_written_documents  # noqa: E402
 from kinectnet.experiment import FULL, QUICK, STAGES_FILE, run_experiment  # noqa: E402
@@ -67,7 +72,9 @@ def main(argv=None) -> int:
         if args.only and args.only != label:
             continue
         print(f"running the {label} experiment …", file=sys.stderr, flush=True)
+        before = reference_cast_ms()
         runs[label] = timed(settings, label)
+        runs[label]["cast_ms"] = (before, reference_cast_ms())
     stages = list(dict.fromkeys(s for r in runs.values() for s in r["stages"]))
     for r in runs.values():
         r["stages"]["scans + fusion"] = sum(v for k, v in r["stages"].items() if k.startswith(("scan_", "fusion_")))
@@ -85,6 +92,11 @@ def main(argv=None) -> int:
         print(line)
     if len(runs) == 2:
         print(f"full / quick: {runs['full']['total'] / runs['quick']['total']:.1f}×")
+    for label, r in runs.items():
+        a, b = r["cast_ms"]
+        casts = f"{1e3 * r['total'] / ((a + b) / 2):,.0f}".replace(",", " ")
+        print(f"the machine's speed, {label} run: the reference cast {a:.1f} ms before, {b:.1f} ms after; the run "
+              f"{r['total']:.1f} s = {casts} casts")
     return 0
 
 

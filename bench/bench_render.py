@@ -65,6 +65,39 @@ def median_s(fn, n: int, warmup: int) -> float:
     return statistics.median(times)
 
 
+def bench_scene():
+    """The benchmark's sensor and scene: (its KinectModel, T_world_ir (4, 4), Scene)."""
+    rig = paper_rig()
+    T_world_ir = rig.T_world_sensor(SENSOR)
+    board = PAPER_BOARD
+    T_ir_board = make_T(np.eye(3), np.array([0.0, 0.0, BOARD_DISTANCE_M]) - board.center_m)
+    scene = Scene(board_scene_objects(T_world_ir, T_world_ir @ T_ir_board, board), lamps_beside(T_world_ir))
+    return rig.kinect(SENSOR), T_world_ir, scene
+
+
+def open3d_cast(kinect, T_world_ir, scene):
+    """A bare ray cast of the IR camera's pixel-centre rays (world frame) on ``scene``'s triangles
+    with Open3D's ``RaycastingScene``: (the cast as a function of nothing, its rays (R, 6), the
+    unit directions (R, 3), the lens model's mask)."""
+    o3d = open3d()
+    rays_cam, ok = camera_rays(kinect.ir, 1)
+    dirs = (rays_cam[0] @ T_world_ir[:3, :3].T.astype(np.float32)).astype(np.float32)
+    origin = T_world_ir[:3, 3]
+    vertices, faces, _ = scene_triangles(scene)
+    rscene = o3d.t.geometry.RaycastingScene()
+    rscene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+    rays = o3d.core.Tensor(np.hstack([np.broadcast_to(origin.astype(np.float32), dirs.shape), dirs]))
+    return (lambda: rscene.cast_rays(rays)), rays, dirs, ok
+
+
+def reference_cast_ms(n: int = 15) -> float:
+    """The median time (ms) of the bare Open3D cast of the benchmark's scene (:func:`open3d_cast`)
+    over ``n`` casts after 2: the machine's speed at that moment, a yardstick for timings taken at
+    another (``bench/bench_demo.py`` prints it beside the experiment's)."""
+    cast = open3d_cast(*bench_scene())[0]
+    return 1e3 * median_s(lambda i: cast(), n, 2)
+
+
 def interleaved(frame_fn, cast_fn, n: int, warmup: int) -> tuple[float, float, float]:
     """Medians (s, s, ratio) of ``frame_fn(i)``, of ``cast_fn(i)`` and of each frame's time over
     the cast's right after it, over ``n`` frame–cast pairs after ``warmup`` of each: the two in
@@ -98,12 +131,7 @@ def main(argv=None) -> int:
         os.environ["KINECTNET_VARIANT"] = args.variant     # read when the first frame starts Mitsuba
     n, w = max(args.frames, 1), max(args.warmup, 1)
 
-    rig = paper_rig()
-    kinect = rig.kinect(SENSOR)
-    T_world_ir = rig.T_world_sensor(SENSOR)
-    board = PAPER_BOARD
-    T_ir_board = make_T(np.eye(3), np.array([0.0, 0.0, BOARD_DISTANCE_M]) - board.center_m)
-    scene = Scene(board_scene_objects(T_world_ir, T_world_ir @ T_ir_board, board), lamps_beside(T_world_ir))
+    kinect, T_world_ir, scene = bench_scene()
     settings = RenderSettings()
     renderer = KinectRenderer(kinect, settings, name=SENSOR)
 
@@ -124,8 +152,8 @@ def main(argv=None) -> int:
     rgb_s = median_s(lambda i: renderer.render_rgb(scene, T_world_ir, rng=np.random.default_rng(i)), n, w)
 
     # The same rays for both bare casts: unit directions in the world from the IR camera centre.
-    rays_cam, ok = camera_rays(kinect.ir, 1)
-    dirs = (rays_cam[0] @ T_world_ir[:3, :3].T.astype(np.float32)).astype(np.float32)
+    o3d = open3d()
+    o3d_cast, _, dirs, ok = open3d_cast(kinect, T_world_ir, scene)
     origin = T_world_ir[:3, 3]
     n_rays = len(dirs)
 
@@ -135,17 +163,12 @@ def main(argv=None) -> int:
     hits_mi = mscene.cast(origin, dirs)
     mitsuba_cast_s = median_s(lambda i: mscene.cast(origin, dirs), n, w)
 
-    o3d = open3d()
-    vertices, faces, _ = scene_triangles(scene)
-    rscene = o3d.t.geometry.RaycastingScene()
-    rscene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
-    rays = o3d.core.Tensor(np.hstack([np.broadcast_to(origin.astype(np.float32), dirs.shape), dirs]))
-    t_o3d = rscene.cast_rays(rays)["t_hit"].numpy()
-    o3d_cast_s = median_s(lambda i: rscene.cast_rays(rays), n, w)
+    t_o3d = o3d_cast()["t_hit"].numpy()
+    o3d_cast_s = median_s(lambda i: o3d_cast(), n, w)
 
     # the static frame again, each right before an Open3D cast (seeds of their own, as above)
     pair_frame_s, pair_cast_s, pair_ratio = interleaved(
-        lambda i: renderer.render(scene, T_world_ir, STREAMS, seed=2000 + i), lambda i: rscene.cast_rays(rays), n, w)
+        lambda i: renderer.render(scene, T_world_ir, STREAMS, seed=2000 + i), lambda i: o3d_cast(), n, w)
 
     # Sanity: both casters see the same surfaces at the same distances.
     both = np.isfinite(t_o3d) & np.isfinite(hits_mi.t) & ok[0]
