@@ -1,8 +1,8 @@
 """The matcher's compiled loops (Numba), imported on first use by :mod:`sim.matching`,
-:mod:`sim.same_surface` and :mod:`sim.zncc`: module-level functions, so that Numba's cache on disk
-finds them again in the next process (a kernel made inside a function that called another made
-there was compiled anew in every process, ≈ 3 s each time). Their options, no fast-math among
-them (the same bits on every machine), are :mod:`sim.compiled`'s.
+:mod:`sim.same_surface`, :mod:`sim.nearest_known` and :mod:`sim.zncc`: module-level functions, so
+that Numba's cache on disk finds them again in the next process (a kernel made inside a function
+that called another made there was compiled anew in every process, ≈ 3 s each time). Their
+options, no fast-math among them (the same bits on every machine), are :mod:`sim.compiled`'s.
 """
 import numpy as np
 

@@ -388,6 +388,8 @@ class PS1080Matcher:
             matched = np.isfinite(sh)
             # the large holes (a labelling on one core) found beside the nearest shifts (another)
             near_holes = beside(self._near_large_holes, matched)
+            # a pixel that lost its match (a toner square) has its neighbours' surface and so, to
+            # within a pixel, their shift: each takes its nearest matched pixel's
             filled = nearest_known(sh)
             if filled is None:
                 near_holes.result()
