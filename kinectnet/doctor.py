@@ -114,8 +114,8 @@ def _numerics() -> str:
 def _numba() -> str:
     """The compiled loops (the matcher's: sim.same_surface, sim.same_surface_loops,
     sim.matcher_loops, sim.median_loops, sim.block_search, sim.nearest_known; the noise's:
-    sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles them on their first use
-    on a machine (seconds) and reads them from its cache after that."""
+    sim.ziggurat, sim.noise_loops) run and compute what they replaced: Numba compiles them on
+    their first use on a machine (seconds) and reads them from its cache after that."""
     import time
 
     import cv2

@@ -544,6 +544,14 @@ def pick_resampled(lin, near, cover, out):
             o[x] = a[x] if (c[x] > full) & (abs(a[x] - b[x]) <= agree) else b[x]
 
 
+@inline_loop
+def _nearer(dist, val, y, x, step, t0, v0):
+    """:func:`nearest_known_values`' step from the neighbour (y, x): its distance plus ``step``
+    and its value where that is strictly nearer than ``t0``, else (``t0``, ``v0``)."""
+    t = dist[y, x] + step
+    return (t, val[y, x]) if t0 > t else (t0, v0)
+
+
 @loop
 def nearest_known_values(sh, known, hv, diag, knight, dist, val, out):
     """Each pixel of ``sh`` (H, W) float32 that is not ``known`` (H, W) bool given the value of
@@ -576,30 +584,14 @@ def nearest_known_values(sh, known, hv, diag, knight, dist, val, out):
                 val[yy, xx] = sh[y, x]
                 continue
             t0, v0 = far, nan
-            t = dist[yy - 2, xx - 1] + knight
-            if t0 > t:
-                t0, v0 = t, val[yy - 2, xx - 1]
-            t = dist[yy - 2, xx + 1] + knight
-            if t0 > t:
-                t0, v0 = t, val[yy - 2, xx + 1]
-            t = dist[yy - 1, xx - 2] + knight
-            if t0 > t:
-                t0, v0 = t, val[yy - 1, xx - 2]
-            t = dist[yy - 1, xx - 1] + diag
-            if t0 > t:
-                t0, v0 = t, val[yy - 1, xx - 1]
-            t = dist[yy - 1, xx] + hv
-            if t0 > t:
-                t0, v0 = t, val[yy - 1, xx]
-            t = dist[yy - 1, xx + 1] + diag
-            if t0 > t:
-                t0, v0 = t, val[yy - 1, xx + 1]
-            t = dist[yy - 1, xx + 2] + knight
-            if t0 > t:
-                t0, v0 = t, val[yy - 1, xx + 2]
-            t = dist[yy, xx - 1] + hv
-            if t0 > t:
-                t0, v0 = t, val[yy, xx - 1]
+            t0, v0 = _nearer(dist, val, yy - 2, xx - 1, knight, t0, v0)
+            t0, v0 = _nearer(dist, val, yy - 2, xx + 1, knight, t0, v0)
+            t0, v0 = _nearer(dist, val, yy - 1, xx - 2, knight, t0, v0)
+            t0, v0 = _nearer(dist, val, yy - 1, xx - 1, diag, t0, v0)
+            t0, v0 = _nearer(dist, val, yy - 1, xx, hv, t0, v0)
+            t0, v0 = _nearer(dist, val, yy - 1, xx + 1, diag, t0, v0)
+            t0, v0 = _nearer(dist, val, yy - 1, xx + 2, knight, t0, v0)
+            t0, v0 = _nearer(dist, val, yy, xx - 1, hv, t0, v0)
             dist[yy, xx] = t0
             val[yy, xx] = v0
     for y in range(h - 1, -1, -1):
@@ -608,30 +600,14 @@ def nearest_known_values(sh, known, hv, diag, knight, dist, val, out):
             xx = x + 2
             t0, v0 = dist[yy, xx], val[yy, xx]
             if t0 > hv:
-                t = dist[yy + 2, xx + 1] + knight
-                if t0 > t:
-                    t0, v0 = t, val[yy + 2, xx + 1]
-                t = dist[yy + 2, xx - 1] + knight
-                if t0 > t:
-                    t0, v0 = t, val[yy + 2, xx - 1]
-                t = dist[yy + 1, xx + 2] + knight
-                if t0 > t:
-                    t0, v0 = t, val[yy + 1, xx + 2]
-                t = dist[yy + 1, xx + 1] + diag
-                if t0 > t:
-                    t0, v0 = t, val[yy + 1, xx + 1]
-                t = dist[yy + 1, xx] + hv
-                if t0 > t:
-                    t0, v0 = t, val[yy + 1, xx]
-                t = dist[yy + 1, xx - 1] + diag
-                if t0 > t:
-                    t0, v0 = t, val[yy + 1, xx - 1]
-                t = dist[yy + 1, xx - 2] + knight
-                if t0 > t:
-                    t0, v0 = t, val[yy + 1, xx - 2]
-                t = dist[yy, xx + 1] + hv
-                if t0 > t:
-                    t0, v0 = t, val[yy, xx + 1]
+                t0, v0 = _nearer(dist, val, yy + 2, xx + 1, knight, t0, v0)
+                t0, v0 = _nearer(dist, val, yy + 2, xx - 1, knight, t0, v0)
+                t0, v0 = _nearer(dist, val, yy + 1, xx + 2, knight, t0, v0)
+                t0, v0 = _nearer(dist, val, yy + 1, xx + 1, diag, t0, v0)
+                t0, v0 = _nearer(dist, val, yy + 1, xx, hv, t0, v0)
+                t0, v0 = _nearer(dist, val, yy + 1, xx - 1, diag, t0, v0)
+                t0, v0 = _nearer(dist, val, yy + 1, xx - 2, knight, t0, v0)
+                t0, v0 = _nearer(dist, val, yy, xx + 1, hv, t0, v0)
                 dist[yy, xx] = t0
                 val[yy, xx] = v0
             out[y, x] = v0
