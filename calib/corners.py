@@ -20,7 +20,13 @@ import numpy as np
 
 from calib.memo import BoundedMemo, array_key
 
-_FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+QUAD_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+#: ``findChessboardCornersSB``'s flags: none. NORMALIZE_IMAGE | ACCURACY was once written as its
+#: third positional argument, which OpenCV's binding takes for the ``corners`` output, so SB
+#: always ran without flags; measured on the quick demo's 30 network colour images, no flags finds
+#: 25 regular grids in 1.4 s, NORMALIZE_IMAGE | ACCURACY 26 in 4.1 s, ACCURACY alone 28 in 3.5 s.
+#: Kept as it ran (every result as it was). Flags go by keyword (``flags=``), never by position.
+SB_FLAGS = 0
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 
 
@@ -149,18 +155,18 @@ def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None
 def _quad_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
     """The quad detector's corners (N, 1, 2) float32 in ``g``'s pixels, on the image itself or
     else on it upscaled 2×; None where neither gives the whole grid."""
-    ok, c = cv2.findChessboardCorners(g, pattern_size, _FIND_FLAGS)
+    ok, c = cv2.findChessboardCorners(g, pattern_size, flags=QUAD_FLAGS)
     if ok:
         return c
     up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
-    ok, c = cv2.findChessboardCorners(up, pattern_size, _FIND_FLAGS)
+    ok, c = cv2.findChessboardCorners(up, pattern_size, flags=QUAD_FLAGS)
     # resize maps pixel centre i to 2i + 0.5
     return ((c - 0.5) / 2.0).astype(np.float32) if ok else None
 
 
 def _sb_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
     """``findChessboardCornersSB``'s corners (N, 1, 2) float32 in ``g``, None if not found."""
-    ok, c = cv2.findChessboardCornersSB(g, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY)
+    ok, c = cv2.findChessboardCornersSB(g, pattern_size, flags=SB_FLAGS)
     return c.astype(np.float32) if ok else None
 
 

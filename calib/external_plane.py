@@ -30,7 +30,7 @@ import numpy as np
 
 from calib.camera import CameraModel
 from calib.checks import check_image, check_points, check_raw_depth
-from calib.corners import canonical_order, find_board_corners
+from calib.corners import QUAD_FLAGS, SB_FLAGS, canonical_order, find_board_corners
 from calib.errors import BoardNotFoundError, ImageInputError
 from calib.kinect import DepthModel, KinectModel
 from calib.transforms import make_T, quaternion_from_R
@@ -120,10 +120,9 @@ def _find_corners_in_bright_region(g: np.ndarray, pattern_size: tuple[int, int],
             sm = _stretch(cv2.GaussianBlur(crop, (0, 0), sigma))
             for f in (3, 2, 4):
                 up = cv2.resize(sm, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
-                ok, c = cv2.findChessboardCorners(up, pattern_size,
-                                                  cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+                ok, c = cv2.findChessboardCorners(up, pattern_size, flags=QUAD_FLAGS)
                 if not ok:
-                    ok, c = cv2.findChessboardCornersSB(up, pattern_size, cv2.CALIB_CB_NORMALIZE_IMAGE)
+                    ok, c = cv2.findChessboardCornersSB(up, pattern_size, flags=SB_FLAGS)
                 if not ok:
                     continue
                 c = cv2.cornerSubPix(up, c.astype(np.float32), (2 * f + 1, 2 * f + 1), (-1, -1), _CRITERIA)

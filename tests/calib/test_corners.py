@@ -116,7 +116,7 @@ def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(rendere
     scene = Scene((PAPER_BOARD.scene_object(T), wall([0, 0, 4.5], [0, 0, -1], 8, 8)), lamps_beside(np.eye(4)))
     rgb = renderer_k1.render(scene, np.eye(4), streams=("rgb",), seed=seeds.seed(4)).rgb
     g, ps = to_gray_u8(rgb), PAPER_BOARD.pattern_size
-    assert not cv2.findChessboardCorners(g, ps, corners._FIND_FLAGS)[0]     # the quad detector needs 2×
+    assert not cv2.findChessboardCorners(g, ps, flags=corners.QUAD_FLAGS)[0]     # the quad detector needs 2×
     corners.forget_board_searches()
     default = find_board_corners(rgb, ps)
     assert default is not None
@@ -131,3 +131,35 @@ def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(rendere
     monkeypatch.setattr(cv2, "findChessboardCornersSB", lambda *a, **k: (False, None))
     assert np.array_equal(find_board_corners(rgb, ps, sb_first=True), default) and quad_calls
     corners.forget_board_searches()
+
+
+def test_the_detectors_get_their_flags_by_keyword(monkeypatch):
+    """Every board search hands OpenCV's detectors the flags it names (``QUAD_FLAGS``,
+    ``SB_FLAGS``) as ``flags=``: the binding takes a third positional argument for the
+    ``corners`` output and silently drops it (how NORMALIZE_IMAGE | ACCURACY never reached SB).
+    Each path is driven to every detector (a blank image, and the bright-region search on an
+    image with a bright blob). Made to fail with a flag passed by position again."""
+    import cv2
+
+    import calib.corners as corners
+    import calib.external_plane as ep
+    calls = []
+
+    def spy(name, fn):
+        def called(img, pattern_size, *args, **kw):
+            calls.append((name, args, kw.get("flags")))
+            return fn(img, pattern_size, *args, **kw)
+        return called
+    monkeypatch.setattr(cv2, "findChessboardCorners", spy("quad", cv2.findChessboardCorners))
+    monkeypatch.setattr(cv2, "findChessboardCornersSB", spy("sb", cv2.findChessboardCornersSB))
+    blank = np.full((120, 160), 90, np.uint8)
+    corners.forget_board_searches()
+    for kw in ({}, {"sb_first": True}, {"quads": False}):
+        assert find_board_corners(blank, (8, 6), **kw) is None
+    blob = np.full((240, 320), 20, np.uint8)
+    blob[60:180, 80:240] = 230
+    assert ep._find_corners_in_bright_region(blob, (8, 6)) is None
+    corners.forget_board_searches()
+    assert {n for n, _, _ in calls} == {"quad", "sb"}
+    assert all(args == () for _, args, _ in calls), [c for c in calls if c[1]]
+    assert all(f == (corners.QUAD_FLAGS if n == "quad" else corners.SB_FLAGS) for n, _, f in calls)
