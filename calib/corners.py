@@ -5,8 +5,9 @@
 image upscaled 2× and map the corners back; either way ``cv2.cornerSubPix`` refines them on the
 original pixels. It also, rarely, places one corner several pixels off (the grid then kinks);
 such a grid is rejected and the board is looked for again with ``findChessboardCornersSB``.
-Where the boards are far (a network placement's colour images), SB goes first (``sb_first``):
-the same boards found, in a fraction of the time.
+Where the boards are far (a network placement's colour images, ``far_board``), SB alone
+searches: on the image, then on it upsampled (its own ``CALIB_CB_ACCURACY``), and not the quad
+detector, whose search of the 2× image is the slow one there.
 
 The search is a pure function of the image, and one image is often searched twice in a run (a
 capture's live check, then the calibration that reads the capture back; the internal capture's
@@ -27,6 +28,8 @@ QUAD_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 #: 25 regular grids in 1.4 s, NORMALIZE_IMAGE | ACCURACY 26 in 4.1 s, ACCURACY alone 28 in 3.5 s.
 #: Kept as it ran (every result as it was). Flags go by keyword (``flags=``), never by position.
 SB_FLAGS = 0
+#: SB's flags where it searches the image upsampled (``far_board``'s second search).
+SB_UPSAMPLED_FLAGS = cv2.CALIB_CB_ACCURACY
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 
 
@@ -74,7 +77,7 @@ def forget_board_searches() -> None:
 
 
 def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
-                       subpix_win: int | None = None, *, quads: bool = True, sb_first: bool = False,
+                       subpix_win: int | None = None, *, quads: bool = True, far_board: bool = False,
                        refused: list | None = None) -> np.ndarray | None:
     """Inner corners (N, 2) in pixels (OpenCV convention), in OpenCV's order, or None.
 
@@ -88,17 +91,20 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
         Search with ``findChessboardCorners`` (the quad detector) first, on the image and on it
         upscaled 2×. False: only ``findChessboardCornersSB`` — for images where the quad detector
         cannot separate the squares (a projector-lit IR image, :func:`calib.external_plane.board_points_3d`),
-        whose search would only fail, at its full cost.
-    sb_first : bool
-        Search with ``findChessboardCornersSB`` first, the quad detector after it: for a board
-        whose squares are a few pixels (a network placement 1.2–3.2 m away: 3–9 px in the colour
-        image), where the quad detector fails on the image itself in most images (≈ 0.2 s each)
-        before it succeeds on the 2× one, and SB succeeds at once (≈ 0.04 s). The same images give
-        a board either way (the one whose grid is regular, whichever detector found it), and the
-        corners are ``cornerSubPix``'s on the same pixels from either detector's start: on the
-        demo's 174 network colour images, within 5e-4 px of the quad detector's (after
+        whose search would only fail, at its full cost. Not read with ``far_board``.
+    far_board : bool
+        A board whose squares are a few pixels (a network placement 1.2–3.2 m away: 3–9 px in the
+        colour image): SB on the image, then, where it finds no regular grid, SB with
+        ``CALIB_CB_ACCURACY`` (its search of the image upsampled 2×); the quad detector not at
+        all. On such images the quad detector fails on the image itself (≈ 0.2 s) before its 2×
+        search succeeds or fails (≈ 0.5 s), where SB succeeds at once (≈ 0.03 s). Of the full
+        demo's 174 candidate colour images SB found 144; of the 30 it missed, SB upsampled found 8
+        (0.11 s each) and the quad detector's 2× search 7 (0.52 s each), 6 of them the same, 21
+        neither. The corners are ``cornerSubPix``'s on the same pixels from any detector's start:
+        where both find a board, within 5e-4 px of the default order's (after
         :func:`canonical_order`; the detectors may number the board from either end). Where the
-        quad detector succeeds at once (a board near the camera, 20 ms) SB is the slower (40 ms).
+        quad detector succeeds at once (a board near the camera, 20 ms) SB is the slower (30–40 ms):
+        the default order keeps it first.
     refused : list, optional
         Receives each whole grid of corners (N, 2) the search found but refused as not regular
         (:func:`grid_is_regular`): where the board is, its corners too noisy to keep
@@ -108,11 +114,11 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     one's result without searching again.
     """
     g = to_gray_u8(image)
-    key = array_key(g, tuple(pattern_size), subpix_win, quads, sb_first)
+    key = array_key(g, tuple(pattern_size), subpix_win, quads, far_board)
     kept = _memo.get(key, _NOT_KEPT)
     if kept is _NOT_KEPT:
         grids = []
-        c = _search(g, pattern_size, subpix_win, quads, grids, sb_first)
+        c = _search(g, pattern_size, subpix_win, quads, grids, far_board)
         kept = (None if c is None else c.copy(), tuple(grids))
         _memo.put(key, kept)
     c, grids = kept
@@ -122,24 +128,24 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
 
 
 def find_boards_corners(images, pattern_size: tuple[int, int], subpix_win: int | None = None, *,
-                        quads: bool = True, sb_first: bool = False,
+                        quads: bool = True, far_board: bool = False,
                         threads: int | None = None) -> list[np.ndarray | None]:
     """:func:`find_board_corners` of each of ``images``, in their order, searched on ``threads``
     threads at once (default :func:`calib.cpu_dispatch.serial_work_threads`: OpenCV's search runs
     on one core, and a failed one costs 150–450 ms). The results are those of one search after
     another."""
     from calib.parallel import ordered_map
-    return ordered_map(lambda img: find_board_corners(img, pattern_size, subpix_win, quads=quads, sb_first=sb_first),
+    return ordered_map(lambda img: find_board_corners(img, pattern_size, subpix_win, quads=quads, far_board=far_board),
                        images, threads)
 
 
 def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None, quads: bool,
-            refused: list, sb_first: bool = False) -> np.ndarray | None:
+            refused: list, far_board: bool = False) -> np.ndarray | None:
     """:func:`find_board_corners`'s search on the 8-bit grey image ``g``: each detector in turn
-    (the quad detector, then SB; SB first with ``sb_first``) until one gives a regular grid; the
-    whole grids it refuses as not regular are appended to ``refused``."""
+    (the quad detector, then SB; with ``far_board`` SB, then SB upsampled) until one gives a
+    regular grid; the whole grids it refuses as not regular are appended to ``refused``."""
     quad = [_quad_grid] if quads else []
-    order = [_sb_grid] + quad if sb_first else quad + [_sb_grid]
+    order = [_sb_grid, _sb_grid_upsampled] if far_board else quad + [_sb_grid]
     for detector in order:
         c = detector(g, pattern_size)
         if c is None:
@@ -167,6 +173,13 @@ def _quad_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | Non
 def _sb_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
     """``findChessboardCornersSB``'s corners (N, 1, 2) float32 in ``g``, None if not found."""
     ok, c = cv2.findChessboardCornersSB(g, pattern_size, flags=SB_FLAGS)
+    return c.astype(np.float32) if ok else None
+
+
+def _sb_grid_upsampled(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
+    """``findChessboardCornersSB`` with ``CALIB_CB_ACCURACY`` (its search of the image upsampled
+    2×): corners (N, 1, 2) float32 in ``g``, None if not found."""
+    ok, c = cv2.findChessboardCornersSB(g, pattern_size, flags=SB_UPSAMPLED_FLAGS)
     return c.astype(np.float32) if ok else None
 
 

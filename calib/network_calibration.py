@@ -66,10 +66,10 @@ def _where(v: PlacementView) -> str:
 def find_placement_corners(images, pattern_size: tuple[int, int]) -> list[np.ndarray | None]:
     """The board's corners (N, 2) or None in each of a network placement's colour images, as
     every part of the network calibration searches them — a capture's live check, the search of
-    a folder read back, the real rig's capture — so that all find the same corners: SB first
-    (:func:`calib.corners.find_board_corners`' ``sb_first``; the boards stand 1.2–3.2 m away,
+    a folder read back, the real rig's capture — so that all find the same corners: SB alone
+    (:func:`calib.corners.find_board_corners`' ``far_board``; the boards stand 1.2–3.2 m away,
     their squares 3–9 px), the images on every core at once."""
-    return find_boards_corners(images, pattern_size, sb_first=True)
+    return find_boards_corners(images, pattern_size, far_board=True)
 
 
 def detect_colour_observations(views, pattern_size: tuple[int, int]) -> list[BoardObservation]:

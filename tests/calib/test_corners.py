@@ -15,11 +15,11 @@ from tests import seeds
 #: 0.133 px — every seed within it, the worst using 92 % of it (less than the 25 % to spare the
 #: suite's other tolerances keep: the issue's figure is kept rather than widened).
 CORNER_RMS_PX = 0.15
-#: The largest distance (px) between the corners found with SB first and in the default order,
-#: both refined by cornerSubPix (criteria eps 1e-4): this test's board over 12 seeds 0–2.4e-4 px,
-#: the demo's 174 network colour images 4.6e-4 px at most; 20 × that, and still a ninth of the
+#: The largest distance (px) between the corners found by the far-board search and in the default order,
+#: both refined by cornerSubPix (criteria eps 1e-4): this test's board over 12 seeds 0–2.4e-4 px
+#: from SB on the image and 1.2e-4–2.4e-4 px from SB upsampled; 40 × that, and still a ninth of the
 #: corners' own noise (0.088 px, network.json's corner_noise_px).
-SB_FIRST_PX = 0.01
+FAR_BOARD_PX = 0.01
 
 
 def test_regular_grid_check():
@@ -71,7 +71,7 @@ def test_a_repeated_search_returns_a_copy_of_the_first_result():
     assert again is not first and np.all(again < 300)
     key = array_key(img, (8, 6), None, True, False)
     assert key in corners._memo and array_key(img, (8, 6), None, False, False) != key
-    assert array_key(img, (8, 6), None, True, True) not in corners._memo     # sb_first: a search of its own
+    assert array_key(img, (8, 6), None, True, True) not in corners._memo     # far_board: a search of its own
     sb_only = find_board_corners(img, (8, 6), quads=False)
     assert sb_only is not None and np.allclose(sb_only, again, atol=0.5)  # another detector, the same corners
     blank = np.full((120, 160), 90, np.uint8)
@@ -101,13 +101,14 @@ def test_a_refused_grid_is_handed_back_and_kept_with_the_search(monkeypatch):
     corners.forget_board_searches()
 
 
-def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(renderer_k1, k1, monkeypatch):
-    """``sb_first`` (a network placement's far board): the board 3.1 m away and turned 35° (squares ≈ 5 px), which
+def test_a_far_board_is_searched_by_sb_alone_at_the_default_orders_corners(renderer_k1, k1, monkeypatch):
+    """``far_board`` (a network placement's far board): the board 3.1 m away and turned 35° (squares ≈ 5 px), which
     the quad detector finds only on the image upscaled 2×, is found by SB without the quad
-    detector being called, at the same corners (``cornerSubPix`` from either start: within
-    SB_FIRST_PX after canonical numbering); where SB does not find it, the quad detector still does (the same boards
-    found). Made to fail with ``sb_first`` ignored (the quad detector called) and with the SB
-    detector's refusal ending the search."""
+    detector being called, at the default order's corners (``cornerSubPix`` from either start:
+    within FAR_BOARD_PX after canonical numbering); where SB misses it on the image, SB upsampled
+    (``CALIB_CB_ACCURACY``) finds it, at the same corners; where neither does, the search ends
+    there, the quad detector never called. Made to fail with the quad detector after the SB
+    searches again, and with the upsampled search left out."""
     import cv2
 
     import calib.corners as corners
@@ -121,15 +122,23 @@ def test_sb_first_finds_a_far_board_as_the_quad_detector_does_without_it(rendere
     default = find_board_corners(rgb, ps)
     assert default is not None
     quad_calls = []
-    quads = cv2.findChessboardCorners
+    quads, sb = cv2.findChessboardCorners, cv2.findChessboardCornersSB
     monkeypatch.setattr(cv2, "findChessboardCorners", lambda *a, **k: quad_calls.append(1) or quads(*a, **k))
-    first = find_board_corners(rgb, ps, sb_first=True)
-    assert first is not None and quad_calls == []
-    assert np.abs(corners.canonical_order(first, ps) - corners.canonical_order(default, ps)).max() < SB_FIRST_PX
-    # SB missing the board: the quad detector after it finds it, at its own corners
-    corners.forget_board_searches()
+
+    def far(expect_found):
+        corners.forget_board_searches()
+        c = find_board_corners(rgb, ps, far_board=True)
+        assert quad_calls == [] and (c is not None) == expect_found
+        if c is not None:
+            assert np.abs(corners.canonical_order(c, ps) - corners.canonical_order(default, ps)).max() < FAR_BOARD_PX
+    far(True)
+    # SB missing the board on the image itself: its upsampled search finds it
+    monkeypatch.setattr(cv2, "findChessboardCornersSB", lambda img, p, flags=0: (
+        sb(img, p, flags=flags) if flags & cv2.CALIB_CB_ACCURACY else (False, None)))
+    far(True)
+    # neither SB search finding it: none, the quad detector left out
     monkeypatch.setattr(cv2, "findChessboardCornersSB", lambda *a, **k: (False, None))
-    assert np.array_equal(find_board_corners(rgb, ps, sb_first=True), default) and quad_calls
+    far(False)
     corners.forget_board_searches()
 
 
@@ -154,7 +163,7 @@ def test_the_detectors_get_their_flags_by_keyword(monkeypatch):
     monkeypatch.setattr(cv2, "findChessboardCornersSB", spy("sb", cv2.findChessboardCornersSB))
     blank = np.full((120, 160), 90, np.uint8)
     corners.forget_board_searches()
-    for kw in ({}, {"sb_first": True}, {"quads": False}):
+    for kw in ({}, {"far_board": True}, {"quads": False}):
         assert find_board_corners(blank, (8, 6), **kw) is None
     blob = np.full((240, 320), 20, np.uint8)
     blob[60:180, 80:240] = 230
@@ -162,4 +171,6 @@ def test_the_detectors_get_their_flags_by_keyword(monkeypatch):
     corners.forget_board_searches()
     assert {n for n, _, _ in calls} == {"quad", "sb"}
     assert all(args == () for _, args, _ in calls), [c for c in calls if c[1]]
-    assert all(f == (corners.QUAD_FLAGS if n == "quad" else corners.SB_FLAGS) for n, _, f in calls)
+    allowed = {"quad": {corners.QUAD_FLAGS}, "sb": {corners.SB_FLAGS, corners.SB_UPSAMPLED_FLAGS}}
+    assert all(f in allowed[n] for n, _, f in calls)
+    assert corners.SB_UPSAMPLED_FLAGS in {f for _, _, f in calls}       # the far board's second search
