@@ -41,8 +41,13 @@ def test_a_refused_placement_leaves_no_gap_and_the_next_is_rendered_with_its_own
     search = network.find_placement_corners
 
     def refuse_the_second(images, pattern_size):
-        calls.append(len(calls))
-        return [None, None] if len(calls) == 2 else search(images, pattern_size)
+        # every other candidate kept, whatever the search finds in it (a far board the search
+        # misses under some seeds would be refused as well): the test is of the numbering; a
+        # kept candidate carries the search's corners where it found some, else a stand-in
+        found = search(images, pattern_size)
+        out = [None, None] if len(calls) == 1 else [c if c is not None else np.full((48, 2), -1.0) for c in found]
+        calls.append(out)
+        return out
 
     monkeypatch.setattr(network, "find_placement_corners", refuse_the_second)
     colour_views = []
@@ -66,7 +71,10 @@ def test_a_refused_placement_leaves_no_gap_and_the_next_is_rendered_with_its_own
         for k, s in enumerate(PAIR):
             assert p.seeds[s] == seed * 1_000_003 + p.index * 2 + k
             assert np.array_equal(p.frames[s].rgb, _fresh(rig, T, s, p.seeds[s], ("rgb",), False).rgb), (p.index, s)
-            assert p.rgb_corners[s] is not None and p.rgb_corners[s].shape == (48, 2)
+    # each kept placement carries the corners of the search that kept it (the 1st, 3rd, 4th call)
+    for p, kept_by in zip(placements, (calls[0], calls[2], calls[3])):
+        for k, s in enumerate(PAIR):
+            assert p.rgb_corners[s] is kept_by[k] and p.rgb_corners[s].shape == (48, 2)
 
 
 def test_past_lit_per_pair_a_placement_has_colour_alone_and_the_same_colour():
@@ -98,8 +106,10 @@ def test_a_guess_that_fails_to_render_raises_only_if_it_comes_true(monkeypatch):
     search = network.find_placement_corners
 
     def refuse_the_first(images, pattern_size):
+        # every later candidate kept whatever the search finds (as refuse_the_second above)
         searched.append(1)
-        return [None, None] if len(searched) == 1 else search(images, pattern_size)
+        found = search(images, pattern_size)
+        return [None, None] if len(searched) == 1 else [c if c is not None else np.full((48, 2), -1.0) for c in found]
 
     class FailsOnTheGuess(network.FrameJob):
         def __call__(self):
