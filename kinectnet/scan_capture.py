@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.parallel import ordered_map
 from calib.progress import ProgressCallback, notify, within
 from calib.rig import Rig
 from kinectnet.acquisition import DeviceTiming, SlotError, SlotSchedule, check_slots, slot_schedule, time_slots
@@ -239,8 +240,11 @@ def scan_interference(rig: Rig, scene: Scene, slots=None, *, edges=None, streams
     all_on = capture_all_on(rig, scene, progress=within(progress, n, 3 * n), **kw)
     slotted = capture_scan(rig, scene, slots, edges=edges, progress=within(progress, 2 * n, 3 * n), **kw)
     T = {s: rig.T_world_sensor(s) for s in rig.names}
-    regions = {s: overlap_region(renderers[s], scene, T[s],
-                                 [renderers[m].projector(T[m]) for m in rig.names if m != s]) for s in rig.names}
+
+    def region(s):
+        return overlap_region(renderers[s], scene, T[s], [renderers[m].projector(T[m]) for m in rig.names if m != s])
+    # each sensor's region is its own: on every core (one's ray casts beside another's NumPy steps)
+    regions = dict(zip(rig.names, ordered_map(region, rig.names)))
 
     def report(capture, region_of):
         return InterferenceReport(tuple(
