@@ -101,8 +101,10 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
         demo's 174 candidate colour images SB found 144; of the 30 it missed, SB upsampled found 8
         (0.11 s each) and the quad detector's 2× search 7 (0.52 s each), 6 of them the same, 21
         neither. The corners are ``cornerSubPix``'s on the same pixels from any detector's start:
-        where both find a board, within 5e-4 px of the default order's (after
-        :func:`canonical_order`; the detectors may number the board from either end). Where the
+        where both find a board, within 1e-3 px of the default order's (after
+        :func:`canonical_order`; the detectors may number the board from either end), but for one
+        corner of one of the 150 images, 0.27 px apart (``cornerSubPix`` pulled to another optimum
+        from the two starts; the corners' noise is ≈ 0.09 px). Where the
         quad detector succeeds at once (a board near the camera, 20 ms) SB is the slower (30–40 ms):
         the default order keeps it first.
     refused : list, optional
