@@ -40,7 +40,8 @@ MAX_PX = 0.01
 
 def compare(images, pattern_size=(8, 6), max_px: float = MAX_PX) -> dict:
     """Both searches on every image: counts, seconds, the largest corner distance, the labels
-    found by one only (``far only``, ``default only``), the images with corners ``max_px`` apart."""
+    found by one search only (keyed by the search that found them), the images with corners more
+    than ``max_px`` apart."""
     out = {"images": 0, "found": {"far board": 0, "default": 0}, "both": 0, "max_px": 0.0, "apart": [],
            "one_only": {"far board": [], "default": []}, "seconds": {"far board": 0.0, "default": 0.0}}
     for label, rgb in images:
@@ -94,6 +95,7 @@ def main(argv=None) -> int:
     print("the far-board search finds a board in as many images" if ok else
           "FEWER boards found by the far-board search (above)")
     return 0 if ok else 1
+
 
 if __name__ == "__main__":
     sys.exit(main())
