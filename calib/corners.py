@@ -172,17 +172,15 @@ def _quad_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | Non
     return ((c - 0.5) / 2.0).astype(np.float32) if ok else None
 
 
-def _sb_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
+def _sb_grid(g: np.ndarray, pattern_size: tuple[int, int], flags: int = SB_FLAGS) -> np.ndarray | None:
     """``findChessboardCornersSB``'s corners (N, 1, 2) float32 in ``g``, None if not found."""
-    ok, c = cv2.findChessboardCornersSB(g, pattern_size, flags=SB_FLAGS)
+    ok, c = cv2.findChessboardCornersSB(g, pattern_size, flags=flags)
     return c.astype(np.float32) if ok else None
 
 
 def _sb_grid_upsampled(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
-    """``findChessboardCornersSB`` with ``CALIB_CB_ACCURACY`` (its search of the image upsampled
-    2×): corners (N, 1, 2) float32 in ``g``, None if not found."""
-    ok, c = cv2.findChessboardCornersSB(g, pattern_size, flags=SB_UPSAMPLED_FLAGS)
-    return c.astype(np.float32) if ok else None
+    """:func:`_sb_grid` with ``CALIB_CB_ACCURACY``: SB's search of the image upsampled 2×."""
+    return _sb_grid(g, pattern_size, SB_UPSAMPLED_FLAGS)
 
 
 def grid_is_regular(corners: np.ndarray, pattern_size: tuple[int, int], max_kink: float = 0.25) -> bool:
