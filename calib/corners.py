@@ -1,10 +1,11 @@
 """Checkerboard corner detection with OpenCV, sub-pixel, robust to small boards.
 
 ``cv2.findChessboardCorners`` misses boards whose squares are under ~10 px (a 36 mm square at
-2 m in the Kinect's RGB camera is 9 px). When it fails on the image itself we look again on the
-image upscaled 2× and map the corners back; either way ``cv2.cornerSubPix`` refines them on the
-original pixels. It also, rarely, places one corner several pixels off (the grid then kinks);
-such a grid is rejected and the board is looked for again with ``findChessboardCornersSB``.
+2 m in the Kinect's RGB camera is 9 px), and on the image itself it misses some boards of every
+size: so on a 640 × 480 image it looks first on the image upscaled 2× (mapping the corners back),
+then on the image itself; either way ``cv2.cornerSubPix`` refines them on the original pixels.
+It also, rarely, places one corner several pixels off (the grid then kinks); such a grid is
+rejected and the board is looked for again with ``findChessboardCornersSB``.
 Where the boards are far (a network placement's colour images, ``far_board``), SB alone
 searches: on the image, then on it upsampled (its own ``CALIB_CB_ACCURACY``), and not the quad
 detector, whose search of the 2× image is the slow one there.
@@ -88,16 +89,17 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
     subpix_win : half-size of the ``cornerSubPix`` search window (px); by default chosen from
         the board's size in the image (:func:`subpix_window`).
     quads : bool
-        Search with ``findChessboardCorners`` (the quad detector) first, on the image and on it
-        upscaled 2×. False: only ``findChessboardCornersSB`` — for images where the quad detector
-        cannot separate the squares (a projector-lit IR image, :func:`calib.external_plane.board_points_3d`),
-        whose search would only fail, at its full cost. Not read with ``far_board``.
+        Search with ``findChessboardCorners`` (the quad detector) first, on the image upscaled 2×
+        and on the image itself (:func:`_quad_grid`). False: only ``findChessboardCornersSB`` — for
+        images where the quad detector cannot separate the squares (a projector-lit IR image,
+        :func:`calib.external_plane.board_points_3d`), whose search would only fail, at its full
+        cost. Not read with ``far_board``.
     far_board : bool
         A board whose squares are a few pixels (a network placement 1.2–3.2 m away: 3–9 px in the
         colour image): SB on the image, then, where it finds no regular grid, SB with
         ``CALIB_CB_ACCURACY`` (its search of the image upsampled 2×); the quad detector not at
-        all. On such images the quad detector fails on the image itself (≈ 0.2 s) before its 2×
-        search succeeds or fails (≈ 0.5 s), where SB succeeds at once (≈ 0.03 s). Of the full
+        all. On such images the quad detector's search of the 2× image costs ≈ 0.5 s where it
+        fails, and of the image itself ≈ 0.2 s, where SB succeeds at once (≈ 0.03 s). Of the full
         demo's 174 candidate colour images SB found 144; of the 30 it missed, SB upsampled found 8
         (0.11 s each) and the quad detector's 2× search 7 (0.52 s each), 6 of them the same, 21
         neither. The corners are ``cornerSubPix``'s on the same pixels from any detector's start:
@@ -160,12 +162,40 @@ def _search(g: np.ndarray, pattern_size: tuple[int, int], subpix_win: int | None
     return None
 
 
+#: Images of at most this many pixels (the Kinect's 640 × 480) are searched by the quad detector
+#: upscaled 2× first (:func:`_quad_grid`); a larger one (its 1280 × 1024 colour mode, whose
+#: squares are twice as many pixels and whose 2× image costs four times as much) on the image
+#: first, as every image was before: that order is not measured to gain there.
+UPSCALED_FIRST_MAX_PX = 640 * 480
+
+
 def _quad_grid(g: np.ndarray, pattern_size: tuple[int, int]) -> np.ndarray | None:
-    """The quad detector's corners (N, 1, 2) float32 in ``g``'s pixels, on the image itself or
-    else on it upscaled 2×; None where neither gives the whole grid."""
-    ok, c = cv2.findChessboardCorners(g, pattern_size, flags=QUAD_FLAGS)
-    if ok:
-        return c
+    """The quad detector's corners (N, 1, 2) float32 in ``g``'s pixels, or None where neither the
+    image upscaled 2× nor the image itself gives the whole grid.
+
+    A 640 × 480 image is searched upscaled first: on the full demo's 1 000 internal views (lamp-lit
+    IR and colour, squares 6–29 px) the 2× search found 999 boards in 9.9 s, the image itself 947 in
+    8.5 s, and its 53 failures cost 11.2 s before the 2× search found 52 of them (a failed search
+    tries every threshold and dilation: 0.21 s); failures at every square size and margin, in one
+    camera of a view and not the other, nothing to tell them apart beforehand. Upscaled first the
+    whole search (``cornerSubPix`` included) 19.6 → 7.8 s; the corners come from another start, so
+    ``cornerSubPix`` (eps 1e-4 px) stops elsewhere within its criteria: the median image's corners
+    within 9e-5 px, 17 images' up to 0.09 px, the RMS from the true corners 0.09638 → 0.09636 px.
+    """
+    first_up = g.shape[0] * g.shape[1] <= UPSCALED_FIRST_MAX_PX
+    for upscaled in (True, False) if first_up else (False, True):
+        c = _quad_grid_at(g, pattern_size, upscaled)
+        if c is not None:
+            return c
+    return None
+
+
+def _quad_grid_at(g: np.ndarray, pattern_size: tuple[int, int], upscaled: bool) -> np.ndarray | None:
+    """The quad detector's corners (N, 1, 2) float32 in ``g``'s pixels, searched on ``g`` itself or
+    on it upscaled 2× (the corners mapped back); None if it finds no whole grid."""
+    if not upscaled:
+        ok, c = cv2.findChessboardCorners(g, pattern_size, flags=QUAD_FLAGS)
+        return c if ok else None
     up = cv2.resize(g, None, fx=2, fy=2, interpolation=cv2.INTER_LINEAR)
     ok, c = cv2.findChessboardCorners(up, pattern_size, flags=QUAD_FLAGS)
     # resize maps pixel centre i to 2i + 0.5

@@ -174,3 +174,44 @@ def test_the_detectors_get_their_flags_by_keyword(monkeypatch):
     allowed = {"quad": {corners.QUAD_FLAGS}, "sb": {corners.SB_FLAGS, corners.SB_UPSAMPLED_FLAGS}}
     assert all(f in allowed[n] for n, _, f in calls)
     assert corners.SB_UPSAMPLED_FLAGS in {f for _, _, f in calls}       # the far board's second search
+
+
+def test_the_quad_detector_searches_a_vga_image_upscaled_first(monkeypatch):
+    """On an image of up to 640 × 480 the quad detector searches the image upscaled 2× first, and
+    the image itself only where that finds no board; a larger one (the 1280 × 1024 colour mode)
+    the image itself first. Either way the corners are the board's, in the image's pixels. Made to
+    fail with the image searched first at every size again."""
+    import cv2
+
+    import calib.corners as corners
+    board = np.kron((np.indices((7, 9)).sum(0) % 2) * 200 + 30, np.ones((24, 24))).astype(np.uint8)
+    # the board's inner corners, OpenCV's pixel centres: square edges at 100 + 24 k − 0.5
+    i, j = np.meshgrid(np.arange(1, 9), np.arange(1, 7))
+    true = np.stack([100 + 24 * i - 0.5, 80 + 24 * j - 0.5], -1).reshape(-1, 2)
+    searched = []
+    quad = cv2.findChessboardCorners
+    fail_upscaled = [False]
+
+    def spy(img, pattern_size, flags=None):
+        searched.append(img.shape)
+        if fail_upscaled[0] and img.shape[0] > 480:
+            return False, None
+        return quad(img, pattern_size, flags=flags)
+    monkeypatch.setattr(cv2, "findChessboardCorners", spy)
+
+    def search(shape):
+        img = np.full(shape, 128, np.uint8)
+        img[80:80 + board.shape[0], 100:100 + board.shape[1]] = board
+        searched.clear()
+        corners.forget_board_searches()
+        c = find_board_corners(img, (8, 6))
+        assert c is not None
+        c = corners.canonical_order(c, (8, 6))
+        assert np.abs(c - true).max() < 0.05, np.abs(c - true).max()
+        return list(searched)
+    assert search((480, 640)) == [(960, 1280)]
+    fail_upscaled[0] = True
+    assert search((480, 640)) == [(960, 1280), (480, 640)]
+    fail_upscaled[0] = False
+    assert search((1024, 1280)) == [(1024, 1280)]
+    corners.forget_board_searches()
