@@ -128,6 +128,13 @@ def test_intrinsics_refined_under_their_prior_carry_the_internal_calibrations_un
     assert np.mean(err_ref) < np.mean(err_fixed)
 
 
+#: Relative difference allowed between the sparse and the dense solve (poses, boards, σ, covariances):
+#: over 16 seed offsets (KINECTNET_SEED_OFFSET 0–15, both parametrisations) at most 2.8e-9 in a pose,
+#: 1.4e-9 in a board, 4.8e-9 in a covariance, 4.8e-10 in a camera's σ, 6.8e-11 in σ_px; 4 × the
+#: largest. (It was 1e-9, the spread of the seeds as written; offsets 1, 3, 5, 6, 10 and 11 failed.)
+SPARSE_DENSE_REL = 2e-8
+
+
 def _relative(a, b):
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / np.linalg.norm(b))
 
@@ -136,8 +143,9 @@ def _relative(a, b):
 def test_the_sparse_normal_equations_give_the_dense_solution(monkeypatch, refine):
     """The Schur-complement step and covariance blocks against the dense solve and the dense
     pseudo-inverse they replaced, on the paper's rig (colour and IR corners, 0.12 / 0.5 px noise;
-    with the colour intrinsics refined too): poses, boards, σ and covariances agree to 10⁻⁹
-    relative (float round-off, not a different solution)."""
+    with the colour intrinsics refined too): poses, boards, σ and covariances agree within
+    SPARSE_DENSE_REL relative (the two Levenberg–Marquardt paths part at round-off and stop within
+    the solve's tolerance: the same solution, not another one)."""
     import calib.board_network as bn
     rng = seeds.rng(31)
     pl = _placements(3, seed=5)
@@ -152,16 +160,16 @@ def test_the_sparse_normal_equations_give_the_dense_solution(monkeypatch, refine
     monkeypatch.setattr(bn, "_inverse_blocks", bn.dense_inverse_blocks)
     dense = solve_board_network(KINECTS, obs, P, "K1", intrinsics_sigma=isig)
     for s in RIG.names:
-        assert _relative(sparse.T_ref_sensor[s], dense.T_ref_sensor[s]) < 1e-9, s
+        assert _relative(sparse.T_ref_sensor[s], dense.T_ref_sensor[s]) < SPARSE_DENSE_REL, s
         if s != "K1":
-            assert _relative(sparse.covariance[s], dense.covariance[s]) < 1e-9, s
+            assert _relative(sparse.covariance[s], dense.covariance[s]) < SPARSE_DENSE_REL, s
     for p, T in dense.T_ref_board.items():
-        assert _relative(sparse.T_ref_board[p], T) < 1e-9, p
+        assert _relative(sparse.T_ref_board[p], T) < SPARSE_DENSE_REL, p
     for cam, v in dense.sigma_px.items():
-        assert sparse.sigma_px[cam] == pytest.approx(v, rel=1e-9)
+        assert sparse.sigma_px[cam] == pytest.approx(v, rel=SPARSE_DENSE_REL)
     assert sorted(sparse.camera_sigma) == sorted(dense.camera_sigma) == (sorted(isig) if refine else [])
     for g, v in dense.camera_sigma.items():
-        assert _relative(sparse.camera_sigma[g], v) < 1e-9, g
+        assert _relative(sparse.camera_sigma[g], v) < SPARSE_DENSE_REL, g
 
 
 def test_the_sparse_step_is_the_dense_step_at_every_damping():
