@@ -9,7 +9,7 @@ Every colour image of the demo's network placements (rendered here as
 demo's — or read from a capture folder) is searched by
 :func:`calib.corners.find_board_corners` twice — ``far_board=True`` (SB on the image, then SB
 upsampled: what the live check and the network calibration use) and the default order (the quad
-detector first, on the image and on it upscaled 2×, then SB) — one right after the other, in this
+detector first, on the image upscaled 2× and on the image itself, then SB) — one right after the other, in this
 process, the kept results forgotten before each. The bench prints how many were searched and
 found by each, the time of each, the largest distance between the two searches' corners where
 both find a board (after :func:`calib.corners.canonical_order`: the detectors may number the
