@@ -107,8 +107,8 @@ def find_board_corners(image: np.ndarray, pattern_size: tuple[int, int],
         :func:`canonical_order`; the detectors may number the board from either end), but for one
         corner of one of the 150 images, 0.27 px apart (``cornerSubPix`` pulled to another optimum
         from the two starts; the corners' noise is ≈ 0.09 px). Where the
-        quad detector succeeds at once (a board near the camera, 20 ms) SB is the slower (30–40 ms):
-        the default order keeps it first.
+        quad detector succeeds at once (a board near the camera: its 2× search, median 4 ms on the
+        internal views) SB is the slower (30–40 ms): the default order keeps it first.
     refused : list, optional
         Receives each whole grid of corners (N, 2) the search found but refused as not regular
         (:func:`grid_is_regular`): where the board is, its corners too noisy to keep
