@@ -14,6 +14,12 @@ warm-up (Dr.Jit compiles its kernels on first use), as the median of several fra
   after the other saw different moments);
 * batches (``sim.batch.render_frames``): N = 1, 5, 16 frames, the scene a new object each frame
   (nothing kept between frames, as in a capture whose board moves), on 1 and 2 threads, frames/s;
+* the static scene streamed: frames of the static scene two at a time (``render_frames`` on 2
+  threads), in blocks of :data:`STREAM_BLOCK` each followed by an Open3D cast, per frame and as a
+  ratio to the cast (:func:`interleaved`) — a sensor's frame rate where a frame's one-core steps
+  run beside the next frame's; and a simulated device (``hardware.sim_device.SimulatedDevice``)
+  whose depth and colour streams are read in turn, back to back, with no frame rendered ahead
+  and with one (``frames_ahead``), in alternating blocks: frames (depth + colour) per second;
 * the fidelity beside the speed: the numerics fingerprint against the one stored for this CPU
   model (equal: the renderer's output is the same bits as when it was stored, so every fidelity
   figure is as it was), the plane's depth against issue 2's bounds at 1, 2 and 3 m, and the flat
@@ -49,6 +55,8 @@ from sim.renderer import KinectRenderer, RenderSettings
 
 SENSOR = "K1"
 BATCH_SIZES = (1, 5, 16)
+#: Frames per block of the streamed rows (each block one timing).
+STREAM_BLOCK = 6
 BOARD_DISTANCE_M = 1.5
 STREAMS = ("ir_projector", "depth", "rgb")
 
@@ -189,8 +197,20 @@ def main(argv=None) -> int:
                                 for i in range(N)], workers=workers))
             batch[N, workers] = (time.perf_counter() - t0) / N
 
+    # the static scene streamed: blocks of frames two at a time, each block before a cast
+    stream_seeds = iter(range(3000, 1_000_000))
+
+    def streamed_block(i):
+        list(render_frames([FrameJob(renderer, scene, T_world_ir, STREAMS, seed=next(stream_seeds))
+                            for _ in range(STREAM_BLOCK)], workers=2))
+
+    block_s, stream_cast_s, stream_ratio = interleaved(streamed_block, lambda i: o3d_cast(), n, w)
+    streamed_s, stream_ratio = block_s / STREAM_BLOCK, stream_ratio / STREAM_BLOCK
+    device_fps = device_streams(renderer, scene, n, w)
+
     rows = [
         ("frame: IR (projector) + raw depth + RGB, static scene", frame_s),
+        ("frame, static scene streamed two at a time", streamed_s),
         ("frame, the scene new each frame (moving scene)", moving_s),
         ("  stage: IR, projector on", ir_s),
         ("  stage: raw depth from that IR", depth_s),
@@ -224,6 +244,12 @@ def main(argv=None) -> int:
     print(f"the static frame and the Open3D cast interleaved, {n} pairs: frame {1e3 * pair_frame_s:.1f} ms "
           f"({1 / pair_frame_s:.2f} per second), cast {1e3 * pair_cast_s:.1f} ms, ratio {pair_ratio:.1f}x "
           f"(the median of the pairs' ratios)")
+    print(f"the static scene streamed two at a time, {n} blocks of {STREAM_BLOCK} frames each before an Open3D "
+          f"cast: {1e3 * streamed_s:.1f} ms a frame ({1 / streamed_s:.2f} per second), cast "
+          f"{1e3 * stream_cast_s:.1f} ms, ratio {stream_ratio:.1f}x (the median of the blocks' ratios)")
+    print(f"a simulated device's depth and colour streams read in turn, {n} alternating blocks of "
+          f"{STREAM_BLOCK}: {device_fps[0]:.2f} frames per second rendered on reading, {device_fps[1]:.2f} with "
+          f"one frame ahead ({device_fps[1] / device_fps[0]:.2f} x)")
     print(f"ratio frame / Mitsuba bare ray cast: {frame_s / mitsuba_cast_s:.1f}x")
     print(f"one-off: depth chip reference image {1e3 * reference_s:.0f} ms; Mitsuba scene build "
           f"{1e3 * mitsuba_build_s:.0f} ms")
@@ -233,6 +259,35 @@ def main(argv=None) -> int:
         print()
         print_fidelity(renderer)
     return 0
+
+
+def device_streams(renderer: KinectRenderer, scene: Scene, n: int, warmup: int) -> tuple[float, float]:
+    """Frames per second (medians over ``n`` blocks of :data:`STREAM_BLOCK`, after ``warmup``) of
+    a simulated device of the benchmark's sensor whose depth and colour streams are read in
+    turn, back to back (a frame: one of each): (rendered on reading, ``frames_ahead=1``), the two
+    devices' blocks alternating."""
+    from hardware.sim_device import SimulatedDevice
+    rig = paper_rig()
+    # seeds of their own: the renderer keeps its last depths by IR image (see main)
+    devices = [SimulatedDevice(rig, SENSOR, scene, seed=7 + k, renderer=renderer, frames_ahead=k) for k in (0, 1)]
+    times: list[list[float]] = [[], []]
+    for d in devices:
+        d.open()
+        d.start("depth")
+        d.start("rgb_bayer")
+    try:
+        for i in range(warmup + n):
+            for d, t in zip(devices, times):
+                t0 = time.perf_counter()
+                for _ in range(STREAM_BLOCK):
+                    d.read_frame("depth")
+                    d.read_frame("rgb_bayer")
+                if i >= warmup:
+                    t.append((time.perf_counter() - t0) / STREAM_BLOCK)
+    finally:
+        for d in devices:
+            d.close()
+    return 1 / statistics.median(times[0]), 1 / statistics.median(times[1])
 
 
 def print_fidelity(renderer: KinectRenderer) -> None:

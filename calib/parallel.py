@@ -20,7 +20,7 @@ import numpy as np
 
 from calib.cpu_dispatch import serial_work_threads
 
-__all__ = ["beside", "in_halves", "in_row_bands", "map_beside", "ordered_imap", "ordered_map"]
+__all__ = ["ahead", "ahead_threads", "beside", "in_halves", "in_row_bands", "map_beside", "ordered_imap", "ordered_map"]
 
 A = TypeVar("A")
 R = TypeVar("R")
@@ -92,6 +92,25 @@ class _KeptPool:
 
 _band_pool = _KeptPool("kinectnet-rows")
 _beside_pool = _KeptPool("kinectnet-beside")
+_ahead_pool = _KeptPool("kinectnet-ahead")
+
+
+def ahead_threads() -> int:
+    """Threads that work started :func:`ahead` runs on: :func:`calib.cpu_dispatch.serial_work_threads`.
+    As many as the cores, not one fewer: the caller mostly waits for what it started (a reader
+    for its next frame), and a frame whose one-core steps leave part of the machine idle is
+    rendered beside the next one."""
+    return serial_work_threads()
+
+
+def ahead(fn: Callable[..., R], *args) -> Future:
+    """Start ``fn(*args)`` on a pool of its own, for work done before it is asked for (a
+    simulated sensor's next frame while its reader handles the last one:
+    ``hardware.sim_device.SimulatedDevice``). Unlike :func:`beside`'s, this work may itself start
+    work beside (a frame's colour beside its depth) and wait for it: the two pools never wait on
+    each other. Returns its :class:`~concurrent.futures.Future`; ``result()`` raises what ``fn``
+    raised."""
+    return _ahead_pool(ahead_threads()).submit(fn, *args)
 
 
 def beside(fn: Callable[..., R], *args) -> Future:

@@ -45,6 +45,19 @@ Seeds. Frame *k* of the *r*-th run (start) of a stream is rendered with the seed
 frame of a run has its own noise, and a stream stopped and started again does not repeat the
 noise of its earlier run. :func:`simulated_rig_devices` gives each sensor its own device seed.
 
+Frames made ahead. A real Kinect streams 30 frames a second whatever its host does; a render of
+one frame takes longer than a frame period on two cores (docs/speed.md). While a stream's reads
+find the device as the reads before them left it — the same scene object, lamps, pose (tilt),
+projector window and other projectors, :data:`STEADY_READS` reads in a row: a sensor streaming a
+scene that stands still, as the floor's empty bay — the next ``frames_ahead`` frames are rendered
+on other threads (:func:`calib.parallel.ahead`) while the reader waits for or handles the one it
+has: two frames in flight. A read
+takes a frame made ahead only where everything it was rendered from is what the read finds
+(:meth:`SimulatedDevice._render_inputs`), and renders afresh otherwise (an operator moved the
+board, covered the projector): the frames are the same bit for bit with or without, in any order
+of reads (``tests/hardware/test_sim_device.py``). A stream read a few frames per change (a board
+moved before every view or placement) renders nothing ahead.
+
 Tilt. :meth:`~hardware.device.Device.set_tilt` turns the sensor about its IR camera's x axis (through
 the camera's centre) by that angle relative to its rig pose, positive up (the optical axis turns
 towards −y, as a Kinect tilted up by its motor): renders and the accelerometer follow. The rig
@@ -62,7 +75,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from calib.cpu_dispatch import thread_limit
 from calib.kinect import RAW_INVALID
+from calib.parallel import ahead
 from calib.rig import Rig
 from calib.transforms import R_from_axis_angle, make_T
 from hardware.device import COUNTS_PER_G, STREAMS, AccelReading, Device, DeviceInfo, Frame
@@ -70,8 +85,8 @@ from hardware.errors import DeviceDisconnected, DeviceError, NoDeviceError, Stre
 from scenes.scene import Scene, lamps_beside
 from sim.seeds import derive_seed
 
-__all__ = ["SimulatedDevice", "simulated_rig_devices", "sim_serial", "CLOCK_HZ", "IR_WIRE_ROWS",
-           "ACCEL_NOISE_SIGMA_COUNTS", "ACCEL_NOISE_MAX_COUNTS", "PACKETS_PER_FRAME"]
+__all__ = ["SimulatedDevice", "default_frames_ahead", "simulated_rig_devices", "sim_serial", "CLOCK_HZ", "IR_WIRE_ROWS",
+           "ACCEL_NOISE_SIGMA_COUNTS", "ACCEL_NOISE_MAX_COUNTS", "PACKETS_PER_FRAME", "STEADY_READS"]
 
 #: The Kinect's frame timestamps count ticks of this clock (Hz), in an unsigned 32-bit counter.
 CLOCK_HZ = 60_000_000
@@ -81,6 +96,12 @@ IR_WIRE_ROWS = STREAMS["ir"].shape[0]
 #: the last-digit jitter of a KXSD9 at rest.
 ACCEL_NOISE_SIGMA_COUNTS = 0.7
 ACCEL_NOISE_MAX_COUNTS = 2
+#: Reads in a row that find the device unchanged (this one counted) before a stream's next frames
+#: are rendered ahead: a reader that has read this many is streaming. Fewer are what a capture
+#: reads per view or placement (two settling frames and the one kept,
+#: ``kinectnet.rig_capture.SETTLE_FRAMES``), where a frame made ahead would be rendered for
+#: nothing: the board moves or the stream stops after it.
+STEADY_READS = 4
 #: Isochronous packets per frame at 640 wide (the project's Kinect v1 USB notes, §3), for the
 #: device's counters: the simulated device never loses one.
 PACKETS_PER_FRAME = {"depth": 242, "ir": 205, "rgb_bayer": 162}
@@ -130,6 +151,9 @@ class SimulatedDevice(Device):
         Frame rate of the simulated clock (Hz); the Kinect's is 30.
     accel_bias_counts : (3,) float
         A constant offset the accelerometer adds to its readings (counts along x, y, z).
+    frames_ahead : int, optional
+        Frames of a steady stream rendered ahead of its reads (see the module docstring); 0
+        renders each frame when it is read. Default :func:`default_frames_ahead`.
 
     Attributes
     ----------
@@ -149,6 +173,11 @@ class SimulatedDevice(Device):
         Kinect that no driver has set.
     time_s : float
         The simulated clock (s since the device was made).
+    made_ahead : dict str → int
+        Per stream, the frames read that had been rendered ahead.
+    dropped_ahead : dict str → int
+        Per stream, the frames rendered ahead and not read (what they were rendered from had
+        changed by the read, or the stream stopped).
 
     Raises
     ------
@@ -159,7 +188,8 @@ class SimulatedDevice(Device):
     """
 
     def __init__(self, rig: Rig, sensor: str, scene: Scene, *, serial: str | None = None, seed: int = 0,
-                 settings=None, renderer=None, fps: float = 30.0, accel_bias_counts=(0.0, 0.0, 0.0)):
+                 settings=None, renderer=None, fps: float = 30.0, accel_bias_counts=(0.0, 0.0, 0.0),
+                 frames_ahead: int | None = None):
         if not isinstance(rig, Rig):
             raise DeviceError(f"simulated device: expected a calib.rig.Rig, found {type(rig).__name__}")
         if sensor not in rig.names:
@@ -174,6 +204,11 @@ class SimulatedDevice(Device):
         if bias.shape != (3,) or not np.all(np.isfinite(bias)):
             raise DeviceError(f"{where}: accel_bias_counts must be 3 finite numbers (counts along x, y, z), "
                               f"found {accel_bias_counts!r}")
+        if frames_ahead is None:
+            frames_ahead = default_frames_ahead()
+        if isinstance(frames_ahead, bool) or not isinstance(frames_ahead, (int, np.integer)) or frames_ahead < 0:
+            raise DeviceError(f"{where}: frames_ahead must be a non-negative integer (frames of a steady stream "
+                              f"rendered before they are read), found {frames_ahead!r}")
         if serial is None:
             serial = rig.sensor(sensor).serial or sim_serial(sensor)
         if not isinstance(serial, str) or not serial:
@@ -206,6 +241,14 @@ class SimulatedDevice(Device):
         self._accel_reads = 0
         self._runs = {s: 0 for s in STREAMS}      # how many times each stream was started
         self._next_tick = {s: 0 for s in STREAMS}  # grid index of each running stream's next frame
+        self.frames_ahead = int(frames_ahead)
+        # per stream: the inputs its last read rendered from, and the frames rendered ahead
+        # {sequence: (inputs, Future)}
+        self._last_inputs: dict = {s: None for s in STREAMS}
+        self._steady_reads = {s: 0 for s in STREAMS}      # reads in a row that found the same inputs
+        self._ahead: dict = {s: {} for s in STREAMS}
+        self.made_ahead = {s: 0 for s in STREAMS}
+        self.dropped_ahead = {s: 0 for s in STREAMS}
 
     # -- configuration --------------------------------------------------------------------
     def _check_scene(self, scene) -> Scene:
@@ -268,6 +311,8 @@ class SimulatedDevice(Device):
         """Simulate the cable pulled: every later read, accelerometer reading or motor
         command raises :class:`~hardware.errors.DeviceDisconnected` (closing still works)."""
         self._unplugged = True
+        for stream, pending in self._ahead.items():
+            self._drop(stream, dict(pending))
 
     def advance(self, seconds: float) -> None:
         """Let ``seconds`` of simulated time pass without reading frames; frames of running
@@ -366,27 +411,87 @@ class SimulatedDevice(Device):
             self._ir_renderer = KinectRenderer(k.with_(ir=ir), self.renderer.settings, name=self.renderer.name)
         return self._ir_renderer
 
-    def _render(self, stream: str, seed: int) -> np.ndarray:
+    def _render_inputs(self, stream: str) -> tuple:
+        """Everything a frame of ``stream`` is rendered from now, but its seed: (the scene as
+        rendered, T_world_ir (4, 4), the projector covered, the other projectors lighting it).
+        Two frames with equal inputs (:meth:`_same_inputs`) and seeds are the same bits."""
+        if stream == "ir":
+            self.ir_renderer  # noqa: B018 — made here, not on the thread that renders ahead
+        others = () if stream == "rgb_bayer" else tuple(self.other_projectors())
+        return self.render_scene(), self.T_world_ir, self.projector_covered, others
+
+    @staticmethod
+    def _same_inputs(a: tuple, b: tuple) -> bool:
+        from sim.renderer import KinectRenderer
+        return (a[0] is b[0] and np.array_equal(a[1], b[1]) and a[2] == b[2]
+                and KinectRenderer._projectors_key(a[3]) == KinectRenderer._projectors_key(b[3]))
+
+    def _render(self, stream: str, seed: int, inputs: tuple | None = None) -> np.ndarray:
+        """The frame of ``stream`` rendered with ``seed`` from ``inputs`` (:meth:`_render_inputs`;
+        default: the device as it is now). A function of those alone: it reads nothing of the
+        device that can change, so it may run on another thread."""
         # The generators are split as KinectRenderer.render splits them (first child: IR, second:
         # colour), so a depth frame equals render(..., ("depth",), seed=seed).raw_depth bit for
         # bit (tests pin it). The renderer's parts are called directly rather than render(): it
         # would also cast rays for the object truth, and raise where the sensor sees nothing,
         # where a real Kinect simply delivers a frame without data.
+        scene, T, covered, others = self._render_inputs(stream) if inputs is None else inputs
         rng_ir, rng_rgb = np.random.default_rng(seed).spawn(2)
-        T = self.T_world_ir
-        scene = self.render_scene()
         if stream == "rgb_bayer":
             bayer, _ = self.renderer.render_rgb(scene, T, rng_rgb)
             return bayer
         nir = self.renderer.mitsuba_scene(scene, "nir")   # one Mitsuba scene for both renderers
         if stream == "depth":
-            if self.projector_covered:
+            if covered:
                 return np.full(STREAMS["depth"].shape, RAW_INVALID, dtype=np.uint16)
-            ir, _ = self.renderer.render_ir(scene, T, True, self.other_projectors(), rng_ir, nir)
+            ir, _ = self.renderer.render_ir(scene, T, True, list(others), rng_ir, nir)
             return self.renderer.render_depth(ir)
-        ir, _ = self.ir_renderer.render_ir(scene, T, not self.projector_covered, self.other_projectors(),
-                                           rng_ir, nir)
+        ir, _ = self.ir_renderer.render_ir(scene, T, not covered, list(others), rng_ir, nir)
         return ir
+
+    def _frame_data(self, stream: str, sequence: int) -> np.ndarray:
+        """Frame ``sequence`` of the running ``stream``: the one rendered ahead where it was
+        rendered from what the device is now, else rendered here. Where the stream is steady
+        (this read and the :data:`STEADY_READS` − 1 before it found the same inputs) the next
+        frames are started ahead first, so that they render while this one is waited for or
+        rendered: two frames in flight."""
+        inputs = self._render_inputs(stream)
+        pending = self._ahead[stream]
+        made = pending.pop(sequence, None)
+        last, self._last_inputs[stream] = self._last_inputs[stream], inputs
+        steady = last is not None and self._same_inputs(last, inputs)
+        self._steady_reads[stream] = self._steady_reads[stream] + 1 if steady else 1
+        if not steady:           # what is pending was started from what the device no longer is
+            self._drop(stream, dict(pending))
+        elif self._steady_reads[stream] >= STEADY_READS:
+            for k in range(sequence + 1, sequence + 1 + self.frames_ahead):
+                if k not in pending:
+                    pending[k] = (inputs, ahead(self._render, stream, self.frame_seed(stream, k), inputs))
+        return self._taken_or_rendered(stream, sequence, inputs, made)
+
+    def _taken_or_rendered(self, stream: str, sequence: int, inputs: tuple, made) -> np.ndarray:
+        """Frame ``sequence`` of ``stream``: ``made`` ((inputs, Future) or None), the frame
+        rendered ahead for it, where it was rendered from ``inputs``, else rendered here."""
+        data = None
+        if made is not None and self._same_inputs(made[0], inputs):
+            try:
+                data = made[1].result()
+                self.made_ahead[stream] += 1
+            except Exception:    # noqa: BLE001 — rendered again here, where its error is the reader's
+                data = None
+        elif made is not None:
+            self._drop(stream, {sequence: made})
+        if data is None:
+            data = self._render(stream, self.frame_seed(stream, sequence), inputs)
+        return data
+
+    def _drop(self, stream: str, pending: dict) -> None:
+        """Forget frames rendered ahead (``pending``, {sequence: (inputs, Future)}): those not yet
+        started are not rendered."""
+        for k, (_, fut) in pending.items():
+            self._ahead[stream].pop(k, None)
+            fut.cancel()
+            self.dropped_ahead[stream] += 1
 
     # -- time -----------------------------------------------------------------------------
     def _first_tick_after(self, t: float) -> int:
@@ -412,9 +517,12 @@ class SimulatedDevice(Device):
         self._check_plugged()
         self._runs[stream] += 1
         self._next_tick[stream] = self._first_tick_after(self.time_s)
+        self._last_inputs[stream] = None
+        self._steady_reads[stream] = 0
 
     def _stop(self, stream: str) -> None:
-        pass
+        self._drop(stream, dict(self._ahead[stream]))
+        self._last_inputs[stream] = None
 
     def _read_frame(self, stream: str, timeout_s: float) -> Frame:
         # timeout_s has nothing to wait for: a simulated frame is ready when it is rendered
@@ -423,7 +531,7 @@ class SimulatedDevice(Device):
         t = tick / self.fps
         sequence = self.counters[stream].frames
         seed = self.frame_seed(stream, sequence)
-        data = self._render(stream, seed)
+        data = self._frame_data(stream, sequence)
         self._next_tick[stream] = tick + 1
         self.time_s = max(self.time_s, t)
         c = self.counters[stream]
@@ -458,8 +566,16 @@ class SimulatedDevice(Device):
         self.led = state
 
 
+def default_frames_ahead() -> int:
+    """Frames of a steady stream a :class:`SimulatedDevice` renders ahead of its reads: 1, or 0
+    where ``KINECTNET_THREADS=1`` asks for one thread (nothing is then rendered beside the
+    reader)."""
+    return 0 if thread_limit() == 1 else 1
+
+
 def simulated_rig_devices(rig: Rig, scene: Scene, seed: int = 0, *, settings=None,
-                          renderers: dict | None = None, fps: float = 30.0) -> dict[str, SimulatedDevice]:
+                          renderers: dict | None = None, fps: float = 30.0,
+                          frames_ahead: int | None = None) -> dict[str, SimulatedDevice]:
     """One :class:`SimulatedDevice` per sensor of the rig, in rig order, all in one scene.
 
     Parameters
@@ -475,6 +591,8 @@ def simulated_rig_devices(rig: Rig, scene: Scene, seed: int = 0, *, settings=Non
         Renderers to reuse (``kinectnet.scan_capture.scan_renderers``); sensors without one get
         their own.
     fps : float
+    frames_ahead : int, optional
+        Each device's :class:`SimulatedDevice` ``frames_ahead``.
 
     Returns
     -------
@@ -487,5 +605,5 @@ def simulated_rig_devices(rig: Rig, scene: Scene, seed: int = 0, *, settings=Non
                           f"found {seed!r}")
     renderers = renderers or {}
     return {n: SimulatedDevice(rig, n, scene, seed=derive_seed(seed, i), settings=settings, renderer=renderers.get(n),
-                               fps=fps)
+                               fps=fps, frames_ahead=frames_ahead)
             for i, n in enumerate(rig.names)}

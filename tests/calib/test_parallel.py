@@ -226,3 +226,38 @@ def test_a_filter_in_halves_does_not_wait_for_work_queued_behind_other_work():
         raise ValueError(f"{rows.shape[0]} rows")
     with pytest.raises(ValueError, match="rows"):
         in_halves(fails, img, 10)
+
+
+def test_work_started_ahead_may_wait_for_work_beside_while_every_thread_beside_is_busy():
+    """What a simulated sensor renders ahead starts work beside (a frame's colour beside its
+    depth) and waits for it: on a pool of its own it ends while every thread beside is busy
+    with work that waits for it (on the beside pool it would wait for ever); its error is
+    raised by ``result()``. Made to fail by running ``ahead`` on the beside pool."""
+    from calib.cpu_dispatch import serial_work_threads
+    from calib.parallel import ahead, ahead_threads, beside
+    assert ahead_threads() == serial_work_threads()
+    release = threading.Event()
+    done_ahead = threading.Event()
+
+    def blocker():
+        assert release.wait(30)
+    busy = [beside(blocker) for _ in range(serial_work_threads())]
+
+    def frame():
+        colour = beside(lambda: 7)          # queued behind the busy threads until they are released
+        done_ahead.set()
+        return colour.result(timeout=30) * 6, threading.get_ident()
+    f = ahead(frame)
+    try:
+        assert done_ahead.wait(10)          # it started: not queued behind the busy beside threads
+    finally:
+        release.set()
+    value, thread = f.result(timeout=30)
+    assert value == 42 and thread != threading.get_ident()
+    for b in busy:
+        b.result(timeout=30)
+
+    def fails():
+        raise ValueError("ahead")
+    with pytest.raises(ValueError, match="ahead"):
+        ahead(fails).result(timeout=10)

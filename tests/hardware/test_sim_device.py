@@ -8,8 +8,8 @@ import pytest
 from calib.kinect import RAW_INVALID
 from hardware.device import COUNTS_PER_G, STREAMS
 from hardware.errors import DeviceDisconnected, DeviceError, NoDeviceError, StreamError
-from hardware.sim_device import (ACCEL_NOISE_MAX_COUNTS, CLOCK_HZ, IR_WIRE_ROWS, SimulatedDevice, sim_serial,
-                                 simulated_rig_devices)
+from hardware.sim_device import (ACCEL_NOISE_MAX_COUNTS, CLOCK_HZ, IR_WIRE_ROWS, STEADY_READS, SimulatedDevice,
+                                 default_frames_ahead, sim_serial, simulated_rig_devices)
 from scenes.paper_rig import paper_rig
 from scenes.vehicles import CAR, scan_scene
 from sim.renderer import KinectRenderer
@@ -258,6 +258,71 @@ def test_other_projectors_by_name_and_by_device_agree_and_cost_depth(world, fram
     assert k0.projector_light() is None     # closed: no light
 
 
+def _reads_through_changes(world, frames_ahead):
+    """A device's frames through a session of steady runs of reads (long enough for frames to
+    be rendered ahead: ``STEADY_READS``) and changes to what it renders, each change before a
+    read that a frame had been started ahead for: (the frames' data, the device)."""
+    rig, _, _ = world
+    other = SimulatedDevice(rig, "K0", world[1], frames_ahead=0)
+    d = make(world, frames_ahead=frames_ahead)
+    d.set_other_projectors([other])
+    got = []
+    run = STEADY_READS         # reads in a row from which the next frame is rendered ahead
+
+    def read(stream, n):
+        for _ in range(n):
+            got.append(d.read_frame(stream).data)
+
+    with d, other:
+        d.start("depth")
+        read("depth", run + 2)   # the last two rendered ahead
+        d.set_tilt(2.0)          # the pose
+        read("depth", run)
+        d.cover_projector(True)  # the projector's window
+        read("depth", 1)
+        d.cover_projector(False)
+        read("depth", run)
+        d.set_lamps(True)        # the scene as rendered
+        read("depth", run)
+        other.start("depth")     # another sensor's projector lights the scene
+        read("depth", run)
+        d.advance(1.0)           # frames skipped: the sequence, and so the seeds, go on
+        read("depth", 2)
+        d.stop("depth")
+        d.start("depth")         # a new run (its own seeds), too short to render ahead
+        read("depth", run - 1)
+        d.start("ir")
+        read("ir", run + 1)
+        d.stop("ir")
+        d.start("rgb_bayer")
+        read("rgb_bayer", run + 1)
+    return got, d
+
+
+def test_frames_made_ahead_are_the_frames_rendered_on_reading(world):
+    """A steady stream's next frame is rendered ahead, and taken only where nothing it was
+    rendered from has changed by the read: the same frames, bit for bit, as a device that
+    renders every frame when it is read, through every change a read can find."""
+    want, plain = _reads_through_changes(world, 0)
+    got, d = _reads_through_changes(world, 1)
+    assert len(got) == len(want)
+    for k, (a, b) in enumerate(zip(got, want)):
+        np.testing.assert_array_equal(a, b, err_msg=f"read {k}")
+    assert sum(plain.made_ahead.values()) == sum(plain.dropped_ahead.values()) == 0
+    # Taken: the first run's last two, both reads after advance() (which changes nothing
+    # rendered), IR's and colour's last. Dropped: the frame ahead of each change (tilt, window,
+    # lamps, the other projector) and of each stream's last read (stopped, closed).
+    assert d.made_ahead == {"depth": 4, "ir": 1, "rgb_bayer": 1}, d.made_ahead
+    assert d.dropped_ahead == {"depth": 5, "ir": 1, "rgb_bayer": 1}, d.dropped_ahead
+
+
+def test_frames_ahead_default_and_one_thread(monkeypatch):
+    monkeypatch.delenv("KINECTNET_THREADS", raising=False)
+    assert default_frames_ahead() == 1
+    monkeypatch.setenv("KINECTNET_THREADS", "1")
+    assert default_frames_ahead() == 0      # one thread asked for: nothing rendered beside the reader
+
+
 def test_video_streams_exclude_each_other_and_stopped_streams_cannot_be_read(world):
     with make(world) as d:
         d.start("rgb_bayer")
@@ -289,6 +354,8 @@ def test_bad_arguments_are_refused_with_our_errors(world):
         make(world, fps=0)
     with pytest.raises(DeviceError, match="accel_bias_counts"):
         make(world, accel_bias_counts=(1, 2))
+    with pytest.raises(DeviceError, match="frames_ahead"):
+        make(world, frames_ahead=-1)
     with pytest.raises(DeviceError, match="Scene"):
         SimulatedDevice(rig, SENSOR, "car")
     d = make(world)
