@@ -19,7 +19,8 @@ warm-up (Dr.Jit compiles its kernels on first use), as the median of several fra
   ratio to the cast (:func:`interleaved`) — a sensor's frame rate where a frame's one-core steps
   run beside the next frame's; and a simulated device (``hardware.sim_device.SimulatedDevice``)
   whose depth and colour streams are read in turn, back to back, with no frame rendered ahead
-  and with one (``frames_ahead``), in alternating blocks: frames (depth + colour) per second;
+  and with one (``frames_ahead``), in alternating blocks each followed by a cast: frames (depth +
+  colour) per second, and the ratio to the cast;
 * the fidelity beside the speed: the numerics fingerprint against the one stored for this CPU
   model (equal: the renderer's output is the same bits as when it was stored, so every fidelity
   figure is as it was), the plane's depth against issue 2's bounds at 1, 2 and 3 m, and the flat
@@ -206,7 +207,7 @@ def main(argv=None) -> int:
 
     block_s, stream_cast_s, stream_ratio = interleaved(streamed_block, lambda i: o3d_cast(), n, w)
     streamed_s, stream_ratio = block_s / STREAM_BLOCK, stream_ratio / STREAM_BLOCK
-    device_fps = device_streams(renderer, scene, n, w)
+    device_fps = device_streams(renderer, scene, lambda: o3d_cast(), n, w)
 
     rows = [
         ("frame: IR (projector) + raw depth + RGB, static scene", frame_s),
@@ -248,8 +249,9 @@ def main(argv=None) -> int:
           f"cast: {1e3 * streamed_s:.1f} ms a frame ({1 / streamed_s:.2f} per second), cast "
           f"{1e3 * stream_cast_s:.1f} ms, ratio {stream_ratio:.1f}x (the median of the blocks' ratios)")
     print(f"a simulated device's depth and colour streams read in turn, {n} alternating blocks of "
-          f"{STREAM_BLOCK}: {device_fps[0]:.2f} frames per second rendered on reading, {device_fps[1]:.2f} with "
-          f"one frame ahead ({device_fps[1] / device_fps[0]:.2f} x)")
+          f"{STREAM_BLOCK} each before an Open3D cast: {device_fps[0]:.2f} frames per second rendered on reading, "
+          f"{device_fps[1]:.2f} with one frame ahead ({device_fps[1] / device_fps[0]:.2f} x; ratio to the cast "
+          f"{device_fps[2]:.1f}x)")
     print(f"ratio frame / Mitsuba bare ray cast: {frame_s / mitsuba_cast_s:.1f}x")
     print(f"one-off: depth chip reference image {1e3 * reference_s:.0f} ms; Mitsuba scene build "
           f"{1e3 * mitsuba_build_s:.0f} ms")
@@ -261,16 +263,19 @@ def main(argv=None) -> int:
     return 0
 
 
-def device_streams(renderer: KinectRenderer, scene: Scene, n: int, warmup: int) -> tuple[float, float]:
-    """Frames per second (medians over ``n`` blocks of :data:`STREAM_BLOCK`, after ``warmup``) of
-    a simulated device of the benchmark's sensor whose depth and colour streams are read in
-    turn, back to back (a frame: one of each): (rendered on reading, ``frames_ahead=1``), the two
-    devices' blocks alternating."""
+def device_streams(renderer: KinectRenderer, scene: Scene, cast_fn, n: int, warmup: int) -> tuple[float, float, float]:
+    """A simulated device of the benchmark's sensor whose depth and colour streams are read in
+    turn, back to back (a frame: one of each), rendered on reading and with one frame ahead
+    (``frames_ahead`` 0 and 1), in alternating blocks of :data:`STREAM_BLOCK` frames, each
+    followed by ``cast_fn()``: the medians over ``n`` blocks of each after ``warmup`` of frames
+    per second (rendered on reading, one ahead) and of the ratio of a frame one ahead to the cast
+    after its block."""
     from hardware.sim_device import SimulatedDevice
     rig = paper_rig()
     # seeds of their own: the renderer keeps its last depths by IR image (see main)
     devices = [SimulatedDevice(rig, SENSOR, scene, seed=7 + k, renderer=renderer, frames_ahead=k) for k in (0, 1)]
     times: list[list[float]] = [[], []]
+    ratios = []
     for d in devices:
         d.open()
         d.start("depth")
@@ -282,12 +287,16 @@ def device_streams(renderer: KinectRenderer, scene: Scene, n: int, warmup: int) 
                 for _ in range(STREAM_BLOCK):
                     d.read_frame("depth")
                     d.read_frame("rgb_bayer")
+                t1 = time.perf_counter()
+                cast_fn()
                 if i >= warmup:
-                    t.append((time.perf_counter() - t0) / STREAM_BLOCK)
+                    t.append((t1 - t0) / STREAM_BLOCK)
+                    if d.frames_ahead:
+                        ratios.append(t[-1] / (time.perf_counter() - t1))
     finally:
         for d in devices:
             d.close()
-    return 1 / statistics.median(times[0]), 1 / statistics.median(times[1])
+    return 1 / statistics.median(times[0]), 1 / statistics.median(times[1]), statistics.median(ratios)
 
 
 def print_fidelity(renderer: KinectRenderer) -> None:

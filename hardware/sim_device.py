@@ -29,9 +29,9 @@ Time. The device has its own clock, simulated and deterministic: frames of every
 fall on one grid of ``1/fps`` s (a real Kinect's depth and video frames of one instant carry
 timestamps within ~2 ms of each other); a stream started at simulated time *t* delivers its
 first frame at the next grid instant after *t*, and one more per instant after that, each read
-moving the clock on to that frame's instant. Frames are rendered lazily, when read: however
-long a render takes on the host, the simulated clock advances by exactly one frame period, and
-no frame is dropped. :meth:`SimulatedDevice.advance` lets simulated time pass without reading
+moving the clock on to that frame's instant. Frames are rendered when read (or ahead of the
+read, below): however long a render takes on the host, the simulated clock advances by exactly
+one frame period, and no frame is dropped. :meth:`SimulatedDevice.advance` lets simulated time pass without reading
 (an operator moving a board): the frames that fall in the gap are skipped, as a host that does
 not read loses them. ``Frame.timestamp`` is the clock in ticks of 60 MHz (libfreenect's
 documented rate: 2,000,000 ticks per frame at 30 fps), as an unsigned 32-bit counter that wraps
