@@ -427,6 +427,8 @@ class EmulatedKinect:
         is ever lost between reads). ``wall``: a bus thread sends a microframe every 125 µs
         whether or not the host has a transfer queued; a packet that finds none is lost and
         counted (``lost_no_transfer``), as on a real bus.
+        On the wall clock a :class:`hardware.sim_device.SimulatedDevice` source is set to render
+        each frame when read (its ``frames_ahead`` 0: the real-time threads need the cores).
     host_latency_s, host_jitter_s : float
         Wall clock only: how late (mean, and uniform ± jitter) a completed transfer reaches the
         host's completion callback, as an interrupt and libusb's event handling would deliver it.
@@ -505,6 +507,12 @@ class EmulatedKinect:
         if clock not in ("demand", "wall"):
             raise ArgumentError(f"emulated Kinect: clock must be 'demand' or 'wall', found {clock!r}")
         self.clock = clock
+        if clock == "wall" and getattr(source, "frames_ahead", 0):
+            # A simulated source renders each frame when this device's producer reads it: on the
+            # wall clock the bus, the packing and the host's driver run in real time beside the
+            # renders, and frames rendered ahead took their cores (a depth + colour stream on 2
+            # cores: 13.5–13.8 / 26–27 frames/s rendered on reading, 12.1–13.9 / 19–20 ahead).
+            source.frames_ahead = 0
         self.host_latency_s, self.host_jitter_s = float(host_latency_s), float(host_jitter_s)
         self.queued: dict[int, deque] = {EP_DEPTH: deque(), EP_VIDEO: deque()}
         # transfers the host submitted since the bus's last batch: appended without the device's

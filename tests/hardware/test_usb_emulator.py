@@ -188,3 +188,17 @@ def test_an_unknown_model_or_clock_is_refused(frames):
         EmulatedKinect(ArrayDevice(frames), model="1517")
     with pytest.raises(ValueError, match=r"clock must be 'demand' or 'wall', found 'bus'"):
         EmulatedKinect(ArrayDevice(frames), clock="bus")
+
+
+def test_on_the_wall_clock_a_simulated_source_renders_each_frame_when_read():
+    """The wall clock's bus, packing and driver run in real time beside the renders: a
+    simulated source no longer renders frames ahead there; on demand it still does."""
+    from hardware.sim_device import SimulatedDevice
+    from scenes.geometry import floor
+    from scenes.paper_rig import paper_rig
+    from scenes.scene import Scene
+    rig, scene = paper_rig(), Scene((floor(),), ())
+    for clock, ahead in (("demand", 1), ("wall", 0)):
+        sim = SimulatedDevice(rig, "K1", scene, frames_ahead=1)
+        EmulatedKinect(sim, clock=clock)
+        assert sim.frames_ahead == ahead, clock
