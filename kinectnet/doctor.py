@@ -111,6 +111,13 @@ def _numerics() -> str:
     return f"Dr.Jit {t.get('cpu', '?')} × {t.get('width', '?')} {t.get('state', '')}; {libs}"
 
 
+def _allocator() -> str:
+    """How the C library's allocator is set (calib.allocator): freed memory kept for the next
+    frames, or the library's own."""
+    from calib.allocator import allocator_report
+    return allocator_report()
+
+
 def _numba() -> str:
     """The compiled loops (the matcher's: sim.same_surface, sim.same_surface_loops,
     sim.matcher_loops, sim.median_loops, sim.block_search, sim.nearest_known; the noise's:
@@ -193,6 +200,7 @@ CHECKS: tuple[tuple[str, Callable[[], str], bool], ...] = (
     ("numba", _numba, True),
     ("pyusb", _pyusb, True),
     ("numerics", _numerics, False),
+    ("allocator", _allocator, False),
 )
 
 

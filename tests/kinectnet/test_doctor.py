@@ -13,7 +13,7 @@ def test_doctor(capsys):
     assert main(["doctor"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert [ln.split()[1] for ln in lines] == ["python", "mitsuba", "variant", "open3d", "opencv", "numba",
-                                              "pyusb", "numerics"]
+                                              "pyusb", "numerics", "allocator"]
     assert all(ln.startswith("ok") for ln in lines)
     assert "llvm_ad_rgb" in lines[1]
     # the suite asks for the CPU (tests/conftest.py); no GPU here
