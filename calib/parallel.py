@@ -6,7 +6,8 @@ machine searches two images at once), frames on a few (``sim.batch.render_frames
 result is what the call gives on its own thread, whatever the thread count: the results are the
 same as one after another. :func:`in_row_bands` splits one image's rows among threads, for a
 compiled loop that writes its rows in place (the matcher's); :func:`beside` runs one piece of
-work next to the caller's (a frame's colour image beside its depth).
+work next to the caller's (a frame's colour image beside its depth); :func:`ahead` work done
+before it is asked for, on a pool of its own (a simulated sensor's next frame).
 """
 from __future__ import annotations
 

@@ -31,9 +31,9 @@ timestamps within ~2 ms of each other); a stream started at simulated time *t* d
 first frame at the next grid instant after *t*, and one more per instant after that, each read
 moving the clock on to that frame's instant. Frames are rendered when read (or ahead of the
 read, below): however long a render takes on the host, the simulated clock advances by exactly
-one frame period, and no frame is dropped. :meth:`SimulatedDevice.advance` lets simulated time pass without reading
-(an operator moving a board): the frames that fall in the gap are skipped, as a host that does
-not read loses them. ``Frame.timestamp`` is the clock in ticks of 60 MHz (libfreenect's
+one frame period, and no frame is dropped. :meth:`SimulatedDevice.advance` lets simulated time
+pass without reading (an operator moving a board): the frames that fall in the gap are skipped,
+as a host that does not read loses them. ``Frame.timestamp`` is the clock in ticks of 60 MHz (libfreenect's
 documented rate: 2,000,000 ticks per frame at 30 fps), as an unsigned 32-bit counter that wraps
 every 71.6 s, starting at a per-device value drawn from the seed (a real counter starts at
 power-up: two devices' counters never agree). ``Frame.host_time_s`` is ``time.monotonic()``
@@ -51,12 +51,12 @@ find the device as the reads before them left it — the same scene object, lamp
 projector window and other projectors, :data:`STEADY_READS` reads in a row: a sensor streaming a
 scene that stands still, as the floor's empty bay — the next ``frames_ahead`` frames are rendered
 on other threads (:func:`calib.parallel.ahead`) while the reader waits for or handles the one it
-has: two frames in flight. A read
-takes a frame made ahead only where everything it was rendered from is what the read finds
-(:meth:`SimulatedDevice._render_inputs`), and renders afresh otherwise (an operator moved the
-board, covered the projector): the frames are the same bit for bit with or without, in any order
-of reads (``tests/hardware/test_sim_device.py``). A stream read a few frames per change (a board
-moved before every view or placement) renders nothing ahead.
+has: two frames in flight. A read takes a frame made ahead only where everything it was rendered
+from is what the read finds (:meth:`SimulatedDevice._render_inputs`), and renders afresh otherwise
+(an operator moved the board, covered the projector): the frames are the same bit for bit with
+or without, in any order of reads (``tests/hardware/test_sim_device.py``). A stream read a few
+frames per change (a board moved before every view or placement) renders nothing ahead, and an
+emulated Kinect on the wall clock has its source render on reading (``hardware.usb_emulator``).
 
 Tilt. :meth:`~hardware.device.Device.set_tilt` turns the sensor about its IR camera's x axis (through
 the camera's centre) by that angle relative to its rig pose, positive up (the optical axis turns
