@@ -3,18 +3,18 @@
 Why. A frame is made of arrays of 1–5 MB (a 640 × 480 float32 image: 1.2 MB), allocated and
 freed by the dozen each frame. glibc hands an allocation above its mmap threshold to ``mmap``
 and back to the kernel when it is freed, and gives the free top of a heap back above its trim
-threshold; the threshold starts at 128 kB and rises as large blocks are freed, one arena at a
-time. So the next frame's arrays touch fresh pages again — a page fault and a page the kernel
-zeroes per 4 kB — and on the threads other than the main one (each with an arena of its own:
-the colour image made beside the depth, frames rendered ahead by a simulated device, the
-pools' work) it went on frame after frame. On the bench's frame (``bench/bench_render.py``'s
-scene, 2 cores): 1 200–2 400 page faults and 6–10 ms of system time a frame rendered on the main
-thread, 6 500 and 19–20 ms on another thread; with the mmap threshold fixed at
-:data:`MMAP_THRESHOLD` and the trim threshold at :data:`TRIM_THRESHOLD`, 0 faults and 2.5–5 ms
-either way, the frame on a thread 48–54 → 36–44 ms. The quick demo: 0.68–0.77 million page
-faults → 0.33–0.34 million, system time 4.5–6.1 → 3.1–3.7 s. The cost: a process keeps up to
-:data:`TRIM_THRESHOLD` of freed memory per arena instead of returning it (the quick demo's peak
-1.47–1.51 → 1.61–1.64 GB).
+threshold; both start low (128 kB) and rise as large blocks are freed. So a frame's arrays kept
+touching fresh pages — a page fault and a page the kernel zeroes per 4 kB — most of all on the
+threads other than the main one (each allocating from an arena of its own: the colour image
+made beside the depth, frames rendered ahead by a simulated device, the pools' work). On the
+bench's frame (``bench/bench_render.py``'s scene, 2 cores, processes alternating), with glibc's
+defaults: 460–1 300 page faults and 2.7–9.5 ms of system time a frame on the main thread,
+860–6 700 and 6.4–24 ms on another thread; with the mmap threshold fixed at
+:data:`MMAP_THRESHOLD` and the trim threshold at :data:`TRIM_THRESHOLD`: 0–10 faults and
+3.1–5.1 ms, 0–30 and 4.4–6.0 ms, that frame on a thread 47–67 → 40–54 ms. The quick demo:
+0.72–0.73 → 0.32–0.33 million page faults, 5.4–5.8 → 3.7–3.9 s of system time. The cost: a
+process keeps up to :data:`TRIM_THRESHOLD` of freed memory per arena instead of returning it
+(the quick demo's peak 1.50–1.52 → 1.64–1.65 GB).
 
 Where the C library is not glibc (macOS, musl) nothing is done. glibc's own settings win:
 where ``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``, ``MALLOC_TOP_PAD_`` or a

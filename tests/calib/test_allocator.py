@@ -11,7 +11,7 @@ import pytest
 pytestmark = pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's allocator only")
 
 #: A frame's allocations after warm-up touch memory the process already has: at most this many
-#: page faults a frame (measured 0 on both threads; 3 400–4 500 a frame with glibc's own thresholds).
+#: page faults a frame (measured 0 on both threads; 1 900–4 500 a frame with glibc's own thresholds).
 MAX_FAULTS_PER_FRAME = 50
 
 _FRAMES = textwrap.dedent("""
