@@ -25,6 +25,7 @@ changes no value: results are the same bits either way.
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
 import platform
 
@@ -41,8 +42,6 @@ TRIM_THRESHOLD = 128 * 1024 * 1024
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _GLIBC_ENV = ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_")
 
-_state: dict = {}
-
 
 def _user_settings() -> list[str]:
     """glibc's own allocator settings found in the environment."""
@@ -52,6 +51,7 @@ def _user_settings() -> list[str]:
     return found
 
 
+@functools.cache
 def keep_freed_memory() -> str:
     """Fix glibc's mmap and trim thresholds at :data:`MMAP_THRESHOLD` and :data:`TRIM_THRESHOLD`
     (see the module docstring), once per process; ``calib`` does it when first imported.
@@ -61,8 +61,6 @@ def keep_freed_memory() -> str:
     str
         What was done, as :func:`allocator_report` says it.
     """
-    if _state:
-        return _state["report"]
     libc, version = platform.libc_ver()
     user = _user_settings()
     if libc != "glibc":
@@ -79,10 +77,9 @@ def keep_freed_memory() -> str:
             ok = False
         report = (f"glibc {version}: freed memory kept (mmap threshold {MMAP_THRESHOLD >> 20} MiB, trim threshold "
                   f"{TRIM_THRESHOLD >> 20} MiB)" if ok else f"glibc {version}: its own (mallopt refused)")
-    _state["report"] = report
     return report
 
 
 def allocator_report() -> str:
     """What :func:`keep_freed_memory` did in this process (``kinectnet doctor``)."""
-    return _state.get("report") or keep_freed_memory()
+    return keep_freed_memory()

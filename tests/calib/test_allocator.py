@@ -1,5 +1,6 @@
 """calib.allocator: glibc set, on importing calib, to keep the memory a frame frees for the next
 frames — measured as page faults of a frame's allocations, on the main thread and another."""
+import json
 import os
 import platform
 import subprocess
@@ -47,7 +48,6 @@ _FRAMES = textwrap.dedent("""
 
 
 def _run(**env):
-    import json
     full = {k: v for k, v in os.environ.items()
             if not k.startswith("MALLOC_") and k not in ("GLIBC_TUNABLES", "KINECTNET_ALLOCATOR")}
     full.update(env)
